@@ -1,0 +1,34 @@
+# modsynth: `make run` sets up and serves; `make test` sets up and runs the tests.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+HOST ?= 127.0.0.1
+PORT ?= 8000
+WORKERS ?= 2
+
+.PHONY: setup test run bench openapi clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e ".[test]"
+	@command -v check_urdf >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools) || echo "warning: could not install liburdfdom-tools (check_urdf)"
+	touch $(STAMP)
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+run: setup
+	MODSYNTH_DATA_DIR=$${MODSYNTH_DATA_DIR:-./data} $(BIN)/modsynth serve --host $(HOST) --port $(PORT) --workers $(WORKERS)
+
+bench: setup
+	$(BIN)/python bench/synthesis.py
+
+openapi: setup
+	$(BIN)/modsynth openapi --out openapi/openapi.json
+
+clean:
+	rm -rf $(VENV) data .pytest_cache

@@ -1,0 +1,209 @@
+"""The task spec: the JSON body of ``POST /designs`` and of ``modsynth design SPEC.json``.
+
+Pure pydantic (no FastAPI, no SQLAlchemy), so the worker's stages can import it.
+Units are SI: lengths in m, angles in rad, masses in kg.  Euler angles are URDF
+rpy (fixed axes X, then Y, then Z).
+
+Documented limits (a spec beyond them is rejected, naming the field):
+``MAX_TASK_LOCATIONS`` locations, ``MAX_OBSTACLES`` obstacles,
+``MAX_MESH_VERTICES`` / ``MAX_MESH_FACES`` per mesh and ``MAX_DOF`` joints.
+"""
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+MAX_TASK_LOCATIONS = 50
+MAX_OBSTACLES = 200
+MAX_MESH_VERTICES = 50_000
+MAX_MESH_FACES = 100_000
+MAX_DOF = 12
+
+PI = math.pi
+
+
+def _finite(values: list[float], what: str) -> list[float]:
+    for v in values:
+        if not math.isfinite(v):
+            raise ValueError(f"{what} must be finite, got {v}")
+    return values
+
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Pose(_Model):
+    """A rigid placement: ``position`` [m] (3,), ``rpy`` [rad] (3,)."""
+
+    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    @field_validator("position", "rpy")
+    @classmethod
+    def _check_finite(cls, v: list[float]) -> list[float]:
+        return _finite(v, "value")
+
+
+class TaskLocation(_Model):
+    """One TSL: a tool position, optionally a full orientation, and tolerances."""
+
+    position: Vec3
+    orientation_rpy: Optional[Vec3] = None
+    position_tolerance: Optional[float] = Field(default=None, gt=0)
+    orientation_tolerance: Optional[float] = Field(default=None, gt=0)
+
+    @field_validator("position", "orientation_rpy")
+    @classmethod
+    def _check_finite(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        return None if v is None else _finite(v, "value")
+
+    @field_validator("position_tolerance", "orientation_tolerance")
+    @classmethod
+    def _check_tol(cls, v: Optional[float]) -> Optional[float]:
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"must be finite, got {v}")
+        return v
+
+
+class BoxObstacle(_Model):
+    type: Literal["box"]
+    name: Optional[str] = None
+    size: Vec3
+    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    @field_validator("size")
+    @classmethod
+    def _check_size(cls, v: list[float]) -> list[float]:
+        _finite(v, "size")
+        if any(s <= 0 for s in v):
+            raise ValueError(f"box sizes must be positive, got {v}")
+        return v
+
+    @field_validator("position", "rpy")
+    @classmethod
+    def _check_finite(cls, v: list[float]) -> list[float]:
+        return _finite(v, "value")
+
+
+class MeshObstacle(_Model):
+    type: Literal["mesh"]
+    name: Optional[str] = None
+    vertices: list[Vec3] = Field(min_length=3, max_length=MAX_MESH_VERTICES)
+    faces: list[Annotated[list[int], Field(min_length=3, max_length=3)]] = Field(
+        min_length=1, max_length=MAX_MESH_FACES
+    )
+    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    @field_validator("vertices")
+    @classmethod
+    def _check_vertices(cls, v: list[list[float]]) -> list[list[float]]:
+        for i, p in enumerate(v):
+            if not all(math.isfinite(c) for c in p):
+                raise ValueError(f"vertex {i} is not finite: {p}")
+        return v
+
+    @field_validator("position", "rpy")
+    @classmethod
+    def _check_finite(cls, v: list[float]) -> list[float]:
+        return _finite(v, "value")
+
+    @model_validator(mode="after")
+    def _check_faces(self) -> "MeshObstacle":
+        nv = len(self.vertices)
+        for i, f in enumerate(self.faces):
+            bad = [k for k in f if k < 0 or k >= nv]
+            if bad:
+                raise ValueError(
+                    f"faces[{i}] indexes vertex {bad[0]} outside vertices (0..{nv - 1})"
+                )
+        return self
+
+
+Obstacle = Annotated[Union[BoxObstacle, MeshObstacle], Field(discriminator="type")]
+
+
+def _check_range(v: list[float]) -> list[float]:
+    _finite(v, "bound")
+    if v[0] > v[1]:
+        raise ValueError(f"lo > hi: [{v[0]}, {v[1]}]")
+    return v
+
+
+Interval = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class Bounds(_Model):
+    """Bounds on the DH parameters: a, d [m]; alpha, theta [rad]."""
+
+    a: Interval = Field(default_factory=lambda: [0.0, 0.5])
+    alpha: Interval = Field(default_factory=lambda: [-PI / 2, PI / 2])
+    d: Interval = Field(default_factory=lambda: [0.0, 0.5])
+    theta: Interval = Field(default_factory=lambda: [-PI, PI])
+
+    @field_validator("a", "alpha", "d", "theta")
+    @classmethod
+    def _check(cls, v: list[float]) -> list[float]:
+        return _check_range(v)
+
+
+class TaskSpec(_Model):
+    """A design request.  See the README for every field."""
+
+    name: Optional[str] = Field(default=None, max_length=200)
+    description: Optional[str] = Field(default=None, max_length=5000)
+    base_pose: Pose = Field(default_factory=Pose)
+    task_locations: list[TaskLocation] = Field(min_length=1, max_length=MAX_TASK_LOCATIONS)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
+    dof_candidates: list[int] = Field(default_factory=lambda: [2, 3, 4, 5, 6, 7, 8], min_length=1)
+    bounds: Bounds = Field(default_factory=Bounds)
+    link_width: float = Field(default=0.04, gt=0, le=1.0)
+    safety_margin: float = Field(default=0.005, ge=0, le=1.0)
+    position_tolerance: float = Field(default=0.01, gt=0)
+    orientation_tolerance: float = Field(default=0.0175, gt=0)
+    payload_kg: float = Field(default=0.0, ge=0, le=1000.0)
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    max_starts: int = Field(default=24, ge=1, le=1000, description="multi-starts per DoF candidate")
+    time_limit_s: float = Field(default=600.0, gt=0, le=86400.0, description="wall-time budget of the synthesis")
+    catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
+
+    @field_validator("link_width", "safety_margin", "position_tolerance", "orientation_tolerance",
+                     "payload_kg", "time_limit_s")
+    @classmethod
+    def _check_finite(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError(f"must be finite, got {v}")
+        return v
+
+    @field_validator("dof_candidates")
+    @classmethod
+    def _check_candidates(cls, v: list[int]) -> list[int]:
+        if any(n < 1 for n in v):
+            raise ValueError(f"every DoF candidate must be >= 1, got {v}")
+        if any(n > MAX_DOF for n in v):
+            raise ValueError(f"every DoF candidate must be <= {MAX_DOF}, got {v}")
+        if any(b <= a for a, b in zip(v, v[1:])):
+            raise ValueError(f"DoF candidates must be sorted and unique, got {v}")
+        return v
+
+    def tolerances(self) -> tuple[list[float], list[float]]:
+        """Per-TSL (position [m], orientation [rad]) tolerances with defaults applied."""
+        pt = [t.position_tolerance or self.position_tolerance for t in self.task_locations]
+        ot = [t.orientation_tolerance or self.orientation_tolerance for t in self.task_locations]
+        return pt, ot
+
+
+def format_validation_error(err: ValidationError) -> str:
+    """One line per problem, each naming the field by its dotted path."""
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(body)"
+        lines.append(f"{loc}: {e['msg']}")
+    return "\n".join(lines)

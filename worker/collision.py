@@ -1,0 +1,262 @@
+"""Clearance between the link model and the obstacles, and between links.
+
+Two levels, both signed (negative = penetration depth) and in m:
+
+* Fast, differentiable, conservative (for the optimizer): each link box is replaced
+  by the capsule that circumscribes it (radius ``link_width / sqrt(2)``, the box's
+  half diagonal), so a capsule clearance never exceeds the box clearance.  Box
+  obstacles are handled in closed form (a 1-D convex search of the box's signed
+  distance along the segment, vectorized over every segment-box pair); mesh
+  obstacles through python-fcl.  Each distance comes with the witness point on the
+  segment (parameter t) and the unit normal, which give exact gradients.
+* Exact (for acceptance): python-fcl boxes of square section ``link_width``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import fcl
+import numpy as np
+
+from service.spec import BoxObstacle, TaskSpec
+from worker.kinematics import pose_matrix
+from worker.link_model import Segments, self_pairs
+
+_GOLD = (np.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass
+class Scene:
+    """Obstacles of a task, prepared once.
+
+    box_R : (B, 3, 3), box_c : (B, 3) [m], box_half : (B, 3) [m] for box obstacles.
+    meshes : FCL objects of mesh obstacles.  fcl_objects : every obstacle as an FCL
+    object (boxes as fcl.Box) for the exact check, in spec order.
+    """
+
+    box_R: np.ndarray
+    box_c: np.ndarray
+    box_half: np.ndarray
+    meshes: list = field(default_factory=list)
+    fcl_objects: list = field(default_factory=list)
+    names: list = field(default_factory=list)
+
+    @property
+    def count(self) -> int:
+        return len(self.box_c) + len(self.meshes)
+
+
+def build_scene(spec: TaskSpec) -> Scene:
+    """Prepare the spec's obstacles (world frame) for distance queries."""
+    Rs, cs, hs, meshes, objs, names = [], [], [], [], [], []
+    for k, ob in enumerate(spec.obstacles):
+        T = pose_matrix(ob.position, ob.rpy)
+        tf = fcl.Transform(T[:3, :3], T[:3, 3])
+        if isinstance(ob, BoxObstacle):
+            Rs.append(T[:3, :3])
+            cs.append(T[:3, 3])
+            hs.append(np.asarray(ob.size) / 2.0)
+            objs.append(fcl.CollisionObject(fcl.Box(*ob.size), tf))
+        else:
+            m = fcl.BVHModel()
+            m.beginModel(len(ob.vertices), len(ob.faces))
+            m.addSubModel(np.asarray(ob.vertices, dtype=float), np.asarray(ob.faces, dtype=np.int32))
+            m.endModel()
+            obj = fcl.CollisionObject(m, tf)
+            meshes.append(obj)
+            objs.append(obj)
+        names.append(ob.name or f"obstacle {k}")
+    # box obstacles first, then meshes: the optimizer's column order
+    order = [i for i, ob in enumerate(spec.obstacles) if isinstance(ob, BoxObstacle)]
+    order += [i for i, ob in enumerate(spec.obstacles) if not isinstance(ob, BoxObstacle)]
+    return Scene(
+        box_R=np.array(Rs).reshape(-1, 3, 3),
+        box_c=np.array(cs).reshape(-1, 3),
+        box_half=np.array(hs).reshape(-1, 3),
+        meshes=meshes,
+        fcl_objects=objs,
+        names=[names[i] for i in order],
+    )
+
+
+def _box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Signed distance of points p (..., 3), in box frames, to boxes of half extents (..., 3)."""
+    q = np.abs(p) - half
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+    return outside + np.minimum(q.max(axis=-1), 0.0)
+
+
+def _box_normal(p: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Unit gradient of the box signed distance at points p (..., 3), box frame."""
+    q = np.abs(p) - half
+    sgn = np.where(p < 0, -1.0, 1.0)
+    out = np.maximum(q, 0.0) * sgn
+    nrm = np.linalg.norm(out, axis=-1, keepdims=True)
+    inside = np.zeros_like(p)
+    k = np.argmax(q, axis=-1)[..., None]
+    np.put_along_axis(inside, k, np.take_along_axis(sgn, k, -1), axis=-1)
+    return np.where(nrm > 1e-12, out / np.maximum(nrm, 1e-300), inside)
+
+
+def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: int = 36):
+    """Signed distance of segments to every box obstacle.
+
+    The box's signed distance is convex, so along a segment it is a convex function
+    of t in [0, 1]: a golden-section search finds its minimum (to 0.618^iters in t).
+
+    p0, p1 : (K, 3) [m] segment endpoints.  Returns (dist (K, B) [m], t (K, B) in [0, 1],
+    normal (K, B, 3) unit world vectors pointing from the box to the segment).
+    """
+    B = len(scene.box_c)
+    K = len(p0)
+    if B == 0:
+        return np.zeros((K, 0)), np.zeros((K, 0)), np.zeros((K, 0, 3))
+    RT = np.swapaxes(scene.box_R, 1, 2)  # (B, 3, 3) world -> box
+    a = np.einsum("bij,kbj->kbi", RT, p0[:, None, :] - scene.box_c[None])
+    u = np.einsum("bij,kj->kbi", RT, p1 - p0)
+    half = scene.box_half[None]
+
+    def f(t):
+        return _box_sdf(a + t[..., None] * u, half)
+
+    lo = np.zeros((K, B))
+    hi = np.ones((K, B))
+    m1, m2 = hi - _GOLD, lo + _GOLD
+    f1, f2 = f(m1), f(m2)
+    for _ in range(iters):
+        left = f1 < f2  # the minimum lies in [lo, m2]
+        hi = np.where(left, m2, hi)
+        lo = np.where(left, lo, m1)
+        new = np.where(left, hi - _GOLD * (hi - lo), lo + _GOLD * (hi - lo))
+        fn = f(new)
+        m1, m2 = np.where(left, new, m2), np.where(left, m1, new)
+        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
+    # a flat stretch can hide a better end point: compare with the ends
+    cands = np.stack([0.5 * (lo + hi), np.zeros_like(lo), np.ones_like(lo)], -1)
+    vals = _box_sdf(a[..., None, :] + cands[..., None] * u[..., None, :], half[..., None, :])
+    best = np.argmin(vals, axis=-1)[..., None]
+    t = np.take_along_axis(cands, best, -1)[..., 0]
+    dist = np.take_along_axis(vals, best, -1)[..., 0]
+    n_box = _box_normal(a + t[..., None] * u, half)
+    normal = np.einsum("bij,kbj->kbi", scene.box_R, n_box)
+    return dist, t, normal
+
+
+def segment_mesh_distances(p0: np.ndarray, p1: np.ndarray, radius: float, scene: Scene):
+    """Signed capsule clearance to every mesh obstacle via python-fcl.
+
+    p0, p1 : (K, 3) [m].  Returns (dist (K, M) [m] already net of ``radius``,
+    t (K, M), normal (K, M, 3) from the mesh to the segment).
+    """
+    M = len(scene.meshes)
+    K = len(p0)
+    dist = np.zeros((K, M))
+    t = np.zeros((K, M))
+    normal = np.zeros((K, M, 3))
+    if M == 0:
+        return dist, t, normal
+    for k in range(K):
+        obj = capsule_object(p0[k], p1[k], radius)
+        d = p1[k] - p0[k]
+        L2 = max(float(d @ d), 1e-18)
+        for m, mesh in enumerate(scene.meshes):
+            dist[k, m], w_link, nrm = _fcl_signed(obj, mesh)
+            t[k, m] = np.clip((w_link - p0[k]) @ d / L2, 0.0, 1.0)
+            normal[k, m] = nrm
+    return dist, t, normal
+
+
+def capsule_object(p0: np.ndarray, p1: np.ndarray, radius: float) -> fcl.CollisionObject:
+    """An FCL capsule of ``radius`` [m] around segment p0-p1 (a sphere if degenerate)."""
+    d = p1 - p0
+    L = float(np.linalg.norm(d))
+    c = 0.5 * (p0 + p1)
+    if L < 1e-9:
+        return fcl.CollisionObject(fcl.Sphere(radius), fcl.Transform(np.eye(3), c))
+    return fcl.CollisionObject(fcl.Capsule(radius, L), fcl.Transform(_frame_z(d / L), c))
+
+
+def _frame_z(z: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit vector z."""
+    h = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(h, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _fcl_signed(o1, o2):
+    """Signed distance between FCL objects, witness on o1 and unit normal from o2 to o1."""
+    req = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
+    res = fcl.DistanceResult()
+    d = fcl.distance(o1, o2, req, res)
+    if d > 0:
+        p1, p2 = (np.asarray(p) for p in res.nearest_points)
+        n = p1 - p2
+        nn = np.linalg.norm(n)
+        return d, p1, (n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0]))
+    creq = fcl.CollisionRequest(num_max_contacts=64, enable_contact=True)
+    cres = fcl.CollisionResult()
+    fcl.collide(o1, o2, creq, cres)
+    if not cres.contacts:  # touching
+        return 0.0, np.asarray(res.nearest_points[0]), np.array([0.0, 0.0, 1.0])
+    c = max(cres.contacts, key=lambda c: c.penetration_depth)
+    return -float(c.penetration_depth), np.asarray(c.pos), -np.asarray(c.normal)
+
+
+def link_box(seg: Segments, j: int, s: int, width: float) -> fcl.CollisionObject:
+    """The exact FCL box of segment s at configuration j."""
+    box = fcl.Box(width, width, float(seg.length[s]))
+    return fcl.CollisionObject(box, fcl.Transform(seg.rot[j, s], seg.center()[j, s]))
+
+
+def exact_clearances(seg: Segments, width: float, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Exact box clearances of the link model [m].
+
+    Returns (obstacle (N, 2n, O), self (N, P)) where O is the number of obstacles (spec
+    order) and P the number of pairs of :func:`worker.link_model.self_pairs`;
+    degenerate segments get +inf obstacle clearance.
+    """
+    N, S = seg.start.shape[:2]
+    pairs = self_pairs(seg.length)
+    obst = np.full((N, S, len(scene.fcl_objects)), np.inf)
+    selfc = np.full((N, len(pairs)), np.inf)
+    for j in range(N):
+        boxes = {s: link_box(seg, j, s, width) for s in np.flatnonzero(seg.solid)}
+        for s, b in boxes.items():
+            for o, ob in enumerate(scene.fcl_objects):
+                obst[j, s, o] = _fcl_signed(b, ob)[0]
+        for p, (s1, s2) in enumerate(pairs):
+            selfc[j, p] = _fcl_signed(boxes[s1], boxes[s2])[0]
+    return obst, selfc
+
+
+def segment_segment(p0, p1, q0, q1):
+    """Closest points between segments p0-p1 and q0-q1, vectorized.
+
+    All inputs (..., 3) [m].  Returns (dist (...), s (...), t (...), normal (..., 3)) with the
+    closest points p0 + s (p1 - p0) and q0 + t (q1 - q0); normal points from q to p.
+    """
+    d1 = p1 - p0
+    d2 = q1 - q0
+    r = p0 - q0
+    a = np.einsum("...i,...i", d1, d1)
+    e = np.einsum("...i,...i", d2, d2)
+    f = np.einsum("...i,...i", d2, r)
+    c = np.einsum("...i,...i", d1, r)
+    b = np.einsum("...i,...i", d1, d2)
+    eps = 1e-18
+    denom = a * e - b * b
+    s = np.where(denom > eps, np.clip((b * f - c * e) / np.maximum(denom, eps), 0, 1), 0.0)
+    s = np.where(a > eps, s, 0.0)
+    t = np.where(e > eps, (b * s + f) / np.maximum(e, eps), 0.0)
+    # clamp t and recompute s
+    t_c = np.clip(t, 0.0, 1.0)
+    s_new = np.where(a > eps, np.clip((t_c * b - c) / np.maximum(a, eps), 0, 1), 0.0)
+    s = np.where((t < 0) | (t > 1), s_new, s)
+    t = t_c
+    cp = p0 + s[..., None] * d1
+    cq = q0 + t[..., None] * d2
+    diff = cp - cq
+    dist = np.linalg.norm(diff, axis=-1)
+    normal = diff / np.maximum(dist, 1e-12)[..., None]
+    return dist, s, t, normal
