@@ -15,6 +15,7 @@ from typing import Callable, Optional
 from pydantic import ValidationError
 
 from service.spec import TaskSpec, format_validation_error
+from worker.serve import add_service_commands
 
 EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID = 0, 1, 2
 
@@ -67,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", required=True, help="output directory")
     d.add_argument("--quiet", action="store_true", help="no progress on stderr")
     d.set_defaults(func=cmd_design)
+    add_service_commands(sub)
     return p
 
 

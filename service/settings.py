@@ -1,0 +1,38 @@
+"""Service settings, read once from the environment (prefix ``MODSYNTH_``) and passed in.
+
+``MODSYNTH_DATA_DIR`` (default ``./data``) holds the SQLite file; set
+``MODSYNTH_DATABASE_URL`` (e.g. ``postgresql+psycopg://user@host:5432/db``) to use
+PostgreSQL instead.  Nothing here opens a connection.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+#: the default module catalog written by the module-mapping stage (read as a file:
+#: the service does not import the worker's stages)
+DEFAULT_CATALOG = Path(__file__).resolve().parent.parent / "worker" / "data" / "catalog.json"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="MODSYNTH_", extra="ignore")
+
+    data_dir: Path = Path("./data")
+    database_url: Optional[str] = None
+    catalog_path: Path = DEFAULT_CATALOG
+    max_body_bytes: int = Field(default=8 * 1024 * 1024, gt=0, description="413 above this")
+    max_attempts: int = Field(default=3, ge=1)
+    lease_s: float = Field(default=30.0, gt=0, description="a job whose lease is older is re-queued")
+    heartbeat_s: float = Field(default=2.0, gt=0, description="lease renewal and cancel check period")
+    poll_s: float = Field(default=0.5, gt=0, description="idle worker's queue polling period")
+    grace_s: float = Field(default=20.0, ge=0, description="SIGTERM: time a running job may finish")
+    worker_nice: int = Field(default=10, ge=0, le=19, description="added to the workers' niceness")
+
+    def url(self) -> str:
+        """The SQLAlchemy URL: ``database_url`` or ``sqlite:///<data_dir>/modsynth.db``."""
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'modsynth.db').resolve()}"

@@ -1,0 +1,358 @@
+"""The one module that talks to the database (SQLAlchemy 2.x Core).
+
+Tables ``designs``, ``jobs`` (the queue itself), ``artifacts`` and ``events`` (an
+append-only audit log of each job's attempts).  SQLite (default) runs in WAL mode with
+a busy timeout, and every write is one short ``BEGIN IMMEDIATE`` transaction, so
+writers serialize instead of failing on lock upgrades.  On PostgreSQL, claims lock the
+candidate row ``FOR UPDATE SKIP LOCKED`` so concurrent workers never wait on each other.
+
+Every write a worker makes is fenced by the attempt's ``lease_token``: once a lease has
+expired and the job was re-queued (or re-claimed), the old holder's writes match no row
+and are rejected.  Callers see plain objects (:class:`~service.jobs.Job`,
+:class:`Design`), never rows or sessions.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
+                        Integer, MetaData, String, Table, Text, create_engine, event, func,
+                        insert, select, update)
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import IntegrityError
+
+from service.jobs import Job, JobStatus
+from service.retry import Action, Decision, LeaseExpired, decide
+
+metadata = MetaData()
+
+designs = Table(
+    "designs", metadata,
+    Column("id", String(32), primary_key=True),
+    Column("name", String(200)),
+    Column("spec", JSON, nullable=False),
+    Column("spec_hash", String(64), nullable=False),
+    Column("idempotency_key", String(200), unique=True),
+    Column("job_id", String(32), nullable=False),
+    Column("created_at", Float, nullable=False),
+    Column("result", JSON),
+)
+
+jobs = Table(
+    "jobs", metadata,
+    Column("id", String(32), primary_key=True),
+    Column("design_id", String(32), ForeignKey("designs.id"), nullable=False),
+    Column("status", String(16), nullable=False),
+    Column("stage", String(32)),
+    Column("progress", Float, nullable=False, default=0.0),
+    Column("attempts", Integer, nullable=False, default=0),
+    Column("max_attempts", Integer, nullable=False),
+    Column("error", Text),
+    Column("created_at", Float, nullable=False),
+    Column("started_at", Float),
+    Column("finished_at", Float),
+    Column("not_before", Float, nullable=False),
+    Column("lease_token", String(32)),
+    Column("lease_expires_at", Float),
+    Column("worker_id", String(100)),
+    Column("cancel_requested", Boolean, nullable=False, default=False),
+    Index("ix_jobs_queue", "status", "not_before", "created_at"),
+)
+
+artifacts = Table(
+    "artifacts", metadata,
+    Column("design_id", String(32), ForeignKey("designs.id"), primary_key=True),
+    Column("name", String(64), primary_key=True),
+    Column("content", Text, nullable=False),
+    Column("job_id", String(32), nullable=False),
+    Column("attempt", Integer, nullable=False),
+    Column("created_at", Float, nullable=False),
+)
+
+events = Table(
+    "events", metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("job_id", String(32), nullable=False, index=True),
+    Column("attempt", Integer, nullable=False),
+    Column("kind", String(32), nullable=False),
+    Column("worker_id", String(100)),
+    Column("detail", Text),
+    Column("at", Float, nullable=False),
+)
+
+
+@dataclass(frozen=True)
+class Design:
+    """A design with its job's status; ``result`` is the ``result.json`` document once done."""
+
+    id: str
+    name: Optional[str]
+    spec: dict
+    spec_hash: str
+    created_at: float
+    result: Optional[dict]
+    job: Job
+    artifacts: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Beat:
+    """A heartbeat's answer: does the worker still hold the lease, was cancel asked?"""
+
+    held: bool
+    cancel_requested: bool
+
+
+def spec_hash(spec: dict) -> str:
+    """SHA-256 of the canonical JSON of a spec (idempotency replays must match it)."""
+    return hashlib.sha256(json.dumps(spec, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def make_engine(url: str) -> Engine:
+    """An engine for ``url``; SQLite gets WAL, busy_timeout and BEGIN IMMEDIATE on writes."""
+    if make_url(url).get_backend_name() != "sqlite":
+        return create_engine(url, pool_pre_ping=True)
+    db = make_url(url).database
+    if db and db != ":memory:":
+        Path(db).parent.mkdir(parents=True, exist_ok=True)
+    engine = create_engine(url, connect_args={"timeout": 30})
+
+    @event.listens_for(engine, "connect")
+    def _connect(dbapi_conn: Any, _record: Any) -> None:
+        dbapi_conn.isolation_level = None  # pysqlite autocommit; we emit BEGIN ourselves
+        cur = dbapi_conn.cursor()
+        for pragma in ("journal_mode=WAL", "busy_timeout=30000", "synchronous=NORMAL",
+                       "foreign_keys=ON"):
+            cur.execute(f"PRAGMA {pragma}")
+        cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _begin(conn: Connection) -> None:
+        immediate = conn.get_execution_options().get("immediate", False)
+        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
+
+    return engine
+
+
+class Store:
+    """Designs, jobs and artifacts over one engine.  Create with :meth:`open`."""
+
+    def __init__(self, engine: Engine):
+        self.engine = engine
+        self._write = engine.execution_options(immediate=True)
+
+    @classmethod
+    def open(cls, url: str) -> "Store":
+        """Connect to ``url`` and create the schema if it does not exist."""
+        store = cls(make_engine(url))
+        with store._write.begin() as c:
+            metadata.create_all(c, checkfirst=True)
+        return store
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    # ---- the API's side -------------------------------------------------------------
+
+    def create_design(self, spec: dict, max_attempts: int,
+                      idempotency_key: Optional[str] = None) -> tuple[Design, bool]:
+        """Store a design and queue its job; with a known key, return that design instead.
+
+        Returns ``(design, created)``.  The caller compares ``design.spec_hash`` to detect
+        a key reused with a different spec.
+        """
+        if idempotency_key is not None:
+            existing = self._design_by_key(idempotency_key)
+            if existing is not None:
+                return existing, False
+        now = time.time()
+        design_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
+        try:
+            with self._write.begin() as c:
+                c.execute(insert(designs).values(
+                    id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec),
+                    idempotency_key=idempotency_key, job_id=job_id, created_at=now))
+                c.execute(insert(jobs).values(
+                    id=job_id, design_id=design_id, status=JobStatus.queued.value, progress=0.0,
+                    attempts=0, max_attempts=max_attempts, created_at=now, not_before=now,
+                    cancel_requested=False))
+                self._event(c, job_id, 0, "submitted", None, None, now)
+        except IntegrityError:  # a concurrent request with the same key won the race
+            existing = self._design_by_key(idempotency_key) if idempotency_key else None
+            if existing is None:
+                raise
+            return existing, False
+        design = self.get_design(design_id)
+        assert design is not None
+        return design, True
+
+    def _design_by_key(self, key: str) -> Optional[Design]:
+        with self.engine.connect() as c:
+            did = c.execute(select(designs.c.id).where(designs.c.idempotency_key == key)).scalar()
+        return None if did is None else self.get_design(did)
+
+    def get_design(self, design_id: str) -> Optional[Design]:
+        with self.engine.connect() as c:
+            row = c.execute(select(designs).where(designs.c.id == design_id)).mappings().first()
+            if row is None:
+                return None
+            job = c.execute(select(jobs).where(jobs.c.id == row["job_id"])).mappings().one()
+            names = c.execute(select(artifacts.c.name).where(artifacts.c.design_id == design_id)
+                              .order_by(artifacts.c.name)).scalars().all()
+        return Design(id=row["id"], name=row["name"], spec=row["spec"], spec_hash=row["spec_hash"],
+                      created_at=row["created_at"], result=row["result"], job=Job.from_row(job),
+                      artifacts=tuple(names))
+
+    def list_designs(self, limit: int, offset: int) -> tuple[list[Design], int]:
+        """A page of designs, newest first, and the total count."""
+        with self.engine.connect() as c:
+            total = c.execute(select(func.count()).select_from(designs)).scalar_one()
+            ids = c.execute(select(designs.c.id).order_by(designs.c.created_at.desc(), designs.c.id)
+                            .limit(limit).offset(offset)).scalars().all()
+        page = [self.get_design(i) for i in ids]
+        return [d for d in page if d is not None], total
+
+    def get_job(self, job_id: str) -> Optional[Job]:
+        with self.engine.connect() as c:
+            row = c.execute(select(jobs).where(jobs.c.id == job_id)).mappings().first()
+        return None if row is None else Job.from_row(row)
+
+    def get_artifact(self, design_id: str, name: str) -> Optional[str]:
+        with self.engine.connect() as c:
+            return c.execute(select(artifacts.c.content).where(
+                artifacts.c.design_id == design_id, artifacts.c.name == name)).scalar()
+
+    def request_cancel(self, job_id: str) -> Optional[Job]:
+        """Cancel a queued job now; flag a running one for its worker; leave finished ones."""
+        now = time.time()
+        with self._write.begin() as c:
+            row = c.execute(select(jobs).where(jobs.c.id == job_id).with_for_update()).mappings().first()
+            if row is None:
+                return None
+            job = Job.from_row(row)
+            if job.status is JobStatus.queued:
+                c.execute(update(jobs).where(jobs.c.id == job_id).values(
+                    status=JobStatus.cancelled.value, cancel_requested=True, finished_at=now))
+                self._event(c, job_id, job.attempts, "cancelled", None, "while queued", now)
+            elif job.status is JobStatus.running and not job.cancel_requested:
+                c.execute(update(jobs).where(jobs.c.id == job_id).values(cancel_requested=True))
+                self._event(c, job_id, job.attempts, "cancel_requested", None, None, now)
+            row = c.execute(select(jobs).where(jobs.c.id == job_id)).mappings().one()
+        return Job.from_row(row)
+
+    # ---- the worker's side ----------------------------------------------------------
+
+    def claim(self, worker_id: str, lease_s: float) -> Optional[Job]:
+        """Reap expired leases, then take the oldest claimable queued job with a new lease."""
+        now = time.time()
+        with self._write.begin() as c:
+            self._reap(c, now)
+            row = c.execute(
+                select(jobs).where(jobs.c.status == JobStatus.queued.value, jobs.c.not_before <= now)
+                .order_by(jobs.c.created_at, jobs.c.id).limit(1).with_for_update(skip_locked=True)
+            ).mappings().first()
+            if row is None:
+                return None
+            token = uuid.uuid4().hex
+            c.execute(update(jobs).where(jobs.c.id == row["id"]).values(
+                status=JobStatus.running.value, attempts=jobs.c.attempts + 1, lease_token=token,
+                lease_expires_at=now + lease_s, worker_id=worker_id, started_at=now,
+                stage=None, progress=0.0))
+            job = Job.from_row(c.execute(select(jobs).where(jobs.c.id == row["id"])).mappings().one())
+            self._event(c, job.id, job.attempts, "claimed", worker_id, None, now)
+        return job
+
+    def _reap(self, c: Connection, now: float) -> None:
+        expired = c.execute(
+            select(jobs).where(jobs.c.status == JobStatus.running.value, jobs.c.lease_expires_at < now)
+            .with_for_update(skip_locked=True)).mappings().all()
+        for row in expired:
+            job = Job.from_row(row)
+            if job.cancel_requested:
+                self._fenced(c, job, now, "cancelled", status=JobStatus.cancelled.value,
+                             finished_at=now, error="cancelled (its worker was lost)")
+                continue
+            lost = LeaseExpired(f"worker {job.worker_id} last renewed its lease at "
+                                f"{job.lease_expires_at:.3f}, now {now:.3f}")
+            self._apply(c, job, decide(lost, job), now)
+
+    def heartbeat(self, job: Job, stage: Optional[str], progress: float, lease_s: float) -> Beat:
+        """Renew the lease and record stage/progress; ``held=False`` if the lease was lost."""
+        now = time.time()
+        with self._write.begin() as c:
+            flag = c.execute(
+                update(jobs).where(jobs.c.id == job.id, jobs.c.lease_token == job.lease_token,
+                                   jobs.c.status == JobStatus.running.value)
+                .values(lease_expires_at=now + lease_s, stage=stage, progress=progress)
+                .returning(jobs.c.cancel_requested)).scalar()
+            if flag is None:
+                self._event(c, job.id, job.attempts, "stale_heartbeat_rejected", job.worker_id, None, now)
+        return Beat(held=flag is not None, cancel_requested=bool(flag))
+
+    def finish(self, job: Job, result: dict, files: dict[str, str]) -> bool:
+        """Store the result and artifacts of the attempt holding the lease; False if stale."""
+        now = time.time()
+        status = JobStatus(result["status"])
+        with self._write.begin() as c:
+            if not self._fenced(c, job, now, "finished", status=status.value, finished_at=now,
+                                progress=1.0, error=result.get("reason") if status is not JobStatus.succeeded else None,
+                                lease_expires_at=None):
+                return False
+            c.execute(update(designs).where(designs.c.id == job.design_id).values(result=result))
+            for name, content in files.items():
+                c.execute(insert(artifacts).values(design_id=job.design_id, name=name, content=content,
+                                                   job_id=job.id, attempt=job.attempts, created_at=now))
+        return True
+
+    def cancelled(self, job: Job, detail: str) -> bool:
+        """Record that the worker stopped the job on request; False if stale."""
+        now = time.time()
+        with self._write.begin() as c:
+            return self._fenced(c, job, now, "cancelled", status=JobStatus.cancelled.value,
+                                finished_at=now, error=detail, lease_expires_at=None)
+
+    def end_attempt(self, job: Job, exc: BaseException) -> Optional[Decision]:
+        """Apply the retry policy to an attempt that raised; None if the write was stale."""
+        now = time.time()
+        decision = decide(exc, job)
+        with self._write.begin() as c:
+            return decision if self._apply(c, job, decision, now) else None
+
+    # ---- helpers --------------------------------------------------------------------
+
+    def _apply(self, c: Connection, job: Job, d: Decision, now: float) -> bool:
+        if d.action is Action.fail:
+            return self._fenced(c, job, now, "failed", status=JobStatus.failed.value, error=d.reason,
+                                finished_at=now, lease_expires_at=None)
+        return self._fenced(c, job, now, "requeued", status=JobStatus.queued.value, error=d.reason,
+                            not_before=now + d.delay_s, lease_token=None, lease_expires_at=None,
+                            worker_id=None, stage=None, progress=0.0)
+
+    def _fenced(self, c: Connection, job: Job, now: float, kind: str, **values: Any) -> bool:
+        """Update the job only if ``job``'s lease still holds; log the event or the rejection."""
+        n = c.execute(update(jobs).where(
+            jobs.c.id == job.id, jobs.c.lease_token == job.lease_token,
+            jobs.c.status == JobStatus.running.value).values(**values)).rowcount
+        detail = values.get("error")
+        self._event(c, job.id, job.attempts, kind if n == 1 else f"stale_{kind}_rejected",
+                    job.worker_id, detail, now)
+        return n == 1
+
+    @staticmethod
+    def _event(c: Connection, job_id: str, attempt: int, kind: str, worker_id: Optional[str],
+               detail: Optional[str], now: float) -> None:
+        c.execute(insert(events).values(job_id=job_id, attempt=attempt, kind=kind,
+                                        worker_id=worker_id, detail=detail, at=now))
+
+    def job_events(self, job_id: str) -> list[dict]:
+        """The audit log of one job, oldest first."""
+        with self.engine.connect() as c:
+            rows = c.execute(select(events).where(events.c.job_id == job_id)
+                             .order_by(events.c.id)).mappings().all()
+        return [dict(r) for r in rows]

@@ -1,0 +1,157 @@
+"""The queue worker: claim a job with a lease, run the pipeline, store the outcome.
+
+One worker runs one job at a time in its main thread; a heartbeat thread renews the
+lease every ``heartbeat_s`` and carries the latest stage/progress to the store.  The
+pipeline's ``should_cancel`` callback (checked at every progress report) stops the job
+when
+
+- the user cancelled it (the heartbeat saw ``cancel_requested``) -> ``cancelled``;
+- the lease was lost (this worker was frozen past its lease and the job re-queued) ->
+  the attempt is abandoned; any write it tried would be rejected by the lease token;
+- SIGTERM arrived and the grace period ran out -> the job is handed back (re-queued).
+
+On SIGTERM the worker claims nothing more; a job that finishes within ``grace_s`` is
+stored normally.  The worker lowers its own CPU priority (``os.nice``) so the API keeps
+answering while designs compute.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import threading
+import time
+from typing import Optional
+
+from service.jobs import Job
+from service.retry import HandedBack
+from service.settings import Settings
+from service.spec import TaskSpec
+from service.store import Store
+from worker.pipeline import STAGES, Cancelled, run_design
+
+log = logging.getLogger("modsynth.worker")
+
+
+class Lease(threading.Thread):
+    """Renews one job's lease and reports its progress until :meth:`release`."""
+
+    def __init__(self, store: Store, job: Job, settings: Settings):
+        super().__init__(name=f"lease-{job.id[:8]}", daemon=True)
+        self.store, self.job, self.settings = store, job, settings
+        self.stage: Optional[str] = None
+        self.progress = 0.0
+        self.lost = False
+        self.cancel_requested = False
+        self._done = threading.Event()
+
+    def report(self, stage: str, frac: float, _msg: str) -> None:
+        """The pipeline's progress callback: overall progress in [0, 1] over the stages."""
+        i = STAGES.index(stage) if stage in STAGES else 0
+        self.stage, self.progress = stage, min(max((i + frac) / len(STAGES), 0.0), 1.0)
+
+    def run(self) -> None:
+        s = self.settings
+        last_ok = time.monotonic()
+        while not self._done.wait(s.heartbeat_s):
+            try:
+                beat = self.store.heartbeat(self.job, self.stage, self.progress, s.lease_s)
+            except Exception as e:  # the database is briefly unreachable: keep trying
+                log.warning("heartbeat of job %s failed: %s", self.job.id, e)
+                if time.monotonic() - last_ok > s.lease_s:
+                    self.lost = True
+                continue
+            last_ok = time.monotonic()
+            self.cancel_requested = beat.cancel_requested
+            if not beat.held:
+                self.lost = True
+                return
+
+    def release(self) -> None:
+        self._done.set()
+        self.join()
+
+
+class Worker:
+    """The claim/run loop of one worker process."""
+
+    def __init__(self, store: Store, settings: Settings, worker_id: Optional[str] = None):
+        self.store, self.settings = store, settings
+        self.id = worker_id or f"{socket.gethostname()}:{os.getpid()}"
+        self.stop_deadline: Optional[float] = None  # monotonic time; set by SIGTERM
+        self._wake = threading.Event()
+
+    def request_stop(self, *_args: object) -> None:
+        """SIGTERM/SIGINT: claim nothing more; a running job has ``grace_s`` to finish."""
+        if self.stop_deadline is None:
+            self.stop_deadline = time.monotonic() + self.settings.grace_s
+            log.info("worker %s stopping (grace %.1f s)", self.id, self.settings.grace_s)
+        self._wake.set()
+
+    def run(self) -> None:
+        while self.stop_deadline is None:
+            try:
+                job = self.store.claim(self.id, self.settings.lease_s)
+            except Exception as e:  # database down: wait and retry
+                log.warning("claim failed: %s", e)
+                job = None
+            if job is None:
+                self._wake.wait(self.settings.poll_s)
+                continue
+            self.run_job(job)
+
+    def run_job(self, job: Job) -> None:
+        log.info("worker %s runs job %s (attempt %d)", self.id, job.id, job.attempts)
+        lease = Lease(self.store, job, self.settings)
+        lease.start()
+        try:
+            self._run(job, lease)
+        finally:
+            lease.release()
+
+    def _grace_over(self) -> bool:
+        return self.stop_deadline is not None and time.monotonic() > self.stop_deadline
+
+    def _run(self, job: Job, lease: Lease) -> None:
+        def should_cancel() -> bool:
+            return lease.lost or lease.cancel_requested or self._grace_over()
+
+        try:
+            design = self.store.get_design(job.design_id)
+            spec = TaskSpec.model_validate(design.spec if design else None)
+            out = run_design(spec, progress=lease.report, should_cancel=should_cancel)
+        except Cancelled as e:
+            return self._stopped(job, lease, str(e))
+        except Exception as e:
+            log.exception("job %s raised", job.id)
+            decision = self.store.end_attempt(job, e)
+            log.info("job %s: %s", job.id, decision.reason if decision else "stale attempt, not recorded")
+            return
+        lease.release()  # no heartbeat may race the final write
+        if not self.store.finish(job, out.result, out.artifacts):
+            log.warning("job %s: lease lost before the result was stored; result discarded", job.id)
+
+    def _stopped(self, job: Job, lease: Lease, why: str) -> None:
+        if lease.lost:
+            log.warning("job %s: lease lost (%s); abandoning this attempt", job.id, why)
+        elif lease.cancel_requested:
+            self.store.cancelled(job, f"cancelled by request ({why})")
+        else:
+            self.store.end_attempt(job, HandedBack(f"worker {self.id} shut down ({why})"))
+
+
+def run_worker(settings: Settings) -> int:
+    """Entry point of ``modsynth worker``: nice, install signal handlers, loop."""
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    if settings.worker_nice:
+        os.nice(settings.worker_nice)
+    store = Store.open(settings.url())
+    worker = Worker(store, settings)
+    signal.signal(signal.SIGTERM, worker.request_stop)
+    signal.signal(signal.SIGINT, worker.request_stop)
+    try:
+        worker.run()
+    finally:
+        store.close()
+    return 0
