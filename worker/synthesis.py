@@ -1,0 +1,330 @@
+"""Minimal-DoF synthesis: the paper's bi-level search (its section 2), made exact.
+
+Outer level: binary search over the sorted ``dof_candidates`` (the paper's
+Algorithm 1), corrected to return the *smallest candidate found feasible* rather than
+the last one tried.  For [2..8] the first DoF tried is 5.
+
+Inner level, for one DoF n, a seeded multi-start over the (3 + N) n variables:
+  1. phase A: bounded Gauss-Newton (scipy ``least_squares``, trf) on the normalized
+     pose residuals plus hinge residuals on the clearance constraints, with analytic
+     Jacobians (see :mod:`worker.objective`);
+  2. phase B, when phase A is close but not feasible: SLSQP minimizing the pose error
+     with the clearance >= delta constraints and the bounds, analytic gradients;
+  3. the exact check (:func:`evaluate_design`): every TSL within its tolerances and
+     every exact box clearance (python-fcl) >= delta.
+The multi-start stops at the first feasible design.  Starts use
+``np.random.default_rng([seed, n])``, so a spec and seed give the same result.
+
+Orientation error is the rotation geodesic.  The paper's f = sqrt(P_err) + sqrt(O_err)
+is reported as ``objective`` with O_err the sum of squared geodesics.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+from scipy.optimize import least_squares, minimize
+
+from service.spec import TaskSpec
+from worker.collision import Scene, build_scene, exact_clearances
+from worker.kinematics import forward_kinematics
+from worker.link_model import segments
+from worker.objective import Evaluator, Problem, make_problem, pack, unpack
+
+Progress = Callable[[float, str], None]
+HINGE_MARGIN = 0.002  # [m] extra clearance aimed at by phase A
+_NEAR = 4.0  # phase B runs when every normalized TSL error is below this
+
+
+@dataclass
+class Attempt:
+    """The best design of one inner solve."""
+
+    dof: int
+    feasible: bool
+    x: Optional[np.ndarray]
+    evaluation: Optional[dict]
+    reason: str
+    seconds: float
+    starts: int = 0
+
+
+def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
+                    scene: Optional[Scene] = None) -> dict:
+    """Exact check of a design: tolerances and box clearances (python-fcl).
+
+    dh : (n, 3) columns a [m], alpha [rad], d [m]; theta : (N, n) [rad].
+    Returns a dict with ``tsl_errors`` [{position [m], orientation [rad] or None}],
+    ``objective`` (the paper's f), ``min_obstacle_clearance``, ``min_self_clearance``
+    (m, None when nothing is checked), ``feasible`` and ``violations`` (text).
+    """
+    scene = scene if scene is not None else build_scene(spec)
+    dh = np.asarray(dh, dtype=float)
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    prob = make_problem(spec, dh.shape[0], scene)
+    ep, eo = Evaluator(prob).tsl_errors(pack(dh, theta))
+    frames = forward_kinematics(dh, theta, prob.base)
+    obst, selfc = exact_clearances(segments(dh, frames), spec.link_width, scene)
+    min_o = float(obst.min()) if np.isfinite(obst).any() else None
+    min_s = float(selfc.min()) if selfc.size else None
+    viol = []
+    for j in range(prob.N):
+        if ep[j] > prob.tol_p[j]:
+            viol.append(f"TSL {j}: position error {ep[j]:.4f} m > {prob.tol_p[j]:.4f} m")
+        if prob.has_ori[j] and eo[j] > prob.tol_o[j]:
+            viol.append(f"TSL {j}: orientation error {eo[j]:.4f} rad > {prob.tol_o[j]:.4f} rad")
+    if min_o is not None and min_o < prob.delta:
+        j, s, o = np.unravel_index(np.argmin(obst), obst.shape)
+        viol.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene_name(spec, o)} (< delta {prob.delta} m)")
+    if min_s is not None and min_s < prob.delta:
+        viol.append(f"self clearance {min_s:.4f} m < delta {prob.delta} m")
+    return {
+        "tsl_errors": [{"position": float(ep[j]), "orientation": float(eo[j]) if prob.has_ori[j] else None}
+                       for j in range(prob.N)],
+        "objective": float(np.sqrt(np.sum(ep**2)) + np.sqrt(np.sum(eo**2))),
+        "min_obstacle_clearance": min_o,
+        "min_self_clearance": min_s,
+        "feasible": not viol,
+        "violations": viol,
+    }
+
+
+def scene_name(spec: TaskSpec, k: int) -> str:
+    ob = spec.obstacles[k]
+    return ob.name or f"obstacle {k}"
+
+
+class _Solver:
+    """Phase A / phase B solves over the free entries of the design vector."""
+
+    def __init__(self, prob: Problem, free: np.ndarray, x_fixed: np.ndarray) -> None:
+        self.prob, self.free, self.xf = prob, free, x_fixed
+        self.ev = Evaluator(prob)
+        self.w_c = 1.0 / float(np.mean(prob.tol_p))
+
+    def full(self, z: np.ndarray) -> np.ndarray:
+        x = self.xf.copy()
+        x[self.free] = z
+        return x
+
+    def _hinge(self, z):
+        x = self.full(z)
+        r, J = self.ev.pose(x)
+        g, G = self.ev.clearance(x)
+        act = g < HINGE_MARGIN
+        h = np.where(act, self.w_c * (HINGE_MARGIN - g), 0.0)
+        H = -self.w_c * G * act[:, None]
+        return np.concatenate([r, h]), np.concatenate([J, H])[:, self.free]
+
+    def phase_a(self, z0: np.ndarray, max_nfev: int = 60) -> np.ndarray:
+        lo, hi = self.prob.lo[self.free], self.prob.hi[self.free]
+        sol = least_squares(lambda z: self._hinge(z)[0], np.clip(z0, lo, hi),
+                            jac=lambda z: self._hinge(z)[1], bounds=(lo, hi),
+                            method="trf", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10)
+        return sol.x
+
+    def phase_b(self, z0: np.ndarray, maxiter: int = 80) -> np.ndarray:
+        ev, free = self.ev, self.free
+
+        def f(z):
+            r, J = ev.pose(self.full(z))
+            return 0.5 * r @ r, J[:, free].T @ r
+
+        cons = {"type": "ineq",
+                "fun": lambda z: ev.clearance(self.full(z))[0],
+                "jac": lambda z: ev.clearance(self.full(z))[1][:, free]}
+        bounds = list(zip(self.prob.lo[free], self.prob.hi[free]))
+        sol = minimize(f, z0, jac=True, method="SLSQP", bounds=bounds, constraints=[cons],
+                       options={"maxiter": maxiter, "ftol": 1e-10})
+        return np.clip(sol.x, self.prob.lo[free], self.prob.hi[free])
+
+    def near(self, z: np.ndarray) -> tuple[bool, bool]:
+        """(pose within tolerance, every TSL's normalized error below _NEAR)."""
+        r, _ = self.ev.pose(self.full(z))
+        e = np.linalg.norm(r.reshape(-1, 2, 3), axis=2)
+        return bool(np.all(e <= 1.0)), bool(np.all(e <= _NEAR))
+
+    def clear(self, z: np.ndarray) -> bool:
+        g, _ = self.ev.clearance(self.full(z))
+        return bool(np.all(g >= 0.0))
+
+
+def _merit(ev: dict, prob: Problem) -> float:
+    """Scalar badness of an exact evaluation (0 when feasible), for picking the best."""
+    e = [max(t["position"] / prob.tol_p[j], (t["orientation"] or 0.0) / prob.tol_o[j], 1.0) - 1.0
+         for j, t in enumerate(ev["tsl_errors"])]
+    c = [max(0.0, prob.delta - (v if v is not None else np.inf)) / prob.width
+         for v in (ev["min_obstacle_clearance"], ev["min_self_clearance"])]
+    return float(sum(e) + sum(c))
+
+
+def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
+                progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
+                free: Optional[np.ndarray] = None) -> Attempt:
+    """Multi-start solve for an n-joint arm; stops at the first feasible design.
+
+    x_start : optional full design vector (3n + nN,) used as the first start; it also
+    provides the values of entries that ``free`` (bool, same shape) holds fixed.
+    """
+    t0 = time.monotonic()
+    prob = make_problem(spec, n, scene)
+    reach = _reach_violation(spec, prob)
+    if reach:
+        return Attempt(n, False, None, None, reach, time.monotonic() - t0)
+    free = np.asarray(prob.lo < prob.hi) if free is None else (free & (prob.lo < prob.hi))
+    rng = np.random.default_rng([spec.seed, n])
+    x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
+    solver = _Solver(prob, free, x_fixed)
+    best: Optional[Attempt] = None
+    for k in range(spec.max_starts):
+        if time.monotonic() > deadline:
+            break
+        if k == 0 and x_start is not None:
+            z0 = np.asarray(x_start, float)[free]
+        else:
+            z0 = rng.uniform(prob.lo[free], prob.hi[free])
+        z = solver.phase_a(z0)
+        pose_ok, near = solver.near(z)
+        if near and not (pose_ok and solver.clear(z)):
+            z = solver.phase_b(z)
+        dh, theta = unpack(solver.full(z), n, prob.N)
+        ev = evaluate_design(spec, dh, theta, scene)
+        att = Attempt(n, ev["feasible"], solver.full(z), ev, "; ".join(ev["violations"]),
+                      time.monotonic() - t0, k + 1)
+        if best is None or _merit(ev, prob) < _merit(best.evaluation, prob):
+            best = att
+        if progress is not None:
+            progress((k + 1) / spec.max_starts, f"dof {n}: start {k + 1}/{spec.max_starts}"
+                     + (" feasible" if att.feasible else ""))
+        if att.feasible:
+            break
+    if best is None:
+        return Attempt(n, False, None, None, "time limit reached before the first start",
+                       time.monotonic() - t0)
+    best.seconds = time.monotonic() - t0
+    best.starts = k + 1
+    if not best.feasible:
+        best.reason = f"no feasible design in {best.starts} starts; best: {best.reason}"
+    return best
+
+
+def _reach_violation(spec: TaskSpec, prob: Problem) -> str:
+    """A reason when some TSL is farther from the base than any arm within bounds reaches."""
+    b = spec.bounds
+    reach = prob.n * (max(abs(b.a[0]), abs(b.a[1])) + max(abs(b.d[0]), abs(b.d[1])))
+    dist = np.linalg.norm(prob.p_target - prob.base[:3, 3], axis=1)
+    j = int(np.argmax(dist - prob.tol_p))
+    if dist[j] - prob.tol_p[j] > reach:
+        return (f"TSL {j} is {dist[j]:.3f} m from the base, but a {prob.n}-DoF arm within the "
+                f"bounds reaches at most {reach:.3f} m")
+    return ""
+
+
+@dataclass
+class SynthesisResult:
+    """Outcome of :func:`synthesize`; :meth:`to_dict` is the ``result.json`` document."""
+
+    status: str  # "succeeded" | "infeasible"
+    reason: str
+    dof: Optional[int]
+    x: Optional[np.ndarray]
+    evaluation: Optional[dict]
+    search: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        d: dict = {"status": self.status, "reason": self.reason, "dof": self.dof,
+                   "dh": None, "joint_values": None, "objective": None, "tsl_errors": None,
+                   "min_obstacle_clearance": None, "min_self_clearance": None}
+        if self.x is not None and self.dof is not None:
+            n = self.dof
+            N = (len(self.x) - 3 * n) // n
+            dh, theta = unpack(self.x, n, N)
+            d["dh"] = [{"a": float(r[0]), "alpha": float(r[1]), "d": float(r[2])} for r in dh]
+            d["joint_values"] = theta.tolist()
+            for k in ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance"):
+                d[k] = self.evaluation[k]
+        d["search"] = self.search
+        d["seconds"] = self.seconds
+        return d
+
+
+def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) -> Optional[int]:
+    """The paper's Algorithm 1, corrected: the smallest candidate found feasible.
+
+    Assumes feasibility is monotone in the DoF; ``feasible`` is called on the
+    candidates the search visits (A[floor((lo + hi) / 2)] first).
+    """
+    lo, hi, best = 0, len(candidates) - 1, None
+    while lo <= hi:
+        m = (lo + hi) // 2
+        if feasible(candidates[m]):
+            best, hi = candidates[m], m - 1
+        else:
+            lo = m + 1
+    return best
+
+
+def synthesize(spec: TaskSpec, progress: Optional[Progress] = None) -> SynthesisResult:
+    """Find the arm with the fewest joints among ``spec.dof_candidates`` that does the task."""
+    t0 = time.monotonic()
+    deadline = t0 + spec.time_limit_s
+    scene = build_scene(spec)
+    cands = spec.dof_candidates
+    steps = max(1, int(np.ceil(np.log2(len(cands) + 1))))
+    attempts: dict[int, Attempt] = {}
+
+    def feasible(n: int) -> bool:
+        done = len(attempts)
+
+        def sub(frac: float, msg: str) -> None:
+            if progress is not None:
+                progress(min(1.0, (done + frac) / steps), msg)
+
+        sub(0.0, f"trying dof {n}")
+        attempts[n] = solve_inner(spec, n, scene, deadline, sub)
+        return attempts[n].feasible
+
+    best = binary_search_order(cands, feasible)
+    trace = [{"dof": a.dof, "feasible": a.feasible,
+              "objective": a.evaluation["objective"] if a.evaluation else None,
+              "seconds": round(a.seconds, 4), "starts": a.starts,
+              "reason": None if a.feasible else a.reason} for a in attempts.values()]
+    secs = time.monotonic() - t0
+    if progress is not None:
+        progress(1.0, "synthesis done")
+    if best is not None:
+        a = attempts[best]
+        return SynthesisResult("succeeded", f"smallest feasible DoF among {cands} is {best}",
+                               best, a.x, a.evaluation, trace, secs)
+    last = attempts[max(attempts)]
+    timed_out = time.monotonic() > deadline
+    reason = (f"no DoF in {cands} gave a feasible design"
+              + (f" within the time limit of {spec.time_limit_s} s" if timed_out else "")
+              + f"; at dof {last.dof}: {last.reason}")
+    return SynthesisResult("infeasible", reason, None, None, None, trace, secs)
+
+
+def refine_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixed: np.ndarray,
+                  scene: Optional[Scene] = None) -> dict:
+    """Re-optimize a design with some DH parameters held at given values.
+
+    dh : (n, 3) [a, alpha, d]; theta : (N, n) start joint values [rad];
+    fixed : (n, 3) bool, True where the DH entry is held.  The given design is the
+    first start; further starts perturb nothing held.  Returns :func:`evaluate_design`'s
+    dict plus ``dh`` and ``joint_values`` of the best design found.
+    """
+    scene = scene if scene is not None else build_scene(spec)
+    dh = np.asarray(dh, dtype=float)
+    n = dh.shape[0]
+    x0 = pack(dh, theta)
+    free = np.concatenate([~np.asarray(fixed, bool).T.ravel(), np.ones(len(x0) - 3 * n, bool)])
+    att = solve_inner(spec, n, scene, time.monotonic() + spec.time_limit_s, x_start=x0, free=free)
+    x = att.x if att.x is not None else x0
+    dh2, th2 = unpack(x, n, len(spec.task_locations))
+    out = evaluate_design(spec, dh2, th2, scene)
+    out["dh"] = dh2.tolist()
+    out["joint_values"] = th2.tolist()
+    return out
