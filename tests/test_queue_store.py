@@ -1,0 +1,114 @@
+"""The queue against real databases (a SQLite file and PostgreSQL): leases, fencing, cancel."""
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+
+import pytest
+
+from service.jobs import JobStatus
+from service.retry import HandedBack
+from service.store import Store
+from service_harness import TINY_SPEC, db_url  # noqa: F401  (fixture)
+
+RESULT = {"status": "succeeded", "dof": 2}
+
+
+@pytest.fixture
+def store(db_url: str):  # noqa: F811
+    s = Store.open(db_url)
+    yield s
+    s.close()
+
+
+def kinds(store: Store, job_id: str) -> list[str]:
+    return [e["kind"] for e in store.job_events(job_id)]
+
+
+def test_claim_leases_the_oldest_job_once(store: Store) -> None:
+    first, _ = store.create_design(TINY_SPEC, 3)
+    second, _ = store.create_design(TINY_SPEC, 3)
+    a = store.claim("a", 30)
+    b = store.claim("b", 30)
+    assert (a.id, b.id) == (first.job.id, second.job.id)
+    assert a.status is JobStatus.running and a.attempts == 1 and a.lease_token != b.lease_token
+    assert store.claim("c", 30) is None
+
+
+def test_stale_worker_late_write_is_rejected(store: Store) -> None:
+    d, _ = store.create_design(TINY_SPEC, 3)
+    old = store.claim("old", 0.05)
+    time.sleep(0.1)  # old's lease runs out
+    new = store.claim("new", 30)  # reaps the expired lease, re-queues and re-claims
+    assert new.id == old.id and new.attempts == 2
+    assert store.heartbeat(old, "synthesis", 0.5, 30).held is False
+    assert store.finish(old, RESULT, {"robot.urdf": "<old/>"}) is False
+    assert store.cancelled(old, "late") is False and store.end_attempt(old, RuntimeError()) is None
+    assert store.heartbeat(new, "synthesis", 0.5, 30).held is True
+    assert store.finish(new, RESULT, {"robot.urdf": "<new/>"}) is True
+    assert store.get_artifact(d.id, "robot.urdf") == "<new/>"
+    job = store.get_job(d.job.id)
+    assert job.status is JobStatus.succeeded and job.attempts == 2 and job.progress == 1.0
+    assert kinds(store, job.id).count("finished") == 1
+    assert {"stale_heartbeat_rejected", "stale_finished_rejected", "stale_cancelled_rejected",
+            "stale_requeued_rejected"} <= set(kinds(store, job.id))
+
+
+def test_lease_expiry_past_max_attempts_fails_with_the_reason(store: Store) -> None:
+    d, _ = store.create_design(TINY_SPEC, 2)
+    for _ in range(2):
+        store.claim("w", 0.01)
+        time.sleep(0.03)
+    assert store.claim("w", 30) is None  # reaps attempt 2 of 2: failed, nothing to claim
+    job = store.get_job(d.job.id)
+    assert job.status is JobStatus.failed and job.attempts == 2
+    assert "gave up after 2 of 2 attempts" in job.error and "lease expired" in job.error
+
+
+def test_cancel_queued_now_and_running_via_the_heartbeat(store: Store) -> None:
+    queued, _ = store.create_design(TINY_SPEC, 3)
+    running, _ = store.create_design(TINY_SPEC, 3)
+    assert store.request_cancel(queued.job.id).status is JobStatus.cancelled
+    job = store.claim("w", 30)
+    assert job.id == running.job.id  # the cancelled job is never claimed
+    flagged = store.request_cancel(job.id)
+    assert flagged.status is JobStatus.running and flagged.cancel_requested
+    assert store.heartbeat(job, "synthesis", 0.2, 30).cancel_requested is True
+    assert store.cancelled(job, "by request") is True
+    assert store.get_job(job.id).status is JobStatus.cancelled
+    assert store.request_cancel("nope") is None
+
+
+def test_hand_back_requeues_without_delay(store: Store) -> None:
+    store.create_design(TINY_SPEC, 1)
+    job = store.claim("w", 30)
+    assert store.end_attempt(job, HandedBack("SIGTERM")).action.value == "requeue"
+    again = store.claim("w2", 30)
+    assert again.id == job.id and again.attempts == 2
+
+
+def test_idempotency_key_returns_the_same_design(store: Store) -> None:
+    a, created_a = store.create_design(TINY_SPEC, 3, "key-1")
+    b, created_b = store.create_design(TINY_SPEC, 3, "key-1")
+    assert created_a and not created_b and a.id == b.id
+    assert store.list_designs(10, 0)[1] == 1
+
+
+def test_concurrent_claims_take_each_job_exactly_once(store: Store) -> None:
+    ids = {store.create_design(TINY_SPEC, 3)[0].job.id for _ in range(20)}
+    got: list[str] = []
+    lock = threading.Lock()
+
+    def drain(name: str) -> None:
+        while (job := store.claim(name, 30)) is not None:
+            assert store.finish(job, RESULT, {"robot.urdf": job.id})
+            with lock:
+                got.append(job.id)
+
+    threads = [threading.Thread(target=drain, args=(f"t{i}",)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert Counter(got) == Counter(ids)

@@ -1,0 +1,133 @@
+"""The HTTP contract in-process (FastAPI TestClient over a real SQLite file; no workers)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from service_harness import TINY_SPEC
+
+
+@pytest.fixture
+def client(tmp_path: Path):
+    settings = Settings(data_dir=tmp_path, max_body_bytes=4096)
+    with TestClient(create_app(settings)) as c:
+        yield c
+
+
+def assert_error(r, status: int, code: str) -> dict:
+    assert r.status_code == status, r.text
+    body = r.json()
+    assert set(body) == {"code", "message", "fields"} and body["code"] == code
+    return body
+
+
+def test_submit_answers_202_queued_with_links(client: TestClient) -> None:
+    r = client.post("/designs", json=TINY_SPEC)
+    assert r.status_code == 202
+    body = r.json()
+    assert body["status"] == "queued"
+    job = client.get(body["links"]["job"]).json()
+    assert job["status"] == "queued" and job["attempts"] == 0 and job["progress"] == 0
+    assert job["design_id"] == body["id"] and job["started_at"] is None
+    design = client.get(body["links"]["design"]).json()
+    assert design["spec"] == {"name": "tiny", "n_task_locations": 1, "n_obstacles": 0,
+                              "dof_candidates": [2], "payload_kg": 0.0, "seed": 0}
+    assert design["result"] is None and design["artifacts"] == []
+
+
+def test_idempotency_key_replays_the_same_design(client: TestClient) -> None:
+    h = {"Idempotency-Key": "abc"}
+    first = client.post("/designs", json=TINY_SPEC, headers=h)
+    again = client.post("/designs", json=TINY_SPEC, headers=h)
+    assert (first.status_code, again.status_code) == (202, 200)
+    assert first.json()["id"] == again.json()["id"]
+    other = client.post("/designs", json={**TINY_SPEC, "seed": 7}, headers=h)
+    assert_error(other, 409, "conflict")
+    assert client.get("/designs").json()["total"] == 1
+
+
+def test_bad_spec_is_422_naming_the_field(client: TestClient) -> None:
+    bad = {**TINY_SPEC, "task_locations": [{"position": [0.3, 0.0]}]}
+    body = assert_error(client.post("/designs", json=bad), 422, "invalid_request")
+    assert [f["field"] for f in body["fields"]] == ["task_locations.0.position"]
+    assert "task_locations.0.position" in body["message"]
+    body = assert_error(client.post("/designs", json={**TINY_SPEC, "dof_candidates": [3, 2]}),
+                        422, "invalid_request")
+    assert body["fields"][0]["field"] == "dof_candidates"
+    assert_error(client.post("/designs", content=b"{not json", headers={"content-type": "application/json"}),
+                 422, "invalid_request")
+
+
+def test_body_over_the_limit_is_413(client: TestClient) -> None:
+    big = {**TINY_SPEC, "description": "x" * 4000, "name": "y" * 200}
+    assert_error(client.post("/designs", json=big), 413, "body_too_large")
+
+    def chunks():  # no Content-Length: the limit applies to the streamed body
+        data = json.dumps(big).encode()
+        for i in range(0, len(data), 1000):
+            yield data[i:i + 1000]
+
+    assert_error(client.post("/designs", content=chunks(), headers={"content-type": "application/json"}),
+                 413, "body_too_large")
+
+
+def test_unknown_ids_are_404(client: TestClient) -> None:
+    assert_error(client.get("/jobs/nope"), 404, "not_found")
+    assert_error(client.post("/jobs/nope/cancel"), 404, "not_found")
+    assert_error(client.get("/designs/nope"), 404, "not_found")
+    for path in ("urdf", "bom", "paths"):
+        assert_error(client.get(f"/designs/nope/{path}"), 404, "artifact_not_available")
+    assert_error(client.get("/no-such-route"), 404, "http_404")
+
+
+def test_artifacts_of_a_queued_design_are_404_saying_so(client: TestClient) -> None:
+    d = client.post("/designs", json=TINY_SPEC).json()
+    body = assert_error(client.get(d["links"]["urdf"]), 404, "artifact_not_available")
+    assert "queued" in body["message"] and "robot.urdf" in body["message"]
+    assert "bom.csv" in client.get(f"/designs/{d['id']}/bom?format=csv").json()["message"]
+    assert_error(client.get(f"/designs/{d['id']}/bom?format=xml"), 422, "invalid_request")
+
+
+def test_cancel_a_queued_job(client: TestClient) -> None:
+    d = client.post("/designs", json=TINY_SPEC).json()
+    r = client.post(d["links"]["cancel"])
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert r.json()["finished_at"] is not None
+    assert client.post(d["links"]["cancel"]).json()["status"] == "cancelled"  # idempotent
+    assert client.get(d["links"]["design"]).json()["status"] == "cancelled"
+
+
+def test_designs_are_paginated_newest_first(client: TestClient) -> None:
+    ids = [client.post("/designs", json={**TINY_SPEC, "seed": i}).json()["id"] for i in range(5)]
+    p1 = client.get("/designs?limit=2").json()
+    assert p1["total"] == 5 and [i["id"] for i in p1["items"]] == ids[::-1][:2]
+    p2 = client.get(p1["next"]).json()
+    p3 = client.get(p2["next"]).json()
+    assert [i["id"] for i in p2["items"] + p3["items"]] == ids[::-1][2:]
+    assert p3["next"] is None
+    assert_error(client.get("/designs?limit=0"), 422, "invalid_request")
+
+
+def test_healthz_and_modules(client: TestClient) -> None:
+    assert client.get("/healthz").json() == {"status": "ok"}
+    catalog = Settings().catalog_path
+    r = client.get("/modules")
+    if catalog.exists():
+        assert r.status_code == 200 and r.json() == json.loads(catalog.read_text())
+    else:
+        assert_error(r, 503, "catalog_unavailable")
+
+
+def test_service_does_not_import_worker_stages() -> None:
+    import ast
+
+    for path in Path("service").glob("*.py"):
+        tree = ast.parse(path.read_text())
+        names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+        names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+        assert not [m for m in names if m.split(".")[0] == "worker"], path
