@@ -1,0 +1,83 @@
+"""End to end with real processes: ``modsynth serve --workers 2`` (uvicorn + 2 worker
+processes) on a temporary SQLite file, and on PostgreSQL; the paper case is submitted over
+HTTP, polled to success, and every artifact the pipeline produced is downloaded and checked."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.spec import TaskSpec
+from service_harness import PAPER_SPEC, cluster_factory, pg_url  # noqa: F401  (fixtures)
+from worker.kinematics import forward_kinematics, pose_matrix
+
+DOWNLOADS = {"robot.urdf": ("/urdf", "application/xml"), "bom.json": ("/bom?format=json", "application/json"),
+             "bom.csv": ("/bom?format=csv", "text/csv"), "paths.json": ("/paths", "application/json")}
+
+
+def check_result(result: dict) -> None:
+    """Re-check the stored result independently: DH forward kinematics reach every TSL."""
+    spec = TaskSpec.model_validate(PAPER_SPEC)
+    assert result["status"] == "succeeded" and result["dof"] == len(result["dh"])
+    dh = np.array([[p["a"], p["alpha"], p["d"]] for p in result["dh"]])
+    theta = np.array(result["joint_values"])
+    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+    tips = forward_kinematics(dh, theta, base)[:, -1, :3, 3]
+    targets = np.array([t.position for t in spec.task_locations])
+    pos_tol, _ = spec.tolerances()
+    errors = np.linalg.norm(tips - targets, axis=1)
+    assert np.all(errors <= np.array(pos_tol) + 1e-9), errors
+    np.testing.assert_allclose(errors, [e["position"] for e in result["tsl_errors"]], atol=1e-6)
+    assert result["min_obstacle_clearance"] >= spec.safety_margin - 1e-9
+
+
+def check_artifact(name: str, text: str, result: dict) -> None:
+    if name == "robot.urdf":
+        root = ET.fromstring(text)
+        assert root.tag == "robot"
+        revolute = [j for j in root.iter("joint") if j.get("type") == "revolute"]
+        assert len(revolute) == result["dof"]
+    elif name == "bom.csv":
+        rows = list(csv.reader(io.StringIO(text)))
+        assert len(rows) >= 2 and all(len(r) == len(rows[0]) for r in rows)
+    else:
+        assert json.loads(text)
+
+
+def run_paper_case(c) -> None:
+    accepted = c.submit(PAPER_SPEC)
+    assert accepted["status"] == "queued"
+    job = c.wait_status(accepted["job_id"], {"succeeded", "infeasible", "failed", "cancelled"}, 150)
+    assert job["status"] == "succeeded", (job, c.logs())
+    assert job["attempts"] == 1 and job["progress"] == 1.0 and job["error"] is None
+    design = c.http.get(accepted["links"]["design"]).json()
+    check_result(design["result"])
+    # the pipeline's stages decide which artifacts exist; each one stored is checked, each
+    # one missing must be a clear 404
+    assert set(design["artifacts"]) <= set(DOWNLOADS), design["artifacts"]
+    for name in DOWNLOADS:
+        path, media = DOWNLOADS[name]
+        r = c.http.get(f"/designs/{accepted['id']}{path}")
+        if name not in design["artifacts"]:
+            assert r.status_code == 404 and name in r.json()["message"]
+            continue
+        assert r.status_code == 200 and r.headers["content-type"].startswith(media)
+        assert f'filename="{accepted["id"]}-{name}"' in r.headers["content-disposition"]
+        check_artifact(name, r.text, design["result"])
+
+
+def test_paper_case_end_to_end_on_sqlite(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
+    c = cluster_factory(f"sqlite:///{tmp_path / 'e2e.db'}")
+    c.start_api(workers=2)
+    run_paper_case(c)
+
+
+def test_paper_case_end_to_end_on_postgresql(cluster_factory, pg_url: str) -> None:  # noqa: F811
+    c = cluster_factory(pg_url)
+    c.start_api(workers=2)
+    run_paper_case(c)
