@@ -75,6 +75,14 @@ def pg_url() -> Iterator[str]:
     yield from _pg_schema()
 
 
+def pid_alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie awaiting its reaper counts as gone)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -152,6 +160,10 @@ class Cluster:
                          for p in sorted(self.tmp.glob("*.log")))
 
     def close(self) -> None:
+        try:
+            self.stop_api()  # serve stops its own workers
+        except subprocess.TimeoutExpired:
+            pass
         for p in [*self.workers, self.api]:
             if p is not None and p.poll() is None:
                 p.kill()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from service.spec import TaskSpec
-from service_harness import PAPER_SPEC, cluster_factory, pg_url  # noqa: F401  (fixtures)
+from service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
 from worker.kinematics import forward_kinematics, pose_matrix
 
 DOWNLOADS = {"robot.urdf": ("/urdf", "application/xml"), "bom.json": ("/bom?format=json", "application/json"),
@@ -49,7 +49,16 @@ def check_artifact(name: str, text: str, result: dict) -> None:
         assert json.loads(text)
 
 
-def run_paper_case(c) -> None:
+def stop_serve(c, worker_id: str) -> None:
+    """SIGTERM to ``serve`` stops the API and its worker processes, exit code 0."""
+    pid = int(worker_id.rsplit(":", 1)[1])
+    assert pid_alive(pid)
+    c.stop_api()
+    assert c.api.returncode == 0, c.logs()
+    wait_for(lambda: not pid_alive(pid), 30, f"worker {pid} to exit with serve")
+
+
+def run_paper_case(c) -> dict:
     accepted = c.submit(PAPER_SPEC)
     assert accepted["status"] == "queued"
     job = c.wait_status(accepted["job_id"], {"succeeded", "infeasible", "failed", "cancelled"}, 150)
@@ -69,12 +78,21 @@ def run_paper_case(c) -> None:
         assert r.status_code == 200 and r.headers["content-type"].startswith(media)
         assert f'filename="{accepted["id"]}-{name}"' in r.headers["content-disposition"]
         check_artifact(name, r.text, design["result"])
+    return design
 
 
 def test_paper_case_end_to_end_on_sqlite(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
     c = cluster_factory(f"sqlite:///{tmp_path / 'e2e.db'}")
     c.start_api(workers=2)
-    run_paper_case(c)
+    design = run_paper_case(c)
+    from service.store import Store
+
+    store = Store.open(f"sqlite:///{tmp_path / 'e2e.db'}")
+    try:
+        worker_id = store.get_job(design["job"]["id"]).worker_id
+    finally:
+        store.close()
+    stop_serve(c, worker_id)
 
 
 def test_paper_case_end_to_end_on_postgresql(cluster_factory, pg_url: str) -> None:  # noqa: F811

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -24,12 +25,25 @@ def cmd_worker(_args: argparse.Namespace) -> int:
     return run_worker(Settings())
 
 
+def _die_with_parent() -> None:
+    """In the child (Linux): SIGTERM it when ``serve`` dies, even by SIGKILL."""
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def _spawn_workers(n: int) -> list[subprocess.Popen]:
     root = str(Path(__file__).resolve().parent.parent)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-    return [subprocess.Popen([sys.executable, "-m", "worker.cli", "worker"], env=env)
-            for _ in range(n)]
+    preexec = _die_with_parent if sys.platform.startswith("linux") else None
+    return [subprocess.Popen([sys.executable, "-m", "worker.cli", "worker"], env=env,
+                             preexec_fn=preexec) for _ in range(n)]
+
+
+def _exit(_signum: int, _frame: object) -> None:
+    raise SystemExit(0)
 
 
 def _stop_workers(procs: list[subprocess.Popen], grace_s: float) -> None:
@@ -52,6 +66,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     settings = Settings()
     Store.open(settings.url()).close()  # the schema exists before any worker polls
+    # uvicorn shuts down on SIGTERM/SIGINT, then re-raises the signal to the handler it
+    # found: make that handler an exit, so the workers below are always stopped
+    signal.signal(signal.SIGTERM, _exit)
+    signal.signal(signal.SIGINT, _exit)
     procs = _spawn_workers(args.workers)
     try:
         uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level=args.log_level)
