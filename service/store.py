@@ -23,7 +23,7 @@ from typing import Any, Optional
 
 from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
                         Integer, MetaData, String, Table, Text, create_engine, event, func,
-                        insert, select, update)
+                        insert, select, text, update)
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
 
@@ -31,6 +31,7 @@ from service.jobs import Job, JobStatus
 from service.retry import Action, Decision, LeaseExpired, decide
 
 metadata = MetaData()
+SCHEMA_LOCK_KEY = 0x6D6F6473  # "mods": serializes concurrent schema creation on PostgreSQL
 
 designs = Table(
     "designs", metadata,
@@ -152,6 +153,8 @@ class Store:
         """Connect to ``url`` and create the schema if it does not exist."""
         store = cls(make_engine(url))
         with store._write.begin() as c:
+            if c.dialect.name == "postgresql":  # API and workers may start at once
+                c.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": SCHEMA_LOCK_KEY})
             metadata.create_all(c, checkfirst=True)
         return store
 

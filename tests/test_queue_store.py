@@ -112,3 +112,20 @@ def test_concurrent_claims_take_each_job_exactly_once(store: Store) -> None:
     for t in threads:
         t.join()
     assert Counter(got) == Counter(ids)
+
+
+def test_concurrent_startups_create_the_schema_once(db_url: str) -> None:  # noqa: F811
+    errors: list[BaseException] = []
+
+    def open_close() -> None:
+        try:
+            Store.open(db_url).close()
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=open_close) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
