@@ -170,7 +170,7 @@ class TaskSpec(_Model):
     orientation_tolerance: float = Field(default=0.0175, gt=0)
     payload_kg: float = Field(default=0.0, ge=0, le=1000.0)
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
-    max_starts: int = Field(default=24, ge=1, le=1000, description="multi-starts per DoF candidate")
+    max_starts: int = Field(default=64, ge=1, le=1000, description="multi-starts per DoF candidate")
     time_limit_s: float = Field(default=600.0, gt=0, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
 

@@ -98,7 +98,7 @@ def _box_normal(p: np.ndarray, half: np.ndarray) -> np.ndarray:
     return np.where(nrm > 1e-12, out / np.maximum(nrm, 1e-300), inside)
 
 
-def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: int = 36):
+def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: int = 26):
     """Signed distance of segments to every box obstacle.
 
     The box's signed distance is convex, so along a segment it is a convex function

@@ -9,9 +9,11 @@ Units: a, d in m; alpha, theta in rad.  A subset of entries may be held fixed
 (``free`` mask); the solvers see only the free entries z = x[free].
 
 Residuals (per TSL j, normalized by its tolerances):
-``(p_j - p_dj) / tol_p_j`` (3) and, when the TSL has an orientation,
-``log(R_j R_dj^T) / tol_o_j`` (3), whose norm is the rotation geodesic.
-So a TSL is within tolerance when both parts have norm <= 1.
+``(p_j - p_dj) / tol_p_j`` (3) and, when the TSL has an orientation, the chordal
+``vec(R_j - R_dj) / (sqrt(2) tol_o_j)`` (9), of norm 2 sin(phi_j / 2) / tol_o_j where
+phi_j is the rotation geodesic.  The chordal form is smooth everywhere (the log map is
+not, at pi), so Gauss-Newton behaves from far starts; feasibility and the reported
+errors always use the geodesic itself.
 
 Constraints (all >= 0): conservative capsule clearance minus the safety margin delta,
 for every segment-obstacle pair at every TSL and every candidate self pair
@@ -142,21 +144,36 @@ class Evaluator:
         return out
 
     # -- pose ------------------------------------------------------------------
-    def pose(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Normalized residuals (6N,) and their Jacobian (6N, nx)."""
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """Normalized pose residuals (12N,): position (3) then chordal orientation (9).
+
+        The orientation part is vec(R - R_d) / (sqrt(2) tol_o): smooth everywhere, zero
+        exactly where the geodesic is, and of norm 2 sin(phi / 2) / tol_o ~ phi / tol_o.
+        """
         self._update(x)
         p = self.prob
         T = self.frames[:, -1]
-        axis, point, is_rot = self.screws
         e_p = (T[:, :3, 3] - p.p_target) / p.tol_p[:, None]
-        r_o = log_so3(T[:, :3, :3] @ np.swapaxes(p.R_target, 1, 2))
-        w = (p.has_ori / p.tol_o)[:, None]
-        v = point_velocities(axis, point, is_rot, T[:, None, :3, 3])[:, 0]  # (N, 4n, 3)
+        e_o = (T[:, :3, :3] - p.R_target).reshape(p.N, 9) * self._w_o[:, None]
+        return np.concatenate([e_p, e_o], axis=1).ravel()
+
+    @property
+    def _w_o(self) -> np.ndarray:
+        return self.prob.has_ori / (np.sqrt(2.0) * self.prob.tol_o)
+
+    def pose(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalized residuals (12N,) and their Jacobian (12N, nx)."""
+        res = self.residual(x)
+        p = self.prob
+        axis, point, is_rot = self.screws
+        v = point_velocities(axis, point, is_rot, self.frames[:, -1:, :3, 3])[:, 0]  # (N, 4n, 3)
         omega = axis * is_rot[None, :, None]
         Jp = np.swapaxes(v, 1, 2) / p.tol_p[:, None, None]  # (N, 3, 4n)
-        Jo = _inv_left_jacobian(r_o) @ np.swapaxes(omega, 1, 2) * w[:, :, None]
-        res = np.concatenate([e_p, r_o * w], axis=1).ravel()
-        jac = self._scatter(np.concatenate([Jp, Jo], axis=1)).reshape(6 * p.N, p.nx)
+        R = self.frames[:, -1, :3, :3]
+        # d R[:, c] / d q_m = omega_m x R[:, c]  ->  (N, 4n, 3 rows, 3 cols)
+        dR = np.cross(omega[:, :, None, :], np.swapaxes(R, 1, 2)[:, None, :, :])
+        Jo = np.swapaxes(dR, 2, 3).reshape(p.N, -1, 9).transpose(0, 2, 1) * self._w_o[:, None, None]
+        jac = self._scatter(np.concatenate([Jp, Jo], axis=1)).reshape(12 * p.N, p.nx)
         return res, jac
 
     def tsl_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -103,6 +103,21 @@ class _Solver:
         self.prob, self.free, self.xf = prob, free, x_fixed
         self.ev = Evaluator(prob)
         self.w_c = 1.0 / float(np.mean(prob.tol_p))
+        # a joint whose range is a full turn is periodic: solve unbounded, then wrap
+        lo, hi = prob.lo.copy(), prob.hi.copy()
+        self.periodic = np.zeros(prob.nx, bool)
+        if prob.hi[-1] - prob.lo[-1] >= 2 * np.pi - 1e-9:
+            self.periodic[3 * prob.n:] = True
+            lo[self.periodic], hi[self.periodic] = -np.inf, np.inf
+        self.lo, self.hi = lo[free], hi[free]
+
+    def wrap(self, z: np.ndarray) -> np.ndarray:
+        """Bring periodic joint values back into their range."""
+        per = self.periodic[self.free]
+        lo = self.prob.lo[self.free][per]
+        z = z.copy()
+        z[per] = lo + np.mod(z[per] - lo, 2 * np.pi)
+        return np.clip(z, self.prob.lo[self.free], self.prob.hi[self.free])
 
     def full(self, z: np.ndarray) -> np.ndarray:
         x = self.xf.copy()
@@ -118,12 +133,18 @@ class _Solver:
         H = -self.w_c * G * act[:, None]
         return np.concatenate([r, h]), np.concatenate([J, H])[:, self.free]
 
-    def phase_a(self, z0: np.ndarray, max_nfev: int = 60) -> np.ndarray:
-        lo, hi = self.prob.lo[self.free], self.prob.hi[self.free]
-        sol = least_squares(lambda z: self._hinge(z)[0], np.clip(z0, lo, hi),
-                            jac=lambda z: self._hinge(z)[1], bounds=(lo, hi),
-                            method="trf", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10)
-        return sol.x
+    def _pose(self, z):
+        r, J = self.ev.pose(self.full(z))
+        return r, J[:, self.free]
+
+    def phase_a(self, z0: np.ndarray, hinge: bool, max_nfev: int = 60) -> np.ndarray:
+        """Bounded Gauss-Newton on the pose residuals (plus clearance hinges if ``hinge``)."""
+        fun = self._hinge if hinge else self._pose
+        res = (lambda z: fun(z)[0]) if hinge else (lambda z: self.ev.residual(self.full(z)))
+        sol = least_squares(res, np.clip(z0, self.lo, self.hi), jac=lambda z: fun(z)[1],
+                            bounds=(self.lo, self.hi), method="trf", max_nfev=max_nfev,
+                            xtol=1e-10, ftol=1e-10)
+        return self.wrap(sol.x)
 
     def phase_b(self, z0: np.ndarray, maxiter: int = 80) -> np.ndarray:
         ev, free = self.ev, self.free
@@ -135,15 +156,16 @@ class _Solver:
         cons = {"type": "ineq",
                 "fun": lambda z: ev.clearance(self.full(z))[0],
                 "jac": lambda z: ev.clearance(self.full(z))[1][:, free]}
-        bounds = list(zip(self.prob.lo[free], self.prob.hi[free]))
+        bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b)
+                  for a, b in zip(self.lo, self.hi)]
         sol = minimize(f, z0, jac=True, method="SLSQP", bounds=bounds, constraints=[cons],
                        options={"maxiter": maxiter, "ftol": 1e-10})
-        return np.clip(sol.x, self.prob.lo[free], self.prob.hi[free])
+        return self.wrap(sol.x)
 
     def near(self, z: np.ndarray) -> tuple[bool, bool]:
         """(pose within tolerance, every TSL's normalized error below _NEAR)."""
-        r, _ = self.ev.pose(self.full(z))
-        e = np.linalg.norm(r.reshape(-1, 2, 3), axis=2)
+        ep, eo = self.ev.tsl_errors(self.full(z))
+        e = np.maximum(ep / self.prob.tol_p, eo / self.prob.tol_o)
         return bool(np.all(e <= 1.0)), bool(np.all(e <= _NEAR))
 
     def clear(self, z: np.ndarray) -> bool:
@@ -185,10 +207,13 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
             z0 = np.asarray(x_start, float)[free]
         else:
             z0 = rng.uniform(prob.lo[free], prob.hi[free])
-        z = solver.phase_a(z0)
+        z = solver.phase_a(z0, hinge=False)
         pose_ok, near = solver.near(z)
         if near and not (pose_ok and solver.clear(z)):
-            z = solver.phase_b(z)
+            z = solver.phase_a(z, hinge=True)
+            pose_ok, near = solver.near(z)
+            if near and not (pose_ok and solver.clear(z)):
+                z = solver.phase_b(z)
         dh, theta = unpack(solver.full(z), n, prob.N)
         ev = evaluate_design(spec, dh, theta, scene)
         att = Attempt(n, ev["feasible"], solver.full(z), ev, "; ".join(ev["violations"]),
