@@ -27,6 +27,7 @@ import time
 import fcl
 import numpy as np
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
@@ -89,7 +90,8 @@ def naive_inner(spec: TaskSpec, n: int, deadline: float) -> bool:
 
 def naive_synthesize(spec: TaskSpec, cap: float) -> tuple[int | None, bool]:
     deadline = time.monotonic() + cap
-    best = binary_search_order(spec.dof_candidates, lambda n: naive_inner(spec, n, deadline))
+    with threadpool_limits(limits=1):  # the same BLAS setting as the engine
+        best = binary_search_order(spec.dof_candidates, lambda n: naive_inner(spec, n, deadline))
     return best, time.monotonic() > deadline
 
 

@@ -82,8 +82,8 @@ def build_scene(spec: TaskSpec) -> Scene:
 def _box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Signed distance of points p (..., 3), in box frames, to boxes of half extents (..., 3)."""
     q = np.abs(p) - half
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
-    return outside + np.minimum(q.max(axis=-1), 0.0)
+    m = np.maximum(q, 0.0)
+    return np.sqrt(np.sum(m * m, -1)) + np.minimum(q.max(axis=-1), 0.0)
 
 
 def _box_normal(p: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -98,11 +98,15 @@ def _box_normal(p: np.ndarray, half: np.ndarray) -> np.ndarray:
     return np.where(nrm > 1e-12, out / np.maximum(nrm, 1e-300), inside)
 
 
-def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: int = 26):
+def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: int = 26,
+                          cutoff: float = 0.1):
     """Signed distance of segments to every box obstacle.
 
     The box's signed distance is convex, so along a segment it is a convex function
     of t in [0, 1]: a golden-section search finds its minimum (to 0.618^iters in t).
+    Pairs whose cheap lower bound (distance to the box center minus the box's half
+    diagonal) exceeds ``cutoff`` [m] report that lower bound instead: such a pair is far
+    from any constraint, and the bound is conservative.
 
     p0, p1 : (K, 3) [m] segment endpoints.  Returns (dist (K, B) [m], t (K, B) in [0, 1],
     normal (K, B, 3) unit world vectors pointing from the box to the segment).
@@ -114,13 +118,30 @@ def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: i
     RT = np.swapaxes(scene.box_R, 1, 2)  # (B, 3, 3) world -> box
     a = np.einsum("bij,kbj->kbi", RT, p0[:, None, :] - scene.box_c[None])
     u = np.einsum("bij,kj->kbi", RT, p1 - p0)
-    half = scene.box_half[None]
+    half = np.broadcast_to(scene.box_half[None], a.shape)
+    uu = np.maximum(np.sum(u * u, -1), 1e-18)
+    t = np.clip(-np.sum(a * u, -1) / uu, 0.0, 1.0)
+    pc = a + t[..., None] * u
+    rc = np.sqrt(np.sum(pc * pc, -1))
+    dist = rc - np.sqrt(np.sum(half * half, -1))
+    n_box = pc / np.maximum(rc, 1e-12)[..., None]
+    near = dist < cutoff
+    if near.any():
+        dn, tn, nn = _golden(a[near], u[near], half[near], iters)
+        dist[near], t[near], n_box[near] = dn, tn, nn
+    normal = np.einsum("bij,kbj->kbi", scene.box_R, n_box)
+    return dist, t, normal
 
+
+def _golden(a: np.ndarray, u: np.ndarray, half: np.ndarray, iters: int):
+    """Minimize the box signed distance along segments a + t u, t in [0, 1].
+
+    a, u, half : (Q, 3) in box frames.  Returns (dist (Q,), t (Q,), box-frame normal (Q, 3)).
+    """
     def f(t):
-        return _box_sdf(a + t[..., None] * u, half)
+        return _box_sdf(a + t[:, None] * u, half)
 
-    lo = np.zeros((K, B))
-    hi = np.ones((K, B))
+    lo, hi = np.zeros(len(a)), np.ones(len(a))
     m1, m2 = hi - _GOLD, lo + _GOLD
     f1, f2 = f(m1), f(m2)
     for _ in range(iters):
@@ -132,14 +153,12 @@ def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: i
         m1, m2 = np.where(left, new, m2), np.where(left, m1, new)
         f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
     # a flat stretch can hide a better end point: compare with the ends
-    cands = np.stack([0.5 * (lo + hi), np.zeros_like(lo), np.ones_like(lo)], -1)
-    vals = _box_sdf(a[..., None, :] + cands[..., None] * u[..., None, :], half[..., None, :])
-    best = np.argmin(vals, axis=-1)[..., None]
-    t = np.take_along_axis(cands, best, -1)[..., 0]
-    dist = np.take_along_axis(vals, best, -1)[..., 0]
-    n_box = _box_normal(a + t[..., None] * u, half)
-    normal = np.einsum("bij,kbj->kbi", scene.box_R, n_box)
-    return dist, t, normal
+    cands = np.stack([0.5 * (lo + hi), np.zeros_like(lo), np.ones_like(lo)], -1)  # (Q, 3)
+    vals = _box_sdf(a[:, None, :] + cands[..., None] * u[:, None, :], half[:, None, :])
+    best = np.argmin(vals, axis=-1)[:, None]
+    t = np.take_along_axis(cands, best, -1)[:, 0]
+    dist = np.take_along_axis(vals, best, -1)[:, 0]
+    return dist, t, _box_normal(a + t[:, None] * u, half)
 
 
 def segment_mesh_distances(p0: np.ndarray, p1: np.ndarray, radius: float, scene: Scene):

@@ -93,6 +93,13 @@ def forward_kinematics(dh: np.ndarray, theta: np.ndarray, base: np.ndarray | Non
     return frames
 
 
+def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (..., 3), broadcasting; faster than np.cross."""
+    u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0], axis=-1)
+
+
 def log_so3(R: np.ndarray) -> np.ndarray:
     """Rotation vector (axis * angle) [rad] of rotation matrices R (..., 3, 3) -> (..., 3)."""
     R = np.asarray(R, dtype=float)
@@ -157,6 +164,6 @@ def point_velocities(axis: np.ndarray, point: np.ndarray, is_rot: np.ndarray, p:
     (the caller masks motions that come after the body of p_k in the chain).
     """
     rel = p[:, :, None, :] - point[:, None, :, :]
-    rot = np.cross(axis[:, None, :, :], rel)
+    rot = cross(axis[:, None, :, :], rel)
     trans = np.broadcast_to(axis[:, None, :, :], rot.shape)
     return np.where(is_rot[None, None, :, None], rot, trans)

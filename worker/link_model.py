@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from worker.kinematics import cross
+
 MIN_SEGMENT = 1e-4  # [m]: shorter segments are degenerate (no box)
 
 
@@ -62,7 +64,7 @@ def segments(dh: np.ndarray, frames: np.ndarray) -> Segments:
     mid = o_prev + dh[None, :, 2, None] * z_prev
     start = np.stack([o_prev, mid], axis=2).reshape(N, 2 * n, 3)
     end = np.stack([mid, frames[:, 1:, :3, 3]], axis=2).reshape(N, 2 * n, 3)
-    rot_d = np.stack([x_i, np.cross(z_prev, x_i), z_prev], axis=-1)
+    rot_d = np.stack([x_i, cross(z_prev, x_i), z_prev], axis=-1)
     rot_a = np.stack([R_i[..., 1], R_i[..., 2], x_i], axis=-1)
     rot = np.stack([rot_d, rot_a], axis=2).reshape(N, 2 * n, 3, 3)
     length = np.abs(np.stack([dh[:, 2], dh[:, 0]], axis=1).reshape(2 * n))

@@ -27,7 +27,7 @@ import numpy as np
 
 from service.spec import TaskSpec
 from worker.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
-from worker.kinematics import (elementary_screws, forward_kinematics, log_so3, matrix_from_rpy,
+from worker.kinematics import (cross, elementary_screws, forward_kinematics, log_so3, matrix_from_rpy,
                                point_velocities, pose_matrix)
 from worker.link_model import active_pair_mask, candidate_pairs, segments
 
@@ -171,7 +171,7 @@ class Evaluator:
         Jp = np.swapaxes(v, 1, 2) / p.tol_p[:, None, None]  # (N, 3, 4n)
         R = self.frames[:, -1, :3, :3]
         # d R[:, c] / d q_m = omega_m x R[:, c]  ->  (N, 4n, 3 rows, 3 cols)
-        dR = np.cross(omega[:, :, None, :], np.swapaxes(R, 1, 2)[:, None, :, :])
+        dR = cross(omega[:, :, None, :], np.swapaxes(R, 1, 2)[:, None, :, :])
         Jo = np.swapaxes(dR, 2, 3).reshape(p.N, -1, 9).transpose(0, 2, 1) * self._w_o[:, None, None]
         jac = self._scatter(np.concatenate([Jp, Jo], axis=1)).reshape(12 * p.N, p.nx)
         return res, jac

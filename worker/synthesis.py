@@ -26,6 +26,7 @@ from typing import Callable, Optional
 
 import numpy as np
 from scipy.optimize import least_squares, minimize
+from threadpoolctl import threadpool_limits
 
 from service.spec import TaskSpec
 from worker.collision import Scene, build_scene, exact_clearances
@@ -293,7 +294,17 @@ def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) 
 
 
 def synthesize(spec: TaskSpec, progress: Optional[Progress] = None) -> SynthesisResult:
-    """Find the arm with the fewest joints among ``spec.dof_candidates`` that does the task."""
+    """Find the arm with the fewest joints among ``spec.dof_candidates`` that does the task.
+
+    BLAS runs single-threaded here: the matrices are small (tens of columns) and with
+    several worker processes on few cores, threaded OpenBLAS spins and makes one SVD
+    ~100x slower.
+    """
+    with threadpool_limits(limits=1):
+        return _synthesize(spec, progress)
+
+
+def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult:
     t0 = time.monotonic()
     deadline = t0 + spec.time_limit_s
     scene = build_scene(spec)
