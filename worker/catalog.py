@@ -1,0 +1,196 @@
+"""The module catalog: actuators, casings, twist unit, link modules, tool flange.
+
+The default catalog ships as ``worker/data/catalog.json``.  It holds the paper's
+Table 1 exactly (KA-75+ for the Heavy variant ``H``, KA-58 for the Light variant ``L``)
+and the twist-unit resolutions of the paper's section 3 (pivot slot in 10 deg steps
+within +-90 deg; two orthogonal ports Ip1 and Ip2 with 12 holes at 30 deg).  The
+paper gives no masses or dimensions for the casings, the twist unit, the link modules
+or the tool flange: each of those is an assumption, written in the file as
+``{"value": ..., "assumed": true, "note": ...}``.  A plain number is accepted where
+such an object is expected (it is then not marked assumed).
+
+Link modules are offered in the lengths listed under ``links.<kind>.lengths_m``
+(default 0.025 m to 0.5 m in 0.025 m steps, an assumption).  A length is the module's
+*effective* axis-to-axis contribution to the DH parameter it realizes (d for the
+parallel-port link, a for the perpendicular-port link).  A link module's mass is
+``flange_pair_kg + kg_per_m * length`` for the variant of the joint it is bolted to.
+
+A task spec may carry its own catalog (``spec.catalog``): it is deep-merged over the
+default one (objects merge key by key, anything else replaces), then validated, so
+``{"actuators": {"L": {"nominal_torque_nm": 1.0}}}`` is a complete custom catalog.
+"""
+from __future__ import annotations
+
+import copy
+import json
+from importlib import resources
+from typing import Any, Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from service.spec import format_validation_error
+
+VARIANTS = ("H", "L")
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Value(_Model):
+    """A catalog number, flagged when it is an assumption rather than a paper value."""
+
+    value: float = Field(ge=0)
+    assumed: bool = False
+    note: Optional[str] = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_number(cls, v: Any) -> Any:
+        return {"value": v} if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+
+class Lengths(_Model):
+    """Offered link lengths [m], sorted, all > 0."""
+
+    value: list[float] = Field(min_length=1)
+    assumed: bool = False
+    note: Optional[str] = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_list(cls, v: Any) -> Any:
+        return {"value": v} if isinstance(v, list) else v
+
+    @field_validator("value")
+    @classmethod
+    def _check(cls, v: list[float]) -> list[float]:
+        if any(x <= 0 for x in v) or any(b <= a for a, b in zip(v, v[1:])):
+            raise ValueError(f"lengths must be positive, sorted and unique, got {v}")
+        return v
+
+
+class Actuator(_Model):
+    model: str
+    source: Optional[str] = None
+    mass_kg: float = Field(gt=0)
+    no_load_speed_rpm: float = Field(gt=0)
+    nominal_torque_nm: float = Field(gt=0)
+    max_torque_nm: float = Field(gt=0)
+    epsilon: int = Field(ge=0, description="modules of its kind a module can carry: epsilon + 1 in series")
+    diameter_m: Value
+    length_m: Value
+
+
+class Casings(_Model):
+    input_mass_kg: Value
+    output_mass_kg: Value
+    mounting_holes: int = Field(default=8, ge=1)
+    output_holes: int = Field(default=12, ge=1)
+
+
+class TwistUnit(_Model):
+    source: Optional[str] = None
+    slot_step_deg: float = Field(gt=0, le=90)
+    slot_limit_deg: float = Field(ge=45, le=180, description="the Ip1/Ip2 rule pivots at most 45 deg")
+    ports: list[Literal["Ip1", "Ip2"]] = Field(default_factory=lambda: ["Ip1", "Ip2"])
+    port_holes: int = Field(ge=1)
+    port_step_deg: float = Field(gt=0)
+    mass_kg: dict[Literal["H", "L"], Value]
+
+    @model_validator(mode="after")
+    def _check(self) -> "TwistUnit":
+        if abs(90.0 / self.slot_step_deg - round(90.0 / self.slot_step_deg)) > 1e-9:
+            raise ValueError(f"slot_step_deg must divide 90, got {self.slot_step_deg}")
+        if abs(self.port_holes * self.port_step_deg - 360.0) > 1e-9:
+            raise ValueError(f"port_holes * port_step_deg must be 360, got "
+                             f"{self.port_holes} * {self.port_step_deg}")
+        return self
+
+
+class LinkKind(_Model):
+    description: Optional[str] = None
+    lengths_m: Lengths
+    flange_pair_kg: dict[Literal["H", "L"], Value]
+    kg_per_m: dict[Literal["H", "L"], Value]
+
+    def mass(self, variant: str, length: float) -> float:
+        """Mass [kg] of the module of ``length`` [m] bolted to a ``variant`` joint."""
+        return self.flange_pair_kg[variant].value + self.kg_per_m[variant].value * abs(length)
+
+
+class Links(_Model):
+    parallel: LinkKind
+    perpendicular: LinkKind
+
+
+class ToolFlange(_Model):
+    mass_kg: Value
+
+
+class Catalog(_Model):
+    """The validated module catalog (see the module docstring)."""
+
+    name: Optional[str] = None
+    gravity_m_s2: Value
+    actuators: dict[Literal["H", "L"], Actuator]
+    casings: dict[Literal["H", "L"], Casings]
+    twist_unit: TwistUnit
+    links: Links
+    tool_flange: ToolFlange
+
+    @model_validator(mode="after")
+    def _both_variants(self) -> "Catalog":
+        for what in ("actuators", "casings"):
+            missing = set(VARIANTS) - set(getattr(self, what))
+            if missing:
+                raise ValueError(f"{what} lacks variant(s) {sorted(missing)}")
+        return self
+
+    def joint_module_mass(self, variant: str) -> float:
+        """Actuator + input casing + twist unit [kg]: the part fixed to the parent body."""
+        return (self.actuators[variant].mass_kg + self.casings[variant].input_mass_kg.value
+                + self.twist_unit.mass_kg[variant].value)
+
+    def assumptions(self) -> list[str]:
+        """Dotted paths of every value marked assumed."""
+        out: list[str] = []
+        _collect_assumed(self.model_dump(), "", out)
+        return out
+
+
+def _collect_assumed(node: Any, path: str, out: list[str]) -> None:
+    if isinstance(node, dict):
+        if node.get("assumed") is True:
+            out.append(path)
+        for k, v in node.items():
+            _collect_assumed(v, f"{path}.{k}" if path else str(k), out)
+
+
+def default_catalog_dict() -> dict:
+    """The shipped catalog as a plain dict (a fresh copy)."""
+    text = resources.files("worker").joinpath("data/catalog.json").read_text()
+    return json.loads(text)
+
+
+def deep_merge(base: dict, override: dict) -> dict:
+    """``base`` with ``override`` merged in: dicts merge recursively, other values replace."""
+    out = copy.deepcopy(base)
+    for k, v in override.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def load_catalog(custom: Optional[dict] = None) -> Catalog:
+    """The default catalog, or ``custom`` deep-merged over it; ValueError names the field."""
+    raw = default_catalog_dict()
+    if custom:
+        raw = deep_merge(raw, custom)
+    try:
+        return Catalog.model_validate(raw)
+    except ValidationError as e:
+        lines = format_validation_error(e).splitlines()
+        raise ValueError("; ".join(f"catalog.{line}" for line in lines)) from None
