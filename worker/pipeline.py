@@ -37,7 +37,10 @@ class DesignOutput:
 def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
                should_cancel: Optional[CancelFn] = None) -> DesignOutput:
     """Run every stage on ``spec``; later stages run only on a feasible design."""
-    from worker import synthesis
+    from worker import composition, synthesis
+    from worker.catalog import load_catalog
+
+    load_catalog(spec.catalog)  # a bad custom catalog fails before the synthesis (ValueError)
 
     def report(stage: str) -> Callable[[float, str], None]:
         def f(frac: float, msg: str) -> None:
@@ -52,5 +55,8 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
     out = DesignOutput(result=result)
     if result["status"] != "succeeded":
         return out
-    # later stages (modules, urdf/bom, planning) are added here as they land
+    comp = composition.compose_modules(spec, result, progress=report("modules"))
+    result.update(comp.result_fields())
+    out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
+    # later stages (planning) are added here as they land
     return out

@@ -1,0 +1,88 @@
+"""The as-built arm: snap the DH table to the hardware, re-solve, re-check.
+
+Steps (each is recorded in ``attempts``):
+  1. ``snapped``: snap every length to the catalog offering and every twist to the
+     slot (10 deg) or port (30 deg) grid (:func:`worker.module_mapping.map_dh`), then
+     re-solve only the joint values with every DH entry held
+     (:func:`worker.synthesis.refine_design`) and re-check tolerances and exact
+     clearances (:func:`worker.synthesis.evaluate_design`).
+  2. ``lengths re-optimized``, only when step 1 is infeasible: hold the twists at their
+     realizable values and the zero lengths at zero, re-optimize the non-zero lengths
+     and the joint values, snap the result again and re-solve the joint values as in
+     step 1.
+The first feasible attempt is the as-built design; when none is, the best of them is
+reported with ``feasible: false`` and the violations.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.spec import TaskSpec
+from worker.catalog import Catalog
+from worker.collision import Scene, build_scene
+from worker.module_mapping import Mapping, map_dh
+from worker.synthesis import refine_design
+
+_KEYS = ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance", "feasible", "violations")
+
+
+@dataclass
+class AsBuilt:
+    """The as-built design: its mapping, joint values (N, n) [rad] and check."""
+
+    mapping: Mapping
+    theta: np.ndarray
+    evaluation: dict
+    attempts: list[dict]
+
+    @property
+    def feasible(self) -> bool:
+        return bool(self.evaluation["feasible"])
+
+    def to_dict(self) -> dict:
+        d = {"dh": [{"a": float(r[0]), "alpha": float(r[1]), "d": float(r[2])} for r in self.mapping.dh],
+             "joint_values": self.theta.tolist()}
+        d.update({k: self.evaluation[k] for k in _KEYS})
+        d["twists"] = [t.to_dict() for t in self.mapping.twists]
+        d["attempts"] = self.attempts
+        return d
+
+
+def _solve_theta(spec: TaskSpec, mapping: Mapping, theta: np.ndarray, scene: Scene) -> tuple[np.ndarray, dict]:
+    ev = refine_design(spec, mapping.dh, theta, np.ones(mapping.dh.shape, bool), scene)
+    return np.asarray(ev["joint_values"], dtype=float), ev
+
+
+def _merit(ev: dict) -> tuple:
+    return (not ev["feasible"], len(ev["violations"]), ev["objective"])
+
+
+def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
+                   scene: Scene | None = None) -> AsBuilt:
+    """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check."""
+    scene = scene if scene is not None else build_scene(spec)
+    dh = np.asarray(dh, dtype=float)
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    mapping = map_dh(dh, cat, spec.bounds)
+    th, ev = _solve_theta(spec, mapping, theta, scene)
+    attempts = [_record("snapped", mapping, ev)]
+    best = AsBuilt(mapping, th, ev, attempts)
+    if ev["feasible"]:
+        return best
+    fixed = np.zeros(dh.shape, bool)
+    fixed[:, 1] = True
+    fixed[:, [0, 2]] = mapping.dh[:, [0, 2]] == 0.0
+    ref = refine_design(spec, mapping.dh, th, fixed, scene)
+    mapping2 = map_dh(np.asarray(ref["dh"]), cat, spec.bounds)
+    th2, ev2 = _solve_theta(spec, mapping2, np.asarray(ref["joint_values"]), scene)
+    attempts.append(_record("lengths re-optimized", mapping2, ev2))
+    if _merit(ev2) < _merit(ev):
+        best = AsBuilt(mapping2, th2, ev2, attempts)
+    return best
+
+
+def _record(step: str, mapping: Mapping, ev: dict) -> dict:
+    return {"step": step, "dh": mapping.dh.tolist(), "feasible": bool(ev["feasible"]),
+            "objective": ev["objective"], "violations": ev["violations"]}

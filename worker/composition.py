@@ -1,0 +1,111 @@
+"""The modules and urdf stages: synthesis result -> as-built arm, H/L selection, files.
+
+``compose_modules`` (stage "modules") snaps the synthesized DH table to the catalog and
+re-checks it (:mod:`worker.as_built`), maps it to units (:mod:`worker.module_mapping`)
+and ranks the H/L sequences by static gravity torque at the as-built TSL joint values
+(:mod:`worker.combinations`).  ``export_artifacts`` (stage "urdf") writes
+``robot.urdf``, ``bom.json`` and ``bom.csv`` for the selected sequence; when no
+sequence is within the nominal torques there is no selection and no files, and
+``modules.reason`` says so.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from service.spec import TaskSpec
+from worker.as_built import AsBuilt, build_as_built
+from worker.bom import bom_documents
+from worker.catalog import Catalog, load_catalog
+from worker.combinations import Combination, rank
+from worker.kinematics import pose_matrix
+from worker.mass_model import build_bodies
+from worker.urdf_export import urdf_xml
+
+Progress = Callable[[float, str], None]
+RANKING = ("feasible (every |static gravity torque| <= nominal torque at every TSL) first, "
+           "by least total mass, then least peak torque ratio; infeasible by peak ratio")
+
+
+@dataclass
+class Composition:
+    """Outcome of the modules stage."""
+
+    catalog: Catalog
+    as_built: AsBuilt
+    combinations: list[Combination]
+    selected: Optional[str]
+    reason: str
+
+    def result_fields(self) -> dict:
+        """The ``as_built`` and ``modules`` fields of ``result.json``."""
+        m = self.as_built.mapping
+        return {"as_built": self.as_built.to_dict(), "modules": {
+            "units": m.labels(self.selected) if self.selected else None,
+            "unit_types": m.k, "input_ports": m.ports,
+            "combinations": [c.to_dict() for c in self.combinations],
+            "selected": self.selected, "reason": self.reason, "ranking": RANKING,
+            "catalog": self.catalog.name, "catalog_assumed_values": self.catalog.assumptions()}}
+
+
+def _noop(frac: float, msg: str) -> None:
+    return None
+
+
+def _base(spec: TaskSpec) -> np.ndarray:
+    return pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+
+
+def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress] = None) -> Composition:
+    """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict."""
+    progress = progress or _noop
+    if synthesis.get("status") != "succeeded" or not synthesis.get("dh"):
+        raise ValueError("synthesis: composition needs a succeeded synthesis result with a dh table")
+    cat = load_catalog(spec.catalog)
+    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in synthesis["dh"]], dtype=float)
+    progress(0.1, "snapping the DH table to the catalog and re-solving")
+    ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat)
+    progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
+    combos = rank(ab.mapping, cat, ab.theta, _base(spec), spec.link_width, spec.payload_kg)
+    best = next((c for c in combos if c.feasible), None)
+    if best is None:
+        reason = (f"no H/L sequence keeps every joint within its nominal torque; the lowest peak "
+                  f"torque ratio is {combos[0].peak_torque_ratio:.3f} ({combos[0].variants})")
+    else:
+        reason = (f"{best.variants}: lightest feasible ({best.mass_kg:.3f} kg, peak torque ratio "
+                  f"{best.peak_torque_ratio:.3f}) of {len(combos)} sequences")
+    if not ab.feasible:
+        reason += "; the as-built design does not meet the task: " + "; ".join(ab.evaluation["violations"])
+    progress(1.0, reason)
+    return Composition(cat, ab, combos, best.variants if best else None, reason)
+
+
+def robot_name(spec: TaskSpec) -> str:
+    slug = re.sub(r"[^A-Za-z0-9_]+", "_", spec.name or "arm").strip("_") or "arm"
+    return f"modsynth_{slug}"
+
+
+def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progress] = None) -> dict[str, str]:
+    """``robot.urdf``, ``bom.json``, ``bom.csv`` of the selected sequence ({} when none)."""
+    progress = progress or _noop
+    if comp.selected is None:
+        progress(1.0, "no selected composition: no URDF or BOM")
+        return {}
+    m = comp.as_built.mapping
+    bodies = build_bodies(m, comp.selected, comp.catalog, spec.link_width, spec.payload_kg)
+    urdf = urdf_xml(robot_name(spec), m.dh, comp.selected, bodies, comp.catalog, _base(spec),
+                    tuple(spec.bounds.theta))
+    progress(0.6, "URDF written; building the bill of materials")
+    bom_json, bom_csv = bom_documents(bodies, m, comp.selected, comp.catalog)
+    progress(1.0, "robot.urdf, bom.json, bom.csv")
+    return {"robot.urdf": urdf, "bom.json": bom_json, "bom.csv": bom_csv}
+
+
+def compose(spec: TaskSpec, synthesis: dict, progress_modules: Optional[Progress] = None,
+            progress_urdf: Optional[Progress] = None) -> tuple[dict, dict[str, str]]:
+    """Both stages: (``as_built`` + ``modules`` result fields, artifacts)."""
+    comp = compose_modules(spec, synthesis, progress_modules)
+    return comp.result_fields(), export_artifacts(spec, comp, progress_urdf)
