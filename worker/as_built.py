@@ -8,13 +8,16 @@ Steps (each is recorded in ``attempts``):
      clearances (:func:`worker.synthesis.evaluate_design`).
   2. ``lengths re-optimized``, only when step 1 is infeasible: hold the twists at their
      realizable values and the zero lengths at zero, re-optimize the non-zero lengths
-     and the joint values, snap the result again and re-solve the joint values as in
-     step 1.
+     and the joint values (continuous), then try the offered lengths around that
+     optimum: each non-zero length rounded down or up to the catalog grid, the
+     combinations nearest the optimum first (at most ``MAX_GRID_TRIALS``), each with a
+     one-start re-solve of the joint values, stopping at the first feasible one.
 The first feasible attempt is the as-built design; when none is, the best of them is
 reported with ``feasible: false`` and the violations.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +28,7 @@ from worker.collision import Scene, build_scene
 from worker.module_mapping import Mapping, map_dh
 from worker.synthesis import refine_design
 
+MAX_GRID_TRIALS = 16
 _KEYS = ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance", "feasible", "violations")
 
 
@@ -51,6 +55,7 @@ class AsBuilt:
 
 
 def _solve_theta(spec: TaskSpec, mapping: Mapping, theta: np.ndarray, scene: Scene) -> tuple[np.ndarray, dict]:
+    """Re-solve only the joint values of the as-built arm (every DH entry held)."""
     ev = refine_design(spec, mapping.dh, theta, np.ones(mapping.dh.shape, bool), scene)
     return np.asarray(ev["joint_values"], dtype=float), ev
 
@@ -75,12 +80,36 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     fixed[:, 1] = True
     fixed[:, [0, 2]] = mapping.dh[:, [0, 2]] == 0.0
     ref = refine_design(spec, mapping.dh, th, fixed, scene)
-    mapping2 = map_dh(np.asarray(ref["dh"]), cat, spec.bounds)
-    th2, ev2 = _solve_theta(spec, mapping2, np.asarray(ref["joint_values"]), scene)
-    attempts.append(_record("lengths re-optimized", mapping2, ev2))
-    if _merit(ev2) < _merit(ev):
-        best = AsBuilt(mapping2, th2, ev2, attempts)
+    one_start = spec.model_copy(update={"max_starts": 1})
+    for cand in _grid_candidates(np.asarray(ref["dh"]), ~fixed, cat, spec)[:MAX_GRID_TRIALS]:
+        m2 = map_dh(cand, cat, spec.bounds)
+        th2, ev2 = _solve_theta(one_start, m2, np.asarray(ref["joint_values"]), scene)
+        attempts.append(_record("lengths re-optimized", m2, ev2))
+        if _merit(ev2) < _merit(best.evaluation):
+            best = AsBuilt(m2, th2, ev2, attempts)
+        if ev2["feasible"]:
+            break
     return best
+
+
+def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskSpec) -> list[np.ndarray]:
+    """DH tables with each free length (a or d) at a grid value around it, nearest first."""
+    cells = [(i, c) for i, c in zip(*np.nonzero(free)) if c != 1]
+    options = []
+    for i, c in cells:
+        kind = cat.links.perpendicular if c == 0 else cat.links.parallel
+        lo, hi = spec.bounds.a if c == 0 else spec.bounds.d
+        grid = np.asarray(kind.lengths_m.value) * np.sign(dh[i, c] or 1.0)
+        grid = grid[(grid >= lo - 1e-12) & (grid <= hi + 1e-12)] if np.any((grid >= lo) & (grid <= hi)) else grid
+        order = np.argsort(np.abs(grid - dh[i, c]))[:2]
+        options.append(grid[order])
+    out = []
+    for combo in itertools.product(*options):
+        cand = dh.copy()
+        for (i, c), v in zip(cells, combo):
+            cand[i, c] = v
+        out.append(cand)
+    return sorted(out, key=lambda d: float(np.sum((d - dh) ** 2)))
 
 
 def _record(step: str, mapping: Mapping, ev: dict) -> dict:

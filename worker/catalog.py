@@ -126,6 +126,8 @@ class Links(_Model):
 
 class ToolFlange(_Model):
     mass_kg: Value
+    diameter_m: Value
+    thickness_m: Value
 
 
 class Catalog(_Model):

@@ -14,6 +14,7 @@ import re
 from dataclasses import dataclass
 from typing import Callable, Optional
 
+import fcl
 import numpy as np
 
 from service.spec import TaskSpec
@@ -22,7 +23,8 @@ from worker.bom import bom_documents
 from worker.catalog import Catalog, load_catalog
 from worker.combinations import Combination, rank
 from worker.kinematics import pose_matrix
-from worker.mass_model import build_bodies
+from worker.collision import build_scene
+from worker.mass_model import body_poses, build_bodies
 from worker.urdf_export import urdf_xml
 
 Progress = Callable[[float, str], None]
@@ -39,6 +41,7 @@ class Composition:
     combinations: list[Combination]
     selected: Optional[str]
     reason: str
+    collision_clearance: Optional[float] = None
 
     def result_fields(self) -> dict:
         """The ``as_built`` and ``modules`` fields of ``result.json``."""
@@ -48,6 +51,7 @@ class Composition:
             "unit_types": m.k, "input_ports": m.ports,
             "combinations": [c.to_dict() for c in self.combinations],
             "selected": self.selected, "reason": self.reason, "ranking": RANKING,
+            "min_collision_clearance": self.collision_clearance,
             "catalog": self.catalog.name, "catalog_assumed_values": self.catalog.assumptions()}}
 
 
@@ -79,8 +83,41 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
                   f"{best.peak_torque_ratio:.3f}) of {len(combos)} sequences")
     if not ab.feasible:
         reason += "; the as-built design does not meet the task: " + "; ".join(ab.evaluation["violations"])
-    progress(1.0, reason)
-    return Composition(cat, ab, combos, best.variants if best else None, reason)
+    comp = Composition(cat, ab, combos, best.variants if best else None, reason)
+    progress(0.85, "clearance of the joint modules")
+    comp.collision_clearance = collision_clearance(spec, comp)
+    if comp.collision_clearance is not None and comp.collision_clearance < spec.safety_margin:
+        comp.reason += (f"; warning: the URDF collision geometry (joint-module cylinders included) comes "
+                        f"within {comp.collision_clearance:.4f} m of an obstacle (< safety margin "
+                        f"{spec.safety_margin} m); the synthesis checks the link boxes only")
+    progress(1.0, comp.reason)
+    return comp
+
+
+def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
+    """Least signed distance [m] from any URDF collision element (joint-module cylinders
+    and link boxes of the selected composition) to any obstacle, over the TSL joint values.
+
+    The synthesis guarantees clearance for the link boxes only; this says whether the
+    joint modules fit too.  None without obstacles or without a selection.
+    """
+    if comp.selected is None or not spec.obstacles:
+        return None
+    m = comp.as_built.mapping
+    bodies = build_bodies(m, comp.selected, comp.catalog, spec.link_width, spec.payload_kg)
+    poses = body_poses(m.dh, comp.as_built.theta, _base(spec))
+    obstacles = build_scene(spec).fcl_objects
+    req = fcl.DistanceRequest(enable_signed_distance=True)
+    best = np.inf
+    for P in poses:
+        for T_body, body in zip(P, bodies):
+            for part in (p for p in body.parts if p.shape is not None):
+                kind, dims = part.shape
+                geom = fcl.Cylinder(*dims) if kind == "cylinder" else fcl.Box(*dims)
+                T = T_body @ part.pose
+                obj = fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3]))
+                best = min([best] + [fcl.distance(obj, o, req, fcl.DistanceResult()) for o in obstacles])
+    return float(best)
 
 
 def robot_name(spec: TaskSpec) -> str:

@@ -15,7 +15,8 @@ So the module masses sit at the joints (on the joint axis, at the DH origin), th
 masses along the segments (boxes of the link model's square section ``link_width``)
 and the payload at the tool.  Joint-module parts take the inertia of a solid cylinder
 of their actuator's diameter and length along the joint axis; link modules that of a
-solid box.  The same bodies give the URDF inertials and the static gravity torques,
+solid box; the tool flange (and a twist unit at the tool) that of the flange's
+disk.  The same bodies give the URDF inertials and the static gravity torques,
 so the two agree to rounding.  A link module takes the variant of the joint it is
 bolted to (joint i's output).
 """
@@ -149,8 +150,8 @@ def build_bodies(mapping: Mapping, variants: str, cat: Catalog, link_width: floa
         if i + 1 < n:
             b.parts += _joint_parts(cat, variants[i + 1], i + 2, joint_origin(dh[i]), False)
         bodies.append(b)
-    act = cat.actuators[variants[-1]]
-    cyl = ("cylinder", (act.diameter_m.value / 2, act.length_m.value))
+    tf = cat.tool_flange
+    cyl = ("cylinder", (tf.diameter_m.value / 2, tf.thickness_m.value))
     tool = Body("tool", n, [Part("tool_flange", variants[-1], n, cat.tool_flange.mass_kg.value, np.eye(4), cyl)])
     if mapping.twists[-1].method != "none":
         tool.parts.append(Part("twist_unit", variants[-1], n, cat.twist_unit.mass_kg[variants[-1]].value,
