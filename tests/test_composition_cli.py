@@ -99,3 +99,18 @@ def test_urdf_of_the_paper_case(run):
         robot.update_cfg(q)
         np.testing.assert_allclose(robot.get_transform("tool", "world"), dh_chain(dh, q)[-1], atol=1e-9)
         np.testing.assert_allclose(pin.computeGeneralizedGravity(model, data, q), tau, atol=1e-6)
+    # every URDF collision element (joint-module cylinders too) against the obstacles
+    obstacles = [fcl.CollisionObject(fcl.Box(*o.size), fcl.Transform(np.eye(3), np.array(o.position)))
+                 for o in paper_spec().obstacles]
+    least = np.inf
+    for q in ab["joint_values"]:
+        robot.update_cfg(np.array(q))
+        for name, link in robot.link_map.items():
+            for c in link.collisions:
+                g = c.geometry
+                shape = fcl.Box(*g.box.size) if g.box is not None else fcl.Cylinder(g.cylinder.radius, g.cylinder.length)
+                T = robot.get_transform(name, "world") @ c.origin
+                obj = fcl.CollisionObject(shape, fcl.Transform(T[:3, :3], T[:3, 3]))
+                least = min([least] + [_dist(obj, o) for o in obstacles])
+    assert least == pytest.approx(mods["min_collision_clearance"], abs=1e-6)
+    assert least >= paper_spec().safety_margin
