@@ -87,10 +87,16 @@ def evaluate(mapping: Mapping, variants: str, cat: Catalog, theta: np.ndarray, b
     return Combination(variants, bool(peak <= 1.0), peak, total_mass(bodies), tau, ratios)
 
 
+def _order(c: Combination) -> tuple:
+    """Sort key: feasible first by (mass, peak ratio), then infeasible by (peak ratio, mass)."""
+    if c.feasible:
+        return (0, c.mass_kg, c.peak_torque_ratio)
+    return (1, c.peak_torque_ratio, c.mass_kg)
+
+
 def rank(mapping: Mapping, cat: Catalog, theta: np.ndarray, base: np.ndarray,
          link_width: float, payload_kg: float) -> list[Combination]:
-    """Every allowed sequence, feasible first by (mass, peak ratio), then the rest by peak ratio."""
+    """Every allowed sequence evaluated at theta (N, n) [rad], in ranking order."""
     seqs = sequences(mapping.n, cat.actuators["H"].epsilon + 1, cat.actuators["L"].epsilon + 1)
     combos = [evaluate(mapping, s, cat, theta, base, link_width, payload_kg) for s in seqs]
-    return sorted(combos, key=lambda c: (not c.feasible, *((c.mass_kg, c.peak_torque_ratio)
-                                                          if c.feasible else (c.peak_torque_ratio, c.mass_kg))))
+    return sorted(combos, key=_order)

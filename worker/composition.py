@@ -24,7 +24,7 @@ from worker.catalog import Catalog, load_catalog
 from worker.combinations import Combination, rank
 from worker.kinematics import pose_matrix
 from worker.collision import build_scene
-from worker.mass_model import body_poses, build_bodies
+from worker.mass_model import body_poses, build_bodies, drawn_parts
 from worker.urdf_export import urdf_xml
 
 Progress = Callable[[float, str], None]
@@ -111,7 +111,7 @@ def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
     best = np.inf
     for P in poses:
         for T_body, body in zip(P, bodies):
-            for part in (p for p in body.parts if p.shape is not None):
+            for part in drawn_parts(body):
                 kind, dims = part.shape
                 geom = fcl.Cylinder(*dims) if kind == "cylinder" else fcl.Box(*dims)
                 T = T_body @ part.pose

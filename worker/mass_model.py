@@ -40,6 +40,8 @@ class Part:
     perpendicular_link | tool_flange | payload.  pose : (4, 4) in the body frame.
     shape : ("cylinder", (radius, length)) | ("box", (sx, sy, sz)) | None [m].
     joint : 1-based joint the part belongs to (0 for the payload).
+    drawn : whether the shape is also a visual/collision element; the casings and twist
+    unit of a joint module share its actuator's cylinder, which is drawn once.
     """
 
     kind: str
@@ -49,6 +51,7 @@ class Part:
     pose: np.ndarray
     shape: Optional[tuple]
     length: Optional[float] = None
+    drawn: bool = True
 
     def inertia(self) -> np.ndarray:
         """(3, 3) inertia [kg m^2] about the part's COM, in the body frame."""
@@ -96,6 +99,11 @@ class Body:
         return out
 
 
+def drawn_parts(body: Body) -> list[Part]:
+    """The parts of ``body`` that are visual/collision elements."""
+    return [p for p in body.parts if p.drawn and p.shape is not None]
+
+
 def joint_origin(row: np.ndarray) -> np.ndarray:
     """Tz(d) Tx(a) Rx(alpha) of a DH row (a, alpha, d): the next joint in link frame (4, 4)."""
     return dh_transform(row[0], row[1], row[2], 0.0)
@@ -114,10 +122,10 @@ def _joint_parts(cat: Catalog, v: str, joint: int, pose: np.ndarray, output: boo
     act = cat.actuators[v]
     cyl = ("cylinder", (act.diameter_m.value / 2, act.length_m.value))
     if output:
-        return [Part("output_casing", v, joint, cat.casings[v].output_mass_kg.value, pose, cyl)]
+        return [Part("output_casing", v, joint, cat.casings[v].output_mass_kg.value, pose, cyl, drawn=False)]
     return [Part("actuator", v, joint, act.mass_kg, pose, cyl),
-            Part("input_casing", v, joint, cat.casings[v].input_mass_kg.value, pose, cyl),
-            Part("twist_unit", v, joint, cat.twist_unit.mass_kg[v].value, pose, cyl)]
+            Part("input_casing", v, joint, cat.casings[v].input_mass_kg.value, pose, cyl, drawn=False),
+            Part("twist_unit", v, joint, cat.twist_unit.mass_kg[v].value, pose, cyl, drawn=False)]
 
 
 def _link_parts(cat: Catalog, v: str, joint: int, row: np.ndarray, width: float) -> list[Part]:
@@ -155,7 +163,7 @@ def build_bodies(mapping: Mapping, variants: str, cat: Catalog, link_width: floa
     tool = Body("tool", n, [Part("tool_flange", variants[-1], n, cat.tool_flange.mass_kg.value, np.eye(4), cyl)])
     if mapping.twists[-1].method != "none":
         tool.parts.append(Part("twist_unit", variants[-1], n, cat.twist_unit.mass_kg[variants[-1]].value,
-                               np.eye(4), cyl))
+                               np.eye(4), cyl, drawn=False))
     bodies.append(tool)
     payload = Body("payload", n)
     if payload_kg > 0:

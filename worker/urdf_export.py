@@ -23,7 +23,7 @@ import numpy as np
 
 from worker.catalog import Catalog
 from worker.kinematics import rpy_from_matrix
-from worker.mass_model import Body, Part, joint_origin
+from worker.mass_model import Body, Part, drawn_parts, joint_origin
 
 _COLORS = {"H": "0.25 0.25 0.28 1", "L": "0.35 0.55 0.8 1", "link": "0.8 0.8 0.82 1"}
 
@@ -55,7 +55,7 @@ def _link_xml(body: Body) -> list[str]:
                 f'      <inertia ixx="{_f(I[0, 0])}" ixy="{_f(I[0, 1])}" ixz="{_f(I[0, 2])}" '
                 f'iyy="{_f(I[1, 1])}" iyz="{_f(I[1, 2])}" izz="{_f(I[2, 2])}"/>',
                 "    </inertial>"]
-    for k, p in enumerate(q for q in body.parts if q.shape is not None):
+    for k, p in enumerate(drawn_parts(body)):
         color = "link" if p.kind.endswith("_link") else p.variant
         name = quoteattr(f"{body.name}_{p.kind}_{k}")
         out += [f"    <visual name={name}>", f"      {_origin(p.pose)}", f"      {_geometry(p)}",
