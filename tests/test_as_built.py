@@ -35,10 +35,11 @@ def test_snapping_that_breaks_the_design_is_reported_and_searched_again():
     steps = [a["step"] for a in ab.attempts]
     assert steps[0] == "snapped" and not ab.attempts[0]["feasible"]
     assert 2 <= len(steps) <= 1 + MAX_GRID_TRIALS and set(steps[1:]) == {"lengths re-optimized"}
-    offered = set(CAT.links.parallel.lengths_m.value) | {0.0}
+    mods = [0.0] + CAT.links.parallel.lengths_m.value  # up to 3 modules in series
+    offered = {round(x + y + z, 9) for x in mods for y in mods for z in mods}
     for a in ab.attempts:  # every trial is buildable: grid lengths, the snapped twists
         dh = np.array(a["dh"])
-        assert all(abs(v) in offered for v in dh[:, [0, 2]].ravel())
+        assert all(round(abs(v), 9) in offered for v in dh[:, [0, 2]].ravel())
         np.testing.assert_allclose(dh[:, 1], np.array(ab.attempts[0]["dh"])[:, 1])
     if ab.feasible:  # a grid trial repaired the design: it is the last one
         assert ab.attempts[-1]["feasible"] and not ab.evaluation["violations"]

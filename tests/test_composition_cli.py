@@ -63,8 +63,9 @@ def test_as_built_rechecked_independently(run):
     ab = result["as_built"]
     dh = np.array([[r["a"], r["alpha"], r["d"]] for r in ab["dh"]])
     cat = load_catalog()
-    offered = set(cat.links.parallel.lengths_m.value) | {0.0}
-    assert all(abs(v) in offered for v in dh[:, [0, 2]].ravel())
+    mods = [0.0] + cat.links.parallel.lengths_m.value  # up to 3 modules in series
+    offered = {round(x + y + z, 9) for x in mods for y in mods for z in mods}
+    assert all(round(abs(v), 9) in offered for v in dh[:, [0, 2]].ravel())
     for row, tw in zip(dh, ab["twists"]):
         step = 30.0 if row[0] != 0 else 10.0
         deg = np.degrees(row[1])

@@ -52,12 +52,22 @@ def test_twist_prefers_grid_values_inside_bounds():
 
 
 def test_length_snapping_to_offering():
-    offered = CAT.links.parallel.lengths_m.value
+    offered = CAT.links.parallel.lengths_m.value  # single modules
     assert snap_length(0.1848, offered) == 0.175
     assert snap_length(0.0124, offered) == 0.0   # nearer 0 than the shortest module (0.025 m)
     assert snap_length(-0.26, offered) == -0.25  # sign kept
     assert snap_length(0.61, offered) == 0.5
     assert snap_length(0.49, offered, bounds=(0.0, 0.48)) == 0.475
+    series = CAT.links.realizable("parallel")  # up to 3 modules in series
+    assert snap_length(0.61, series) == pytest.approx(0.6)
+    assert CAT.links.decompose("parallel", 0.6) == [0.5, 0.1]
+    assert CAT.links.decompose("parallel", 1.475) == [0.5, 0.5, 0.475]
+    assert snap_length(1.7, series) == pytest.approx(1.5)
+    # brute force: every sum of 1..3 offered lengths, and nothing else
+    sums = {round(x + y + z, 9) for x in offered + [0] for y in offered + [0] for z in offered + [0]} - {0.0}
+    assert {round(x, 9) for x in series} == sums
+    with pytest.raises(ValueError, match="not realizable"):
+        CAT.links.decompose("parallel", 0.0301)
 
 
 def test_units_follow_the_rules():

@@ -97,9 +97,8 @@ def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskS
     cells = [(i, c) for i, c in zip(*np.nonzero(free)) if c != 1]
     options = []
     for i, c in cells:
-        kind = cat.links.perpendicular if c == 0 else cat.links.parallel
         lo, hi = spec.bounds.a if c == 0 else spec.bounds.d
-        grid = np.asarray(kind.lengths_m.value) * np.sign(dh[i, c] or 1.0)
+        grid = cat.links.realizable("perpendicular" if c == 0 else "parallel") * np.sign(dh[i, c] or 1.0)
         grid = grid[(grid >= lo - 1e-12) & (grid <= hi + 1e-12)] if np.any((grid >= lo) & (grid <= hi)) else grid
         order = np.argsort(np.abs(grid - dh[i, c]))[:2]
         options.append(grid[order])

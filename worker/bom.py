@@ -80,7 +80,8 @@ def assembly_notes(mapping: Mapping, variants: str, cat: Catalog) -> list[dict]:
     labels = mapping.labels(variants)
     for i in range(mapping.n):
         a, _, d = mapping.dh[i]
-        links = ([f"parallel link {abs(d):.3f} m"] if d else []) + ([f"perpendicular link {abs(a):.3f} m"] if a else [])
+        links = ([f"parallel link {L:.3f} m" for L in cat.links.decompose("parallel", d)]
+                 + [f"perpendicular link {L:.3f} m" for L in cat.links.decompose("perpendicular", a)])
         twist = None if i == 0 else mapping.twists[i - 1]
         notes.append({
             "joint": i + 1, "unit": labels[i], "actuator": cat.actuators[variants[i]].model,

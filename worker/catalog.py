@@ -10,7 +10,10 @@ or the tool flange: each of those is an assumption, written in the file as
 such an object is expected (it is then not marked assumed).
 
 Link modules are offered in the lengths listed under ``links.<kind>.lengths_m``
-(default 0.025 m to 0.5 m in 0.025 m steps, an assumption).  A length is the module's
+(default 0.025 m to 0.5 m in 0.025 m steps, an assumption); a longer length is built
+from up to ``links.max_in_series`` modules bolted in series (default 3, an assumption),
+so the realizable lengths are the sums of 1..3 offered lengths (with the default
+offering: every multiple of 0.025 m up to 1.5 m), made of the fewest modules.  A length is the module's
 *effective* axis-to-axis contribution to the DH parameter it realizes (d for the
 parallel-port link, a for the perpendicular-port link).  A link module's mass is
 ``flange_pair_kg + kg_per_m * length`` for the variant of the joint it is bolted to.
@@ -23,9 +26,11 @@ from __future__ import annotations
 
 import copy
 import json
+from functools import lru_cache
 from importlib import resources
 from typing import Any, Literal, Optional
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from service.spec import format_validation_error
@@ -120,8 +125,44 @@ class LinkKind(_Model):
 
 
 class Links(_Model):
+    max_in_series: Value
     parallel: LinkKind
     perpendicular: LinkKind
+
+    def realizable(self, kind: str) -> np.ndarray:
+        """Sorted lengths [m] (> 0) that up to ``max_in_series`` modules of ``kind`` make."""
+        return np.array(sorted(_combinations(tuple(getattr(self, kind).lengths_m.value),
+                                             int(self.max_in_series.value))))
+
+    def decompose(self, kind: str, length: float) -> list[float]:
+        """The modules [m] that make ``|length|``: fewest, longest first; ValueError if none."""
+        if abs(length) < 1e-12:
+            return []
+        table = _combinations(tuple(getattr(self, kind).lengths_m.value), int(self.max_in_series.value))
+        key = min(table, key=lambda L: abs(L - abs(length)))
+        if abs(key - abs(length)) > 1e-9:
+            raise ValueError(f"length {length} m is not realizable by {kind} link modules")
+        return list(table[key])
+
+
+@lru_cache(maxsize=64)
+def _combinations(offered: tuple[float, ...], k: int) -> dict[float, tuple[float, ...]]:
+    """Every sum of 1..k offered lengths -> its modules (fewest, then longest first)."""
+    best: dict[int, tuple[float, ...]] = {}
+    level: dict[int, tuple[float, ...]] = {0: ()}
+    for _ in range(k):
+        nxt: dict[int, tuple[float, ...]] = {}
+        for s, mods in level.items():
+            for L in sorted(offered, reverse=True):
+                if mods and L > mods[-1]:
+                    continue  # modules in non-increasing order: each multiset once
+                t = s + round(L * 1e9)
+                cand = mods + (L,)
+                if t not in best and (t not in nxt or cand > nxt[t]):
+                    nxt[t] = cand
+        best.update(nxt)
+        level = nxt
+    return {t / 1e9: mods for t, mods in best.items()}
 
 
 class ToolFlange(_Model):

@@ -4,9 +4,9 @@ One body per URDF link, in chain order:
   * ``base_link`` (frame = base pose) carries joint 1's actuator, input casing and
     twist unit (the part of a joint module fixed to its parent);
   * ``link_i`` (frame F_{i-1} Rz(theta_i), i = 1..n) carries joint i's output casing at
-    its origin, the parallel link module of d_i (box centred at (0, 0, d_i / 2)), the
-    perpendicular link module of a_i (box centred at (a_i / 2, 0, d_i), rotated
-    Rx(alpha_i)) and, for i < n, joint i+1's actuator, input casing and twist unit at
+    its origin, the parallel link module(s) of d_i (boxes along z from the origin to
+    (0, 0, d_i)), the perpendicular link module(s) of a_i (boxes along x from (0, 0, d_i)
+    to (a_i, 0, d_i), rotated Rx(alpha_i)) and, for i < n, joint i+1's actuator, input casing and twist unit at
     the joint origin Tz(d_i) Tx(a_i) Rx(alpha_i);
   * ``tool`` (frame F_n) carries the tool flange (and a twist unit when the last row's
     twist needs a setting); ``payload`` (frame F_n) the ``payload_kg`` point mass.
@@ -129,17 +129,22 @@ def _joint_parts(cat: Catalog, v: str, joint: int, pose: np.ndarray, output: boo
 
 
 def _link_parts(cat: Catalog, v: str, joint: int, row: np.ndarray, width: float) -> list[Part]:
+    """The link modules of one DH row, in series along its d- then a-segment."""
     a, alpha, d = row
     out = []
-    if d != 0.0:
-        kind = cat.links.parallel
-        out.append(Part("parallel_link", v, joint, kind.mass(v, d), _translate(0, 0, d / 2),
-                        ("box", (width, width, abs(d))), abs(d)))
-    if a != 0.0:
-        R = dh_transform(0.0, alpha, 0.0, 0.0)[:3, :3]
-        kind = cat.links.perpendicular
-        out.append(Part("perpendicular_link", v, joint, kind.mass(v, a), _translate(a / 2, 0, d, R),
-                        ("box", (abs(a), width, width)), abs(a)))
+    start = 0.0
+    for L in cat.links.decompose("parallel", d):
+        zc = np.sign(d) * (start + L / 2)
+        out.append(Part("parallel_link", v, joint, cat.links.parallel.mass(v, L), _translate(0, 0, zc),
+                        ("box", (width, width, L)), L))
+        start += L
+    R = dh_transform(0.0, alpha, 0.0, 0.0)[:3, :3]
+    start = 0.0
+    for L in cat.links.decompose("perpendicular", a):
+        xc = np.sign(a) * (start + L / 2)
+        out.append(Part("perpendicular_link", v, joint, cat.links.perpendicular.mass(v, L),
+                        _translate(xc, 0, d, R), ("box", (L, width, width)), L))
+        start += L
     return out
 
 

@@ -6,7 +6,8 @@ about z_{i-1}):
 * **Link modules.** d_i is realized by a *parallel-port* link module stacked on joint
   i's output (along its axis), a_i by a *perpendicular-port* link module on joint i's
   output (along the common normal x_i).  Lengths snap to the nearest of
-  ``{0} U catalog offering`` (sign kept; a value within ``bounds`` is preferred).
+  ``{0} U realizable lengths`` (sums of up to ``links.max_in_series`` offered modules,
+  see :mod:`worker.catalog`; sign kept; a value within ``bounds`` is preferred).
 * **Twist alpha_i** (about x_i, between the axes of joints i and i+1) is realized where
   joint i+1 (or the tool, for the last row) is bolted on, following the paper's rules:
   a_i = 0 -> pivot of the casings in the twist unit's slot (``slot_step_deg`` steps);
@@ -95,9 +96,9 @@ def _nearest(x: float, grid: np.ndarray, lo: float, hi: float) -> float:
     return float(pool[np.argmin(np.abs(pool - x))])
 
 
-def snap_length(x: float, offered: Sequence[float], bounds: tuple[float, float] = (-np.inf, np.inf)) -> float:
-    """Nearest realizable length [m]: 0, or +- an offered link length."""
-    off = np.asarray(offered, dtype=float)
+def snap_length(x: float, lengths: Sequence[float], bounds: tuple[float, float] = (-np.inf, np.inf)) -> float:
+    """Nearest realizable length [m]: 0, or +- one of ``lengths`` (> 0, sorted)."""
+    off = np.asarray(lengths, dtype=float)
     grid = np.concatenate([-off[::-1], [0.0], off])
     return _nearest(float(x), grid, *bounds)
 
@@ -141,8 +142,8 @@ def map_dh(dh: np.ndarray, catalog: Catalog, bounds=None) -> Mapping:
     out = dh.copy()
     twists = []
     for i, (a, alpha, d) in enumerate(dh):
-        out[i, 0] = snap_length(a, catalog.links.perpendicular.lengths_m.value, b["a"])
-        out[i, 2] = snap_length(d, catalog.links.parallel.lengths_m.value, b["d"])
+        out[i, 0] = snap_length(a, catalog.links.realizable("perpendicular"), b["a"])
+        out[i, 2] = snap_length(d, catalog.links.realizable("parallel"), b["d"])
         tw = snap_twist(alpha, out[i, 0] != 0.0, catalog, i, b["alpha"])
         out[i, 1] = tw.angle
         twists.append(tw)
