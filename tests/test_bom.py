@@ -64,3 +64,14 @@ def test_assembly_notes(docs):
     assert notes[0]["output_links"] == ["parallel link 0.250 m"]
     assert notes[3]["twist"]["method"] == "none"
     assert fields["as_built"]["twists"] == [n["twist"] for n in notes[1:]]
+
+
+def test_no_feasible_sequence_says_so_and_still_exports_the_least_loaded():
+    spec = paper_spec(payload_kg=40.0)
+    fields, files = compose(spec, table2_synthesis())
+    mods = fields["modules"]
+    assert mods["selected"] is None and not any(c["feasible"] for c in mods["combinations"])
+    assert "no H/L sequence keeps every joint within its nominal torque" in mods["reason"]
+    least = min(mods["combinations"], key=lambda c: c["peak_torque_ratio"])
+    assert mods["exported"] == least["variants"] and json.loads(files["bom.json"])["variants"] == least["variants"]
+    assert float(ET.fromstring(files["robot.urdf"]).find("link[@name='payload']/inertial/mass").get("value")) == 40.0

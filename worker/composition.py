@@ -4,9 +4,11 @@
 re-checks it (:mod:`worker.as_built`), maps it to units (:mod:`worker.module_mapping`)
 and ranks the H/L sequences by static gravity torque at the as-built TSL joint values
 (:mod:`worker.combinations`).  ``export_artifacts`` (stage "urdf") writes
-``robot.urdf``, ``bom.json`` and ``bom.csv`` for the selected sequence; when no
-sequence is within the nominal torques there is no selection and no files, and
-``modules.reason`` says so.
+``robot.urdf``, ``bom.json`` and ``bom.csv``.  They describe the selected sequence; when
+no sequence is within the nominal torques there is no selection (``modules.selected``
+is null and ``modules.reason`` says so) and the files describe the sequence with the
+least peak torque ratio, named in ``modules.exported`` so that the arm can still be
+inspected and planned.
 """
 from __future__ import annotations
 
@@ -43,11 +45,16 @@ class Composition:
     reason: str
     collision_clearance: Optional[float] = None
 
+    @property
+    def exported(self) -> str:
+        """The sequence of the URDF and BOM: the selection, else the least peak ratio."""
+        return self.selected or self.combinations[0].variants
+
     def result_fields(self) -> dict:
         """The ``as_built`` and ``modules`` fields of ``result.json``."""
         m = self.as_built.mapping
         return {"as_built": self.as_built.to_dict(), "modules": {
-            "units": m.labels(self.selected) if self.selected else None,
+            "units": m.labels(self.exported), "exported": self.exported,
             "unit_types": m.k, "input_ports": m.ports,
             "combinations": [c.to_dict() for c in self.combinations],
             "selected": self.selected, "reason": self.reason, "ranking": RANKING,
@@ -77,7 +84,8 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
     best = next((c for c in combos if c.feasible), None)
     if best is None:
         reason = (f"no H/L sequence keeps every joint within its nominal torque; the lowest peak "
-                  f"torque ratio is {combos[0].peak_torque_ratio:.3f} ({combos[0].variants})")
+                  f"torque ratio is {combos[0].peak_torque_ratio:.3f} ({combos[0].variants}), whose "
+                  f"URDF and BOM are written for inspection only")
     else:
         reason = (f"{best.variants}: lightest feasible ({best.mass_kg:.3f} kg, peak torque ratio "
                   f"{best.peak_torque_ratio:.3f}) of {len(combos)} sequences")
@@ -96,15 +104,15 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
 
 def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
     """Least signed distance [m] from any URDF collision element (joint-module cylinders
-    and link boxes of the selected composition) to any obstacle, over the TSL joint values.
+    and link boxes of the exported composition) to any obstacle, over the TSL joint values.
 
     The synthesis guarantees clearance for the link boxes only; this says whether the
-    joint modules fit too.  None without obstacles or without a selection.
+    joint modules fit too.  None without obstacles.
     """
-    if comp.selected is None or not spec.obstacles:
+    if not spec.obstacles:
         return None
     m = comp.as_built.mapping
-    bodies = build_bodies(m, comp.selected, comp.catalog, spec.link_width, spec.payload_kg)
+    bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
     poses = body_poses(m.dh, comp.as_built.theta, _base(spec))
     obstacles = build_scene(spec).fcl_objects
     req = fcl.DistanceRequest(enable_signed_distance=True)
@@ -126,17 +134,14 @@ def robot_name(spec: TaskSpec) -> str:
 
 
 def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progress] = None) -> dict[str, str]:
-    """``robot.urdf``, ``bom.json``, ``bom.csv`` of the selected sequence ({} when none)."""
+    """``robot.urdf``, ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`."""
     progress = progress or _noop
-    if comp.selected is None:
-        progress(1.0, "no selected composition: no URDF or BOM")
-        return {}
-    m = comp.as_built.mapping
-    bodies = build_bodies(m, comp.selected, comp.catalog, spec.link_width, spec.payload_kg)
-    urdf = urdf_xml(robot_name(spec), m.dh, comp.selected, bodies, comp.catalog, _base(spec),
+    m, v = comp.as_built.mapping, comp.exported
+    bodies = build_bodies(m, v, comp.catalog, spec.link_width, spec.payload_kg)
+    urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, _base(spec),
                     tuple(spec.bounds.theta))
     progress(0.6, "URDF written; building the bill of materials")
-    bom_json, bom_csv = bom_documents(bodies, m, comp.selected, comp.catalog)
+    bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
     progress(1.0, "robot.urdf, bom.json, bom.csv")
     return {"robot.urdf": urdf, "bom.json": bom_json, "bom.csv": bom_csv}
 
