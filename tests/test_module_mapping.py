@@ -16,6 +16,7 @@ def test_table2_maps_to_H1_L4_L4():
     assert m.labels("HLL") == ["H1", "L4", "L4"]
     assert m.k == [1, 4, 4] and m.ports == ["Ip1", "Ip2", "Ip2"]
     assert [t.method for t in m.twists] == ["slot", "port", "none"]
+    assert [t.at for t in m.twists] == ["joint 2", "joint 3", "tool"]
     np.testing.assert_allclose(m.dh[:, [0, 2]], TABLE2_DH[:, [0, 2]], atol=0)  # 0.25 and 0.3 are offered
 
 

@@ -30,7 +30,7 @@ maps to k = [1, 4, 4], i.e. H1-L4-L4 with variants HLL.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -47,7 +47,8 @@ class TwistSetting:
     row : 0-based DH row; requested / angle : continuous and realized alpha [rad];
     method : "slot" | "port" | "none"; port : the input port of the next joint;
     zero_deg : the port's pivot zero (slot); slot_index : pivot in slot steps from that
-    zero; hole_index : 0..holes-1 on the port (port method).
+    zero; hole_index : 0..holes-1 on the port (port method); at : where it is set
+    ("joint k", 1-based, the joint bolted on after the row, or "tool").
     """
 
     row: int
@@ -58,6 +59,7 @@ class TwistSetting:
     zero_deg: float
     slot_index: Optional[int]
     hole_index: Optional[int]
+    at: str = ""
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -146,7 +148,7 @@ def map_dh(dh: np.ndarray, catalog: Catalog, bounds=None) -> Mapping:
         out[i, 2] = snap_length(d, catalog.links.realizable("parallel"), b["d"])
         tw = snap_twist(alpha, out[i, 0] != 0.0, catalog, i, b["alpha"])
         out[i, 1] = tw.angle
-        twists.append(tw)
+        twists.append(replace(tw, at=f"joint {i + 2}" if i + 1 < len(dh) else "tool"))
     ports = ["Ip1"] + [tw.port for tw in twists[:-1]]
     k = [(1 if p == "Ip1" else 2) + (2 if out[i, 0] != 0.0 else 0) for i, p in enumerate(ports)]
     return Mapping(out, k, ports, twists)
