@@ -24,9 +24,12 @@ def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     res = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples" / "paper_case.json"),
-                          "--out", str(out), "--quiet"], cwd=ROOT, env=env, capture_output=True, text=True,
+                          "--out", str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0, res.stderr
+    stages = [line[1:].split()[0] for line in res.stderr.splitlines() if line.startswith("[")]
+    first = [stages.index(s) for s in ("synthesis", "modules", "urdf")]  # both stages report, in order
+    assert first == sorted(first)
     return out, json.loads((out / "result.json").read_text())
 
 
