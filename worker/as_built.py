@@ -29,6 +29,7 @@ from worker.module_mapping import Mapping, map_dh
 from worker.synthesis import refine_design
 
 MAX_GRID_TRIALS = 16
+MAX_VARIED = 6
 _KEYS = ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance", "feasible", "violations")
 
 
@@ -93,15 +94,22 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
 
 
 def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskSpec) -> list[np.ndarray]:
-    """DH tables with each free length (a or d) at a grid value around it, nearest first."""
+    """DH tables with the free lengths (a or d) on the grid around them, nearest first.
+
+    The ``MAX_VARIED`` lengths farthest from the grid take either neighbour, the others
+    their nearest grid value (at most 2 ** MAX_VARIED tables).
+    """
     cells = [(i, c) for i, c in zip(*np.nonzero(free)) if c != 1]
     options = []
     for i, c in cells:
         lo, hi = spec.bounds.a if c == 0 else spec.bounds.d
         grid = cat.links.realizable("perpendicular" if c == 0 else "parallel") * np.sign(dh[i, c] or 1.0)
-        grid = grid[(grid >= lo - 1e-12) & (grid <= hi + 1e-12)] if np.any((grid >= lo) & (grid <= hi)) else grid
-        order = np.argsort(np.abs(grid - dh[i, c]))[:2]
-        options.append(grid[order])
+        inside = (grid >= lo - 1e-12) & (grid <= hi + 1e-12)
+        grid = grid[inside] if inside.any() else grid
+        options.append(grid[np.argsort(np.abs(grid - dh[i, c]))[:2]])
+    residual = [abs(o[0] - dh[i, c]) for o, (i, c) in zip(options, cells)]
+    varied = set(np.argsort(residual)[::-1][:MAX_VARIED].tolist())
+    options = [o if k in varied else o[:1] for k, o in enumerate(options)]
     out = []
     for combo in itertools.product(*options):
         cand = dh.copy()
