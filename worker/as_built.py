@@ -13,7 +13,8 @@ Steps (each is recorded in ``attempts``):
      combinations nearest the optimum first (at most ``MAX_GRID_TRIALS``), each with a
      one-start re-solve of the joint values, stopping at the first feasible one.
 The first feasible attempt is the as-built design; when none is, the best of them is
-reported with ``feasible: false`` and the violations.
+reported with ``feasible: false`` and the violations.  Re-solves use at most
+``AS_BUILT_STARTS`` multi-starts (the first start is always the given design).
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from worker.module_mapping import Mapping, map_dh
 from worker.synthesis import refine_design
 
 MAX_GRID_TRIALS = 16
+AS_BUILT_STARTS = 4  # multi-starts of each re-solve (the first start is the given design)
 MAX_VARIED = 6
 _KEYS = ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance", "feasible", "violations")
 
@@ -69,6 +71,7 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
                    scene: Scene | None = None) -> AsBuilt:
     """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check."""
     scene = scene if scene is not None else build_scene(spec)
+    spec = spec.model_copy(update={"max_starts": min(spec.max_starts, AS_BUILT_STARTS)})
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     mapping = map_dh(dh, cat, spec.bounds)
