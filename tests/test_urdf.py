@@ -53,7 +53,8 @@ def test_fk_yourdfpy_and_pinocchio_equal_dh_chain(table2):
     robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_collision_scene_graph=False)
     model = pin.buildModelFromUrdf(str(path))
     data = model.createData()
-    assert robot.actuated_joint_names == ["joint_1", "joint_2", "joint_3"] and model.nq == 3
+    assert robot.validate() and robot.actuated_joint_names == ["joint_1", "joint_2", "joint_3"]
+    assert model.nq == 3
     for q in theta:
         F = dh_chain(dh, q, base)
         robot.update_cfg(q)
