@@ -7,11 +7,12 @@ import pytest
 from worker.as_built import build_as_built
 from worker.catalog import load_catalog
 from worker.combinations import evaluate, gravity_torques, rank, sequences
+from worker.composition import compose_modules
 from worker.kinematics import pose_matrix
 from worker.mass_model import body_poses, build_bodies
 from worker.module_mapping import map_dh
 
-from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, paper_spec
+from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, paper_spec, table2_synthesis
 
 CAT = load_catalog()
 
@@ -99,3 +100,12 @@ def test_no_feasible_sequence_is_reported(table2_as_built):
     assert [c.peak_torque_ratio for c in combos] == sorted(c.peak_torque_ratio for c in combos)
     one = evaluate(ab.mapping, "HHH", CAT, ab.theta, np.eye(4), spec.link_width, 50.0)
     assert one.peak_torque_ratio > 1.0
+
+
+def test_spec_catalog_reaches_the_stage(table2_as_built):
+    spec, _ = table2_as_built
+    weak = {"name": "weak light", "actuators": {"L": {"nominal_torque_nm": 0.2}}}
+    comp = compose_modules(spec.model_copy(update={"catalog": weak}), table2_synthesis())
+    assert comp.catalog.name == "weak light" and comp.selected == "HHH"  # joint 3 alone needs > 0.3 N m
+    fields = comp.result_fields()["modules"]
+    assert fields["catalog"] == "weak light" and fields["selected"] == "HHH"
