@@ -1,0 +1,153 @@
+"""The modules and urdf stages: synthesis result -> as-built arm, H/L selection, files.
+
+``compose_modules`` (stage "modules") snaps the synthesized DH table to the catalog and
+re-checks it (:mod:`worker.as_built`), maps it to units (:mod:`worker.module_mapping`)
+and ranks the H/L sequences by static gravity torque at the as-built TSL joint values
+(:mod:`worker.combinations`).  ``export_artifacts`` (stage "urdf") writes
+``robot.urdf``, ``bom.json`` and ``bom.csv``.  They describe the selected sequence; when
+no sequence is within the nominal torques there is no selection (``modules.selected``
+is null and ``modules.reason`` says so) and the files describe the sequence with the
+least peak torque ratio, named in ``modules.exported`` so that the arm can still be
+inspected and planned.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import fcl
+import numpy as np
+
+from service.spec import TaskSpec
+from worker.as_built import AsBuilt, build_as_built
+from worker.bom import bom_documents
+from worker.catalog import Catalog, load_catalog
+from worker.combinations import Combination, rank
+from worker.kinematics import pose_matrix
+from worker.collision import build_scene
+from worker.mass_model import body_poses, build_bodies, drawn_parts
+from worker.urdf_export import urdf_xml
+
+Progress = Callable[[float, str], None]
+RANKING = ("feasible (every |static gravity torque| <= nominal torque at every TSL) first, "
+           "by least total mass, then least peak torque ratio; infeasible by peak ratio")
+
+
+@dataclass
+class Composition:
+    """Outcome of the modules stage."""
+
+    catalog: Catalog
+    as_built: AsBuilt
+    combinations: list[Combination]
+    selected: Optional[str]
+    reason: str
+    collision_clearance: Optional[float] = None
+
+    @property
+    def exported(self) -> str:
+        """The sequence of the URDF and BOM: the selection, else the least peak ratio."""
+        return self.selected or self.combinations[0].variants
+
+    def result_fields(self) -> dict:
+        """The ``as_built`` and ``modules`` fields of ``result.json``."""
+        m = self.as_built.mapping
+        return {"as_built": self.as_built.to_dict(), "modules": {
+            "units": m.labels(self.exported), "exported": self.exported,
+            "unit_types": m.k, "input_ports": m.ports,
+            "combinations": [c.to_dict() for c in self.combinations],
+            "selected": self.selected, "reason": self.reason, "ranking": RANKING,
+            "min_collision_clearance": self.collision_clearance,
+            "catalog": self.catalog.name, "catalog_assumed_values": self.catalog.assumptions()}}
+
+
+def _noop(frac: float, msg: str) -> None:
+    return None
+
+
+def _base(spec: TaskSpec) -> np.ndarray:
+    return pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+
+
+def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress] = None) -> Composition:
+    """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict."""
+    progress = progress or _noop
+    if synthesis.get("status") != "succeeded" or not synthesis.get("dh"):
+        raise ValueError("synthesis: composition needs a succeeded synthesis result with a dh table")
+    cat = load_catalog(spec.catalog)
+    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in synthesis["dh"]], dtype=float)
+    progress(0.1, "snapping the DH table to the catalog and re-solving")
+    ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat)
+    progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
+    combos = rank(ab.mapping, cat, ab.theta, _base(spec), spec.link_width, spec.payload_kg)
+    best = next((c for c in combos if c.feasible), None)
+    if best is None:
+        reason = (f"no H/L sequence keeps every joint within its nominal torque; the lowest peak "
+                  f"torque ratio is {combos[0].peak_torque_ratio:.3f} ({combos[0].variants}), whose "
+                  f"URDF and BOM are written for inspection only")
+    else:
+        reason = (f"{best.variants}: lightest feasible ({best.mass_kg:.3f} kg, peak torque ratio "
+                  f"{best.peak_torque_ratio:.3f}) of {len(combos)} sequences")
+    if not ab.feasible:
+        reason += "; the as-built design does not meet the task: " + "; ".join(ab.evaluation["violations"])
+    comp = Composition(cat, ab, combos, best.variants if best else None, reason)
+    progress(0.85, "clearance of the joint modules")
+    comp.collision_clearance = collision_clearance(spec, comp)
+    if comp.collision_clearance is not None and comp.collision_clearance < spec.safety_margin:
+        comp.reason += (f"; warning: the URDF collision geometry (joint-module cylinders included) comes "
+                        f"within {comp.collision_clearance:.4f} m of an obstacle (< safety margin "
+                        f"{spec.safety_margin} m); the synthesis checks the link boxes only")
+    progress(1.0, comp.reason)
+    return comp
+
+
+def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
+    """Least signed distance [m] from any URDF collision element (joint-module cylinders
+    and link boxes of the exported composition) to any obstacle, over the TSL joint values.
+
+    The synthesis guarantees clearance for the link boxes only; this says whether the
+    joint modules fit too.  None without obstacles.
+    """
+    if not spec.obstacles:
+        return None
+    m = comp.as_built.mapping
+    bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
+    poses = body_poses(m.dh, comp.as_built.theta, _base(spec))
+    obstacles = build_scene(spec).fcl_objects
+    req = fcl.DistanceRequest(enable_signed_distance=True)
+    best = np.inf
+    for P in poses:
+        for T_body, body in zip(P, bodies):
+            for part in drawn_parts(body):
+                kind, dims = part.shape
+                geom = fcl.Cylinder(*dims) if kind == "cylinder" else fcl.Box(*dims)
+                T = T_body @ part.pose
+                obj = fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3]))
+                best = min([best] + [fcl.distance(obj, o, req, fcl.DistanceResult()) for o in obstacles])
+    return float(best)
+
+
+def robot_name(spec: TaskSpec) -> str:
+    slug = re.sub(r"[^A-Za-z0-9_]+", "_", spec.name or "arm").strip("_") or "arm"
+    return f"modsynth_{slug}"
+
+
+def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progress] = None) -> dict[str, str]:
+    """``robot.urdf``, ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`."""
+    progress = progress or _noop
+    m, v = comp.as_built.mapping, comp.exported
+    bodies = build_bodies(m, v, comp.catalog, spec.link_width, spec.payload_kg)
+    urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, _base(spec),
+                    tuple(spec.bounds.theta))
+    progress(0.6, "URDF written; building the bill of materials")
+    bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
+    progress(1.0, "robot.urdf, bom.json, bom.csv")
+    return {"robot.urdf": urdf, "bom.json": bom_json, "bom.csv": bom_csv}
+
+
+def compose(spec: TaskSpec, synthesis: dict, progress_modules: Optional[Progress] = None,
+            progress_urdf: Optional[Progress] = None) -> tuple[dict, dict[str, str]]:
+    """Both stages: (``as_built`` + ``modules`` result fields, artifacts)."""
+    comp = compose_modules(spec, synthesis, progress_modules)
+    return comp.result_fields(), export_artifacts(spec, comp, progress_urdf)
