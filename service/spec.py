@@ -182,6 +182,18 @@ class TaskSpec(_Model):
             raise ValueError(f"must be finite, got {v}")
         return v
 
+    @field_validator("catalog")
+    @classmethod
+    def _check_catalog(cls, v: Optional[dict]) -> Optional[dict]:
+        if v:
+            from service.catalog import load_catalog  # late: catalog.py imports this module
+
+            try:
+                load_catalog(v)
+            except ValueError as e:
+                raise ValueError(str(e).removeprefix("catalog.")) from None
+        return v
+
     @field_validator("dof_candidates")
     @classmethod
     def _check_candidates(cls, v: list[int]) -> list[int]:

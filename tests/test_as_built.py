@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from worker.as_built import MAX_GRID_TRIALS, build_as_built
-from worker.catalog import load_catalog
+from service.catalog import load_catalog
 from worker.composition import compose_modules
 
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, dh_chain, paper_spec

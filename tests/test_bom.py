@@ -6,7 +6,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from worker.catalog import load_catalog
+from service.catalog import load_catalog
 from worker.composition import compose
 
 from tests.modules_helpers import paper_spec, table2_synthesis

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from worker.as_built import build_as_built
-from worker.catalog import load_catalog
+from service.catalog import load_catalog
 from worker.combinations import evaluate, gravity_torques, rank, sequences
 from worker.composition import compose_modules
 from worker.kinematics import pose_matrix

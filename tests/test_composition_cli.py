@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from worker.catalog import load_catalog
+from service.catalog import load_catalog
 
 from tests.modules_helpers import ROOT, dh_chain, paper_spec
 

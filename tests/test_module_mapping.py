@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from service.spec import Bounds
-from worker.catalog import load_catalog
+from service.catalog import load_catalog
 from worker.module_mapping import map_dh, snap_length, snap_twist
 
 from tests.modules_helpers import TABLE2_DH

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.spec import TaskSpec
-from worker.catalog import Catalog
+from service.catalog import Catalog
 from worker.collision import Scene, build_scene
 from worker.module_mapping import Mapping, map_dh
 from worker.synthesis import refine_design

@@ -15,7 +15,7 @@ import json
 
 import numpy as np
 
-from worker.catalog import Catalog
+from service.catalog import Catalog
 from worker.mass_model import Body, Part
 from worker.module_mapping import Mapping, TwistSetting
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from worker.catalog import Catalog
+from service.catalog import Catalog
 from worker.mass_model import Body, body_poses, build_bodies, total_mass
 from worker.module_mapping import Mapping
 

@@ -22,7 +22,7 @@ import numpy as np
 from service.spec import TaskSpec
 from worker.as_built import AsBuilt, build_as_built
 from worker.bom import bom_documents
-from worker.catalog import Catalog, load_catalog
+from service.catalog import Catalog, load_catalog
 from worker.combinations import Combination, rank
 from worker.kinematics import pose_matrix
 from worker.collision import build_scene

@@ -27,7 +27,7 @@ from typing import Optional
 
 import numpy as np
 
-from worker.catalog import Catalog
+from service.catalog import Catalog
 from worker.kinematics import dh_transform, forward_kinematics
 from worker.module_mapping import Mapping
 

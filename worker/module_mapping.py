@@ -7,7 +7,7 @@ about z_{i-1}):
   i's output (along its axis), a_i by a *perpendicular-port* link module on joint i's
   output (along the common normal x_i).  Lengths snap to the nearest of
   ``{0} U realizable lengths`` (sums of up to ``links.max_in_series`` offered modules,
-  see :mod:`worker.catalog`; sign kept; a value within ``bounds`` is preferred).
+  see :mod:`service.catalog`; sign kept; a value within ``bounds`` is preferred).
 * **Twist alpha_i** (about x_i, between the axes of joints i and i+1) is realized where
   joint i+1 (or the tool, for the last row) is bolted on, following the paper's rules:
   a_i = 0 -> pivot of the casings in the twist unit's slot (``slot_step_deg`` steps);
@@ -35,7 +35,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from worker.catalog import Catalog
+from service.catalog import Catalog
 
 PIVOT_SWITCH = np.pi / 4  # [rad]: |alpha| above this pivots from Ip2's zero
 

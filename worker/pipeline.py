@@ -38,9 +38,6 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
                should_cancel: Optional[CancelFn] = None) -> DesignOutput:
     """Run every stage on ``spec``; later stages run only on a feasible design."""
     from worker import composition, synthesis
-    from worker.catalog import load_catalog
-
-    load_catalog(spec.catalog)  # a bad custom catalog fails before the synthesis (ValueError)
 
     def report(stage: str) -> Callable[[float, str], None]:
         def f(frac: float, msg: str) -> None:

@@ -21,7 +21,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from worker.catalog import Catalog
+from service.catalog import Catalog
 from worker.kinematics import rpy_from_matrix
 from worker.mass_model import Body, Part, drawn_parts, joint_origin
 

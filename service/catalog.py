@@ -1,6 +1,6 @@
 """The module catalog: actuators, casings, twist unit, link modules, tool flange.
 
-The default catalog ships as ``worker/data/catalog.json``.  It holds the paper's
+The default catalog ships as ``service/data/catalog.json`` (the contract: the service serves it at GET /modules, the worker stages use it).  It holds the paper's
 Table 1 exactly (KA-75+ for the Heavy variant ``H``, KA-58 for the Light variant ``L``)
 and the twist-unit resolutions of the paper's section 3 (pivot slot in 10 deg steps
 within +-90 deg; two orthogonal ports Ip1 and Ip2 with 12 holes at 30 deg).  The
@@ -212,7 +212,7 @@ def _collect_assumed(node: Any, path: str, out: list[str]) -> None:
 
 def default_catalog_dict() -> dict:
     """The shipped catalog as a plain dict (a fresh copy)."""
-    text = resources.files("worker").joinpath("data/catalog.json").read_text()
+    text = resources.files("service").joinpath("data/catalog.json").read_text()
     return json.loads(text)
 
 
