@@ -6,7 +6,9 @@ rpy (fixed axes X, then Y, then Z).
 
 Documented limits (a spec beyond them is rejected, naming the field):
 ``MAX_TASK_LOCATIONS`` locations, ``MAX_OBSTACLES`` obstacles,
-``MAX_MESH_VERTICES`` / ``MAX_MESH_FACES`` per mesh and ``MAX_DOF`` joints.
+``MAX_MESH_VERTICES`` / ``MAX_MESH_FACES`` per mesh, ``MAX_DOF`` joints, and at most
+``MAX_TSL_OBSTACLE_PAIRS`` (task location, obstacle) pairs, which bounds the number of
+clearance constraints of the synthesis.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ MAX_OBSTACLES = 200
 MAX_MESH_VERTICES = 50_000
 MAX_MESH_FACES = 100_000
 MAX_DOF = 12
+MAX_TSL_OBSTACLE_PAIRS = 2000  # len(task_locations) * len(obstacles): bounds the constraint count
 
 PI = math.pi
 
@@ -204,6 +207,15 @@ class TaskSpec(_Model):
         if any(b <= a for a, b in zip(v, v[1:])):
             raise ValueError(f"DoF candidates must be sorted and unique, got {v}")
         return v
+
+    @model_validator(mode="after")
+    def _check_size(self) -> "TaskSpec":
+        pairs = len(self.task_locations) * len(self.obstacles)
+        if pairs > MAX_TSL_OBSTACLE_PAIRS:
+            raise ValueError(
+                f"obstacles: {len(self.task_locations)} task locations x {len(self.obstacles)} obstacles = "
+                f"{pairs} exceeds {MAX_TSL_OBSTACLE_PAIRS}; merge obstacles into meshes")
+        return self
 
     def tolerances(self) -> tuple[list[float], list[float]]:
         """Per-TSL (position [m], orientation [rad]) tolerances with defaults applied."""

@@ -56,6 +56,12 @@ def test_bad_input_names_field(mutate, field):
     assert msg.split(":")[0].startswith(field), msg
 
 
+def test_too_many_tsl_obstacle_pairs():
+    d = {"task_locations": [{"position": [0, 0, 0.1]}] * 50,
+         "obstacles": [{"type": "box", "size": [0.1] * 3}] * 41}
+    assert "obstacles: 50 task locations x 41 obstacles" in err(d)
+
+
 def test_faces_message_names_the_vertex():
     d = base()
     d["obstacles"] = [{"type": "mesh", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "faces": [[0, 1, 7]]}]
