@@ -6,7 +6,9 @@ rpy (fixed axes X, then Y, then Z).
 
 Documented limits (a spec beyond them is rejected, naming the field):
 ``MAX_TASK_LOCATIONS`` locations, ``MAX_OBSTACLES`` obstacles,
-``MAX_MESH_VERTICES`` / ``MAX_MESH_FACES`` per mesh and ``MAX_DOF`` joints.
+``MAX_MESH_VERTICES`` / ``MAX_MESH_FACES`` per mesh, ``MAX_DOF`` joints, and at most
+``MAX_TSL_OBSTACLE_PAIRS`` (task location, obstacle) pairs, which bounds the number of
+clearance constraints of the synthesis.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ MAX_OBSTACLES = 200
 MAX_MESH_VERTICES = 50_000
 MAX_MESH_FACES = 100_000
 MAX_DOF = 12
+MAX_TSL_OBSTACLE_PAIRS = 2000  # len(task_locations) * len(obstacles): bounds the constraint count
 
 PI = math.pi
 
@@ -170,7 +173,7 @@ class TaskSpec(_Model):
     orientation_tolerance: float = Field(default=0.0175, gt=0)
     payload_kg: float = Field(default=0.0, ge=0, le=1000.0)
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
-    max_starts: int = Field(default=24, ge=1, le=1000, description="multi-starts per DoF candidate")
+    max_starts: int = Field(default=64, ge=1, le=1000, description="multi-starts per DoF candidate")
     time_limit_s: float = Field(default=600.0, gt=0, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
 
@@ -180,6 +183,18 @@ class TaskSpec(_Model):
     def _check_finite(cls, v: float) -> float:
         if not math.isfinite(v):
             raise ValueError(f"must be finite, got {v}")
+        return v
+
+    @field_validator("catalog")
+    @classmethod
+    def _check_catalog(cls, v: Optional[dict]) -> Optional[dict]:
+        if v:
+            from service.catalog import load_catalog  # late: catalog.py imports this module
+
+            try:
+                load_catalog(v)
+            except ValueError as e:
+                raise ValueError(str(e).removeprefix("catalog.")) from None
         return v
 
     @field_validator("dof_candidates")
@@ -192,6 +207,15 @@ class TaskSpec(_Model):
         if any(b <= a for a, b in zip(v, v[1:])):
             raise ValueError(f"DoF candidates must be sorted and unique, got {v}")
         return v
+
+    @model_validator(mode="after")
+    def _check_size(self) -> "TaskSpec":
+        pairs = len(self.task_locations) * len(self.obstacles)
+        if pairs > MAX_TSL_OBSTACLE_PAIRS:
+            raise ValueError(
+                f"obstacles: {len(self.task_locations)} task locations x {len(self.obstacles)} obstacles = "
+                f"{pairs} exceeds {MAX_TSL_OBSTACLE_PAIRS}; merge obstacles into meshes")
+        return self
 
     def tolerances(self) -> tuple[list[float], list[float]]:
         """Per-TSL (position [m], orientation [rad]) tolerances with defaults applied."""
