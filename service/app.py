@@ -6,7 +6,6 @@ declares its errors in ``responses=`` so they are part of the OpenAPI contract.
 """
 from __future__ import annotations
 
-import json
 from contextlib import asynccontextmanager
 from datetime import datetime, timezone
 from typing import Annotated, Any, AsyncIterator, Literal, Optional
@@ -18,6 +17,7 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service.catalog import default_catalog_dict
 from service.jobs import Job, JobStatus
 from service.settings import Settings
 from service.spec import TaskSpec
@@ -83,11 +83,6 @@ class Conflict(ServiceError):
 
     status_code, code = 409, "conflict"
 
-
-class CatalogUnavailable(ServiceError):
-    """the module catalog file is missing"""
-
-    status_code, code = 503, "catalog_unavailable"
 
 
 def _errors(*classes: type[ServiceError]) -> dict[int | str, dict[str, Any]]:
@@ -406,14 +401,10 @@ def _routes(app: FastAPI) -> None:
             raise Conflict(f"job {job_id} already ended {job.status.value}")
         return job_view(job)
 
-    @app.get("/modules", response_model=dict[str, Any], tags=["catalog"],
-             responses=_errors(CatalogUnavailable))
-    def get_modules(settings: SettingsDep) -> dict[str, Any]:
-        """The default module catalog (used when a spec has no ``catalog``)."""
-        try:
-            return json.loads(settings.catalog_path.read_text())
-        except FileNotFoundError:
-            raise CatalogUnavailable(f"module catalog not found at {settings.catalog_path}")
+    @app.get("/modules", response_model=dict[str, Any], tags=["catalog"])
+    def get_modules() -> dict[str, Any]:
+        """The default module catalog (a spec's ``catalog`` is deep-merged over it)."""
+        return default_catalog_dict()
 
     @app.get("/healthz", response_model=Health, tags=["ops"])
     def healthz() -> Health:

@@ -12,17 +12,12 @@ from typing import Optional
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-#: the default module catalog written by the module-mapping stage (read as a file:
-#: the service does not import the worker's stages)
-DEFAULT_CATALOG = Path(__file__).resolve().parent.parent / "worker" / "data" / "catalog.json"
-
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="MODSYNTH_", extra="ignore")
 
     data_dir: Path = Path("./data")
     database_url: Optional[str] = None
-    catalog_path: Path = DEFAULT_CATALOG
     max_body_bytes: int = Field(default=8 * 1024 * 1024, gt=0, description="413 above this")
     max_attempts: int = Field(default=3, ge=1)
     lease_s: float = Field(default=30.0, gt=0, description="a job whose lease is older is re-queued")

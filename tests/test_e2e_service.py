@@ -6,14 +6,15 @@ from __future__ import annotations
 import csv
 import io
 import json
-import xml.etree.ElementTree as ET
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
+import yourdfpy
 
 from service.spec import TaskSpec
-from service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
+from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
 from worker.kinematics import forward_kinematics, pose_matrix
 
 DOWNLOADS = {"robot.urdf": ("/urdf", "application/xml"), "bom.json": ("/bom?format=json", "application/json"),
@@ -36,17 +37,38 @@ def check_result(result: dict) -> None:
     assert result["min_obstacle_clearance"] >= spec.safety_margin - 1e-9
 
 
-def check_artifact(name: str, text: str, result: dict) -> None:
-    if name == "robot.urdf":
-        root = ET.fromstring(text)
-        assert root.tag == "robot"
-        revolute = [j for j in root.iter("joint") if j.get("type") == "revolute"]
-        assert len(revolute) == result["dof"]
-    elif name == "bom.csv":
-        rows = list(csv.reader(io.StringIO(text)))
-        assert len(rows) >= 2 and all(len(r) == len(rows[0]) for r in rows)
-    else:
-        assert json.loads(text)
+def check_urdf_reaches(text: str, result: dict, tmp: Path) -> None:
+    """yourdfpy FK of the downloaded URDF at the as-built joint values reaches every TSL."""
+    path = tmp / "robot.urdf"
+    path.write_text(text)
+    if shutil.which("check_urdf"):
+        proc = subprocess.run(["check_urdf", str(path)], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
+    built = result.get("as_built") or result
+    assert len(robot.actuated_joint_names) == len(built["dh"])
+    spec = TaskSpec.model_validate(PAPER_SPEC)
+    pos_tol, _ = spec.tolerances()
+    for q, tsl, tol, err in zip(built["joint_values"], spec.task_locations, pos_tol, built["tsl_errors"]):
+        robot.update_cfg(np.asarray(q))
+        tip = robot.get_transform("tool", robot.base_link)[:3, 3]
+        miss = np.linalg.norm(tip - np.asarray(tsl.position))
+        assert miss <= tol + 1e-9
+        np.testing.assert_allclose(miss, err["position"], atol=1e-6)
+
+
+def check_bom(bom_json: str, bom_csv: str, result: dict) -> None:
+    """The two BOM formats list the same parts, and the masses add up to the selection's."""
+    doc = json.loads(bom_json)
+    rows = list(csv.DictReader(io.StringIO(bom_csv)))
+    assert [(r["part"], int(r["quantity"])) for r in rows] == [(p["part"], p["quantity"]) for p in doc["parts"]]
+    total = sum(float(r["total_mass_kg"]) for r in rows)
+    np.testing.assert_allclose(total, doc["total_mass_kg"], rtol=1e-9)
+    modules = result.get("modules")
+    if modules:
+        chosen = [c for c in modules["combinations"] if c["variants"] == modules["selected"]]
+        np.testing.assert_allclose(total, chosen[0]["mass_kg"], rtol=1e-9)
+        assert doc["variants"] == modules["selected"]
 
 
 def stop_serve(c, worker_id: str) -> None:
@@ -69,6 +91,7 @@ def run_paper_case(c) -> dict:
     # the pipeline's stages decide which artifacts exist; each one stored is checked, each
     # one missing must be a clear 404
     assert set(design["artifacts"]) <= set(DOWNLOADS), design["artifacts"]
+    files = {}
     for name in DOWNLOADS:
         path, media = DOWNLOADS[name]
         r = c.http.get(f"/designs/{accepted['id']}{path}")
@@ -77,7 +100,14 @@ def run_paper_case(c) -> dict:
             continue
         assert r.status_code == 200 and r.headers["content-type"].startswith(media)
         assert f'filename="{accepted["id"]}-{name}"' in r.headers["content-disposition"]
-        check_artifact(name, r.text, design["result"])
+        files[name] = r.text
+    result = design["result"]
+    if "robot.urdf" in files:
+        check_urdf_reaches(files["robot.urdf"], result, c.tmp)
+    if "bom.json" in files or "bom.csv" in files:
+        check_bom(files["bom.json"], files["bom.csv"], result)
+    if "paths.json" in files:
+        assert json.loads(files["paths.json"])
     return design
 
 

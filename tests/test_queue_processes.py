@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from service.store import Store
-from service_harness import (MEDIUM_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
+from tests.service_harness import (MEDIUM_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
                              wait_for)
 
 #: unreachable first TSL: every multi-start fails fast (~0.25 s each, progress after each),

@@ -10,7 +10,7 @@ import pytest
 from service.jobs import JobStatus
 from service.retry import HandedBack
 from service.store import Store
-from service_harness import TINY_SPEC, db_url  # noqa: F401  (fixture)
+from tests.service_harness import TINY_SPEC, db_url  # noqa: F401  (fixture)
 
 RESULT = {"status": "succeeded", "dof": 2}
 

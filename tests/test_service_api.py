@@ -9,7 +9,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.settings import Settings
-from service_harness import TINY_SPEC
+from tests.service_harness import TINY_SPEC
 
 
 @pytest.fixture
@@ -115,12 +115,10 @@ def test_designs_are_paginated_newest_first(client: TestClient) -> None:
 
 def test_healthz_and_modules(client: TestClient) -> None:
     assert client.get("/healthz").json() == {"status": "ok"}
-    catalog = Settings().catalog_path
+    shipped = json.loads((Path(__file__).resolve().parent.parent / "service/data/catalog.json").read_text())
     r = client.get("/modules")
-    if catalog.exists():
-        assert r.status_code == 200 and r.json() == json.loads(catalog.read_text())
-    else:
-        assert_error(r, 503, "catalog_unavailable")
+    assert r.status_code == 200 and r.json() == shipped
+    assert {"H", "L"} <= set(r.json()["actuators"])
 
 
 def test_service_does_not_import_worker_stages() -> None:
