@@ -8,7 +8,6 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import pytest
 
 from service.store import Store
 from tests.service_harness import (MEDIUM_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401

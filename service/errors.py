@@ -1,0 +1,108 @@
+"""Errors of the HTTP edge: one base class, one response shape, one set of handlers.
+
+Each :class:`ServiceError` subclass has an HTTP status and a stable ``code``; routes
+declare the ones they raise with :func:`responses` so they are in the OpenAPI document.
+"""
+from __future__ import annotations
+
+from typing import Any, Optional
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+
+class FieldError(BaseModel):
+    field: str = Field(description="dotted path of the offending field, e.g. task_locations.0.position")
+    message: str
+
+
+class ErrorBody(BaseModel):
+    """The one shape of every error response."""
+
+    code: str = Field(description="stable machine-readable error code")
+    message: str
+    fields: list[FieldError] = Field(default_factory=list)
+
+
+class ServiceError(Exception):
+    """The base of every error: an HTTP status and a stable ``code``."""
+
+    status_code = 500
+    code = "internal_error"
+
+    def __init__(self, message: str, fields: Optional[list[FieldError]] = None):
+        super().__init__(message)
+        self.message, self.fields = message, fields or []
+
+    def response(self) -> JSONResponse:
+        body = ErrorBody(code=self.code, message=self.message, fields=self.fields)
+        return JSONResponse(body.model_dump(), status_code=self.status_code)
+
+
+class NotFound(ServiceError):
+    """unknown id"""
+
+    status_code, code = 404, "not_found"
+
+
+class ArtifactNotReady(ServiceError):
+    """unknown id, or the artifact does not exist (yet)"""
+
+    status_code, code = 404, "artifact_not_available"
+
+
+class InvalidRequest(ServiceError):
+    """invalid request; `fields` names each offending field"""
+
+    status_code, code = 422, "invalid_request"
+
+
+class BodyTooLarge(ServiceError):
+    """request body over the configured limit"""
+
+    status_code, code = 413, "body_too_large"
+
+
+class Conflict(ServiceError):
+    """the request conflicts with the resource's state"""
+
+    status_code, code = 409, "conflict"
+
+
+
+def responses(*classes: type[ServiceError]) -> dict[int | str, dict[str, Any]]:
+    return {c.status_code: {"model": ErrorBody, "description": c.__doc__} for c in classes}
+
+
+
+
+
+def _field_errors(exc: RequestValidationError) -> list[FieldError]:
+    out = []
+    for e in exc.errors():
+        loc = [str(p) for p in e.get("loc", ())]
+        if loc and loc[0] == "body":
+            loc = loc[1:]
+        out.append(FieldError(field=".".join(loc) or "(body)", message=e.get("msg", "invalid")))
+    return out
+
+
+def install_handlers(app: FastAPI) -> None:
+    @app.exception_handler(ServiceError)
+    async def _service_error(_req: Request, exc: ServiceError) -> JSONResponse:
+        return exc.response()
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(_req: Request, exc: RequestValidationError) -> JSONResponse:
+        fields = _field_errors(exc)
+        msg = "; ".join(f"{f.field}: {f.message}" for f in fields)
+        return InvalidRequest(f"invalid request: {msg}", fields).response()
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_req: Request, exc: StarletteHTTPException) -> JSONResponse:
+        err = ServiceError(str(exc.detail))
+        err.status_code, err.code = exc.status_code, f"http_{exc.status_code}"
+        return err.response()
