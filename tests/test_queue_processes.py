@@ -10,7 +10,7 @@ from pathlib import Path
 
 
 from service.store import Store
-from tests.service_harness import (MEDIUM_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
+from tests.service_harness import (MEDIUM_SPEC, PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
                              wait_for)
 
 #: unreachable first TSL: every multi-start fails fast (~0.25 s each, progress after each),
@@ -112,6 +112,21 @@ def test_cancel_a_queued_and_a_running_job(cluster_factory, tmp_path: Path) -> N
     assert done["status"] == "cancelled" and time.monotonic() - t0 < 5, done
     time.sleep(1)  # the worker lives on and never runs the cancelled queued job
     assert worker.poll() is None and c.job(queued["job_id"])["attempts"] == 0
+
+
+def test_cancel_interrupts_a_stage_between_its_progress_reports(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
+    """A 5-DoF multi-start of the paper case runs seconds without a progress report: the
+    worker interrupts it rather than waiting for the next report."""
+    c = cluster_factory(f"sqlite:///{tmp_path / 'interrupt.db'}")
+    c.start_api()
+    c.start_worker()
+    job = c.submit({**PAPER_SPEC, "dof_candidates": [5]})
+    wait_for(lambda: c.job(job["job_id"])["stage"] == "synthesis", 30, "the synthesis stage to start")
+    t0 = time.monotonic()
+    c.http.post(job["links"]["cancel"])
+    done = c.wait_status(job["job_id"], DONE, 10)
+    assert done["status"] == "cancelled" and time.monotonic() - t0 < 3, done
+    assert "interrupted mid-stage" in done["error"], done
 
 
 def test_sigterm_lets_a_running_job_finish_within_grace(cluster_factory, tmp_path: Path) -> None:  # noqa: F811

@@ -10,6 +10,12 @@ when
   the attempt is abandoned; any write it tried would be rejected by the lease token;
 - SIGTERM arrived and the grace period ran out -> the job is handed back (re-queued).
 
+A stage may go seconds between progress reports (one multi-start of a large arm), so
+the heartbeat thread does not wait for the next report: once the job must stop, it
+interrupts the pipeline with SIGUSR1, whose handler raises :class:`Interrupted` (a
+``BaseException``, so a stage's ``except Exception`` cannot swallow it) in the main
+thread at its next bytecode, i.e. as soon as the current C call returns.
+
 On SIGTERM the worker claims nothing more; a job that finishes within ``grace_s`` is
 stored normally.  The worker lowers its own CPU priority (``os.nice``) so the API keeps
 answering while designs compute.
@@ -22,24 +28,32 @@ import signal
 import socket
 import threading
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 from service.jobs import Job
 from service.retry import HandedBack
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Store
-from worker.pipeline import STAGES, Cancelled, run_design
+from worker.pipeline import STAGES, Cancelled, DesignOutput, run_design
 
 log = logging.getLogger("modsynth.worker")
+
+INTERRUPT_SIGNAL = signal.SIGUSR1
+
+
+class Interrupted(BaseException):
+    """Raised in the pipeline by the interrupt signal when its job must stop."""
 
 
 class Lease(threading.Thread):
     """Renews one job's lease and reports its progress until :meth:`release`."""
 
-    def __init__(self, store: Store, job: Job, settings: Settings):
+    def __init__(self, store: Store, job: Job, settings: Settings,
+                 must_stop: Callable[[], bool], interrupt: Callable[[], None]):
         super().__init__(name=f"lease-{job.id[:8]}", daemon=True)
         self.store, self.job, self.settings = store, job, settings
+        self.must_stop, self.interrupt = must_stop, interrupt
         self.stage: Optional[str] = None
         self.progress = 0.0
         self.lost = False
@@ -64,8 +78,10 @@ class Lease(threading.Thread):
                 continue
             last_ok = time.monotonic()
             self.cancel_requested = beat.cancel_requested
-            if not beat.held:
-                self.lost = True
+            self.lost = not beat.held
+            if self.must_stop():
+                self.interrupt()
+            if self.lost:
                 return
 
     def release(self) -> None:
@@ -81,6 +97,21 @@ class Worker:
         self.id = worker_id or f"{socket.gethostname()}:{os.getpid()}"
         self.stop_deadline: Optional[float] = None  # monotonic time; set by SIGTERM
         self._wake = threading.Event()
+        self._interruptible = False  # True only while the main thread runs the pipeline
+
+    def install_signals(self) -> None:
+        """SIGTERM/SIGINT stop the worker; the interrupt signal stops the running pipeline."""
+        signal.signal(signal.SIGTERM, self.request_stop)
+        signal.signal(signal.SIGINT, self.request_stop)
+        signal.signal(INTERRUPT_SIGNAL, self._on_interrupt)
+
+    def _on_interrupt(self, *_args: object) -> None:
+        if self._interruptible:
+            raise Interrupted("interrupted mid-stage")
+
+    def _interrupt(self) -> None:
+        if self._interruptible and threading.current_thread() is not threading.main_thread():
+            signal.pthread_kill(threading.main_thread().ident, INTERRUPT_SIGNAL)
 
     def request_stop(self, *_args: object) -> None:
         """SIGTERM/SIGINT: claim nothing more; a running job has ``grace_s`` to finish."""
@@ -103,7 +134,7 @@ class Worker:
 
     def run_job(self, job: Job) -> None:
         log.info("worker %s runs job %s (attempt %d)", self.id, job.id, job.attempts)
-        lease = Lease(self.store, job, self.settings)
+        lease = Lease(self.store, job, self.settings, lambda: self._must_stop(lease), self._interrupt)
         lease.start()
         try:
             self._run(job, lease)
@@ -113,15 +144,21 @@ class Worker:
     def _grace_over(self) -> bool:
         return self.stop_deadline is not None and time.monotonic() > self.stop_deadline
 
-    def _run(self, job: Job, lease: Lease) -> None:
-        def should_cancel() -> bool:
-            return lease.lost or lease.cancel_requested or self._grace_over()
+    def _must_stop(self, lease: Lease) -> bool:
+        return lease.lost or lease.cancel_requested or self._grace_over()
 
+    def _pipeline(self, spec: TaskSpec, lease: Lease) -> DesignOutput:
+        self._interruptible = True
+        try:
+            return run_design(spec, progress=lease.report, should_cancel=lambda: self._must_stop(lease))
+        finally:
+            self._interruptible = False
+
+    def _run(self, job: Job, lease: Lease) -> None:
         try:
             design = self.store.get_design(job.design_id)
-            spec = TaskSpec.model_validate(design.spec if design else None)
-            out = run_design(spec, progress=lease.report, should_cancel=should_cancel)
-        except Cancelled as e:
+            out = self._pipeline(TaskSpec.model_validate(design.spec if design else None), lease)
+        except (Cancelled, Interrupted) as e:
             return self._stopped(job, lease, str(e))
         except Exception as e:
             log.exception("job %s raised", job.id)
@@ -148,8 +185,7 @@ def run_worker(settings: Settings) -> int:
         os.nice(settings.worker_nice)
     store = Store.open(settings.url())
     worker = Worker(store, settings)
-    signal.signal(signal.SIGTERM, worker.request_stop)
-    signal.signal(signal.SIGINT, worker.request_stop)
+    worker.install_signals()
     try:
         worker.run()
     finally:
