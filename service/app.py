@@ -16,8 +16,8 @@ from service.catalog import default_catalog_dict
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, InvalidRequest, NotFound,
                             install_handlers, responses)
 from service.jobs import Job, JobStatus
-from service.schemas import (Accepted, DesignItem, DesignPage, DesignView, Health, JobView,
-                             design_view, job_view, links, timestamp)
+from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, design_item,
+                             design_view, job_view, links)
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
@@ -129,7 +129,7 @@ def submit_design(spec: TaskSpec, store: StoreDep, settings: SettingsDep, respon
         if d.spec_hash != spec_hash(body):
             raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different spec")
         response.status_code = 200
-    return Accepted(id=d.id, job_id=d.job.id, status=d.job.status, links=links(d))
+    return Accepted(id=d.id, job_id=d.job.id, status=d.job.status, links=links(d.id, d.job.id))
 
 
 @designs.get("/designs", response_model=DesignPage, responses=responses(InvalidRequest))
@@ -137,8 +137,7 @@ def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 2
                  offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> DesignPage:
     """Designs, newest first."""
     page, total = store.list_designs(limit, offset)
-    items = [DesignItem(id=d.id, name=d.name, created_at=timestamp(d.created_at), status=d.job.status,
-                        links=links(d)) for d in page]
+    items = [design_item(d) for d in page]
     nxt = f"/designs?limit={limit}&offset={offset + limit}" if offset + limit < total else None
     return DesignPage(items=items, total=total, limit=limit, offset=offset, next=nxt)
 

@@ -7,7 +7,7 @@ from typing import Any, Literal, Optional
 from pydantic import BaseModel, Field
 
 from service.jobs import Job, JobStatus
-from service.store import Design
+from service.store import Design, DesignSummary
 
 
 class Links(BaseModel):
@@ -86,9 +86,9 @@ def timestamp(t: Optional[float]) -> Optional[datetime]:
     return None if t is None else datetime.fromtimestamp(t, timezone.utc)
 
 
-def links(d: Design) -> Links:
-    base = f"/designs/{d.id}"
-    return Links(design=base, job=f"/jobs/{d.job.id}", cancel=f"/jobs/{d.job.id}/cancel",
+def links(design_id: str, job_id: str) -> Links:
+    base = f"/designs/{design_id}"
+    return Links(design=base, job=f"/jobs/{job_id}", cancel=f"/jobs/{job_id}/cancel",
                  urdf=f"{base}/urdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths")
 
 
@@ -100,6 +100,11 @@ def job_view(j: Job) -> JobView:
                    finished_at=timestamp(j.finished_at))
 
 
+def design_item(d: DesignSummary) -> DesignItem:
+    return DesignItem(id=d.id, name=d.name, created_at=timestamp(d.created_at), status=d.status,
+                      links=links(d.id, d.job_id))
+
+
 def design_view(d: Design) -> DesignView:
     s = d.spec
     summary = SpecSummary(name=s.get("name"), n_task_locations=len(s["task_locations"]),
@@ -107,4 +112,4 @@ def design_view(d: Design) -> DesignView:
                           payload_kg=s["payload_kg"], seed=s["seed"])
     return DesignView(id=d.id, name=d.name, created_at=timestamp(d.created_at), status=d.job.status,
                       job=job_view(d.job), spec=summary, result=d.result,
-                      artifacts=list(d.artifacts), links=links(d))
+                      artifacts=list(d.artifacts), links=links(d.id, d.job.id))

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -25,6 +25,13 @@ class Settings(BaseSettings):
     poll_s: float = Field(default=0.5, gt=0, description="idle worker's queue polling period")
     grace_s: float = Field(default=20.0, ge=0, description="SIGTERM: time a running job may finish")
     worker_nice: int = Field(default=10, ge=0, le=19, description="added to the workers' niceness")
+
+    @model_validator(mode="after")
+    def _heartbeat_within_lease(self) -> "Settings":
+        if self.heartbeat_s * 2 > self.lease_s:
+            raise ValueError(f"heartbeat_s ({self.heartbeat_s}) must be at most half of lease_s "
+                             f"({self.lease_s}), or a live worker could lose its lease")
+        return self
 
     def url(self) -> str:
         """The SQLAlchemy URL: ``database_url`` or ``sqlite:///<data_dir>/modsynth.db``."""

@@ -103,6 +103,17 @@ class Design:
 
 
 @dataclass(frozen=True)
+class DesignSummary:
+    """A design as listed: no spec, no result."""
+
+    id: str
+    name: Optional[str]
+    created_at: float
+    job_id: str
+    status: JobStatus
+
+
+@dataclass(frozen=True)
 class Beat:
     """A heartbeat's answer: does the worker still hold the lease, was cancel asked?"""
 
@@ -212,14 +223,17 @@ class Store:
                       created_at=row["created_at"], result=row["result"], job=Job.from_row(job),
                       artifacts=tuple(names))
 
-    def list_designs(self, limit: int, offset: int) -> tuple[list[Design], int]:
-        """A page of designs, newest first, and the total count."""
+    def list_designs(self, limit: int, offset: int) -> tuple[list[DesignSummary], int]:
+        """A page of designs, newest first (one query; specs are not loaded), and the total."""
         with self.engine.connect() as c:
             total = c.execute(select(func.count()).select_from(designs)).scalar_one()
-            ids = c.execute(select(designs.c.id).order_by(designs.c.created_at.desc(), designs.c.id)
-                            .limit(limit).offset(offset)).scalars().all()
-        page = [self.get_design(i) for i in ids]
-        return [d for d in page if d is not None], total
+            rows = c.execute(
+                select(designs.c.id, designs.c.name, designs.c.created_at, designs.c.job_id, jobs.c.status)
+                .join(jobs, jobs.c.id == designs.c.job_id)
+                .order_by(designs.c.created_at.desc(), designs.c.id).limit(limit).offset(offset)
+            ).mappings().all()
+        return [DesignSummary(id=r["id"], name=r["name"], created_at=r["created_at"], job_id=r["job_id"],
+                              status=JobStatus(r["status"])) for r in rows], total
 
     def get_job(self, job_id: str) -> Optional[Job]:
         with self.engine.connect() as c:

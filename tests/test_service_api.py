@@ -129,3 +129,11 @@ def test_service_does_not_import_worker_stages() -> None:
         names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
         names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
         assert not [m for m in names if m.split(".")[0] == "worker"], path
+
+
+def test_settings_refuse_a_heartbeat_too_slow_for_the_lease() -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="heartbeat_s"):
+        Settings(lease_s=3, heartbeat_s=2)
+    assert Settings(lease_s=3, heartbeat_s=0.3).url().startswith("sqlite:///")

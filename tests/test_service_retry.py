@@ -48,3 +48,4 @@ def test_job_from_row_round_trip() -> None:
     row.update(status="running", cancel_requested=0)
     assert Job.from_row(row) == JOB
     assert JobStatus.succeeded.terminal and not JobStatus.queued.terminal
+
