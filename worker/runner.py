@@ -130,7 +130,10 @@ class Worker:
             if job is None:
                 self._wake.wait(self.settings.poll_s)
                 continue
-            self.run_job(job)
+            try:
+                self.run_job(job)
+            except Exception:  # e.g. the database went away mid-write: the lease will expire
+                log.exception("job %s: outcome not recorded; it is re-queued when its lease expires", job.id)
 
     def run_job(self, job: Job) -> None:
         log.info("worker %s runs job %s (attempt %d)", self.id, job.id, job.attempts)
@@ -158,6 +161,8 @@ class Worker:
         try:
             design = self.store.get_design(job.design_id)
             out = self._pipeline(TaskSpec.model_validate(design.spec if design else None), lease)
+            if out.result.get("status") not in ("succeeded", "infeasible"):
+                raise RuntimeError(f"the pipeline returned status {out.result.get('status')!r}")
         except (Cancelled, Interrupted) as e:
             return self._stopped(job, lease, str(e))
         except Exception as e:
