@@ -2,16 +2,21 @@
 
 Starts ``modsynth serve --workers 2`` (real uvicorn, real worker processes) on a temporary
 SQLite file, keeps both workers busy with long designs, then drives closed-loop load
-(``--clients`` threads, keep-alive) at ``GET /healthz`` (a bare FastAPI endpoint that
+(``--clients`` keep-alive connections) at ``GET /healthz`` (a bare FastAPI endpoint that
 touches no database: the baseline) and at ``GET /jobs/{id}`` on the same server, and prints
 requests/s, p50 and p99 latency of each and the ratio.
 
-    python bench/api.py [--seconds 8] [--clients 4] [--worker-nice 10]
+    python bench/api.py [--seconds 8] [--clients 4] [--worker-nice 10] [--client auto|wrk|python]
+
+The load comes from wrk (Debian package ``wrk``) when it is on PATH, else from Python
+threads in this process (which then compete with the server for the 2 cores).
 """
 from __future__ import annotations
 
 import argparse
 import os
+import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -36,8 +41,8 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def load(base: str, path: str, seconds: float, clients: int) -> np.ndarray:
-    """Closed-loop load: each client sends the next request when the last one answered."""
+def load_python(base: str, path: str, seconds: float, clients: int) -> tuple[float, float, float]:
+    """Closed-loop load from ``clients`` threads (keep-alive): (req/s, p50 [ms], p99 [ms])."""
     lat: list[list[float]] = [[] for _ in range(clients)]
     end = time.perf_counter() + seconds
 
@@ -54,13 +59,26 @@ def load(base: str, path: str, seconds: float, clients: int) -> np.ndarray:
         t.start()
     for t in threads:
         t.join()
-    return np.array([x for xs in lat for x in xs])
+    x = np.array([v for vs in lat for v in vs])
+    return len(x) / seconds, np.percentile(x, 50) * 1e3, np.percentile(x, 99) * 1e3
 
 
-def report(name: str, lat: np.ndarray, seconds: float) -> tuple[float, float]:
-    rps, p50, p99 = len(lat) / seconds, np.percentile(lat, 50) * 1e3, np.percentile(lat, 99) * 1e3
-    print(f"{name:28s} {rps:8.0f} req/s   p50 {p50:6.2f} ms   p99 {p99:6.2f} ms   (n={len(lat)})")
-    return rps, p99
+_UNIT_MS = {"us": 1e-3, "ms": 1.0, "s": 1e3}
+
+
+def load_wrk(base: str, path: str, seconds: float, clients: int) -> tuple[float, float, float]:
+    """The same load from wrk (a C load generator in its own process, one thread)."""
+    out = subprocess.run(["wrk", "-t1", f"-c{clients}", f"-d{seconds:.0f}s", "--latency", base + path],
+                         capture_output=True, text=True, check=True).stdout
+    assert "Non-2xx" not in out, out
+    rps = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))
+    p = {q: float(v) * _UNIT_MS[u] for q, v, u in re.findall(r"^\s+(50|99)%\s+([\d.]+)(us|ms|s)\s*$", out, re.M)}
+    return rps, p["50"], p["99"]
+
+
+def report(name: str, m: tuple[float, float, float]) -> tuple[float, float, float]:
+    print(f"{name:28s} {m[0]:8.0f} req/s   p50 {m[1]:6.2f} ms   p99 {m[2]:6.2f} ms")
+    return m
 
 
 def main() -> int:
@@ -68,6 +86,8 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--clients", type=int, default=4)
     ap.add_argument("--worker-nice", type=int, default=10)
+    ap.add_argument("--client", choices=["auto", "wrk", "python"], default="auto",
+                    help="load generator: wrk if on PATH (auto), else Python threads")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="modsynth-bench-"))
     port = free_port()
@@ -89,12 +109,16 @@ def main() -> int:
         while [http.get(f"/jobs/{j}").json()["status"] for j in jobs] != ["running", "running"]:
             time.sleep(0.2)
         time.sleep(1.0)  # both workers past their imports, computing
-        print(f"2 workers busy (nice +{args.worker_nice}); {args.clients} clients, {args.seconds:.0f} s each")
-        bare = report("GET /healthz (bare)", load(base, "/healthz", args.seconds, args.clients), args.seconds)
-        job = report("GET /jobs/{id}", load(base, f"/jobs/{jobs[0]}", args.seconds, args.clients), args.seconds)
+        use_wrk = args.client == "wrk" or (args.client == "auto" and shutil.which("wrk"))
+        load = load_wrk if use_wrk else load_python
+        print(f"2 workers busy (nice +{args.worker_nice}); {args.clients} connections from "
+              f"{'wrk' if use_wrk else 'Python threads'}, {args.seconds:.0f} s each")
+        bare = report("GET /healthz (bare)", load(base, "/healthz", args.seconds, args.clients))
+        job = report("GET /jobs/{id}", load(base, f"/jobs/{jobs[0]}", args.seconds, args.clients))
         states = [http.get(f"/jobs/{j}").json()["status"] for j in jobs]
         assert states == ["running", "running"], f"workers were not busy throughout: {states}"
-        print(f"ratio GET /jobs/{{id}} / bare: throughput {job[0] / bare[0]:.2f}x, p99 {job[1] / bare[1]:.2f}x")
+        print(f"ratio GET /jobs/{{id}} / bare: throughput {job[0] / bare[0]:.2f}x, "
+              f"p50 {job[1] / bare[1]:.2f}x, p99 {job[2] / bare[2]:.2f}x")
         for j in jobs:
             http.post(f"/jobs/{j}/cancel")
     finally:

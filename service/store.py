@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any, Optional
 
 from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
-                        Integer, MetaData, String, Table, Text, create_engine, event, func,
-                        insert, select, text, update)
+                        Integer, MetaData, String, Table, Text, bindparam, create_engine, event,
+                        func, insert, select, text, update)
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
 
@@ -88,6 +88,9 @@ events = Table(
 )
 
 
+_JOB_BY_ID = select(jobs).where(jobs.c.id == bindparam("job_id"))
+
+
 @dataclass(frozen=True)
 class Design:
     """A design with its job's status; ``result`` is the ``result.json`` document once done."""
@@ -146,8 +149,12 @@ def make_engine(url: str) -> Engine:
 
     @event.listens_for(engine, "begin")
     def _begin(conn: Connection) -> None:
-        immediate = conn.get_execution_options().get("immediate", False)
-        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
+        opts = conn.get_execution_options()
+        if opts.get("immediate"):
+            conn.exec_driver_sql("BEGIN IMMEDIATE")
+        elif opts.get("snapshot"):
+            conn.exec_driver_sql("BEGIN")
+        # else: a one-statement read, atomic by itself (the hot path of GET /jobs/{id})
 
     return engine
 
@@ -157,7 +164,8 @@ class Store:
 
     def __init__(self, engine: Engine):
         self.engine = engine
-        self._write = engine.execution_options(immediate=True)
+        self._write = engine.execution_options(immediate=True)  # one short write transaction
+        self._snapshot = engine.execution_options(snapshot=True)  # reads of several statements
 
     @classmethod
     def open(cls, url: str) -> "Store":
@@ -212,7 +220,7 @@ class Store:
         return None if did is None else self.get_design(did)
 
     def get_design(self, design_id: str) -> Optional[Design]:
-        with self.engine.connect() as c:
+        with self._snapshot.connect() as c:
             row = c.execute(select(designs).where(designs.c.id == design_id)).mappings().first()
             if row is None:
                 return None
@@ -225,7 +233,7 @@ class Store:
 
     def list_designs(self, limit: int, offset: int) -> tuple[list[DesignSummary], int]:
         """A page of designs, newest first (one query; specs are not loaded), and the total."""
-        with self.engine.connect() as c:
+        with self._snapshot.connect() as c:
             total = c.execute(select(func.count()).select_from(designs)).scalar_one()
             rows = c.execute(
                 select(designs.c.id, designs.c.name, designs.c.created_at, designs.c.job_id, jobs.c.status)
@@ -237,7 +245,7 @@ class Store:
 
     def get_job(self, job_id: str) -> Optional[Job]:
         with self.engine.connect() as c:
-            row = c.execute(select(jobs).where(jobs.c.id == job_id)).mappings().first()
+            row = c.execute(_JOB_BY_ID, {"job_id": job_id}).mappings().first()
         return None if row is None else Job.from_row(row)
 
     def get_artifact(self, design_id: str, name: str) -> Optional[str]:
