@@ -48,7 +48,9 @@ def _pg_schema() -> Iterator[str]:
     from sqlalchemy import create_engine, text
 
     if not pg_available():
-        pytest.skip("PostgreSQL is not reachable at 127.0.0.1:5432 (these tests need it)")
+        pytest.fail("PostgreSQL is not reachable at 127.0.0.1:5432 (db test, user postgres): the "
+                    "PostgreSQL tests need it; start it with `pg_ctlcluster --skip-systemctl-redirect "
+                    "$(ls /etc/postgresql) main start`")
     schema = f"t_{uuid.uuid4().hex[:12]}"
     admin = create_engine(PG_ADMIN_URL)
     with admin.begin() as c:
