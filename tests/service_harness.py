@@ -157,6 +157,17 @@ class Cluster:
         return wait_for(lambda: (j := self.job(job_id))["status"] in statuses and j, timeout,
                         f"job {job_id} to reach {statuses}")
 
+    @staticmethod
+    def job_offline(url: str, job_id: str):
+        """The job read from the database directly (while the API is down)."""
+        from service.store import Store
+
+        store = Store.open(url)
+        try:
+            return store.get_job(job_id)
+        finally:
+            store.close()
+
     def logs(self) -> str:
         return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-3000:]}"
                          for p in sorted(self.tmp.glob("*.log")))

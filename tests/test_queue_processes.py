@@ -173,3 +173,24 @@ def test_restarting_the_api_while_jobs_run_loses_nothing(cluster_factory, tmp_pa
         assert c.wait_status(a["job_id"], DONE, 120)["status"] == "succeeded", c.logs()
     page = c.http.get("/designs?limit=100").json()
     assert page["total"] == 6 and {d["id"] for d in page["items"]} == {a["id"] for a in accepted}
+
+
+def test_restarting_the_embedded_serve_hands_jobs_back_and_loses_nothing(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
+    url = f"sqlite:///{tmp_path / 'embedded.db'}"
+    c = cluster_factory(url, MODSYNTH_GRACE_S="0.5")
+    c.start_api(workers=2)
+    accepted = [c.submit(s) for s in (MEDIUM_SPEC, TINY_SPEC, TINY_SPEC)]
+    running_with_progress(c, accepted[0]["job_id"])
+    c.stop_api()  # SIGTERM: the API stops, its workers hand their running jobs back
+    assert c.api.returncode == 0
+    assert c.job_offline(url, accepted[0]["job_id"]).status.value == "queued"
+    c.start_api(workers=2)
+    for a in accepted:
+        assert c.wait_status(a["job_id"], DONE, 120)["status"] == "succeeded", c.logs()
+    store = Store.open(url)
+    try:
+        ev = [kinds(store, a["job_id"]) for a in accepted]
+    finally:
+        store.close()
+    assert ev[0]["requeued"] == 1 and all(e["finished"] == 1 for e in ev), ev
+    assert c.job(accepted[0]["job_id"])["attempts"] == 2
