@@ -66,23 +66,26 @@ class Lease(threading.Thread):
         self.stage, self.progress = stage, min(max((i + frac) / len(STAGES), 0.0), 1.0)
 
     def run(self) -> None:
-        s = self.settings
         last_ok = time.monotonic()
-        while not self._done.wait(s.heartbeat_s):
-            try:
-                beat = self.store.heartbeat(self.job, self.stage, self.progress, s.lease_s)
-            except Exception as e:  # the database is briefly unreachable: keep trying
-                log.warning("heartbeat of job %s failed: %s", self.job.id, e)
-                if time.monotonic() - last_ok > s.lease_s:
-                    self.lost = True
-                continue
-            last_ok = time.monotonic()
-            self.cancel_requested = beat.cancel_requested
-            self.lost = not beat.held
+        while not self._done.wait(self.settings.heartbeat_s):
+            if self._beat():
+                last_ok = time.monotonic()
+            elif time.monotonic() - last_ok > self.settings.lease_s:
+                self.lost = True  # the database was out of reach for a whole lease
             if self.must_stop():
                 self.interrupt()
             if self.lost:
                 return
+
+    def _beat(self) -> bool:
+        """One heartbeat; False if the database could not be reached."""
+        try:
+            beat = self.store.heartbeat(self.job, self.stage, self.progress, self.settings.lease_s)
+        except Exception as e:  # the database is briefly unreachable: keep trying
+            log.warning("heartbeat of job %s failed: %s", self.job.id, e)
+            return False
+        self.cancel_requested, self.lost = beat.cancel_requested, not beat.held
+        return True
 
     def release(self) -> None:
         self._done.set()
