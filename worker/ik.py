@@ -1,0 +1,308 @@
+"""Joint-limited numerical inverse kinematics of a serial revolute chain.
+
+TRAC-IK's recipe in pure numpy/scipy: two solvers, restarts from random seeds inside
+the joint limits, a wall-time budget, and the first answer within tolerance wins.
+
+* ``"dls"``: damped least squares (Levenberg-Marquardt damping adapted per step) on
+  the Newton step, with every iterate clamped to the joint limits.
+* ``"sqp"``: :func:`scipy.optimize.least_squares` (trust-region reflective) with the
+  joint limits as bounds.
+
+The chain is ``T_tool = base . prod_i (F_i . Rot(axis_i, q_i)) . F_tool``; it is built
+from a DH table (:meth:`Chain.from_dh`, same convention as :mod:`worker.kinematics`)
+or from the revolute joints of a URDF (:meth:`Chain.from_urdf`).  Lengths in m,
+angles in rad.
+"""
+from __future__ import annotations
+
+import io
+import time
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from worker.kinematics import dh_transform, log_so3
+
+STRATEGIES = ("dls", "sqp")
+
+
+def _rot4(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Homogeneous rotation (4, 4) of ``angle`` [rad] about the unit ``axis`` (3,)."""
+    x, y, z = axis
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    T = np.eye(4)
+    T[:3, :3] = [[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+                 [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+                 [z * x * C - y * s, z * y * C + x * s, c + z * z * C]]
+    return T
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A serial chain of revolute joints.
+
+    fixed : (n + 1, 4, 4) fixed transforms; ``fixed[i]`` precedes joint i and
+        ``fixed[n]`` is the tool offset after the last joint.
+    axes : (n, 3) unit joint axes in the joint frames.
+    lower, upper : (n,) joint limits [rad].
+    base : (4, 4) base pose.
+    joint_names : n names.
+    """
+
+    fixed: np.ndarray
+    axes: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    base: np.ndarray
+    joint_names: tuple
+
+    @property
+    def n(self) -> int:
+        return len(self.axes)
+
+    @classmethod
+    def from_dh(cls, dh: np.ndarray, limits: Optional[np.ndarray] = None,
+                base: Optional[np.ndarray] = None) -> "Chain":
+        """Chain of a DH table ``dh`` (n, 3) with columns (a [m], alpha [rad], d [m]).
+
+        limits : (n, 2) [rad], default [-pi, pi] for every joint.  base : (4, 4).
+        """
+        dh = np.asarray(dh, dtype=float)
+        if dh.ndim != 2 or dh.shape[1] != 3:
+            raise ValueError(f"dh must have shape (n, 3), got {dh.shape}")
+        n = len(dh)
+        lim = _limits(limits, n)
+        fixed = np.empty((n + 1, 4, 4))
+        fixed[0] = np.eye(4)
+        fixed[1:] = dh_transform(dh[:, 0], dh[:, 1], dh[:, 2], np.zeros(n))
+        axes = np.tile([0.0, 0.0, 1.0], (n, 1))
+        names = tuple(f"joint_{i + 1}" for i in range(n))
+        return cls(fixed, axes, lim[:, 0], lim[:, 1], _base(base), names)
+
+    @classmethod
+    def from_urdf(cls, urdf: str, base_link: str, tip_link: str) -> "Chain":
+        """Chain from ``base_link`` to ``tip_link`` of a URDF (file path or XML text).
+
+        Fixed joints fold into the fixed transforms; revolute and continuous joints
+        become chain joints (continuous ones get limits [-pi, pi]).  Prismatic and other
+        joint types raise ValueError.
+        """
+        import yourdfpy
+
+        src = io.StringIO(urdf) if urdf.lstrip().startswith("<") else urdf
+        robot = yourdfpy.URDF.load(src, build_scene_graph=False, load_meshes=False)
+        by_child = {j.child: j for j in robot.robot.joints}
+        joints = []
+        link = tip_link
+        while link != base_link:
+            if link not in by_child:
+                raise ValueError(f"no joint chain from {base_link!r} to {tip_link!r} (stuck at {link!r})")
+            joints.append(by_child[link])
+            link = by_child[link].parent
+        return cls._from_joints(joints[::-1])
+
+    @classmethod
+    def _from_joints(cls, joints: Sequence) -> "Chain":
+        fixed, axes, lo, hi, names = [], [], [], [], []
+        acc = np.eye(4)
+        for j in joints:
+            origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=float)
+            acc = acc @ origin
+            if j.type == "fixed":
+                continue
+            if j.type not in ("revolute", "continuous"):
+                raise ValueError(f"joint {j.name!r}: type {j.type!r} is not supported (revolute only)")
+            axis = np.asarray(j.axis if j.axis is not None else [1.0, 0.0, 0.0], dtype=float)
+            fixed.append(acc)
+            axes.append(axis / np.linalg.norm(axis))
+            has_lim = j.type == "revolute" and j.limit is not None and j.limit.lower is not None
+            lo.append(float(j.limit.lower) if has_lim else -np.pi)
+            hi.append(float(j.limit.upper) if has_lim else np.pi)
+            names.append(j.name)
+            acc = np.eye(4)
+        fixed.append(acc)
+        return cls(np.array(fixed), np.array(axes).reshape(-1, 3), np.array(lo), np.array(hi),
+                   np.eye(4), tuple(names))
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """Tool pose (4, 4) at joint values q (n,) [rad]."""
+        return self.fk_jacobian(q)[0]
+
+    def fk_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool pose (4, 4) and world-frame geometric Jacobian (6, n), rows (v [m/rad], w)."""
+        T = self.base.copy()
+        z = np.empty((self.n, 3))
+        p = np.empty((self.n, 3))
+        for i in range(self.n):
+            T = T @ self.fixed[i]
+            z[i] = T[:3, :3] @ self.axes[i]
+            p[i] = T[:3, 3]
+            T = T @ _rot4(self.axes[i], q[i])
+        T = T @ self.fixed[-1]
+        J = np.empty((6, self.n))
+        J[:3] = np.cross(z, T[:3, 3] - p).T
+        J[3:] = z.T
+        return T, J
+
+
+def _limits(limits: Optional[np.ndarray], n: int) -> np.ndarray:
+    if limits is None:
+        return np.tile([-np.pi, np.pi], (n, 1))
+    lim = np.asarray(limits, dtype=float)
+    if lim.shape != (n, 2) or np.any(lim[:, 0] > lim[:, 1]):
+        raise ValueError(f"limits must have shape ({n}, 2) with lo <= hi, got {lim.shape}")
+    return lim
+
+
+def _base(base: Optional[np.ndarray]) -> np.ndarray:
+    if base is None:
+        return np.eye(4)
+    b = np.asarray(base, dtype=float)
+    if b.shape != (4, 4):
+        raise ValueError(f"base must have shape (4, 4), got {b.shape}")
+    return b
+
+
+@dataclass
+class IKResult:
+    """Outcome of :func:`solve_ik` (scipy-style: failure is a status, not an exception).
+
+    success : a solution within tolerance was found.
+    status : 0 converged, 1 time budget exhausted, 2 attempt limit reached.
+    q : (n,) [rad] the solution, or the best iterate when ``success`` is False.
+    position_error [m], orientation_error [rad] of ``q`` (orientation 0 if position-only).
+    strategy : the solver that produced ``q``; attempts : solver runs; seconds : wall time.
+    """
+
+    success: bool
+    status: int
+    message: str
+    q: np.ndarray
+    position_error: float
+    orientation_error: float
+    strategy: str
+    attempts: int
+    seconds: float
+
+
+class _Problem:
+    """Residual and Jacobian of one IK target (position-only when R is None)."""
+
+    def __init__(self, chain: Chain, p: np.ndarray, R: Optional[np.ndarray], rot_weight: float):
+        self.chain, self.p, self.R, self.w = chain, p, R, rot_weight
+
+    def errors(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Residual e (3 or 6,), Jacobian (rows of e), position and orientation errors."""
+        T, J = self.chain.fk_jacobian(q)
+        ep = self.p - T[:3, 3]
+        if self.R is None:
+            return ep, J[:3], float(np.linalg.norm(ep)), 0.0
+        eo = log_so3(self.R @ T[:3, :3].T)
+        e = np.concatenate([ep, self.w * eo])
+        Jw = np.vstack([J[:3], self.w * J[3:]])
+        return e, Jw, float(np.linalg.norm(ep)), float(np.linalg.norm(eo))
+
+
+def _dls(prob: _Problem, q0: np.ndarray, ok, deadline: float, max_iter: int = 150) -> np.ndarray:
+    """Damped least squares with joint clamping; returns the best iterate."""
+    lo, hi = prob.chain.lower, prob.chain.upper
+    q = np.clip(q0, lo, hi)
+    e, J, ep, eo = prob.errors(q)
+    cost = e @ e
+    lam = 1e-2
+    for _ in range(max_iter):
+        if ok(ep, eo) or time.perf_counter() > deadline:
+            break
+        A = J @ J.T + lam * np.eye(len(e))
+        q_new = np.clip(q + J.T @ np.linalg.solve(A, e), lo, hi)
+        e_n, J_n, ep_n, eo_n = prob.errors(q_new)
+        if e_n @ e_n < cost:
+            q, e, J, ep, eo, cost = q_new, e_n, J_n, ep_n, eo_n, e_n @ e_n
+            lam = max(lam * 0.3, 1e-9)
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return q
+
+
+def _sqp(prob: _Problem, q0: np.ndarray, ok, deadline: float) -> np.ndarray:
+    """Bounded trust-region least squares (scipy); returns its solution."""
+    lo, hi = prob.chain.lower, prob.chain.upper
+    eps = 1e-9
+    x0 = np.clip(q0, lo + eps * (hi - lo), hi - eps * (hi - lo))
+    fixed = hi - lo <= 0
+    if np.any(fixed):  # scipy needs lo < hi: widen a locked joint by a hair
+        lo, hi = lo - fixed * 1e-12, hi + fixed * 1e-12
+
+    def fun(q):
+        return prob.errors(q)[0]
+
+    def jac(q):
+        return -prob.errors(q)[1]
+
+    res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf",
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=100)
+    return np.clip(res.x, prob.chain.lower, prob.chain.upper)
+
+
+_SOLVERS = {"dls": _dls, "sqp": _sqp}
+
+
+def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] = None,
+             seed_q: Optional[np.ndarray] = None, position_tolerance: float = 1e-5,
+             orientation_tolerance: float = 1e-4, time_budget_s: float = 0.05,
+             max_attempts: int = 1000, rng: Optional[np.random.Generator] = None,
+             strategies: Sequence[str] = STRATEGIES, rot_weight: float = 0.3) -> IKResult:
+    """Joint values that put the tool at ``position`` (and ``rotation``).
+
+    position : (3,) [m] world tool position.  rotation : (3, 3) or None (position-only).
+    seed_q : (n,) [rad] first seed (default mid-limits); restarts are uniform in the
+    limits from ``rng`` (default ``np.random.default_rng(0)``).  The strategies take
+    turns, one run each, until one result is within ``position_tolerance`` [m] and
+    ``orientation_tolerance`` [rad] or the ``time_budget_s`` [s] runs out.
+    rot_weight [m/rad] scales the orientation residual against the position residual.
+    """
+    t0 = time.perf_counter()
+    p = np.asarray(position, dtype=float)
+    if p.shape != (3,):
+        raise ValueError(f"position must have shape (3,), got {p.shape}")
+    R = None if rotation is None else np.asarray(rotation, dtype=float)
+    if R is not None and R.shape != (3, 3):
+        raise ValueError(f"rotation must have shape (3, 3), got {R.shape}")
+    bad = [s for s in strategies if s not in STRATEGIES]
+    if bad or not strategies:
+        raise ValueError(f"strategies must be a non-empty subset of {STRATEGIES}, got {list(strategies)}")
+    rng = np.random.default_rng(0) if rng is None else rng
+    q_seed = 0.5 * (chain.lower + chain.upper) if seed_q is None else np.asarray(seed_q, dtype=float)
+    if q_seed.shape != (chain.n,):
+        raise ValueError(f"seed_q must have shape ({chain.n},), got {q_seed.shape}")
+    prob = _Problem(chain, p, R, rot_weight)
+    deadline = t0 + time_budget_s
+
+    def ok(ep: float, eo: float) -> bool:
+        return ep <= position_tolerance and eo <= orientation_tolerance
+
+    best = (np.inf, q_seed, strategies[0])
+    attempt = 0
+    while attempt < max_attempts and (attempt == 0 or time.perf_counter() < deadline):
+        name = strategies[attempt % len(strategies)]
+        q0 = q_seed if attempt < len(strategies) else rng.uniform(chain.lower, chain.upper)
+        q = _SOLVERS[name](prob, q0, ok, deadline)
+        attempt += 1
+        _, _, ep, eo = prob.errors(q)
+        if ok(ep, eo):
+            return IKResult(True, 0, f"converged ({name}, attempt {attempt})", q, ep, eo, name,
+                            attempt, time.perf_counter() - t0)
+        score = ep + rot_weight * eo
+        if score < best[0]:
+            best = (score, q, name)
+    _, q, name = best
+    _, _, ep, eo = prob.errors(q)
+    status = 2 if attempt >= max_attempts else 1
+    why = "attempt limit reached" if status == 2 else f"time budget {time_budget_s:g} s exhausted"
+    return IKResult(False, status, f"{why} after {attempt} attempts; best position error {ep:.3g} m, "
+                    f"orientation error {eo:.3g} rad", q, ep, eo, name, attempt, time.perf_counter() - t0)

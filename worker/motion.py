@@ -1,0 +1,140 @@
+"""The planning stage: timed, collision-free motion between consecutive TSLs.
+
+:func:`plan_task` takes the designed arm (DH table), its joint values at the TSLs and
+per-joint velocity limits and returns the ``planning`` block of ``result.json`` and the
+text of ``paths.json``.  :func:`resolve_joint_values` re-solves TSL joint values that
+miss their target (e.g. an as-built arm whose parameters moved) with the IK, keeping
+only collision-free solutions.
+"""
+from __future__ import annotations
+
+import json
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from service.spec import TaskSpec
+from worker.collision import build_scene
+from worker.ik import Chain, solve_ik
+from worker.kinematics import matrix_from_rpy, pose_matrix
+from worker.planning import DEFAULT_PLANNER, PlanResult, plan
+from worker.timing import DEFAULT_ACCELERATION, time_parameterize
+from worker.validity import StateValidator
+
+
+def make_validator(spec: TaskSpec, dh: np.ndarray) -> StateValidator:
+    """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin."""
+    names = [ob.name or f"obstacle {k}" for k, ob in enumerate(spec.obstacles)]
+    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+    return StateValidator(dh, base, spec.link_width, build_scene(spec), spec.safety_margin, names)
+
+
+def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None) -> np.ndarray:
+    """Joint limits (n, 2) [rad]: ``limits`` if given, else the spec's theta bounds."""
+    if limits is None:
+        return np.tile(np.asarray(spec.bounds.theta, dtype=float), (n, 1))
+    lim = np.asarray(limits, dtype=float)
+    if lim.shape != (n, 2):
+        raise ValueError(f"joint_limits must have shape ({n}, 2), got {lim.shape}")
+    return lim
+
+
+def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray,
+                         joint_limits: Optional[np.ndarray] = None, time_budget_s: float = 2.0,
+                         seed: int = 0) -> tuple[np.ndarray, list[str]]:
+    """TSL joint values (N, n) [rad] that reach every TSL within tolerance and clear by delta.
+
+    Rows that already do are kept; the others are re-solved by IK (seeded with the given
+    row, then random restarts) until a collision-free solution is found or the per-TSL
+    ``time_budget_s`` [s] runs out.  Returns (joint values, one note per TSL).
+    """
+    Q = np.array(joint_values, dtype=float)
+    dh = np.asarray(dh, dtype=float)
+    lim = joint_limits_of(spec, len(dh), joint_limits)
+    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+    chain = Chain.from_dh(dh, lim, base)
+    validator = make_validator(spec, dh)
+    pos_tol, ori_tol = spec.tolerances()
+    rng = np.random.default_rng(seed)
+    notes = []
+    for k, tsl in enumerate(spec.task_locations):
+        R = None if tsl.orientation_rpy is None else matrix_from_rpy(np.asarray(tsl.orientation_rpy))
+        target = np.asarray(tsl.position, dtype=float)
+        T = chain.fk(Q[k])
+        err = float(np.linalg.norm(T[:3, 3] - target))
+        if err <= pos_tol[k] and _ori_ok(T, R, ori_tol[k]) and validator.is_valid(Q[k]):
+            notes.append("kept")
+            continue
+        q = _valid_ik(chain, validator, target, R, Q[k], pos_tol[k], ori_tol[k], time_budget_s, rng)
+        if q is None:
+            notes.append(f"no collision-free IK solution within {time_budget_s:g} s (error {err * 1e3:.1f} mm kept)")
+            continue
+        notes.append(f"re-solved by IK (was {err * 1e3:.1f} mm off)")
+        Q[k] = q
+    return Q, notes
+
+
+def _ori_ok(T: np.ndarray, R: Optional[np.ndarray], tol: float) -> bool:
+    if R is None:
+        return True
+    c = np.clip((np.trace(R.T @ T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+    return float(np.arccos(c)) <= tol
+
+
+def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng):
+    """First IK solution that is also collision free, or None."""
+    deadline = time.perf_counter() + budget
+    q0 = seed_q
+    while time.perf_counter() < deadline:
+        res = solve_ik(chain, target, R, seed_q=q0, position_tolerance=0.1 * pos_tol,
+                       orientation_tolerance=0.1 * ori_tol, time_budget_s=min(0.2, budget), rng=rng)
+        if res.success and validator.is_valid(res.q):
+            return res.q
+        q0 = rng.uniform(chain.lower, chain.upper)
+    return None
+
+
+def _segment_entry(k: int, res: PlanResult, names, vmax, amax) -> dict:
+    seg = {"from": k, "to": k + 1, "joint_names": list(names), "points": [],
+           "planner": res.planner, "planning_seconds": round(res.planning_seconds, 6),
+           "length_rad": res.length_rad, "states_checked": res.states_checked}
+    if not res.ok:
+        seg["reason"] = res.reason
+        return seg
+    t, q = time_parameterize(res.path, vmax, amax)
+    seg["points"] = [{"t": float(ti), "q": [float(v) for v in qi]} for ti, qi in zip(t, q)]
+    seg["duration_s"] = float(t[-1])
+    return seg
+
+
+def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
+              joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
+              planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
+              joint_names: Optional[Sequence[str]] = None) -> tuple[dict, str]:
+    """Plan and time the motion through the TSLs in order.
+
+    dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
+    velocity_limits : (n,) [rad/s].  joint_limits : (n, 2) [rad] (default: spec theta
+    bounds).  acceleration_limit : scalar or (n,) [rad/s^2].  time_budget_s [s] per
+    segment.  Returns (the ``planning`` dict of result.json, the paths.json text).
+    """
+    dh = np.asarray(dh, dtype=float)
+    Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
+    n = len(dh)
+    if Q.shape[1] != n:
+        raise ValueError(f"joint_values must have shape (N, {n}), got {Q.shape}")
+    vmax = np.asarray(velocity_limits, dtype=float)
+    if vmax.shape != (n,):
+        raise ValueError(f"velocity_limits must have shape ({n},), got {vmax.shape}")
+    names = list(joint_names) if joint_names is not None else [f"joint_{i + 1}" for i in range(n)]
+    if len(names) != n:
+        raise ValueError(f"joint_names must have {n} names, got {len(names)}")
+    lim = joint_limits_of(spec, n, joint_limits)
+    validator = make_validator(spec, dh)
+    segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s),
+                           names, vmax, acceleration_limit) for k in range(len(Q) - 1)]
+    summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
+                "duration_s": s.get("duration_s")} for s in segs]
+    planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
+    return planning, json.dumps({"segments": segs}, indent=1)

@@ -1,0 +1,199 @@
+"""State validity of a DH arm with FCL: obstacle and self clearance >= the safety margin.
+
+The geometry is the synthesis link model (:mod:`worker.link_model`): one box of square
+section ``link_width`` per non-degenerate segment, obstacles from
+:func:`worker.collision.build_scene`.  A state is valid when every link box clears every
+obstacle by at least ``margin`` [m] and every self pair of
+:func:`worker.link_model.self_pairs` clears by at least ``margin``.
+
+Speed: the FCL objects are built once and only their transforms change.  Each check is
+a broadphase collide (``fcl.DynamicAABBTreeCollisionManager``) of boxes inflated by the
+margin -- the inflated box contains the box's margin neighbourhood, so no contact proves
+the clearance -- and only the pairs whose inflated boxes touch get an exact
+``fcl.distance``.  Forward kinematics and box poses are computed in one numpy batch for
+many states (:meth:`StateValidator.check_many`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import fcl
+import numpy as np
+
+from worker.collision import Scene, exact_clearances
+from worker.kinematics import forward_kinematics
+from worker.link_model import segments, self_pairs
+
+
+@dataclass
+class Clearance:
+    """Exact clearances [m] of one state: the smallest to obstacles and to itself."""
+
+    obstacle: float
+    obstacle_name: Optional[str]
+    link: Optional[int]
+    self_: float
+
+    def describe(self, margin: float) -> str:
+        """A sentence naming what violates the margin (or that nothing does)."""
+        parts = []
+        if self.obstacle < margin:
+            parts.append(f"link segment {self.link} is {self.obstacle * 1e3:.1f} mm from "
+                         f"{self.obstacle_name} (margin {margin * 1e3:.1f} mm)")
+        if self.self_ < margin:
+            parts.append(f"self clearance {self.self_ * 1e3:.1f} mm < margin {margin * 1e3:.1f} mm")
+        return "; ".join(parts) if parts else "clear"
+
+
+class StateValidator:
+    """Reusable FCL validity checker of one arm in one scene.
+
+    dh : (n, 3) DH table (a [m], alpha [rad], d [m]).  base : (4, 4) base pose.
+    link_width [m], scene : obstacles, margin [m] (the safety margin delta).
+    obstacle_names : names in spec order (``scene.fcl_objects`` order), for reasons.
+    ``checks`` counts the states checked so far.
+    """
+
+    def __init__(self, dh: np.ndarray, base: np.ndarray, link_width: float, scene: Scene, margin: float,
+                 obstacle_names: Optional[list[str]] = None):
+        self.dh = np.asarray(dh, dtype=float)
+        if self.dh.ndim != 2 or self.dh.shape[1] != 3:
+            raise ValueError(f"dh must have shape (n, 3), got {self.dh.shape}")
+        self.base = np.asarray(base, dtype=float)
+        self.width = float(link_width)
+        self.scene = scene
+        self.margin = float(margin)
+        self.checks = 0
+        n_obs = len(scene.fcl_objects)
+        self.obstacle_names = list(obstacle_names or [f"obstacle {o}" for o in range(n_obs)])
+        if len(self.obstacle_names) != n_obs:
+            raise ValueError(f"obstacle_names has {len(self.obstacle_names)} names for {n_obs} obstacles")
+        seg = segments(self.dh, forward_kinematics(self.dh, np.zeros((1, len(self.dh))), self.base))
+        self.length = seg.length
+        self._dh_rows = [tuple(map(float, r)) for r in self.dh]
+        self._rx = [np.array([[1.0, 0.0, 0.0], [0.0, math.cos(al), -math.sin(al)],
+                              [0.0, math.sin(al), math.cos(al)]]) for al in self.dh[:, 1]]
+        self.solid = np.flatnonzero(seg.solid)
+        self.pairs = self_pairs(seg.length)
+        self._build_objects()
+
+    def _build_objects(self) -> None:
+        w, m = self.width, self.margin
+        self.exact = {}
+        self.fat = {}  # inflated by the margin: for obstacles
+        self.half_fat = {}  # inflated by margin / 2: for self pairs
+        for s in self.solid:
+            L = float(self.length[s])
+            self.exact[s] = fcl.CollisionObject(fcl.Box(w, w, L))
+            self.fat[s] = fcl.CollisionObject(fcl.Box(w + 2 * m, w + 2 * m, L + 2 * m))
+            self.half_fat[s] = fcl.CollisionObject(fcl.Box(w + m, w + m, L + m))
+        self.obstacles = fcl.DynamicAABBTreeCollisionManager()
+        self.obstacles.registerObjects(list(self.scene.fcl_objects))
+        self.obstacles.setup()
+        self.links = fcl.DynamicAABBTreeCollisionManager()
+        self.links.registerObjects([self.fat[s] for s in self.solid])
+        self.links.setup()
+        self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
+        self._dreq = fcl.DistanceRequest()
+
+    def poses(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Box rotations (N, 2n, 3, 3) and centers (N, 2n, 3) [m] at joint values Q (N, n)."""
+        seg = segments(self.dh, forward_kinematics(self.dh, Q, self.base))
+        return seg.rot, seg.center()
+
+    def pose_one(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Box rotations (2n, 3, 3) and centers (2n, 3) [m] of one state q (n,) [rad].
+
+        The same numbers as :meth:`poses` without the batch overhead (the planner's
+        per-state callback): two 3x3 products per joint.
+        """
+        n = len(self.dh)
+        rot = np.empty((2 * n, 3, 3))
+        cen = np.empty((2 * n, 3))
+        R, o = self.base[:3, :3], self.base[:3, 3]
+        for i in range(n):
+            a, _, d = self._dh_rows[i]
+            ct, st = math.cos(q[i]), math.sin(q[i])
+            A = R @ np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])  # R_{i-1} Rz
+            mid = o + d * A[:, 2]
+            o_i = mid + a * A[:, 0]
+            R = A @ self._rx[i]
+            rot[2 * i] = A
+            rot[2 * i + 1] = R[:, (1, 2, 0)]
+            cen[2 * i] = 0.5 * (o + mid)
+            cen[2 * i + 1] = 0.5 * (mid + o_i)
+            o = o_i
+        return rot, cen
+
+    def is_valid(self, q) -> bool:
+        """Whether joint values q (n,) [rad] clear obstacles and self by the margin."""
+        rot, cen = self.pose_one(q)
+        return self._valid_at(rot, cen)
+
+    def check_many(self, Q: np.ndarray) -> np.ndarray:
+        """Validity (N,) bool of joint values Q (N, n) [rad], kinematics in one batch."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if Q.shape[1] != len(self.dh):
+            raise ValueError(f"Q must have shape (N, {len(self.dh)}), got {Q.shape}")
+        rot, cen = self.poses(Q)
+        return np.array([self._valid_at(rot[j], cen[j]) for j in range(len(Q))], dtype=bool)
+
+    def first_invalid(self, Q: np.ndarray) -> int:
+        """Index of the first invalid row of Q (N, n), or -1 when all are valid."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        rot, cen = self.poses(Q)
+        for j in range(len(Q)):
+            if not self._valid_at(rot[j], cen[j]):
+                return j
+        return -1
+
+    def _valid_at(self, rot: np.ndarray, cen: np.ndarray) -> bool:
+        self.checks += 1
+        tfs = {s: fcl.Transform(rot[s], cen[s]) for s in self.solid}
+        for s, tf in tfs.items():
+            self.fat[s].setTransform(tf)
+        self.links.update()
+        if len(self.scene.fcl_objects):
+            data = fcl.CollisionData(request=self._req)
+            self.links.collide(self.obstacles, data, fcl.defaultCollisionCallback)
+            if data.result.is_collision and not self._obstacles_exact(tfs):
+                return False
+        return self._self_clear(tfs)
+
+    def _obstacles_exact(self, tfs: dict) -> bool:
+        """Exact check of the (link, obstacle) pairs whose inflated boxes touch."""
+        for s, tf in tfs.items():
+            for ob in self.scene.fcl_objects:
+                if not fcl.collide(self.fat[s], ob, self._req):
+                    continue
+                self.exact[s].setTransform(tf)
+                if fcl.distance(self.exact[s], ob, self._dreq) < self.margin:
+                    return False
+        return True
+
+    def _self_clear(self, tfs: dict) -> bool:
+        for s1, s2 in self.pairs:
+            for s in (s1, s2):
+                self.half_fat[s].setTransform(tfs[s])
+            if not fcl.collide(self.half_fat[s1], self.half_fat[s2], self._req):
+                continue
+            for s in (s1, s2):
+                self.exact[s].setTransform(tfs[s])
+            if fcl.distance(self.exact[s1], self.exact[s2], self._dreq) < self.margin:
+                return False
+        return True
+
+    def clearance(self, q: np.ndarray) -> Clearance:
+        """Exact signed clearances of joint values q (n,) [rad] (for reasons and reports)."""
+        seg = segments(self.dh, forward_kinematics(self.dh, np.asarray(q, dtype=float)[None], self.base))
+        obst, selfc = exact_clearances(seg, self.width, self.scene)
+        o_min, s_min, name, link = np.inf, np.inf, None, None
+        if obst.size and np.isfinite(obst).any():
+            s, o = np.unravel_index(np.argmin(obst[0]), obst[0].shape)
+            o_min, link = float(obst[0, s, o]), int(s)
+            name = self.obstacle_names[int(o)]
+        if selfc.size:
+            s_min = float(selfc.min())
+        return Clearance(o_min, name, link, s_min)
