@@ -19,7 +19,7 @@ from worker.collision import build_scene
 from worker.ik import Chain, solve_ik
 from worker.kinematics import matrix_from_rpy, pose_matrix
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
-from worker.timing import DEFAULT_ACCELERATION, time_parameterize
+from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
 from worker.validity import StateValidator
 
 
@@ -111,13 +111,13 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax) -> dict:
 def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
               joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
               planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
-              joint_names: Optional[Sequence[str]] = None) -> tuple[dict, str]:
+              joint_names: Optional[Sequence[str]] = None, seed: int = 0) -> tuple[dict, str]:
     """Plan and time the motion through the TSLs in order.
 
     dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
     velocity_limits : (n,) [rad/s].  joint_limits : (n, 2) [rad] (default: spec theta
     bounds).  acceleration_limit : scalar or (n,) [rad/s^2].  time_budget_s [s] per
-    segment.  Returns (the ``planning`` dict of result.json, the paths.json text).
+    segment.  seed : OMPL seed of segment k is ``seed + k``.  Returns (the ``planning`` dict of result.json, the paths.json text).
     """
     dh = np.asarray(dh, dtype=float)
     Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
@@ -132,9 +132,43 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
         raise ValueError(f"joint_names must have {n} names, got {len(names)}")
     lim = joint_limits_of(spec, n, joint_limits)
     validator = make_validator(spec, dh)
-    segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s),
+    segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k),
                            names, vmax, acceleration_limit) for k in range(len(Q) - 1)]
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
                 "duration_s": s.get("duration_s")} for s in segs]
     planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
     return planning, json.dumps({"segments": segs}, indent=1)
+
+
+def dh_array(rows: Sequence[dict]) -> np.ndarray:
+    """DH table (n, 3) from result.json rows [{a, alpha, d}]."""
+    return np.array([[r["a"], r["alpha"], r["d"]] for r in rows], dtype=float).reshape(-1, 3)
+
+
+def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,
+              progress=None, planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
+              joint_limits: Optional[np.ndarray] = None,
+              joint_names: Optional[Sequence[str]] = None) -> tuple[dict, str]:
+    """The pipeline's "planning" stage: re-solve TSL joint values if needed, then plan.
+
+    units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
+    speed on every joint, the slower of the two, so the timing never outruns hardware.
+    progress : ``f(fraction, message)`` or None.  Returns (planning dict, paths.json text);
+    the planning dict also carries the ``joint_values`` used and a note per TSL.
+    """
+    dh = np.asarray(dh, dtype=float)
+    n = len(dh)
+    vmax = velocity_limits(units if units is not None else "H" * n)
+    if progress:
+        progress(0.0, "checking TSL joint values")
+    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed)
+    if progress:
+        progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
+    planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner,
+                                time_budget_s=time_budget_s, joint_names=joint_names, seed=spec.seed)
+    planning["joint_values"] = Q.tolist()
+    planning["tsl_notes"] = notes
+    planning["velocity_limits"] = vmax.tolist()
+    if progress:
+        progress(1.0, "planned" if planning["ok"] else "some segments failed")
+    return planning, paths

@@ -53,4 +53,7 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
     if result["status"] != "succeeded":
         return out
     # later stages (modules, urdf/bom, planning) are added here as they land
+    from worker import motion
+    result["planning"], out.artifacts["paths.json"] = motion.run_stage(
+        spec, motion.dh_array(result["dh"]), result["joint_values"], progress=report("planning"))
     return out

@@ -106,15 +106,28 @@ def _state(space, q: np.ndarray):
     return s
 
 
+def seed_ompl(seed: int) -> None:
+    """Re-seed OMPL's random numbers (process-wide) so a query can be repeated.
+
+    OMPL logs an error when re-seeding after sampling started; re-seeding still resets
+    its seed generator, so the message is silenced.
+    """
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(seed) % (2**32 - 1) + 1)  # OMPL wants a positive seed
+    ou.setLogLevel(level)
+
+
 def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, limits: np.ndarray,
          planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
-         max_step: float = MAX_STEP) -> PlanResult:
+         max_step: float = MAX_STEP, seed: Optional[int] = None) -> PlanResult:
     """Plan a collision-free joint-space path from ``q_start`` to ``q_goal``.
 
     q_start, q_goal : (n,) [rad].  limits : (n, 2) [rad] joint limits.
     planner : one of :data:`PLANNERS`.  time_budget_s [s] bounds the whole query
     (planning, simplification and the dense re-check).  max_step [rad] is the largest
-    joint step between checked states.
+    joint step between checked states.  seed : re-seed OMPL first (see :func:`seed_ompl`);
+    a planner that ends on its first exact solution then repeats its path.
     """
     t0 = time.perf_counter()
     if planner not in PLANNERS:
@@ -137,6 +150,8 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
             return result(False, reason, [], "INVALID_" + what.upper())
     if np.allclose(qs, qg, rtol=0.0, atol=1e-12):
         return result(True, None, qs[None], "EXACT_SOLUTION")
+    if seed is not None:
+        seed_ompl(seed)
     space, ss = _setup(validator, lower, upper, planner, max_step)
     ss.setStartAndGoalStates(_state(space, qs), _state(space, qg))
     # the planner gets most of the budget, simplification the rest (0 would mean "no limit")

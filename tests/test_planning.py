@@ -1,0 +1,141 @@
+"""Planning between TSLs: paths.json re-checked with independent FK + FCL."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.spec import TaskSpec
+from tests.planning_reference import clearances, obstacle_objects, rpy_matrix
+from worker.motion import make_validator, plan_task, resolve_joint_values
+from worker.planning import PLANNERS, densify, plan
+from worker.timing import velocity_limits
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
+TABLE2_Q = np.array([[2.6063, 2.1362, 1.7242], [2.336, 2.8469, 2.0784], [1.4483, 0.2030, 0.6573]])
+LIMITS = np.tile([-np.pi, np.pi], (3, 1))
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return TaskSpec.model_validate(json.loads((ROOT / "examples/paper_case.json").read_text()))
+
+
+@pytest.fixture(scope="module")
+def table2(paper):
+    """Table 2's arm; TSL 2's joint values re-solved by IK (the paper's are 3 cm off)."""
+    Q, notes = resolve_joint_values(paper, TABLE2_DH, TABLE2_Q)
+    assert notes[0] == notes[2] == "kept" and notes[1].startswith("re-solved")
+    return Q
+
+
+def check_paths(spec: TaskSpec, dh, Q, vmax, doc: dict) -> None:
+    """The acceptance checks, with the reference FK/FCL of tests/planning_reference.py."""
+    base = np.eye(4)
+    base[:3, :3] = rpy_matrix(*spec.base_pose.rpy)
+    base[:3, 3] = spec.base_pose.position
+    obstacles = obstacle_objects(spec)
+    segs = doc["segments"]
+    assert [(s["from"], s["to"]) for s in segs] == [(k, k + 1) for k in range(len(Q) - 1)]
+    for s in segs:
+        assert "reason" not in s, s.get("reason")
+        t = np.array([p["t"] for p in s["points"]])
+        q = np.array([p["q"] for p in s["points"]])
+        np.testing.assert_allclose(q[0], Q[s["from"]], atol=1e-12)
+        np.testing.assert_allclose(q[-1], Q[s["to"]], atol=1e-12)
+        assert np.all(np.diff(t) > 0) and t[0] == 0.0
+        assert np.all(np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None] <= np.asarray(vmax) * (1 + 1e-9))
+        assert np.max(np.abs(np.diff(q, axis=0))) <= math.radians(1.0) + 1e-12  # dense points
+        for qi in q:
+            obst, selfc = clearances(dh, qi, base, spec.link_width, obstacles)
+            assert obst >= spec.safety_margin and selfc >= spec.safety_margin, (qi, obst, selfc)
+
+
+def test_paper_case_table2_arm_plans_every_segment(paper, table2):
+    vmax = velocity_limits("HLL")  # the paper's H1-L4-L4
+    planning, text = plan_task(paper, TABLE2_DH, table2, vmax, time_budget_s=3.0)
+    assert planning["ok"], planning
+    assert all(s["ok"] and s["duration_s"] > 0 for s in planning["segments"])
+    doc = json.loads(text)
+    assert all(s["joint_names"] == ["joint_1", "joint_2", "joint_3"] for s in doc["segments"])
+    check_paths(paper, TABLE2_DH, table2, vmax, doc)
+
+
+def test_cli_paper_case_writes_paths_json(paper, tmp_path):
+    """The whole pipeline (synthesis -> planning) through the CLI, re-checked independently."""
+    proc = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples/paper_case.json"),
+                           "--out", str(tmp_path), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((tmp_path / "result.json").read_text())
+    planning = result["planning"]
+    assert planning["ok"] and len(planning["segments"]) == len(paper.task_locations) - 1
+    doc = json.loads((tmp_path / "paths.json").read_text())
+    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in result["dh"]])
+    check_paths(paper, dh, np.array(planning["joint_values"]), planning["velocity_limits"], doc)
+    for s, summary in zip(doc["segments"], planning["segments"]):
+        assert summary["duration_s"] == pytest.approx(s["points"][-1]["t"])
+
+
+def test_goal_in_collision_gives_a_reason_within_budget(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    goal = table2[1].copy()
+    goal[0] += 0.3  # swings the forearm into a cube
+    assert not v.is_valid(goal)
+    t0 = time.perf_counter()
+    res = plan(v, table2[0], goal, LIMITS, time_budget_s=1.0)
+    assert time.perf_counter() - t0 < 1.0
+    assert not res.ok and res.path.shape == (0, 3)
+    assert res.reason.startswith("goal configuration in collision") and "obstacle" in res.reason
+
+
+def test_start_equals_goal_is_one_point(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    res = plan(v, table2[2], table2[2], LIMITS, time_budget_s=1.0)
+    assert res.ok and res.path.shape == (1, 3) and res.length_rad == 0.0
+    planning, text = plan_task(paper, TABLE2_DH, table2[[2, 2]], velocity_limits("HLL"))
+    seg = json.loads(text)["segments"][0]
+    assert planning["ok"] and seg["points"] == [{"t": 0.0, "q": table2[2].tolist()}]
+
+
+@pytest.mark.parametrize("name", ["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"])
+def test_planners_by_name(paper, table2, name):
+    assert name in PLANNERS
+    v = make_validator(paper, TABLE2_DH)
+    res = plan(v, table2[0], table2[1], LIMITS, planner=name, time_budget_s=1.5)
+    assert res.ok, res.reason
+    assert res.planner == name
+    np.testing.assert_array_equal(res.path[[0, -1]], table2[[0, 1]])
+    assert v.check_many(densify(res.path)).all()
+
+
+def test_detour_around_the_cubes(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    assert not v.check_many(densify(table2[[1, 2]])).all()  # the straight line collides
+    res = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0)
+    assert res.ok and len(res.path) > 2
+    assert res.length_rad > np.linalg.norm(table2[2] - table2[1])
+
+
+def test_unknown_planner_and_bad_limits(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    with pytest.raises(ValueError, match="planner"):
+        plan(v, table2[0], table2[1], LIMITS, planner="AStar")
+    with pytest.raises(ValueError, match="limits"):
+        plan(v, table2[0], table2[1], np.zeros(3))
+    res = plan(v, table2[0], table2[1], np.tile([-1.0, 1.0], (3, 1)))
+    assert not res.ok and "joint limits" in res.reason
+
+
+def test_seeded_query_repeats(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    a = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0, seed=11)
+    b = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0, seed=11)
+    assert a.ok and b.ok
+    np.testing.assert_array_equal(a.path, b.path)
