@@ -52,8 +52,9 @@ def test_urdf_chain_matches_yourdfpy(tmp_path):
 
 def test_dh_chain_matches_independent_fk_and_jacobian():
     chain = Chain.from_dh(DH6)
-    for q in np.random.default_rng(1).uniform(-np.pi, np.pi, (10, 6)):
-        T, J = chain.fk_jacobian(q)
+    Q = np.random.default_rng(1).uniform(-np.pi, np.pi, (10, 6))
+    Ts, Js = chain.fk_jacobian(Q)
+    for q, T, J in zip(Q, Ts, Js):
         np.testing.assert_allclose(T, _pose(DH6, q), atol=1e-12)
         h = 1e-6  # central differences of the position rows
         for j in range(6):
@@ -110,7 +111,7 @@ def test_unreachable_target_is_a_status_within_budget():
     assert time.perf_counter() - t0 < 0.05 + 0.1
     assert not res.success and res.status == 1
     assert "budget" in res.message and res.position_error > 1.0
-    res = solve_ik(chain, np.array([2.0, 0.0, 0.0]), max_attempts=3)
+    res = solve_ik(chain, np.array([2.0, 0.0, 0.0]), max_attempts=3, time_budget_s=30.0)
     assert not res.success and res.status == 2 and res.attempts == 3
 
 

@@ -28,18 +28,6 @@ from worker.kinematics import dh_transform, log_so3
 STRATEGIES = ("dls", "sqp")
 
 
-def _rot4(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Homogeneous rotation (4, 4) of ``angle`` [rad] about the unit ``axis`` (3,)."""
-    x, y, z = axis
-    c, s = np.cos(angle), np.sin(angle)
-    C = 1.0 - c
-    T = np.eye(4)
-    T[:3, :3] = [[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-                 [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-                 [z * x * C - y * s, z * y * C + x * s, c + z * z * C]]
-    return T
-
-
 @dataclass(frozen=True)
 class Chain:
     """A serial chain of revolute joints.
@@ -58,6 +46,17 @@ class Chain:
     upper: np.ndarray
     base: np.ndarray
     joint_names: tuple
+
+    def __post_init__(self) -> None:
+        # constants of the inner loop: Rodrigues' K and K^2 per axis, axes before the joint
+        ax = np.asarray(self.axes, dtype=float)
+        K = np.zeros((len(ax), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -ax[:, 2], ax[:, 1], -ax[:, 0]
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = ax[:, 2], -ax[:, 1], ax[:, 0]
+        object.__setattr__(self, "_K", K)
+        object.__setattr__(self, "_K2", K @ K)
+        object.__setattr__(self, "_eye4", np.eye(4))
+        object.__setattr__(self, "_axes_prev", np.einsum("nij,nj->ni", self.fixed[:-1, :3, :3], ax))
 
     @property
     def n(self) -> int:
@@ -129,22 +128,32 @@ class Chain:
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """Tool pose (4, 4) at joint values q (n,) [rad]."""
-        return self.fk_jacobian(q)[0]
+        return self.fk_jacobian(np.asarray(q, dtype=float)[None])[0][0]
 
-    def fk_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tool pose (4, 4) and world-frame geometric Jacobian (6, n), rows (v [m/rad], w)."""
-        T = self.base.copy()
-        z = np.empty((self.n, 3))
-        p = np.empty((self.n, 3))
-        for i in range(self.n):
-            T = T @ self.fixed[i]
-            z[i] = T[:3, :3] @ self.axes[i]
-            p[i] = T[:3, 3]
-            T = T @ _rot4(self.axes[i], q[i])
+    def fk_jacobian(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool poses (B, 4, 4) and world-frame geometric Jacobians (B, 6, n) at Q (B, n).
+
+        Rows of J are (v [m/rad], w).  Vectorized over the batch: the IK runs many
+        restarts at once.
+        """
+        Q = np.asarray(Q, dtype=float)
+        B, n = Q.shape
+        R = np.broadcast_to(self._eye4, (B, n, 4, 4)).copy()
+        R[:, :, :3, :3] += np.sin(Q)[..., None, None] * self._K + (1.0 - np.cos(Q))[..., None, None] * self._K2
+        M = self.fixed[:-1] @ R  # (B, n, 4, 4)
+        prev = np.empty((B, n, 4, 4))
+        T = np.broadcast_to(self.base, (B, 4, 4))
+        for i in range(n):
+            prev[:, i] = T
+            T = T @ M[:, i]
         T = T @ self.fixed[-1]
-        J = np.empty((6, self.n))
-        J[:3] = np.cross(z, T[:3, 3] - p).T
-        J[3:] = z.T
+        # joint i's axis and origin: frame prev[i] . fixed[i] (its rotation keeps the axis)
+        z = (prev[..., :3, :3] @ self._axes_prev[..., None])[..., 0]  # (B, n, 3)
+        o = (prev[..., :3, :] @ self.fixed[:-1, :, 3, None])[..., 0]
+        r = T[:, None, :3, 3] - o
+        J = np.empty((B, 6, n))
+        J[:, :3] = np.swapaxes(np.cross(z, r), 1, 2)
+        J[:, 3:] = np.swapaxes(z, 1, 2)
         return T, J
 
 
@@ -189,63 +198,87 @@ class IKResult:
 
 
 class _Problem:
-    """Residual and Jacobian of one IK target (position-only when R is None)."""
+    """Residuals and Jacobians of one IK target (position-only when R is None), batched."""
 
     def __init__(self, chain: Chain, p: np.ndarray, R: Optional[np.ndarray], rot_weight: float):
         self.chain, self.p, self.R, self.w = chain, p, R, rot_weight
 
-    def errors(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """Residual e (3 or 6,), Jacobian (rows of e), position and orientation errors."""
-        T, J = self.chain.fk_jacobian(q)
-        ep = self.p - T[:3, 3]
+    def errors(self, Q: np.ndarray):
+        """At Q (B, n): residuals E (B, m), Jacobians (B, m, n) of -E, errors ep, eo (B,).
+
+        m = 3 (position) or 6 (position, rot_weight * rotation vector).
+        """
+        T, J = self.chain.fk_jacobian(Q)
+        ep = self.p - T[:, :3, 3]
         if self.R is None:
-            return ep, J[:3], float(np.linalg.norm(ep)), 0.0
-        eo = log_so3(self.R @ T[:3, :3].T)
-        e = np.concatenate([ep, self.w * eo])
-        Jw = np.vstack([J[:3], self.w * J[3:]])
-        return e, Jw, float(np.linalg.norm(ep)), float(np.linalg.norm(eo))
+            return ep, J[:, :3], np.linalg.norm(ep, axis=1), np.zeros(len(Q))
+        eo = log_so3(self.R @ np.swapaxes(T[:, :3, :3], 1, 2))
+        E = np.concatenate([ep, self.w * eo], axis=1)
+        Jw = np.concatenate([J[:, :3], self.w * J[:, 3:]], axis=1)
+        return E, Jw, np.linalg.norm(ep, axis=1), np.linalg.norm(eo, axis=1)
 
 
-def _dls(prob: _Problem, q0: np.ndarray, ok, deadline: float, max_iter: int = 150) -> np.ndarray:
-    """Damped least squares with joint clamping; returns the best iterate."""
+def _dls(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Generator,
+         max_iter: int = 80, max_age: int = 25) -> np.ndarray:
+    """Damped least squares with joint clamping on a batch of seeds Q0 (B, n).
+
+    Each member adapts its own Levenberg-Marquardt damping; a member that stalls (damping
+    above 1e5) or has not converged after ``max_age`` iterations restarts from a random
+    seed.  Returns the first member within tolerance, else the member of least error.
+    """
     lo, hi = prob.chain.lower, prob.chain.upper
-    q = np.clip(q0, lo, hi)
-    e, J, ep, eo = prob.errors(q)
-    cost = e @ e
-    lam = 1e-2
+    Q = np.clip(Q0, lo, hi)
+    E, J, ep, eo = prob.errors(Q)
+    cost = np.einsum("bm,bm->b", E, E)
+    lam = np.full(len(Q), 1e-2)
+    age = np.zeros(len(Q), dtype=int)
+    eye = np.eye(E.shape[1])
+    best_q, best = Q[0].copy(), np.inf
     for _ in range(max_iter):
-        if ok(ep, eo) or time.perf_counter() > deadline:
+        done = ok(ep, eo)
+        if done.any():
+            return Q[np.argmax(done)]
+        score = ep + prob.w * eo
+        if score.min() < best:
+            best, best_q = float(score.min()), Q[np.argmin(score)].copy()
+        if time.perf_counter() > deadline:
             break
-        A = J @ J.T + lam * np.eye(len(e))
-        q_new = np.clip(q + J.T @ np.linalg.solve(A, e), lo, hi)
-        e_n, J_n, ep_n, eo_n = prob.errors(q_new)
-        if e_n @ e_n < cost:
-            q, e, J, ep, eo, cost = q_new, e_n, J_n, ep_n, eo_n, e_n @ e_n
-            lam = max(lam * 0.3, 1e-9)
-        else:
-            lam *= 10.0
-            if lam > 1e6:
-                break
-    return q
+        stale = (lam > 1e5) | (age >= max_age)
+        if stale.any():
+            Q[stale] = rng.uniform(lo, hi, (int(stale.sum()), len(lo)))
+            lam[stale], age[stale] = 1e-2, 0
+            E, J, ep, eo = prob.errors(Q)
+            cost = np.einsum("bm,bm->b", E, E)
+        A = J @ np.swapaxes(J, 1, 2) + lam[:, None, None] * eye
+        step = (np.swapaxes(J, 1, 2) @ np.linalg.solve(A, E[..., None]))[..., 0]
+        Qn = np.clip(Q + step, lo, hi)
+        En, Jn, epn, eon = prob.errors(Qn)
+        cn = np.einsum("bm,bm->b", En, En)
+        better = cn < cost
+        Q[better], E[better], J[better] = Qn[better], En[better], Jn[better]
+        ep[better], eo[better], cost[better] = epn[better], eon[better], cn[better]
+        lam = np.where(better, np.maximum(lam * 0.3, 1e-9), lam * 10.0)
+        age += 1
+    return best_q
 
 
-def _sqp(prob: _Problem, q0: np.ndarray, ok, deadline: float) -> np.ndarray:
-    """Bounded trust-region least squares (scipy); returns its solution."""
+def _sqp(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Generator) -> np.ndarray:
+    """Bounded trust-region least squares (scipy) from the first seed of Q0 (B, n)."""
     lo, hi = prob.chain.lower, prob.chain.upper
     eps = 1e-9
-    x0 = np.clip(q0, lo + eps * (hi - lo), hi - eps * (hi - lo))
+    x0 = np.clip(Q0[0], lo + eps * (hi - lo), hi - eps * (hi - lo))
     fixed = hi - lo <= 0
     if np.any(fixed):  # scipy needs lo < hi: widen a locked joint by a hair
         lo, hi = lo - fixed * 1e-12, hi + fixed * 1e-12
 
     def fun(q):
-        return prob.errors(q)[0]
+        return prob.errors(q[None])[0][0]
 
     def jac(q):
-        return -prob.errors(q)[1]
+        return -prob.errors(q[None])[1][0]
 
     res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf",
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=100)
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=60)
     return np.clip(res.x, prob.chain.lower, prob.chain.upper)
 
 
@@ -256,14 +289,17 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
              seed_q: Optional[np.ndarray] = None, position_tolerance: float = 1e-5,
              orientation_tolerance: float = 1e-4, time_budget_s: float = 0.05,
              max_attempts: int = 1000, rng: Optional[np.random.Generator] = None,
-             strategies: Sequence[str] = STRATEGIES, rot_weight: float = 0.3) -> IKResult:
+             strategies: Sequence[str] = STRATEGIES, rot_weight: float = 0.5,
+             batch: int = 16) -> IKResult:
     """Joint values that put the tool at ``position`` (and ``rotation``).
 
     position : (3,) [m] world tool position.  rotation : (3, 3) or None (position-only).
     seed_q : (n,) [rad] first seed (default mid-limits); restarts are uniform in the
     limits from ``rng`` (default ``np.random.default_rng(0)``).  The strategies take
     turns, one run each, until one result is within ``position_tolerance`` [m] and
-    ``orientation_tolerance`` [rad] or the ``time_budget_s`` [s] runs out.
+    ``orientation_tolerance`` [rad] or the ``time_budget_s`` [s] runs out: a "dls" run
+    iterates ``batch`` seeds at once (the first run: ``seed_q`` and random ones), an
+    "sqp" run polishes the best answer so far (the first: ``seed_q``).
     rot_weight [m/rad] scales the orientation residual against the position residual.
     """
     t0 = time.perf_counter()
@@ -283,17 +319,23 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     prob = _Problem(chain, p, R, rot_weight)
     deadline = t0 + time_budget_s
 
-    def ok(ep: float, eo: float) -> bool:
-        return ep <= position_tolerance and eo <= orientation_tolerance
+    def ok(ep, eo):
+        return (ep <= position_tolerance) & (eo <= orientation_tolerance)
 
     best = (np.inf, q_seed, strategies[0])
     attempt = 0
     while attempt < max_attempts and (attempt == 0 or time.perf_counter() < deadline):
         name = strategies[attempt % len(strategies)]
-        q0 = q_seed if attempt < len(strategies) else rng.uniform(chain.lower, chain.upper)
-        q = _SOLVERS[name](prob, q0, ok, deadline)
+        if name == "sqp":
+            q0 = (q_seed if attempt < len(strategies) else best[1])[None]
+        else:
+            q0 = rng.uniform(chain.lower, chain.upper, (max(1, batch), chain.n))
+            if attempt < len(strategies):
+                q0[0] = q_seed
+        q = _SOLVERS[name](prob, q0, ok, deadline, rng)
         attempt += 1
-        _, _, ep, eo = prob.errors(q)
+        _, _, ep_a, eo_a = prob.errors(q[None])
+        ep, eo = float(ep_a[0]), float(eo_a[0])
         if ok(ep, eo):
             return IKResult(True, 0, f"converged ({name}, attempt {attempt})", q, ep, eo, name,
                             attempt, time.perf_counter() - t0)
@@ -301,7 +343,8 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
         if score < best[0]:
             best = (score, q, name)
     _, q, name = best
-    _, _, ep, eo = prob.errors(q)
+    _, _, ep_a, eo_a = prob.errors(q[None])
+    ep, eo = float(ep_a[0]), float(eo_a[0])
     status = 2 if attempt >= max_attempts else 1
     why = "attempt limit reached" if status == 2 else f"time budget {time_budget_s:g} s exhausted"
     return IKResult(False, status, f"{why} after {attempt} attempts; best position error {ep:.3g} m, "

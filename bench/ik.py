@@ -1,0 +1,133 @@
+"""modsynth IK beside TRAC-IK (pytracik) on generated URDFs of a 6-DoF and a 4-DoF design.
+
+For each design: 1,000 random reachable full-pose targets (FK of joint values drawn
+uniformly in the limits, seeded), both solvers seeded with the same joint values
+(mid-limits), both answers verified by an independent FK (yourdfpy on the same URDF).
+Prints the solve rate and the median time of each, and the time ratio.
+
+The URDF is generated here from the DH table (a minimal URDF: one revolute joint per
+DH row, axis z, the DH row as the next joint's origin, a fixed tool joint); the
+project's own exporter (worker/urdf_export.py, issue "Modular composition") was not on
+this branch when this bench was written.
+
+Run: python bench/ik.py [--targets 1000] [--budget 0.005]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import yourdfpy  # noqa: E402
+from trac_ik import TracIK  # noqa: E402
+
+from worker.ik import Chain, solve_ik  # noqa: E402
+from worker.kinematics import dh_transform, rpy_from_matrix  # noqa: E402
+
+DESIGNS = {
+    "6-DoF": np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],
+                       [0.0, -np.pi / 2, 0.3], [0.0, np.pi / 2, 0.0], [0.0, 0.0, 0.1]]),
+    "4-DoF": np.array([[0.0, np.pi / 2, 0.3], [0.3, 0.0, 0.0], [0.25, np.pi / 2, 0.0], [0.0, 0.0, 0.1]]),
+}
+POS_TOL, ROT_TOL = 1e-5, 1e-5  # [m], [rad]: the answer check for both solvers
+
+
+def dh_urdf(dh: np.ndarray, lower: float = -np.pi, upper: float = np.pi) -> str:
+    """A minimal URDF of a standard-DH revolute chain: links base, link_1..link_n, tool."""
+    n = len(dh)
+    links = ["base"] + [f"link_{i + 1}" for i in range(n)] + ["tool"]
+    parts = ['<?xml version="1.0"?>', '<robot name="dh_arm">']
+    parts += [f'  <link name="{name}"/>' for name in links]
+    prev = np.eye(4)
+    for i in range(n + 1):
+        xyz = " ".join(f"{v:.17g}" for v in prev[:3, 3])
+        rpy = " ".join(f"{v:.17g}" for v in rpy_from_matrix(prev[:3, :3]))
+        kind = "revolute" if i < n else "fixed"
+        name = f"joint_{i + 1}" if i < n else "tool_joint"
+        body = f'<origin xyz="{xyz}" rpy="{rpy}"/>'
+        if i < n:
+            body += f'<axis xyz="0 0 1"/><limit lower="{lower}" upper="{upper}" effort="10" velocity="2"/>'
+        parts.append(f'  <joint name="{name}" type="{kind}"><parent link="{links[i]}"/>'
+                     f'<child link="{links[i + 1]}"/>{body}</joint>')
+        if i < n:
+            a, alpha, d = dh[i]
+            prev = dh_transform(a, alpha, d, 0.0)
+    parts.append("</robot>")
+    return "\n".join(parts) + "\n"
+
+
+def _rot_err(Ra, Rb) -> float:
+    return float(np.arccos(np.clip((np.trace(Ra.T @ Rb) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def run_design(name: str, dh: np.ndarray, targets: int, budget: float, mine_budget: float) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "arm.urdf"
+        path.write_text(dh_urdf(dh))
+        robot = yourdfpy.URDF.load(str(path))
+        chain = Chain.from_urdf(str(path), "base", "tool")
+        trac = TracIK("base", "tool", str(path), timeout=budget, epsilon=1e-5, solver_type="Speed")
+    n = chain.n
+    rng = np.random.default_rng(12345)
+
+    def fk(q):  # independent FK: yourdfpy on the same URDF
+        robot.update_cfg(dict(zip(chain.joint_names, q)))
+        return robot.get_transform("tool", "base")
+
+    Qt = rng.uniform(chain.lower, chain.upper, (targets, n))
+    poses = [fk(q) for q in Qt]
+    seed = 0.5 * (chain.lower + chain.upper)
+
+    def verified(q, T) -> bool:
+        if q is None:
+            return False
+        Ts = fk(np.asarray(q))
+        in_lim = np.all(q >= chain.lower - 1e-9) and np.all(q <= chain.upper + 1e-9)
+        return bool(in_lim and np.linalg.norm(Ts[:3, 3] - T[:3, 3]) <= POS_TOL * np.sqrt(3)
+                    and _rot_err(Ts[:3, :3], T[:3, :3]) <= ROT_TOL * np.sqrt(3))
+
+    rows = []
+    solvers = [("TRAC-IK", lambda T: trac.ik(T[:3, 3], T[:3, :3], seed))]
+    for b in (budget, mine_budget):
+        ik_rng = np.random.default_rng(7)
+        solvers.append((f"modsynth ({b * 1e3:g} ms)", lambda T, b=b, r=ik_rng: _mine(chain, T, seed, b, r)))
+    for label, solve in solvers:
+        times, ok = [], 0
+        for T in poses:
+            t0 = time.perf_counter()
+            q = solve(T)
+            times.append(time.perf_counter() - t0)
+            ok += verified(q, T)
+        rows.append((label, ok / targets, float(np.median(times))))
+    print(f"\n{name}: {targets} random reachable full-pose targets, seed = mid-limits, "
+          f"answers verified by yourdfpy FK (<= {POS_TOL * np.sqrt(3):.2g} m, {ROT_TOL * np.sqrt(3):.2g} rad)")
+    print(f"  {'solver':22s} {'solve rate':>10s} {'median time':>12s} {'time ratio':>11s}")
+    base_t = rows[0][2]
+    for label, rate, med in rows:
+        print(f"  {label:22s} {100 * rate:9.1f}% {med * 1e3:10.3f} ms {med / base_t:10.2f}x")
+
+
+def _mine(chain: Chain, T: np.ndarray, seed: np.ndarray, budget: float, rng) -> np.ndarray | None:
+    res = solve_ik(chain, T[:3, 3], T[:3, :3], seed_q=seed, position_tolerance=POS_TOL,
+                   orientation_tolerance=ROT_TOL, time_budget_s=budget, rng=rng)
+    return res.q if res.success else None
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--targets", type=int, default=1000)
+    p.add_argument("--budget", type=float, default=0.005, help="TRAC-IK timeout and modsynth's first budget [s]")
+    p.add_argument("--mine-budget", type=float, default=0.05, help="modsynth's second budget [s]")
+    args = p.parse_args()
+    for name, dh in DESIGNS.items():
+        run_design(name, dh, args.targets, args.budget, args.mine_budget)
+
+
+if __name__ == "__main__":
+    main()
