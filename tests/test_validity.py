@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from service.spec import TaskSpec
-from tests.planning_reference import clearances, obstacle_objects
+from tests.planning_reference import clearances, obstacle_objects, rpy_matrix
 from worker.collision import build_scene
+from worker.motion import make_validator
 from worker.validity import StateValidator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,3 +87,25 @@ def test_bad_shapes_raise():
     v = StateValidator(np.array([[0.3, 0.0, 0.0]]), np.eye(4), 0.04, build_scene(spec), 0.005)
     with pytest.raises(ValueError, match="Q"):
         v.check_many(np.zeros((2, 3)))
+
+
+def test_rotated_base_and_longer_arm_match_reference(paper):
+    """Per-state fast path (pose_one) and batch path against the reference, 5 DoF, moved base."""
+    raw = json.loads((ROOT / "examples/paper_case.json").read_text())
+    raw["base_pose"] = {"position": [0.05, -0.1, 0.02], "rpy": [0.2, -0.1, 0.4]}
+    spec = TaskSpec.model_validate(raw)
+    dh = np.array([[0.05, 0.9, 0.2], [0.2, -1.2, 0.05], [0.0, 1.4, 0.15], [0.15, 0.3, 0.0], [0.1, 0.0, 0.05]])
+    v = make_validator(spec, dh)
+    Q = np.random.default_rng(5).uniform(-np.pi, np.pi, (150, 5))
+    base = np.eye(4)
+    base[:3, :3] = rpy_matrix(0.2, -0.1, 0.4)
+    base[:3, 3] = [0.05, -0.1, 0.02]
+    obstacles = obstacle_objects(spec)
+    ref = []
+    for q in Q:
+        obst, selfc = clearances(dh, q, base, spec.link_width, obstacles)
+        ref.append(min(obst, selfc) >= spec.safety_margin)
+    ref = np.array(ref)
+    assert 0.1 < ref.mean() < 0.95
+    np.testing.assert_array_equal([v.is_valid(q) for q in Q], ref)
+    np.testing.assert_array_equal(v.check_many(Q), ref)

@@ -47,6 +47,11 @@ class Clearance:
         return "; ".join(parts) if parts else "clear"
 
 
+def _lin(a: float, u: tuple, b: float, v: tuple) -> tuple:
+    """a u + b v for 3-vectors given as float triples."""
+    return (a * u[0] + b * v[0], a * u[1] + b * v[1], a * u[2] + b * v[2])
+
+
 class StateValidator:
     """Reusable FCL validity checker of one arm in one scene.
 
@@ -72,10 +77,12 @@ class StateValidator:
             raise ValueError(f"obstacle_names has {len(self.obstacle_names)} names for {n_obs} obstacles")
         seg = segments(self.dh, forward_kinematics(self.dh, np.zeros((1, len(self.dh))), self.base))
         self.length = seg.length
-        self._dh_rows = [tuple(map(float, r)) for r in self.dh]
-        self._rx = [np.array([[1.0, 0.0, 0.0], [0.0, math.cos(al), -math.sin(al)],
-                              [0.0, math.sin(al), math.cos(al)]]) for al in self.dh[:, 1]]
+        # the per-state fast path (pose_one) works on floats
+        self._dh_rows = [(float(a), float(d), math.cos(al), math.sin(al)) for a, al, d in self.dh]
+        self._base_cols = tuple(tuple(map(float, self.base[:3, k])) for k in range(3))
+        self._base_o = tuple(map(float, self.base[:3, 3]))
         self.solid = np.flatnonzero(seg.solid)
+        self._solid_set = set(int(k) for k in self.solid)
         self.pairs = self_pairs(seg.length)
         self._build_objects()
 
@@ -89,6 +96,10 @@ class StateValidator:
             self.exact[s] = fcl.CollisionObject(fcl.Box(w, w, L))
             self.fat[s] = fcl.CollisionObject(fcl.Box(w + 2 * m, w + 2 * m, L + 2 * m))
             self.half_fat[s] = fcl.CollisionObject(fcl.Box(w + m, w + m, L + m))
+        # pairs whose bounding spheres (plus the margin) are apart cannot violate it
+        radius = np.sqrt((self.length / 2) ** 2 + w * w / 2)
+        reach = radius[self.pairs[:, 0]] + radius[self.pairs[:, 1]] + m if len(self.pairs) else np.zeros(0)
+        self._pair_reach2 = reach ** 2
         self.obstacles = fcl.DynamicAABBTreeCollisionManager()
         self.obstacles.registerObjects(list(self.scene.fcl_objects))
         self.obstacles.setup()
@@ -103,27 +114,30 @@ class StateValidator:
         seg = segments(self.dh, forward_kinematics(self.dh, Q, self.base))
         return seg.rot, seg.center()
 
-    def pose_one(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """Box rotations (2n, 3, 3) and centers (2n, 3) [m] of one state q (n,) [rad].
+    def pose_one(self, q) -> tuple[list, list]:
+        """Box rotations and centers [m] of one state q (n,) [rad], per segment (2n lists).
 
-        The same numbers as :meth:`poses` without the batch overhead (the planner's
-        per-state callback): two 3x3 products per joint.
+        The same numbers as :meth:`poses` without numpy's per-call overhead (this is the
+        planner's per-state callback): frames as float column triples, and only the
+        solid segments become (3, 3) / (3,) arrays (None for degenerate ones).
         """
         n = len(self.dh)
-        rot = np.empty((2 * n, 3, 3))
-        cen = np.empty((2 * n, 3))
-        R, o = self.base[:3, :3], self.base[:3, 3]
+        rot: list = [None] * (2 * n)
+        cen: list = [None] * (2 * n)
+        (x, y, z), o = self._base_cols, self._base_o
         for i in range(n):
-            a, _, d = self._dh_rows[i]
-            ct, st = math.cos(q[i]), math.sin(q[i])
-            A = R @ np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])  # R_{i-1} Rz
-            mid = o + d * A[:, 2]
-            o_i = mid + a * A[:, 0]
-            R = A @ self._rx[i]
-            rot[2 * i] = A
-            rot[2 * i + 1] = R[:, (1, 2, 0)]
-            cen[2 * i] = 0.5 * (o + mid)
-            cen[2 * i + 1] = 0.5 * (mid + o_i)
+            a, d, ca, sa = self._dh_rows[i]
+            c, s = math.cos(q[i]), math.sin(q[i])
+            x, ay = _lin(c, x, s, y), _lin(-s, x, c, y)  # R_{i-1} Rz(theta) = (x, ay, z)
+            mid = _lin(1.0, o, d, z)
+            o_i = _lin(1.0, mid, a, x)
+            if 2 * i in self._solid_set:  # d-segment: axes (x_i, z_{i-1} x x_i, z_{i-1})
+                rot[2 * i] = np.array((x, ay, z)).T
+                cen[2 * i] = np.array(_lin(0.5, o, 0.5, mid))
+            y, z = _lin(ca, ay, sa, z), _lin(-sa, ay, ca, z)  # R_i = R_{i-1} Rz Rx(alpha)
+            if 2 * i + 1 in self._solid_set:  # a-segment: axes (y_i, z_i, x_i)
+                rot[2 * i + 1] = np.array((y, z, x)).T
+                cen[2 * i + 1] = np.array(_lin(0.5, mid, 0.5, o_i))
             o = o_i
         return rot, cen
 
@@ -160,7 +174,7 @@ class StateValidator:
             self.links.collide(self.obstacles, data, fcl.defaultCollisionCallback)
             if data.result.is_collision and not self._obstacles_exact(tfs):
                 return False
-        return self._self_clear(tfs)
+        return self._self_clear(tfs, cen)
 
     def _obstacles_exact(self, tfs: dict) -> bool:
         """Exact check of the (link, obstacle) pairs whose inflated boxes touch."""
@@ -173,8 +187,15 @@ class StateValidator:
                     return False
         return True
 
-    def _self_clear(self, tfs: dict) -> bool:
-        for s1, s2 in self.pairs:
+    def _self_clear(self, tfs: dict, cen) -> bool:
+        """Self pairs: bounding-sphere cull, margin-inflated collide, exact distance."""
+        if not len(self.pairs):
+            return True
+        c1 = np.array([cen[s] for s in self.pairs[:, 0]])
+        c2 = np.array([cen[s] for s in self.pairs[:, 1]])
+        near = np.flatnonzero(np.einsum("pi,pi->p", c1 - c2, c1 - c2) <= self._pair_reach2)
+        for p in near:
+            s1, s2 = self.pairs[p]
             for s in (s1, s2):
                 self.half_fat[s].setTransform(tfs[s])
             if not fcl.collide(self.half_fat[s1], self.half_fat[s2], self._req):

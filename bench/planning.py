@@ -1,0 +1,128 @@
+"""Planning throughput on the paper case beside the raw cost of one FCL collide.
+
+Arm: the paper's Table 2 arm (TSL 2's joint values re-solved by IK, the paper's are
+3 cm off), or the arm of a result.json given with --result.  Prints
+
+* plans per second: RRTConnect queries between consecutive TSLs (each with OMPL's
+  motion checks at 1 deg, simplification and the dense 1-deg re-check);
+* state checks per second: inside those plans, and for the validator alone (one state
+  per call as OMPL calls it, and batched);
+* the floor: one FCL broadphase collide of the same geometry (all link boxes against
+  all obstacles, transforms fixed) in a tight loop, and one box-box fcl.collide;
+* the ratio of a state check's time to the floor.
+
+Run: python bench/planning.py [--rounds 10] [--result result.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import fcl  # noqa: E402
+
+from service.spec import TaskSpec  # noqa: E402
+from worker.motion import dh_array, joint_limits_of, make_validator, resolve_joint_values  # noqa: E402
+from worker.planning import plan  # noqa: E402
+
+TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
+TABLE2_Q = np.array([[2.6063, 2.1362, 1.7242], [2.336, 2.8469, 2.0784], [1.4483, 0.2030, 0.6573]])
+
+
+def _rate(fn, min_seconds: float = 1.0) -> float:
+    """Calls of fn per second, timed over at least min_seconds."""
+    n, t0 = 0, time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        dt = time.perf_counter() - t0
+        if dt >= min_seconds:
+            return n / dt
+
+
+def bench_plans(spec, dh, Q, rounds: int) -> None:
+    v = make_validator(spec, dh)
+    lim = joint_limits_of(spec, len(dh))
+    ok = checks = 0
+    t0 = time.perf_counter()
+    worst = 0.0
+    for r in range(rounds):
+        for k in range(len(Q) - 1):
+            res = plan(v, Q[k], Q[k + 1], lim, time_budget_s=5.0, seed=r * 100 + k)
+            ok += res.ok
+            checks += res.states_checked
+            worst = max(worst, res.planning_seconds)
+    dt = time.perf_counter() - t0
+    total = rounds * (len(Q) - 1)
+    print(f"plans: {ok}/{total} succeeded in {dt:.2f} s -> {total / dt:.2f} plans/s "
+          f"(slowest {worst:.2f} s, budget 5 s)")
+    print(f"state checks inside planning: {checks} -> {checks / dt:,.0f} checks/s "
+          f"({1e6 * dt / checks:.1f} us per check incl. OMPL)")
+
+
+def bench_checks(spec, dh) -> float:
+    v = make_validator(spec, dh)
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-np.pi, np.pi, (4000, len(dh)))
+    it = iter(range(10**9))
+    one = _rate(lambda: v.is_valid(states[next(it) % len(states)]))
+    t0 = time.perf_counter()
+    valid = v.check_many(states)
+    batch = len(states) / (time.perf_counter() - t0)
+    print(f"validator alone: {one:,.0f} checks/s one at a time ({1e6 / one:.1f} us), "
+          f"{batch:,.0f} checks/s batched ({1e6 / batch:.1f} us); {100 * valid.mean():.0f}% of random states valid")
+    return one
+
+
+def bench_floor(spec, dh, q) -> float:
+    """Raw FCL: the same boxes and obstacles, transforms fixed, collide in a tight loop."""
+    v = make_validator(spec, dh)
+    rot, cen = v.pose_one(q)
+    boxes = [fcl.CollisionObject(fcl.Box(v.width, v.width, float(v.length[s])), fcl.Transform(rot[s], cen[s]))
+             for s in v.solid]
+    links = fcl.DynamicAABBTreeCollisionManager()
+    links.registerObjects(boxes)
+    links.setup()
+    obstacles = fcl.DynamicAABBTreeCollisionManager()
+    obstacles.registerObjects(list(v.scene.fcl_objects))
+    obstacles.setup()
+    req = fcl.CollisionRequest()
+
+    def manager_collide():
+        links.collide(obstacles, fcl.CollisionData(request=req), fcl.defaultCollisionCallback)
+
+    floor = _rate(manager_collide)
+    pair = _rate(lambda: fcl.collide(boxes[-1], v.scene.fcl_objects[0], req))
+    print(f"floor: one broadphase collide of {len(boxes)} link boxes vs {len(v.scene.fcl_objects)} obstacles: "
+          f"{floor:,.0f}/s ({1e6 / floor:.1f} us); one box-box fcl.collide: {pair:,.0f}/s ({1e6 / pair:.1f} us)")
+    return floor
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rounds", type=int, default=10)
+    p.add_argument("--result", help="a result.json whose dh/joint_values to use instead of Table 2")
+    args = p.parse_args()
+    spec = TaskSpec.model_validate(json.loads((ROOT / "examples/paper_case.json").read_text()))
+    if args.result:
+        res = json.loads(Path(args.result).read_text())
+        dh, Q0, label = dh_array(res["dh"]), np.array(res["joint_values"]), args.result
+    else:
+        dh, Q0, label = TABLE2_DH, TABLE2_Q, "Table 2 arm"
+    Q, notes = resolve_joint_values(spec, dh, Q0)
+    print(f"paper case, {label} ({len(dh)} DoF), TSL joint values: {notes}")
+    bench_plans(spec, dh, Q, args.rounds)
+    one = bench_checks(spec, dh)
+    floor = bench_floor(spec, dh, Q[0])
+    print(f"ratio: one state check (one at a time) costs {floor / one:.1f}x one raw broadphase collide")
+
+
+if __name__ == "__main__":
+    main()
