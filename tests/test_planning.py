@@ -77,8 +77,14 @@ def test_cli_paper_case_writes_paths_json(paper, tmp_path):
     planning = result["planning"]
     assert planning["ok"] and len(planning["segments"]) == len(paper.task_locations) - 1
     doc = json.loads((tmp_path / "paths.json").read_text())
-    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in result["dh"]])
-    check_paths(paper, dh, np.array(planning["joint_values"]), planning["velocity_limits"], doc)
+    built = result["as_built"]  # the planned arm is the as-built one, timed with its units
+    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in built["dh"]])
+    rpm = {"H": 12.2, "L": 20.3}
+    vmax = [rpm[u] * 2 * math.pi / 60 for u in result["modules"]["selected"]]
+    np.testing.assert_allclose(planning["velocity_limits"], vmax)
+    assert built["feasible"]
+    np.testing.assert_allclose(planning["joint_values"], built["joint_values"], atol=1e-12)  # kept as built
+    check_paths(paper, dh, np.array(built["joint_values"]), vmax, doc)
     for s, summary in zip(doc["segments"], planning["segments"]):
         assert summary["duration_s"] == pytest.approx(s["points"][-1]["t"])
 
