@@ -5,10 +5,10 @@ uniformly in the limits, seeded), both solvers seeded with the same joint values
 (mid-limits), both answers verified by an independent FK (yourdfpy on the same URDF).
 Prints the solve rate and the median time of each, and the time ratio.
 
-The URDF is generated here from the DH table (a minimal URDF: one revolute joint per
-DH row, axis z, the DH row as the next joint's origin, a fixed tool joint); the
-project's own exporter (worker/urdf_export.py, issue "Modular composition") was not on
-this branch when this bench was written.
+The URDF is the project's own export (worker/urdf_export.py): each DH table is mapped
+to catalog modules (lengths and twists snapped), given bodies, and written as the
+as-built URDF (world -> base_link -> joint_1 .. joint_n -> tool); both solvers work on
+the chain base_link -> tool of that file.
 
 Run: python bench/ik.py [--targets 1000] [--budget 0.005]
 """
@@ -27,8 +27,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import yourdfpy  # noqa: E402
 from trac_ik import TracIK  # noqa: E402
 
+from worker.catalog import load_catalog  # noqa: E402
 from worker.ik import Chain, solve_ik  # noqa: E402
-from worker.kinematics import dh_transform, rpy_from_matrix  # noqa: E402
+from worker.mass_model import build_bodies  # noqa: E402
+from worker.module_mapping import map_dh  # noqa: E402
+from worker.urdf_export import urdf_xml  # noqa: E402
 
 DESIGNS = {
     "6-DoF": np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],
@@ -38,28 +41,12 @@ DESIGNS = {
 POS_TOL, ROT_TOL = 1e-5, 1e-5  # [m], [rad]: the answer check for both solvers
 
 
-def dh_urdf(dh: np.ndarray, lower: float = -np.pi, upper: float = np.pi) -> str:
-    """A minimal URDF of a standard-DH revolute chain: links base, link_1..link_n, tool."""
-    n = len(dh)
-    links = ["base"] + [f"link_{i + 1}" for i in range(n)] + ["tool"]
-    parts = ['<?xml version="1.0"?>', '<robot name="dh_arm">']
-    parts += [f'  <link name="{name}"/>' for name in links]
-    prev = np.eye(4)
-    for i in range(n + 1):
-        xyz = " ".join(f"{v:.17g}" for v in prev[:3, 3])
-        rpy = " ".join(f"{v:.17g}" for v in rpy_from_matrix(prev[:3, :3]))
-        kind = "revolute" if i < n else "fixed"
-        name = f"joint_{i + 1}" if i < n else "tool_joint"
-        body = f'<origin xyz="{xyz}" rpy="{rpy}"/>'
-        if i < n:
-            body += f'<axis xyz="0 0 1"/><limit lower="{lower}" upper="{upper}" effort="10" velocity="2"/>'
-        parts.append(f'  <joint name="{name}" type="{kind}"><parent link="{links[i]}"/>'
-                     f'<child link="{links[i + 1]}"/>{body}</joint>')
-        if i < n:
-            a, alpha, d = dh[i]
-            prev = dh_transform(a, alpha, d, 0.0)
-    parts.append("</robot>")
-    return "\n".join(parts) + "\n"
+def design_urdf(dh: np.ndarray, variants: str) -> str:
+    """The exported URDF of the modular arm for DH table ``dh`` (n, 3), units ``variants``."""
+    cat = load_catalog()
+    mapping = map_dh(dh, cat)
+    bodies = build_bodies(mapping, variants, cat, 0.04, 0.5)
+    return urdf_xml("bench_arm", mapping.dh, variants, bodies, cat, np.eye(4), (-np.pi, np.pi))
 
 
 def _rot_err(Ra, Rb) -> float:
@@ -69,16 +56,16 @@ def _rot_err(Ra, Rb) -> float:
 def run_design(name: str, dh: np.ndarray, targets: int, budget: float, mine_budget: float) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "arm.urdf"
-        path.write_text(dh_urdf(dh))
+        path.write_text(design_urdf(dh, "H" * (len(dh) // 2) + "L" * (len(dh) - len(dh) // 2)))
         robot = yourdfpy.URDF.load(str(path))
-        chain = Chain.from_urdf(str(path), "base", "tool")
-        trac = TracIK("base", "tool", str(path), timeout=budget, epsilon=1e-5, solver_type="Speed")
+        chain = Chain.from_urdf(str(path), "base_link", "tool")
+        trac = TracIK("base_link", "tool", str(path), timeout=budget, epsilon=1e-5, solver_type="Speed")
     n = chain.n
     rng = np.random.default_rng(12345)
 
     def fk(q):  # independent FK: yourdfpy on the same URDF
         robot.update_cfg(dict(zip(chain.joint_names, q)))
-        return robot.get_transform("tool", "base")
+        return robot.get_transform("tool", "base_link")
 
     Qt = rng.uniform(chain.lower, chain.upper, (targets, n))
     poses = [fk(q) for q in Qt]

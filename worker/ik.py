@@ -219,12 +219,12 @@ class _Problem:
 
 
 def _dls(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Generator,
-         max_iter: int = 80, max_age: int = 25) -> np.ndarray:
+         max_iter: int = 80, max_age: int = 25, near: float = 1e-3) -> np.ndarray:
     """Damped least squares with joint clamping on a batch of seeds Q0 (B, n).
 
     Each member adapts its own Levenberg-Marquardt damping; a member that stalls (damping
-    above 1e5) or has not converged after ``max_age`` iterations restarts from a random
-    seed.  Returns the first member within tolerance, else the member of least error.
+    above 1e5) or is still farther than ``near`` (position + weighted rotation error)
+    after ``max_age`` iterations restarts from a random seed.  Returns the first member within tolerance, else the member of least error.
     """
     lo, hi = prob.chain.lower, prob.chain.upper
     Q = np.clip(Q0, lo, hi)
@@ -243,7 +243,7 @@ def _dls(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Gen
             best, best_q = float(score.min()), Q[np.argmin(score)].copy()
         if time.perf_counter() > deadline:
             break
-        stale = (lam > 1e5) | (age >= max_age)
+        stale = (lam > 1e5) | ((age >= max_age) & (score > near))
         if stale.any():
             Q[stale] = rng.uniform(lo, hi, (int(stale.sum()), len(lo)))
             lam[stale], age[stale] = 1e-2, 0
@@ -299,7 +299,8 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     turns, one run each, until one result is within ``position_tolerance`` [m] and
     ``orientation_tolerance`` [rad] or the ``time_budget_s`` [s] runs out: a "dls" run
     iterates ``batch`` seeds at once (the first run: ``seed_q`` and random ones), an
-    "sqp" run polishes the best answer so far (the first: ``seed_q``).
+    "sqp" run polishes the best answer of the "dls" runs (alone: ``seed_q``, then random
+    seeds).
     rot_weight [m/rad] scales the orientation residual against the position residual.
     """
     t0 = time.perf_counter()
@@ -327,7 +328,9 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     while attempt < max_attempts and (attempt == 0 or time.perf_counter() < deadline):
         name = strategies[attempt % len(strategies)]
         if name == "sqp":
-            q0 = (q_seed if attempt < len(strategies) else best[1])[None]
+            after_dls = attempt > 0 and strategies[(attempt - 1) % len(strategies)] == "dls"
+            q0 = best[1] if after_dls else q_seed if attempt == 0 else rng.uniform(chain.lower, chain.upper)
+            q0 = q0[None]
         else:
             q0 = rng.uniform(chain.lower, chain.upper, (max(1, batch), chain.n))
             if attempt < len(strategies):
