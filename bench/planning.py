@@ -53,16 +53,21 @@ def bench_plans(spec, dh, Q, rounds: int) -> None:
     ok = checks = 0
     t0 = time.perf_counter()
     worst = 0.0
+    lengths: dict[int, list[float]] = {}
     for r in range(rounds):
         for k in range(len(Q) - 1):
             res = plan(v, Q[k], Q[k + 1], lim, time_budget_s=5.0, seed=r * 100 + k)
             ok += res.ok
             checks += res.states_checked
             worst = max(worst, res.planning_seconds)
+            lengths.setdefault(k, []).append(res.length_rad)
     dt = time.perf_counter() - t0
     total = rounds * (len(Q) - 1)
     print(f"plans: {ok}/{total} succeeded in {dt:.2f} s -> {total / dt:.2f} plans/s "
           f"(slowest {worst:.2f} s, budget 5 s)")
+    for k, ls in lengths.items():
+        print(f"  segment {k}->{k + 1}: path length median {np.median(ls):.3f} rad "
+              f"(straight line {np.linalg.norm(Q[k + 1] - Q[k]):.3f} rad)")
     print(f"state checks inside planning: {checks} -> {checks / dt:,.0f} checks/s "
           f"({1e6 * dt / checks:.1f} us per check incl. OMPL)")
 

@@ -145,3 +145,24 @@ def test_seeded_query_repeats(paper, table2):
     b = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0, seed=11)
     assert a.ok and b.ok
     np.testing.assert_array_equal(a.path, b.path)
+
+
+def test_motion_validator_checks_the_dense_states(paper, table2):
+    """OMPL's motion check = every densified state valid (reference FK + FCL)."""
+    from ompl import base as ob
+
+    from worker.planning import DenseMotionValidator
+
+    v = make_validator(paper, TABLE2_DH)
+    si = ob.SpaceInformation(ob.RealVectorStateSpace(3))
+    mv = DenseMotionValidator(si, v, 3, math.radians(1.0))
+    space = si.getStateSpace()
+    obstacles = obstacle_objects(paper)
+    for (a, b), expected in (((table2[1], table2[2]), False), ((table2[0], table2[1]), True)):
+        s1, s2 = space.allocState(), space.allocState()
+        for j in range(3):
+            s1[j], s2[j] = float(a[j]), float(b[j])
+        ref = all(min(clearances(TABLE2_DH, q, np.eye(4), paper.link_width, obstacles)) >= paper.safety_margin
+                  for q in densify(np.stack([a, b])))
+        assert ref is expected
+        assert mv.checkMotion(s1, s2) is ref

@@ -1,10 +1,10 @@
 """Joint-space motion planning with OMPL and the FCL state validator.
 
 One query plans from a start to a goal configuration in a ``RealVectorStateSpace``
-bounded by the joint limits.  OMPL checks motions at a joint-space resolution of
-``max_step`` (L2 norm, so no joint moves more than ``max_step`` between checks); the
-simplified path is then re-checked densely, every joint step <= ``max_step`` (1 deg by
-default), with the batched validator before it is accepted.  Start and goal validity
+bounded by the joint limits.  OMPL checks motions with :class:`DenseMotionValidator`:
+the states of :func:`densify`, every joint step <= ``max_step`` (1 deg by default),
+checked as one batch -- the same states the timed path is made of.  The simplified
+path is re-checked densely the same way before it is accepted.  Start and goal validity
 are checked first, so a query whose goal is in collision ends at once with a reason
 naming the obstacle.  Failure is a result, never an exception.
 """
@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Optional
 
 import numpy as np
@@ -82,6 +84,41 @@ def _check_query(validator: StateValidator, q: np.ndarray, lower, upper, what: s
     return None
 
 
+class DenseMotionValidator(ob.MotionValidator):
+    """OMPL motion check by the same dense states as the final re-check and the timed path.
+
+    A motion s1 -> s2 is valid when s2 and every state of :func:`densify` between them
+    (joint steps <= ``max_step``) are valid; s1 is valid by OMPL's convention.  The
+    states go to the validator as one batch (one forward-kinematics call), checked
+    midpoints first.
+    """
+
+    def __init__(self, si, validator: StateValidator, n: int, max_step: float):
+        super().__init__(si)
+        self.validator, self.n, self.max_step = validator, n, max_step
+
+    def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
+        a = np.array([s1[j] for j in range(self.n)])
+        b = np.array([s2[j] for j in range(self.n)])
+        if not self.validator.is_valid(b):
+            return False
+        dense = densify(np.stack([a, b]), self.max_step)[1:-1]
+        return len(dense) == 0 or self.validator.first_invalid(dense[_bisection_order(len(dense))]) < 0
+
+
+@lru_cache(maxsize=4096)
+def _bisection_order(k: int) -> np.ndarray:
+    """Indices 0..k-1, midpoints first (as OMPL's motion validator): collisions show early."""
+    order, queue = [], deque([(0, k - 1)])
+    while queue:
+        lo, hi = queue.popleft()
+        if lo <= hi:
+            mid = (lo + hi) // 2
+            order.append(mid)
+            queue.extend(((lo, mid - 1), (mid + 1, hi)))
+    return np.array(order, dtype=int)
+
+
 def _setup(validator: StateValidator, lower, upper, planner: str, max_step: float):
     n = len(lower)
     space = ob.RealVectorStateSpace(n)
@@ -93,9 +130,12 @@ def _setup(validator: StateValidator, lower, upper, planner: str, max_step: floa
     si = ob.SpaceInformation(space)
     si.setStateValidityChecker(lambda s: validator.is_valid([s[j] for j in range(n)]))
     si.setStateValidityCheckingResolution(min(1.0, max_step / max(space.getMaximumExtent(), 1e-12)))
+    mv = DenseMotionValidator(si, validator, n, max_step)
+    si.setMotionValidator(mv)
     si.setup()
     ss = og.SimpleSetup(si)
     ss.setPlanner(PLANNERS[planner](si))
+    ss._keep = mv  # the Python validator must outlive the planning
     return space, ss
 
 
@@ -104,6 +144,23 @@ def _state(space, q: np.ndarray):
     for j, v in enumerate(q):
         s[j] = float(v)
     return s
+
+
+def _simplify(si, path, deadline: float, steps: int = 4, patience: int = 6) -> None:
+    """Shorten ``path`` in place with OMPL's PathSimplifier in small bounded rounds.
+
+    OMPL's own ``simplify`` finishes its current pass past the time limit (each pass
+    checks many motions at 1 deg); here each round tries ``steps`` vertex reductions
+    and partial shortcuts, and stops at ``deadline`` or after ``patience`` rounds
+    without a change.
+    """
+    ps = og.PathSimplifier(si)
+    idle = 0
+    while idle < patience and time.perf_counter() < deadline:
+        changed = ps.reduceVertices(path, steps)
+        if time.perf_counter() < deadline:
+            changed = ps.partialShortcutPath(path, steps) or changed
+        idle = 0 if changed else idle + 1
 
 
 def seed_ompl(seed: int) -> None:
@@ -159,8 +216,8 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     name = status.asString() if hasattr(status, "asString") else str(status)
     if not ss.haveExactSolutionPath():
         return result(False, f"{planner} found no path within the {time_budget_s:g} s budget ({name})", [], name)
-    ss.simplifySolution(max(time_budget_s - (time.perf_counter() - t0), 1e-3))
     gp = ss.getSolutionPath()
+    _simplify(ss.getSpaceInformation(), gp, t0 + time_budget_s)
     n = len(lower)
     path = np.array([[gp.getState(i)[j] for j in range(n)] for i in range(gp.getStateCount())])
     path[0], path[-1] = qs, qg  # exact endpoints (OMPL copies them, this removes float noise)
