@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import yourdfpy  # noqa: E402
 from trac_ik import TracIK  # noqa: E402
 
-from worker.catalog import load_catalog  # noqa: E402
+from service.catalog import load_catalog  # noqa: E402
 from worker.ik import Chain, solve_ik  # noqa: E402
 from worker.mass_model import build_bodies  # noqa: E402
 from worker.module_mapping import map_dh  # noqa: E402

@@ -13,7 +13,8 @@ Steps (each is recorded in ``attempts``):
      combinations nearest the optimum first (at most ``MAX_GRID_TRIALS``), each with a
      one-start re-solve of the joint values, stopping at the first feasible one.
 The first feasible attempt is the as-built design; when none is, the best of them is
-reported with ``feasible: false`` and the violations.
+reported with ``feasible: false`` and the violations.  Re-solves use at most
+``AS_BUILT_STARTS`` multi-starts (the first start is always the given design).
 """
 from __future__ import annotations
 
@@ -23,12 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.spec import TaskSpec
-from worker.catalog import Catalog
+from service.catalog import Catalog
 from worker.collision import Scene, build_scene
 from worker.module_mapping import Mapping, map_dh
 from worker.synthesis import refine_design
 
 MAX_GRID_TRIALS = 16
+AS_BUILT_STARTS = 4  # multi-starts of each re-solve (the first start is the given design)
+MAX_VARIED = 6
 _KEYS = ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance", "feasible", "violations")
 
 
@@ -68,6 +71,7 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
                    scene: Scene | None = None) -> AsBuilt:
     """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check."""
     scene = scene if scene is not None else build_scene(spec)
+    spec = spec.model_copy(update={"max_starts": min(spec.max_starts, AS_BUILT_STARTS)})
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     mapping = map_dh(dh, cat, spec.bounds)
@@ -93,15 +97,22 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
 
 
 def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskSpec) -> list[np.ndarray]:
-    """DH tables with each free length (a or d) at a grid value around it, nearest first."""
+    """DH tables with the free lengths (a or d) on the grid around them, nearest first.
+
+    The ``MAX_VARIED`` lengths farthest from the grid take either neighbour, the others
+    their nearest grid value (at most 2 ** MAX_VARIED tables).
+    """
     cells = [(i, c) for i, c in zip(*np.nonzero(free)) if c != 1]
     options = []
     for i, c in cells:
         lo, hi = spec.bounds.a if c == 0 else spec.bounds.d
         grid = cat.links.realizable("perpendicular" if c == 0 else "parallel") * np.sign(dh[i, c] or 1.0)
-        grid = grid[(grid >= lo - 1e-12) & (grid <= hi + 1e-12)] if np.any((grid >= lo) & (grid <= hi)) else grid
-        order = np.argsort(np.abs(grid - dh[i, c]))[:2]
-        options.append(grid[order])
+        inside = (grid >= lo - 1e-12) & (grid <= hi + 1e-12)
+        grid = grid[inside] if inside.any() else grid
+        options.append(grid[np.argsort(np.abs(grid - dh[i, c]))[:2]])
+    residual = [abs(o[0] - dh[i, c]) for o, (i, c) in zip(options, cells)]
+    varied = set(np.argsort(residual)[::-1][:MAX_VARIED].tolist())
+    options = [o if k in varied else o[:1] for k, o in enumerate(options)]
     out = []
     for combo in itertools.product(*options):
         cand = dh.copy()

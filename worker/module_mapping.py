@@ -7,7 +7,7 @@ about z_{i-1}):
   i's output (along its axis), a_i by a *perpendicular-port* link module on joint i's
   output (along the common normal x_i).  Lengths snap to the nearest of
   ``{0} U realizable lengths`` (sums of up to ``links.max_in_series`` offered modules,
-  see :mod:`worker.catalog`; sign kept; a value within ``bounds`` is preferred).
+  see :mod:`service.catalog`; sign kept; a value within ``bounds`` is preferred).
 * **Twist alpha_i** (about x_i, between the axes of joints i and i+1) is realized where
   joint i+1 (or the tool, for the last row) is bolted on, following the paper's rules:
   a_i = 0 -> pivot of the casings in the twist unit's slot (``slot_step_deg`` steps);
@@ -30,12 +30,12 @@ maps to k = [1, 4, 4], i.e. H1-L4-L4 with variants HLL.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Optional, Sequence
 
 import numpy as np
 
-from worker.catalog import Catalog
+from service.catalog import Catalog
 
 PIVOT_SWITCH = np.pi / 4  # [rad]: |alpha| above this pivots from Ip2's zero
 
@@ -47,7 +47,8 @@ class TwistSetting:
     row : 0-based DH row; requested / angle : continuous and realized alpha [rad];
     method : "slot" | "port" | "none"; port : the input port of the next joint;
     zero_deg : the port's pivot zero (slot); slot_index : pivot in slot steps from that
-    zero; hole_index : 0..holes-1 on the port (port method).
+    zero; hole_index : 0..holes-1 on the port (port method); at : where it is set
+    ("joint k", 1-based, the joint bolted on after the row, or "tool").
     """
 
     row: int
@@ -58,6 +59,7 @@ class TwistSetting:
     zero_deg: float
     slot_index: Optional[int]
     hole_index: Optional[int]
+    at: str = ""
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -146,7 +148,7 @@ def map_dh(dh: np.ndarray, catalog: Catalog, bounds=None) -> Mapping:
         out[i, 2] = snap_length(d, catalog.links.realizable("parallel"), b["d"])
         tw = snap_twist(alpha, out[i, 0] != 0.0, catalog, i, b["alpha"])
         out[i, 1] = tw.angle
-        twists.append(tw)
+        twists.append(replace(tw, at=f"joint {i + 2}" if i + 1 < len(dh) else "tool"))
     ports = ["Ip1"] + [tw.port for tw in twists[:-1]]
     k = [(1 if p == "Ip1" else 2) + (2 if out[i, 0] != 0.0 else 0) for i, p in enumerate(ports)]
     return Mapping(out, k, ports, twists)
