@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from service.spec import TaskSpec
-from tests.planning_reference import clearances, obstacle_objects, rpy_matrix
+from tests.planning_reference import base_pose, clearances, obstacle_objects
 from worker.motion import make_validator, plan_task, resolve_joint_values
 from worker.planning import PLANNERS, densify, plan
 from worker.timing import velocity_limits
@@ -38,9 +38,7 @@ def table2(paper):
 
 def check_paths(spec: TaskSpec, dh, Q, vmax, doc: dict) -> None:
     """The acceptance checks, with the reference FK/FCL of tests/planning_reference.py."""
-    base = np.eye(4)
-    base[:3, :3] = rpy_matrix(*spec.base_pose.rpy)
-    base[:3, 3] = spec.base_pose.position
+    base = base_pose(spec)
     obstacles = obstacle_objects(spec)
     segs = doc["segments"]
     assert [(s["from"], s["to"]) for s in segs] == [(k, k + 1) for k in range(len(Q) - 1)]
@@ -49,7 +47,10 @@ def check_paths(spec: TaskSpec, dh, Q, vmax, doc: dict) -> None:
         t = np.array([p["t"] for p in s["points"]])
         q = np.array([p["q"] for p in s["points"]])
         np.testing.assert_allclose(q[0], Q[s["from"]], atol=1e-12)
-        np.testing.assert_allclose(q[-1], Q[s["to"]], atol=1e-12)
+        turns = (q[-1] - Q[s["to"]]) / (2 * np.pi)  # continuous joints may end whole turns away
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)
+        wrapped = [s["joint_names"][j] for j in np.flatnonzero(np.round(turns))]
+        assert wrapped == s.get("wrapped_joints", [])
         assert np.all(np.diff(t) > 0) and t[0] == 0.0
         assert np.all(np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None] <= np.asarray(vmax) * (1 + 1e-9))
         assert np.max(np.abs(np.diff(q, axis=0))) <= math.radians(1.0) + 1e-12  # dense points
@@ -166,3 +167,28 @@ def test_motion_validator_checks_the_dense_states(paper, table2):
                   for q in densify(np.stack([a, b])))
         assert ref is expected
         assert mv.checkMotion(s1, s2) is ref
+
+
+def _one_link_blocked_at_zero():
+    """One 0.3 m link turning about z; a cube at theta = 0 blocks the way inside [-pi, pi]."""
+    spec = TaskSpec.model_validate({"task_locations": [{"position": [0.3, 0, 0]}], "safety_margin": 0.005,
+                                    "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.25, 0, 0]}]})
+    return spec, np.array([[0.3, 0.0, 0.0]])
+
+
+def test_continuous_joint_turns_past_the_limit_only_when_needed():
+    spec, dh = _one_link_blocked_at_zero()
+    v = make_validator(spec, dh)
+    lim = np.array([[-np.pi, np.pi]])
+    qs, qg = np.array([-2.5]), np.array([2.5])
+    res = plan(v, qs, qg, lim, time_budget_s=1.0)
+    assert not res.ok and "no path" in res.reason
+    res = plan(v, qs, qg, lim, time_budget_s=1.0, continuous=np.array([True]))
+    assert res.ok and res.wrapped == [0]
+    assert res.path[-1, 0] == pytest.approx(2.5 - 2 * np.pi, abs=1e-12)
+    assert np.all(np.abs(densify(res.path)[:, 0]) > 0.5)  # it went round the back
+    res = plan(v, np.array([-2.5]), np.array([-1.0]), lim, time_budget_s=1.0, continuous=np.array([True]))
+    assert res.ok and res.wrapped == []  # a path within the limits is preferred
+    planning, text = plan_task(spec, dh, np.array([[-2.5], [2.5]]), np.array([1.0]), time_budget_s=1.0)
+    assert planning["ok"] and planning["segments"][0]["wrapped_joints"] == ["joint_1"]
+    check_paths(spec, dh, np.array([[-2.5], [2.5]]), [1.0], json.loads(text))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from service.spec import TaskSpec
-from tests.planning_reference import clearances, obstacle_objects, rpy_matrix
+from tests.planning_reference import base_pose, clearances, obstacle_objects
 from worker.collision import build_scene
 from worker.motion import make_validator
 from worker.validity import StateValidator
@@ -97,9 +97,7 @@ def test_rotated_base_and_longer_arm_match_reference(paper):
     dh = np.array([[0.05, 0.9, 0.2], [0.2, -1.2, 0.05], [0.0, 1.4, 0.15], [0.15, 0.3, 0.0], [0.1, 0.0, 0.05]])
     v = make_validator(spec, dh)
     Q = np.random.default_rng(5).uniform(-np.pi, np.pi, (150, 5))
-    base = np.eye(4)
-    base[:3, :3] = rpy_matrix(0.2, -0.1, 0.4)
-    base[:3, 3] = [0.05, -0.1, 0.02]
+    base = base_pose(spec)
     obstacles = obstacle_objects(spec)
     ref = []
     for q in Q:

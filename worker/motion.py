@@ -14,6 +14,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from service.catalog import load_catalog
 from service.spec import TaskSpec
 from worker.collision import build_scene
 from worker.ik import Chain, solve_ik
@@ -87,8 +88,8 @@ def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng
     deadline = time.perf_counter() + budget
     q0 = seed_q
     while time.perf_counter() < deadline:
-        res = solve_ik(chain, target, R, seed_q=q0, position_tolerance=0.1 * pos_tol,
-                       orientation_tolerance=0.1 * ori_tol, time_budget_s=min(0.2, budget), rng=rng)
+        res = solve_ik(chain, target, R, seed_q=q0, position_tolerance=pos_tol,
+                       orientation_tolerance=ori_tol, time_budget_s=min(0.2, budget), rng=rng)
         if res.success and validator.is_valid(res.q):
             return res.q
         q0 = rng.uniform(chain.lower, chain.upper)
@@ -102,6 +103,8 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax) -> dict:
     if not res.ok:
         seg["reason"] = res.reason
         return seg
+    if res.wrapped:  # continuous joints that end a whole turn away from the TSL value
+        seg["wrapped_joints"] = [names[j] for j in res.wrapped]
     t, q = time_parameterize(res.path, vmax, amax)
     seg["points"] = [{"t": float(ti), "q": [float(v) for v in qi]} for ti, qi in zip(t, q)]
     seg["duration_s"] = float(t[-1])
@@ -111,13 +114,17 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax) -> dict:
 def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
               joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
               planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
-              joint_names: Optional[Sequence[str]] = None, seed: int = 0) -> tuple[dict, str]:
+              joint_names: Optional[Sequence[str]] = None, seed: int = 0,
+              continuous: Optional[Sequence[bool]] = None) -> tuple[dict, str]:
     """Plan and time the motion through the TSLs in order.
 
     dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
     velocity_limits : (n,) [rad/s].  joint_limits : (n, 2) [rad] (default: spec theta
     bounds).  acceleration_limit : scalar or (n,) [rad/s^2].  time_budget_s [s] per
-    segment.  seed : OMPL seed of segment k is ``seed + k``.  Returns (the ``planning`` dict of result.json, the paths.json text).
+    segment.  seed : OMPL seed of segment k is ``seed + k``.  continuous : (n,) bool, joints
+    that may make full turns when no path exists within the limits (default: the joints
+    whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
+    and its last point is the TSL value plus whole turns.  Returns (the ``planning`` dict of result.json, the paths.json text).
     """
     dh = np.asarray(dh, dtype=float)
     Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
@@ -132,10 +139,13 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
         raise ValueError(f"joint_names must have {n} names, got {len(names)}")
     lim = joint_limits_of(spec, n, joint_limits)
     validator = make_validator(spec, dh)
-    segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k),
+    cont = lim[:, 1] - lim[:, 0] >= 2 * np.pi - 1e-9 if continuous is None else np.asarray(continuous, bool)
+    segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
+                                   continuous=cont),
                            names, vmax, acceleration_limit) for k in range(len(Q) - 1)]
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
-                "duration_s": s.get("duration_s")} for s in segs]
+                "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", [])}
+               for s in segs]
     planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
     return planning, json.dumps({"segments": segs}, indent=1)
 
@@ -153,12 +163,16 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
 
     units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
     speed on every joint, the slower of the two, so the timing never outruns hardware.
+    The speeds are the no-load speeds of the spec's catalog (``spec.catalog`` over the
+    default).
     progress : ``f(fraction, message)`` or None.  Returns (planning dict, paths.json text);
     the planning dict also carries the ``joint_values`` used and a note per TSL.
     """
     dh = np.asarray(dh, dtype=float)
     n = len(dh)
-    vmax = velocity_limits(units if units is not None else "H" * n)
+    cat = load_catalog(spec.catalog)
+    rpm = {kind: act.no_load_speed_rpm for kind, act in cat.actuators.items()}
+    vmax = velocity_limits(units if units is not None else "H" * n, rpm)
     if progress:
         progress(0.0, "checking TSL joint values")
     Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed)

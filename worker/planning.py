@@ -15,6 +15,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from functools import lru_cache
+from itertools import product
 from typing import Optional
 
 import numpy as np
@@ -28,6 +29,7 @@ DEFAULT_PLANNER = "RRTConnect"
 MAX_STEP = math.radians(1.0)  # [rad] dense check: largest joint step between checked states
 _PLANNER_NAMES = ("RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1", "RRT", "PRMstar", "BKPIECE1")
 SOLVE_SHARE = 0.8  # share of the time budget for the planner; the rest simplifies
+WRAP_FIRST_SHARE = 0.4  # with continuous joints: share of the budget for planning within the limits
 PLANNERS = {name: getattr(og, name) for name in _PLANNER_NAMES if hasattr(og, name)}
 
 ou.setLogLevel(ou.LOG_WARN)
@@ -43,6 +45,8 @@ class PlanResult:
         empty (0, n) when not ok).
     planner : planner name; planning_seconds : wall time [s];
     length_rad : joint-space (L2) path length [rad]; states_checked : validity checks.
+    status : OMPL's status name (or INVALID_START / INVALID_GOAL / DENSE_CHECK_FAILED).
+    wrapped : joints (0-based) whose path ends a whole turn away from the goal value.
     """
 
     ok: bool
@@ -53,6 +57,7 @@ class PlanResult:
     length_rad: float = 0.0
     states_checked: int = 0
     status: str = field(default="")
+    wrapped: list = field(default_factory=list)
 
 
 def path_length(path: np.ndarray) -> float:
@@ -175,9 +180,46 @@ def seed_ompl(seed: int) -> None:
     ou.setLogLevel(level)
 
 
+def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper, planner: str,
+           deadline: float, max_step: float):
+    """One OMPL query to any of ``goals``; returns (path (K, n) or None, OMPL status name)."""
+    space, ss = _setup(validator, lower, upper, planner, max_step)
+    ss.setStartState(_state(space, qs))
+    goal = ob.GoalStates(ss.getSpaceInformation())
+    for g in goals:
+        goal.addState(_state(space, g))
+    ss.setGoal(goal)
+    # the planner gets most of the time, simplification the rest (0 would mean "no limit")
+    status = ss.solve(max(SOLVE_SHARE * (deadline - time.perf_counter()), 1e-3))
+    name = status.asString() if hasattr(status, "asString") else str(status)
+    if not ss.haveExactSolutionPath():
+        return None, name
+    gp = ss.getSolutionPath()
+    _simplify(ss.getSpaceInformation(), gp, deadline)
+    n = len(lower)
+    path = np.array([[gp.getState(i)[j] for j in range(n)] for i in range(gp.getStateCount())])
+    end = min(goals, key=lambda g: float(np.abs(path[-1] - g).max()))
+    path[0], path[-1] = qs, end  # exact endpoints (OMPL copies them; this removes float noise)
+    return path, name
+
+
+def _wrapped_goals(qs: np.ndarray, qg: np.ndarray, continuous: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """Bounds and goals for continuous joints: within one turn of the start, goal +- 2 pi."""
+    lo, hi = qs - 2 * np.pi, qs + 2 * np.pi
+    shifts = [np.array(m) for m in product((-1, 0, 1), repeat=int(continuous.sum()))]
+    goals = []
+    for m in shifts:
+        g = qg.copy()
+        g[continuous] += 2 * np.pi * m
+        if np.all(g[continuous] >= lo[continuous]) and np.all(g[continuous] <= hi[continuous]):
+            goals.append(g)
+    return lo, hi, goals
+
+
 def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, limits: np.ndarray,
          planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
-         max_step: float = MAX_STEP, seed: Optional[int] = None) -> PlanResult:
+         max_step: float = MAX_STEP, seed: Optional[int] = None,
+         continuous: Optional[np.ndarray] = None) -> PlanResult:
     """Plan a collision-free joint-space path from ``q_start`` to ``q_goal``.
 
     q_start, q_goal : (n,) [rad].  limits : (n, 2) [rad] joint limits.
@@ -185,6 +227,11 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     (planning, simplification and the dense re-check).  max_step [rad] is the largest
     joint step between checked states.  seed : re-seed OMPL first (see :func:`seed_ompl`);
     a planner that ends on its first exact solution then repeats its path.
+    continuous : (n,) bool, joints that may turn past their limits (full turns).  The
+    query first plans within the limits; only if that fails, a second attempt lets those
+    joints move up to one turn either way and accepts the goal up to whole turns: the
+    path's angles are then unwrapped (``PlanResult.wrapped`` lists the joints whose end
+    value differs from ``q_goal`` by a turn).
     """
     t0 = time.perf_counter()
     if planner not in PLANNERS:
@@ -194,12 +241,15 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     if lim.ndim != 2 or lim.shape[1] != 2:
         raise ValueError(f"limits must have shape (n, 2), got {lim.shape}")
     lower, upper = lim[:, 0], lim[:, 1]
+    cont = np.zeros(len(lower), bool) if continuous is None else np.asarray(continuous, dtype=bool)
+    if cont.shape != lower.shape:
+        raise ValueError(f"continuous must have shape {lower.shape}, got {cont.shape}")
     checks0 = validator.checks
 
-    def result(ok, reason, path, status):
+    def result(ok, reason, path, status, wrapped=()):
         path = np.asarray(path, dtype=float).reshape(-1, len(lower))
         return PlanResult(ok, reason, path, planner, time.perf_counter() - t0, path_length(path),
-                          validator.checks - checks0, status)
+                          validator.checks - checks0, status, list(wrapped))
 
     for q, what in ((qs, "start"), (qg, "goal")):
         reason = _check_query(validator, q, lower, upper, what)
@@ -209,20 +259,21 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
         return result(True, None, qs[None], "EXACT_SOLUTION")
     if seed is not None:
         seed_ompl(seed)
-    space, ss = _setup(validator, lower, upper, planner, max_step)
-    ss.setStartAndGoalStates(_state(space, qs), _state(space, qg))
-    # the planner gets most of the budget, simplification the rest (0 would mean "no limit")
-    status = ss.solve(max(SOLVE_SHARE * (time_budget_s - (time.perf_counter() - t0)), 1e-3))
-    name = status.asString() if hasattr(status, "asString") else str(status)
-    if not ss.haveExactSolutionPath():
-        return result(False, f"{planner} found no path within the {time_budget_s:g} s budget ({name})", [], name)
-    gp = ss.getSolutionPath()
-    _simplify(ss.getSpaceInformation(), gp, t0 + time_budget_s)
-    n = len(lower)
-    path = np.array([[gp.getState(i)[j] for j in range(n)] for i in range(gp.getStateCount())])
-    path[0], path[-1] = qs, qg  # exact endpoints (OMPL copies them, this removes float noise)
-    bad = validator.first_invalid(densify(path, max_step))
-    if bad >= 0:
-        return result(False, f"dense re-check (joint step <= {math.degrees(max_step):.2g} deg) found a "
-                      f"colliding state on the {planner} path", [], "DENSE_CHECK_FAILED")
-    return result(True, None, path, name)
+    deadline = t0 + time_budget_s
+    attempts = [(lower, upper, [qg], deadline)]
+    if cont.any():  # within the limits first, with part of the budget
+        attempts = [(lower, upper, [qg], t0 + WRAP_FIRST_SHARE * time_budget_s),
+                    (*_wrapped_goals(qs, qg, cont), deadline)]
+    name = ""
+    for lo, hi, goals, until in attempts:
+        path, name = _solve(validator, qs, goals, lo, hi, planner, until, max_step)
+        if path is None:
+            continue
+        if validator.first_invalid(densify(path, max_step)) >= 0:
+            return result(False, f"dense re-check (joint step <= {math.degrees(max_step):.2g} deg) found a "
+                          f"colliding state on the {planner} path", [], "DENSE_CHECK_FAILED")
+        wrapped = [int(j) for j in np.flatnonzero(np.abs(path[-1] - qg) > 1e-9)]
+        return result(True, None, path, name, wrapped)
+    turns = " (also with full turns of the continuous joints)" if cont.any() else ""
+    return result(False, f"{planner} found no path within the {time_budget_s:g} s budget{turns} ({name})",
+                  [], name)

@@ -12,7 +12,7 @@ KA-75+ (Heavy) 12.2 rpm, KA-58 (Light) 20.3 rpm.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -21,12 +21,16 @@ DEFAULT_ACCELERATION = 2.0  # [rad/s^2] per joint unless configured
 MAX_STEP = math.radians(1.0)  # [rad] largest joint step between timed points
 
 
-def velocity_limits(units: Sequence[str]) -> np.ndarray:
-    """Per-joint velocity limits (n,) [rad/s] from unit kinds, each "H" or "L"."""
-    bad = [u for u in units if u not in NO_LOAD_RPM]
+def velocity_limits(units: Sequence[str], rpm: Optional[Mapping[str, float]] = None) -> np.ndarray:
+    """Per-joint velocity limits (n,) [rad/s] from unit kinds, each "H" or "L".
+
+    rpm : no-load speed [rpm] per kind (a catalog's); default :data:`NO_LOAD_RPM`.
+    """
+    rpm = NO_LOAD_RPM if rpm is None else rpm
+    bad = [u for u in units if u not in rpm]
     if bad:
-        raise ValueError(f"units must be 'H' or 'L', got {bad}")
-    return np.array([NO_LOAD_RPM[u] * 2.0 * math.pi / 60.0 for u in units])
+        raise ValueError(f"units must be among {sorted(rpm)}, got {bad}")
+    return np.array([float(rpm[u]) * 2.0 * math.pi / 60.0 for u in units])
 
 
 def _profile(delta: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> tuple[float, float, float]:
