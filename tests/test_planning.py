@@ -8,10 +8,13 @@ import sys
 import time
 from pathlib import Path
 
+import fcl
 import numpy as np
 import pytest
+import yourdfpy
 
 from service.spec import TaskSpec
+from tests.independent import signed_distance
 from tests.planning_reference import base_pose, clearances, obstacle_objects
 from worker.motion import make_validator, plan_task, resolve_joint_values
 from worker.planning import PLANNERS, densify, plan
@@ -59,6 +62,24 @@ def check_paths(spec: TaskSpec, dh, Q, vmax, doc: dict) -> None:
             assert obst >= spec.safety_margin and selfc >= spec.safety_margin, (qi, obst, selfc)
 
 
+def check_urdf_collisions(spec: TaskSpec, urdf_path: Path, doc: dict) -> None:
+    """Every collision element of the exported URDF (yourdfpy FK) clears the obstacles by delta."""
+    robot = yourdfpy.URDF.load(str(urdf_path))
+    obstacles = obstacle_objects(spec)
+    elements = [(name, c) for name, link in robot.link_map.items() for c in link.collisions]
+    assert any(c.geometry.cylinder is not None for _, c in elements)  # the module cylinders are there
+    for s in doc["segments"]:
+        for p in s["points"]:
+            robot.update_cfg(dict(zip(s["joint_names"], p["q"])))
+            for name, c in elements:
+                T = robot.get_transform(name, "world") @ (np.eye(4) if c.origin is None else c.origin)
+                g = c.geometry
+                geom = fcl.Box(*g.box.size) if g.box is not None else fcl.Cylinder(g.cylinder.radius, g.cylinder.length)
+                obj = fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3]))
+                d = min(signed_distance(obj, o) for o in obstacles)
+                assert d >= spec.safety_margin - 1e-9, (name, p, d)
+
+
 def test_paper_case_table2_arm_plans_every_segment(paper, table2):
     vmax = velocity_limits("HLL")  # the paper's H1-L4-L4
     planning, text = plan_task(paper, TABLE2_DH, table2, vmax, time_budget_s=3.0)
@@ -86,6 +107,7 @@ def test_cli_paper_case_writes_paths_json(paper, tmp_path):
     assert built["feasible"]
     np.testing.assert_allclose(planning["joint_values"], built["joint_values"], atol=1e-12)  # kept as built
     check_paths(paper, dh, np.array(built["joint_values"]), vmax, doc)
+    check_urdf_collisions(paper, tmp_path / "robot.urdf", doc)
     for s, summary in zip(doc["segments"], planning["segments"]):
         assert summary["duration_s"] == pytest.approx(s["points"][-1]["t"])
 

@@ -4,14 +4,16 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import fcl
 import numpy as np
 import pytest
 
 from service.spec import TaskSpec
-from tests.planning_reference import base_pose, clearances, obstacle_objects
+from tests.independent import signed_distance
+from tests.planning_reference import base_pose, clearances, dh_frames, obstacle_objects
 from worker.collision import build_scene
 from worker.motion import make_validator
-from worker.validity import StateValidator
+from worker.validity import Attachment, StateValidator
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -107,3 +109,38 @@ def test_rotated_base_and_longer_arm_match_reference(paper):
     assert 0.1 < ref.mean() < 0.95
     np.testing.assert_array_equal([v.is_valid(q) for q in Q], ref)
     np.testing.assert_array_equal(v.check_many(Q), ref)
+
+
+def test_attachments_follow_their_bodies_and_count_against_obstacles():
+    """A cylinder on link 2 and one on the tool, checked against own FK + own FCL."""
+    spec = _spec([{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.3, 0.25, 0.1]}])
+    dh = np.array([[0.0, np.pi / 2, 0.2], [0.25, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    pose = np.eye(4)
+    pose[:3, 3] = [0.05, 0.0, 0.0]
+    atts = [Attachment("actuator", 2, ("cylinder", (0.04, 0.08)), pose),
+            Attachment("flange", 4, ("box", (0.06, 0.06, 0.02)), np.eye(4))]
+    v = StateValidator(dh, np.eye(4), 0.04, build_scene(spec), 0.005, attachments=atts)
+    plain = StateValidator(dh, np.eye(4), 0.04, build_scene(spec), 0.005)
+    Q = np.random.default_rng(9).uniform(-np.pi, np.pi, (200, 3))
+    rot, cen = v.poses(Q)
+    obstacles = obstacle_objects(spec)
+    ref = []
+    for j, q in enumerate(Q):
+        r1, c1 = v.pose_one(q)
+        np.testing.assert_allclose(np.array(r1[6:]), rot[j, 6:], atol=1e-12)
+        np.testing.assert_allclose(np.array(c1[6:]), cen[j, 6:], atol=1e-12)
+        F = dh_frames(dh, q, np.eye(4))
+        Rz = np.eye(4)
+        Rz[:2, :2] = [[np.cos(q[1]), -np.sin(q[1])], [np.sin(q[1]), np.cos(q[1])]]
+        bodies = [F[1] @ Rz @ pose, F[3]]  # link_2 = frame 1 turned by theta_2; the tool frame
+        objs = [fcl.CollisionObject(fcl.Cylinder(0.04, 0.08), fcl.Transform(bodies[0][:3, :3], bodies[0][:3, 3])),
+                fcl.CollisionObject(fcl.Box(0.06, 0.06, 0.02), fcl.Transform(bodies[1][:3, :3], bodies[1][:3, 3]))]
+        att_clear = min(signed_distance(o, ob) for o in objs for ob in obstacles)
+        ref.append(min(min(clearances(dh, q, np.eye(4), 0.04, obstacles)), att_clear) >= 0.005)
+    ref = np.array(ref)
+    assert (v.check_many(Q) == ref).all() and ([v.is_valid(q) for q in Q] == ref).all()
+    assert (plain.check_many(Q) & ~ref).any()  # the attachments make a difference here
+    bad = Q[np.flatnonzero(plain.check_many(Q) & ~ref)[0]]
+    assert v.clearance(bad).part in ("actuator", "flange")
+    with pytest.raises(ValueError, match="body"):
+        StateValidator(dh, np.eye(4), 0.04, build_scene(spec), 0.005, attachments=[Attachment("x", 5, atts[0].shape, pose)])

@@ -20,15 +20,36 @@ from worker.collision import build_scene
 from worker.ik import Chain, solve_ik
 from worker.kinematics import matrix_from_rpy, pose_matrix
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
+from worker.mass_model import build_bodies, drawn_parts
 from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
-from worker.validity import StateValidator
+from worker.validity import Attachment, StateValidator
 
 
-def make_validator(spec: TaskSpec, dh: np.ndarray) -> StateValidator:
+def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = ()) -> StateValidator:
     """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin."""
     names = [ob.name or f"obstacle {k}" for k, ob in enumerate(spec.obstacles)]
     base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
-    return StateValidator(dh, base, spec.link_width, build_scene(spec), spec.safety_margin, names)
+    return StateValidator(dh, base, spec.link_width, build_scene(spec), spec.safety_margin, names, attachments)
+
+
+def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:
+    """The joint modules' cylinders and the tool flange of a composition, as attachments.
+
+    mapping : the as-built :class:`worker.module_mapping.Mapping`; variants : e.g. "HLL"
+    (None: no composition, no attachments); catalog : its :class:`service.catalog.Catalog`.
+    The link modules are the link model's boxes already; the drawn cylinders are the
+    URDF's other collision elements (body 0 = base_link, i = link_i, n + 1 = tool).
+    """
+    if variants is None:
+        return []
+    bodies = build_bodies(mapping, variants, catalog, link_width, 0.0)
+    out = []
+    for b, body in enumerate(bodies[:mapping.n + 2]):  # base_link, link_1..link_n, tool
+        for k, part in enumerate(drawn_parts(body)):
+            if part.shape[0] == "cylinder":
+                out.append(Attachment(f"{body.name} {part.kind} {k} ({part.variant}, joint {part.joint})",
+                                      b, part.shape, np.asarray(part.pose, dtype=float)))
+    return out
 
 
 def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None) -> np.ndarray:
@@ -43,7 +64,7 @@ def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None)
 
 def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray,
                          joint_limits: Optional[np.ndarray] = None, time_budget_s: float = 2.0,
-                         seed: int = 0) -> tuple[np.ndarray, list[str]]:
+                         seed: int = 0, attachments: Sequence[Attachment] = ()) -> tuple[np.ndarray, list[str]]:
     """TSL joint values (N, n) [rad] that reach every TSL within tolerance and clear by delta.
 
     Rows that already do are kept; the others are re-solved by IK (seeded with the given
@@ -55,7 +76,7 @@ def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarra
     lim = joint_limits_of(spec, len(dh), joint_limits)
     base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
     chain = Chain.from_dh(dh, lim, base)
-    validator = make_validator(spec, dh)
+    validator = make_validator(spec, dh, attachments)
     pos_tol, ori_tol = spec.tolerances()
     rng = np.random.default_rng(seed)
     notes = []
@@ -115,7 +136,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
               joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
               planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
               joint_names: Optional[Sequence[str]] = None, seed: int = 0,
-              continuous: Optional[Sequence[bool]] = None) -> tuple[dict, str]:
+              continuous: Optional[Sequence[bool]] = None,
+              attachments: Sequence[Attachment] = ()) -> tuple[dict, str]:
     """Plan and time the motion through the TSLs in order.
 
     dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
@@ -124,7 +146,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     segment.  seed : OMPL seed of segment k is ``seed + k``.  continuous : (n,) bool, joints
     that may make full turns when no path exists within the limits (default: the joints
     whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
-    and its last point is the TSL value plus whole turns.  Returns (the ``planning`` dict of result.json, the paths.json text).
+    and its last point is the TSL value plus whole turns.  attachments : extra geometry
+    (:func:`module_attachments`) checked against the obstacles.  Returns (the ``planning`` dict of result.json, the paths.json text).
     """
     dh = np.asarray(dh, dtype=float)
     Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
@@ -138,7 +161,7 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     if len(names) != n:
         raise ValueError(f"joint_names must have {n} names, got {len(names)}")
     lim = joint_limits_of(spec, n, joint_limits)
-    validator = make_validator(spec, dh)
+    validator = make_validator(spec, dh, attachments)
     cont = lim[:, 1] - lim[:, 0] >= 2 * np.pi - 1e-9 if continuous is None else np.asarray(continuous, bool)
     segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
                                    continuous=cont),
@@ -158,7 +181,8 @@ def dh_array(rows: Sequence[dict]) -> np.ndarray:
 def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,
               progress=None, planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
               joint_limits: Optional[np.ndarray] = None,
-              joint_names: Optional[Sequence[str]] = None) -> tuple[dict, str]:
+              joint_names: Optional[Sequence[str]] = None,
+              attachments: Sequence[Attachment] = ()) -> tuple[dict, str]:
     """The pipeline's "planning" stage: re-solve TSL joint values if needed, then plan.
 
     units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
@@ -175,14 +199,15 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
     vmax = velocity_limits(units if units is not None else "H" * n, rpm)
     if progress:
         progress(0.0, "checking TSL joint values")
-    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed)
+    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments)
     if progress:
         progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
-    planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner,
-                                time_budget_s=time_budget_s, joint_names=joint_names, seed=spec.seed)
+    planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
+                                joint_names=joint_names, seed=spec.seed, attachments=attachments)
     planning["joint_values"] = Q.tolist()
     planning["tsl_notes"] = notes
     planning["velocity_limits"] = vmax.tolist()
+    planning["checked_geometry"] = "link boxes" + (f" + {len(attachments)} module cylinders" if attachments else "")
     if progress:
         progress(1.0, "planned" if planning["ok"] else "some segments failed")
     return planning, paths

@@ -55,8 +55,9 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
     comp = composition.compose_modules(spec, result, progress=report("modules"))
     result.update(comp.result_fields())
     out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
-    built = result["as_built"]  # plan the as-built arm, timed with its units' speeds
+    built = result["as_built"]  # plan the as-built arm (links + module cylinders), timed by its units
     result["planning"], out.artifacts["paths.json"] = motion.run_stage(
         spec, motion.dh_array(built["dh"]), built["joint_values"], units=comp.selected,
+        attachments=motion.module_attachments(comp.as_built.mapping, comp.selected, comp.catalog, spec.link_width),
         progress=report("planning"))
     return out

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import fcl
 import numpy as np
 
 from worker.collision import Scene, exact_clearances
-from worker.kinematics import forward_kinematics
+from worker.kinematics import dh_transform, forward_kinematics
 from worker.link_model import segments, self_pairs
 
 
@@ -35,16 +35,43 @@ class Clearance:
     obstacle_name: Optional[str]
     link: Optional[int]
     self_: float
+    part: Optional[str] = None  # an attachment, when it is the closest to an obstacle
 
     def describe(self, margin: float) -> str:
         """A sentence naming what violates the margin (or that nothing does)."""
         parts = []
         if self.obstacle < margin:
-            parts.append(f"link segment {self.link} is {self.obstacle * 1e3:.1f} mm from "
+            what = self.part if self.part is not None else f"link segment {self.link}"
+            parts.append(f"{what} is {self.obstacle * 1e3:.1f} mm from "
                          f"{self.obstacle_name} (margin {margin * 1e3:.1f} mm)")
         if self.self_ < margin:
             parts.append(f"self clearance {self.self_ * 1e3:.1f} mm < margin {margin * 1e3:.1f} mm")
         return "; ".join(parts) if parts else "clear"
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """Extra geometry carried by a body of the arm (e.g. a joint module's actuator).
+
+    body : 0 the base frame, i in 1..n link i's frame (frame i-1 turned by theta_i, the
+    URDF ``link_i``), n + 1 the tool frame.  shape : ("cylinder", (radius, length)) or
+    ("box", (sx, sy, sz)) [m].  pose : (4, 4) in the body frame.  Attachments are checked
+    against the obstacles only (they touch their neighbours by construction).
+    """
+
+    name: str
+    body: int
+    shape: tuple
+    pose: np.ndarray
+
+    def geometry(self, grow: float = 0.0):
+        """The FCL shape grown by ``grow`` [m] on every side."""
+        kind, dims = self.shape
+        if kind == "cylinder":
+            return fcl.Cylinder(dims[0] + grow, dims[1] + 2 * grow)
+        if kind == "box":
+            return fcl.Box(*(float(x) + 2 * grow for x in dims))
+        raise ValueError(f"attachment {self.name!r}: shape kind must be cylinder or box, got {kind!r}")
 
 
 def _lin(a: float, u: tuple, b: float, v: tuple) -> tuple:
@@ -58,11 +85,13 @@ class StateValidator:
     dh : (n, 3) DH table (a [m], alpha [rad], d [m]).  base : (4, 4) base pose.
     link_width [m], scene : obstacles, margin [m] (the safety margin delta).
     obstacle_names : names in spec order (``scene.fcl_objects`` order), for reasons.
+    attachments : extra bodies' geometry (module actuators, the tool flange), checked
+    against the obstacles with the same margin; their ids follow the 2n segments.
     ``checks`` counts the states checked so far.
     """
 
     def __init__(self, dh: np.ndarray, base: np.ndarray, link_width: float, scene: Scene, margin: float,
-                 obstacle_names: Optional[list[str]] = None):
+                 obstacle_names: Optional[list[str]] = None, attachments: Sequence[Attachment] = ()):
         self.dh = np.asarray(dh, dtype=float)
         if self.dh.ndim != 2 or self.dh.shape[1] != 3:
             raise ValueError(f"dh must have shape (n, 3), got {self.dh.shape}")
@@ -84,6 +113,12 @@ class StateValidator:
         self.solid = np.flatnonzero(seg.solid)
         self._solid_set = set(int(k) for k in self.solid)
         self.pairs = self_pairs(seg.length)
+        self.attachments = list(attachments)
+        bad = [a.name for a in self.attachments if not 0 <= a.body <= len(self.dh) + 1]
+        if bad:
+            raise ValueError(f"attachments {bad}: body must be in 0..{len(self.dh) + 1}")
+        self._att_ids = [2 * len(self.dh) + k for k in range(len(self.attachments))]
+        self.bodies = [int(s) for s in self.solid] + self._att_ids  # everything checked against obstacles
         self._build_objects()
 
     def _build_objects(self) -> None:
@@ -96,6 +131,9 @@ class StateValidator:
             self.exact[s] = fcl.CollisionObject(fcl.Box(w, w, L))
             self.fat[s] = fcl.CollisionObject(fcl.Box(w + 2 * m, w + 2 * m, L + 2 * m))
             self.half_fat[s] = fcl.CollisionObject(fcl.Box(w + m, w + m, L + m))
+        for k, att in zip(self._att_ids, self.attachments):
+            self.exact[k] = fcl.CollisionObject(att.geometry())
+            self.fat[k] = fcl.CollisionObject(att.geometry(m))
         # pairs whose bounding spheres (plus the margin) are apart cannot violate it
         radius = np.sqrt((self.length / 2) ** 2 + w * w / 2)
         reach = radius[self.pairs[:, 0]] + radius[self.pairs[:, 1]] + m if len(self.pairs) else np.zeros(0)
@@ -104,15 +142,26 @@ class StateValidator:
         self.obstacles.registerObjects(list(self.scene.fcl_objects))
         self.obstacles.setup()
         self.links = fcl.DynamicAABBTreeCollisionManager()
-        self.links.registerObjects([self.fat[s] for s in self.solid])
+        self.links.registerObjects([self.fat[s] for s in self.bodies])
         self.links.setup()
         self._req = fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
         self._dreq = fcl.DistanceRequest()
 
     def poses(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Box rotations (N, 2n, 3, 3) and centers (N, 2n, 3) [m] at joint values Q (N, n)."""
-        seg = segments(self.dh, forward_kinematics(self.dh, Q, self.base))
-        return seg.rot, seg.center()
+        """Rotations (N, 2n + K, 3, 3) and centers (N, 2n + K, 3) [m] at joint values Q (N, n).
+
+        The 2n link-model boxes, then the K attachments.
+        """
+        frames = forward_kinematics(self.dh, Q, self.base)
+        seg = segments(self.dh, frames)
+        if not self.attachments:
+            return seg.rot, seg.center()
+        links = frames[:, :-1] @ dh_transform(0.0, 0.0, 0.0, Q)  # link i: frame i-1 . Rz(theta_i)
+        bodies = np.concatenate([frames[:, :1], links, frames[:, -1:]], axis=1)
+        P = np.array([a.pose for a in self.attachments])
+        W = bodies[:, [a.body for a in self.attachments]] @ P  # (N, K, 4, 4)
+        return (np.concatenate([seg.rot, W[..., :3, :3]], axis=1),
+                np.concatenate([seg.center(), W[..., :3, 3]], axis=1))
 
     def pose_one(self, q) -> tuple[list, list]:
         """Box rotations and centers [m] of one state q (n,) [rad], per segment (2n lists).
@@ -122,13 +171,15 @@ class StateValidator:
         solid segments become (3, 3) / (3,) arrays (None for degenerate ones).
         """
         n = len(self.dh)
-        rot: list = [None] * (2 * n)
-        cen: list = [None] * (2 * n)
+        rot: list = [None] * (2 * n + len(self.attachments))
+        cen: list = [None] * (2 * n + len(self.attachments))
         (x, y, z), o = self._base_cols, self._base_o
+        frames = [(x, y, z, o)]  # body frames: base, link_1..link_n, tool
         for i in range(n):
             a, d, ca, sa = self._dh_rows[i]
             c, s = math.cos(q[i]), math.sin(q[i])
             x, ay = _lin(c, x, s, y), _lin(-s, x, c, y)  # R_{i-1} Rz(theta) = (x, ay, z)
+            frames.append((x, ay, z, o))
             mid = _lin(1.0, o, d, z)
             o_i = _lin(1.0, mid, a, x)
             if 2 * i in self._solid_set:  # d-segment: axes (x_i, z_{i-1} x x_i, z_{i-1})
@@ -139,6 +190,12 @@ class StateValidator:
                 rot[2 * i + 1] = np.array((y, z, x)).T
                 cen[2 * i + 1] = np.array(_lin(0.5, mid, 0.5, o_i))
             o = o_i
+        frames.append((x, y, z, o))
+        for k, att in zip(self._att_ids, self.attachments):
+            bx, by, bz, bo = frames[att.body]
+            R = np.array((bx, by, bz)).T
+            rot[k] = R @ att.pose[:3, :3]
+            cen[k] = R @ att.pose[:3, 3] + bo
         return rot, cen
 
     def is_valid(self, q) -> bool:
@@ -165,7 +222,7 @@ class StateValidator:
 
     def _valid_at(self, rot: np.ndarray, cen: np.ndarray) -> bool:
         self.checks += 1
-        tfs = {s: fcl.Transform(rot[s], cen[s]) for s in self.solid}
+        tfs = {s: fcl.Transform(rot[s], cen[s]) for s in self.bodies}
         for s, tf in tfs.items():
             self.fat[s].setTransform(tf)
         self.links.update()
@@ -217,4 +274,14 @@ class StateValidator:
             name = self.obstacle_names[int(o)]
         if selfc.size:
             s_min = float(selfc.min())
-        return Clearance(o_min, name, link, s_min)
+        part = None
+        if self.attachments and self.scene.fcl_objects:
+            rot, cen = self.poses(np.asarray(q, dtype=float)[None])
+            req = fcl.DistanceRequest(enable_signed_distance=True)
+            for k, att in zip(self._att_ids, self.attachments):
+                self.exact[k].setTransform(fcl.Transform(rot[0, k], cen[0, k]))
+                for o, ob in enumerate(self.scene.fcl_objects):
+                    d = float(fcl.distance(self.exact[k], ob, req, fcl.DistanceResult()))
+                    if d < o_min:
+                        o_min, name, link, part = d, self.obstacle_names[o], None, att.name
+        return Clearance(o_min, name, link, s_min, part)
