@@ -4,7 +4,8 @@
 per-joint velocity limits and returns the ``planning`` block of ``result.json`` and the
 text of ``paths.json``.  :func:`resolve_joint_values` re-solves TSL joint values that
 miss their target (e.g. an as-built arm whose parameters moved) with the IK, keeping
-only collision-free solutions.
+only collision-free solutions.  :func:`run_stage` is the pipeline's "planning" stage
+(both, with the module cylinders of :func:`module_attachments` and the units' speeds).
 """
 from __future__ import annotations
 
@@ -19,8 +20,8 @@ from service.spec import TaskSpec
 from worker.collision import build_scene
 from worker.ik import Chain, solve_ik
 from worker.kinematics import matrix_from_rpy, pose_matrix
-from worker.planning import DEFAULT_PLANNER, PlanResult, plan
 from worker.mass_model import build_bodies, drawn_parts
+from worker.planning import DEFAULT_PLANNER, PlanResult, plan
 from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
 from worker.validity import Attachment, StateValidator
 
@@ -83,25 +84,31 @@ def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarra
     for k, tsl in enumerate(spec.task_locations):
         R = None if tsl.orientation_rpy is None else matrix_from_rpy(np.asarray(tsl.orientation_rpy))
         target = np.asarray(tsl.position, dtype=float)
-        T = chain.fk(Q[k])
-        err = float(np.linalg.norm(T[:3, 3] - target))
-        if err <= pos_tol[k] and _ori_ok(T, R, ori_tol[k]) and validator.is_valid(Q[k]):
+        problem = _miss(chain.fk(Q[k]), target, R, pos_tol[k], ori_tol[k])
+        if problem is None and not validator.is_valid(Q[k]):
+            problem = validator.clearance(Q[k]).describe(validator.margin)
+        if problem is None:
             notes.append("kept")
             continue
         q = _valid_ik(chain, validator, target, R, Q[k], pos_tol[k], ori_tol[k], time_budget_s, rng)
         if q is None:
-            notes.append(f"no collision-free IK solution within {time_budget_s:g} s (error {err * 1e3:.1f} mm kept)")
+            notes.append(f"kept although {problem}: no collision-free IK solution within {time_budget_s:g} s")
             continue
-        notes.append(f"re-solved by IK (was {err * 1e3:.1f} mm off)")
+        notes.append(f"re-solved by IK ({problem})")
         Q[k] = q
     return Q, notes
 
 
-def _ori_ok(T: np.ndarray, R: Optional[np.ndarray], tol: float) -> bool:
-    if R is None:
-        return True
-    c = np.clip((np.trace(R.T @ T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-    return float(np.arccos(c)) <= tol
+def _miss(T: np.ndarray, p: np.ndarray, R: Optional[np.ndarray], pos_tol: float, ori_tol: float) -> Optional[str]:
+    """How the tool pose T (4, 4) misses the TSL (position p, rotation R or None), or None."""
+    err = float(np.linalg.norm(T[:3, 3] - p))
+    if err > pos_tol:
+        return f"{err * 1e3:.1f} mm off, tolerance {pos_tol * 1e3:.1f} mm"
+    if R is not None:
+        ang = float(np.arccos(np.clip((np.trace(R.T @ T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+        if ang > ori_tol:
+            return f"orientation {ang:.4f} rad off, tolerance {ori_tol:.4f} rad"
+    return None
 
 
 def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng):
