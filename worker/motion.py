@@ -112,13 +112,17 @@ def _miss(T: np.ndarray, p: np.ndarray, R: Optional[np.ndarray], pos_tol: float,
 
 
 def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng):
-    """First IK solution that is also collision free, or None."""
+    """First collision-free IK answer within the tolerances, or None.
+
+    The IK aims at a hundredth of the tolerances (the arm should reach the TSL, not its
+    tolerance's edge) and its best answer is taken if it is within the tolerances.
+    """
     deadline = time.perf_counter() + budget
     q0 = seed_q
     while time.perf_counter() < deadline:
-        res = solve_ik(chain, target, R, seed_q=q0, position_tolerance=pos_tol,
-                       orientation_tolerance=ori_tol, time_budget_s=min(0.2, budget), rng=rng)
-        if res.success and validator.is_valid(res.q):
+        res = solve_ik(chain, target, R, seed_q=q0, position_tolerance=0.01 * pos_tol,
+                       orientation_tolerance=0.01 * ori_tol, time_budget_s=min(0.2, budget), rng=rng)
+        if res.position_error <= pos_tol and res.orientation_error <= ori_tol and validator.is_valid(res.q):
             return res.q
         q0 = rng.uniform(chain.lower, chain.upper)
     return None
