@@ -217,6 +217,11 @@ class _Problem:
         Jw = np.concatenate([J[:, :3], self.w * J[:, 3:]], axis=1)
         return E, Jw, np.linalg.norm(ep, axis=1), np.linalg.norm(eo, axis=1)
 
+    def pose_errors(self, q: np.ndarray) -> tuple[float, float]:
+        """Position [m] and orientation [rad] errors at one q (n,)."""
+        _, _, ep, eo = self.errors(np.asarray(q, dtype=float)[None])
+        return float(ep[0]), float(eo[0])
+
 
 def _dls(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Generator,
          max_iter: int = 80, max_age: int = 25, near: float = 1e-3) -> np.ndarray:
@@ -304,19 +309,8 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     rot_weight [m/rad] scales the orientation residual against the position residual.
     """
     t0 = time.perf_counter()
-    p = np.asarray(position, dtype=float)
-    if p.shape != (3,):
-        raise ValueError(f"position must have shape (3,), got {p.shape}")
-    R = None if rotation is None else np.asarray(rotation, dtype=float)
-    if R is not None and R.shape != (3, 3):
-        raise ValueError(f"rotation must have shape (3, 3), got {R.shape}")
-    bad = [s for s in strategies if s not in STRATEGIES]
-    if bad or not strategies:
-        raise ValueError(f"strategies must be a non-empty subset of {STRATEGIES}, got {list(strategies)}")
+    p, R, q_seed = _check_inputs(chain, position, rotation, seed_q, strategies)
     rng = np.random.default_rng(0) if rng is None else rng
-    q_seed = 0.5 * (chain.lower + chain.upper) if seed_q is None else np.asarray(seed_q, dtype=float)
-    if q_seed.shape != (chain.n,):
-        raise ValueError(f"seed_q must have shape ({chain.n},), got {q_seed.shape}")
     prob = _Problem(chain, p, R, rot_weight)
     deadline = t0 + time_budget_s
 
@@ -327,28 +321,47 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     attempt = 0
     while attempt < max_attempts and (attempt == 0 or time.perf_counter() < deadline):
         name = strategies[attempt % len(strategies)]
-        if name == "sqp":
-            after_dls = attempt > 0 and strategies[(attempt - 1) % len(strategies)] == "dls"
-            q0 = best[1] if after_dls else q_seed if attempt == 0 else rng.uniform(chain.lower, chain.upper)
-            q0 = q0[None]
-        else:
-            q0 = rng.uniform(chain.lower, chain.upper, (max(1, batch), chain.n))
-            if attempt < len(strategies):
-                q0[0] = q_seed
+        q0 = _seeds(chain, name, attempt, strategies, q_seed, best[1], batch, rng)
         q = _SOLVERS[name](prob, q0, ok, deadline, rng)
         attempt += 1
-        _, _, ep_a, eo_a = prob.errors(q[None])
-        ep, eo = float(ep_a[0]), float(eo_a[0])
+        ep, eo = prob.pose_errors(q)
         if ok(ep, eo):
             return IKResult(True, 0, f"converged ({name}, attempt {attempt})", q, ep, eo, name,
                             attempt, time.perf_counter() - t0)
-        score = ep + rot_weight * eo
-        if score < best[0]:
-            best = (score, q, name)
+        if ep + rot_weight * eo < best[0]:
+            best = (ep + rot_weight * eo, q, name)
     _, q, name = best
-    _, _, ep_a, eo_a = prob.errors(q[None])
-    ep, eo = float(ep_a[0]), float(eo_a[0])
+    ep, eo = prob.pose_errors(q)
     status = 2 if attempt >= max_attempts else 1
     why = "attempt limit reached" if status == 2 else f"time budget {time_budget_s:g} s exhausted"
     return IKResult(False, status, f"{why} after {attempt} attempts; best position error {ep:.3g} m, "
                     f"orientation error {eo:.3g} rad", q, ep, eo, name, attempt, time.perf_counter() - t0)
+
+
+def _check_inputs(chain: Chain, position, rotation, seed_q, strategies):
+    """(p (3,), R (3, 3) or None, q_seed (n,)), or ValueError naming the argument."""
+    p = np.asarray(position, dtype=float)
+    if p.shape != (3,):
+        raise ValueError(f"position must have shape (3,), got {p.shape}")
+    R = None if rotation is None else np.asarray(rotation, dtype=float)
+    if R is not None and R.shape != (3, 3):
+        raise ValueError(f"rotation must have shape (3, 3), got {R.shape}")
+    bad = [s for s in strategies if s not in STRATEGIES]
+    if bad or not strategies:
+        raise ValueError(f"strategies must be a non-empty subset of {STRATEGIES}, got {list(strategies)}")
+    q_seed = 0.5 * (chain.lower + chain.upper) if seed_q is None else np.asarray(seed_q, dtype=float)
+    if q_seed.shape != (chain.n,):
+        raise ValueError(f"seed_q must have shape ({chain.n},), got {q_seed.shape}")
+    return p, R, q_seed
+
+
+def _seeds(chain: Chain, name: str, attempt: int, strategies, q_seed, q_best, batch: int, rng) -> np.ndarray:
+    """Start points (B, n) of one solver run (see :func:`solve_ik`)."""
+    if name == "sqp":
+        after_dls = attempt > 0 and strategies[(attempt - 1) % len(strategies)] == "dls"
+        q0 = q_best if after_dls else q_seed if attempt == 0 else rng.uniform(chain.lower, chain.upper)
+        return np.asarray(q0, dtype=float)[None]
+    q0 = rng.uniform(chain.lower, chain.upper, (max(1, batch), chain.n))
+    if attempt < len(strategies):
+        q0[0] = q_seed
+    return q0

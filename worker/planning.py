@@ -216,6 +216,19 @@ def _wrapped_goals(qs: np.ndarray, qg: np.ndarray, continuous: np.ndarray) -> tu
     return lo, hi, goals
 
 
+def _check_args(planner: str, limits, continuous):
+    """(lower (n,), upper (n,), continuous (n,) bool), or ValueError naming the argument."""
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {sorted(PLANNERS)}, got {planner!r}")
+    lim = np.asarray(limits, dtype=float)
+    if lim.ndim != 2 or lim.shape[1] != 2:
+        raise ValueError(f"limits must have shape (n, 2), got {lim.shape}")
+    cont = np.zeros(len(lim), bool) if continuous is None else np.asarray(continuous, dtype=bool)
+    if cont.shape != (len(lim),):
+        raise ValueError(f"continuous must have shape ({len(lim)},), got {cont.shape}")
+    return lim[:, 0], lim[:, 1], cont
+
+
 def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, limits: np.ndarray,
          planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
          max_step: float = MAX_STEP, seed: Optional[int] = None,
@@ -234,16 +247,8 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     value differs from ``q_goal`` by a turn).
     """
     t0 = time.perf_counter()
-    if planner not in PLANNERS:
-        raise ValueError(f"planner must be one of {sorted(PLANNERS)}, got {planner!r}")
-    lim = np.asarray(limits, dtype=float)
+    lower, upper, cont = _check_args(planner, limits, continuous)
     qs, qg = (np.asarray(q, dtype=float) for q in (q_start, q_goal))
-    if lim.ndim != 2 or lim.shape[1] != 2:
-        raise ValueError(f"limits must have shape (n, 2), got {lim.shape}")
-    lower, upper = lim[:, 0], lim[:, 1]
-    cont = np.zeros(len(lower), bool) if continuous is None else np.asarray(continuous, dtype=bool)
-    if cont.shape != lower.shape:
-        raise ValueError(f"continuous must have shape {lower.shape}, got {cont.shape}")
     checks0 = validator.checks
 
     def result(ok, reason, path, status, wrapped=()):
