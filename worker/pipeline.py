@@ -37,7 +37,7 @@ class DesignOutput:
 def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
                should_cancel: Optional[CancelFn] = None) -> DesignOutput:
     """Run every stage on ``spec``; later stages run only on a feasible design."""
-    from worker import composition, synthesis
+    from worker import composition, motion, synthesis
 
     def report(stage: str) -> Callable[[float, str], None]:
         def f(frac: float, msg: str) -> None:
@@ -55,5 +55,9 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
     comp = composition.compose_modules(spec, result, progress=report("modules"))
     result.update(comp.result_fields())
     out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
-    # later stages (planning) are added here as they land
+    built = result["as_built"]  # plan the as-built arm (links + module cylinders), timed by its units
+    result["planning"], out.artifacts["paths.json"] = motion.run_stage(
+        spec, motion.dh_array(built["dh"]), built["joint_values"], units=comp.selected,
+        attachments=motion.module_attachments(comp.as_built.mapping, comp.selected, comp.catalog, spec.link_width),
+        progress=report("planning"))
     return out

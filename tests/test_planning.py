@@ -1,0 +1,216 @@
+"""Planning between TSLs: paths.json re-checked with independent FK + FCL."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import fcl
+import numpy as np
+import pytest
+import yourdfpy
+
+from service.spec import TaskSpec
+from tests.independent import signed_distance
+from tests.planning_reference import base_pose, clearances, obstacle_objects
+from worker.motion import make_validator, plan_task, resolve_joint_values
+from worker.planning import PLANNERS, densify, plan
+from worker.timing import velocity_limits
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
+TABLE2_Q = np.array([[2.6063, 2.1362, 1.7242], [2.336, 2.8469, 2.0784], [1.4483, 0.2030, 0.6573]])
+LIMITS = np.tile([-np.pi, np.pi], (3, 1))
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return TaskSpec.model_validate(json.loads((ROOT / "examples/paper_case.json").read_text()))
+
+
+@pytest.fixture(scope="module")
+def table2(paper):
+    """Table 2's arm; TSL 2's joint values re-solved by IK (the paper's are 3 cm off)."""
+    Q, notes = resolve_joint_values(paper, TABLE2_DH, TABLE2_Q)
+    assert notes[0] == notes[2] == "kept" and notes[1].startswith("re-solved by IK (30.7 mm off")
+    return Q
+
+
+def check_paths(spec: TaskSpec, dh, Q, vmax, doc: dict) -> None:
+    """The acceptance checks, with the reference FK/FCL of tests/planning_reference.py."""
+    base = base_pose(spec)
+    obstacles = obstacle_objects(spec)
+    segs = doc["segments"]
+    assert [(s["from"], s["to"]) for s in segs] == [(k, k + 1) for k in range(len(Q) - 1)]
+    for s in segs:
+        assert "reason" not in s, s.get("reason")
+        t = np.array([p["t"] for p in s["points"]])
+        q = np.array([p["q"] for p in s["points"]])
+        np.testing.assert_allclose(q[0], Q[s["from"]], atol=1e-12)
+        turns = (q[-1] - Q[s["to"]]) / (2 * np.pi)  # continuous joints may end whole turns away
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)
+        wrapped = [s["joint_names"][j] for j in np.flatnonzero(np.round(turns))]
+        assert wrapped == s.get("wrapped_joints", [])
+        assert np.all(np.diff(t) > 0) and t[0] == 0.0
+        assert np.all(np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None] <= np.asarray(vmax) * (1 + 1e-9))
+        assert np.max(np.abs(np.diff(q, axis=0))) <= math.radians(1.0) + 1e-12  # dense points
+        for qi in q:
+            obst, selfc = clearances(dh, qi, base, spec.link_width, obstacles)
+            assert obst >= spec.safety_margin and selfc >= spec.safety_margin, (qi, obst, selfc)
+
+
+def check_urdf_collisions(spec: TaskSpec, urdf_path: Path, doc: dict) -> None:
+    """Every collision element of the exported URDF (yourdfpy FK) clears the obstacles by delta."""
+    robot = yourdfpy.URDF.load(str(urdf_path))
+    obstacles = obstacle_objects(spec)
+    elements = [(name, c) for name, link in robot.link_map.items() for c in link.collisions]
+    assert any(c.geometry.cylinder is not None for _, c in elements)  # the module cylinders are there
+    for s in doc["segments"]:
+        for p in s["points"]:
+            robot.update_cfg(dict(zip(s["joint_names"], p["q"])))
+            for name, c in elements:
+                T = robot.get_transform(name, "world") @ (np.eye(4) if c.origin is None else c.origin)
+                g = c.geometry
+                geom = fcl.Box(*g.box.size) if g.box is not None else fcl.Cylinder(g.cylinder.radius, g.cylinder.length)
+                obj = fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3]))
+                d = min(signed_distance(obj, o) for o in obstacles)
+                assert d >= spec.safety_margin - 1e-9, (name, p, d)
+
+
+def test_paper_case_table2_arm_plans_every_segment(paper, table2):
+    vmax = velocity_limits("HLL")  # the paper's H1-L4-L4
+    planning, text = plan_task(paper, TABLE2_DH, table2, vmax, time_budget_s=3.0)
+    assert planning["ok"], planning
+    assert all(s["ok"] and s["duration_s"] > 0 for s in planning["segments"])
+    doc = json.loads(text)
+    assert all(s["joint_names"] == ["joint_1", "joint_2", "joint_3"] for s in doc["segments"])
+    check_paths(paper, TABLE2_DH, table2, vmax, doc)
+
+
+def test_cli_paper_case_writes_paths_json(paper, tmp_path):
+    """The whole pipeline (synthesis -> planning) through the CLI, re-checked independently."""
+    proc = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples/paper_case.json"),
+                           "--out", str(tmp_path), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((tmp_path / "result.json").read_text())
+    planning = result["planning"]
+    assert planning["ok"] and len(planning["segments"]) == len(paper.task_locations) - 1
+    doc = json.loads((tmp_path / "paths.json").read_text())
+    built = result["as_built"]  # the planned arm is the as-built one, timed with its units
+    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in built["dh"]])
+    rpm = {"H": 12.2, "L": 20.3}
+    vmax = [rpm[u] * 2 * math.pi / 60 for u in result["modules"]["selected"]]
+    np.testing.assert_allclose(planning["velocity_limits"], vmax)
+    assert built["feasible"]
+    np.testing.assert_allclose(planning["joint_values"], built["joint_values"], atol=1e-12)  # kept as built
+    check_paths(paper, dh, np.array(built["joint_values"]), vmax, doc)
+    check_urdf_collisions(paper, tmp_path / "robot.urdf", doc)
+    for s, summary in zip(doc["segments"], planning["segments"]):
+        assert summary["duration_s"] == pytest.approx(s["points"][-1]["t"])
+
+
+def test_goal_in_collision_gives_a_reason_within_budget(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    goal = table2[1].copy()
+    goal[0] += 0.3  # swings the forearm into a cube
+    assert not v.is_valid(goal)
+    t0 = time.perf_counter()
+    res = plan(v, table2[0], goal, LIMITS, time_budget_s=1.0)
+    assert time.perf_counter() - t0 < 1.0
+    assert not res.ok and res.path.shape == (0, 3)
+    assert res.reason.startswith("goal configuration in collision") and "obstacle" in res.reason
+
+
+def test_start_equals_goal_is_one_point(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    res = plan(v, table2[2], table2[2], LIMITS, time_budget_s=1.0)
+    assert res.ok and res.path.shape == (1, 3) and res.length_rad == 0.0
+    planning, text = plan_task(paper, TABLE2_DH, table2[[2, 2]], velocity_limits("HLL"))
+    seg = json.loads(text)["segments"][0]
+    assert planning["ok"] and seg["points"] == [{"t": 0.0, "q": table2[2].tolist()}]
+
+
+@pytest.mark.parametrize("name", ["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"])
+def test_planners_by_name(paper, table2, name):
+    assert name in PLANNERS
+    v = make_validator(paper, TABLE2_DH)
+    res = plan(v, table2[0], table2[1], LIMITS, planner=name, time_budget_s=1.5)
+    assert res.ok, res.reason
+    assert res.planner == name
+    np.testing.assert_array_equal(res.path[[0, -1]], table2[[0, 1]])
+    assert v.check_many(densify(res.path)).all()
+
+
+def test_detour_around_the_cubes(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    assert not v.check_many(densify(table2[[1, 2]])).all()  # the straight line collides
+    res = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0)
+    assert res.ok and len(res.path) > 2
+    assert res.length_rad > np.linalg.norm(table2[2] - table2[1])
+
+
+def test_unknown_planner_and_bad_limits(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    with pytest.raises(ValueError, match="planner"):
+        plan(v, table2[0], table2[1], LIMITS, planner="AStar")
+    with pytest.raises(ValueError, match="limits"):
+        plan(v, table2[0], table2[1], np.zeros(3))
+    res = plan(v, table2[0], table2[1], np.tile([-1.0, 1.0], (3, 1)))
+    assert not res.ok and "joint limits" in res.reason
+
+
+def test_seeded_query_repeats(paper, table2):
+    v = make_validator(paper, TABLE2_DH)
+    a = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0, seed=11)
+    b = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0, seed=11)
+    assert a.ok and b.ok
+    np.testing.assert_array_equal(a.path, b.path)
+
+
+def test_motion_validator_checks_the_dense_states(paper, table2):
+    """OMPL's motion check = every densified state valid (reference FK + FCL)."""
+    from ompl import base as ob
+
+    from worker.planning import DenseMotionValidator
+
+    v = make_validator(paper, TABLE2_DH)
+    si = ob.SpaceInformation(ob.RealVectorStateSpace(3))
+    mv = DenseMotionValidator(si, v, 3, math.radians(1.0))
+    space = si.getStateSpace()
+    obstacles = obstacle_objects(paper)
+    for (a, b), expected in (((table2[1], table2[2]), False), ((table2[0], table2[1]), True)):
+        s1, s2 = space.allocState(), space.allocState()
+        for j in range(3):
+            s1[j], s2[j] = float(a[j]), float(b[j])
+        ref = all(min(clearances(TABLE2_DH, q, np.eye(4), paper.link_width, obstacles)) >= paper.safety_margin
+                  for q in densify(np.stack([a, b])))
+        assert ref is expected
+        assert mv.checkMotion(s1, s2) is ref
+
+
+def _one_link_blocked_at_zero():
+    """One 0.3 m link turning about z; a cube at theta = 0 blocks the way inside [-pi, pi]."""
+    spec = TaskSpec.model_validate({"task_locations": [{"position": [0.3, 0, 0]}], "safety_margin": 0.005,
+                                    "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.25, 0, 0]}]})
+    return spec, np.array([[0.3, 0.0, 0.0]])
+
+
+def test_continuous_joint_turns_past_the_limit_only_when_needed():
+    spec, dh = _one_link_blocked_at_zero()
+    v = make_validator(spec, dh)
+    lim = np.array([[-np.pi, np.pi]])
+    qs, qg = np.array([-2.5]), np.array([2.5])
+    res = plan(v, qs, qg, lim, time_budget_s=1.0)
+    assert not res.ok and "no path" in res.reason
+    res = plan(v, qs, qg, lim, time_budget_s=1.0, continuous=np.array([True]))
+    assert res.ok and res.wrapped == [0]
+    assert res.path[-1, 0] == pytest.approx(2.5 - 2 * np.pi, abs=1e-12)
+    assert np.all(np.abs(densify(res.path)[:, 0]) > 0.5)  # it went round the back
+    res = plan(v, np.array([-2.5]), np.array([-1.0]), lim, time_budget_s=1.0, continuous=np.array([True]))
+    assert res.ok and res.wrapped == []  # a path within the limits is preferred
+    planning, text = plan_task(spec, dh, np.array([[-2.5], [2.5]]), np.array([1.0]), time_budget_s=1.0)
+    assert planning["ok"] and planning["segments"][0]["wrapped_joints"] == ["joint_1"]
+    check_paths(spec, dh, np.array([[-2.5], [2.5]]), [1.0], json.loads(text))

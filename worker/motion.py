@@ -1,0 +1,224 @@
+"""The planning stage: timed, collision-free motion between consecutive TSLs.
+
+:func:`plan_task` takes the designed arm (DH table), its joint values at the TSLs and
+per-joint velocity limits and returns the ``planning`` block of ``result.json`` and the
+text of ``paths.json``.  :func:`resolve_joint_values` re-solves TSL joint values that
+miss their target (e.g. an as-built arm whose parameters moved) with the IK, keeping
+only collision-free solutions.  :func:`run_stage` is the pipeline's "planning" stage
+(both, with the module cylinders of :func:`module_attachments` and the units' speeds).
+"""
+from __future__ import annotations
+
+import json
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from service.catalog import load_catalog
+from service.spec import TaskSpec
+from worker.collision import build_scene
+from worker.ik import Chain, solve_ik
+from worker.kinematics import matrix_from_rpy, pose_matrix
+from worker.mass_model import build_bodies, drawn_parts
+from worker.planning import DEFAULT_PLANNER, PlanResult, plan
+from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
+from worker.validity import Attachment, StateValidator
+
+
+def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = ()) -> StateValidator:
+    """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin."""
+    names = [ob.name or f"obstacle {k}" for k, ob in enumerate(spec.obstacles)]
+    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+    return StateValidator(dh, base, spec.link_width, build_scene(spec), spec.safety_margin, names, attachments)
+
+
+def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:
+    """The joint modules' cylinders and the tool flange of a composition, as attachments.
+
+    mapping : the as-built :class:`worker.module_mapping.Mapping`; variants : e.g. "HLL"
+    (None: no composition, no attachments); catalog : its :class:`service.catalog.Catalog`.
+    The link modules are the link model's boxes already; the drawn cylinders are the
+    URDF's other collision elements (body 0 = base_link, i = link_i, n + 1 = tool).
+    """
+    if variants is None:
+        return []
+    bodies = build_bodies(mapping, variants, catalog, link_width, 0.0)
+    out = []
+    for b, body in enumerate(bodies[:mapping.n + 2]):  # base_link, link_1..link_n, tool
+        for k, part in enumerate(drawn_parts(body)):
+            if part.shape[0] == "cylinder":
+                out.append(Attachment(f"{body.name} {part.kind} {k} ({part.variant}, joint {part.joint})",
+                                      b, part.shape, np.asarray(part.pose, dtype=float)))
+    return out
+
+
+def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None) -> np.ndarray:
+    """Joint limits (n, 2) [rad]: ``limits`` if given, else the spec's theta bounds."""
+    if limits is None:
+        return np.tile(np.asarray(spec.bounds.theta, dtype=float), (n, 1))
+    lim = np.asarray(limits, dtype=float)
+    if lim.shape != (n, 2):
+        raise ValueError(f"joint_limits must have shape ({n}, 2), got {lim.shape}")
+    return lim
+
+
+def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray,
+                         joint_limits: Optional[np.ndarray] = None, time_budget_s: float = 2.0,
+                         seed: int = 0, attachments: Sequence[Attachment] = ()) -> tuple[np.ndarray, list[str]]:
+    """TSL joint values (N, n) [rad] that reach every TSL within tolerance and clear by delta.
+
+    Rows that already do are kept; the others are re-solved by IK (seeded with the given
+    row, then random restarts) until a collision-free solution is found or the per-TSL
+    ``time_budget_s`` [s] runs out.  Returns (joint values, one note per TSL).
+    """
+    Q = np.array(joint_values, dtype=float)
+    dh = np.asarray(dh, dtype=float)
+    lim = joint_limits_of(spec, len(dh), joint_limits)
+    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+    chain = Chain.from_dh(dh, lim, base)
+    validator = make_validator(spec, dh, attachments)
+    pos_tol, ori_tol = spec.tolerances()
+    rng = np.random.default_rng(seed)
+    notes = []
+    for k, tsl in enumerate(spec.task_locations):
+        R = None if tsl.orientation_rpy is None else matrix_from_rpy(np.asarray(tsl.orientation_rpy))
+        target = np.asarray(tsl.position, dtype=float)
+        problem = _miss(chain.fk(Q[k]), target, R, pos_tol[k], ori_tol[k])
+        if problem is None and not validator.is_valid(Q[k]):
+            problem = validator.clearance(Q[k]).describe(validator.margin)
+        if problem is None:
+            notes.append("kept")
+            continue
+        q = _valid_ik(chain, validator, target, R, Q[k], pos_tol[k], ori_tol[k], time_budget_s, rng)
+        if q is None:
+            notes.append(f"kept although {problem}: no collision-free IK solution within {time_budget_s:g} s")
+            continue
+        notes.append(f"re-solved by IK ({problem})")
+        Q[k] = q
+    return Q, notes
+
+
+def _miss(T: np.ndarray, p: np.ndarray, R: Optional[np.ndarray], pos_tol: float, ori_tol: float) -> Optional[str]:
+    """How the tool pose T (4, 4) misses the TSL (position p, rotation R or None), or None."""
+    err = float(np.linalg.norm(T[:3, 3] - p))
+    if err > pos_tol:
+        return f"{err * 1e3:.1f} mm off, tolerance {pos_tol * 1e3:.1f} mm"
+    if R is not None:
+        ang = float(np.arccos(np.clip((np.trace(R.T @ T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+        if ang > ori_tol:
+            return f"orientation {ang:.4f} rad off, tolerance {ori_tol:.4f} rad"
+    return None
+
+
+def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng):
+    """First collision-free IK answer within the tolerances, or None.
+
+    The IK aims at a hundredth of the tolerances (the arm should reach the TSL, not its
+    tolerance's edge) and its best answer is taken if it is within the tolerances.
+    """
+    deadline = time.perf_counter() + budget
+    q0 = seed_q
+    while time.perf_counter() < deadline:
+        res = solve_ik(chain, target, R, seed_q=q0, position_tolerance=0.01 * pos_tol,
+                       orientation_tolerance=0.01 * ori_tol, time_budget_s=min(0.2, budget), rng=rng)
+        if res.position_error <= pos_tol and res.orientation_error <= ori_tol and validator.is_valid(res.q):
+            return res.q
+        q0 = rng.uniform(chain.lower, chain.upper)
+    return None
+
+
+def _segment_entry(k: int, res: PlanResult, names, vmax, amax) -> dict:
+    seg = {"from": k, "to": k + 1, "joint_names": list(names), "points": [],
+           "planner": res.planner, "planning_seconds": round(res.planning_seconds, 6),
+           "length_rad": res.length_rad, "states_checked": res.states_checked}
+    if not res.ok:
+        seg["reason"] = res.reason
+        return seg
+    if res.wrapped:  # continuous joints that end a whole turn away from the TSL value
+        seg["wrapped_joints"] = [names[j] for j in res.wrapped]
+    t, q = time_parameterize(res.path, vmax, amax)
+    seg["points"] = [{"t": float(ti), "q": [float(v) for v in qi]} for ti, qi in zip(t, q)]
+    seg["duration_s"] = float(t[-1])
+    return seg
+
+
+def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
+              joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
+              planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
+              joint_names: Optional[Sequence[str]] = None, seed: int = 0,
+              continuous: Optional[Sequence[bool]] = None,
+              attachments: Sequence[Attachment] = ()) -> tuple[dict, str]:
+    """Plan and time the motion through the TSLs in order.
+
+    dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
+    velocity_limits : (n,) [rad/s].  joint_limits : (n, 2) [rad] (default: spec theta
+    bounds).  acceleration_limit : scalar or (n,) [rad/s^2].  time_budget_s [s] per
+    segment.  seed : OMPL seed of segment k is ``seed + k``.  continuous : (n,) bool, joints
+    that may make full turns when no path exists within the limits (default: the joints
+    whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
+    and its last point is the TSL value plus whole turns.  attachments : extra geometry
+    (:func:`module_attachments`) checked against the obstacles.  Returns (the ``planning`` dict of result.json, the paths.json text).
+    """
+    dh = np.asarray(dh, dtype=float)
+    Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
+    n = len(dh)
+    if Q.shape[1] != n:
+        raise ValueError(f"joint_values must have shape (N, {n}), got {Q.shape}")
+    vmax = np.asarray(velocity_limits, dtype=float)
+    if vmax.shape != (n,):
+        raise ValueError(f"velocity_limits must have shape ({n},), got {vmax.shape}")
+    names = list(joint_names) if joint_names is not None else [f"joint_{i + 1}" for i in range(n)]
+    if len(names) != n:
+        raise ValueError(f"joint_names must have {n} names, got {len(names)}")
+    lim = joint_limits_of(spec, n, joint_limits)
+    validator = make_validator(spec, dh, attachments)
+    cont = lim[:, 1] - lim[:, 0] >= 2 * np.pi - 1e-9 if continuous is None else np.asarray(continuous, bool)
+    segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
+                                   continuous=cont),
+                           names, vmax, acceleration_limit) for k in range(len(Q) - 1)]
+    summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
+                "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", [])}
+               for s in segs]
+    planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
+    return planning, json.dumps({"segments": segs}, indent=1)
+
+
+def dh_array(rows: Sequence[dict]) -> np.ndarray:
+    """DH table (n, 3) from result.json rows [{a, alpha, d}]."""
+    return np.array([[r["a"], r["alpha"], r["d"]] for r in rows], dtype=float).reshape(-1, 3)
+
+
+def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,
+              progress=None, planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
+              joint_limits: Optional[np.ndarray] = None,
+              joint_names: Optional[Sequence[str]] = None,
+              attachments: Sequence[Attachment] = ()) -> tuple[dict, str]:
+    """The pipeline's "planning" stage: re-solve TSL joint values if needed, then plan.
+
+    units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
+    speed on every joint, the slower of the two, so the timing never outruns hardware.
+    The speeds are the no-load speeds of the spec's catalog (``spec.catalog`` over the
+    default).
+    progress : ``f(fraction, message)`` or None.  Returns (planning dict, paths.json text);
+    the planning dict also carries the ``joint_values`` used and a note per TSL.
+    """
+    dh = np.asarray(dh, dtype=float)
+    n = len(dh)
+    cat = load_catalog(spec.catalog)
+    rpm = {kind: act.no_load_speed_rpm for kind, act in cat.actuators.items()}
+    vmax = velocity_limits(units if units is not None else "H" * n, rpm)
+    if progress:
+        progress(0.0, "checking TSL joint values")
+    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments)
+    if progress:
+        progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
+    planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
+                                joint_names=joint_names, seed=spec.seed, attachments=attachments)
+    planning["joint_values"] = Q.tolist()
+    planning["tsl_notes"] = notes
+    planning["velocity_limits"] = vmax.tolist()
+    planning["checked_geometry"] = "link boxes" + (f" + {len(attachments)} module cylinders" if attachments else "")
+    if progress:
+        progress(1.0, "planned" if planning["ok"] else "some segments failed")
+    return planning, paths
