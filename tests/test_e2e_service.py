@@ -14,6 +14,7 @@ import numpy as np
 import yourdfpy
 
 from service.spec import TaskSpec
+from tests.planning_reference import base_pose, clearances, obstacle_objects
 from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
 from worker.kinematics import forward_kinematics, pose_matrix
 
@@ -45,7 +46,7 @@ def check_urdf_reaches(text: str, result: dict, tmp: Path) -> None:
         proc = subprocess.run(["check_urdf", str(path)], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stdout + proc.stderr
     robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
-    built = result.get("as_built") or result
+    built = result["as_built"]
     assert len(robot.actuated_joint_names) == len(built["dh"])
     spec = TaskSpec.model_validate(PAPER_SPEC)
     pos_tol, _ = spec.tolerances()
@@ -64,11 +65,32 @@ def check_bom(bom_json: str, bom_csv: str, result: dict) -> None:
     assert [(r["part"], int(r["quantity"])) for r in rows] == [(p["part"], p["quantity"]) for p in doc["parts"]]
     total = sum(float(r["total_mass_kg"]) for r in rows)
     np.testing.assert_allclose(total, doc["total_mass_kg"], rtol=1e-9)
-    modules = result.get("modules")
-    if modules:
-        chosen = [c for c in modules["combinations"] if c["variants"] == modules["selected"]]
-        np.testing.assert_allclose(total, chosen[0]["mass_kg"], rtol=1e-9)
-        assert doc["variants"] == modules["selected"]
+    modules = result["modules"]
+    chosen = [c for c in modules["combinations"] if c["variants"] == modules["selected"]]
+    np.testing.assert_allclose(total, chosen[0]["mass_kg"], rtol=1e-9)
+    assert doc["variants"] == modules["selected"]
+
+
+def check_paths(text: str, result: dict) -> None:
+    """Each segment runs from its TSL's joint values to the next's, in time order, and its
+    points clear the obstacles by the safety margin (reference FK + FCL of the tests)."""
+    spec = TaskSpec.model_validate(PAPER_SPEC)
+    built = result["as_built"]
+    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in built["dh"]])
+    Q = np.array(result["planning"]["joint_values"])
+    base, obstacles = base_pose(spec), obstacle_objects(spec)
+    segments = json.loads(text)["segments"]
+    assert [(g["from"], g["to"]) for g in segments] == [(k, k + 1) for k in range(len(Q) - 1)]
+    for g in segments:
+        t = np.array([p["t"] for p in g["points"]])
+        q = np.array([p["q"] for p in g["points"]])
+        np.testing.assert_allclose(q[0], Q[g["from"]], atol=1e-9)
+        turns = (q[-1] - Q[g["to"]]) / (2 * np.pi)  # continuous joints may end whole turns away
+        np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+        assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+        for qi in q[::5]:
+            obst, selfc = clearances(dh, qi, base, spec.link_width, obstacles)
+            assert min(obst, selfc) >= spec.safety_margin - 1e-9, (qi, obst, selfc)
 
 
 def stop_serve(c, worker_id: str) -> None:
@@ -88,26 +110,18 @@ def run_paper_case(c) -> dict:
     assert job["attempts"] == 1 and job["progress"] == 1.0 and job["error"] is None
     design = c.http.get(accepted["links"]["design"]).json()
     check_result(design["result"])
-    # the pipeline's stages decide which artifacts exist; each one stored is checked, each
-    # one missing must be a clear 404
-    assert set(design["artifacts"]) <= set(DOWNLOADS), design["artifacts"]
+    assert set(design["artifacts"]) == set(DOWNLOADS), design["artifacts"]  # every stage ran
     files = {}
     for name in DOWNLOADS:
         path, media = DOWNLOADS[name]
         r = c.http.get(f"/designs/{accepted['id']}{path}")
-        if name not in design["artifacts"]:
-            assert r.status_code == 404 and name in r.json()["message"]
-            continue
         assert r.status_code == 200 and r.headers["content-type"].startswith(media)
         assert f'filename="{accepted["id"]}-{name}"' in r.headers["content-disposition"]
         files[name] = r.text
     result = design["result"]
-    if "robot.urdf" in files:
-        check_urdf_reaches(files["robot.urdf"], result, c.tmp)
-    if "bom.json" in files or "bom.csv" in files:
-        check_bom(files["bom.json"], files["bom.csv"], result)
-    if "paths.json" in files:
-        assert json.loads(files["paths.json"])
+    check_urdf_reaches(files["robot.urdf"], result, c.tmp)
+    check_bom(files["bom.json"], files["bom.csv"], result)
+    check_paths(files["paths.json"], result)
     return design
 
 

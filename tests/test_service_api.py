@@ -100,6 +100,8 @@ def test_cancel_a_queued_job(client: TestClient) -> None:
     assert r.json()["finished_at"] is not None
     assert client.post(d["links"]["cancel"]).json()["status"] == "cancelled"  # idempotent
     assert client.get(d["links"]["design"]).json()["status"] == "cancelled"
+    body = assert_error(client.get(d["links"]["urdf"]), 404, "artifact_not_available")
+    assert "ended cancelled without robot.urdf" in body["message"]
 
 
 def test_designs_are_paginated_newest_first(client: TestClient) -> None:
