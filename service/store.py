@@ -276,6 +276,8 @@ class Store:
     def claim(self, worker_id: str, lease_s: float) -> Optional[Job]:
         """Reap expired leases, then take the oldest claimable queued job with a new lease."""
         now = time.time()
+        if not self._work_due(now):  # idle polls read only; no write lock taken
+            return None
         with self._write.begin() as c:
             self._reap(c, now)
             row = c.execute(
@@ -292,6 +294,12 @@ class Store:
             job = Job.from_row(c.execute(select(jobs).where(jobs.c.id == row["id"])).mappings().one())
             self._event(c, job.id, job.attempts, "claimed", worker_id, None, now)
         return job
+
+    def _work_due(self, now: float) -> bool:
+        claimable = (jobs.c.status == JobStatus.queued.value) & (jobs.c.not_before <= now)
+        expired = (jobs.c.status == JobStatus.running.value) & (jobs.c.lease_expires_at < now)
+        with self.engine.connect() as c:
+            return c.execute(select(jobs.c.id).where(claimable | expired).limit(1)).first() is not None
 
     def _reap(self, c: Connection, now: float) -> None:
         expired = c.execute(

@@ -46,6 +46,7 @@ def api_schema(tmp_path_factory: pytest.TempPathFactory):
         yield schemathesis.openapi.from_asgi("/openapi.json", app)
 
 
+@pytest.mark.timeout(120)
 @pytest.mark.parametrize("label", [op.label for op in OPERATIONS])
 def test_api_conforms_to_its_schema(api_schema, label: str) -> None:
     """Bounded: 25 examples per operation (positive and negative data), no deadline."""
