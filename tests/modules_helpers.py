@@ -37,3 +37,12 @@ def dh_chain(dh, q, base=np.eye(4)) -> np.ndarray:
         F.append(F[-1] @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
                                    [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]]))
     return np.array(F)
+
+
+def pin_q(model, theta) -> np.ndarray:
+    """Pinocchio configuration of joint angles theta (n,) [rad]: a continuous joint
+    (nq = 2) takes (cos, sin), a revolute one the angle."""
+    q = []
+    for j, th in zip(model.joints[1:], theta):
+        q += [np.cos(th), np.sin(th)] if j.nq == 2 else [th]
+    return np.array(q)

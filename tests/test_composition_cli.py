@@ -16,7 +16,7 @@ import yourdfpy
 
 from service.catalog import load_catalog
 
-from tests.modules_helpers import ROOT, dh_chain, paper_spec
+from tests.modules_helpers import ROOT, dh_chain, paper_spec, pin_q
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def run(tmp_path_factory):
 
 def test_cli_writes_all_artifacts(run):
     out, result = run
-    assert sorted(p.name for p in out.iterdir()) == ["bom.csv", "bom.json", "result.json", "robot.urdf"]
+    assert sorted(p.name for p in out.iterdir()) == ["bom.csv", "bom.json", "paths.json", "result.json", "robot.urdf"]
     mods = result["modules"]
     assert mods["selected"] and mods["units"] == json.loads((out / "bom.json").read_text())["units"]
     assert len(mods["combinations"]) == 5 - abs(result["dof"] - 4)
@@ -102,7 +102,7 @@ def test_urdf_of_the_paper_case(run):
         q = np.array(q)
         robot.update_cfg(q)
         np.testing.assert_allclose(robot.get_transform("tool", "world"), dh_chain(dh, q)[-1], atol=1e-9)
-        np.testing.assert_allclose(pin.computeGeneralizedGravity(model, data, q), tau, atol=1e-6)
+        np.testing.assert_allclose(pin.computeGeneralizedGravity(model, data, pin_q(model, q)), tau, atol=1e-6)
     # every URDF collision element (joint-module cylinders too) against the obstacles
     obstacles = [fcl.CollisionObject(fcl.Box(*o.size), fcl.Transform(np.eye(3), np.array(o.position)))
                  for o in paper_spec().obstacles]

@@ -10,7 +10,7 @@ import yourdfpy
 
 from worker.composition import compose
 
-from tests.modules_helpers import dh_chain, paper_spec, table2_synthesis
+from tests.modules_helpers import dh_chain, paper_spec, pin_q, table2_synthesis
 
 
 def ensure_check_urdf() -> str:
@@ -54,11 +54,11 @@ def test_fk_yourdfpy_and_pinocchio_equal_dh_chain(table2):
     model = pin.buildModelFromUrdf(str(path))
     data = model.createData()
     assert robot.validate() and robot.actuated_joint_names == ["joint_1", "joint_2", "joint_3"]
-    assert model.nq == 3
+    assert model.nv == 3
     for q in theta:
         F = dh_chain(dh, q, base)
         robot.update_cfg(q)
-        pin.framesForwardKinematics(model, data, q)
+        pin.framesForwardKinematics(model, data, pin_q(model, q))
         for i in range(1, 4):  # joint i+1's frame = F_i; the tool = F_3
             link = "tool" if i == 3 else f"link_{i + 1}"
             T_yd = robot.get_transform(link, "world")
@@ -81,7 +81,7 @@ def test_pinocchio_gravity_equals_reported_torques(table2):
     mods = fields["modules"]
     sel = next(c for c in mods["combinations"] if c["variants"] == mods["selected"])
     for q, tau in zip(theta, sel["torques_nm"]):
-        np.testing.assert_allclose(pin.computeGeneralizedGravity(model, data, q), tau, atol=1e-6)
+        np.testing.assert_allclose(pin.computeGeneralizedGravity(model, data, pin_q(model, q)), tau, atol=1e-6)
     total = sum(model.inertias[i].mass for i in range(1, model.njoints))
     assert total == pytest.approx(sel["mass_kg"] + spec.payload_kg - _base_mass(path), abs=1e-12)
 
@@ -100,9 +100,10 @@ def test_limits_inertials_and_names(table2):
     spec_rpm = {"H": (12.2, 30.5), "L": (20.3, 6.8)}  # paper Table 1
     for i, v in enumerate(variants, start=1):
         j = root.find(f"joint[@name='joint_{i}']")
-        assert j.get("type") == "revolute" and j.find("axis").get("xyz") == "0 0 1"
+        # bounds.theta = [-pi, pi] spans a whole turn: a continuous joint, no position limits
+        assert j.get("type") == "continuous" and j.find("axis").get("xyz") == "0 0 1"
         lim = j.find("limit")
-        assert float(lim.get("lower")) == spec.bounds.theta[0] and float(lim.get("upper")) == spec.bounds.theta[1]
+        assert lim.get("lower") is None and lim.get("upper") is None
         assert float(lim.get("velocity")) == pytest.approx(spec_rpm[v][0] * 2 * np.pi / 60, rel=1e-15)
         assert float(lim.get("effort")) == spec_rpm[v][1]
     kinds = {g.tag for g in root.iter() if g.tag in ("box", "cylinder")}
@@ -116,3 +117,17 @@ def test_check_urdf_accepts(table2):
     res = subprocess.run([exe, str(path)], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "Successfully Parsed XML" in res.stdout
+
+
+def test_limited_range_gives_revolute_joints(tmp_path):
+    spec = paper_spec(bounds={"theta": [-2.5, 2.0]})
+    _, files = compose(spec, table2_synthesis())
+    root = ET.fromstring(files["robot.urdf"])
+    for j in root.findall("joint[@type='revolute']"):
+        lim = j.find("limit")
+        assert (float(lim.get("lower")), float(lim.get("upper"))) == (-2.5, 2.0)
+    assert len(root.findall("joint[@type='revolute']")) == 3
+    assert not root.findall("joint[@type='continuous']")
+    path = tmp_path / "r.urdf"
+    path.write_text(files["robot.urdf"])
+    assert pin.buildModelFromUrdf(str(path)).nq == 3

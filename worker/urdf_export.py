@@ -5,11 +5,13 @@ Tree (all frames are the DH frames of :mod:`worker.kinematics`):
     world --fixed(base pose)--> base_link --joint_1--> link_1 --joint_2--> ... link_n
           --tool_joint(fixed, Tz(d_n) Tx(a_n) Rx(alpha_n))--> tool --fixed--> payload
 
-``joint_i`` is revolute about its local z, with origin Tz(d_{i-1}) Tx(a_{i-1})
-Rx(alpha_{i-1}) in link_{i-1} (identity for joint_1), so link_i's frame is
+``joint_i`` turns about its local z, with origin Tz(d_{i-1}) Tx(a_{i-1}) Rx(alpha_{i-1})
+in link_{i-1} (identity for joint_1), so link_i's frame is
 F_{i-1} Rz(theta_i) and the ``tool`` frame is the DH tool frame F_n.  Limits: position
 from ``spec.bounds.theta``, velocity = the actuator's no-load speed [rad/s], effort = its
-maximum torque [N m].  Each link's inertial is the combined mass, COM and inertia of its
+maximum torque [N m].  A joint whose ``bounds.theta`` spans a whole turn is
+``continuous`` (the actuators have no end stops; planning may cross +-pi), else
+``revolute`` with those position limits.  Each link's inertial is the combined mass, COM and inertia of its
 parts (:mod:`worker.mass_model`); each part with a shape gets a visual and a collision
 element (cylinders for joint-module parts, boxes of the link model's section for link
 modules).  ``payload`` exists only when ``payload_kg > 0``.
@@ -72,13 +74,22 @@ def _fixed(name: str, parent: str, child: str, T: np.ndarray) -> list[str]:
             f'    <child link="{child}"/>', f"    {_origin(T)}", "  </joint>"]
 
 
+def is_full_turn(limits: tuple[float, float]) -> bool:
+    """True when a joint range spans a whole turn: the joint is then continuous."""
+    return limits[1] - limits[0] >= 2.0 * math.pi - 1e-9
+
+
 def _revolute(i: int, parent: str, child: str, T: np.ndarray, limits: tuple[float, float],
               act) -> list[str]:
+    """A revolute joint, or a continuous one when ``limits`` span a whole turn (the
+    actuators turn without end stops, and the planner may then cross +-pi)."""
     vel = act.no_load_speed_rpm * 2.0 * math.pi / 60.0
-    return [f'  <joint name="joint_{i}" type="revolute">', f'    <parent link="{parent}"/>',
+    cont = is_full_turn(limits)
+    bounds = "" if cont else f'lower="{_f(limits[0])}" upper="{_f(limits[1])}" '
+    return [f'  <joint name="joint_{i}" type="{"continuous" if cont else "revolute"}">',
+            f'    <parent link="{parent}"/>',
             f'    <child link="{child}"/>', f"    {_origin(T)}", '    <axis xyz="0 0 1"/>',
-            f'    <limit lower="{_f(limits[0])}" upper="{_f(limits[1])}" '
-            f'effort="{_f(act.max_torque_nm)}" velocity="{_f(vel)}"/>',
+            f'    <limit {bounds}effort="{_f(act.max_torque_nm)}" velocity="{_f(vel)}"/>',
             "  </joint>"]
 
 
