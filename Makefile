@@ -26,6 +26,9 @@ run: setup
 
 bench: setup
 	$(BIN)/python bench/synthesis.py
+	$(BIN)/python bench/known_arm.py
+	$(BIN)/python bench/ik.py
+	$(BIN)/python bench/planning.py
 
 openapi: setup
 	$(BIN)/modsynth openapi --out openapi/openapi.json

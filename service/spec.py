@@ -157,6 +157,17 @@ class Bounds(_Model):
         return _check_range(v)
 
 
+PLANNERS = ("RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1", "RRT", "PRMstar", "BKPIECE1")
+
+
+class PlanningOptions(_Model):
+    """How the motion between consecutive TSLs is planned (OMPL, joint space)."""
+
+    planner: Literal[PLANNERS] = "RRTConnect"  # type: ignore[valid-type]
+    time_budget_s: float = Field(default=5.0, gt=0, le=300, description="per segment [s]")
+    acceleration_limit: float = Field(default=2.0, gt=0, le=1000, description="per joint [rad/s^2]")
+
+
 class TaskSpec(_Model):
     """A design request.  See the README for every field."""
 
@@ -176,6 +187,7 @@ class TaskSpec(_Model):
     max_starts: int = Field(default=64, ge=1, le=1000, description="multi-starts per DoF candidate")
     time_limit_s: float = Field(default=600.0, gt=0, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
+    planning: PlanningOptions = Field(default_factory=PlanningOptions)
 
     @field_validator("link_width", "safety_margin", "position_tolerance", "orientation_tolerance",
                      "payload_kg", "time_limit_s")

@@ -214,3 +214,23 @@ def test_continuous_joint_turns_past_the_limit_only_when_needed():
     planning, text = plan_task(spec, dh, np.array([[-2.5], [2.5]]), np.array([1.0]), time_budget_s=1.0)
     assert planning["ok"] and planning["segments"][0]["wrapped_joints"] == ["joint_1"]
     check_paths(spec, dh, np.array([[-2.5], [2.5]]), [1.0], json.loads(text))
+
+
+def test_spec_planning_options_reach_the_stage(paper, table2):
+    """spec.planning picks the planner and the acceleration limit: a 10x lower limit
+    makes the same (seeded) motion slower, and every accel between points stays within it."""
+    from worker.motion import run_stage
+
+    durations = {}
+    for acc in (2.0, 0.2):
+        spec = paper.model_copy(update={"planning": paper.planning.model_copy(
+            update={"planner": "RRTConnect", "acceleration_limit": acc, "time_budget_s": 3.0})})
+        planning, text = run_stage(spec, TABLE2_DH, table2, units="HLL")
+        assert planning["ok"] and planning["planner"] == "RRTConnect"
+        durations[acc] = sum(s["duration_s"] for s in planning["segments"])
+        for seg in json.loads(text)["segments"]:
+            t = np.array([p["t"] for p in seg["points"]])
+            q = np.array([p["q"] for p in seg["points"]])
+            v = np.diff(q, axis=0) / np.diff(t)[:, None]
+            assert np.all(np.abs(np.diff(v, axis=0)) / np.diff(t)[1:, None] <= 2 * acc + 1e-6)
+    assert durations[0.2] > 1.5 * durations[2.0]

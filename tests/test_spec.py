@@ -66,3 +66,13 @@ def test_faces_message_names_the_vertex():
     d = base()
     d["obstacles"] = [{"type": "mesh", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "faces": [[0, 1, 7]]}]
     assert "faces[0] indexes vertex 7" in err(d)
+
+
+def test_planning_options():
+    d = base()
+    d["planning"] = {"planner": "FooPlanner"}
+    assert err(d).startswith("planning.planner")
+    d["planning"] = {"acceleration_limit": 0}
+    assert err(d).startswith("planning.acceleration_limit")
+    s = TaskSpec.model_validate(dict(base(), planning={"planner": "PRM"}))
+    assert s.planning.planner == "PRM" and s.planning.time_budget_s == 5.0

@@ -190,7 +190,7 @@ def dh_array(rows: Sequence[dict]) -> np.ndarray:
 
 
 def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,
-              progress=None, planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
+              progress=None, planner: Optional[str] = None, time_budget_s: Optional[float] = None,
               joint_limits: Optional[np.ndarray] = None,
               joint_names: Optional[Sequence[str]] = None,
               attachments: Sequence[Attachment] = ()) -> tuple[dict, str]:
@@ -200,11 +200,14 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
     speed on every joint, the slower of the two, so the timing never outruns hardware.
     The speeds are the no-load speeds of the spec's catalog (``spec.catalog`` over the
     default).
+    planner, time_budget_s : default to ``spec.planning`` (as does the acceleration limit).
     progress : ``f(fraction, message)`` or None.  Returns (planning dict, paths.json text);
     the planning dict also carries the ``joint_values`` used and a note per TSL.
     """
     dh = np.asarray(dh, dtype=float)
     n = len(dh)
+    planner = planner or spec.planning.planner
+    time_budget_s = time_budget_s or spec.planning.time_budget_s
     cat = load_catalog(spec.catalog)
     rpm = {kind: act.no_load_speed_rpm for kind, act in cat.actuators.items()}
     vmax = velocity_limits(units if units is not None else "H" * n, rpm)
@@ -214,7 +217,8 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
     if progress:
         progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
     planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
-                                joint_names=joint_names, seed=spec.seed, attachments=attachments)
+                                joint_names=joint_names, seed=spec.seed, attachments=attachments,
+                                acceleration_limit=spec.planning.acceleration_limit)
     planning["joint_values"] = Q.tolist()
     planning["tsl_notes"] = notes
     planning["velocity_limits"] = vmax.tolist()

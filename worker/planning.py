@@ -23,14 +23,14 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from service.spec import PLANNERS as PLANNER_NAMES
 from worker.validity import StateValidator
 
 DEFAULT_PLANNER = "RRTConnect"
 MAX_STEP = math.radians(1.0)  # [rad] dense check: largest joint step between checked states
-_PLANNER_NAMES = ("RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1", "RRT", "PRMstar", "BKPIECE1")
 SOLVE_SHARE = 0.8  # share of the time budget for the planner; the rest simplifies
 WRAP_FIRST_SHARE = 0.4  # with continuous joints: share of the budget for planning within the limits
-PLANNERS = {name: getattr(og, name) for name in _PLANNER_NAMES if hasattr(og, name)}
+PLANNERS = {name: getattr(og, name) for name in PLANNER_NAMES if hasattr(og, name)}
 
 ou.setLogLevel(ou.LOG_WARN)
 
