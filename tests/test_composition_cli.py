@@ -118,3 +118,23 @@ def test_urdf_of_the_paper_case(run):
                 least = min([least] + [_dist(obj, o) for o in obstacles])
     assert least == pytest.approx(mods["min_collision_clearance"], abs=1e-6)
     assert least >= paper_spec().safety_margin
+
+
+def test_path_energy_matches_pinocchio(run):
+    """energy_j of the exported sequence = sum |tau dq| along paths.json with pinocchio's
+    gravity torques of robot.urdf at each step's midpoint."""
+    out, result = run
+    mods = result["modules"]
+    model = pin.buildModelFromUrdf(str(out / "robot.urdf"))
+    data = model.createData()
+    model.gravity.linear = np.array([0.0, 0.0, -9.81])
+    ref = 0.0
+    for seg in json.loads((out / "paths.json").read_text())["segments"]:
+        q = np.array([p["q"] for p in seg["points"]])
+        for a, b in zip(q[:-1], q[1:]):
+            tau = pin.computeGeneralizedGravity(model, data, pin_q(model, 0.5 * (a + b)))
+            ref += float(np.sum(np.abs(tau * (b - a))))
+    exported = next(c for c in mods["combinations"] if c["variants"] == mods["exported"])
+    assert exported["energy_j"] == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    assert ref > 0
+    assert all(c["energy_j"] >= 0 for c in mods["combinations"])

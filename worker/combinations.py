@@ -87,6 +87,25 @@ def evaluate(mapping: Mapping, variants: str, cat: Catalog, theta: np.ndarray, b
     return Combination(variants, bool(peak <= 1.0), peak, total_mass(bodies), tau, ratios)
 
 
+def path_energy(mapping: Mapping, variants: str, cat: Catalog, base: np.ndarray, link_width: float,
+                payload_kg: float, paths: list[np.ndarray]) -> float:
+    """Work [J] the actuators do against gravity along planned paths, quasi-static.
+
+    paths : list of (M, n) joint-space polylines [rad].  E = sum over every step and
+    joint of |tau_j(q_mid) dq_j| with the static gravity torques of this sequence at the
+    step's midpoint: no regeneration, no inertial or friction terms.
+    """
+    bodies = build_bodies(mapping, variants, cat, link_width, payload_kg)
+    total = 0.0
+    for q in paths:
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if len(q) < 2:
+            continue
+        tau = gravity_torques(bodies, mapping.dh, 0.5 * (q[1:] + q[:-1]), base, cat.gravity_m_s2.value)
+        total += float(np.sum(np.abs(tau * np.diff(q, axis=0))))
+    return total
+
+
 def _order(c: Combination) -> tuple:
     """Sort key: feasible first by (mass, peak ratio), then infeasible by (peak ratio, mass)."""
     if c.feasible:

@@ -12,6 +12,7 @@ inspected and planned.
 """
 from __future__ import annotations
 
+import json
 import re
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -23,7 +24,7 @@ from service.spec import TaskSpec
 from worker.as_built import AsBuilt, build_as_built
 from worker.bom import bom_documents
 from service.catalog import Catalog, load_catalog
-from worker.combinations import Combination, rank
+from worker.combinations import Combination, path_energy, rank
 from worker.kinematics import pose_matrix
 from worker.collision import build_scene
 from worker.mass_model import body_poses, build_bodies, drawn_parts
@@ -151,3 +152,15 @@ def compose(spec: TaskSpec, synthesis: dict, progress_modules: Optional[Progress
     """Both stages: (``as_built`` + ``modules`` result fields, artifacts)."""
     comp = compose_modules(spec, synthesis, progress_modules)
     return comp.result_fields(), export_artifacts(spec, comp, progress_urdf)
+
+
+def add_path_energies(spec: TaskSpec, comp: Composition, modules: dict, paths_json: str) -> None:
+    """Add ``energy_j`` (:func:`worker.combinations.path_energy` along the planned
+    segments) to every combination of the ``modules`` block of result.json."""
+    segs = [np.array([p["q"] for p in s["points"]]) for s in json.loads(paths_json)["segments"]
+            if s.get("points")]
+    for c in modules["combinations"]:
+        c["energy_j"] = path_energy(comp.as_built.mapping, c["variants"], comp.catalog, _base(spec),
+                                    spec.link_width, spec.payload_kg, segs)
+    modules["energy"] = ("energy_j: work against gravity along the planned path, quasi-static "
+                         "(sum of |tau dq|, no regeneration); reported per sequence, not used in the ranking")

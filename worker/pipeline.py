@@ -60,4 +60,5 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
         spec, motion.dh_array(built["dh"]), built["joint_values"], units=comp.selected,
         attachments=motion.module_attachments(comp.as_built.mapping, comp.selected, comp.catalog, spec.link_width),
         progress=report("planning"))
+    composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])
     return out
