@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sqlite3
 import time
 import uuid
 from dataclasses import dataclass
@@ -142,9 +143,9 @@ def make_engine(url: str) -> Engine:
     def _connect(dbapi_conn: Any, _record: Any) -> None:
         dbapi_conn.isolation_level = None  # pysqlite autocommit; we emit BEGIN ourselves
         cur = dbapi_conn.cursor()
-        for pragma in ("journal_mode=WAL", "busy_timeout=30000", "synchronous=NORMAL",
-                       "foreign_keys=ON"):
+        for pragma in ("busy_timeout=30000", "synchronous=NORMAL", "foreign_keys=ON"):
             cur.execute(f"PRAGMA {pragma}")
+        _wal(cur)
         cur.close()
 
     @event.listens_for(engine, "begin")
@@ -157,6 +158,23 @@ def make_engine(url: str) -> Engine:
         # else: a one-statement read, atomic by itself (the hot path of GET /jobs/{id})
 
     return engine
+
+
+def _wal(cur: Any, tries: int = 100) -> None:
+    """Switch a SQLite file to WAL (persistent; a no-op once done).
+
+    Connections converting a fresh file at the same moment deadlock on the lock upgrade,
+    and SQLite answers one of them SQLITE_BUSY at once, without the busy handler: retry.
+    """
+    for k in range(tries):
+        try:
+            if cur.execute("PRAGMA journal_mode").fetchone()[0] == "wal":
+                return
+            cur.execute("PRAGMA journal_mode=WAL")
+        except sqlite3.OperationalError:
+            if k == tries - 1:
+                raise
+            time.sleep(0.05)
 
 
 class Store:

@@ -123,7 +123,7 @@ def test_concurrent_startups_create_the_schema_once(db_url: str) -> None:  # noq
         except BaseException as e:  # noqa: BLE001 - reported below
             errors.append(e)
 
-    threads = [threading.Thread(target=open_close) for _ in range(4)]
+    threads = [threading.Thread(target=open_close) for _ in range(8)]
     for t in threads:
         t.start()
     for t in threads:
