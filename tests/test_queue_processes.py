@@ -8,6 +8,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 
 from service.store import Store
 from tests.service_harness import (MEDIUM_SPEC, PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
@@ -115,12 +116,15 @@ def test_cancel_a_queued_and_a_running_job(cluster_factory, tmp_path: Path) -> N
 
 
 def test_cancel_interrupts_a_stage_between_its_progress_reports(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
-    """A 5-DoF multi-start of the paper case runs seconds without a progress report: the
-    worker interrupts it rather than waiting for the next report."""
+    """One start of an 8-DoF arm on 50 full poses runs ~10 s without a progress report:
+    the worker interrupts it rather than waiting for the next report."""
     c = cluster_factory(f"sqlite:///{tmp_path / 'interrupt.db'}")
     c.start_api()
     c.start_worker()
-    job = c.submit({**PAPER_SPEC, "dof_candidates": [5]})
+    rng = np.random.default_rng(0)
+    tls = [{"position": (rng.normal(size=3) * 0.3 + [0.4, 0, 0.4]).tolist(),
+            "orientation_rpy": rng.uniform(-3, 3, 3).tolist()} for _ in range(50)]
+    job = c.submit({"task_locations": tls, "dof_candidates": [8], "max_starts": 3})
     wait_for(lambda: c.job(job["job_id"])["stage"] == "synthesis", 30, "the synthesis stage to start")
     t0 = time.monotonic()
     c.http.post(job["links"]["cancel"])

@@ -12,6 +12,9 @@ Steps (each is recorded in ``attempts``):
      optimum: each non-zero length rounded down or up to the catalog grid, the
      combinations nearest the optimum first (at most ``MAX_GRID_TRIALS``), each with a
      one-start re-solve of the joint values, stopping at the first feasible one.
+  3. ``lengths rounded one at a time``, only when step 2 found nothing: from the step-2
+     optimum, snap the free length nearest its grid, re-optimize the remaining free
+     lengths and the joint values, and repeat until every length is on the grid.
 The first feasible attempt is the as-built design; when none is, the best of them is
 reported with ``feasible: false`` and the violations.  Re-solves use at most
 ``AS_BUILT_STARTS`` multi-starts (the first start is always the given design).
@@ -68,8 +71,17 @@ def _merit(ev: dict) -> tuple:
 
 
 def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
-                   scene: Scene | None = None) -> AsBuilt:
-    """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check."""
+                   scene: Scene | None = None, progress=None) -> AsBuilt:
+    """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check.
+
+    progress : optional ``f(fraction, message)``, called after every attempt.
+    """
+    def report(attempts: list[dict]) -> None:
+        if progress is not None:
+            a = attempts[-1]
+            progress(min(1.0, len(attempts) / (MAX_GRID_TRIALS + 2)),
+                     f"as-built attempt {len(attempts)} ({a['step']}): {'feasible' if a['feasible'] else 'not feasible'}")
+
     scene = scene if scene is not None else build_scene(spec)
     spec = spec.model_copy(update={"max_starts": min(spec.max_starts, AS_BUILT_STARTS)})
     dh = np.asarray(dh, dtype=float)
@@ -77,6 +89,7 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     mapping = map_dh(dh, cat, spec.bounds)
     th, ev = _solve_theta(spec, mapping, theta, scene)
     attempts = [_record("snapped", mapping, ev)]
+    report(attempts)
     best = AsBuilt(mapping, th, ev, attempts)
     if ev["feasible"]:
         return best
@@ -89,10 +102,19 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
         m2 = map_dh(cand, cat, spec.bounds)
         th2, ev2 = _solve_theta(one_start, m2, np.asarray(ref["joint_values"]), scene)
         attempts.append(_record("lengths re-optimized", m2, ev2))
+        report(attempts)
         if _merit(ev2) < _merit(best.evaluation):
             best = AsBuilt(m2, th2, ev2, attempts)
         if ev2["feasible"]:
-            break
+            return best
+    dh3, th3 = _sequential_rounding(one_start, np.asarray(ref["dh"]), np.asarray(ref["joint_values"]), fixed,
+                                    cat, scene)
+    m3 = map_dh(dh3, cat, spec.bounds)
+    th3, ev3 = _solve_theta(spec, m3, th3, scene)
+    attempts.append(_record("lengths rounded one at a time", m3, ev3))
+    report(attempts)
+    if _merit(ev3) < _merit(best.evaluation):
+        best = AsBuilt(m3, th3, ev3, attempts)
     return best
 
 
@@ -102,14 +124,8 @@ def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskS
     The ``MAX_VARIED`` lengths farthest from the grid take either neighbour, the others
     their nearest grid value (at most 2 ** MAX_VARIED tables).
     """
-    cells = [(i, c) for i, c in zip(*np.nonzero(free)) if c != 1]
-    options = []
-    for i, c in cells:
-        lo, hi = spec.bounds.a if c == 0 else spec.bounds.d
-        grid = cat.links.realizable("perpendicular" if c == 0 else "parallel") * np.sign(dh[i, c] or 1.0)
-        inside = (grid >= lo - 1e-12) & (grid <= hi + 1e-12)
-        grid = grid[inside] if inside.any() else grid
-        options.append(grid[np.argsort(np.abs(grid - dh[i, c]))[:2]])
+    cells = _length_cells(free)
+    options = [_nearest_lengths(dh[i, c], c, cat, spec)[:2] for i, c in cells]
     residual = [abs(o[0] - dh[i, c]) for o, (i, c) in zip(options, cells)]
     varied = set(np.argsort(residual)[::-1][:MAX_VARIED].tolist())
     options = [o if k in varied else o[:1] for k, o in enumerate(options)]
@@ -120,6 +136,36 @@ def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskS
             cand[i, c] = v
         out.append(cand)
     return sorted(out, key=lambda d: float(np.sum((d - dh) ** 2)))
+
+
+def _length_cells(free: np.ndarray) -> list[tuple[int, int]]:
+    """(row, column) of the free lengths (a: column 0, d: column 2) of a (n, 3) mask."""
+    return [(int(i), int(c)) for i, c in zip(*np.nonzero(free)) if c != 1]
+
+
+def _nearest_lengths(value: float, col: int, cat: Catalog, spec: TaskSpec) -> np.ndarray:
+    """Realizable lengths (within the bounds when any is) for DH column ``col``, nearest first."""
+    lo, hi = spec.bounds.a if col == 0 else spec.bounds.d
+    grid = cat.links.realizable("perpendicular" if col == 0 else "parallel") * np.sign(value or 1.0)
+    inside = (grid >= lo - 1e-12) & (grid <= hi + 1e-12)
+    grid = grid[inside] if inside.any() else grid
+    return grid[np.argsort(np.abs(grid - value))]
+
+
+def _sequential_rounding(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixed: np.ndarray,
+                         cat: Catalog, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Snap the free lengths one at a time, re-optimizing the others and the joint values
+    after each: the length nearest its grid first, so the continuous rest absorbs each
+    rounding.  Returns (dh (n, 3) on the grid, theta (N, n))."""
+    dh, theta, fixed = np.array(dh, dtype=float), np.asarray(theta, dtype=float), fixed.copy()
+    while cells := _length_cells(~fixed):
+        snaps = [(abs(g - dh[i, c]), i, c, g) for i, c in cells
+                 for g in _nearest_lengths(dh[i, c], c, cat, spec)[:1]]
+        _, i, c, g = min(snaps)
+        dh[i, c], fixed[i, c] = g, True
+        ev = refine_design(spec, dh, theta, fixed, scene)
+        dh, theta = np.asarray(ev["dh"], dtype=float), np.asarray(ev["joint_values"], dtype=float)
+    return dh, theta
 
 
 def _record(step: str, mapping: Mapping, ev: dict) -> dict:

@@ -79,7 +79,8 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
     cat = load_catalog(spec.catalog)
     dh = np.array([[r["a"], r["alpha"], r["d"]] for r in synthesis["dh"]], dtype=float)
     progress(0.1, "snapping the DH table to the catalog and re-solving")
-    ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat)
+    ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat,
+                        progress=lambda f, msg: progress(0.1 + 0.6 * f, msg))
     progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
     combos = rank(ab.mapping, cat, ab.theta, _base(spec), spec.link_width, spec.payload_kg)
     best = next((c for c in combos if c.feasible), None)

@@ -8,6 +8,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
+from threadpoolctl import threadpool_limits
+
 from service.spec import TaskSpec
 
 # progress(stage, fraction in [0, 1] of that stage, message)
@@ -36,7 +38,20 @@ class DesignOutput:
 
 def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
                should_cancel: Optional[CancelFn] = None) -> DesignOutput:
-    """Run every stage on ``spec``; later stages run only on a feasible design."""
+    """Run every stage on ``spec`` with single-threaded BLAS (see
+    :func:`worker.synthesis.synthesize`): the stages' matrices are small."""
+    with threadpool_limits(limits=1):
+        return _run_design(spec, progress, should_cancel)
+
+
+def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
+                should_cancel: Optional[CancelFn]) -> DesignOutput:
+    """Run every stage on ``spec``; later stages run only on a feasible design.
+
+    ``status`` is "succeeded" only when the as-built (catalog) arm does the task: when
+    the minimal continuous design cannot be built, larger DoFs are searched
+    (:func:`_buildable_search`); artifacts are still written for the reported design.
+    """
     from worker import composition, motion, synthesis
 
     def report(stage: str) -> Callable[[float, str], None]:
@@ -53,6 +68,9 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
     if result["status"] != "succeeded":
         return out
     comp = composition.compose_modules(spec, result, progress=report("modules"))
+    if not comp.as_built.feasible:
+        result, comp = _buildable_search(spec, result, comp, report)
+        out.result = result
     result.update(comp.result_fields())
     out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
     built = result["as_built"]  # plan the as-built arm (links + module cylinders), timed by its units
@@ -62,3 +80,49 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
         progress=report("planning"))
     composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])
     return out
+
+
+def _buildable_search(spec: TaskSpec, result: dict, comp, report):
+    """The smallest DoF above ``result["dof"]`` whose as-built (catalog) arm does the task.
+
+    Snapping the twists to 10/30 deg and the lengths to the catalog removes freedom, so a
+    continuous design that is feasible may have no buildable twin at the same DoF (e.g.
+    full-pose tasks, where the snapped arm is overdetermined).  Binary search over the
+    larger candidates with the predicate "synthesis feasible and as-built feasible".
+    Returns (result dict, composition) of the design to report: the smallest buildable
+    one, else the original with status "infeasible" and the reason.
+    """
+    from worker import composition, synthesis
+
+    first = result["dof"]
+    tried = [{"dof": first, "synthesis_feasible": True, "as_built_feasible": False,
+              "reason": "; ".join(comp.as_built.evaluation["violations"])}]
+    found: dict[int, tuple] = {}
+
+    def buildable(n: int) -> bool:
+        one = spec.model_copy(update={"dof_candidates": [n]})
+        r = synthesis.synthesize(one, progress=report("synthesis")).to_dict()
+        ok = r["status"] == "succeeded"
+        c = composition.compose_modules(one, r, progress=report("modules")) if ok else None
+        built = bool(c is not None and c.as_built.feasible)
+        tried.append({"dof": n, "synthesis_feasible": ok, "as_built_feasible": built,
+                      "reason": r["reason"] if not ok else "; ".join(c.as_built.evaluation["violations"])})
+        result["search"] += r["search"]
+        result["seconds"] += r["seconds"]
+        if built:
+            found[n] = (r, c)
+        return built
+
+    best = synthesis.binary_search_order([n for n in spec.dof_candidates if n > first], buildable)
+    if best is not None:
+        r, c = found[best]
+        r["search"], r["seconds"] = result["search"], result["seconds"]
+        r["reason"] = (f"the {first}-DoF design cannot be built from the catalog (its as-built arm misses "
+                       f"the task); the smallest buildable DoF is {best}")
+        r["buildable_search"] = tried
+        return r, c
+    result["status"] = "infeasible"
+    result["reason"] = (f"the {first}-DoF design meets the task, but no as-built (catalog) arm with DoF in "
+                        f"{[n for n in spec.dof_candidates if n >= first]} does; at dof {first}: {tried[0]['reason']}")
+    result["buildable_search"] = tried
+    return result, comp

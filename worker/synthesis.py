@@ -6,10 +6,11 @@ the last one tried.  For [2..8] the first DoF tried is 5.
 
 Inner level, for one DoF n, a seeded multi-start over the (3 + N) n variables:
   1. phase A: bounded Gauss-Newton (scipy ``least_squares``, trf) on the normalized
-     pose residuals plus hinge residuals on the clearance constraints, with analytic
-     Jacobians (see :mod:`worker.objective`);
-  2. phase B, when phase A is close but not feasible: SLSQP minimizing the pose error
-     with the clearance >= delta constraints and the bounds, analytic gradients;
+     pose residuals, with analytic Jacobians (see :mod:`worker.objective`);
+  2. when the pose is within tolerance but a clearance is short: phase A again with
+     hinge residuals on the clearances, then, if still not feasible, phase B: SLSQP
+     minimizing the pose error with clearance >= delta constraints and the bounds,
+     analytic gradients;
   3. the exact check (:func:`evaluate_design`): every TSL within its tolerances and
      every exact box clearance (python-fcl) >= delta.
 The multi-start stops at the first feasible design.  Starts use
@@ -36,7 +37,6 @@ from worker.objective import Evaluator, Problem, make_problem, pack, unpack
 
 Progress = Callable[[float, str], None]
 HINGE_MARGIN = 0.002  # [m] extra clearance aimed at by phase A
-_NEAR = 4.0  # phase B runs when every normalized TSL error is below this
 
 
 @dataclass
@@ -163,11 +163,11 @@ class _Solver:
                        options={"maxiter": maxiter, "ftol": 1e-10})
         return self.wrap(sol.x)
 
-    def near(self, z: np.ndarray) -> tuple[bool, bool]:
-        """(pose within tolerance, every TSL's normalized error below _NEAR)."""
+    def pose_ok(self, z: np.ndarray) -> bool:
+        """Every TSL within its position and orientation tolerance."""
         ep, eo = self.ev.tsl_errors(self.full(z))
         e = np.maximum(ep / self.prob.tol_p, eo / self.prob.tol_o)
-        return bool(np.all(e <= 1.0)), bool(np.all(e <= _NEAR))
+        return bool(np.all(e <= 1.0))
 
     def clear(self, z: np.ndarray) -> bool:
         g, _ = self.ev.clearance(self.full(z))
@@ -209,11 +209,11 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
         else:
             z0 = rng.uniform(prob.lo[free], prob.hi[free])
         z = solver.phase_a(z0, hinge=False)
-        pose_ok, near = solver.near(z)
-        if near and not (pose_ok and solver.clear(z)):
+        # the constrained phases only pay off where the pose itself is reachable: from a
+        # pose-only local minimum above tolerance they cannot do better
+        if solver.pose_ok(z) and not solver.clear(z):
             z = solver.phase_a(z, hinge=True)
-            pose_ok, near = solver.near(z)
-            if near and not (pose_ok and solver.clear(z)):
+            if not (solver.pose_ok(z) and solver.clear(z)):
                 z = solver.phase_b(z)
         dh, theta = unpack(solver.full(z), n, prob.N)
         ev = evaluate_design(spec, dh, theta, scene)
