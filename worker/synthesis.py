@@ -110,6 +110,7 @@ class _Solver:
         if prob.hi[-1] - prob.lo[-1] >= 2 * np.pi - 1e-9:
             self.periodic[3 * prob.n:] = True
             lo[self.periodic], hi[self.periodic] = -np.inf, np.inf
+        self.tick: Callable[[], None] = lambda: None  # called every solver iteration
         self.lo, self.hi = lo[free], hi[free]
 
     def wrap(self, z: np.ndarray) -> np.ndarray:
@@ -144,7 +145,7 @@ class _Solver:
         res = (lambda z: fun(z)[0]) if hinge else (lambda z: self.ev.residual(self.full(z)))
         sol = least_squares(res, np.clip(z0, self.lo, self.hi), jac=lambda z: fun(z)[1],
                             bounds=(self.lo, self.hi), method="trf", max_nfev=max_nfev,
-                            xtol=1e-10, ftol=1e-10)
+                            xtol=1e-10, ftol=1e-10, callback=lambda *_: self.tick())
         return self.wrap(sol.x)
 
     def phase_b(self, z0: np.ndarray, maxiter: int = 80) -> np.ndarray:
@@ -160,8 +161,15 @@ class _Solver:
         bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b)
                   for a, b in zip(self.lo, self.hi)]
         sol = minimize(f, z0, jac=True, method="SLSQP", bounds=bounds, constraints=[cons],
-                       options={"maxiter": maxiter, "ftol": 1e-10})
+                       options={"maxiter": maxiter, "ftol": 1e-10}, callback=lambda *_: self.tick())
         return self.wrap(sol.x)
+
+    def merit(self, z: np.ndarray) -> float:
+        """Badness of a start (0 when feasible by the solver's conservative measures)."""
+        ep, eo = self.ev.tsl_errors(self.full(z))
+        e = np.maximum(ep / self.prob.tol_p, eo / self.prob.tol_o)
+        g, _ = self.ev.clearance(self.full(z))
+        return float(np.sum(np.maximum(e - 1.0, 0.0)) + np.sum(np.maximum(-g, 0.0)) / self.prob.width)
 
     def pose_ok(self, z: np.ndarray) -> bool:
         """Every TSL within its position and orientation tolerance."""
@@ -172,15 +180,6 @@ class _Solver:
     def clear(self, z: np.ndarray) -> bool:
         g, _ = self.ev.clearance(self.full(z))
         return bool(np.all(g >= 0.0))
-
-
-def _merit(ev: dict, prob: Problem) -> float:
-    """Scalar badness of an exact evaluation (0 when feasible), for picking the best."""
-    e = [max(t["position"] / prob.tol_p[j], (t["orientation"] or 0.0) / prob.tol_o[j], 1.0) - 1.0
-         for j, t in enumerate(ev["tsl_errors"])]
-    c = [max(0.0, prob.delta - (v if v is not None else np.inf)) / prob.width
-         for v in (ev["min_obstacle_clearance"], ev["min_self_clearance"])]
-    return float(sum(e) + sum(c))
 
 
 def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
@@ -200,10 +199,12 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
     rng = np.random.default_rng([spec.seed, n])
     x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
     solver = _Solver(prob, free, x_fixed)
-    best: Optional[Attempt] = None
+    solver.tick = _throttled(progress, n, spec.max_starts)
+    best_z, best_merit, feasible_ev, k = None, np.inf, None, 0
     for k in range(spec.max_starts):
         if time.monotonic() > deadline:
             break
+        solver.tick.start = k  # type: ignore[attr-defined]
         if k == 0 and x_start is not None:
             z0 = np.asarray(x_start, float)[free]
         else:
@@ -215,25 +216,43 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
             z = solver.phase_a(z, hinge=True)
             if not (solver.pose_ok(z) and solver.clear(z)):
                 z = solver.phase_b(z)
-        dh, theta = unpack(solver.full(z), n, prob.N)
-        ev = evaluate_design(spec, dh, theta, scene)
-        att = Attempt(n, ev["feasible"], solver.full(z), ev, "; ".join(ev["violations"]),
-                      time.monotonic() - t0, k + 1)
-        if best is None or _merit(ev, prob) < _merit(best.evaluation, prob):
-            best = att
+        m = solver.merit(z)
+        if m < best_merit:
+            best_z, best_merit = z, m
+        if solver.pose_ok(z):  # only then can the exact check pass
+            ev = evaluate_design(spec, *unpack(solver.full(z), n, prob.N), scene)
+            if ev["feasible"]:
+                best_z, feasible_ev = z, ev
         if progress is not None:
             progress((k + 1) / spec.max_starts, f"dof {n}: start {k + 1}/{spec.max_starts}"
-                     + (" feasible" if att.feasible else ""))
-        if att.feasible:
+                     + (" feasible" if feasible_ev else ""))
+        if feasible_ev:
             break
-    if best is None:
+    if best_z is None:
         return Attempt(n, False, None, None, "time limit reached before the first start",
                        time.monotonic() - t0)
+    x = solver.full(best_z)
+    ev = feasible_ev or evaluate_design(spec, *unpack(x, n, prob.N), scene)
+    best = Attempt(n, ev["feasible"], x, ev, "; ".join(ev["violations"]), 0.0, k + 1)
     best.seconds = time.monotonic() - t0
-    best.starts = k + 1
     if not best.feasible:
         best.reason = f"no feasible design in {best.starts} starts; best: {best.reason}"
     return best
+
+
+def _throttled(progress: Optional[Progress], n: int, starts: int, every_s: float = 1.0):
+    """A per-iteration tick that reports progress (and so checks cancellation) at most
+    every ``every_s`` seconds while one start runs; its ``start`` attribute is the index."""
+    last = [time.monotonic()]
+
+    def tick() -> None:
+        now = time.monotonic()
+        if progress is not None and now - last[0] >= every_s:
+            last[0] = now
+            progress(tick.start / starts, f"dof {n}: start {tick.start + 1}/{starts} running")  # type: ignore[attr-defined]
+
+    tick.start = 0  # type: ignore[attr-defined]
+    return tick
 
 
 def _reach_violation(spec: TaskSpec, prob: Problem) -> str:
