@@ -125,7 +125,15 @@ class LinkKind(_Model):
 
 
 class Links(_Model):
-    max_in_series: Value
+    max_in_series: Value = Field(description="link modules bolted in series for one length, 1..4")
+
+    @field_validator("max_in_series")
+    @classmethod
+    def _check_series(cls, v: Value) -> Value:
+        if v.value != int(v.value) or not 1 <= v.value <= 4:
+            raise ValueError(f"must be an integer in 1..4, got {v.value}")
+        return v
+
     parallel: LinkKind
     perpendicular: LinkKind
 

@@ -7,7 +7,12 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from sqlalchemy.exc import OperationalError
+
 from service.jobs import Job
+
+#: failures of the machine or the database, not of the design: worth another attempt
+TRANSIENT = (OperationalError, OSError, MemoryError, TimeoutError)
 
 #: seconds before a job that raised is offered again, doubled per attempt, capped
 BACKOFF_BASE_S = 1.0
@@ -40,14 +45,16 @@ def decide(exc: BaseException, job: Job) -> Decision:
     """Decide what happens to ``job`` after ``exc`` ended its current attempt.
 
     - a hand-back on shutdown is not the job's fault: requeue at once;
-    - a ``ValueError`` is bad input and will fail again: fail now;
-    - a lost worker or an unexpected error: requeue (errors with exponential
-      backoff) until ``job.attempts`` reaches ``job.max_attempts``, then fail.
+    - a lost worker (``LeaseExpired``) or a transient failure of the machine or the
+      database (``TRANSIENT``): requeue (the latter with exponential backoff) until
+      ``job.attempts`` reaches ``job.max_attempts``, then fail;
+    - any other exception comes from the design stages, which are deterministic for a
+      spec and seed: it would fail again, so fail now with the error.
     """
     if isinstance(exc, HandedBack):
         return Decision(Action.requeue, f"handed back on attempt {job.attempts}: {exc}")
-    if isinstance(exc, ValueError):
-        return Decision(Action.fail, f"invalid input: {exc}")
+    if not isinstance(exc, (LeaseExpired,) + TRANSIENT):
+        return Decision(Action.fail, f"design failed: {type(exc).__name__}: {exc}")
     if isinstance(exc, LeaseExpired):
         what, delay = f"lease expired (worker lost): {exc}", 0.0
     else:

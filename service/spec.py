@@ -221,6 +221,18 @@ class TaskSpec(_Model):
         return v
 
     @model_validator(mode="after")
+    def _check_dof_vs_catalog(self) -> "TaskSpec":
+        from service.catalog import load_catalog  # late: catalog.py imports this module
+
+        cat = load_catalog(self.catalog)
+        most = sum(int(a.epsilon) + 1 for a in cat.actuators.values())
+        if max(self.dof_candidates) > most:
+            raise ValueError(
+                f"dof_candidates: at most {most} joints can be built from the catalog (each variant "
+                f"carries at most epsilon + 1 modules of its kind in series), got {self.dof_candidates}")
+        return self
+
+    @model_validator(mode="after")
     def _check_size(self) -> "TaskSpec":
         pairs = len(self.task_locations) * len(self.obstacles)
         if pairs > MAX_TSL_OBSTACLE_PAIRS:

@@ -44,7 +44,7 @@ def test_stale_worker_late_write_is_rejected(store: Store) -> None:
     assert new.id == old.id and new.attempts == 2
     assert store.heartbeat(old, "synthesis", 0.5, 30).held is False
     assert store.finish(old, RESULT, {"robot.urdf": "<old/>"}) is False
-    assert store.cancelled(old, "late") is False and store.end_attempt(old, RuntimeError()) is None
+    assert store.cancelled(old, "late") is False and store.end_attempt(old, OSError("disk I/O")) is None
     assert store.heartbeat(new, "synthesis", 0.5, 30).held is True
     assert store.finish(new, RESULT, {"robot.urdf": "<new/>"}) is True
     assert store.get_artifact(d.id, "robot.urdf") == "<new/>"

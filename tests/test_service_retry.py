@@ -27,15 +27,25 @@ def test_lost_worker_at_the_limit_fails_with_the_reason() -> None:
 
 
 def test_errors_back_off_exponentially_with_a_cap() -> None:
-    delays = [decide(RuntimeError("boom"), replace(JOB, attempts=a, max_attempts=100)).delay_s
+    delays = [decide(OSError("disk I/O error"), replace(JOB, attempts=a, max_attempts=100)).delay_s
               for a in (1, 2, 3, 4, 20)]
     assert delays == [1.0, 2.0, 4.0, 8.0, BACKOFF_CAP_S]
-    assert "RuntimeError: boom" in decide(RuntimeError("boom"), JOB).reason
+    assert "OSError: disk I/O error" in decide(OSError("disk I/O error"), JOB).reason
 
 
-def test_bad_input_fails_immediately() -> None:
-    d = decide(ValueError("task_locations.0.position: bad"), JOB)
-    assert d.action is Action.fail and "invalid input" in d.reason
+@pytest.mark.parametrize("exc", [ValueError("catalog: bad"), IndexError("list index out of range"),
+                                 RuntimeError("boom")])
+def test_design_errors_fail_immediately(exc) -> None:
+    """The stages are deterministic for a spec and seed: a rerun would fail the same way."""
+    d = decide(exc, JOB)
+    assert d.action is Action.fail and f"design failed: {type(exc).__name__}" in d.reason
+
+
+def test_database_errors_are_retried() -> None:
+    from sqlalchemy.exc import OperationalError
+
+    d = decide(OperationalError("SELECT 1", {}, Exception("database is locked")), JOB)
+    assert d.action is Action.requeue and d.delay_s > 0
 
 
 def test_hand_back_is_requeued_even_at_the_limit() -> None:

@@ -62,6 +62,13 @@ def test_too_many_tsl_obstacle_pairs():
     assert "obstacles: 50 task locations x 41 obstacles" in err(d)
 
 
+def test_dof_beyond_what_the_catalog_can_build():
+    d = dict(base(), dof_candidates=[3, 9])
+    assert "dof_candidates: at most 8 joints" in err(d)
+    d = dict(base(), dof_candidates=[3, 9], catalog={"actuators": {"H": {"epsilon": 4}}})
+    TaskSpec.model_validate(d)  # a Heavy variant that carries 5 in series allows 9
+
+
 def test_faces_message_names_the_vertex():
     d = base()
     d["obstacles"] = [{"type": "mesh", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "faces": [[0, 1, 7]]}]

@@ -66,16 +66,13 @@ def build_scene(spec: TaskSpec) -> Scene:
             meshes.append(obj)
             objs.append(obj)
         names.append(ob.name or f"obstacle {k}")
-    # box obstacles first, then meshes: the optimizer's column order
-    order = [i for i, ob in enumerate(spec.obstacles) if isinstance(ob, BoxObstacle)]
-    order += [i for i, ob in enumerate(spec.obstacles) if not isinstance(ob, BoxObstacle)]
     return Scene(
         box_R=np.array(Rs).reshape(-1, 3, 3),
         box_c=np.array(cs).reshape(-1, 3),
         box_half=np.array(hs).reshape(-1, 3),
         meshes=meshes,
         fcl_objects=objs,
-        names=[names[i] for i in order],
+        names=names,
     )
 
 
@@ -179,7 +176,7 @@ def segment_mesh_distances(p0: np.ndarray, p1: np.ndarray, radius: float, scene:
         d = p1[k] - p0[k]
         L2 = max(float(d @ d), 1e-18)
         for m, mesh in enumerate(scene.meshes):
-            dist[k, m], w_link, nrm = _fcl_signed(obj, mesh)
+            dist[k, m], w_link, nrm = fcl_signed(obj, mesh)
             t[k, m] = np.clip((w_link - p0[k]) @ d / L2, 0.0, 1.0)
             normal[k, m] = nrm
     return dist, t, normal
@@ -203,8 +200,15 @@ def _frame_z(z: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def _fcl_signed(o1, o2):
-    """Signed distance between FCL objects, witness on o1 and unit normal from o2 to o1."""
+def fcl_signed(o1, o2):
+    """Signed distance [m] between FCL objects, the witness point on o1 and the unit
+    normal along which the distance grows when o1 moves.
+
+    A mesh is a surface, as in FCL and MoveIt: an arm whose base is outside a closed
+    mesh cannot put a link inside it without a segment crossing the surface (a
+    collision); a closed mesh around the base is an enclosure.  A crossing reports the
+    contacts' penetration depth, which for meshes is only a lower bound.
+    """
     req = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
     res = fcl.DistanceResult()
     d = fcl.distance(o1, o2, req, res)
@@ -243,9 +247,9 @@ def exact_clearances(seg: Segments, width: float, scene: Scene) -> tuple[np.ndar
         boxes = {s: link_box(seg, j, s, width) for s in np.flatnonzero(seg.solid)}
         for s, b in boxes.items():
             for o, ob in enumerate(scene.fcl_objects):
-                obst[j, s, o] = _fcl_signed(b, ob)[0]
+                obst[j, s, o] = fcl_signed(b, ob)[0]
         for p, (s1, s2) in enumerate(pairs):
-            selfc[j, p] = _fcl_signed(boxes[s1], boxes[s2])[0]
+            selfc[j, p] = fcl_signed(boxes[s1], boxes[s2])[0]
     return obst, selfc
 
 

@@ -28,9 +28,9 @@ from worker.validity import Attachment, StateValidator
 
 def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = ()) -> StateValidator:
     """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin."""
-    names = [ob.name or f"obstacle {k}" for k, ob in enumerate(spec.obstacles)]
+    scene = build_scene(spec)
     base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
-    return StateValidator(dh, base, spec.link_width, build_scene(spec), spec.safety_margin, names, attachments)
+    return StateValidator(dh, base, spec.link_width, scene, spec.safety_margin, scene.names, attachments)
 
 
 def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:

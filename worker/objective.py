@@ -17,7 +17,7 @@ errors always use the geodesic itself.
 
 Constraints (all >= 0): conservative capsule clearance minus the safety margin delta,
 for every segment-obstacle pair at every TSL and every candidate self pair
-(inactive pairs give a constant 1).
+(degenerate segments and inactive pairs give a constant 1, as they have no box).
 """
 from __future__ import annotations
 
@@ -222,7 +222,10 @@ class Evaluator:
         seg_idx = np.repeat(np.arange(S), M)
         pts = (seg.start[:, seg_idx] + t[..., None] * (seg.end - seg.start)[:, seg_idx])
         g = self._witness_grad(pts, seg_idx, t, nrm, seg.own_motion)
-        return (dist - p.delta).ravel(), self._scatter(g).reshape(N * S * M, p.nx)
+        # degenerate segments have no box (as in the exact check): no constraint
+        solid = seg.solid[seg_idx]
+        val = np.where(solid[None], dist - p.delta, 1.0)
+        return val.ravel(), (self._scatter(g) * solid[None, :, None]).reshape(N * S * M, p.nx)
 
     def _self_terms(self) -> tuple[np.ndarray, np.ndarray]:
         p = self.prob

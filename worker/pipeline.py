@@ -5,6 +5,7 @@ queue worker both call :func:`run_design`.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -62,6 +63,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
                 progress(stage, frac, msg)
         return f
 
+    deadline = time.monotonic() + spec.time_limit_s  # synthesis and the buildable search share it
     syn = synthesis.synthesize(spec, progress=report("synthesis"))
     result = syn.to_dict()
     out = DesignOutput(result=result)
@@ -69,7 +71,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
         return out
     comp = composition.compose_modules(spec, result, progress=report("modules"))
     if not comp.as_built.feasible:
-        result, comp = _buildable_search(spec, result, comp, report)
+        result, comp = _buildable_search(spec, result, comp, report, deadline)
         out.result = result
     result.update(comp.result_fields())
     out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
@@ -82,7 +84,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     return out
 
 
-def _buildable_search(spec: TaskSpec, result: dict, comp, report):
+def _buildable_search(spec: TaskSpec, result: dict, comp, report, deadline: float):
     """The smallest DoF above ``result["dof"]`` whose as-built (catalog) arm does the task.
 
     Snapping the twists to 10/30 deg and the lengths to the catalog removes freedom, so a
@@ -90,7 +92,8 @@ def _buildable_search(spec: TaskSpec, result: dict, comp, report):
     full-pose tasks, where the snapped arm is overdetermined).  Binary search over the
     larger candidates with the predicate "synthesis feasible and as-built feasible".
     Returns (result dict, composition) of the design to report: the smallest buildable
-    one, else the original with status "infeasible" and the reason.
+    one, else the original with status "infeasible" and the reason.  Every synthesis
+    run gets what is left of ``deadline`` (``time.monotonic()`` seconds).
     """
     from worker import composition, synthesis
 
@@ -100,7 +103,12 @@ def _buildable_search(spec: TaskSpec, result: dict, comp, report):
     found: dict[int, tuple] = {}
 
     def buildable(n: int) -> bool:
-        one = spec.model_copy(update={"dof_candidates": [n]})
+        left = deadline - time.monotonic()
+        if left <= 0:
+            tried.append({"dof": n, "synthesis_feasible": False, "as_built_feasible": False,
+                          "reason": f"time limit of {spec.time_limit_s} s reached"})
+            return False
+        one = spec.model_copy(update={"dof_candidates": [n], "time_limit_s": left})
         r = synthesis.synthesize(one, progress=report("synthesis")).to_dict()
         ok = r["status"] == "succeeded"
         c = composition.compose_modules(one, r, progress=report("modules")) if ok else None

@@ -203,9 +203,12 @@ def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper,
     return path, name
 
 
-def _wrapped_goals(qs: np.ndarray, qg: np.ndarray, continuous: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
-    """Bounds and goals for continuous joints: within one turn of the start, goal +- 2 pi."""
-    lo, hi = qs - 2 * np.pi, qs + 2 * np.pi
+def _wrapped_goals(qs: np.ndarray, qg: np.ndarray, continuous: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """Bounds and goals: a continuous joint within one turn of the start with goal +- 2 pi,
+    every other joint within its limits."""
+    lo = np.where(continuous, qs - 2 * np.pi, lower)
+    hi = np.where(continuous, qs + 2 * np.pi, upper)
     shifts = [np.array(m) for m in product((-1, 0, 1), repeat=int(continuous.sum()))]
     goals = []
     for m in shifts:
@@ -268,7 +271,7 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     attempts = [(lower, upper, [qg], deadline)]
     if cont.any():  # within the limits first, with part of the budget
         attempts = [(lower, upper, [qg], t0 + WRAP_FIRST_SHARE * time_budget_s),
-                    (*_wrapped_goals(qs, qg, cont), deadline)]
+                    (*_wrapped_goals(qs, qg, cont, lower, upper), deadline)]
     name = ""
     for lo, hi, goals, until in attempts:
         path, name = _solve(validator, qs, goals, lo, hi, planner, until, max_step)

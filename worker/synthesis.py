@@ -78,7 +78,7 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
             viol.append(f"TSL {j}: orientation error {eo[j]:.4f} rad > {prob.tol_o[j]:.4f} rad")
     if min_o is not None and min_o < prob.delta:
         j, s, o = np.unravel_index(np.argmin(obst), obst.shape)
-        viol.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene_name(spec, o)} (< delta {prob.delta} m)")
+        viol.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene.names[o]} (< delta {prob.delta} m)")
     if min_s is not None and min_s < prob.delta:
         viol.append(f"self clearance {min_s:.4f} m < delta {prob.delta} m")
     return {
@@ -90,11 +90,6 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
         "feasible": not viol,
         "violations": viol,
     }
-
-
-def scene_name(spec: TaskSpec, k: int) -> str:
-    ob = spec.obstacles[k]
-    return ob.name or f"obstacle {k}"
 
 
 class _Solver:
@@ -200,10 +195,11 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
     x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
     solver = _Solver(prob, free, x_fixed)
     solver.tick = _throttled(progress, n, spec.max_starts)
-    best_z, best_merit, feasible_ev, k = None, np.inf, None, 0
+    best_z, best_merit, feasible_ev, ran = None, np.inf, None, 0
     for k in range(spec.max_starts):
         if time.monotonic() > deadline:
             break
+        ran = k + 1
         solver.tick.start = k  # type: ignore[attr-defined]
         if k == 0 and x_start is not None:
             z0 = np.asarray(x_start, float)[free]
@@ -233,7 +229,7 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
                        time.monotonic() - t0)
     x = solver.full(best_z)
     ev = feasible_ev or evaluate_design(spec, *unpack(x, n, prob.N), scene)
-    best = Attempt(n, ev["feasible"], x, ev, "; ".join(ev["violations"]), 0.0, k + 1)
+    best = Attempt(n, ev["feasible"], x, ev, "; ".join(ev["violations"]), 0.0, ran)
     best.seconds = time.monotonic() - t0
     if not best.feasible:
         best.reason = f"no feasible design in {best.starts} starts; best: {best.reason}"
