@@ -88,7 +88,7 @@ def check_paths(text: str, result: dict) -> None:
         turns = (q[-1] - Q[g["to"]]) / (2 * np.pi)  # continuous joints may end whole turns away
         np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
         assert t[0] == 0.0 and np.all(np.diff(t) > 0)
-        for qi in q[::5]:
+        for qi in q:  # every point
             obst, selfc = clearances(dh, qi, base, spec.link_width, obstacles)
             assert min(obst, selfc) >= spec.safety_margin - 1e-9, (qi, obst, selfc)
 

@@ -26,7 +26,7 @@ from worker.bom import bom_documents
 from service.catalog import Catalog, load_catalog
 from worker.combinations import Combination, path_energy, rank
 from worker.kinematics import pose_matrix
-from worker.collision import build_scene
+from worker.collision import build_scene, fcl_signed
 from worker.mass_model import body_poses, build_bodies, drawn_parts
 from worker.urdf_export import urdf_xml
 
@@ -117,7 +117,6 @@ def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
     bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
     poses = body_poses(m.dh, comp.as_built.theta, _base(spec))
     obstacles = build_scene(spec).fcl_objects
-    req = fcl.DistanceRequest(enable_signed_distance=True)
     best = np.inf
     for P in poses:
         for T_body, body in zip(P, bodies):
@@ -126,7 +125,7 @@ def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
                 geom = fcl.Cylinder(*dims) if kind == "cylinder" else fcl.Box(*dims)
                 T = T_body @ part.pose
                 obj = fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3]))
-                best = min([best] + [fcl.distance(obj, o, req, fcl.DistanceResult()) for o in obstacles])
+                best = min([best] + [fcl_signed(obj, o)[0] for o in obstacles])
     return float(best)
 
 

@@ -11,6 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def is_full_turn(lo, hi):
+    """Whether joint ranges [lo, hi] [rad] span a whole turn (the joint is continuous).
+
+    lo, hi : scalars or arrays of one shape; returns bool or a bool array.
+    """
+    return np.asarray(hi) - np.asarray(lo) >= 2.0 * np.pi - 1e-9
+
+
 def matrix_from_rpy(rpy: np.ndarray) -> np.ndarray:
     """Rotation matrix from URDF rpy.
 

@@ -19,7 +19,7 @@ from service.catalog import load_catalog
 from service.spec import TaskSpec
 from worker.collision import build_scene
 from worker.ik import Chain, solve_ik
-from worker.kinematics import matrix_from_rpy, pose_matrix
+from worker.kinematics import is_full_turn, matrix_from_rpy, pose_matrix
 from worker.mass_model import build_bodies, drawn_parts
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
 from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
@@ -173,7 +173,7 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
         raise ValueError(f"joint_names must have {n} names, got {len(names)}")
     lim = joint_limits_of(spec, n, joint_limits)
     validator = make_validator(spec, dh, attachments)
-    cont = lim[:, 1] - lim[:, 0] >= 2 * np.pi - 1e-9 if continuous is None else np.asarray(continuous, bool)
+    cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
     segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
                                    continuous=cont),
                            names, vmax, acceleration_limit) for k in range(len(Q) - 1)]

@@ -31,7 +31,7 @@ from threadpoolctl import threadpool_limits
 
 from service.spec import TaskSpec
 from worker.collision import Scene, build_scene, exact_clearances
-from worker.kinematics import forward_kinematics
+from worker.kinematics import forward_kinematics, is_full_turn
 from worker.link_model import segments
 from worker.objective import Evaluator, Problem, make_problem, pack, unpack
 
@@ -102,7 +102,7 @@ class _Solver:
         # a joint whose range is a full turn is periodic: solve unbounded, then wrap
         lo, hi = prob.lo.copy(), prob.hi.copy()
         self.periodic = np.zeros(prob.nx, bool)
-        if prob.hi[-1] - prob.lo[-1] >= 2 * np.pi - 1e-9:
+        if is_full_turn(prob.lo[-1], prob.hi[-1]):
             self.periodic[3 * prob.n:] = True
             lo[self.periodic], hi[self.periodic] = -np.inf, np.inf
         self.tick: Callable[[], None] = lambda: None  # called every solver iteration

@@ -30,7 +30,12 @@ def velocity_limits(units: Sequence[str], rpm: Optional[Mapping[str, float]] = N
     bad = [u for u in units if u not in rpm]
     if bad:
         raise ValueError(f"units must be among {sorted(rpm)}, got {bad}")
-    return np.array([float(rpm[u]) * 2.0 * math.pi / 60.0 for u in units])
+    return np.array([rpm_to_rad_s(rpm[u]) for u in units])
+
+
+def rpm_to_rad_s(rpm: float) -> float:
+    """Angular speed [rad/s] of ``rpm`` revolutions per minute."""
+    return float(rpm) * 2.0 * math.pi / 60.0
 
 
 def _profile(delta: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> tuple[float, float, float]:

@@ -18,13 +18,13 @@ modules).  ``payload`` exists only when ``payload_kg > 0``.
 """
 from __future__ import annotations
 
-import math
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from service.catalog import Catalog
-from worker.kinematics import rpy_from_matrix
+from worker.kinematics import is_full_turn, rpy_from_matrix
+from worker.timing import rpm_to_rad_s
 from worker.mass_model import Body, Part, drawn_parts, joint_origin
 
 _COLORS = {"H": "0.25 0.25 0.28 1", "L": "0.35 0.55 0.8 1", "link": "0.8 0.8 0.82 1"}
@@ -74,17 +74,12 @@ def _fixed(name: str, parent: str, child: str, T: np.ndarray) -> list[str]:
             f'    <child link="{child}"/>', f"    {_origin(T)}", "  </joint>"]
 
 
-def is_full_turn(limits: tuple[float, float]) -> bool:
-    """True when a joint range spans a whole turn: the joint is then continuous."""
-    return limits[1] - limits[0] >= 2.0 * math.pi - 1e-9
-
-
 def _revolute(i: int, parent: str, child: str, T: np.ndarray, limits: tuple[float, float],
               act) -> list[str]:
     """A revolute joint, or a continuous one when ``limits`` span a whole turn (the
     actuators turn without end stops, and the planner may then cross +-pi)."""
-    vel = act.no_load_speed_rpm * 2.0 * math.pi / 60.0
-    cont = is_full_turn(limits)
+    vel = rpm_to_rad_s(act.no_load_speed_rpm)
+    cont = bool(is_full_turn(*limits))
     bounds = "" if cont else f'lower="{_f(limits[0])}" upper="{_f(limits[1])}" '
     return [f'  <joint name="joint_{i}" type="{"continuous" if cont else "revolute"}">',
             f'    <parent link="{parent}"/>',

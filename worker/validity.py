@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 import fcl
 import numpy as np
 
-from worker.collision import Scene, exact_clearances
+from worker.collision import Scene, exact_clearances, fcl_signed
 from worker.kinematics import dh_transform, forward_kinematics
 from worker.link_model import segments, self_pairs
 
@@ -277,11 +277,10 @@ class StateValidator:
         part = None
         if self.attachments and self.scene.fcl_objects:
             rot, cen = self.poses(np.asarray(q, dtype=float)[None])
-            req = fcl.DistanceRequest(enable_signed_distance=True)
             for k, att in zip(self._att_ids, self.attachments):
                 self.exact[k].setTransform(fcl.Transform(rot[0, k], cen[0, k]))
                 for o, ob in enumerate(self.scene.fcl_objects):
-                    d = float(fcl.distance(self.exact[k], ob, req, fcl.DistanceResult()))
+                    d = float(fcl_signed(self.exact[k], ob)[0])
                     if d < o_min:
                         o_min, name, link, part = d, self.obstacle_names[o], None, att.name
         return Clearance(o_min, name, link, s_min, part)
