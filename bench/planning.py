@@ -29,7 +29,8 @@ sys.path.insert(0, str(ROOT))
 import fcl  # noqa: E402
 
 from service.spec import TaskSpec  # noqa: E402
-from worker.motion import dh_array, joint_limits_of, make_validator, resolve_joint_values  # noqa: E402
+from worker.kinematics import dh_from_rows  # noqa: E402
+from worker.motion import joint_limits_of, make_validator, resolve_joint_values  # noqa: E402
 from worker.planning import plan  # noqa: E402
 
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -118,7 +119,7 @@ def main() -> None:
     spec = TaskSpec.model_validate(json.loads((ROOT / "examples/paper_case.json").read_text()))
     if args.result:
         res = json.loads(Path(args.result).read_text())
-        dh, Q0, label = dh_array(res["dh"]), np.array(res["joint_values"]), args.result
+        dh, Q0, label = dh_from_rows(res["dh"]), np.array(res["joint_values"]), args.result
     else:
         dh, Q0, label = TABLE2_DH, TABLE2_Q, "Table 2 arm"
     Q, notes = resolve_joint_values(spec, dh, Q0)

@@ -29,6 +29,7 @@ import numpy as np
 from service.spec import TaskSpec
 from service.catalog import Catalog
 from worker.collision import Scene, build_scene
+from worker.kinematics import dh_to_rows
 from worker.module_mapping import Mapping, map_dh
 from worker.synthesis import refine_design
 
@@ -52,7 +53,7 @@ class AsBuilt:
         return bool(self.evaluation["feasible"])
 
     def to_dict(self) -> dict:
-        d = {"dh": [{"a": float(r[0]), "alpha": float(r[1]), "d": float(r[2])} for r in self.mapping.dh],
+        d = {"dh": dh_to_rows(self.mapping.dh),
              "joint_values": self.theta.tolist()}
         d.update({k: self.evaluation[k] for k in _KEYS})
         d["twists"] = [t.to_dict() for t in self.mapping.twists]

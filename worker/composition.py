@@ -25,7 +25,7 @@ from worker.as_built import AsBuilt, build_as_built
 from worker.bom import bom_documents
 from service.catalog import Catalog, load_catalog
 from worker.combinations import Combination, path_energy, rank
-from worker.kinematics import pose_matrix
+from worker.kinematics import dh_from_rows, pose_matrix
 from worker.collision import build_scene, fcl_signed
 from worker.mass_model import body_poses, build_bodies, drawn_parts
 from worker.urdf_export import urdf_xml
@@ -77,7 +77,7 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
     if synthesis.get("status") != "succeeded" or not synthesis.get("dh"):
         raise ValueError("synthesis: composition needs a succeeded synthesis result with a dh table")
     cat = load_catalog(spec.catalog)
-    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in synthesis["dh"]], dtype=float)
+    dh = dh_from_rows(synthesis["dh"])
     progress(0.1, "snapping the DH table to the catalog and re-solving")
     ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat,
                         progress=lambda f, msg: progress(0.1 + 0.6 * f, msg))

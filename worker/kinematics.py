@@ -11,6 +11,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def dh_from_rows(rows) -> np.ndarray:
+    """DH table (n, 3) [a, alpha, d] from result.json rows [{a, alpha, d}]."""
+    return np.array([[r["a"], r["alpha"], r["d"]] for r in rows], dtype=float).reshape(-1, 3)
+
+
+def dh_to_rows(dh: np.ndarray) -> list[dict]:
+    """result.json rows [{a [m], alpha [rad], d [m]}] of a DH table (n, 3)."""
+    return [{"a": float(r[0]), "alpha": float(r[1]), "d": float(r[2])} for r in np.asarray(dh, dtype=float)]
+
+
 def is_full_turn(lo, hi):
     """Whether joint ranges [lo, hi] [rad] span a whole turn (the joint is continuous).
 

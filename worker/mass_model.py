@@ -183,10 +183,13 @@ def body_poses(dh: np.ndarray, theta: np.ndarray, base: np.ndarray) -> np.ndarra
     dh : (n, 3); theta : (N, n) [rad]; base : (4, 4) base pose.
     """
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
-    frames = forward_kinematics(dh, theta, base)  # (N, n + 1, 4, 4)
-    N, n = theta.shape
-    rz = dh_transform(0.0, 0.0, 0.0, theta)  # (N, n, 4, 4)
-    links = frames[:, :-1] @ rz
+    return bodies_from_frames(forward_kinematics(dh, theta, base), theta)
+
+
+def bodies_from_frames(frames: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Body poses (N, n + 3, 4, 4) from DH frames (N, n + 1, 4, 4) and theta (N, n) [rad]:
+    base, link_i = F_{i-1} Rz(theta_i) for i = 1..n, tool, payload (at the tool)."""
+    links = frames[:, :-1] @ dh_transform(0.0, 0.0, 0.0, theta)
     tool = frames[:, -1:]
     return np.concatenate([frames[:, :1], links, tool, tool], axis=1)
 

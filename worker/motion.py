@@ -184,9 +184,6 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     return planning, json.dumps({"segments": segs}, indent=1)
 
 
-def dh_array(rows: Sequence[dict]) -> np.ndarray:
-    """DH table (n, 3) from result.json rows [{a, alpha, d}]."""
-    return np.array([[r["a"], r["alpha"], r["d"]] for r in rows], dtype=float).reshape(-1, 3)
 
 
 def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,

@@ -54,6 +54,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     (:func:`_buildable_search`); artifacts are still written for the reported design.
     """
     from worker import composition, motion, synthesis
+    from worker.kinematics import dh_from_rows
 
     def report(stage: str) -> Callable[[float, str], None]:
         def f(frac: float, msg: str) -> None:
@@ -77,7 +78,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
     built = result["as_built"]  # plan the as-built arm (links + module cylinders), timed by its units
     result["planning"], out.artifacts["paths.json"] = motion.run_stage(
-        spec, motion.dh_array(built["dh"]), built["joint_values"], units=comp.selected,
+        spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
         attachments=motion.module_attachments(comp.as_built.mapping, comp.selected, comp.catalog, spec.link_width),
         progress=report("planning"))
     composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])

@@ -31,7 +31,7 @@ from threadpoolctl import threadpool_limits
 
 from service.spec import TaskSpec
 from worker.collision import Scene, build_scene, exact_clearances
-from worker.kinematics import forward_kinematics, is_full_turn
+from worker.kinematics import dh_to_rows, forward_kinematics, is_full_turn
 from worker.link_model import segments
 from worker.objective import Evaluator, Problem, make_problem, pack, unpack
 
@@ -283,7 +283,7 @@ class SynthesisResult:
             n = self.dof
             N = (len(self.x) - 3 * n) // n
             dh, theta = unpack(self.x, n, N)
-            d["dh"] = [{"a": float(r[0]), "alpha": float(r[1]), "d": float(r[2])} for r in dh]
+            d["dh"] = dh_to_rows(dh)
             d["joint_values"] = theta.tolist()
             for k in ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance"):
                 d[k] = self.evaluation[k]

@@ -23,8 +23,9 @@ import fcl
 import numpy as np
 
 from worker.collision import Scene, exact_clearances, fcl_signed
-from worker.kinematics import dh_transform, forward_kinematics
+from worker.kinematics import forward_kinematics
 from worker.link_model import segments, self_pairs
+from worker.mass_model import bodies_from_frames
 
 
 @dataclass
@@ -156,8 +157,7 @@ class StateValidator:
         seg = segments(self.dh, frames)
         if not self.attachments:
             return seg.rot, seg.center()
-        links = frames[:, :-1] @ dh_transform(0.0, 0.0, 0.0, Q)  # link i: frame i-1 . Rz(theta_i)
-        bodies = np.concatenate([frames[:, :1], links, frames[:, -1:]], axis=1)
+        bodies = bodies_from_frames(frames, Q)
         P = np.array([a.pose for a in self.attachments])
         W = bodies[:, [a.body for a in self.attachments]] @ P  # (N, K, 4, 4)
         return (np.concatenate([seg.rot, W[..., :3, :3]], axis=1),
