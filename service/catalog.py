@@ -236,10 +236,21 @@ def deep_merge(base: dict, override: dict) -> dict:
 
 
 def load_catalog(custom: Optional[dict] = None) -> Catalog:
-    """The default catalog, or ``custom`` deep-merged over it; ValueError names the field."""
-    raw = default_catalog_dict()
-    if custom:
-        raw = deep_merge(raw, custom)
+    """The default catalog, or ``custom`` deep-merged over it; ValueError names the field.
+
+    The default one is read and validated once per process (treat it as read-only).
+    """
+    if not custom:
+        return _default_catalog()
+    return _validated(deep_merge(default_catalog_dict(), custom))
+
+
+@lru_cache(maxsize=1)
+def _default_catalog() -> Catalog:
+    return _validated(default_catalog_dict())
+
+
+def _validated(raw: dict) -> Catalog:
     try:
         return Catalog.model_validate(raw)
     except ValidationError as e:
