@@ -26,7 +26,7 @@ TINY_SPEC = {"name": "tiny", "task_locations": [{"position": [0.3, 0.0, 0.3]}],
 #: succeeds at 2 DoF after ``max_starts`` failed 1-DoF starts (~30 ms each, progress after
 #: each): a job of a few seconds that can be interrupted mid-run
 MEDIUM_SPEC = {"name": "medium", "task_locations": [{"position": [0.3, 0.0, 0.3]}, {"position": [0.1, 0.3, 0.4]}],
-               "dof_candidates": [1, 2], "max_starts": 150}
+               "dof_candidates": [1, 2], "max_starts": 300}
 PAPER_SPEC = json.loads((ROOT / "examples" / "paper_case.json").read_text())
 
 #: queue timings for the process tests: short leases so a lost worker is noticed fast

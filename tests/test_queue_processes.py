@@ -14,8 +14,8 @@ from service.store import Store
 from tests.service_harness import (MEDIUM_SPEC, PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
                              wait_for)
 
-#: unreachable first TSL: every multi-start fails fast (~0.25 s each, progress after each),
-#: so this runs for ~max_starts / 4 s and ends infeasible
+#: unreachable first TSL: every multi-start fails fast (~20 ms each here, progress after each),
+#: so this runs for ~max_starts / 50 s (400 starts: ~7 s) and ends infeasible
 LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.5, 0.0, 0.3]}, {"position": [0.3, 0.0, 0.3]}],
              "dof_candidates": [2], "max_starts": 400}
 DONE = {"succeeded", "infeasible", "failed", "cancelled"}
@@ -30,8 +30,12 @@ def kinds(store: Store, job_id: str) -> Counter:
 
 
 def running_with_progress(c, job_id: str, timeout: float = 30) -> dict:
-    return wait_for(lambda: (j := c.job(job_id))["status"] == "running" and j["progress"] > 0 and j,
-                    timeout, f"job {job_id} to run and report progress")
+    """The job once it runs and has reported progress; fails at once if it ended first."""
+    def seen() -> dict | None:
+        j = c.job(job_id)
+        assert j["status"] not in DONE, f"job {job_id} ended ({j['status']}) before it was seen running: too short"
+        return j if j["status"] == "running" and j["progress"] > 0 else None
+    return wait_for(seen, timeout, f"job {job_id} to run and report progress")
 
 
 def test_two_workers_twenty_jobs_each_succeed_exactly_once(cluster_factory, db_url: str) -> None:  # noqa: F811
@@ -137,7 +141,7 @@ def test_sigterm_lets_a_running_job_finish_within_grace(cluster_factory, tmp_pat
     c = cluster_factory(f"sqlite:///{tmp_path / 'term.db'}", MODSYNTH_GRACE_S="60")
     c.start_api()
     worker = c.start_worker()
-    job = running_with_progress(c, c.submit({**LONG_SPEC, "max_starts": 16})["job_id"])
+    job = running_with_progress(c, c.submit({**LONG_SPEC, "max_starts": 200})["job_id"])
     signalled = time.time()
     worker.send_signal(signal.SIGTERM)
     assert worker.wait(timeout=60) == 0
