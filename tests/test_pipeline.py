@@ -6,13 +6,24 @@ import pytest
 
 from service.spec import TaskSpec
 from tests.independent import assert_feasible
-from worker.pipeline import run_design
+from worker.pipeline import STAGES, run_design
 
 
 @pytest.fixture(scope="module")
 def cobra3():
     raw = json.load(open("examples/cobra_PTP_3.json"))
-    return raw, run_design(TaskSpec.model_validate(raw))
+    reports: list[tuple[str, float, str]] = []
+    out = run_design(TaskSpec.model_validate(raw), progress=lambda *r: reports.append(r))
+    out.reports = reports
+    return raw, out
+
+
+def test_cobra_ptp3_progress_never_goes_back(cobra3):
+    """The buildable search reports inside "modules": stage and overall progress
+    (what a polling client sees) only move forward."""
+    overall = [STAGES.index(stage) + frac for stage, frac, _ in cobra3[1].reports]
+    assert overall == sorted(overall) and overall[-1] == len(STAGES)
+    assert any(msg.startswith("buildable search, dof ") for stage, _, msg in cobra3[1].reports if stage == "modules")
 
 
 def test_cobra_ptp3_searches_for_a_buildable_dof(cobra3):

@@ -5,6 +5,7 @@ queue worker both call :func:`run_design`.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -70,9 +71,11 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     out = DesignOutput(result=result)
     if result["status"] != "succeeded":
         return out
-    comp = composition.compose_modules(spec, result, progress=report("modules"))
+    # the first as-built check is the first fifth of "modules"; a buildable search, when
+    # needed, the rest, so that the stage and the overall progress never go back
+    comp = composition.compose_modules(spec, result, progress=scaled(report("modules"), 0.0, 0.2))
     if not comp.as_built.feasible:
-        result, comp = _buildable_search(spec, result, comp, report, deadline)
+        result, comp = _buildable_search(spec, result, comp, scaled(report("modules"), 0.2, 1.0), deadline)
         out.result = result
     result.update(comp.result_fields())
     out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
@@ -85,7 +88,13 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     return out
 
 
-def _buildable_search(spec: TaskSpec, result: dict, comp, report, deadline: float):
+def scaled(f: Callable[[float, str], None], lo: float, hi: float) -> Callable[[float, str], None]:
+    """A stage reporter whose fraction 0..1 lands in [lo, hi] of ``f``'s."""
+    return lambda frac, msg: f(lo + (hi - lo) * min(max(frac, 0.0), 1.0), msg)
+
+
+def _buildable_search(spec: TaskSpec, result: dict, comp, report: Callable[[float, str], None],
+                      deadline: float):
     """The smallest DoF above ``result["dof"]`` whose as-built (catalog) arm does the task.
 
     Snapping the twists to 10/30 deg and the lengths to the catalog removes freedom, so a
@@ -94,7 +103,10 @@ def _buildable_search(spec: TaskSpec, result: dict, comp, report, deadline: floa
     larger candidates with the predicate "synthesis feasible and as-built feasible".
     Returns (result dict, composition) of the design to report: the smallest buildable
     one, else the original with status "infeasible" and the reason.  Every synthesis
-    run gets what is left of ``deadline`` (``time.monotonic()`` seconds).
+    run gets what is left of ``deadline`` (``time.monotonic()`` seconds).  ``report``
+    (fraction, message) covers the whole search: step s of at most ceil(log2(C + 1))
+    binary-search steps over C candidates is [s, s + 1] of that count, its synthesis the
+    first 80 % of the step and its as-built check the rest.
     """
     from worker import composition, synthesis
 
@@ -102,17 +114,24 @@ def _buildable_search(spec: TaskSpec, result: dict, comp, report, deadline: floa
     tried = [{"dof": first, "synthesis_feasible": True, "as_built_feasible": False,
               "reason": "; ".join(comp.as_built.evaluation["violations"])}]
     found: dict[int, tuple] = {}
+    larger = [n for n in spec.dof_candidates if n > first]
+    steps = max(1, math.ceil(math.log2(len(larger) + 1)))
 
     def buildable(n: int) -> bool:
+        step = len(tried) - 1
+        within = scaled(report, step / steps, (step + 1) / steps)
+
+        def labelled(frac: float, msg: str) -> None:
+            within(frac, f"buildable search, dof {n}: {msg}")
         left = deadline - time.monotonic()
         if left <= 0:
             tried.append({"dof": n, "synthesis_feasible": False, "as_built_feasible": False,
                           "reason": f"time limit of {spec.time_limit_s} s reached"})
             return False
         one = spec.model_copy(update={"dof_candidates": [n], "time_limit_s": left})
-        r = synthesis.synthesize(one, progress=report("synthesis")).to_dict()
+        r = synthesis.synthesize(one, progress=scaled(labelled, 0.0, 0.8)).to_dict()
         ok = r["status"] == "succeeded"
-        c = composition.compose_modules(one, r, progress=report("modules")) if ok else None
+        c = composition.compose_modules(one, r, progress=scaled(labelled, 0.8, 1.0)) if ok else None
         built = bool(c is not None and c.as_built.feasible)
         tried.append({"dof": n, "synthesis_feasible": ok, "as_built_feasible": built,
                       "reason": r["reason"] if not ok else "; ".join(c.as_built.evaluation["violations"])})
@@ -122,7 +141,7 @@ def _buildable_search(spec: TaskSpec, result: dict, comp, report, deadline: floa
             found[n] = (r, c)
         return built
 
-    best = synthesis.binary_search_order([n for n in spec.dof_candidates if n > first], buildable)
+    best = synthesis.binary_search_order(larger, buildable)
     if best is not None:
         r, c = found[best]
         r["search"], r["seconds"] = result["search"], result["seconds"]
