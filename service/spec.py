@@ -188,6 +188,10 @@ class TaskSpec(_Model):
     time_limit_s: float = Field(default=600.0, gt=0, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
     planning: PlanningOptions = Field(default_factory=PlanningOptions)
+    selection: Literal["mass", "energy"] = Field(
+        default="mass", description="how the H/L sequence is chosen among those within the nominal torques: "
+        "'mass' = least total mass, then least peak torque ratio; 'energy' = least work against gravity "
+        "along the planned path, then least mass (the arm is re-planned when that changes the choice)")
 
     @field_validator("link_width", "safety_margin", "position_tolerance", "orientation_tolerance",
                      "payload_kg", "time_limit_s")

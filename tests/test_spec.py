@@ -83,3 +83,9 @@ def test_planning_options():
     assert err(d).startswith("planning.acceleration_limit")
     s = TaskSpec.model_validate(dict(base(), planning={"planner": "PRM"}))
     assert s.planning.planner == "PRM" and s.planning.time_budget_s == 5.0
+
+
+def test_selection_criterion():
+    assert TaskSpec.model_validate(base()).selection == "mass"
+    assert TaskSpec.model_validate(dict(base(), selection="energy")).selection == "energy"
+    assert err(dict(base(), selection="torque")).startswith("selection")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Optional
 
 import fcl
@@ -31,8 +31,12 @@ from worker.mass_model import body_poses, build_bodies, drawn_parts
 from worker.urdf_export import urdf_xml
 
 Progress = Callable[[float, str], None]
-RANKING = ("feasible (every |static gravity torque| <= nominal torque at every TSL) first, "
-           "by least total mass, then least peak torque ratio; infeasible by peak ratio")
+#: how ``modules.combinations`` is ordered and the selection made, per ``spec.selection``
+RANKING = {"mass": "feasible (every |static gravity torque| <= nominal torque at every TSL) first, "
+                   "by least total mass, then least peak torque ratio; infeasible by peak ratio",
+           "energy": "selected: the feasible sequence (every |static gravity torque| <= nominal torque "
+                     "at every TSL) with the least energy_j along the planned path, then least mass; "
+                     "listed in the mass order (feasible by least mass, infeasible by peak ratio)"}
 
 
 @dataclass
@@ -45,6 +49,7 @@ class Composition:
     selected: Optional[str]
     reason: str
     collision_clearance: Optional[float] = None
+    criterion: str = "mass"  # a key of RANKING
 
     @property
     def exported(self) -> str:
@@ -58,7 +63,7 @@ class Composition:
             "units": m.labels(self.exported), "exported": self.exported,
             "unit_types": m.k, "input_ports": m.ports,
             "combinations": [c.to_dict() for c in self.combinations],
-            "selected": self.selected, "reason": self.reason, "ranking": RANKING,
+            "selected": self.selected, "reason": self.reason, "ranking": RANKING[self.criterion],
             "min_collision_clearance": self.collision_clearance,
             "catalog": self.catalog.name, "catalog_assumed_values": self.catalog.assumptions()}}
 
@@ -91,17 +96,41 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
     else:
         reason = (f"{best.variants}: lightest feasible ({best.mass_kg:.3f} kg, peak torque ratio "
                   f"{best.peak_torque_ratio:.3f}) of {len(combos)} sequences")
-    if not ab.feasible:
-        reason += "; the as-built design does not meet the task: " + "; ".join(ab.evaluation["violations"])
-    comp = Composition(cat, ab, combos, best.variants if best else None, reason)
     progress(0.85, "clearance of the joint modules")
+    comp = with_clearance(spec, Composition(cat, ab, combos, best.variants if best else None,
+                                            reason + _as_built_note(ab)))
+    progress(1.0, comp.reason)
+    return comp
+
+
+def _as_built_note(ab: AsBuilt) -> str:
+    return "" if ab.feasible else "; the as-built design does not meet the task: " + "; ".join(
+        ab.evaluation["violations"])
+
+
+def with_clearance(spec: TaskSpec, comp: Composition) -> Composition:
+    """``comp`` with the clearance of its exported modules, and a warning in its reason
+    when they come closer to an obstacle than the safety margin."""
     comp.collision_clearance = collision_clearance(spec, comp)
     if comp.collision_clearance is not None and comp.collision_clearance < spec.safety_margin:
         comp.reason += (f"; warning: the URDF collision geometry (joint-module cylinders included) comes "
                         f"within {comp.collision_clearance:.4f} m of an obstacle (< safety margin "
                         f"{spec.safety_margin} m); the synthesis checks the link boxes only")
-    progress(1.0, comp.reason)
     return comp
+
+
+def least_energy(combinations: list[dict]) -> Optional[dict]:
+    """The torque-feasible entry of result.json's ``modules.combinations`` with the least
+    ``energy_j`` [J], ties by least ``mass_kg``; None when no entry is feasible."""
+    feasible = [c for c in combinations if c["feasible"]]
+    return min(feasible, key=lambda c: (c["energy_j"], c["mass_kg"]), default=None)
+
+
+def reselect(spec: TaskSpec, comp: Composition, variants: str, why: str) -> Composition:
+    """A copy of ``comp`` with ``variants`` selected (and exported), ``why`` as its reason
+    and its module clearance re-checked."""
+    return with_clearance(spec, replace(comp, selected=variants, reason=why + _as_built_note(comp.as_built),
+                                        criterion="energy"))
 
 
 def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
@@ -163,4 +192,5 @@ def add_path_energies(spec: TaskSpec, comp: Composition, modules: dict, paths_js
         c["energy_j"] = path_energy(comp.as_built.mapping, c["variants"], comp.catalog, _base(spec),
                                     spec.link_width, spec.payload_kg, segs)
     modules["energy"] = ("energy_j: work against gravity along the planned path, quasi-static "
-                         "(sum of |tau dq|, no regeneration); reported per sequence, not used in the ranking")
+                         "(sum of |tau dq|, no regeneration), per sequence; it makes the selection when "
+                         "the spec's selection is 'energy'")

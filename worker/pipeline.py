@@ -54,8 +54,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     the minimal continuous design cannot be built, larger DoFs are searched
     (:func:`_buildable_search`); artifacts are still written for the reported design.
     """
-    from worker import composition, motion, synthesis
-    from worker.kinematics import dh_from_rows
+    from worker import composition, synthesis
 
     def report(stage: str) -> Callable[[float, str], None]:
         def f(frac: float, msg: str) -> None:
@@ -77,15 +76,58 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     if not comp.as_built.feasible:
         result, comp = _buildable_search(spec, result, comp, scaled(report("modules"), 0.2, 1.0), deadline)
         out.result = result
+    by_energy = spec.selection == "energy"
+    _export_and_plan(spec, result, comp, out, report("urdf"),
+                     scaled(report("planning"), 0.0, 0.5 if by_energy else 1.0))
+    if by_energy:
+        _select_by_energy(spec, result, comp, out, scaled(report("planning"), 0.5, 1.0))
+    return out
+
+
+def _export_and_plan(spec: TaskSpec, result: dict, comp, out: DesignOutput,
+                     urdf_progress: Callable[[float, str], None],
+                     plan_progress: Callable[[float, str], None]) -> None:
+    """The urdf and planning stages for ``comp``'s exported sequence: result.json's
+    ``as_built``/``modules``/``planning`` fields and every artifact, energies included."""
+    from worker import composition, motion
+    from worker.kinematics import dh_from_rows
+
     result.update(comp.result_fields())
-    out.artifacts.update(composition.export_artifacts(spec, comp, progress=report("urdf")))
+    out.artifacts.update(composition.export_artifacts(spec, comp, progress=urdf_progress))
     built = result["as_built"]  # plan the as-built arm (links + module cylinders), timed by its units
     result["planning"], out.artifacts["paths.json"] = motion.run_stage(
         spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
         attachments=motion.module_attachments(comp.as_built.mapping, comp.selected, comp.catalog, spec.link_width),
-        progress=report("planning"))
+        progress=plan_progress)
     composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])
-    return out
+
+
+def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
+                      progress: Callable[[float, str], None]) -> None:
+    """``spec.selection == "energy"``: select the torque-feasible sequence with the least
+    work against gravity along the path planned for the mass-ranked one.  When that is
+    another sequence, its URDF/BOM are written and it is re-planned (its module geometry
+    and speeds differ), and the energies are reported along its own path."""
+    from worker import composition
+
+    energies = {c["variants"]: c["energy_j"] for c in result["modules"]["combinations"]}
+    pick = composition.least_energy(result["modules"]["combinations"])
+    if pick is None:  # nothing within the nominal torques: the mass ranking's report stands
+        progress(1.0, "no torque-feasible sequence to select by energy")
+        return
+    first = comp.selected
+    why = (f"{pick['variants']}: least energy along the planned path ({pick['energy_j']:.3f} J, "
+           f"{pick['mass_kg']:.3f} kg) of the torque-feasible sequences; energies along the path "
+           f"planned for {first} (the lightest)")
+    new = composition.reselect(spec, comp, pick["variants"], why)
+    if pick["variants"] == first:
+        result["modules"].update(reason=new.reason, ranking=composition.RANKING["energy"])
+    else:
+        progress(0.0, f"re-planning for {pick['variants']} (least energy)")
+        _export_and_plan(spec, result, new, out, scaled(progress, 0.0, 0.5), scaled(progress, 0.5, 1.0))
+    result["modules"]["energy_selection"] = {"first_planned_for": first, "energies_j": energies,
+                                             "selected": pick["variants"], "replanned": pick["variants"] != first}
+    progress(1.0, f"selected {pick['variants']} by energy")
 
 
 def scaled(f: Callable[[float, str], None], lo: float, hi: float) -> Callable[[float, str], None]:
