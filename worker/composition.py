@@ -25,7 +25,8 @@ from worker.as_built import AsBuilt, build_as_built
 from worker.bom import bom_documents
 from service.catalog import Catalog, load_catalog
 from worker.combinations import Combination, path_energy, rank
-from worker.kinematics import dh_from_rows, pose_matrix
+from worker.kinematics import dh_from_rows
+from worker.task import base_matrix
 from worker.collision import build_scene, fcl_signed
 from worker.mass_model import body_poses, build_bodies, drawn_parts
 from worker.urdf_export import urdf_xml
@@ -72,10 +73,6 @@ def _noop(frac: float, msg: str) -> None:
     return None
 
 
-def _base(spec: TaskSpec) -> np.ndarray:
-    return pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
-
-
 def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress] = None) -> Composition:
     """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict."""
     progress = progress or _noop
@@ -87,7 +84,7 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
     ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat,
                         progress=lambda f, msg: progress(0.1 + 0.6 * f, msg))
     progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
-    combos = rank(ab.mapping, cat, ab.theta, _base(spec), spec.link_width, spec.payload_kg)
+    combos = rank(ab.mapping, cat, ab.theta, base_matrix(spec), spec.link_width, spec.payload_kg)
     best = next((c for c in combos if c.feasible), None)
     if best is None:
         reason = (f"no H/L sequence keeps every joint within its nominal torque; the lowest peak "
@@ -144,7 +141,7 @@ def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
         return None
     m = comp.as_built.mapping
     bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
-    poses = body_poses(m.dh, comp.as_built.theta, _base(spec))
+    poses = body_poses(m.dh, comp.as_built.theta, base_matrix(spec))
     obstacles = build_scene(spec).fcl_objects
     best = np.inf
     for P in poses:
@@ -168,7 +165,7 @@ def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progr
     progress = progress or _noop
     m, v = comp.as_built.mapping, comp.exported
     bodies = build_bodies(m, v, comp.catalog, spec.link_width, spec.payload_kg)
-    urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, _base(spec),
+    urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, base_matrix(spec),
                     tuple(spec.bounds.theta))
     progress(0.6, "URDF written; building the bill of materials")
     bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
@@ -189,7 +186,7 @@ def add_path_energies(spec: TaskSpec, comp: Composition, modules: dict, paths_js
     segs = [np.array([p["q"] for p in s["points"]]) for s in json.loads(paths_json)["segments"]
             if s.get("points")]
     for c in modules["combinations"]:
-        c["energy_j"] = path_energy(comp.as_built.mapping, c["variants"], comp.catalog, _base(spec),
+        c["energy_j"] = path_energy(comp.as_built.mapping, c["variants"], comp.catalog, base_matrix(spec),
                                     spec.link_width, spec.payload_kg, segs)
     modules["energy"] = ("energy_j: work against gravity along the planned path, quasi-static "
                          "(sum of |tau dq|, no regeneration), per sequence; it makes the selection when "

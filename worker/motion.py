@@ -19,18 +19,18 @@ from service.catalog import load_catalog
 from service.spec import TaskSpec
 from worker.collision import build_scene
 from worker.ik import Chain, solve_ik
-from worker.kinematics import is_full_turn, matrix_from_rpy, pose_matrix
+from worker.kinematics import is_full_turn
 from worker.mass_model import build_bodies, drawn_parts
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
 from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
+from worker.task import base_matrix, tsl_targets
 from worker.validity import Attachment, StateValidator
 
 
 def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = ()) -> StateValidator:
     """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin."""
     scene = build_scene(spec)
-    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
-    return StateValidator(dh, base, spec.link_width, scene, spec.safety_margin, scene.names, attachments)
+    return StateValidator(dh, base_matrix(spec), spec.link_width, scene, spec.safety_margin, scene.names, attachments)
 
 
 def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:
@@ -75,15 +75,14 @@ def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarra
     Q = np.array(joint_values, dtype=float)
     dh = np.asarray(dh, dtype=float)
     lim = joint_limits_of(spec, len(dh), joint_limits)
-    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
-    chain = Chain.from_dh(dh, lim, base)
+    chain = Chain.from_dh(dh, lim, base_matrix(spec))
     validator = make_validator(spec, dh, attachments)
-    pos_tol, ori_tol = spec.tolerances()
+    tg = tsl_targets(spec)
+    pos_tol, ori_tol = tg.tol_p, tg.tol_o
     rng = np.random.default_rng(seed)
     notes = []
-    for k, tsl in enumerate(spec.task_locations):
-        R = None if tsl.orientation_rpy is None else matrix_from_rpy(np.asarray(tsl.orientation_rpy))
-        target = np.asarray(tsl.position, dtype=float)
+    for k, target in enumerate(tg.position):
+        R = tg.rotation_or_none(k)
         problem = _miss(chain.fk(Q[k]), target, R, pos_tol[k], ori_tol[k])
         if problem is None and not validator.is_valid(Q[k]):
             problem = validator.clearance(Q[k]).describe(validator.margin)

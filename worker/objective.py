@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.spec import TaskSpec
+from worker.task import base_matrix, tsl_targets
 from worker.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
-from worker.kinematics import (cross, elementary_screws, forward_kinematics, log_so3, matrix_from_rpy,
-                               point_velocities, pose_matrix)
+from worker.kinematics import cross, elementary_screws, forward_kinematics, log_so3, point_velocities
 from worker.link_model import active_pair_mask, candidate_pairs, segments
 
 
@@ -63,21 +63,16 @@ class Problem:
 
 def make_problem(spec: TaskSpec, n: int, scene: Scene) -> Problem:
     """The inner problem of ``spec`` for an n-joint arm."""
-    tls = spec.task_locations
-    tp, to = spec.tolerances()
+    tg = tsl_targets(spec)
     b = spec.bounds
-    N = len(tls)
+    N = len(tg.position)
     lo = np.concatenate([np.full(n, b.a[0]), np.full(n, b.alpha[0]), np.full(n, b.d[0]),
                          np.full(n * N, b.theta[0])])
     hi = np.concatenate([np.full(n, b.a[1]), np.full(n, b.alpha[1]), np.full(n, b.d[1]),
                          np.full(n * N, b.theta[1])])
-    R = np.array([matrix_from_rpy(t.orientation_rpy) if t.orientation_rpy is not None else np.eye(3)
-                  for t in tls])
     return Problem(
-        n=n, N=N, base=pose_matrix(spec.base_pose.position, spec.base_pose.rpy),
-        p_target=np.array([t.position for t in tls], dtype=float), R_target=R,
-        has_ori=np.array([t.orientation_rpy is not None for t in tls]),
-        tol_p=np.asarray(tp, dtype=float), tol_o=np.asarray(to, dtype=float), lo=lo, hi=hi,
+        n=n, N=N, base=base_matrix(spec), p_target=tg.position, R_target=tg.rotation,
+        has_ori=tg.has_orientation, tol_p=tg.tol_p, tol_o=tg.tol_o, lo=lo, hi=hi,
         width=spec.link_width, radius=spec.link_width / np.sqrt(2.0),
         delta=spec.safety_margin, scene=scene,
     )
