@@ -2,7 +2,8 @@
 
 ``modsynth design SPEC.json --out DIR`` runs the pipeline and writes ``DIR/result.json``
 (plus the artifacts of the later stages).  Exit codes: 0 feasible, 1 infeasible,
-2 invalid input (the message names the field).
+2 invalid input (the message names the field).  ``modsynth ik`` (:mod:`worker.ik_command`)
+solves new targets of a designed arm; ``serve``/``worker``/``openapi`` run the service.
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from typing import Callable, Optional
 from pydantic import ValidationError
 
 from service.spec import TaskSpec, format_validation_error
+from worker.ik_command import IKInputError, add_ik_command
 from worker.serve import add_service_commands
 
 EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID = 0, 1, 2
@@ -68,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", required=True, help="output directory")
     d.add_argument("--quiet", action="store_true", help="no progress on stderr")
     d.set_defaults(func=cmd_design)
+    add_ik_command(sub)
     add_service_commands(sub)
     return p
 
@@ -78,7 +81,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except InputError as e:
+    except (InputError, IKInputError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INVALID
 

@@ -1,0 +1,112 @@
+"""``modsynth ik``: joint values for new targets of a designed arm, from its URDF.
+
+    modsynth ik robot.urdf --position X Y Z [--rpy R P Y]
+    modsynth ik robot.urdf --targets targets.json
+
+Targets are in the frame of ``--base-link`` (default ``world``, the frame of the task
+spec) and reach ``--tip-link`` (default ``tool``); ``targets.json`` is a list shaped like
+the spec's ``task_locations`` ({position, orientation_rpy (null: position only),
+position_tolerance, orientation_tolerance}).  The answer is JSON on stdout::
+
+    {"joint_names": [...], "solutions": [{"ok", "q", "position_error", "orientation_error",
+                                          "message", "seconds"}]}
+
+Exit codes: 0 every target solved, 1 some target not solved (its best iterate is given,
+``ok`` false), 2 invalid input.  The solver is :func:`worker.ik.solve_ik` (joint limits
+of the URDF, restarts within the time budget); it checks kinematics only, not collisions.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from pydantic import TypeAdapter, ValidationError
+
+from service.spec import TaskLocation, format_validation_error
+
+_TARGETS = TypeAdapter(list[TaskLocation])
+
+
+class IKInputError(ValueError):
+    """Bad input to ``modsynth ik``: exit code 2."""
+
+
+def add_ik_command(sub) -> None:
+    """Register ``modsynth ik`` on an argparse subparsers object."""
+    p = sub.add_parser("ik", help="joint values for new targets of a designed arm (URDF)")
+    p.add_argument("urdf", help="the arm's URDF (e.g. robot.urdf of a design)")
+    goal = p.add_mutually_exclusive_group(required=True)
+    goal.add_argument("--position", nargs=3, type=float, metavar=("X", "Y", "Z"), help="target position [m]")
+    goal.add_argument("--targets", help="JSON file: a list of targets shaped like task_locations")
+    p.add_argument("--rpy", nargs=3, type=float, metavar=("R", "P", "Y"),
+                   help="target orientation, URDF rpy [rad] (with --position; omit for position only)")
+    p.add_argument("--base-link", default="world", help="frame of the targets (default world)")
+    p.add_argument("--tip-link", default="tool", help="the link that must reach them (default tool)")
+    p.add_argument("--seed-q", nargs="+", type=float, help="first seed [rad] per joint (default mid-limits)")
+    p.add_argument("--budget", type=float, default=0.05, help="time budget per target [s] (default 0.05)")
+    p.add_argument("--position-tolerance", type=float, default=1e-5, help="[m] (default 1e-5)")
+    p.add_argument("--orientation-tolerance", type=float, default=1e-4, help="[rad] (default 1e-4)")
+    p.add_argument("--random-seed", type=int, default=0, help="seed of the restarts (default 0)")
+    p.set_defaults(func=cmd_ik)
+
+
+def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
+    """The targets of the command line, validated; IKInputError names the field."""
+    if args.targets is None:
+        raw = [{"position": args.position, "orientation_rpy": args.rpy}]
+        where = "--position/--rpy"
+    else:
+        where = args.targets
+        try:
+            raw = json.loads(Path(args.targets).read_text())
+        except FileNotFoundError:
+            raise IKInputError(f"targets file not found: {args.targets}")
+        except json.JSONDecodeError as e:
+            raise IKInputError(f"{args.targets}: not valid JSON: {e}")
+    try:
+        targets = _TARGETS.validate_python(raw)
+    except ValidationError as e:
+        raise IKInputError(f"{where}: invalid target:\n{format_validation_error(e)}")
+    if not targets:
+        raise IKInputError(f"{where}: no targets")
+    return targets
+
+
+def cmd_ik(args: argparse.Namespace) -> int:
+    from worker.ik import Chain, solve_ik
+    from worker.kinematics import matrix_from_rpy
+
+    for name in ("budget", "position_tolerance", "orientation_tolerance"):
+        if not getattr(args, name) > 0:
+            raise IKInputError(f"--{name.replace('_', '-')}: must be > 0, got {getattr(args, name)}")
+    if args.rpy is not None and args.position is None:
+        raise IKInputError("--rpy: only with --position")
+    targets = read_targets(args)
+    if not Path(args.urdf).is_file():
+        raise IKInputError(f"urdf file not found: {args.urdf}")
+    try:
+        chain = Chain.from_urdf(args.urdf, args.base_link, args.tip_link)
+    except (ValueError, KeyError) as e:
+        raise IKInputError(f"{args.urdf}: {e}")
+    except Exception as e:  # yourdfpy/lxml parse errors
+        raise IKInputError(f"{args.urdf}: not a loadable URDF: {e}")
+    seed = None if args.seed_q is None else np.asarray(args.seed_q, dtype=float)
+    if seed is not None and seed.shape != (chain.n,):
+        raise IKInputError(f"--seed-q: {chain.n} values expected (one per joint), got {len(seed)}")
+    rng = np.random.default_rng(args.random_seed)
+    solutions = []
+    for k, t in enumerate(targets):
+        R = None if t.orientation_rpy is None else matrix_from_rpy(np.asarray(t.orientation_rpy))
+        res = solve_ik(chain, np.asarray(t.position, dtype=float), R, seed_q=seed,
+                       position_tolerance=t.position_tolerance or args.position_tolerance,
+                       orientation_tolerance=t.orientation_tolerance or args.orientation_tolerance,
+                       time_budget_s=args.budget, rng=rng)
+        solutions.append({"ok": res.success, "q": res.q.tolist(), "position_error": res.position_error,
+                          "orientation_error": res.orientation_error, "message": res.message,
+                          "seconds": res.seconds})
+        print(f"[ik] target {k + 1}/{len(targets)}: {res.message}", file=sys.stderr, flush=True)
+    print(json.dumps({"joint_names": list(chain.joint_names), "solutions": solutions}, indent=2))
+    return 0 if all(s["ok"] for s in solutions) else 1
