@@ -180,6 +180,13 @@ def get_urdf(design_id: str, store: StoreDep) -> Response:
     return _download(store, design_id, "robot.urdf", "application/xml")
 
 
+@artifacts.get("/designs/{design_id}/srdf", response_class=Response,
+               responses=_download_doc("application/xml"))
+def get_srdf(design_id: str, store: StoreDep) -> Response:
+    """The MoveIt SRDF (``robot.srdf``): group ``arm``, a state per TSL, allowed collisions."""
+    return _download(store, design_id, "robot.srdf", "application/xml")
+
+
 @artifacts.get("/designs/{design_id}/bom", response_class=Response,
                responses=_download_doc("application/json", "text/csv"))
 def get_bom(design_id: str, store: StoreDep, format: Literal["json", "csv"] = "json") -> Response:

@@ -15,6 +15,7 @@ class Links(BaseModel):
     job: str
     cancel: str
     urdf: str
+    srdf: str
     bom: str
     paths: str
 
@@ -89,7 +90,7 @@ def timestamp(t: Optional[float]) -> Optional[datetime]:
 def links(design_id: str, job_id: str) -> Links:
     base = f"/designs/{design_id}"
     return Links(design=base, job=f"/jobs/{job_id}", cancel=f"/jobs/{job_id}/cancel",
-                 urdf=f"{base}/urdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths")
+                 urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths")
 
 
 def job_view(j: Job) -> JobView:

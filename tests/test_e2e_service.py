@@ -15,10 +15,12 @@ import yourdfpy
 
 from service.spec import TaskSpec
 from tests.planning_reference import base_pose, clearances, obstacle_objects
+from tests.srdf_reference import check_srdf
 from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
 from worker.kinematics import forward_kinematics, pose_matrix
 
-DOWNLOADS = {"robot.urdf": ("/urdf", "application/xml"), "bom.json": ("/bom?format=json", "application/json"),
+DOWNLOADS = {"robot.urdf": ("/urdf", "application/xml"), "robot.srdf": ("/srdf", "application/xml"),
+             "bom.json": ("/bom?format=json", "application/json"),
              "bom.csv": ("/bom?format=csv", "text/csv"), "paths.json": ("/paths", "application/json")}
 
 
@@ -122,6 +124,9 @@ def run_paper_case(c) -> dict:
     check_urdf_reaches(files["robot.urdf"], result, c.tmp)
     check_bom(files["bom.json"], files["bom.csv"], result)
     check_paths(files["paths.json"], result)
+    spec = TaskSpec.model_validate(PAPER_SPEC)
+    check_srdf(files["robot.srdf"], files["robot.urdf"], np.array(result["as_built"]["joint_values"]),
+               tuple(spec.bounds.theta), spec.seed, c.tmp)
     return design
 
 

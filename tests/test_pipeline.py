@@ -36,7 +36,7 @@ def test_cobra_ptp3_searches_for_a_buildable_dof(cobra3):
     assert r["dof"] > first["dof"]
     assert all(not t["as_built_feasible"] for t in tried if t["dof"] < r["dof"])
     assert any(t["dof"] == r["dof"] and t["as_built_feasible"] for t in tried)
-    assert set(out.artifacts) == {"robot.urdf", "bom.json", "bom.csv", "paths.json"}
+    assert set(out.artifacts) == {"robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json"}
 
 
 def test_cobra_ptp3_as_built_rechecked_independently(cobra3):

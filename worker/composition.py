@@ -4,7 +4,7 @@
 re-checks it (:mod:`worker.as_built`), maps it to units (:mod:`worker.module_mapping`)
 and ranks the H/L sequences by static gravity torque at the as-built TSL joint values
 (:mod:`worker.combinations`).  ``export_artifacts`` (stage "urdf") writes
-``robot.urdf``, ``bom.json`` and ``bom.csv``.  They describe the selected sequence; when
+``robot.urdf``, ``robot.srdf``, ``bom.json`` and ``bom.csv``.  They describe the selected sequence; when
 no sequence is within the nominal torques there is no selection (``modules.selected``
 is null and ``modules.reason`` says so) and the files describe the sequence with the
 least peak torque ratio, named in ``modules.exported`` so that the arm can still be
@@ -29,6 +29,7 @@ from worker.kinematics import dh_from_rows
 from worker.task import base_matrix
 from worker.collision import build_scene, fcl_signed
 from worker.mass_model import body_poses, build_bodies, drawn_parts
+from worker.srdf_export import collision_pairs, srdf_xml
 from worker.urdf_export import urdf_xml
 
 Progress = Callable[[float, str], None]
@@ -161,16 +162,21 @@ def robot_name(spec: TaskSpec) -> str:
 
 
 def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progress] = None) -> dict[str, str]:
-    """``robot.urdf``, ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`."""
+    """``robot.urdf``, ``robot.srdf`` (MoveIt: group, TSL states, allowed collisions,
+    :mod:`worker.srdf_export`), ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`."""
     progress = progress or _noop
     m, v = comp.as_built.mapping, comp.exported
     bodies = build_bodies(m, v, comp.catalog, spec.link_width, spec.payload_kg)
     urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, base_matrix(spec),
                     tuple(spec.bounds.theta))
-    progress(0.6, "URDF written; building the bill of materials")
+    progress(0.4, "URDF written; allowed-collision pairs for the SRDF")
+    lo, hi = np.full(m.n, spec.bounds.theta[0]), np.full(m.n, spec.bounds.theta[1])
+    pairs = collision_pairs(bodies, m.dh, base_matrix(spec), lo, hi, seed=spec.seed)
+    srdf = srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(m.n)], comp.as_built.theta, pairs)
+    progress(0.8, "SRDF written; building the bill of materials")
     bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
-    progress(1.0, "robot.urdf, bom.json, bom.csv")
-    return {"robot.urdf": urdf, "bom.json": bom_json, "bom.csv": bom_csv}
+    progress(1.0, "robot.urdf, robot.srdf, bom.json, bom.csv")
+    return {"robot.urdf": urdf, "robot.srdf": srdf, "bom.json": bom_json, "bom.csv": bom_csv}
 
 
 def compose(spec: TaskSpec, synthesis: dict, progress_modules: Optional[Progress] = None,
