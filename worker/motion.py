@@ -24,13 +24,28 @@ from worker.mass_model import build_bodies, drawn_parts
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
 from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
 from worker.task import base_matrix, tsl_targets
+from worker.srdf_export import checked_body_pairs, collision_pairs
 from worker.validity import Attachment, StateValidator
 
 
-def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = ()) -> StateValidator:
-    """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin."""
+def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = (),
+                   self_pairs: Sequence[tuple[int, int]] = ()) -> StateValidator:
+    """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin
+    (attachments, self_pairs: see :class:`worker.validity.StateValidator`)."""
     scene = build_scene(spec)
-    return StateValidator(dh, base_matrix(spec), spec.link_width, scene, spec.safety_margin, scene.names, attachments)
+    return StateValidator(dh, base_matrix(spec), spec.link_width, scene, spec.safety_margin, scene.names,
+                          attachments, self_pairs)
+
+
+def module_self_pairs(spec: TaskSpec, mapping, variants: Optional[str], catalog) -> list[tuple[int, int]]:
+    """The body pairs the composition's SRDF leaves enabled (:mod:`worker.srdf_export`,
+    same samples and seed), for the validator's module self-collision check."""
+    if variants is None:
+        return []
+    bodies = build_bodies(mapping, variants, catalog, spec.link_width, spec.payload_kg)
+    lo, hi = np.full(mapping.n, spec.bounds.theta[0]), np.full(mapping.n, spec.bounds.theta[1])
+    disabled = collision_pairs(bodies, mapping.dh, base_matrix(spec), lo, hi, seed=spec.seed)
+    return checked_body_pairs(bodies, disabled)
 
 
 def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:
@@ -65,7 +80,8 @@ def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None)
 
 def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray,
                          joint_limits: Optional[np.ndarray] = None, time_budget_s: float = 2.0,
-                         seed: int = 0, attachments: Sequence[Attachment] = ()) -> tuple[np.ndarray, list[str]]:
+                         seed: int = 0, attachments: Sequence[Attachment] = (),
+                         self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[np.ndarray, list[str]]:
     """TSL joint values (N, n) [rad] that reach every TSL within tolerance and clear by delta.
 
     Rows that already do are kept; the others are re-solved by IK (seeded with the given
@@ -76,7 +92,7 @@ def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarra
     dh = np.asarray(dh, dtype=float)
     lim = joint_limits_of(spec, len(dh), joint_limits)
     chain = Chain.from_dh(dh, lim, base_matrix(spec))
-    validator = make_validator(spec, dh, attachments)
+    validator = make_validator(spec, dh, attachments, self_pairs)
     tg = tsl_targets(spec)
     pos_tol, ori_tol = tg.tol_p, tg.tol_o
     rng = np.random.default_rng(seed)
@@ -147,7 +163,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
               planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
               joint_names: Optional[Sequence[str]] = None, seed: int = 0,
               continuous: Optional[Sequence[bool]] = None,
-              attachments: Sequence[Attachment] = ()) -> tuple[dict, str]:
+              attachments: Sequence[Attachment] = (),
+              self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[dict, str]:
     """Plan and time the motion through the TSLs in order.
 
     dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
@@ -157,7 +174,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     that may make full turns when no path exists within the limits (default: the joints
     whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
     and its last point is the TSL value plus whole turns.  attachments : extra geometry
-    (:func:`module_attachments`) checked against the obstacles.  Returns (the ``planning`` dict of result.json, the paths.json text).
+    (:func:`module_attachments`) checked against the obstacles; self_pairs : body pairs
+    kept out of contact (:func:`module_self_pairs`).  Returns (the ``planning`` dict of result.json, the paths.json text).
     """
     dh = np.asarray(dh, dtype=float)
     Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
@@ -171,7 +189,7 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     if len(names) != n:
         raise ValueError(f"joint_names must have {n} names, got {len(names)}")
     lim = joint_limits_of(spec, n, joint_limits)
-    validator = make_validator(spec, dh, attachments)
+    validator = make_validator(spec, dh, attachments, self_pairs)
     cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
     segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
                                    continuous=cont),
@@ -189,7 +207,8 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
               progress=None, planner: Optional[str] = None, time_budget_s: Optional[float] = None,
               joint_limits: Optional[np.ndarray] = None,
               joint_names: Optional[Sequence[str]] = None,
-              attachments: Sequence[Attachment] = ()) -> tuple[dict, str]:
+              attachments: Sequence[Attachment] = (),
+              self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[dict, str]:
     """The pipeline's "planning" stage: re-solve TSL joint values if needed, then plan.
 
     units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
@@ -209,16 +228,20 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
     vmax = velocity_limits(units if units is not None else "H" * n, rpm)
     if progress:
         progress(0.0, "checking TSL joint values")
-    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments)
+    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments,
+                                    self_pairs=self_pairs)
     if progress:
         progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
     planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
                                 joint_names=joint_names, seed=spec.seed, attachments=attachments,
+                                self_pairs=self_pairs,
                                 acceleration_limit=spec.planning.acceleration_limit)
     planning["joint_values"] = Q.tolist()
     planning["tsl_notes"] = notes
     planning["velocity_limits"] = vmax.tolist()
-    planning["checked_geometry"] = "link boxes" + (f" + {len(attachments)} module cylinders" if attachments else "")
+    planning["checked_geometry"] = ("link boxes" + (f" + {len(attachments)} module cylinders" if attachments else "")
+                                    + (f"; self collision of {len(self_pairs)} body pairs (the SRDF's enabled pairs)"
+                                       if len(self_pairs) else ""))
     if progress:
         progress(1.0, "planned" if planning["ok"] else "some segments failed")
     return planning, paths

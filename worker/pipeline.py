@@ -98,6 +98,7 @@ def _export_and_plan(spec: TaskSpec, result: dict, comp, out: DesignOutput,
     result["planning"], out.artifacts["paths.json"] = motion.run_stage(
         spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
         attachments=motion.module_attachments(comp.as_built.mapping, comp.selected, comp.catalog, spec.link_width),
+        self_pairs=motion.module_self_pairs(spec, comp.as_built.mapping, comp.selected, comp.catalog),
         progress=plan_progress)
     composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])
 

@@ -84,3 +84,10 @@ def srdf_xml(robot_name: str, joint_names: list[str], tsl_joint_values: np.ndarr
               for (a, b), r in pairs.items()]
     lines.append("</robot>")
     return "\n".join(lines) + "\n"
+
+
+def checked_body_pairs(bodies: list[Body], disabled: dict[tuple[str, str], str]) -> list[tuple[int, int]]:
+    """The body pairs (indices into ``bodies``) with geometry that ``disabled``
+    (:func:`collision_pairs`) leaves enabled: MoveIt's self-collision pairs."""
+    shaped = [k for k, b in enumerate(bodies) if drawn_parts(b)]
+    return [(i, j) for i, j in combinations(shaped, 2) if (bodies[i].name, bodies[j].name) not in disabled]

@@ -37,6 +37,7 @@ class Clearance:
     link: Optional[int]
     self_: float
     part: Optional[str] = None  # an attachment, when it is the closest to an obstacle
+    contact: Optional[str] = None  # two bodies whose module geometry touches (body_pairs)
 
     def describe(self, margin: float) -> str:
         """A sentence naming what violates the margin (or that nothing does)."""
@@ -47,6 +48,8 @@ class Clearance:
                          f"{self.obstacle_name} (margin {margin * 1e3:.1f} mm)")
         if self.self_ < margin:
             parts.append(f"self clearance {self.self_ * 1e3:.1f} mm < margin {margin * 1e3:.1f} mm")
+        if self.contact is not None:
+            parts.append(f"self collision of the module geometry: {self.contact}")
         return "; ".join(parts) if parts else "clear"
 
 
@@ -75,6 +78,14 @@ class Attachment:
         raise ValueError(f"attachment {self.name!r}: shape kind must be cylinder or box, got {kind!r}")
 
 
+def _near(pairs: np.ndarray, cen, reach2: np.ndarray) -> np.ndarray:
+    """Indices of the id pairs (P, 2) whose centers ``cen[id]`` (3,) [m] are within
+    sqrt(reach2) (P,) [m]: the bounding-sphere cull before any FCL call."""
+    c1 = np.array([cen[g] for g in pairs[:, 0]])
+    c2 = np.array([cen[g] for g in pairs[:, 1]])
+    return np.flatnonzero(np.einsum("pi,pi->p", c1 - c2, c1 - c2) <= reach2)
+
+
 def _lin(a: float, u: tuple, b: float, v: tuple) -> tuple:
     """a u + b v for 3-vectors given as float triples."""
     return (a * u[0] + b * v[0], a * u[1] + b * v[1], a * u[2] + b * v[2])
@@ -88,11 +99,16 @@ class StateValidator:
     obstacle_names : names in spec order (``scene.fcl_objects`` order), for reasons.
     attachments : extra bodies' geometry (module actuators, the tool flange), checked
     against the obstacles with the same margin; their ids follow the 2n segments.
-    ``checks`` counts the states checked so far.
+    body_pairs : body pairs (0 base, i link_i, n + 1 tool) whose geometry (their link
+    boxes and attachments) must not touch: the pairs an SRDF leaves enabled
+    (:func:`worker.srdf_export.checked_body_pairs`).  This is MoveIt's self-collision
+    test (contact, no padding) for the pairs with an attachment; link box pairs already
+    keep the margin.  ``checks`` counts the states checked so far.
     """
 
     def __init__(self, dh: np.ndarray, base: np.ndarray, link_width: float, scene: Scene, margin: float,
-                 obstacle_names: Optional[list[str]] = None, attachments: Sequence[Attachment] = ()):
+                 obstacle_names: Optional[list[str]] = None, attachments: Sequence[Attachment] = (),
+                 body_pairs: Sequence[tuple[int, int]] = ()):
         self.dh = np.asarray(dh, dtype=float)
         if self.dh.ndim != 2 or self.dh.shape[1] != 3:
             raise ValueError(f"dh must have shape (n, 3), got {self.dh.shape}")
@@ -121,6 +137,30 @@ class StateValidator:
         self._att_ids = [2 * len(self.dh) + k for k in range(len(self.attachments))]
         self.bodies = [int(s) for s in self.solid] + self._att_ids  # everything checked against obstacles
         self._build_objects()
+        self._build_module_pairs(body_pairs)
+
+    def _owner(self, g: int) -> int:
+        """Body (0 base, i link_i, n + 1 tool) of geometry id g: segment or attachment."""
+        n2 = 2 * len(self.dh)
+        return g // 2 + 1 if g < n2 else self.attachments[g - n2].body
+
+    def _radius(self, g: int) -> float:
+        """Bounding-sphere radius [m] of geometry id g about its center."""
+        n2 = 2 * len(self.dh)
+        if g < n2:
+            return float(np.sqrt((self.length[g] / 2) ** 2 + self.width ** 2 / 2))
+        kind, dims = self.attachments[g - n2].shape
+        return float(np.hypot(dims[0], dims[1] / 2)) if kind == "cylinder" else 0.5 * float(np.linalg.norm(dims))
+
+    def _build_module_pairs(self, body_pairs: Sequence[tuple[int, int]]) -> None:
+        """Geometry id pairs (P, 2) of the body pairs to keep apart, with an attachment in each."""
+        want = {frozenset(map(int, p)) for p in body_pairs}
+        atts = set(self._att_ids)
+        ids = [(g, h) for i, g in enumerate(self.bodies) for h in self.bodies[i + 1:]
+               if (g in atts or h in atts) and frozenset((self._owner(g), self._owner(h))) in want]
+        self.module_pairs = np.array(ids, dtype=int).reshape(-1, 2)
+        reach = np.array([self._radius(g) + self._radius(h) for g, h in ids])
+        self._module_reach2 = reach ** 2
 
     def _build_objects(self) -> None:
         w, m = self.width, self.margin
@@ -231,7 +271,23 @@ class StateValidator:
             self.links.collide(self.obstacles, data, fcl.defaultCollisionCallback)
             if data.result.is_collision and not self._obstacles_exact(tfs):
                 return False
-        return self._self_clear(tfs, cen)
+        return self._self_clear(tfs, cen) and self._module_contact(tfs, cen) is None
+
+    def _module_contact(self, tfs: dict, cen) -> Optional[tuple[int, int]]:
+        """The first geometry pair of :attr:`module_pairs` in contact, or None."""
+        if not len(self.module_pairs):
+            return None
+        for p in _near(self.module_pairs, cen, self._module_reach2):
+            g, h = self.module_pairs[p]
+            self.exact[g].setTransform(tfs[g])
+            self.exact[h].setTransform(tfs[h])
+            if fcl.collide(self.exact[g], self.exact[h], self._req):
+                return int(g), int(h)
+        return None
+
+    def _geometry_name(self, g: int) -> str:
+        n2 = 2 * len(self.dh)
+        return self.attachments[g - n2].name if g >= n2 else f"link segment {g}"
 
     def _obstacles_exact(self, tfs: dict) -> bool:
         """Exact check of the (link, obstacle) pairs whose inflated boxes touch."""
@@ -248,10 +304,7 @@ class StateValidator:
         """Self pairs: bounding-sphere cull, margin-inflated collide, exact distance."""
         if not len(self.pairs):
             return True
-        c1 = np.array([cen[s] for s in self.pairs[:, 0]])
-        c2 = np.array([cen[s] for s in self.pairs[:, 1]])
-        near = np.flatnonzero(np.einsum("pi,pi->p", c1 - c2, c1 - c2) <= self._pair_reach2)
-        for p in near:
+        for p in _near(self.pairs, cen, self._pair_reach2):
             s1, s2 = self.pairs[p]
             for s in (s1, s2):
                 self.half_fat[s].setTransform(tfs[s])
@@ -283,4 +336,10 @@ class StateValidator:
                     d = float(fcl_signed(self.exact[k], ob)[0])
                     if d < o_min:
                         o_min, name, link, part = d, self.obstacle_names[o], None, att.name
-        return Clearance(o_min, name, link, s_min, part)
+        contact = None
+        if len(self.module_pairs):
+            rot, cen = self.poses(np.asarray(q, dtype=float)[None])
+            hit = self._module_contact({g: fcl.Transform(rot[0, g], cen[0, g]) for g in self.bodies}, cen[0])
+            if hit is not None:
+                contact = f"{self._geometry_name(hit[0])} touches {self._geometry_name(hit[1])}"
+        return Clearance(o_min, name, link, s_min, part, contact)
