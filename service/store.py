@@ -211,10 +211,10 @@ class Store:
             existing = self._design_by_key(idempotency_key)
             if existing is not None:
                 return existing, False
-        now = time.time()
         design_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
         try:
             with self._write.begin() as c:
+                now = self._now(c)
                 c.execute(insert(designs).values(
                     id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec),
                     idempotency_key=idempotency_key, job_id=job_id, created_at=now))
@@ -273,8 +273,8 @@ class Store:
 
     def request_cancel(self, job_id: str) -> Optional[Job]:
         """Cancel a queued job now; flag a running one for its worker; leave finished ones."""
-        now = time.time()
         with self._write.begin() as c:
+            now = self._now(c)
             row = c.execute(select(jobs).where(jobs.c.id == job_id).with_for_update()).mappings().first()
             if row is None:
                 return None
@@ -293,10 +293,10 @@ class Store:
 
     def claim(self, worker_id: str, lease_s: float) -> Optional[Job]:
         """Reap expired leases, then take the oldest claimable queued job with a new lease."""
-        now = time.time()
-        if not self._work_due(now):  # idle polls read only; no write lock taken
+        if not self._work_due():  # idle polls read only; no write lock taken
             return None
         with self._write.begin() as c:
+            now = self._now(c)
             self._reap(c, now)
             row = c.execute(
                 select(jobs).where(jobs.c.status == JobStatus.queued.value, jobs.c.not_before <= now)
@@ -313,11 +313,21 @@ class Store:
             self._event(c, job.id, job.attempts, "claimed", worker_id, None, now)
         return job
 
-    def _work_due(self, now: float) -> bool:
-        claimable = (jobs.c.status == JobStatus.queued.value) & (jobs.c.not_before <= now)
-        expired = (jobs.c.status == JobStatus.running.value) & (jobs.c.lease_expires_at < now)
+    def _work_due(self) -> bool:
         with self.engine.connect() as c:
+            now = self._now(c)
+            claimable = (jobs.c.status == JobStatus.queued.value) & (jobs.c.not_before <= now)
+            expired = (jobs.c.status == JobStatus.running.value) & (jobs.c.lease_expires_at < now)
             return c.execute(select(jobs.c.id).where(claimable | expired).limit(1)).first() is not None
+
+    @staticmethod
+    def _now(c: Connection) -> float:
+        """The queue's clock [s since the epoch]: the database server's on PostgreSQL, so
+        that leases written by workers on several hosts compare on one clock (no skew
+        between hosts); this host's on SQLite (one machine)."""
+        if c.dialect.name == "postgresql":
+            return float(c.execute(text("SELECT EXTRACT(EPOCH FROM clock_timestamp())")).scalar())
+        return time.time()
 
     def _reap(self, c: Connection, now: float) -> None:
         expired = c.execute(
@@ -335,8 +345,8 @@ class Store:
 
     def heartbeat(self, job: Job, stage: Optional[str], progress: float, lease_s: float) -> Beat:
         """Renew the lease and record stage/progress; ``held=False`` if the lease was lost."""
-        now = time.time()
         with self._write.begin() as c:
+            now = self._now(c)
             flag = c.execute(
                 update(jobs).where(jobs.c.id == job.id, jobs.c.lease_token == job.lease_token,
                                    jobs.c.status == JobStatus.running.value)
@@ -348,9 +358,9 @@ class Store:
 
     def finish(self, job: Job, result: dict, files: dict[str, str]) -> bool:
         """Store the result and artifacts of the attempt holding the lease; False if stale."""
-        now = time.time()
         status = JobStatus(result["status"])
         with self._write.begin() as c:
+            now = self._now(c)
             if not self._fenced(c, job, now, "finished", status=status.value, finished_at=now,
                                 progress=1.0, error=result.get("reason") if status is not JobStatus.succeeded else None,
                                 lease_expires_at=None):
@@ -363,16 +373,16 @@ class Store:
 
     def cancelled(self, job: Job, detail: str) -> bool:
         """Record that the worker stopped the job on request; False if stale."""
-        now = time.time()
         with self._write.begin() as c:
+            now = self._now(c)
             return self._fenced(c, job, now, "cancelled", status=JobStatus.cancelled.value,
                                 finished_at=now, error=detail, lease_expires_at=None)
 
     def end_attempt(self, job: Job, exc: BaseException) -> Optional[Decision]:
         """Apply the retry policy to an attempt that raised; None if the write was stale."""
-        now = time.time()
         decision = decide(exc, job)
         with self._write.begin() as c:
+            now = self._now(c)
             return decision if self._apply(c, job, decision, now) else None
 
     # ---- helpers --------------------------------------------------------------------

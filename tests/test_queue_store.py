@@ -10,7 +10,7 @@ import pytest
 from service.jobs import JobStatus
 from service.retry import HandedBack
 from service.store import Store
-from tests.service_harness import TINY_SPEC, db_url  # noqa: F401  (fixture)
+from tests.service_harness import TINY_SPEC, db_url, pg_url  # noqa: F401  (fixtures)
 
 RESULT = {"status": "succeeded", "dof": 2}
 
@@ -129,3 +129,23 @@ def test_concurrent_startups_create_the_schema_once(db_url: str) -> None:  # noq
     for t in threads:
         t.join()
     assert errors == []
+
+
+def test_leases_run_on_the_database_clock_on_postgresql(pg_url: str, monkeypatch) -> None:  # noqa: F811
+    """Hosts with skewed clocks share one PostgreSQL queue: a worker whose clock is an hour
+    behind must not write a lease that the others see as long expired, nor one whose
+    clock is ahead a lease that never expires."""
+    store = Store.open(pg_url)
+    try:
+        d, _ = store.create_design(TINY_SPEC, 3)
+        real = time.time
+        monkeypatch.setattr("service.store.time.time", lambda: real() - 3600.0)  # this host is behind
+        held = store.claim("behind", 30)
+        assert store.heartbeat(held, "synthesis", 0.5, 30).held
+        monkeypatch.setattr("service.store.time.time", lambda: real() + 3600.0)  # another host, ahead
+        assert store.claim("ahead", 30) is None  # the lease holds: nothing to reap or claim
+        assert store.get_job(d.job.id).worker_id == "behind"
+        lease_left = store.get_job(d.job.id).lease_expires_at - real()
+        assert 25 < lease_left <= 31, lease_left  # on the one (server = real) clock
+    finally:
+        store.close()
