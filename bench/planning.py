@@ -9,7 +9,10 @@ Arm: the paper's Table 2 arm (TSL 2's joint values re-solved by IK, the paper's 
   per call as OMPL calls it, and batched);
 * the floor: one FCL broadphase collide of the same geometry (all link boxes against
   all obstacles, transforms fixed) in a tight loop, and one box-box fcl.collide;
-* the ratio of a state check's time to the floor.
+* the ratio of a state check's time to the floor;
+* the same for the as-built arm's full geometry, as the pipeline plans it (snapped DH,
+  link boxes + joint-module cylinders against the obstacles, and the SRDF's enabled body
+  pairs kept out of contact).
 
 Run: python bench/planning.py [--rounds 10] [--result result.json]
 """
@@ -29,8 +32,10 @@ sys.path.insert(0, str(ROOT))
 import fcl  # noqa: E402
 
 from service.spec import TaskSpec  # noqa: E402
-from worker.kinematics import dh_from_rows  # noqa: E402
-from worker.motion import joint_limits_of, make_validator, resolve_joint_values  # noqa: E402
+from worker.composition import compose_modules  # noqa: E402
+from worker.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
+from worker.motion import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
+                           resolve_joint_values)
 from worker.planning import plan  # noqa: E402
 
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -73,10 +78,9 @@ def bench_plans(spec, dh, Q, rounds: int) -> None:
           f"({1e6 * dt / checks:.1f} us per check incl. OMPL)")
 
 
-def bench_checks(spec, dh) -> float:
-    v = make_validator(spec, dh)
+def bench_checks(v) -> float:
     rng = np.random.default_rng(0)
-    states = rng.uniform(-np.pi, np.pi, (4000, len(dh)))
+    states = rng.uniform(-np.pi, np.pi, (4000, len(v.dh)))
     it = iter(range(10**9))
     one = _rate(lambda: v.is_valid(states[next(it) % len(states)]))
     t0 = time.perf_counter()
@@ -87,12 +91,14 @@ def bench_checks(spec, dh) -> float:
     return one
 
 
-def bench_floor(spec, dh, q) -> float:
-    """Raw FCL: the same boxes and obstacles, transforms fixed, collide in a tight loop."""
-    v = make_validator(spec, dh)
+def bench_floor(v, q) -> float:
+    """Raw FCL: the same boxes (and attachments) and obstacles, transforms fixed, collide
+    in a tight loop."""
     rot, cen = v.pose_one(q)
     boxes = [fcl.CollisionObject(fcl.Box(v.width, v.width, float(v.length[s])), fcl.Transform(rot[s], cen[s]))
              for s in v.solid]
+    boxes += [fcl.CollisionObject(a.geometry(), fcl.Transform(rot[k], cen[k]))
+              for k, a in zip(v._att_ids, v.attachments)]
     links = fcl.DynamicAABBTreeCollisionManager()
     links.registerObjects(boxes)
     links.setup()
@@ -106,7 +112,7 @@ def bench_floor(spec, dh, q) -> float:
 
     floor = _rate(manager_collide)
     pair = _rate(lambda: fcl.collide(boxes[-1], v.scene.fcl_objects[0], req))
-    print(f"floor: one broadphase collide of {len(boxes)} link boxes vs {len(v.scene.fcl_objects)} obstacles: "
+    print(f"floor: one broadphase collide of {len(boxes)} boxes/cylinders vs {len(v.scene.fcl_objects)} obstacles: "
           f"{floor:,.0f}/s ({1e6 / floor:.1f} us); one box-box fcl.collide: {pair:,.0f}/s ({1e6 / pair:.1f} us)")
     return floor
 
@@ -125,8 +131,26 @@ def main() -> None:
     Q, notes = resolve_joint_values(spec, dh, Q0)
     print(f"paper case, {label} ({len(dh)} DoF), TSL joint values: {notes}")
     bench_plans(spec, dh, Q, args.rounds)
-    one = bench_checks(spec, dh)
-    floor = bench_floor(spec, dh, Q[0])
+    v = make_validator(spec, dh)
+    one = bench_checks(v)
+    floor = bench_floor(v, Q[0])
+    print(f"ratio: one state check (one at a time) costs {floor / one:.1f}x one raw broadphase collide")
+    if not args.result:
+        bench_as_built(spec)
+
+
+def bench_as_built(spec) -> None:
+    """The Table 2 arm as the pipeline plans it: snapped, with its modules and SRDF pairs."""
+    syn = {"status": "succeeded", "dh": dh_to_rows(TABLE2_DH), "joint_values": TABLE2_Q.tolist()}
+    comp = compose_modules(spec, syn)
+    m = comp.as_built.mapping
+    atts = module_attachments(m, comp.exported, comp.catalog, spec.link_width)
+    pairs = module_self_pairs(spec, m, comp.exported, comp.catalog)
+    v = make_validator(spec, m.dh, atts, pairs)
+    print(f"\nas-built {comp.exported} arm: link boxes + {len(atts)} module cylinders vs obstacles, "
+          f"{len(pairs)} SRDF body pairs ({len(v.module_pairs)} part pairs) kept out of contact")
+    one = bench_checks(v)
+    floor = bench_floor(v, comp.as_built.theta[0])
     print(f"ratio: one state check (one at a time) costs {floor / one:.1f}x one raw broadphase collide")
 
 

@@ -78,12 +78,16 @@ class Attachment:
         raise ValueError(f"attachment {self.name!r}: shape kind must be cylinder or box, got {kind!r}")
 
 
-def _near(pairs: np.ndarray, cen, reach2: np.ndarray) -> np.ndarray:
-    """Indices of the id pairs (P, 2) whose centers ``cen[id]`` (3,) [m] are within
-    sqrt(reach2) (P,) [m]: the bounding-sphere cull before any FCL call."""
-    c1 = np.array([cen[g] for g in pairs[:, 0]])
-    c2 = np.array([cen[g] for g in pairs[:, 1]])
-    return np.flatnonzero(np.einsum("pi,pi->p", c1 - c2, c1 - c2) <= reach2)
+def _near(culls: list[tuple[int, int, float]], cen) -> list[tuple[int, int]]:
+    """The id pairs of ``culls`` [(g, h, reach^2 [m^2])] whose centers ``cen[id]`` (3,) [m]
+    are within reach: the bounding-sphere cull before any FCL call.  Plain Python: the
+    pair lists are short and numpy's per-call overhead would dominate."""
+    out = []
+    for g, h, r2 in culls:
+        (ax, ay, az), (bx, by, bz) = cen[g].tolist(), cen[h].tolist()
+        if (ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2 <= r2:
+            out.append((g, h))
+    return out
 
 
 def _lin(a: float, u: tuple, b: float, v: tuple) -> tuple:
@@ -160,7 +164,7 @@ class StateValidator:
                if (g in atts or h in atts) and frozenset((self._owner(g), self._owner(h))) in want]
         self.module_pairs = np.array(ids, dtype=int).reshape(-1, 2)
         reach = np.array([self._radius(g) + self._radius(h) for g, h in ids])
-        self._module_reach2 = reach ** 2
+        self._module_culls = [(int(g), int(h), float(r * r)) for (g, h), r in zip(ids, reach)]
 
     def _build_objects(self) -> None:
         w, m = self.width, self.margin
@@ -178,7 +182,7 @@ class StateValidator:
         # pairs whose bounding spheres (plus the margin) are apart cannot violate it
         radius = np.sqrt((self.length / 2) ** 2 + w * w / 2)
         reach = radius[self.pairs[:, 0]] + radius[self.pairs[:, 1]] + m if len(self.pairs) else np.zeros(0)
-        self._pair_reach2 = reach ** 2
+        self._pair_culls = [(int(g), int(h), float(r * r)) for (g, h), r in zip(self.pairs, reach)]
         self.obstacles = fcl.DynamicAABBTreeCollisionManager()
         self.obstacles.registerObjects(list(self.scene.fcl_objects))
         self.obstacles.setup()
@@ -275,14 +279,11 @@ class StateValidator:
 
     def _module_contact(self, tfs: dict, cen) -> Optional[tuple[int, int]]:
         """The first geometry pair of :attr:`module_pairs` in contact, or None."""
-        if not len(self.module_pairs):
-            return None
-        for p in _near(self.module_pairs, cen, self._module_reach2):
-            g, h = self.module_pairs[p]
+        for g, h in _near(self._module_culls, cen):
             self.exact[g].setTransform(tfs[g])
             self.exact[h].setTransform(tfs[h])
             if fcl.collide(self.exact[g], self.exact[h], self._req):
-                return int(g), int(h)
+                return g, h
         return None
 
     def _geometry_name(self, g: int) -> str:
@@ -302,10 +303,7 @@ class StateValidator:
 
     def _self_clear(self, tfs: dict, cen) -> bool:
         """Self pairs: bounding-sphere cull, margin-inflated collide, exact distance."""
-        if not len(self.pairs):
-            return True
-        for p in _near(self.pairs, cen, self._pair_reach2):
-            s1, s2 = self.pairs[p]
+        for s1, s2 in _near(self._pair_culls, cen):
             for s in (s1, s2):
                 self.half_fat[s].setTransform(tfs[s])
             if not fcl.collide(self.half_fat[s1], self.half_fat[s2], self._req):
