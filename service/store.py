@@ -177,6 +177,11 @@ def _wal(cur: Any, tries: int = 100) -> None:
             time.sleep(0.05)
 
 
+def host_clock() -> float:
+    """This host's clock [s since the epoch]: the queue's clock on SQLite."""
+    return time.time()
+
+
 class Store:
     """Designs, jobs and artifacts over one engine.  Create with :meth:`open`."""
 
@@ -327,7 +332,7 @@ class Store:
         between hosts); this host's on SQLite (one machine)."""
         if c.dialect.name == "postgresql":
             return float(c.execute(text("SELECT EXTRACT(EPOCH FROM clock_timestamp())")).scalar())
-        return time.time()
+        return host_clock()
 
     def _reap(self, c: Connection, now: float) -> None:
         expired = c.execute(

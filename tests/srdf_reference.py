@@ -20,7 +20,7 @@ def check_srdf(srdf: str, urdf: str, tsl_q: np.ndarray, limits: tuple[float, flo
     """Assert what robot.srdf claims and return its disabled pairs {(a, b): reason}.
 
     - pinocchio loads its group states: tsl_k = the TSL joint values tsl_q (N, n);
-    - "Adjacent" = exactly the parent-child link pairs of the URDF with geometry;
+    - "Adjacent" = exactly the pairs (link, nearest URDF ancestor with geometry);
     - "Never" / "Always" = the pairs that collide in none / all of the documented
       samples (``np.random.default_rng(seed).uniform(lo, hi, (samples, n))``), by coal
       on pinocchio's collision model;
@@ -40,10 +40,13 @@ def check_srdf(srdf: str, urdf: str, tsl_q: np.ndarray, limits: tuple[float, flo
     assert (chain.get("base_link"), chain.get("tip_link")) == ("base_link", "tool")
 
     links = sorted({_link_of(geom, model, k) for k in range(geom.ngeoms)})
+    parent = {j.find("child").get("link"): j.find("parent").get("link") for j in ET.fromstring(urdf).iter("joint")}
     adjacent = set()
-    for j in ET.fromstring(urdf).iter("joint"):
-        a, b = j.find("parent").get("link"), j.find("child").get("link")
-        if a in links and b in links:
+    for b in links:  # a link and its nearest ancestor with collision geometry
+        a = parent.get(b)
+        while a is not None and a not in links:
+            a = parent.get(a)
+        if a is not None:
             adjacent.add(frozenset((a, b)))
     assert {frozenset(p) for p, r in claimed.items() if r == "Adjacent"} == adjacent
 

@@ -125,7 +125,7 @@ def run_paper_case(c) -> dict:
     check_bom(files["bom.json"], files["bom.csv"], result)
     check_paths(files["paths.json"], result)
     spec = TaskSpec.model_validate(PAPER_SPEC)
-    check_srdf(files["robot.srdf"], files["robot.urdf"], np.array(result["as_built"]["joint_values"]),
+    check_srdf(files["robot.srdf"], files["robot.urdf"], np.array(result["planning"]["joint_values"]),
                tuple(spec.bounds.theta), spec.seed, c.tmp)
     return design
 

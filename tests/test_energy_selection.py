@@ -61,3 +61,41 @@ def test_a_different_energy_choice_is_re_exported_and_re_planned():
     built = [[r["a"], r["alpha"], r["d"]] for r in result["as_built"]["dh"]]  # snapped twists
     check_paths(spec, built, np.array(result["planning"]["joint_values"]), vmax,
                 json.loads(out.artifacts["paths.json"]))
+
+
+def _heavy_first(spec):
+    """The Table 2 arm planned with HHH selected (the test's starting point)."""
+    syn = table2_synthesis()
+    comp = composition.compose_modules(spec, syn)
+    heavy = composition.reselect(spec, comp, "HHH", "test setup: HHH planned first")
+    result = dict(syn)
+    out = pipeline.DesignOutput(result=result)
+    pipeline._export_and_plan(spec, result, heavy, out, lambda f, m: None, lambda f, m: None)
+    assert result["planning"]["ok"]
+    return heavy, result, out
+
+
+def test_a_failed_re_plan_keeps_the_first_sequence():
+    spec = paper_spec(selection="energy")
+    heavy, result, out = _heavy_first(spec)
+    before = (json.dumps(result["planning"]), out.artifacts["robot.urdf"], out.artifacts["paths.json"])
+    # the re-plan gets no time at all: segment 1 -> 2 needs a detour, so it cannot plan
+    starved = paper_spec(selection="energy", planning={"time_budget_s": 1e-4})
+    pipeline._select_by_energy(starved, result, heavy, out, lambda f, m: None)
+    sel = result["modules"]["energy_selection"]
+    assert sel["replanned"] and sel["selected"] == "HHH" == result["modules"]["selected"]
+    assert "re-plan failed" in sel["reason"] and sel["energies_j"]
+    assert (json.dumps(result["planning"]), out.artifacts["robot.urdf"], out.artifacts["paths.json"]) == before
+
+
+def test_no_energy_selection_on_an_incomplete_first_plan_or_without_feasible_sequences():
+    spec = paper_spec(selection="energy")
+    heavy, result, out = _heavy_first(spec)
+    result["planning"]["ok"] = False  # as if a segment had failed
+    pipeline._select_by_energy(spec, result, heavy, out, lambda f, m: None)
+    sel = result["modules"]["energy_selection"]
+    assert sel["selected"] == "HHH" and not sel["replanned"] and "incomplete" in sel["reason"]
+    heavy_payload = pipeline.run_design(paper_spec(selection="energy", payload_kg=6.0))
+    mods = heavy_payload.result["modules"]
+    assert not any(c["feasible"] for c in mods["combinations"]) and mods["selected"] is None
+    assert mods["energy_selection"]["selected"] is None and "no torque-feasible" in mods["energy_selection"]["reason"]

@@ -70,6 +70,9 @@ def test_unreachable_target_exits_1_with_its_best_iterate(urdf):
     (["--position", "0.3", "0", "nan"], "0.position"),
     (["--position", "0.3", "0", "0.3", "--budget", "0"], "--budget"),
     (["--position", "0.3", "0", "0.3", "--seed-q", "0.1"], "--seed-q"),
+    (["--position", "0.3", "0", "0.3", "--seed-q", "0.1", "nan", "0.2"], "--seed-q"),
+    (["--position", "0.3", "0", "0.3", "--tip-link", "world"], "no revolute joint"),
+    (["--position", "0.3", "0", "0.3", "--budget", "inf"], "--budget"),
     (["--position", "0.3", "0", "0.3", "--tip-link", "nowhere"], "nowhere"),
     (["--targets", "/nonexistent/targets.json"], "targets file not found"),
 ])

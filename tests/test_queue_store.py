@@ -134,18 +134,32 @@ def test_concurrent_startups_create_the_schema_once(db_url: str) -> None:  # noq
 def test_leases_run_on_the_database_clock_on_postgresql(pg_url: str, monkeypatch) -> None:  # noqa: F811
     """Hosts with skewed clocks share one PostgreSQL queue: a worker whose clock is an hour
     behind must not write a lease that the others see as long expired, nor one whose
-    clock is ahead a lease that never expires."""
+    clock is ahead a lease that never expires.  (The PostgreSQL here runs on this machine,
+    so its clock is ``time.time()``.)"""
     store = Store.open(pg_url)
     try:
         d, _ = store.create_design(TINY_SPEC, 3)
         real = time.time
-        monkeypatch.setattr("service.store.time.time", lambda: real() - 3600.0)  # this host is behind
+        monkeypatch.setattr("service.store.host_clock", lambda: real() - 3600.0)  # this host is behind
         held = store.claim("behind", 30)
         assert store.heartbeat(held, "synthesis", 0.5, 30).held
-        monkeypatch.setattr("service.store.time.time", lambda: real() + 3600.0)  # another host, ahead
+        monkeypatch.setattr("service.store.host_clock", lambda: real() + 3600.0)  # another host, ahead
         assert store.claim("ahead", 30) is None  # the lease holds: nothing to reap or claim
         assert store.get_job(d.job.id).worker_id == "behind"
         lease_left = store.get_job(d.job.id).lease_expires_at - real()
         assert 25 < lease_left <= 31, lease_left  # on the one (server = real) clock
+    finally:
+        store.close()
+
+
+def test_sqlite_leases_run_on_the_host_clock(tmp_path, monkeypatch) -> None:
+    """The counterpart: on SQLite (one machine) the host clock is the queue's clock."""
+    store = Store.open(f"sqlite:///{tmp_path / 'clock.db'}")
+    try:
+        d, _ = store.create_design(TINY_SPEC, 3)
+        later = time.time() + 3600.0  # this host's clock, stopped an hour ahead
+        monkeypatch.setattr("service.store.host_clock", lambda: later)
+        held = store.claim("w", 30)
+        assert held is not None and store.get_job(d.job.id).lease_expires_at == later + 30
     finally:
         store.close()

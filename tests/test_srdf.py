@@ -1,12 +1,13 @@
 """robot.srdf of the Table 2 arm on the paper case, re-checked with pinocchio."""
 import io
+import json
 
 import numpy as np
 import yourdfpy
 
 from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.srdf_reference import check_srdf
-from worker import composition
+from worker import composition, pipeline
 
 
 def test_table2_srdf_loads_in_pinocchio_and_its_pairs_are_right(tmp_path):
@@ -27,3 +28,21 @@ def test_srdf_is_deterministic():
     a = composition.export_artifacts(spec, comp)["robot.srdf"]
     assert a == composition.export_artifacts(spec, comp)["robot.srdf"]
     assert a.count("<group_state ") == len(np.atleast_2d(comp.as_built.theta))
+
+
+def test_srdf_states_follow_the_planned_tsl_joint_values(tmp_path):
+    """When the planning stage re-solves a TSL (here: as-built joint values nudged off
+    their TSL), the SRDF's tsl_k states are the values the paths start and end at."""
+    spec = paper_spec()
+    comp = composition.compose_modules(spec, table2_synthesis())
+    comp.as_built.theta[1, 0] += 0.15  # TSL 1 now misses by centimetres
+    result = dict(table2_synthesis())
+    out = pipeline.DesignOutput(result=result)
+    pipeline._export_and_plan(spec, result, comp, out, lambda f, m: None, lambda f, m: None)
+    planned = np.array(result["planning"]["joint_values"])
+    assert result["planning"]["tsl_notes"][1].startswith("re-solved by IK")
+    assert not np.allclose(planned[1], comp.as_built.theta[1])
+    check_srdf(out.artifacts["robot.srdf"], out.artifacts["robot.urdf"], planned,
+               tuple(spec.bounds.theta), spec.seed, tmp_path)
+    first = json.loads(out.artifacts["paths.json"])["segments"][0]["points"]
+    np.testing.assert_allclose(first[-1]["q"], planned[1], atol=1e-9)

@@ -170,13 +170,22 @@ def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progr
     urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, base_matrix(spec),
                     tuple(spec.bounds.theta))
     progress(0.4, "URDF written; allowed-collision pairs for the SRDF")
-    lo, hi = np.full(m.n, spec.bounds.theta[0]), np.full(m.n, spec.bounds.theta[1])
-    pairs = collision_pairs(bodies, m.dh, base_matrix(spec), lo, hi, seed=spec.seed)
-    srdf = srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(m.n)], comp.as_built.theta, pairs)
+    srdf = export_srdf(spec, comp, comp.as_built.theta, bodies)
     progress(0.8, "SRDF written; building the bill of materials")
     bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
     progress(1.0, "robot.urdf, robot.srdf, bom.json, bom.csv")
     return {"robot.urdf": urdf, "robot.srdf": srdf, "bom.json": bom_json, "bom.csv": bom_csv}
+
+
+def export_srdf(spec: TaskSpec, comp: Composition, tsl_joint_values, bodies: Optional[list] = None) -> str:
+    """``robot.srdf`` of :attr:`Composition.exported` (:mod:`worker.srdf_export`) with
+    group states at ``tsl_joint_values`` (N, n) [rad]."""
+    m = comp.as_built.mapping
+    if bodies is None:
+        bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
+    lo, hi = np.full(m.n, spec.bounds.theta[0]), np.full(m.n, spec.bounds.theta[1])
+    pairs = collision_pairs(bodies, m.dh, base_matrix(spec), lo, hi, seed=spec.seed)
+    return srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(m.n)], np.asarray(tsl_joint_values), pairs)
 
 
 def compose(spec: TaskSpec, synthesis: dict, progress_modules: Optional[Progress] = None,

@@ -80,7 +80,7 @@ def cmd_ik(args: argparse.Namespace) -> int:
     from worker.kinematics import matrix_from_rpy
 
     for name in ("budget", "position_tolerance", "orientation_tolerance"):
-        if not getattr(args, name) > 0:
+        if not (getattr(args, name) > 0 and np.isfinite(getattr(args, name))):
             raise IKInputError(f"--{name.replace('_', '-')}: must be > 0, got {getattr(args, name)}")
     if args.rpy is not None and args.position is None:
         raise IKInputError("--rpy: only with --position")
@@ -93,9 +93,13 @@ def cmd_ik(args: argparse.Namespace) -> int:
         raise IKInputError(f"{args.urdf}: {e}")
     except Exception as e:  # yourdfpy/lxml parse errors
         raise IKInputError(f"{args.urdf}: not a loadable URDF: {e}")
+    if chain.n == 0:
+        raise IKInputError(f"--tip-link {args.tip_link}: no revolute joint between {args.base_link!r} and it")
     seed = None if args.seed_q is None else np.asarray(args.seed_q, dtype=float)
     if seed is not None and seed.shape != (chain.n,):
         raise IKInputError(f"--seed-q: {chain.n} values expected (one per joint), got {len(seed)}")
+    if seed is not None and not np.isfinite(seed).all():
+        raise IKInputError(f"--seed-q: values must be finite, got {args.seed_q}")
     rng = np.random.default_rng(args.random_seed)
     solutions = []
     for k, t in enumerate(targets):

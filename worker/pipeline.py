@@ -30,7 +30,7 @@ class DesignOutput:
     """What a design run produces.
 
     result : the ``result.json`` document (status "succeeded" | "infeasible").
-    artifacts : file name -> text content (``robot.urdf``, ``bom.json``, ``bom.csv``,
+    artifacts : file name -> text content (``robot.urdf``, ``robot.srdf``, ``bom.json``, ``bom.csv``,
         ``paths.json``), only for the stages that ran.
     """
 
@@ -73,7 +73,9 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     # the first as-built check is the first fifth of "modules"; a buildable search, when
     # needed, the rest, so that the stage and the overall progress never go back
     comp = composition.compose_modules(spec, result, progress=scaled(report("modules"), 0.0, 0.2))
-    if not comp.as_built.feasible:
+    if comp.as_built.feasible:
+        report("modules")(1.0, comp.reason)
+    else:
         result, comp = _buildable_search(spec, result, comp, scaled(report("modules"), 0.2, 1.0), deadline)
         out.result = result
     by_energy = spec.selection == "energy"
@@ -88,18 +90,27 @@ def _export_and_plan(spec: TaskSpec, result: dict, comp, out: DesignOutput,
                      urdf_progress: Callable[[float, str], None],
                      plan_progress: Callable[[float, str], None]) -> None:
     """The urdf and planning stages for ``comp``'s exported sequence: result.json's
-    ``as_built``/``modules``/``planning`` fields and every artifact, energies included."""
+    ``as_built``/``modules``/``planning`` fields and every artifact, energies included.
+
+    The planner checks the exported arm's geometry (link boxes, module cylinders, the
+    SRDF's enabled pairs); its joint speeds are the selection's (Heavy speeds on every
+    joint when nothing is selected).  When planning re-solves a TSL's joint values, the
+    SRDF's ``tsl_k`` states are rewritten with the planned ones.
+    """
     from worker import composition, motion
     from worker.kinematics import dh_from_rows
 
     result.update(comp.result_fields())
     out.artifacts.update(composition.export_artifacts(spec, comp, progress=urdf_progress))
-    built = result["as_built"]  # plan the as-built arm (links + module cylinders), timed by its units
+    built, m = result["as_built"], comp.as_built.mapping
     result["planning"], out.artifacts["paths.json"] = motion.run_stage(
         spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
-        attachments=motion.module_attachments(comp.as_built.mapping, comp.selected, comp.catalog, spec.link_width),
-        self_pairs=motion.module_self_pairs(spec, comp.as_built.mapping, comp.selected, comp.catalog),
+        attachments=motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width),
+        self_pairs=motion.module_self_pairs(spec, m, comp.exported, comp.catalog),
         progress=plan_progress)
+    planned = result["planning"]["joint_values"]
+    if planned != built["joint_values"]:
+        out.artifacts["robot.srdf"] = composition.export_srdf(spec, comp, planned)
     composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])
 
 
@@ -107,14 +118,27 @@ def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
                       progress: Callable[[float, str], None]) -> None:
     """``spec.selection == "energy"``: select the torque-feasible sequence with the least
     work against gravity along the path planned for the mass-ranked one.  When that is
-    another sequence, its URDF/BOM are written and it is re-planned (its module geometry
-    and speeds differ), and the energies are reported along its own path."""
+    another sequence, its URDF/BOM/SRDF are written and it is re-planned (its module
+    geometry and speeds differ), and the energies are reported along its own path; if
+    that re-plan fails where the first plan succeeded, the first sequence is kept.  No
+    selection by energy without a torque-feasible sequence or without a complete first
+    plan (the energies would cover part of the motion); ``modules.energy_selection``
+    says which happened."""
+    import copy
+
     from worker import composition
 
-    energies = {c["variants"]: c["energy_j"] for c in result["modules"]["combinations"]}
-    pick = composition.least_energy(result["modules"]["combinations"])
-    if pick is None:  # nothing within the nominal torques: the mass ranking's report stands
-        progress(1.0, "no torque-feasible sequence to select by energy")
+    mods = result["modules"]
+    energies = {c["variants"]: c["energy_j"] for c in mods["combinations"]}
+    record = {"first_planned_for": comp.selected, "energies_j": energies, "selected": comp.selected,
+              "replanned": False}
+    pick = composition.least_energy(mods["combinations"])
+    if pick is None or not result["planning"]["ok"]:
+        record["reason"] = ("no torque-feasible sequence to select by energy" if pick is None else
+                            "not selected by energy: the first plan is incomplete, so the energies cover "
+                            "part of the motion; the mass ranking stands")
+        mods["energy_selection"] = record
+        progress(1.0, record["reason"])
         return
     first = comp.selected
     why = (f"{pick['variants']}: least energy along the planned path ({pick['energy_j']:.3f} J, "
@@ -122,12 +146,23 @@ def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
            f"planned for {first} (the lightest)")
     new = composition.reselect(spec, comp, pick["variants"], why)
     if pick["variants"] == first:
-        result["modules"].update(reason=new.reason, ranking=composition.RANKING["energy"])
+        mods.update(reason=new.reason, ranking=composition.RANKING["energy"])
     else:
         progress(0.0, f"re-planning for {pick['variants']} (least energy)")
+        kept = copy.deepcopy(result), dict(out.artifacts)
         _export_and_plan(spec, result, new, out, scaled(progress, 0.0, 0.5), scaled(progress, 0.5, 1.0))
-    result["modules"]["energy_selection"] = {"first_planned_for": first, "energies_j": energies,
-                                             "selected": pick["variants"], "replanned": pick["variants"] != first}
+        if not result["planning"]["ok"]:  # keep the sequence whose motion is planned
+            failed = [s["reason"] for s in result["planning"]["segments"] if not s["ok"]]
+            result.clear()
+            result.update(kept[0])
+            out.artifacts.clear()
+            out.artifacts.update(kept[1])
+            record["reason"] = (f"{pick['variants']} has the least energy but its re-plan failed "
+                                f"({'; '.join(failed)}); {first} is kept")
+            pick = {"variants": first}
+        record["replanned"] = True
+    record["selected"] = pick["variants"]
+    result["modules"]["energy_selection"] = record
     progress(1.0, f"selected {pick['variants']} by energy")
 
 

@@ -3,10 +3,13 @@ and the allowed-collision pairs of the URDF's collision geometry.
 
 - group ``arm``: the chain ``base_link`` -> ``tool``;
 - group states ``tsl_0`` .. ``tsl_{N-1}``: the as-built joint values at the TSLs;
-- ``disable_collisions``, as MoveIt's Setup Assistant computes them: "Adjacent" for a
-  parent-child pair of links (their modules bolt together, so they touch), and, from
+- ``disable_collisions``, in the manner of MoveIt's Setup Assistant: "Adjacent" for a
+  link and its nearest ancestor with geometry (their modules bolt together, so they
+  touch), and, from
   ``samples`` random configurations in the joint limits (seeded), "Never" for a pair that
-  never collided and "Always" for one that always did.  Every other pair stays checked.
+  never collided and "Always" for one that always did.  Every other pair stays checked
+  (the Assistant's "Default", pairs in contact at the zero configuration, is not used:
+  such pairs stay checked, which is stricter).
 
 The collision geometry is the URDF's (:func:`worker.mass_model.drawn_parts`: joint-module
 cylinders and link-module boxes); links without geometry (``world``, ``payload``) have no
@@ -48,9 +51,13 @@ def collision_pairs(bodies: list[Body], dh: np.ndarray, base: np.ndarray, lower:
     shaped = [k for k, o in enumerate(objs) if o]
     pairs = list(combinations(shaped, 2))
     out: dict[tuple[str, str], str] = {}
-    for i, j in pairs:
-        if parent.get(names[j]) == names[i]:
-            out[(names[i], names[j])] = "Adjacent"
+    has_geometry = {names[k] for k in shaped}
+    for j in shaped:  # the nearest ancestor with geometry (MoveIt skips links without any)
+        p = parent.get(names[j])
+        while p is not None and p not in has_geometry:
+            p = parent.get(p)
+        if p is not None:
+            out[(p, names[j])] = "Adjacent"
     todo = [(i, j) for i, j in pairs if (names[i], names[j]) not in out]
     hits = dict.fromkeys(todo, 0)
     theta = np.random.default_rng(seed).uniform(lower, upper, (samples, len(dh)))

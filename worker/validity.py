@@ -4,7 +4,11 @@ The geometry is the synthesis link model (:mod:`worker.link_model`): one box of 
 section ``link_width`` per non-degenerate segment, obstacles from
 :func:`worker.collision.build_scene`.  A state is valid when every link box clears every
 obstacle by at least ``margin`` [m] and every self pair of
-:func:`worker.link_model.self_pairs` clears by at least ``margin``.
+:func:`worker.link_model.self_pairs` clears by at least ``margin``.  Optional
+attachments (joint-module cylinders, the tool flange) are checked against the obstacles
+with the same margin, and the body pairs given as ``body_pairs`` (an SRDF's enabled
+pairs) must not touch: the attachments of one body against the boxes and attachments of
+the other (MoveIt's self-collision test, no padding).
 
 Speed: the FCL objects are built once and only their transforms change.  Each check is
 a broadphase collide (``fcl.DynamicAABBTreeCollisionManager``) of boxes inflated by the
@@ -60,7 +64,8 @@ class Attachment:
     body : 0 the base frame, i in 1..n link i's frame (frame i-1 turned by theta_i, the
     URDF ``link_i``), n + 1 the tool frame.  shape : ("cylinder", (radius, length)) or
     ("box", (sx, sy, sz)) [m].  pose : (4, 4) in the body frame.  Attachments are checked
-    against the obstacles only (they touch their neighbours by construction).
+    against the obstacles, and for contact with the bodies of the validator's
+    ``body_pairs`` (they touch their neighbours by construction, so those pairs exclude them).
     """
 
     name: str
