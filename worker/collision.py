@@ -13,6 +13,8 @@ Two levels, both signed (negative = penetration depth) and in m:
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import fcl
@@ -177,27 +179,34 @@ def segment_mesh_distances(p0: np.ndarray, p1: np.ndarray, radius: float, scene:
         L2 = max(float(d @ d), 1e-18)
         for m, mesh in enumerate(scene.meshes):
             dist[k, m], w_link, nrm = fcl_signed(obj, mesh)
-            t[k, m] = np.clip((w_link - p0[k]) @ d / L2, 0.0, 1.0)
+            t[k, m] = min(max(float((w_link - p0[k]) @ d) / L2, 0.0), 1.0)
             normal[k, m] = nrm
     return dist, t, normal
 
 
 def capsule_object(p0: np.ndarray, p1: np.ndarray, radius: float) -> fcl.CollisionObject:
     """An FCL capsule of ``radius`` [m] around segment p0-p1 (a sphere if degenerate)."""
-    d = p1 - p0
-    L = float(np.linalg.norm(d))
-    c = 0.5 * (p0 + p1)
+    (ax, ay, az), (bx, by, bz) = p0.tolist(), p1.tolist()
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    L = math.sqrt(dx * dx + dy * dy + dz * dz)
+    c = np.array([0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)])
     if L < 1e-9:
         return fcl.CollisionObject(fcl.Sphere(radius), fcl.Transform(np.eye(3), c))
-    return fcl.CollisionObject(fcl.Capsule(radius, L), fcl.Transform(_frame_z(d / L), c))
+    return fcl.CollisionObject(fcl.Capsule(radius, L), fcl.Transform(_frame_z(dx / L, dy / L, dz / L), c))
 
 
-def _frame_z(z: np.ndarray) -> np.ndarray:
-    """A rotation whose third column is the unit vector z."""
-    h = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(h, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
+def _frame_z(zx: float, zy: float, zz: float) -> np.ndarray:
+    """A rotation (3, 3) whose third column is the unit vector (zx, zy, zz).
+
+    Scalar arithmetic: this runs once per segment and mesh evaluation, where numpy's
+    ``cross`` on 3-vectors costs tens of microseconds.
+    """
+    hx, hy = (1.0, 0.0) if abs(zx) < 0.9 else (0.0, 1.0)  # h = (hx, hy, 0), not parallel to z
+    x0, x1, x2 = hy * zz, -hx * zz, hx * zy - hy * zx  # h x z
+    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / n, x1 / n, x2 / n
+    y0, y1, y2 = zy * x2 - zz * x1, zz * x0 - zx * x2, zx * x1 - zy * x0  # z x x
+    return np.array([[x0, y0, zx], [x1, y1, zy], [x2, y2, zz]])
 
 
 def fcl_signed(o1, o2):
