@@ -23,7 +23,7 @@ from typing import Optional, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from worker.kinematics import dh_transform, log_so3
+from worker.kinematics import cross, dh_transform, log_so3
 
 STRATEGIES = ("dls", "sqp")
 
@@ -152,7 +152,7 @@ class Chain:
         o = (prev[..., :3, :] @ self.fixed[:-1, :, 3, None])[..., 0]
         r = T[:, None, :3, 3] - o
         J = np.empty((B, 6, n))
-        J[:, :3] = np.swapaxes(np.cross(z, r), 1, 2)
+        J[:, :3] = np.swapaxes(cross(z, r), 1, 2)
         J[:, 3:] = np.swapaxes(z, 1, 2)
         return T, J
 
