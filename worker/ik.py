@@ -224,7 +224,7 @@ class _Problem:
 
 
 def _dls(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Generator,
-         max_iter: int = 80, max_age: int = 25, near: float = 1e-3) -> np.ndarray:
+         max_iter: int = 80, max_age: int = 12, near: float = 1e-3) -> np.ndarray:
     """Damped least squares with joint clamping on a batch of seeds Q0 (B, n).
 
     Each member adapts its own Levenberg-Marquardt damping; a member that stalls (damping
