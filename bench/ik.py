@@ -3,7 +3,9 @@
 For each design: 1,000 random reachable full-pose targets (FK of joint values drawn
 uniformly in the limits, seeded), both solvers seeded with the same joint values
 (mid-limits), both answers verified by an independent FK (yourdfpy on the same URDF).
-Prints the solve rate and the median time of each, and the time ratio.
+Prints the solve rate and the median time of each, at two budgets (TRAC-IK's default
+5 ms and modsynth's default 50 ms) for both solvers, and the time ratio and solve-rate
+difference against TRAC-IK at the same budget.
 
 The URDF is the project's own export (worker/urdf_export.py): each DH table is mapped
 to catalog modules (lengths and twists snapped), given bodies, and written as the
@@ -59,7 +61,8 @@ def run_design(name: str, dh: np.ndarray, targets: int, budget: float, mine_budg
         path.write_text(design_urdf(dh, "H" * (len(dh) // 2) + "L" * (len(dh) - len(dh) // 2)))
         robot = yourdfpy.URDF.load(str(path))
         chain = Chain.from_urdf(str(path), "base_link", "tool")
-        trac = TracIK("base_link", "tool", str(path), timeout=budget, epsilon=1e-5, solver_type="Speed")
+        trac = {b: TracIK("base_link", "tool", str(path), timeout=b, epsilon=1e-5, solver_type="Speed")
+                for b in (budget, mine_budget)}
     n = chain.n
     rng = np.random.default_rng(12345)
 
@@ -80,9 +83,10 @@ def run_design(name: str, dh: np.ndarray, targets: int, budget: float, mine_budg
                     and _rot_err(Ts[:3, :3], T[:3, :3]) <= ROT_TOL * np.sqrt(3))
 
     rows = []
-    solvers = [("TRAC-IK", lambda T: trac.ik(T[:3, 3], T[:3, :3], seed))]
+    solvers = []  # each budget: TRAC-IK, then modsynth with the same budget
     for b in (budget, mine_budget):
         ik_rng = np.random.default_rng(7)
+        solvers.append((f"TRAC-IK ({b * 1e3:g} ms)", lambda T, t=trac[b]: t.ik(T[:3, 3], T[:3, :3], seed)))
         solvers.append((f"modsynth ({b * 1e3:g} ms)", lambda T, b=b, r=ik_rng: _mine(chain, T, seed, b, r)))
     for label, solve in solvers:
         times, ok = [], 0
@@ -94,10 +98,11 @@ def run_design(name: str, dh: np.ndarray, targets: int, budget: float, mine_budg
         rows.append((label, ok / targets, float(np.median(times))))
     print(f"\n{name}: {targets} random reachable full-pose targets, seed = mid-limits, "
           f"answers verified by yourdfpy FK (<= {POS_TOL * np.sqrt(3):.2g} m, {ROT_TOL * np.sqrt(3):.2g} rad)")
-    print(f"  {'solver':22s} {'solve rate':>10s} {'median time':>12s} {'time ratio':>11s}")
-    base_t = rows[0][2]
-    for label, rate, med in rows:
-        print(f"  {label:22s} {100 * rate:9.1f}% {med * 1e3:10.3f} ms {med / base_t:10.2f}x")
+    print(f"  {'solver':22s} {'solve rate':>10s} {'median time':>12s} {'time ratio':>11s} {'rate - TRAC-IK':>15s}")
+    for k, (label, rate, med) in enumerate(rows):  # ratios against TRAC-IK at the same budget
+        ref = rows[k - k % 2]
+        print(f"  {label:22s} {100 * rate:9.1f}% {med * 1e3:10.3f} ms {med / ref[2]:10.2f}x "
+              f"{100 * (rate - ref[1]):+14.1f}%")
 
 
 def _mine(chain: Chain, T: np.ndarray, seed: np.ndarray, budget: float, rng) -> np.ndarray | None:

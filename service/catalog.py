@@ -39,7 +39,7 @@ VARIANTS = ("H", "L")
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class Value(_Model):

@@ -13,6 +13,8 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from service.spec import error_field
+
 
 class FieldError(BaseModel):
     field: str = Field(description="dotted path of the offending field, e.g. task_locations.0.position")
@@ -86,7 +88,8 @@ def _field_errors(exc: RequestValidationError) -> list[FieldError]:
         loc = [str(p) for p in e.get("loc", ())]
         if loc and loc[0] == "body":
             loc = loc[1:]
-        out.append(FieldError(field=".".join(loc) or "(body)", message=e.get("msg", "invalid")))
+        field, message = error_field(loc, e.get("msg", "invalid"))
+        out.append(FieldError(field=field, message=message))
     return out
 
 

@@ -1,7 +1,8 @@
 """The job: a frozen snapshot of one row of the ``jobs`` table, and its status.
 
 Plain objects only; :mod:`service.store` builds them with :meth:`Job.from_row`.
-Times are POSIX seconds (float) from the clock of the process that wrote them.
+Times are POSIX seconds (float) from the queue's clock: the database server's on
+PostgreSQL, the host's on SQLite (:meth:`service.store.Store._now`).
 """
 from __future__ import annotations
 

@@ -13,7 +13,8 @@ clearance constraints of the synthesis.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Optional, Union
+import re
+from typing import Annotated, Literal, Optional, Sequence, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -38,7 +39,7 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class Pose(_Model):
@@ -125,7 +126,7 @@ class MeshObstacle(_Model):
             bad = [k for k in f if k < 0 or k >= nv]
             if bad:
                 raise ValueError(
-                    f"faces[{i}] indexes vertex {bad[0]} outside vertices (0..{nv - 1})"
+                    f"faces: faces[{i}] indexes vertex {bad[0]} outside vertices (0..{nv - 1})"
                 )
         return self
 
@@ -252,10 +253,24 @@ class TaskSpec(_Model):
         return pt, ot
 
 
+_NAMED = re.compile(r"^Value error, ([A-Za-z_]\w*): (.*)$", re.S)
+
+
+def error_field(loc: Sequence, msg: str) -> tuple[str, str]:
+    """(dotted field path, message) of one pydantic error.
+
+    A model-level check (``model_validator``) has the model's own location; its message
+    starts with the field it is about ("dof_candidates: ...", "faces: ..."), which is
+    appended to the path, so every error names a field.
+    """
+    parts = [str(p) for p in loc]
+    named = _NAMED.match(msg)
+    if named:
+        parts.append(named.group(1))
+        msg = named.group(2)
+    return ".".join(parts) or "(body)", msg
+
+
 def format_validation_error(err: ValidationError) -> str:
     """One line per problem, each naming the field by its dotted path."""
-    lines = []
-    for e in err.errors():
-        loc = ".".join(str(p) for p in e["loc"]) or "(body)"
-        lines.append(f"{loc}: {e['msg']}")
-    return "\n".join(lines)
+    return "\n".join(": ".join(error_field(e["loc"], e["msg"])) for e in err.errors())

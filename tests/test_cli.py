@@ -48,3 +48,8 @@ def test_design_unparseable_and_missing_exit_2(tmp_path):
     assert run("design", str(bad), "--out", str(tmp_path)).returncode == 2
     assert run("design", str(tmp_path / "nope.json"), "--out", str(tmp_path)).returncode == 2
     assert run("design").returncode == 2  # usage
+    p = run("design", str(tmp_path), "--out", str(tmp_path / "o"))  # a directory as the spec
+    assert p.returncode == 2 and "cannot be read" in p.stderr and "Traceback" not in p.stderr
+    (tmp_path / "afile").write_text("x")
+    p = run("design", "examples/paper_case.json", "--out", str(tmp_path / "afile"))  # a file as --out
+    assert p.returncode == 2 and "--out" in p.stderr and "Traceback" not in p.stderr

@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -17,7 +16,8 @@ from service.spec import TaskSpec
 from tests.planning_reference import base_pose, clearances, obstacle_objects
 from tests.srdf_reference import check_srdf
 from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
-from worker.kinematics import forward_kinematics, pose_matrix
+from tests.modules_helpers import dh_chain
+from tests.test_urdf import ensure_check_urdf
 
 DOWNLOADS = {"robot.urdf": ("/urdf", "application/xml"), "robot.srdf": ("/srdf", "application/xml"),
              "bom.json": ("/bom?format=json", "application/json"),
@@ -30,8 +30,8 @@ def check_result(result: dict) -> None:
     assert result["status"] == "succeeded" and result["dof"] == len(result["dh"])
     dh = np.array([[p["a"], p["alpha"], p["d"]] for p in result["dh"]])
     theta = np.array(result["joint_values"])
-    base = pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
-    tips = forward_kinematics(dh, theta, base)[:, -1, :3, 3]
+    base = base_pose(spec)  # the tests' own pose and DH chain, not the engine's
+    tips = np.array([dh_chain(dh, q, base)[-1][:3, 3] for q in theta])
     targets = np.array([t.position for t in spec.task_locations])
     pos_tol, _ = spec.tolerances()
     errors = np.linalg.norm(tips - targets, axis=1)
@@ -44,9 +44,8 @@ def check_urdf_reaches(text: str, result: dict, tmp: Path) -> None:
     """yourdfpy FK of the downloaded URDF at the as-built joint values reaches every TSL."""
     path = tmp / "robot.urdf"
     path.write_text(text)
-    if shutil.which("check_urdf"):
-        proc = subprocess.run(["check_urdf", str(path)], capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stdout + proc.stderr
+    proc = subprocess.run([ensure_check_urdf(), str(path)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
     built = result["as_built"]
     assert len(robot.actuated_joint_names) == len(built["dh"])

@@ -231,6 +231,8 @@ def test_spec_planning_options_reach_the_stage(paper, table2):
         for seg in json.loads(text)["segments"]:
             t = np.array([p["t"] for p in seg["points"]])
             q = np.array([p["q"] for p in seg["points"]])
-            v = np.diff(q, axis=0) / np.diff(t)[:, None]
-            assert np.all(np.abs(np.diff(v, axis=0)) / np.diff(t)[1:, None] <= 2 * acc + 1e-6)
+            dt = np.diff(t)
+            v = np.diff(q, axis=0) / dt[:, None]  # mean velocity per interval, at its midpoint
+            a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]  # between the midpoints
+            assert np.all(np.abs(a) <= acc * (1 + 1e-6) + 1e-9), np.abs(a).max() / acc
     assert durations[0.2] > 1.5 * durations[2.0]

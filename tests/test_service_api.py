@@ -61,6 +61,18 @@ def test_bad_spec_is_422_naming_the_field(client: TestClient) -> None:
     assert body["fields"][0]["field"] == "dof_candidates"
     assert_error(client.post("/designs", content=b"{not json", headers={"content-type": "application/json"}),
                  422, "invalid_request")
+    # model-level checks name their field too, not "(body)"
+    body = assert_error(client.post("/designs", json={**TINY_SPEC, "dof_candidates": [3, 9]}), 422, "invalid_request")
+    assert [f["field"] for f in body["fields"]] == ["dof_candidates"] and "at most 8" in body["fields"][0]["message"]
+    mesh = {"type": "mesh", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "faces": [[0, 1, 7]]}
+    body = assert_error(client.post("/designs", json={**TINY_SPEC, "obstacles": [mesh]}), 422, "invalid_request")
+    assert [f["field"] for f in body["fields"]] == ["obstacles.0.mesh.faces"]
+    # a custom catalog with Infinity is refused at the door (JSON's Infinity literal, as Python writes it)
+    raw = json.dumps({**TINY_SPEC, "catalog": {"actuators": {"L": {"mass_kg": float("inf")}}}})
+    body = assert_error(client.post("/designs", content=raw.encode(), headers={"content-type": "application/json"}),
+                        422, "invalid_request")
+    assert body["fields"][0]["field"].startswith("catalog") and "mass_kg" in body["fields"][0]["message"]
+    assert client.get("/designs").json()["total"] == 0  # nothing was queued
 
 
 def test_body_over_the_limit_is_413(client: TestClient) -> None:

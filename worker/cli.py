@@ -32,6 +32,8 @@ def load_spec(path: str) -> TaskSpec:
         raw = json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise InputError(f"spec file not found: {path}")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"spec file {path}: cannot be read: {e}")
     except json.JSONDecodeError as e:
         raise InputError(f"{path}: not valid JSON: {e}")
     try:
@@ -49,7 +51,10 @@ def cmd_design(args: argparse.Namespace) -> int:
 
     spec = load_spec(args.spec)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--out {args.out}: cannot be used as the output directory: {e}")
     progress = None if args.quiet else _stderr_progress
     res = run_design(spec, progress=progress)
     (out / "result.json").write_text(json.dumps(res.result, indent=2))

@@ -64,6 +64,8 @@ def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
             raw = json.loads(Path(args.targets).read_text())
         except FileNotFoundError:
             raise IKInputError(f"targets file not found: {args.targets}")
+        except (OSError, UnicodeDecodeError) as e:
+            raise IKInputError(f"targets file {args.targets}: cannot be read: {e}")
         except json.JSONDecodeError as e:
             raise IKInputError(f"{args.targets}: not valid JSON: {e}")
     try:
