@@ -89,3 +89,14 @@ def test_selection_criterion():
     assert TaskSpec.model_validate(base()).selection == "mass"
     assert TaskSpec.model_validate(dict(base(), selection="energy")).selection == "energy"
     assert err(dict(base(), selection="torque")).startswith("selection")
+
+
+def test_mesh_size_limits_name_the_field():
+    from service.spec import MAX_MESH_FACES, MAX_MESH_VERTICES
+    tri = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]
+    d = dict(base(), obstacles=[{"type": "mesh", "vertices": tri * (MAX_MESH_VERTICES // 3 + 1), "faces": [[0, 1, 2]]}])
+    assert err(d).startswith("obstacles.0.mesh.vertices"), err(d)[:200]
+    d = dict(base(), obstacles=[{"type": "mesh", "vertices": tri, "faces": [[0, 1, 2]] * (MAX_MESH_FACES + 1)}])
+    assert err(d).startswith("obstacles.0.mesh.faces"), err(d)[:200]
+    d = dict(base(), obstacles=[{"type": "mesh", "vertices": tri, "faces": [[0, 1, 7]]}])
+    assert err(d).startswith("obstacles.0.mesh.faces: faces[0] indexes vertex 7"), err(d)
