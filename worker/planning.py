@@ -182,7 +182,12 @@ def seed_ompl(seed: int) -> None:
 
 def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper, planner: str,
            deadline: float, max_step: float):
-    """One OMPL query to any of ``goals``; returns (path (K, n) or None, OMPL status name)."""
+    """One OMPL query to any of ``goals``; returns (path (K, n) or None, OMPL status name).
+
+    No time left before ``deadline``: no query ("Timeout"), so a budget is a budget."""
+    left = SOLVE_SHARE * (deadline - time.perf_counter())
+    if left <= 0:
+        return None, "Timeout"
     space, ss = _setup(validator, lower, upper, planner, max_step)
     ss.setStartState(_state(space, qs))
     goal = ob.GoalStates(ss.getSpaceInformation())
@@ -190,7 +195,7 @@ def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper,
         goal.addState(_state(space, g))
     ss.setGoal(goal)
     # the planner gets most of the time, simplification the rest (0 would mean "no limit")
-    status = ss.solve(max(SOLVE_SHARE * (deadline - time.perf_counter()), 1e-3))
+    status = ss.solve(max(SOLVE_SHARE * (deadline - time.perf_counter()), 1e-6))
     name = status.asString() if hasattr(status, "asString") else str(status)
     if not ss.haveExactSolutionPath():
         return None, name
@@ -241,8 +246,9 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     q_start, q_goal : (n,) [rad].  limits : (n, 2) [rad] joint limits.
     planner : one of :data:`PLANNERS`.  time_budget_s [s] bounds the whole query
     (planning, simplification and the dense re-check).  max_step [rad] is the largest
-    joint step between checked states.  seed : re-seed OMPL first (see :func:`seed_ompl`);
-    a planner that ends on its first exact solution then repeats its path.
+    joint step between checked states.  seed : re-seed OMPL before each attempt (see
+    :func:`seed_ompl`); a planner that ends on its first exact solution then repeats its
+    path, however long a failed first attempt ran.
     continuous : (n,) bool, joints that may turn past their limits (full turns).  The
     query first plans within the limits; only if that fails, a second attempt lets those
     joints move up to one turn either way and accepts the goal up to whole turns: the
@@ -265,15 +271,15 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
             return result(False, reason, [], "INVALID_" + what.upper())
     if np.allclose(qs, qg, rtol=0.0, atol=1e-12):
         return result(True, None, qs[None], "EXACT_SOLUTION")
-    if seed is not None:
-        seed_ompl(seed)
     deadline = t0 + time_budget_s
     attempts = [(lower, upper, [qg], deadline)]
     if cont.any():  # within the limits first, with part of the budget
         attempts = [(lower, upper, [qg], t0 + WRAP_FIRST_SHARE * time_budget_s),
                     (*_wrapped_goals(qs, qg, cont, lower, upper), deadline)]
     name = ""
-    for lo, hi, goals, until in attempts:
+    for k, (lo, hi, goals, until) in enumerate(attempts):
+        if seed is not None:  # each attempt from its own seed: a time-limited attempt that fails
+            seed_ompl(seed + 7919 * k)  # must not leave the next one a load-dependent RNG state
         path, name = _solve(validator, qs, goals, lo, hi, planner, until, max_step)
         if path is None:
             continue
