@@ -16,26 +16,16 @@ from typing import Callable, Optional
 from pydantic import ValidationError
 
 from service.spec import TaskSpec, format_validation_error
-from worker.ik_command import IKInputError, add_ik_command
+from worker.cli_input import InputError, read_json
+from worker.ik_command import add_ik_command
 from worker.serve import add_service_commands
 
 EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID = 0, 1, 2
 
 
-class InputError(Exception):
-    """Bad input: reported on stderr with exit code 2."""
-
-
 def load_spec(path: str) -> TaskSpec:
     """Read and validate a task spec; raise InputError naming the field."""
-    try:
-        raw = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"spec file not found: {path}")
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"spec file {path}: cannot be read: {e}")
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: not valid JSON: {e}")
+    raw = read_json(path, "spec")
     try:
         return TaskSpec.model_validate(raw)
     except ValidationError as e:
@@ -86,7 +76,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except (InputError, IKInputError) as e:
+    except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INVALID
 

@@ -26,12 +26,9 @@ import numpy as np
 from pydantic import TypeAdapter, ValidationError
 
 from service.spec import TaskLocation, format_validation_error
+from worker.cli_input import InputError, read_json
 
 _TARGETS = TypeAdapter(list[TaskLocation])
-
-
-class IKInputError(ValueError):
-    """Bad input to ``modsynth ik``: exit code 2."""
 
 
 def add_ik_command(sub) -> None:
@@ -54,26 +51,19 @@ def add_ik_command(sub) -> None:
 
 
 def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
-    """The targets of the command line, validated; IKInputError names the field."""
+    """The targets of the command line, validated; InputError names the field."""
     if args.targets is None:
         raw = [{"position": args.position, "orientation_rpy": args.rpy}]
         where = "--position/--rpy"
     else:
         where = args.targets
-        try:
-            raw = json.loads(Path(args.targets).read_text())
-        except FileNotFoundError:
-            raise IKInputError(f"targets file not found: {args.targets}")
-        except (OSError, UnicodeDecodeError) as e:
-            raise IKInputError(f"targets file {args.targets}: cannot be read: {e}")
-        except json.JSONDecodeError as e:
-            raise IKInputError(f"{args.targets}: not valid JSON: {e}")
+        raw = read_json(args.targets, "targets")
     try:
         targets = _TARGETS.validate_python(raw)
     except ValidationError as e:
-        raise IKInputError(f"{where}: invalid target:\n{format_validation_error(e)}")
+        raise InputError(f"{where}: invalid target:\n{format_validation_error(e)}")
     if not targets:
-        raise IKInputError(f"{where}: no targets")
+        raise InputError(f"{where}: no targets")
     return targets
 
 
@@ -83,25 +73,25 @@ def cmd_ik(args: argparse.Namespace) -> int:
 
     for name in ("budget", "position_tolerance", "orientation_tolerance"):
         if not (getattr(args, name) > 0 and np.isfinite(getattr(args, name))):
-            raise IKInputError(f"--{name.replace('_', '-')}: must be > 0, got {getattr(args, name)}")
+            raise InputError(f"--{name.replace('_', '-')}: must be > 0, got {getattr(args, name)}")
     if args.rpy is not None and args.position is None:
-        raise IKInputError("--rpy: only with --position")
+        raise InputError("--rpy: only with --position")
     targets = read_targets(args)
     if not Path(args.urdf).is_file():
-        raise IKInputError(f"urdf file not found: {args.urdf}")
+        raise InputError(f"urdf file not found: {args.urdf}")
     try:
         chain = Chain.from_urdf(args.urdf, args.base_link, args.tip_link)
     except (ValueError, KeyError) as e:
-        raise IKInputError(f"{args.urdf}: {e}")
+        raise InputError(f"{args.urdf}: {e}")
     except Exception as e:  # yourdfpy/lxml parse errors
-        raise IKInputError(f"{args.urdf}: not a loadable URDF: {e}")
+        raise InputError(f"{args.urdf}: not a loadable URDF: {e}")
     if chain.n == 0:
-        raise IKInputError(f"--tip-link {args.tip_link}: no revolute joint between {args.base_link!r} and it")
+        raise InputError(f"--tip-link {args.tip_link}: no revolute joint between {args.base_link!r} and it")
     seed = None if args.seed_q is None else np.asarray(args.seed_q, dtype=float)
     if seed is not None and seed.shape != (chain.n,):
-        raise IKInputError(f"--seed-q: {chain.n} values expected (one per joint), got {len(seed)}")
+        raise InputError(f"--seed-q: {chain.n} values expected (one per joint), got {len(seed)}")
     if seed is not None and not np.isfinite(seed).all():
-        raise IKInputError(f"--seed-q: values must be finite, got {args.seed_q}")
+        raise InputError(f"--seed-q: values must be finite, got {args.seed_q}")
     rng = np.random.default_rng(args.random_seed)
     solutions = []
     for k, t in enumerate(targets):
