@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 import fcl  # noqa: E402
 
 from service.spec import TaskSpec  # noqa: E402
-from worker.composition import compose_modules  # noqa: E402
+from worker.composition import compose_modules, disabled_pairs  # noqa: E402
 from worker.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
 from worker.motion import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
                            resolve_joint_values)
@@ -145,7 +145,7 @@ def bench_as_built(spec) -> None:
     comp = compose_modules(spec, syn)
     m = comp.as_built.mapping
     atts = module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    pairs = module_self_pairs(spec, m, comp.exported, comp.catalog)
+    pairs = module_self_pairs(spec, m, comp.exported, comp.catalog, disabled_pairs(spec, comp))
     v = make_validator(spec, m.dh, atts, pairs)
     print(f"\nas-built {comp.exported} arm: link boxes + {len(atts)} module cylinders vs obstacles, "
           f"{len(pairs)} SRDF body pairs ({len(v.module_pairs)} part pairs) kept out of contact")

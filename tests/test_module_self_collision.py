@@ -20,7 +20,7 @@ def _arm(tmp_path, **changes):
     pin.removeCollisionPairsFromXML(model, geom, files["robot.srdf"], False)
     m = comp.as_built.mapping
     atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog)
+    pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog, composition.disabled_pairs(spec, comp))
     return spec, comp, model, geom, atts, pairs
 
 

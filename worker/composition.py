@@ -161,31 +161,40 @@ def robot_name(spec: TaskSpec) -> str:
     return f"modsynth_{slug}"
 
 
-def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progress] = None) -> dict[str, str]:
+def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progress] = None,
+                     pairs: Optional[dict] = None) -> dict[str, str]:
     """``robot.urdf``, ``robot.srdf`` (MoveIt: group, TSL states, allowed collisions,
-    :mod:`worker.srdf_export`), ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`."""
+    :mod:`worker.srdf_export`), ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`.
+
+    pairs : :func:`disabled_pairs` of ``comp`` when the caller has them already."""
     progress = progress or _noop
     m, v = comp.as_built.mapping, comp.exported
     bodies = build_bodies(m, v, comp.catalog, spec.link_width, spec.payload_kg)
     urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, base_matrix(spec),
                     tuple(spec.bounds.theta))
     progress(0.4, "URDF written; allowed-collision pairs for the SRDF")
-    srdf = export_srdf(spec, comp, comp.as_built.theta, bodies)
+    srdf = export_srdf(spec, comp, comp.as_built.theta, pairs if pairs is not None else disabled_pairs(spec, comp))
     progress(0.8, "SRDF written; building the bill of materials")
     bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
     progress(1.0, "robot.urdf, robot.srdf, bom.json, bom.csv")
     return {"robot.urdf": urdf, "robot.srdf": srdf, "bom.json": bom_json, "bom.csv": bom_csv}
 
 
-def export_srdf(spec: TaskSpec, comp: Composition, tsl_joint_values, bodies: Optional[list] = None) -> str:
-    """``robot.srdf`` of :attr:`Composition.exported` (:mod:`worker.srdf_export`) with
-    group states at ``tsl_joint_values`` (N, n) [rad]."""
+def disabled_pairs(spec: TaskSpec, comp: Composition) -> dict[tuple[str, str], str]:
+    """The link pairs the SRDF of :attr:`Composition.exported` excludes from self-collision
+    checks, with their reasons (:func:`worker.srdf_export.collision_pairs`, seeded by
+    ``spec.seed``, over the ``bounds.theta`` range)."""
     m = comp.as_built.mapping
-    if bodies is None:
-        bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
+    bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
     lo, hi = np.full(m.n, spec.bounds.theta[0]), np.full(m.n, spec.bounds.theta[1])
-    pairs = collision_pairs(bodies, m.dh, base_matrix(spec), lo, hi, seed=spec.seed)
-    return srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(m.n)], np.asarray(tsl_joint_values), pairs)
+    return collision_pairs(bodies, m.dh, base_matrix(spec), lo, hi, seed=spec.seed)
+
+
+def export_srdf(spec: TaskSpec, comp: Composition, tsl_joint_values, pairs: dict) -> str:
+    """``robot.srdf`` of :attr:`Composition.exported` (:mod:`worker.srdf_export`) with
+    group states at ``tsl_joint_values`` (N, n) [rad] and the :func:`disabled_pairs`."""
+    n = comp.as_built.mapping.n
+    return srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(n)], np.asarray(tsl_joint_values), pairs)
 
 
 def compose(spec: TaskSpec, synthesis: dict, progress_modules: Optional[Progress] = None,

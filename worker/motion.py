@@ -24,7 +24,7 @@ from worker.mass_model import build_bodies, drawn_parts
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
 from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
 from worker.task import base_matrix, tsl_targets
-from worker.srdf_export import checked_body_pairs, collision_pairs
+from worker.srdf_export import checked_body_pairs
 from worker.validity import Attachment, StateValidator
 
 
@@ -37,15 +37,14 @@ def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachm
                           attachments, self_pairs)
 
 
-def module_self_pairs(spec: TaskSpec, mapping, variants: Optional[str], catalog) -> list[tuple[int, int]]:
-    """The body pairs the composition's SRDF leaves enabled (:mod:`worker.srdf_export`,
-    same samples and seed), for the validator's module self-collision check."""
+def module_self_pairs(spec: TaskSpec, mapping, variants: Optional[str], catalog,
+                      disabled: dict[tuple[str, str], str]) -> list[tuple[int, int]]:
+    """The body pairs the composition's SRDF leaves enabled, for the validator's module
+    self-collision check.  disabled : the SRDF's pairs
+    (:func:`worker.composition.disabled_pairs`)."""
     if variants is None:
         return []
-    bodies = build_bodies(mapping, variants, catalog, spec.link_width, spec.payload_kg)
-    lo, hi = np.full(mapping.n, spec.bounds.theta[0]), np.full(mapping.n, spec.bounds.theta[1])
-    disabled = collision_pairs(bodies, mapping.dh, base_matrix(spec), lo, hi, seed=spec.seed)
-    return checked_body_pairs(bodies, disabled)
+    return checked_body_pairs(build_bodies(mapping, variants, catalog, spec.link_width, spec.payload_kg), disabled)
 
 
 def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:
@@ -175,7 +174,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
     and its last point is the TSL value plus whole turns.  attachments : extra geometry
     (:func:`module_attachments`) checked against the obstacles; self_pairs : body pairs
-    kept out of contact (:func:`module_self_pairs`).  Returns (the ``planning`` dict of result.json, the paths.json text).
+    kept out of contact (:func:`module_self_pairs`).  Returns (the ``planning`` dict of
+    result.json, the paths.json text).
     """
     dh = np.asarray(dh, dtype=float)
     Q = np.atleast_2d(np.asarray(joint_values, dtype=float))

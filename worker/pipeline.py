@@ -101,16 +101,17 @@ def _export_and_plan(spec: TaskSpec, result: dict, comp, out: DesignOutput,
     from worker.kinematics import dh_from_rows
 
     result.update(comp.result_fields())
-    out.artifacts.update(composition.export_artifacts(spec, comp, progress=urdf_progress))
+    pairs = composition.disabled_pairs(spec, comp)  # one sampling for the SRDF and the planner
+    out.artifacts.update(composition.export_artifacts(spec, comp, progress=urdf_progress, pairs=pairs))
     built, m = result["as_built"], comp.as_built.mapping
     result["planning"], out.artifacts["paths.json"] = motion.run_stage(
         spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
         attachments=motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width),
-        self_pairs=motion.module_self_pairs(spec, m, comp.exported, comp.catalog),
+        self_pairs=motion.module_self_pairs(spec, m, comp.exported, comp.catalog, pairs),
         progress=plan_progress)
     planned = result["planning"]["joint_values"]
     if planned != built["joint_values"]:
-        out.artifacts["robot.srdf"] = composition.export_srdf(spec, comp, planned)
+        out.artifacts["robot.srdf"] = composition.export_srdf(spec, comp, planned, pairs)
     composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])
 
 
