@@ -209,6 +209,19 @@ def _frame_z(zx: float, zy: float, zz: float) -> np.ndarray:
     return np.array([[x0, y0, zx], [x1, y1, zy], [x2, y2, zz]])
 
 
+def shape_geometry(shape: tuple, grow: float = 0.0):
+    """The FCL shape of a part or attachment shape, grown by ``grow`` [m] on every side.
+
+    shape : ("cylinder", (radius, length)) or ("box", (sx, sy, sz)) [m].
+    """
+    kind, dims = shape
+    if kind == "cylinder":
+        return fcl.Cylinder(float(dims[0]) + grow, float(dims[1]) + 2 * grow)
+    if kind == "box":
+        return fcl.Box(*(float(x) + 2 * grow for x in dims))
+    raise ValueError(f"shape kind must be cylinder or box, got {kind!r}")
+
+
 def fcl_signed(o1, o2):
     """Signed distance [m] between FCL objects, the witness point on o1 and the unit
     normal along which the distance grows when o1 moves.

@@ -27,7 +27,7 @@ from service.catalog import Catalog, load_catalog
 from worker.combinations import Combination, path_energy, rank
 from worker.kinematics import dh_from_rows
 from worker.task import base_matrix
-from worker.collision import build_scene, fcl_signed
+from worker.collision import build_scene, fcl_signed, shape_geometry
 from worker.mass_model import body_poses, build_bodies, drawn_parts
 from worker.srdf_export import collision_pairs, srdf_xml
 from worker.urdf_export import urdf_xml
@@ -148,10 +148,8 @@ def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
     for P in poses:
         for T_body, body in zip(P, bodies):
             for part in drawn_parts(body):
-                kind, dims = part.shape
-                geom = fcl.Cylinder(*dims) if kind == "cylinder" else fcl.Box(*dims)
                 T = T_body @ part.pose
-                obj = fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3]))
+                obj = fcl.CollisionObject(shape_geometry(part.shape), fcl.Transform(T[:3, :3], T[:3, 3]))
                 best = min([best] + [fcl_signed(obj, o)[0] for o in obstacles])
     return float(best)
 

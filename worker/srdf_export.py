@@ -23,6 +23,7 @@ from xml.sax.saxutils import quoteattr
 import fcl
 import numpy as np
 
+from worker.collision import shape_geometry
 from worker.mass_model import Body, body_poses, drawn_parts
 
 
@@ -30,9 +31,7 @@ def _objects(body: Body) -> list[tuple[fcl.CollisionObject, np.ndarray]]:
     """(FCL object, part pose (4, 4) in the body frame) per collision element of ``body``."""
     out = []
     for part in drawn_parts(body):
-        kind, dims = part.shape
-        geom = fcl.Cylinder(*dims) if kind == "cylinder" else fcl.Box(*dims)
-        out.append((fcl.CollisionObject(geom, fcl.Transform()), part.pose))
+        out.append((fcl.CollisionObject(shape_geometry(part.shape), fcl.Transform()), part.pose))
     return out
 
 

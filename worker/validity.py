@@ -26,7 +26,7 @@ from typing import Optional, Sequence
 import fcl
 import numpy as np
 
-from worker.collision import Scene, exact_clearances, fcl_signed
+from worker.collision import Scene, exact_clearances, fcl_signed, shape_geometry
 from worker.kinematics import forward_kinematics
 from worker.link_model import segments, self_pairs
 from worker.mass_model import bodies_from_frames
@@ -75,12 +75,10 @@ class Attachment:
 
     def geometry(self, grow: float = 0.0):
         """The FCL shape grown by ``grow`` [m] on every side."""
-        kind, dims = self.shape
-        if kind == "cylinder":
-            return fcl.Cylinder(dims[0] + grow, dims[1] + 2 * grow)
-        if kind == "box":
-            return fcl.Box(*(float(x) + 2 * grow for x in dims))
-        raise ValueError(f"attachment {self.name!r}: shape kind must be cylinder or box, got {kind!r}")
+        try:
+            return shape_geometry(self.shape, grow)
+        except ValueError as e:
+            raise ValueError(f"attachment {self.name!r}: {e}") from None
 
 
 def _near(culls: list[tuple[int, int, float]], cen) -> list[tuple[int, int]]:
@@ -157,7 +155,7 @@ class StateValidator:
         """Bounding-sphere radius [m] of geometry id g about its center."""
         n2 = 2 * len(self.dh)
         if g < n2:
-            return float(np.sqrt((self.length[g] / 2) ** 2 + self.width ** 2 / 2))
+            return float(self._seg_radius[g])
         kind, dims = self.attachments[g - n2].shape
         return float(np.hypot(dims[0], dims[1] / 2)) if kind == "cylinder" else 0.5 * float(np.linalg.norm(dims))
 
@@ -185,7 +183,7 @@ class StateValidator:
             self.exact[k] = fcl.CollisionObject(att.geometry())
             self.fat[k] = fcl.CollisionObject(att.geometry(m))
         # pairs whose bounding spheres (plus the margin) are apart cannot violate it
-        radius = np.sqrt((self.length / 2) ** 2 + w * w / 2)
+        radius = self._seg_radius = np.sqrt((self.length / 2) ** 2 + w * w / 2)  # (2n,) [m]
         reach = radius[self.pairs[:, 0]] + radius[self.pairs[:, 1]] + m if len(self.pairs) else np.zeros(0)
         self._pair_culls = [(int(g), int(h), float(r * r)) for (g, h), r in zip(self.pairs, reach)]
         self.obstacles = fcl.DynamicAABBTreeCollisionManager()
@@ -331,8 +329,9 @@ class StateValidator:
         if selfc.size:
             s_min = float(selfc.min())
         part = None
-        if self.attachments and self.scene.fcl_objects:
+        if self.attachments:
             rot, cen = self.poses(np.asarray(q, dtype=float)[None])
+        if self.attachments and self.scene.fcl_objects:
             for k, att in zip(self._att_ids, self.attachments):
                 self.exact[k].setTransform(fcl.Transform(rot[0, k], cen[0, k]))
                 for o, ob in enumerate(self.scene.fcl_objects):
@@ -340,8 +339,7 @@ class StateValidator:
                     if d < o_min:
                         o_min, name, link, part = d, self.obstacle_names[o], None, att.name
         contact = None
-        if len(self.module_pairs):
-            rot, cen = self.poses(np.asarray(q, dtype=float)[None])
+        if len(self.module_pairs):  # module pairs need attachments, so rot/cen are set
             hit = self._module_contact({g: fcl.Transform(rot[0, g], cen[0, g]) for g in self.bodies}, cen[0])
             if hit is not None:
                 contact = f"{self._geometry_name(hit[0])} touches {self._geometry_name(hit[1])}"
