@@ -6,13 +6,16 @@ Steps (each is recorded in ``attempts``):
      re-solve only the joint values with every DH entry held
      (:func:`worker.synthesis.refine_design`) and re-check tolerances and exact
      clearances (:func:`worker.synthesis.evaluate_design`).
-  2. ``lengths re-optimized``, only when step 1 is infeasible: hold the twists at their
+  2. ``twists and lengths rounded one at a time``, only when step 1 is infeasible: from
+     the continuous design, snap the entry nearest its grid and re-optimize every free
+     entry and the joint values, until all are on the grid (:func:`_round_all`).
+  3. ``lengths re-optimized``, only when step 2 found nothing: hold the twists at their
      realizable values and the zero lengths at zero, re-optimize the non-zero lengths
      and the joint values (continuous), then try the offered lengths around that
      optimum: each non-zero length rounded down or up to the catalog grid, the
      combinations nearest the optimum first (at most ``MAX_GRID_TRIALS``), each with a
      one-start re-solve of the joint values, stopping at the first feasible one.
-  3. ``lengths rounded one at a time``, only when step 2 found nothing: from the step-2
+  4. ``lengths rounded one at a time``, only when step 3 found nothing: from the step-2
      optimum, snap the free length nearest its grid, re-optimize the remaining free
      lengths and the joint values, and repeat until every length is on the grid.
 The first feasible attempt is the as-built design; when none is, the best of them is
@@ -30,7 +33,7 @@ from service.spec import TaskSpec
 from service.catalog import Catalog
 from worker.collision import Scene, build_scene
 from worker.kinematics import dh_to_rows
-from worker.module_mapping import Mapping, map_dh
+from worker.module_mapping import Mapping, map_dh, snap_length
 from worker.synthesis import refine_design
 
 MAX_GRID_TRIALS = 16
@@ -72,19 +75,23 @@ def _merit(ev: dict) -> tuple:
 
 
 def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
-                   scene: Scene | None = None, progress=None) -> AsBuilt:
+                   scene: Scene | None = None, progress=None, starts: int = AS_BUILT_STARTS,
+                   grid_trials: int = MAX_GRID_TRIALS) -> AsBuilt:
     """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check.
 
     progress : optional ``f(fraction, message)``, called after every attempt.
+    starts : multi-starts of the step-1 and step-3 re-solves; grid_trials : at most this
+    many step-2 grid tables (the whole-job search, which checks several continuous
+    designs per DoF, spends less on each).
     """
     def report(attempts: list[dict]) -> None:
         if progress is not None:
             a = attempts[-1]
-            progress(min(1.0, len(attempts) / (MAX_GRID_TRIALS + 2)),
+            progress(min(1.0, len(attempts) / (grid_trials + 2)),
                      f"as-built attempt {len(attempts)} ({a['step']}): {'feasible' if a['feasible'] else 'not feasible'}")
 
     scene = scene if scene is not None else build_scene(spec)
-    spec = spec.model_copy(update={"max_starts": min(spec.max_starts, AS_BUILT_STARTS)})
+    spec = spec.model_copy(update={"max_starts": min(spec.max_starts, starts)})
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     mapping = map_dh(dh, cat, spec.bounds)
@@ -94,12 +101,22 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     best = AsBuilt(mapping, th, ev, attempts)
     if ev["feasible"]:
         return best
+    one_start = spec.model_copy(update={"max_starts": 1})
+    dh0, th0 = _round_all(one_start, dh, theta, cat, scene)
+    if dh0 is not None:
+        m0 = map_dh(dh0, cat, spec.bounds)
+        th0, ev0 = _solve_theta(one_start, m0, th0, scene)
+        attempts.append(_record("twists and lengths rounded one at a time", m0, ev0))
+        report(attempts)
+        if _merit(ev0) < _merit(best.evaluation):
+            best = AsBuilt(m0, th0, ev0, attempts)
+        if ev0["feasible"]:
+            return best
     fixed = np.zeros(dh.shape, bool)
     fixed[:, 1] = True
     fixed[:, [0, 2]] = mapping.dh[:, [0, 2]] == 0.0
     ref = refine_design(spec, mapping.dh, th, fixed, scene)
-    one_start = spec.model_copy(update={"max_starts": 1})
-    for cand in _grid_candidates(np.asarray(ref["dh"]), ~fixed, cat, spec)[:MAX_GRID_TRIALS]:
+    for cand in _grid_candidates(np.asarray(ref["dh"]), ~fixed, cat, spec)[:grid_trials]:
         m2 = map_dh(cand, cat, spec.bounds)
         th2, ev2 = _solve_theta(one_start, m2, np.asarray(ref["joint_values"]), scene)
         attempts.append(_record("lengths re-optimized", m2, ev2))
@@ -167,6 +184,60 @@ def _sequential_rounding(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixe
         ev = refine_design(spec, dh, theta, fixed, scene)
         dh, theta = np.asarray(ev["dh"], dtype=float), np.asarray(ev["joint_values"], dtype=float)
     return dh, theta
+
+
+def _round_all(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
+               scene: Scene) -> tuple[np.ndarray | None, np.ndarray]:
+    """Snap the DH entries to the catalog one at a time, re-optimizing the free rest.
+
+    The entry nearest its grid (in grid steps) first: a twist to the port grid where its
+    row's length a snaps to a non-zero value, else to the slot grid; a length to the
+    offered lengths or 0.  A continuous design lies on a manifold of designs that meet
+    the task (as many dimensions as the task leaves free); each snap moves along it, so a
+    buildable design near it is reached where the first snaps' slack absorbs the rest.
+    When the re-solve after a snap misses the task, the entry's other neighbouring grid
+    value is tried; when that misses too, the rounding stops (returns (None, theta)).
+    Returns (dh (n, 3) on the grid, theta (N, n)) of a design that meets the task.
+    """
+    dh, theta = np.array(dh, dtype=float), np.asarray(theta, dtype=float)
+    fixed = np.zeros(dh.shape, bool)
+    while not fixed.all():
+        options = [(_grid_neighbours(dh, int(i), int(c), cat, spec), int(i), int(c))
+                   for i, c in zip(*np.nonzero(~fixed))]
+        (near, far), i, c = min(options, key=lambda o: o[0][0][0])
+        fixed[i, c] = True
+        for _, g in (near, far):
+            trial = dh.copy()
+            trial[i, c] = g
+            ev = refine_design(spec, trial, theta, fixed, scene)
+            if ev["feasible"]:
+                break
+        else:
+            return None, theta
+        dh, theta = np.asarray(ev["dh"], dtype=float), np.asarray(ev["joint_values"], dtype=float)
+    return dh, theta
+
+
+def _grid_neighbours(dh: np.ndarray, i: int, c: int, cat: Catalog, spec: TaskSpec) -> list[tuple[float, float]]:
+    """The two grid values nearest DH entry (i, c), nearest first, as (distance in grid
+    steps, value): twists on the port grid where a_i snaps to a non-zero length, else on
+    the slot grid (within ``bounds.alpha``); lengths from the offered ones or 0."""
+    b = spec.bounds
+    if c == 1:
+        tu = cat.twist_unit
+        port = snap_length(dh[i, 0], cat.links.realizable("perpendicular"), tuple(b.a)) != 0.0
+        unit = np.radians(tu.port_step_deg if port else tu.slot_step_deg)
+        lo, hi = b.alpha
+        grid = unit * np.arange(np.ceil(lo / unit - 1e-9), np.floor(hi / unit + 1e-9) + 1)
+    else:
+        off = cat.links.realizable("perpendicular" if c == 0 else "parallel")
+        lo, hi = b.a if c == 0 else b.d
+        grid = np.concatenate([-off[::-1], [0.0], off])
+        grid = grid[(grid >= lo - 1e-12) & (grid <= hi + 1e-12)]
+        unit = float(np.min(np.diff(np.concatenate([[0.0], off]))))
+    order = np.argsort(np.abs(grid - dh[i, c]))[:2]
+    out = [(float(abs(grid[k] - dh[i, c]) / unit), float(grid[k])) for k in order]
+    return out if len(out) == 2 else out * 2
 
 
 def _record(step: str, mapping: Mapping, ev: dict) -> dict:

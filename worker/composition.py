@@ -74,8 +74,11 @@ def _noop(frac: float, msg: str) -> None:
     return None
 
 
-def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress] = None) -> Composition:
-    """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict."""
+def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress] = None,
+                    **as_built_effort: int) -> Composition:
+    """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict.
+
+    as_built_effort : ``starts`` / ``grid_trials`` of :func:`worker.as_built.build_as_built`."""
     progress = progress or _noop
     if synthesis.get("status") != "succeeded" or not synthesis.get("dh"):
         raise ValueError("synthesis: composition needs a succeeded synthesis result with a dh table")
@@ -83,7 +86,7 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
     dh = dh_from_rows(synthesis["dh"])
     progress(0.1, "snapping the DH table to the catalog and re-solving")
     ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat,
-                        progress=lambda f, msg: progress(0.1 + 0.6 * f, msg))
+                        progress=lambda f, msg: progress(0.1 + 0.6 * f, msg), **as_built_effort)
     progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
     combos = rank(ab.mapping, cat, ab.theta, base_matrix(spec), spec.link_width, spec.payload_kg)
     best = next((c for c in combos if c.feasible), None)

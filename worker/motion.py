@@ -163,7 +163,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
               joint_names: Optional[Sequence[str]] = None, seed: int = 0,
               continuous: Optional[Sequence[bool]] = None,
               attachments: Sequence[Attachment] = (),
-              self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[dict, str]:
+              self_pairs: Sequence[tuple[int, int]] = (),
+              stop_on_failure: bool = False) -> tuple[dict, str]:
     """Plan and time the motion through the TSLs in order.
 
     dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
@@ -174,7 +175,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
     and its last point is the TSL value plus whole turns.  attachments : extra geometry
     (:func:`module_attachments`) checked against the obstacles; self_pairs : body pairs
-    kept out of contact (:func:`module_self_pairs`).  Returns (the ``planning`` dict of
+    kept out of contact (:func:`module_self_pairs`).  stop_on_failure : segments after a
+    failed one are not planned (their reason says so).  Returns (the ``planning`` dict of
     result.json, the paths.json text).
     """
     dh = np.asarray(dh, dtype=float)
@@ -191,9 +193,14 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     lim = joint_limits_of(spec, n, joint_limits)
     validator = make_validator(spec, dh, attachments, self_pairs)
     cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
-    segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
-                                   continuous=cont),
-                           names, vmax, acceleration_limit) for k in range(len(Q) - 1)]
+    segs: list[dict] = []
+    for k in range(len(Q) - 1):
+        if stop_on_failure and segs and "reason" in segs[-1]:
+            segs.append({"from": k, "to": k + 1, "joint_names": names, "points": [],
+                         "reason": f"not planned: segment {k - 1}->{k} failed"})
+            continue
+        segs.append(_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s,
+                                           seed=seed + k, continuous=cont), names, vmax, acceleration_limit))
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
                 "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", [])}
                for s in segs]
@@ -208,7 +215,8 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
               joint_limits: Optional[np.ndarray] = None,
               joint_names: Optional[Sequence[str]] = None,
               attachments: Sequence[Attachment] = (),
-              self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[dict, str]:
+              self_pairs: Sequence[tuple[int, int]] = (),
+              stop_on_failure: bool = False) -> tuple[dict, str]:
     """The pipeline's "planning" stage: re-solve TSL joint values if needed, then plan.
 
     units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
@@ -234,7 +242,7 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
         progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
     planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
                                 joint_names=joint_names, seed=spec.seed, attachments=attachments,
-                                self_pairs=self_pairs,
+                                self_pairs=self_pairs, stop_on_failure=stop_on_failure,
                                 acceleration_limit=spec.planning.acceleration_limit)
     planning["joint_values"] = Q.tolist()
     planning["tsl_notes"] = notes

@@ -1,7 +1,9 @@
-"""The design pipeline: spec -> synthesis -> modules -> urdf/bom -> planning.
+"""The design pipeline: the DoF search over designs that do the whole job, then the
+H/L selection by energy when asked.
 
-Pure orchestration of the stage modules; no FastAPI, no SQLAlchemy.  The CLI and the
-queue worker both call :func:`run_design`.
+Pure orchestration of the stage modules (:mod:`worker.design_search` checks each
+design: synthesis -> as-built modules -> urdf/bom -> planning); no FastAPI, no
+SQLAlchemy.  The CLI and the queue worker both call :func:`run_design`.
 """
 from __future__ import annotations
 
@@ -13,12 +15,16 @@ from typing import Callable, Optional
 from threadpoolctl import threadpool_limits
 
 from service.spec import TaskSpec
+from worker.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
 
 # progress(stage, fraction in [0, 1] of that stage, message)
 ProgressFn = Callable[[str, float, str], None]
 CancelFn = Callable[[], bool]
 
-STAGES = ("synthesis", "modules", "urdf", "planning")
+#: "search": the DoF search, each design synthesized, built, exported and planned;
+#: "selection": the H/L choice by energy (a re-plan) when asked, else a last report
+STAGES = ("search", "selection")
+SYNTHESIS_SHARE = 0.2  # of the "search" stage: the continuous binary search
 
 
 class Cancelled(Exception):
@@ -48,13 +54,23 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
 
 def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
                 should_cancel: Optional[CancelFn]) -> DesignOutput:
-    """Run every stage on ``spec``; later stages run only on a feasible design.
+    """The paper's binary search for the smallest DoF with a continuous design, then the
+    whole-job search upward from it, then the selection by energy when asked.
 
-    ``status`` is "succeeded" only when the as-built (catalog) arm does the task: when
-    the minimal continuous design cannot be built, larger DoFs are searched
-    (:func:`_buildable_search`); artifacts are still written for the reported design.
+    1. :func:`worker.synthesis.synthesize`: the binary search over ``dof_candidates`` on
+       the continuous relaxation (feasibility there is monotone in the DoF; the whole
+       job's is not: a larger arm is heavier, so torque can fail above and pass below).
+       It gives n0, below which no arm reaches the task (``search``).
+    2. For n = n0, n0 + 1, ... among the candidates: :func:`worker.design_search.search_dof`
+       until a design does the job (``buildable_search``, one entry per DoF).
+    ``status`` is "succeeded" only when every check (reach, clearance, torque, motion)
+    holds for the reported arm as built; otherwise "infeasible", the reason naming the
+    check that failed at each DoF tried and the candidates left untried, with the best
+    attempt's fields and artifacts.  ``time_limit_s`` bounds both phases and the energy
+    re-plan (skipped, and said so, when no time is left).
     """
-    from worker import composition, synthesis
+    from worker import synthesis
+    from worker.collision import build_scene
 
     def report(stage: str) -> Callable[[float, str], None]:
         def f(frac: float, msg: str) -> None:
@@ -64,59 +80,76 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
                 progress(stage, frac, msg)
         return f
 
-    deadline = time.monotonic() + spec.time_limit_s  # synthesis and the buildable search share it
-    syn = synthesis.synthesize(spec, progress=report("synthesis"))
-    result = syn.to_dict()
-    out = DesignOutput(result=result)
-    if result["status"] != "succeeded":
-        return out
-    # the first as-built check is the first fifth of "modules"; a buildable search, when
-    # needed, the rest, so that the stage and the overall progress never go back
-    comp = composition.compose_modules(spec, result, progress=scaled(report("modules"), 0.0, 0.2))
-    if comp.as_built.feasible:
-        report("modules")(1.0, comp.reason)
+    t0 = time.monotonic()
+    deadline = t0 + spec.time_limit_s
+    search = report("search")
+    syn = synthesis.synthesize(spec, progress=scaled(search, 0.0, SYNTHESIS_SHARE)).to_dict()
+    if syn["status"] != "succeeded":
+        syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
+                         "torque": not_proven("no design"), "motion": not_proven("no design")}
+        syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
+        report("selection")(1.0, "infeasible")
+        return DesignOutput(syn)
+    scene = build_scene(spec)
+    ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
+    outcomes: dict[int, DofOutcome] = {}
+    for i, n in enumerate(ladder):
+        if time.monotonic() >= deadline:
+            break
+        within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * i / len(ladder),
+                        SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * (i + 1) / len(ladder))
+        outcomes[n] = search_dof(spec, n, scene, deadline, within)
+        if outcomes[n].feasible:
+            break
+    search(1.0, "search done")
+    untried = list(syn.get("untried_dof", [])) + [n for n in ladder if n not in outcomes and
+                                                   not any(o.feasible for o in outcomes.values())]
+    won = next((o.accepted for o in outcomes.values() if o.feasible), None)
+    if won is not None:
+        out = DesignOutput(won.result, won.artifacts)
+        out.result.update(status="succeeded", reason=(
+            f"{won.dof} DoF: the smallest DoF whose as-built arm does the job (reach, clearance, torque, "
+            f"motion); no continuous design exists below {syn['dof']} (binary search over "
+            f"{spec.dof_candidates})" + (f"; not tried within the time limit of {spec.time_limit_s} s: "
+                                         f"{untried}, so minimality is not proven" if untried else "")))
     else:
-        result, comp = _buildable_search(spec, result, comp, scaled(report("modules"), 0.2, 1.0), deadline)
-        out.result = result
-    by_energy = spec.selection == "energy"
-    _export_and_plan(spec, result, comp, out, report("urdf"),
-                     scaled(report("planning"), 0.0, 0.5 if by_energy else 1.0))
-    if by_energy:
-        _select_by_energy(spec, result, comp, out, scaled(report("planning"), 0.5, 1.0))
+        out = _best_attempt(spec, syn, outcomes, untried)
+    out.result.update(search=syn["search"], seconds=time.monotonic() - t0, untried_dof=untried,
+                      buildable_search=[o.trace() for o in outcomes.values()])
+    if won is not None and spec.selection == "energy":
+        _select_by_energy(spec, out.result, won.comp, out, report("selection"), deadline)
+    report("selection")(1.0, out.result["status"])
     return out
 
 
-def _export_and_plan(spec: TaskSpec, result: dict, comp, out: DesignOutput,
-                     urdf_progress: Callable[[float, str], None],
-                     plan_progress: Callable[[float, str], None]) -> None:
-    """The urdf and planning stages for ``comp``'s exported sequence: result.json's
-    ``as_built``/``modules``/``planning`` fields and every artifact, energies included.
+def _best_attempt(spec: TaskSpec, syn: dict, outcomes: dict[int, DofOutcome],
+                  untried: list[int]) -> DesignOutput:
+    """The infeasible result: the attempt that passed the most checks (the smaller DoF on
+    ties), with its artifacts (exported here when its planning did not run); the
+    continuous design of the synthesis when no design was checked."""
+    from worker import composition
 
-    The planner checks the exported arm's geometry (link boxes, module cylinders, the
-    SRDF's enabled pairs); its joint speeds are the selection's (Heavy speeds on every
-    joint when nothing is selected).  When planning re-solves a TSL's joint values, the
-    SRDF's ``tsl_k`` states are rewritten with the planned ones.
-    """
-    from worker import composition, motion
-    from worker.kinematics import dh_from_rows
-
-    result.update(comp.result_fields())
-    pairs = composition.disabled_pairs(spec, comp)  # one sampling for the SRDF and the planner
-    out.artifacts.update(composition.export_artifacts(spec, comp, progress=urdf_progress, pairs=pairs))
-    built, m = result["as_built"], comp.as_built.mapping
-    result["planning"], out.artifacts["paths.json"] = motion.run_stage(
-        spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
-        attachments=motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width),
-        self_pairs=motion.module_self_pairs(spec, m, comp.exported, comp.catalog, pairs),
-        progress=plan_progress)
-    planned = result["planning"]["joint_values"]
-    if planned != built["joint_values"]:
-        out.artifacts["robot.srdf"] = composition.export_srdf(spec, comp, planned, pairs)
-    composition.add_path_energies(spec, comp, result["modules"], out.artifacts["paths.json"])
+    tried = [c for o in outcomes.values() for c in o.candidates]
+    why = "; ".join(f"dof {n}: {o.reason}" for n, o in outcomes.items())
+    reason = (f"no DoF in {[n for n in spec.dof_candidates if n >= syn['dof']]} gives an arm that does the "
+              f"job as built (none below {syn['dof']} has a continuous design)" + (f"; {why}" if why else ""))
+    if untried:
+        reason += f"; not tried within the time limit of {spec.time_limit_s} s: {untried}"
+    if not tried:
+        syn["checks"] = {"reach": not_proven("the as-built arm was not checked"),
+                         "clearance": not_proven("not checked"), "torque": not_proven("not checked"),
+                         "motion": not_proven("not checked")}
+        syn.update(status="infeasible", reason=reason)
+        return DesignOutput(syn)
+    best = max(tried, key=lambda c: (c.score, -c.dof))
+    if not best.artifacts:
+        best.artifacts = composition.export_artifacts(spec, best.comp)
+    best.result.update(status="infeasible", reason=reason)
+    return DesignOutput(best.result, best.artifacts)
 
 
 def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
-                      progress: Callable[[float, str], None]) -> None:
+                      progress: Callable[[float, str], None], deadline: float = float("inf")) -> None:
     """``spec.selection == "energy"``: select the torque-feasible sequence with the least
     work against gravity along the path planned for the mass-ranked one.  When that is
     another sequence, its URDF/BOM/SRDF are written and it is re-planned (its module
@@ -148,12 +181,16 @@ def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
     new = composition.reselect(spec, comp, pick["variants"], why)
     if pick["variants"] == first:
         mods.update(reason=new.reason, ranking=composition.RANKING["energy"])
+    elif time.monotonic() >= deadline:
+        record["reason"] = (f"{pick['variants']} has the least energy, but the time limit of {spec.time_limit_s} s "
+                            f"left no time to re-plan it; {first} is kept")
+        pick = {"variants": first}
     else:
         progress(0.0, f"re-planning for {pick['variants']} (least energy)")
         kept = copy.deepcopy(result), dict(out.artifacts)
-        _export_and_plan(spec, result, new, out, scaled(progress, 0.0, 0.5), scaled(progress, 0.5, 1.0))
-        if not result["planning"]["ok"]:  # keep the sequence whose motion is planned
-            failed = [s["reason"] for s in result["planning"]["segments"] if not s["ok"]]
+        out.artifacts = export_and_plan(spec, result, new, scaled(progress, 0.0, 0.5), scaled(progress, 0.5, 1.0))
+        failed = [f"{k}: {c['reason']}" for k, c in result["checks"].items() if not c["ok"]]
+        if failed:  # keep the sequence that does the job
             result.clear()
             result.update(kept[0])
             out.artifacts.clear()
@@ -165,71 +202,3 @@ def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
     record["selected"] = pick["variants"]
     result["modules"]["energy_selection"] = record
     progress(1.0, f"selected {pick['variants']} by energy")
-
-
-def scaled(f: Callable[[float, str], None], lo: float, hi: float) -> Callable[[float, str], None]:
-    """A stage reporter whose fraction 0..1 lands in [lo, hi] of ``f``'s."""
-    return lambda frac, msg: f(lo + (hi - lo) * min(max(frac, 0.0), 1.0), msg)
-
-
-def _buildable_search(spec: TaskSpec, result: dict, comp, report: Callable[[float, str], None],
-                      deadline: float):
-    """The smallest DoF above ``result["dof"]`` whose as-built (catalog) arm does the task.
-
-    Snapping the twists to 10/30 deg and the lengths to the catalog removes freedom, so a
-    continuous design that is feasible may have no buildable twin at the same DoF (e.g.
-    full-pose tasks, where the snapped arm is overdetermined).  Binary search over the
-    larger candidates with the predicate "synthesis feasible and as-built feasible".
-    Returns (result dict, composition) of the design to report: the smallest buildable
-    one, else the original with status "infeasible" and the reason.  Every synthesis
-    run gets what is left of ``deadline`` (``time.monotonic()`` seconds).  ``report``
-    (fraction, message) covers the whole search: step s of at most ceil(log2(C + 1))
-    binary-search steps over C candidates is [s, s + 1] of that count, its synthesis the
-    first 80 % of the step and its as-built check the rest.
-    """
-    from worker import composition, synthesis
-
-    first = result["dof"]
-    tried = [{"dof": first, "synthesis_feasible": True, "as_built_feasible": False,
-              "reason": "; ".join(comp.as_built.evaluation["violations"])}]
-    found: dict[int, tuple] = {}
-    larger = [n for n in spec.dof_candidates if n > first]
-    steps = max(1, math.ceil(math.log2(len(larger) + 1)))
-
-    def buildable(n: int) -> bool:
-        step = len(tried) - 1
-        within = scaled(report, step / steps, (step + 1) / steps)
-
-        def labelled(frac: float, msg: str) -> None:
-            within(frac, f"buildable search, dof {n}: {msg}")
-        left = deadline - time.monotonic()
-        if left <= 0:
-            tried.append({"dof": n, "synthesis_feasible": False, "as_built_feasible": False,
-                          "reason": f"time limit of {spec.time_limit_s} s reached"})
-            return False
-        one = spec.model_copy(update={"dof_candidates": [n], "time_limit_s": left})
-        r = synthesis.synthesize(one, progress=scaled(labelled, 0.0, 0.8)).to_dict()
-        ok = r["status"] == "succeeded"
-        c = composition.compose_modules(one, r, progress=scaled(labelled, 0.8, 1.0)) if ok else None
-        built = bool(c is not None and c.as_built.feasible)
-        tried.append({"dof": n, "synthesis_feasible": ok, "as_built_feasible": built,
-                      "reason": r["reason"] if not ok else "; ".join(c.as_built.evaluation["violations"])})
-        result["search"] += r["search"]
-        result["seconds"] += r["seconds"]
-        if built:
-            found[n] = (r, c)
-        return built
-
-    best = synthesis.binary_search_order(larger, buildable)
-    if best is not None:
-        r, c = found[best]
-        r["search"], r["seconds"] = result["search"], result["seconds"]
-        r["reason"] = (f"the {first}-DoF design cannot be built from the catalog (its as-built arm misses "
-                       f"the task); the smallest buildable DoF is {best}")
-        r["buildable_search"] = tried
-        return r, c
-    result["status"] = "infeasible"
-    result["reason"] = (f"the {first}-DoF design meets the task, but no as-built (catalog) arm with DoF in "
-                        f"{[n for n in spec.dof_candidates if n >= first]} does; at dof {first}: {tried[0]['reason']}")
-    result["buildable_search"] = tried
-    return result, comp

@@ -59,7 +59,8 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
     dh : (n, 3) columns a [m], alpha [rad], d [m]; theta : (N, n) [rad].
     Returns a dict with ``tsl_errors`` [{position [m], orientation [rad] or None}],
     ``objective`` (the paper's f), ``min_obstacle_clearance``, ``min_self_clearance``
-    (m, None when nothing is checked), ``feasible`` and ``violations`` (text).
+    (m, None when nothing is checked), ``feasible`` and ``violations`` (text): the
+    ``reach_violations`` (tolerances), then the ``clearance_violations`` (link boxes).
     """
     scene = scene if scene is not None else build_scene(spec)
     dh = np.asarray(dh, dtype=float)
@@ -70,18 +71,21 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
     obst, selfc = exact_clearances(segments(dh, frames), spec.link_width, scene)
     min_o = float(obst.min()) if np.isfinite(obst).any() else None
     min_s = float(selfc.min()) if selfc.size else None
-    viol = []
+    reach, clear = [], []
     for j in range(prob.N):
         if ep[j] > prob.tol_p[j]:
-            viol.append(f"TSL {j}: position error {ep[j]:.4f} m > {prob.tol_p[j]:.4f} m")
+            reach.append(f"TSL {j}: position error {ep[j]:.4f} m > {prob.tol_p[j]:.4f} m")
         if prob.has_ori[j] and eo[j] > prob.tol_o[j]:
-            viol.append(f"TSL {j}: orientation error {eo[j]:.4f} rad > {prob.tol_o[j]:.4f} rad")
+            reach.append(f"TSL {j}: orientation error {eo[j]:.4f} rad > {prob.tol_o[j]:.4f} rad")
     if min_o is not None and min_o < prob.delta:
         j, s, o = np.unravel_index(np.argmin(obst), obst.shape)
-        viol.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene.names[o]} (< delta {prob.delta} m)")
+        clear.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene.names[o]} (< delta {prob.delta} m)")
     if min_s is not None and min_s < prob.delta:
-        viol.append(f"self clearance {min_s:.4f} m < delta {prob.delta} m")
+        clear.append(f"self clearance {min_s:.4f} m < delta {prob.delta} m")
+    viol = reach + clear
     return {
+        "reach_violations": reach,
+        "clearance_violations": clear,
         "tsl_errors": [{"position": float(ep[j]), "orientation": float(eo[j]) if prob.has_ori[j] else None}
                        for j in range(prob.N)],
         "objective": float(np.sqrt(np.sum(ep**2)) + np.sqrt(np.sum(eo**2))),
@@ -179,11 +183,16 @@ class _Solver:
 
 def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
                 progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
-                free: Optional[np.ndarray] = None) -> Attempt:
-    """Multi-start solve for an n-joint arm; stops at the first feasible design.
+                free: Optional[np.ndarray] = None,
+                on_feasible: Optional[Callable[[np.ndarray, dict], Optional[bool]]] = None) -> Attempt:
+    """Multi-start solve for an n-joint arm; stops at the first accepted feasible design.
 
     x_start : optional full design vector (3n + nN,) used as the first start; it also
     provides the values of entries that ``free`` (bool, same shape) holds fixed.
+    on_feasible : called with (x, evaluation) of every continuous-feasible start; True
+    accepts it (the search stops), False rejects it and the starts go on, None rejects
+    it and stops.  Without it the first feasible design is accepted.  ``Attempt.starts``
+    counts the starts run.
     """
     t0 = time.monotonic()
     prob = make_problem(spec, n, scene)
@@ -217,8 +226,11 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
             best_z, best_merit = z, m
         if solver.pose_ok(z):  # only then can the exact check pass
             ev = evaluate_design(spec, *unpack(solver.full(z), n, prob.N), scene)
-            if ev["feasible"]:
+            verdict = True if not ev["feasible"] or on_feasible is None else on_feasible(solver.full(z), ev)
+            if ev["feasible"] and verdict:
                 best_z, feasible_ev = z, ev
+            elif ev["feasible"] and verdict is None:
+                break
         if progress is not None:
             progress((k + 1) / spec.max_starts, f"dof {n}: start {k + 1}/{spec.max_starts}"
                      + (" feasible" if feasible_ev else ""))
@@ -229,7 +241,8 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
                        time.monotonic() - t0)
     x = solver.full(best_z)
     ev = feasible_ev or evaluate_design(spec, *unpack(x, n, prob.N), scene)
-    best = Attempt(n, ev["feasible"], x, ev, "; ".join(ev["violations"]), 0.0, ran)
+    best = Attempt(n, ev["feasible"] and (feasible_ev is not None or on_feasible is None), x, ev,
+                   "; ".join(ev["violations"]) or "no feasible design was accepted", 0.0, ran)
     best.seconds = time.monotonic() - t0
     if not best.feasible:
         best.reason = f"no feasible design in {best.starts} starts; best: {best.reason}"
@@ -274,6 +287,7 @@ class SynthesisResult:
     evaluation: Optional[dict]
     search: list[dict] = field(default_factory=list)
     seconds: float = 0.0
+    untried: list[int] = field(default_factory=list)  # not decided: the time limit came first
 
     def to_dict(self) -> dict:
         d: dict = {"status": self.status, "reason": self.reason, "dof": self.dof,
@@ -289,6 +303,7 @@ class SynthesisResult:
                 d[k] = self.evaluation[k]
         d["search"] = self.search
         d["seconds"] = self.seconds
+        d["untried_dof"] = self.untried
         return d
 
 
@@ -346,16 +361,18 @@ def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult
     secs = time.monotonic() - t0
     if progress is not None:
         progress(1.0, "synthesis done")
+    # monotone: a DoF tried (at least one start) and infeasible decides every smaller one
+    floor = max((a.dof for a in attempts.values() if a.starts and not a.feasible), default=-1)
+    untried = [c for c in cands if c > floor and (best is None or c < best)]
+    note = f"; not tried within the time limit of {spec.time_limit_s} s: {untried}" if untried else ""
     if best is not None:
         a = attempts[best]
-        return SynthesisResult("succeeded", f"smallest feasible DoF among {cands} is {best}",
-                               best, a.x, a.evaluation, trace, secs)
+        found = "found " if untried else ""
+        return SynthesisResult("succeeded", f"smallest feasible DoF {found}among {cands} is {best}{note}",
+                               best, a.x, a.evaluation, trace, secs, untried)
     last = attempts[max(attempts)]
-    timed_out = time.monotonic() > deadline
-    reason = (f"no DoF in {cands} gave a feasible design"
-              + (f" within the time limit of {spec.time_limit_s} s" if timed_out else "")
-              + f"; at dof {last.dof}: {last.reason}")
-    return SynthesisResult("infeasible", reason, None, None, None, trace, secs)
+    reason = f"no DoF in {cands} gave a feasible design; at dof {last.dof}: {last.reason}{note}"
+    return SynthesisResult("infeasible", reason, None, None, None, trace, secs, untried)
 
 
 def refine_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixed: np.ndarray,

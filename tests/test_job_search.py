@@ -1,0 +1,88 @@
+"""A DoF is feasible when an arm *as built* does the whole job: reach, clearance with
+its real parts, torque and motion; every "succeeded" design is re-checked from its files
+apart from the engine (tests/job_reference.py)."""
+import json
+
+import pytest
+
+from service.spec import TaskSpec
+from tests.job_reference import recheck_job
+from tests.witness import FAMILIES, witness_task
+from worker.design_search import CHECKS
+from worker.pipeline import run_design
+
+PAPER = json.load(open("examples/paper_case.json"))
+
+
+def _all_ok(result: dict) -> bool:
+    return set(result["checks"]) == set(CHECKS) and all(c["ok"] for c in result["checks"].values())
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return run_design(TaskSpec.model_validate(PAPER))
+
+
+def test_paper_case_does_the_whole_job(paper, tmp_path):
+    r = paper.result
+    assert r["status"] == "succeeded", r["reason"]
+    assert r["dof"] <= 3 and _all_ok(r), r["checks"]
+    assert r["buildable_search"][-1] == {**r["buildable_search"][-1], "dof": r["dof"], "feasible": True}
+    recheck_job(PAPER, r, paper.artifacts, tmp_path)
+
+
+@pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1)])
+def test_witness_task_gets_at_most_its_dof_and_does_the_job(family, seed, tmp_path):
+    n, N, position_only, boxes = FAMILIES[family]
+    spec, dh, q = witness_task(n, N, seed, position_only, boxes)
+    out = run_design(spec)
+    r = out.result
+    assert r["status"] == "succeeded", r["reason"]
+    assert r["dof"] <= n and _all_ok(r)
+    recheck_job(spec.model_dump(mode="json"), r, out.artifacts, tmp_path)
+
+
+def test_tiny_time_limit_says_what_was_not_tried():
+    r = run_design(TaskSpec.model_validate({**PAPER, "time_limit_s": 0.05})).result
+    assert r["status"] == "infeasible"
+    assert r["untried_dof"] and "not tried within the time limit of 0.05 s" in r["reason"], r["reason"]
+    assert str(r["untried_dof"]) in r["reason"]
+    assert not any(c["ok"] for c in r["checks"].values())
+    assert all(c["reason"].startswith("not proven") or "not tried" in c["reason"] or "time limit" in c["reason"]
+               for c in r["checks"].values()), r["checks"]
+
+
+def test_module_geometry_not_link_boxes_collides():
+    """A table top 3.5 cm under the base frame: no link box comes near it, but every
+    base actuator housing (4.5 cm / 3.75 cm below the frame) sinks into it.  Each
+    design is rejected on clearance naming the module, and the search goes on."""
+    table = {"type": "box", "name": "table", "size": [1.0, 1.0, 0.05], "position": [0.0, 0.0, -0.06]}
+    spec = TaskSpec.model_validate({**PAPER, "obstacles": PAPER["obstacles"] + [table],
+                                    "dof_candidates": [3], "max_starts": 16, "time_limit_s": 240})
+    r = run_design(spec).result
+    assert r["status"] == "infeasible"
+    designs = r["buildable_search"][0]["designs"]
+    clearance = [d["failed"] for d in designs if d["failed"].startswith("clearance")]
+    assert len(clearance) >= 2, designs  # rejected, and the search went on to other designs
+    assert all("base_link actuator" in f and "table" in f and "link segment" not in f for f in clearance)
+    assert not r["as_built"]["violations"]  # the link boxes of the reported attempt clear everything
+    assert not r["checks"]["clearance"]["ok"] and "base_link actuator" in r["checks"]["clearance"]["reason"]
+    assert "clearance" in r["reason"]
+
+
+def test_reach_minimal_design_that_cannot_move():
+    """Two positions on either side of a wall, joints limited to +-1 rad: a 2-DoF arm
+    reaches both but no arm can swing from one side to the other."""
+    wall = {"type": "box", "name": "wall", "size": [2.0, 0.02, 3.5], "position": [1.08, 0.0, 0.25]}
+    spec = TaskSpec.model_validate({
+        "task_locations": [{"position": [0.3, 0.25, 0.3]}, {"position": [0.3, -0.25, 0.3]}],
+        "obstacles": [wall], "dof_candidates": [2, 3], "max_starts": 12, "time_limit_s": 240,
+        "bounds": {"theta": [-1.0, 1.0]}, "planning": {"time_budget_s": 1.0}})
+    r = run_design(spec).result
+    assert r["search"][-1]["dof"] == 2 or any(s["dof"] == 2 and s["feasible"] for s in r["search"])
+    first = r["buildable_search"][0]
+    assert first["dof"] == 2 and not first["feasible"] and first["failed_check"] == "motion", first
+    if r["status"] == "succeeded":  # a larger arm that can move
+        assert r["dof"] > 2 and _all_ok(r)
+    else:
+        assert "motion" in r["reason"] and not r["checks"]["motion"]["ok"]

@@ -1,0 +1,119 @@
+"""Tasks made from buildable, movable witness arms.
+
+A witness arm has every twist on the catalog grid (30 deg port steps where a != 0, 10
+deg slot steps where a = 0, within the alpha bounds) and every length a multiple of
+0.025 m.  Its N task configurations are joined by straight joint-space lines that stay
+clear (obstacles and self, link boxes and module geometry, checked every 1 deg), and the
+engine's own ``compose_modules`` accepts it as built with a torque-feasible sequence.
+The TSLs are its tool poses (or positions) at the configurations; boxes are added that
+clear every configuration on those lines by a wide margin.
+
+The engine builds the witness (this is a task generator); the designs that come back
+are re-checked apart from it (tests/job_reference.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from service.spec import TaskSpec
+from tests.known_arm import chain, rpy
+
+STEP = 0.025  # [m] length grid
+PLACEMENT_MARGIN = 0.03  # [m] extra clearance of the added boxes from the witness motion
+
+
+def _grid_arm(rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n, 3) DH table on the catalog grid: a, d in {0} U [0.075, 0.3] m, twists on the
+    slot (a = 0) or port (a != 0) grid within +-90 deg."""
+    rows = []
+    for i in range(n):
+        a = 0.0 if rng.random() < 0.3 else STEP * rng.integers(3, 13)
+        d = 0.0 if (rng.random() < 0.4 and i > 0) else STEP * rng.integers(3, 13)
+        step = 30 if a else 10
+        alpha = np.radians(step * rng.integers(-90 // step, 90 // step + 1))
+        rows.append((a, alpha, d))
+    return np.array(rows)
+
+
+def _spec(dh, q, position_only: bool, boxes: list, seed: int, margin: float = 0.005) -> TaskSpec:
+    tls = []
+    for qq in q:
+        T = chain(dh, qq)[-1]
+        tls.append({"position": T[:3, 3].tolist(),
+                    "orientation_rpy": None if position_only else rpy(T[:3, :3])})
+    return TaskSpec.model_validate({"name": "witness", "task_locations": tls, "obstacles": boxes,
+                                    "safety_margin": margin, "seed": seed})
+
+
+def _composition(spec: TaskSpec, dh: np.ndarray, q: np.ndarray):
+    from worker import composition
+    from worker.kinematics import dh_to_rows
+    syn = {"status": "succeeded", "dof": len(dh), "dh": dh_to_rows(dh), "joint_values": q.tolist()}
+    return composition.compose_modules(spec, syn)
+
+
+def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
+    """(module attachments, SRDF-enabled body pairs) of the composition's exported arm."""
+    from worker import composition, motion
+    m = comp.as_built.mapping
+    atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
+    pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog, composition.disabled_pairs(spec, comp))
+    return atts, pairs
+
+
+def _motion_ok(spec: TaskSpec, dh: np.ndarray, geometry: tuple[list, list], q: np.ndarray) -> bool:
+    """Every TSL configuration and every 1-deg state of the straight lines between
+    consecutive ones is valid with the as-built arm's whole geometry."""
+    from worker import motion
+    from worker.planning import densify
+    return bool(motion.make_validator(spec, dh, *geometry).check_many(densify(q)).all())
+
+
+def witness_task(n: int, N: int, seed: int, position_only: bool = False, n_boxes: int = 4,
+                 box: float = 0.08, max_tries: int = 400):
+    """(spec, dh (n, 3), q (N, n)) of a task that a buildable, movable n-DoF arm does."""
+    rng = np.random.default_rng([seed, n, N, int(position_only), n_boxes])
+    for _ in range(max_tries):
+        dh = _grid_arm(rng, n)
+        reach = float(np.sum(np.abs(dh[:, [0, 2]])))
+        if not 0.35 <= reach <= 0.9:
+            continue
+        q0 = rng.uniform(-np.pi, np.pi, n)
+        # nearby configurations: the straight lines between them are short enough to clear
+        q = np.clip(q0 + np.cumsum(rng.uniform(-1.0, 1.0, (N, n)), axis=0) * 0.8, -np.pi, np.pi)
+        q[0] = q0
+        tips = np.array([chain(dh, qq)[-1][:3, 3] for qq in q])
+        if np.min([np.linalg.norm(tips[i] - tips[j]) for i in range(N) for j in range(i)]) < 0.08:
+            continue  # distinct TSLs
+        spec = _spec(dh, q, position_only, [], seed)
+        comp = _composition(spec, dh, q)
+        if not (comp.as_built.feasible and comp.selected is not None and np.allclose(comp.as_built.mapping.dh, dh)
+                and np.allclose(comp.as_built.theta, q, atol=1e-6)):
+            continue
+        geometry = _geometry(spec, comp)
+        if not _motion_ok(spec, dh, geometry, q):
+            continue
+        boxes: list[dict] = []
+        for _ in range(60 * n_boxes):
+            if len(boxes) == n_boxes:
+                break
+            c = rng.uniform(-reach, reach, 3)
+            b = {"type": "box", "size": [box] * 3, "position": c.tolist(), "rpy": [0.0, 0.0, 0.0]}
+            if _motion_ok(_spec(dh, q, position_only, [b], seed, margin=0.005 + PLACEMENT_MARGIN), dh, geometry, q):
+                boxes.append(b)
+        if len(boxes) < n_boxes:
+            continue
+        spec = _spec(dh, q, position_only, boxes, seed)
+        comp = _composition(spec, dh, q)
+        if comp.as_built.feasible and comp.selected is not None and _motion_ok(spec, dh, _geometry(spec, comp), q):
+            return spec, dh, q
+    raise RuntimeError(f"no witness arm for n={n}, N={N}, seed={seed}")
+
+
+FAMILIES = {  # name: (n, N, position_only, boxes)
+    "3dof_3poses": (3, 3, False, 4),
+    "4dof_4poses": (4, 4, False, 4),
+    "4dof_5poses": (4, 5, False, 4),
+    "2dof_4positions": (2, 4, True, 4),
+    "3dof_3poses_cluttered": (3, 3, False, 12),
+}
