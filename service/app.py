@@ -13,11 +13,12 @@ from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Respons
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.catalog import default_catalog_dict
-from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, InvalidRequest, NotFound,
+from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
                             install_handlers, responses)
 from service.jobs import Job, JobStatus
-from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, design_item,
-                             design_view, job_view, links)
+from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
+from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, PlanAccepted, PlanView,
+                             design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
@@ -74,6 +75,7 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 designs = APIRouter(tags=["designs"])
 artifacts = APIRouter(tags=["artifacts"])
 jobs = APIRouter(tags=["jobs"])
+revisions = APIRouter(tags=["plans and mappings"])
 ops = APIRouter()
 
 
@@ -94,7 +96,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
     app.state.settings = settings
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     install_handlers(app)
-    for router in (designs, artifacts, jobs, ops):
+    for router in (designs, artifacts, jobs, revisions, ops):
         app.include_router(router)
     return app
 
@@ -208,8 +210,10 @@ def get_paths(design_id: str, store: StoreDep) -> Response:
 
 @jobs.get("/jobs/{job_id}", response_model=JobView, responses=responses(NotFound, InvalidRequest))
 def get_job(job_id: str, store: StoreDep) -> JobView:
-    """Status, stage and progress of a design job."""
-    return job_view(_job_or_404(store, job_id))
+    """Kind, status, stage and progress of a job (design, planning or mapping)."""
+    job = _job_or_404(store, job_id)
+    plan = store.get_plan(job.id, by_job=True) if job.kind == "planning" else None
+    return job_view(job, plan.id if plan else None)
 
 
 @jobs.post("/jobs/{job_id}/cancel", response_model=JobView,
@@ -237,3 +241,71 @@ def get_modules() -> dict[str, Any]:
 def healthz() -> Health:
     """Liveness: answers while the API process serves (touches no database)."""
     return Health(status="ok")
+
+
+# ---- plans and mappings: jobs on a stored design -------------------------------------
+
+
+def _request_error(e: RequestError) -> InvalidRequest:
+    return InvalidRequest(f"the request does not fit the design: {e}", [FieldError(field=f, message=m)
+                                                                         for f, m in e.fields])
+
+
+@revisions.post("/designs/{design_id}/plans", status_code=202, response_model=PlanAccepted,
+                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest))
+def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: SettingsDep) -> PlanAccepted:
+    """Queue a ``planning`` job: the design's as-built arm, unchanged, through new task locations
+    (among the design's obstacles, or the request's): collision-aware IK per TSL, branches that
+    connect, every segment planned, timed and re-checked densely."""
+    d = _design_or_404(store, design_id)
+    if not (d.result or {}).get("as_built"):
+        raise Conflict(f"design {design_id} is {d.job.status.value} and has no as-built arm to plan for")
+    try:
+        plan_spec(d.spec, body)
+    except RequestError as e:
+        raise _request_error(e)
+    p = store.create_plan(design_id, body.model_dump(mode="json"), settings.max_attempts)
+    return PlanAccepted(id=p.id, job_id=p.job.id, design_id=design_id, status=p.job.status,
+                        links=plan_links(p.id, p.job.id, design_id))
+
+
+@revisions.get("/plans/{plan_id}", response_model=PlanView, responses=responses(NotFound, InvalidRequest))
+def get_plan(plan_id: str, store: StoreDep) -> PlanView:
+    """The plan: its job, and once done which TSLs were reached and which segments planned."""
+    p = store.get_plan(plan_id)
+    if p is None:
+        raise NotFound(f"no plan with id {plan_id!r}")
+    return plan_view(p)
+
+
+@revisions.get("/plans/{plan_id}/paths", response_class=Response, responses=_download_doc("application/json"))
+def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
+    """The plan's timed joint-space paths (``paths.json``, shaped like a design's)."""
+    p = store.get_plan(plan_id)
+    if p is None:
+        raise ArtifactNotReady(f"no plan with id {plan_id!r}")
+    content = store.get_plan_paths(plan_id)
+    if content is None:
+        raise ArtifactNotReady(f"plan {plan_id} is {p.job.status.value}; paths.json is stored when its job ends"
+                               if not p.job.status.terminal else f"plan {plan_id} ended {p.job.status.value} "
+                               "without paths.json")
+    return Response(content, media_type="application/json",
+                    headers={"Content-Disposition": f'attachment; filename="{plan_id}-paths.json"'})
+
+
+@revisions.post("/designs/{design_id}/mappings", status_code=202, response_model=Accepted,
+                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest))
+def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settings: SettingsDep) -> Accepted:
+    """Queue a ``mapping`` job: the design's DH table mapped to another catalog's modules, the
+    as-built arm re-checked on the design's task, H/L selected, URDF/SRDF/BOM exported, as a
+    new design (``revision_of`` this one); its result's ``checks`` say which check fails."""
+    d = _design_or_404(store, design_id)
+    if not (d.result or {}).get("dh"):
+        raise Conflict(f"design {design_id} is {d.job.status.value} and has no DH design to re-map")
+    try:
+        spec = mapping_spec(d.spec, d.result["dof"], body)
+    except RequestError as e:
+        raise _request_error(e)
+    rev, _ = store.create_design(spec.model_dump(mode="json"), settings.max_attempts, revision_of=design_id)
+    return Accepted(id=rev.id, job_id=rev.job.id, status=rev.job.status, links=links(rev.id, rev.job.id),
+                    revision_of=design_id)

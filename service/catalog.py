@@ -20,7 +20,11 @@ parallel-port link, a for the perpendicular-port link).  A link module's mass is
 
 A task spec may carry its own catalog (``spec.catalog``): it is deep-merged over the
 default one (objects merge key by key, anything else replaces), then validated, so
-``{"actuators": {"L": {"nominal_torque_nm": 1.0}}}`` is a complete custom catalog.
+``{"actuators": {"L": {"nominal_torque_nm": 1.0}}}`` is a complete custom catalog.  As in
+JSON Merge Patch (RFC 7396) a ``null`` removes the key: ``{"actuators": {"L": null}}`` is
+a catalog without Light modules (every sequence is then all-Heavy).  A catalog needs at
+least one actuator, and each actuator variant its casings, twist-unit mass and link
+masses.
 """
 from __future__ import annotations
 
@@ -191,12 +195,21 @@ class Catalog(_Model):
     tool_flange: ToolFlange
 
     @model_validator(mode="after")
-    def _both_variants(self) -> "Catalog":
-        for what in ("actuators", "casings"):
-            missing = set(VARIANTS) - set(getattr(self, what))
+    def _variants_complete(self) -> "Catalog":
+        if not self.actuators:
+            raise ValueError("actuators: the catalog needs at least one actuator variant (H or L)")
+        have = set(self.actuators)
+        for what, got in (("casings", self.casings), ("twist_unit.mass_kg", self.twist_unit.mass_kg),
+                          *((f"links.{k}.{f}", getattr(getattr(self.links, k), f))
+                            for k in ("parallel", "perpendicular") for f in ("flange_pair_kg", "kg_per_m"))):
+            missing = have - set(got)
             if missing:
-                raise ValueError(f"{what} lacks variant(s) {sorted(missing)}")
+                raise ValueError(f"{what.split('.')[0]}: {what} lacks the actuator variant(s) {sorted(missing)}")
         return self
+
+    def modules_in_series(self, variant: str) -> int:
+        """How many modules of ``variant`` may be in series (epsilon + 1; 0 when not offered)."""
+        return self.actuators[variant].epsilon + 1 if variant in self.actuators else 0
 
     def joint_module_mass(self, variant: str) -> float:
         """Actuator + input casing + twist unit [kg]: the part fixed to the parent body."""
@@ -225,10 +238,13 @@ def default_catalog_dict() -> dict:
 
 
 def deep_merge(base: dict, override: dict) -> dict:
-    """``base`` with ``override`` merged in: dicts merge recursively, other values replace."""
+    """``base`` with ``override`` merged in: dicts merge recursively, ``None`` removes the
+    key (JSON Merge Patch, RFC 7396), other values replace."""
     out = copy.deepcopy(base)
     for k, v in override.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
+        if v is None:
+            out.pop(k, None)
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
             out[k] = deep_merge(out[k], v)
         else:
             out[k] = copy.deepcopy(v)

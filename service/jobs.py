@@ -10,6 +10,8 @@ import enum
 from dataclasses import dataclass, fields
 from typing import Any, Mapping, Optional
 
+JOB_KINDS = ("design", "planning", "mapping")
+
 
 class JobStatus(str, enum.Enum):
     """Where a job is in its life: queued -> running -> one of the terminal states."""
@@ -28,7 +30,12 @@ class JobStatus(str, enum.Enum):
 
 @dataclass(frozen=True)
 class Job:
-    """One job row.  ``lease_token`` fences writes: only its holder may finish the job."""
+    """One job row.  ``lease_token`` fences writes: only its holder may finish the job.
+
+    ``kind`` is one of :data:`JOB_KINDS`: ``design`` (the pipeline on the design's spec),
+    ``mapping`` (re-map the parent's DH design to the revision's catalog; ``design_id``
+    is the revision) or ``planning`` (re-plan the design's arm for a plan's targets).
+    """
 
     id: str
     design_id: str
@@ -46,6 +53,7 @@ class Job:
     lease_expires_at: Optional[float]
     worker_id: Optional[str]
     cancel_requested: bool
+    kind: str = "design"
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> "Job":

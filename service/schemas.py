@@ -7,7 +7,7 @@ from typing import Any, Literal, Optional
 from pydantic import BaseModel, Field
 
 from service.jobs import Job, JobStatus
-from service.store import Design, DesignSummary
+from service.store import Design, DesignSummary, Plan
 
 
 class Links(BaseModel):
@@ -25,11 +25,16 @@ class Accepted(BaseModel):
     job_id: str
     status: JobStatus
     links: Links
+    revision_of: Optional[str] = Field(default=None, description="a mapping's revision: the design it re-maps")
 
 
 class JobView(BaseModel):
     id: str
     design_id: str
+    kind: Literal["design", "planning", "mapping"] = Field(
+        description="design: the pipeline on a spec; mapping: re-map a design to another catalog (design_id is "
+                    "the new revision); planning: re-plan a design's arm for new targets (see plan_id)")
+    plan_id: Optional[str] = Field(default=None, description="the plan a planning job computes")
     status: JobStatus
     stage: Optional[str] = Field(description="synthesis, modules, urdf or planning")
     progress: float = Field(ge=0, le=1)
@@ -61,6 +66,7 @@ class DesignView(BaseModel):
     result: Optional[dict[str, Any]] = Field(description="the result.json document once the job is done")
     artifacts: list[str]
     links: Links
+    revision_of: Optional[str] = Field(default=None, description="the design this revision re-maps (a mapping)")
 
 
 class DesignItem(BaseModel):
@@ -79,6 +85,36 @@ class DesignPage(BaseModel):
     next: Optional[str] = Field(description="the next page, or null on the last page")
 
 
+class PlanLinks(BaseModel):
+    plan: str
+    job: str
+    cancel: str
+    paths: str
+    design: str
+
+
+class PlanAccepted(BaseModel):
+    id: str = Field(description="the plan id")
+    job_id: str
+    design_id: str
+    status: JobStatus
+    links: PlanLinks
+
+
+class PlanView(BaseModel):
+    id: str
+    design_id: str
+    created_at: datetime
+    status: JobStatus
+    job: JobView
+    n_task_locations: int
+    obstacles: Literal["design", "request"] = Field(description="whose obstacles are planned among")
+    result: Optional[dict[str, Any]] = Field(
+        description="once done: status, reason, targets (per TSL: reachable, reason, joint_values), "
+                    "unreachable (indices), planning (segments with reasons and dense checks)")
+    links: PlanLinks
+
+
 class Health(BaseModel):
     status: Literal["ok"]
 
@@ -93,8 +129,20 @@ def links(design_id: str, job_id: str) -> Links:
                  urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths")
 
 
-def job_view(j: Job) -> JobView:
-    return JobView(id=j.id, design_id=j.design_id, status=j.status, stage=j.stage,
+def plan_links(plan_id: str, job_id: str, design_id: str) -> PlanLinks:
+    return PlanLinks(plan=f"/plans/{plan_id}", job=f"/jobs/{job_id}", cancel=f"/jobs/{job_id}/cancel",
+                     paths=f"/plans/{plan_id}/paths", design=f"/designs/{design_id}")
+
+
+def plan_view(p: Plan) -> PlanView:
+    return PlanView(id=p.id, design_id=p.design_id, created_at=timestamp(p.created_at), status=p.job.status,
+                    job=job_view(p.job, p.id), n_task_locations=len(p.request["task_locations"]),
+                    obstacles="design" if p.request.get("obstacles") is None else "request", result=p.result,
+                    links=plan_links(p.id, p.job.id, p.design_id))
+
+
+def job_view(j: Job, plan_id: Optional[str] = None) -> JobView:
+    return JobView(id=j.id, design_id=j.design_id, kind=j.kind, plan_id=plan_id, status=j.status, stage=j.stage,
                    progress=min(max(j.progress, 0.0), 1.0), attempts=j.attempts,
                    max_attempts=j.max_attempts, error=j.error, cancel_requested=j.cancel_requested,
                    created_at=timestamp(j.created_at), started_at=timestamp(j.started_at),
@@ -113,4 +161,4 @@ def design_view(d: Design) -> DesignView:
                           payload_kg=s["payload_kg"], seed=s["seed"])
     return DesignView(id=d.id, name=d.name, created_at=timestamp(d.created_at), status=d.job.status,
                       job=job_view(d.job), spec=summary, result=d.result,
-                      artifacts=list(d.artifacts), links=links(d.id, d.job.id))
+                      artifacts=list(d.artifacts), links=links(d.id, d.job.id), revision_of=d.revision_of)

@@ -24,9 +24,10 @@ from typing import Any, Optional
 
 from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
                         Integer, MetaData, String, Table, Text, bindparam, create_engine, event,
-                        func, insert, select, text, update)
+                        func, insert, inspect, select, text, update)
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.schema import CreateColumn
 
 from service.jobs import Job, JobStatus
 from service.retry import Action, Decision, LeaseExpired, decide
@@ -44,6 +45,7 @@ designs = Table(
     Column("job_id", String(32), nullable=False),
     Column("created_at", Float, nullable=False),
     Column("result", JSON),
+    Column("revision_of", String(32)),  # a mapping's revision: the design it re-maps
 )
 
 jobs = Table(
@@ -64,7 +66,19 @@ jobs = Table(
     Column("lease_expires_at", Float),
     Column("worker_id", String(100)),
     Column("cancel_requested", Boolean, nullable=False, default=False),
+    Column("kind", String(16), nullable=False, default="design", server_default="design"),
     Index("ix_jobs_queue", "status", "not_before", "created_at"),
+)
+
+plans = Table(  # a re-plan of a design's arm for new targets (a job of kind "planning")
+    "plans", metadata,
+    Column("id", String(32), primary_key=True),
+    Column("design_id", String(32), ForeignKey("designs.id"), nullable=False),
+    Column("job_id", String(32), nullable=False, unique=True),
+    Column("request", JSON, nullable=False),
+    Column("created_at", Float, nullable=False),
+    Column("result", JSON),
+    Column("paths", Text),
 )
 
 artifacts = Table(
@@ -104,6 +118,20 @@ class Design:
     result: Optional[dict]
     job: Job
     artifacts: tuple[str, ...]
+    revision_of: Optional[str] = None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A re-plan of design ``design_id``'s arm: the request, its job and, once done, the result."""
+
+    id: str
+    design_id: str
+    request: dict
+    created_at: float
+    result: Optional[dict]
+    has_paths: bool
+    job: Job
 
 
 @dataclass(frozen=True)
@@ -177,6 +205,17 @@ def _wal(cur: Any, tries: int = 100) -> None:
             time.sleep(0.05)
 
 
+def _add_missing_columns(c: Connection) -> None:
+    """Add the columns of ``metadata`` that an existing database lacks (each has a default
+    or is nullable), so a database file made by an older version keeps working."""
+    have = inspect(c)
+    for table in metadata.sorted_tables:
+        present = {col["name"] for col in have.get_columns(table.name)}
+        for col in table.columns:
+            if col.name not in present:
+                c.execute(text(f"ALTER TABLE {table.name} ADD COLUMN {CreateColumn(col).compile(dialect=c.dialect)}"))
+
+
 def host_clock() -> float:
     """This host's clock [s since the epoch]: the queue's clock on SQLite."""
     return time.time()
@@ -198,6 +237,7 @@ class Store:
             if c.dialect.name == "postgresql":  # API and workers may start at once
                 c.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": SCHEMA_LOCK_KEY})
             metadata.create_all(c, checkfirst=True)
+            _add_missing_columns(c)
         return store
 
     def close(self) -> None:
@@ -206,11 +246,13 @@ class Store:
     # ---- the API's side -------------------------------------------------------------
 
     def create_design(self, spec: dict, max_attempts: int,
-                      idempotency_key: Optional[str] = None) -> tuple[Design, bool]:
+                      idempotency_key: Optional[str] = None,
+                      revision_of: Optional[str] = None) -> tuple[Design, bool]:
         """Store a design and queue its job; with a known key, return that design instead.
 
         Returns ``(design, created)``.  The caller compares ``design.spec_hash`` to detect
-        a key reused with a different spec.
+        a key reused with a different spec.  ``revision_of``: the design is a revision of
+        that one, made by a job of kind ``mapping`` (else ``design``).
         """
         if idempotency_key is not None:
             existing = self._design_by_key(idempotency_key)
@@ -222,12 +264,8 @@ class Store:
                 now = self._now(c)
                 c.execute(insert(designs).values(
                     id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec),
-                    idempotency_key=idempotency_key, job_id=job_id, created_at=now))
-                c.execute(insert(jobs).values(
-                    id=job_id, design_id=design_id, status=JobStatus.queued.value, progress=0.0,
-                    attempts=0, max_attempts=max_attempts, created_at=now, not_before=now,
-                    cancel_requested=False))
-                self._event(c, job_id, 0, "submitted", None, None, now)
+                    idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of))
+                self._queue(c, job_id, design_id, max_attempts, "mapping" if revision_of else "design", now)
         except IntegrityError:  # a concurrent request with the same key won the race
             existing = self._design_by_key(idempotency_key) if idempotency_key else None
             if existing is None:
@@ -236,6 +274,43 @@ class Store:
         design = self.get_design(design_id)
         assert design is not None
         return design, True
+
+    def _queue(self, c: Connection, job_id: str, design_id: str, max_attempts: int, kind: str,
+               now: float) -> None:
+        c.execute(insert(jobs).values(
+            id=job_id, design_id=design_id, status=JobStatus.queued.value, progress=0.0, attempts=0,
+            max_attempts=max_attempts, created_at=now, not_before=now, cancel_requested=False, kind=kind))
+        self._event(c, job_id, 0, "submitted", None, kind, now)
+
+    def create_plan(self, design_id: str, request: dict, max_attempts: int) -> Plan:
+        """Store a re-plan request for ``design_id``'s arm and queue its ``planning`` job."""
+        plan_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
+        with self._write.begin() as c:
+            now = self._now(c)
+            c.execute(insert(plans).values(id=plan_id, design_id=design_id, job_id=job_id, request=request,
+                                           created_at=now))
+            self._queue(c, job_id, design_id, max_attempts, "planning", now)
+        plan = self.get_plan(plan_id)
+        assert plan is not None
+        return plan
+
+    def get_plan(self, plan_id: str, by_job: bool = False) -> Optional[Plan]:
+        """A plan by its id (or by its job's id when ``by_job``), with its job."""
+        key = plans.c.job_id if by_job else plans.c.id
+        with self._snapshot.connect() as c:
+            row = c.execute(select(plans.c.id, plans.c.design_id, plans.c.request, plans.c.created_at,
+                                   plans.c.result, plans.c.job_id, plans.c.paths.is_not(None).label("has_paths"))
+                            .where(key == plan_id)).mappings().first()
+            if row is None:
+                return None
+            job = c.execute(_JOB_BY_ID, {"job_id": row["job_id"]}).mappings().one()
+        return Plan(id=row["id"], design_id=row["design_id"], request=row["request"],
+                    created_at=row["created_at"], result=row["result"], has_paths=bool(row["has_paths"]),
+                    job=Job.from_row(job))
+
+    def get_plan_paths(self, plan_id: str) -> Optional[str]:
+        with self.engine.connect() as c:
+            return c.execute(select(plans.c.paths).where(plans.c.id == plan_id)).scalar()
 
     def _design_by_key(self, key: str) -> Optional[Design]:
         with self.engine.connect() as c:
@@ -252,7 +327,7 @@ class Store:
                               .order_by(artifacts.c.name)).scalars().all()
         return Design(id=row["id"], name=row["name"], spec=row["spec"], spec_hash=row["spec_hash"],
                       created_at=row["created_at"], result=row["result"], job=Job.from_row(job),
-                      artifacts=tuple(names))
+                      artifacts=tuple(names), revision_of=row["revision_of"])
 
     def list_designs(self, limit: int, offset: int) -> tuple[list[DesignSummary], int]:
         """A page of designs, newest first (one query; specs are not loaded), and the total."""
@@ -370,6 +445,10 @@ class Store:
                                 progress=1.0, error=result.get("reason") if status is not JobStatus.succeeded else None,
                                 lease_expires_at=None):
                 return False
+            if job.kind == "planning":  # a plan's result; the design is not changed
+                c.execute(update(plans).where(plans.c.job_id == job.id).values(
+                    result=result, paths=files.get("paths.json")))
+                return True
             c.execute(update(designs).where(designs.c.id == job.design_id).values(result=result))
             for name, content in files.items():
                 c.execute(insert(artifacts).values(design_id=job.design_id, name=name, content=content,

@@ -18,6 +18,7 @@ from pydantic import ValidationError
 from service.spec import TaskSpec, format_validation_error
 from worker.cli_input import InputError, read_json
 from worker.ik_command import add_ik_command
+from worker.revise_command import add_revision_commands
 from worker.serve import add_service_commands
 
 EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID = 0, 1, 2
@@ -48,6 +49,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     progress = None if args.quiet else _stderr_progress
     res = run_design(spec, progress=progress)
     (out / "result.json").write_text(json.dumps(res.result, indent=2))
+    (out / "spec.json").write_text(spec.model_dump_json(indent=2))  # for `modsynth plan/remap OUTDIR`
     for name, text in res.artifacts.items():
         (out / name).write_text(text)
     status = res.result["status"]
@@ -66,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true", help="no progress on stderr")
     d.set_defaults(func=cmd_design)
     add_ik_command(sub)
+    add_revision_commands(sub)
     add_service_commands(sub)
     return p
 

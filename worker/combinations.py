@@ -116,6 +116,6 @@ def _order(c: Combination) -> tuple:
 def rank(mapping: Mapping, cat: Catalog, theta: np.ndarray, base: np.ndarray,
          link_width: float, payload_kg: float) -> list[Combination]:
     """Every allowed sequence evaluated at theta (N, n) [rad], in ranking order."""
-    seqs = sequences(mapping.n, cat.actuators["H"].epsilon + 1, cat.actuators["L"].epsilon + 1)
+    seqs = sequences(mapping.n, cat.modules_in_series("H"), cat.modules_in_series("L"))
     combos = [evaluate(mapping, s, cat, theta, base, link_width, payload_kg) for s in seqs]
     return sorted(combos, key=_order)

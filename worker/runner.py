@@ -33,9 +33,9 @@ from typing import Callable, Optional
 from service.jobs import Job
 from service.retry import HandedBack
 from service.settings import Settings
-from service.spec import TaskSpec
 from service.store import Store
-from worker.pipeline import STAGES, Cancelled, DesignOutput, run_design
+from worker.kinds import STAGES, run_kind
+from worker.pipeline import Cancelled, DesignOutput
 
 log = logging.getLogger("modsynth.worker")
 
@@ -55,6 +55,7 @@ class Lease(threading.Thread):
         self.store, self.job, self.settings = store, job, settings
         self.must_stop, self.interrupt = must_stop, interrupt
         self.stage: Optional[str] = None
+        self.stages = STAGES[job.kind]  # the job kind's stages, in order
         self.progress = 0.0
         self.lost = False
         self.cancel_requested = False
@@ -62,8 +63,8 @@ class Lease(threading.Thread):
 
     def report(self, stage: str, frac: float, _msg: str) -> None:
         """The pipeline's progress callback: overall progress in [0, 1] over the stages."""
-        i = STAGES.index(stage) if stage in STAGES else 0
-        self.stage, self.progress = stage, min(max((i + frac) / len(STAGES), 0.0), 1.0)
+        i = self.stages.index(stage) if stage in self.stages else 0
+        self.stage, self.progress = stage, min(max((i + frac) / len(self.stages), 0.0), 1.0)
 
     def run(self) -> None:
         last_ok = time.monotonic()
@@ -139,7 +140,7 @@ class Worker:
                 log.exception("job %s: outcome not recorded; it is re-queued when its lease expires", job.id)
 
     def run_job(self, job: Job) -> None:
-        log.info("worker %s runs job %s (attempt %d)", self.id, job.id, job.attempts)
+        log.info("worker %s runs %s job %s (attempt %d)", self.id, job.kind, job.id, job.attempts)
         lease = Lease(self.store, job, self.settings, lambda: self._must_stop(lease), self._interrupt)
         lease.start()
         try:
@@ -153,17 +154,16 @@ class Worker:
     def _must_stop(self, lease: Lease) -> bool:
         return lease.lost or lease.cancel_requested or self._grace_over()
 
-    def _pipeline(self, spec: TaskSpec, lease: Lease) -> DesignOutput:
+    def _pipeline(self, job: Job, lease: Lease) -> DesignOutput:
         self._interruptible = True
         try:
-            return run_design(spec, progress=lease.report, should_cancel=lambda: self._must_stop(lease))
+            return run_kind(self.store, job, progress=lease.report, should_cancel=lambda: self._must_stop(lease))
         finally:
             self._interruptible = False
 
     def _run(self, job: Job, lease: Lease) -> None:
         try:
-            design = self.store.get_design(job.design_id)
-            out = self._pipeline(TaskSpec.model_validate(design.spec if design else None), lease)
+            out = self._pipeline(job, lease)
             if out.result.get("status") not in ("succeeded", "infeasible"):
                 raise RuntimeError(f"the pipeline returned status {out.result.get('status')!r}")
         except (Cancelled, Interrupted) as e:
