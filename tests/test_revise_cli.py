@@ -31,20 +31,26 @@ def design(tmp_path_factory) -> Path:
     return out
 
 
-def test_plan_reports_the_unreachable_target_and_plans_the_rest(design: Path, tmp_path: Path) -> None:
+def test_plan_reports_unreachable_targets_by_index_and_plans_the_rest(design: Path, tmp_path: Path) -> None:
     spec = TaskSpec.model_validate_json((design / "spec.json").read_text())
     dh = _dh(json.loads((design / "result.json").read_text())["as_built"]["dh"])
-    targets, _ = fk_targets(dh, spec, 2, seed=3)
-    targets.append({"position": [0.0, 0.0, 3.0]})
+    targets, _ = fk_targets(dh, spec, 3, seed=3)
+    targets.append({"position": [0.0, 0.0, 3.0]})  # beyond the arm's reach
+    walled = {"type": "box", "name": "wall", "size": [0.06, 0.06, 0.06], "position": targets[2]["position"]}
+    obstacles = [o.model_dump(mode="json") for o in spec.obstacles] + [walled]  # TSL 2 inside a new box
     (tmp_path / "targets.json").write_text(json.dumps(targets))
-    res = modsynth("plan", str(design), "--targets", str(tmp_path / "targets.json"), "--out", str(tmp_path / "p"))
+    (tmp_path / "obstacles.json").write_text(json.dumps(obstacles))
+    res = modsynth("plan", str(design), "--targets", str(tmp_path / "targets.json"), "--obstacles",
+                   str(tmp_path / "obstacles.json"), "--out", str(tmp_path / "p"))
     assert res.returncode == 1, res.stderr
-    assert "[ik" in res.stderr and "[planning" in res.stderr and "TSL 2 unreachable" in res.stderr
+    assert "[ik" in res.stderr and "[planning" in res.stderr and "TSL 3 unreachable" in res.stderr
     plan = json.loads((tmp_path / "p" / "plan.json").read_text())
-    assert plan["unreachable"] == [2] and "beyond the arm's reach" in plan["targets"][2]["reason"]
-    assert [s["ok"] for s in plan["planning"]["segments"]] == [True, False]
+    assert plan["unreachable"] == [2, 3] and "beyond the arm's reach" in plan["targets"][3]["reason"]
+    assert "collides" in plan["targets"][2]["reason"] and "wall" in plan["targets"][2]["reason"]
+    assert [s["ok"] for s in plan["planning"]["segments"]] == [True, False, False]
     paths = json.loads((tmp_path / "p" / "paths.json").read_text())
-    assert check_plan_paths(paths, plan, targets, dh, spec) > 10
+    with_wall = spec.model_copy(update={"obstacles": spec.obstacles + [type(spec.obstacles[0])(**walled)]})
+    assert check_plan_paths(paths, plan, targets, dh, with_wall) > 10
     base = base_pose(spec)
     for t, q in zip(targets[:2], plan["planning"]["joint_values"][:2]):  # own FK of the reported joint values
         assert np.linalg.norm(dh_chain(dh, np.array(q), base)[-1][:3, 3] - t["position"]) <= spec.position_tolerance

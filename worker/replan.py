@@ -109,8 +109,9 @@ def ik_branches(chain: Chain, validator: StateValidator, position: np.ndarray, r
         if res.position_error > pos_tol or res.orientation_error > ori_tol:
             continue
         if not validator.is_valid(res.q):
-            if len(record["collisions"]) < 3:
-                record["collisions"].append(validator.clearance(res.q).describe(validator.margin))
+            why = validator.clearance(res.q).describe(validator.margin)
+            if len(record["collisions"]) < 3 and why not in record["collisions"]:
+                record["collisions"].append(why)
             continue
         if all(np.max(np.abs(res.q - q)) > DISTINCT_RAD for q in found):
             found.append(res.q)
@@ -118,19 +119,19 @@ def ik_branches(chain: Chain, validator: StateValidator, position: np.ndarray, r
     return found, record
 
 
-def unreachable_reason(distance: float, arm_reach: float, record: dict, pos_tol: float, ori_tol: float,
+def unreachable_reason(distance: float, arm_reach: float, record: dict, pos_tol: float, ori_tol: Optional[float],
                        budget_s: float) -> str:
-    """Why a TSL has no collision-free IK solution, for the user."""
+    """Why a TSL has no collision-free IK solution, for the user (ori_tol None: position only)."""
     if distance > arm_reach + pos_tol:
         return (f"beyond the arm's reach: {distance:.3f} m from the base origin, the arm reaches at most "
                 f"{arm_reach:.3f} m")
     if record["collisions"]:
-        return (f"every IK solution within tolerance collides ({len(record['collisions'])} shown): "
-                + "; ".join(record["collisions"]))
-    ori = record["best_orientation_error"]
-    return (f"no IK solution within the tolerances ({pos_tol * 1e3:.1f} mm, {ori_tol:.4f} rad) in "
-            f"{record['attempts']} IK runs ({budget_s:g} s); best position error "
-            f"{record['best_position_error'] * 1e3:.1f} mm" + (f", orientation error {ori:.4f} rad" if ori else ""))
+        return "every IK solution within tolerance collides: " + "; ".join(record["collisions"])
+    full = ori_tol is not None
+    return (f"no IK solution within the tolerance{'s' if full else ''} ({pos_tol * 1e3:.1f} mm"
+            + (f", {ori_tol:.4f} rad" if full else "") + f") in {record['attempts']} IK runs ({budget_s:g} s); best "
+            f"position error {record['best_position_error'] * 1e3:.1f} mm"
+            + (f", orientation error {record['best_orientation_error']:.4f} rad" if full else ""))
 
 
 def choose_branches(branches: list[list[np.ndarray]]) -> list[Optional[int]]:
@@ -231,7 +232,9 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
         entry = {"index": k, "reachable": bool(found), "branches": len(found), "ik_runs": record["attempts"],
                  "reason": None, "joint_values": None}
         if not found:
-            entry["reason"] = unreachable_reason(distance, arm_reach, record, tg.tol_p[k], tg.tol_o[k], IK_BUDGET_S)
+            full = tg.rotation_or_none(k) is not None
+            entry["reason"] = unreachable_reason(distance, arm_reach, record, tg.tol_p[k],
+                                                 tg.tol_o[k] if full else None, IK_BUDGET_S)
         targets.append(entry)
         report("ik", (k + 1) / N, f"TSL {k}: {len(found)} collision-free IK branches" if found
                else f"TSL {k} unreachable")
