@@ -36,7 +36,8 @@ class JobView(BaseModel):
                     "the new revision); planning: re-plan a design's arm for new targets (see plan_id)")
     plan_id: Optional[str] = Field(default=None, description="the plan a planning job computes")
     status: JobStatus
-    stage: Optional[str] = Field(description="synthesis, modules, urdf or planning")
+    stage: Optional[str] = Field(description="design: synthesis, modules, urdf or planning; mapping: modules, "
+                                             "urdf or planning; planning: ik or planning")
     progress: float = Field(ge=0, le=1)
     attempts: int
     max_attempts: int
