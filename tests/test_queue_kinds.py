@@ -57,10 +57,12 @@ def test_cancel_running_and_queued_jobs_of_the_new_kinds(cluster_factory, tmp_pa
     def cancel(j: dict) -> None:
         t0[j["id"]] = time.monotonic()
         assert c.http.post(f"/jobs/{j['id']}/cancel").json()["cancel_requested"]
-    running = each_once_running(c, [mapping, plan], cancel)
-    assert [j["kind"] for j in running] == ["mapping", "planning"]
+    running = each_once_running(c, [mapping], cancel)
+    # at once, before the worker that stops the running mapping (within a heartbeat) is free
     r = c.http.post(queued["links"]["cancel"]).json()
-    assert r["status"] == "cancelled" and r["attempts"] == 0 and r["kind"] == "mapping"
+    assert r["status"] == "cancelled" and r["attempts"] == 0 and r["kind"] == "mapping", r
+    running += each_once_running(c, [plan], cancel)
+    assert [j["kind"] for j in running] == ["mapping", "planning"]
     done = [c.wait_status(j["id"], DONE, 10) for j in running]
     assert [d["status"] for d in done] == ["cancelled", "cancelled"], done
     assert all(d["finished_at"] and time.monotonic() - t0[d["id"]] < 10 for d in done)
