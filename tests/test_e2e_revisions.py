@@ -98,7 +98,7 @@ def check_heavy_revision(c, rev: dict, parent_id: str, spec: TaskSpec, tmp: Path
     assert rev["revision_of"] == parent_id and result["revision"]["of"] == parent_id
     mods = result["modules"]
     assert set(mods["selected"]) == {"H"} and all(u.startswith("H") for u in mods["units"]), mods["units"]
-    assert all(ch["ok"] for ch in result["checks"]), result["checks"]
+    assert all(ch["ok"] for ch in result["checks"].values()), result["checks"]
     urdf = c.http.get(f"/designs/{rev['id']}/urdf").text
     path = tmp / f"{rev['id']}.urdf"
     path.write_text(urdf)
@@ -169,9 +169,9 @@ def run_revisions(c) -> None:
 
     long = c.http.get(f"/designs/{acc['long']['id']}").json()
     assert long["status"] == "infeasible" and long["revision_of"] == accepted["id"]
-    checks = {ch["check"]: ch for ch in long["result"]["checks"]}
-    assert not checks["as_built"]["ok"] and "position error" in checks["as_built"]["detail"]
-    assert "does not meet the task" in long["result"]["reason"] and "as_built check fails" in long["result"]["reason"]
+    checks = long["result"]["checks"]
+    assert not checks["reach"]["ok"] and "position error" in checks["reach"]["reason"]
+    assert "does not meet the task" in long["result"]["reason"] and "reach check fails" in long["result"]["reason"]
     assert long["job"]["error"] == long["result"]["reason"]
 
 

@@ -67,10 +67,11 @@ def test_remap_to_heavy_only_and_to_a_catalog_that_cannot_build_the_arm(design: 
     assert json.loads((out / "spec.json").read_text())["catalog"] == HEAVY_ONLY
     (tmp_path / "long.json").write_text(json.dumps(LONG_LINKS))
     res = modsynth("remap", str(design), "--catalog", str(tmp_path / "long.json"), "--out", str(tmp_path / "r"))
-    assert res.returncode == 1 and "does not meet the task: the as_built check fails" in res.stderr, res.stderr
+    assert res.returncode == 1 and "does not meet the task: the reach check fails" in res.stderr, res.stderr
     long = json.loads((tmp_path / "r" / "result.json").read_text())
     assert long["as_built"]["violations"]
-    assert long["checks"][0] == {"check": "as_built", "ok": False, "detail": "; ".join(long["as_built"]["violations"])}
+    assert not long["checks"]["reach"]["ok"]
+    assert long["checks"]["reach"]["reason"] in "; ".join(long["as_built"]["violations"])
 
 
 @pytest.mark.parametrize("args, message", [

@@ -76,13 +76,13 @@ def _merit(ev: dict) -> tuple:
 
 def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
                    scene: Scene | None = None, progress=None, starts: int = AS_BUILT_STARTS,
-                   grid_trials: int = MAX_GRID_TRIALS) -> AsBuilt:
+                   grid_trials: int = MAX_GRID_TRIALS, last_resort: bool = True) -> AsBuilt:
     """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check.
 
     progress : optional ``f(fraction, message)``, called after every attempt.
     starts : multi-starts of the step-1 and step-3 re-solves; grid_trials : at most this
-    many step-2 grid tables (the whole-job search, which checks several continuous
-    designs per DoF, spends less on each).
+    many step-3 grid tables; last_resort : run step 4 (the whole-job search, which
+    checks several continuous designs per DoF, spends less on each).
     """
     def report(attempts: list[dict]) -> None:
         if progress is not None:
@@ -125,6 +125,8 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
             best = AsBuilt(m2, th2, ev2, attempts)
         if ev2["feasible"]:
             return best
+    if not last_resort:
+        return best
     dh3, th3 = _sequential_rounding(one_start, np.asarray(ref["dh"]), np.asarray(ref["joint_values"]), fixed,
                                     cat, scene)
     m3 = map_dh(dh3, cat, spec.bounds)

@@ -35,7 +35,7 @@ Progress = Callable[[float, str], None]
 CHECKS = ("reach", "clearance", "torque", "motion")
 MAX_DESIGNS = 8  # continuous designs checked for buildability per DoF
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
-GRID_TRIALS = 8  # grid tables of re-optimized lengths tried per design
+GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step 4)
 
 
 def scaled(f: Progress, lo: float, hi: float) -> Progress:
@@ -85,15 +85,19 @@ class Candidate:
         return f"{k}: {self.checks[k]['reason']}" if k else ""
 
 
-def check_design(spec: TaskSpec, syn: dict, deadline: float, progress: Progress) -> Candidate:
+def check_design(spec: TaskSpec, syn: dict, deadline: float, progress: Progress,
+                 thorough: bool = False) -> Candidate:
     """Build the continuous design ``syn`` (a succeeded synthesis result dict) from the
     catalog, plan it and run the four checks.  Planning runs only for a design that
     reaches, clears at its as-built joint values or can be re-solved, and has a
-    torque-feasible sequence; it stops at the first failed segment."""
+    torque-feasible sequence.  In the search (``thorough`` False) the as-built step
+    spends less (:data:`AS_BUILT_STARTS`, :data:`GRID_TRIALS`) and planning stops at the
+    first failed segment; ``thorough`` gives one design the whole as-built search and
+    plans every segment."""
     from worker import composition
 
-    comp = composition.compose_modules(spec, syn, progress=scaled(progress, 0.0, 0.4),
-                                       starts=AS_BUILT_STARTS, grid_trials=GRID_TRIALS)
+    effort = {} if thorough else {"starts": AS_BUILT_STARTS, "grid_trials": GRID_TRIALS, "last_resort": False}
+    comp = composition.compose_modules(spec, syn, progress=scaled(progress, 0.0, 0.4), **effort)
     result = dict(syn)
     result.update(comp.result_fields())
     cand = Candidate(syn["dof"], result, comp)
@@ -117,7 +121,7 @@ def check_design(spec: TaskSpec, syn: dict, deadline: float, progress: Progress)
     segments = max(1, len(spec.task_locations) - 1)
     budget = min(spec.planning.time_budget_s, max(0.2, left / segments))
     out = export_and_plan(spec, result, comp, scaled(progress, 0.4, 0.5), scaled(progress, 0.5, 1.0),
-                          time_budget_s=budget, stop_on_failure=True)
+                          time_budget_s=budget, stop_on_failure=not thorough)
     cand.artifacts = out
     return cand
 

@@ -8,21 +8,21 @@ design's own task, the H/L sequences are ranked by static torque and one is sele
 motion between the TSLs is planned (the pipeline's urdf and planning stages).  The
 outcome is a new design revision (``revision_of`` the first).
 
-``checks`` lists, in order, what the catalog's arm must pass, each ``{check, ok,
-detail}``: ``as_built`` (every TSL within tolerance, clearances >= delta, after snapping
-and re-optimizing the lengths on the catalog's grid), ``torques`` (an H/L sequence
-within the nominal torques at every TSL) and ``planning`` (every segment planned).  The
-revision is "succeeded" only when all pass; otherwise "infeasible", and ``reason`` says
-that the catalog does not meet the task and which check fails.  When the as-built arm
-misses the task, its URDF, SRDF and BOM are still written (for inspection) and the
-motion is not planned.
+``checks`` are the design search's four (:mod:`worker.design_search`: reach,
+clearance, torque, motion, each ``{ok, reason}``) on the catalog's as-built arm, from
+one thorough as-built search.  The revision is "succeeded" only when all pass;
+otherwise "infeasible", and ``reason`` says that the catalog does not meet the task and
+which check fails.  When the as-built arm misses the task, its URDF, SRDF and BOM are
+still written (for inspection) and the motion is not planned.
 """
 from __future__ import annotations
 
+import time
 from typing import Callable, Optional
 
 from service.spec import TaskSpec
 from worker import composition, pipeline
+from worker.design_search import check_design
 
 STAGES = ("modules", "urdf", "planning")
 #: the fields of the design's synthesis that the revision keeps
@@ -45,36 +45,23 @@ def remap(spec: TaskSpec, design_result: dict, revision_of: Optional[str] = None
     if not design_result.get("dh") or not design_result.get("joint_values"):
         raise ValueError("result: the design has no DH table to re-map (its synthesis did not succeed)")
     synthesis = {k: design_result[k] for k in SYNTHESIS_FIELDS if k in design_result}
-    comp = composition.compose_modules(spec, {**synthesis, "status": "succeeded"},
-                                       progress=_stage(progress, "modules"))
-    result = {"status": "succeeded", "reason": "", **synthesis}
-    out = pipeline.DesignOutput(result=result)
-    ab = comp.as_built
-    checks = [{"check": "as_built", "ok": ab.feasible,
-               "detail": "every TSL within tolerance and every clearance >= the safety margin" if ab.feasible
-               else "; ".join(ab.evaluation["violations"])},
-              {"check": "torques", "ok": comp.selected is not None, "detail": comp.reason}]
-    if ab.feasible:
-        pipeline._export_and_plan(spec, result, comp, out, _stage(progress, "urdf"), _stage(progress, "planning"))
-        if spec.selection == "energy":
-            pipeline._select_by_energy(spec, result, comp, out, _stage(progress, "planning"))
-        failed = [f"segment {s['from']} -> {s['to']}: {s['reason']}" for s in result["planning"]["segments"]
-                  if not s["ok"]]
-        checks.append({"check": "planning", "ok": not failed,
-                       "detail": "; ".join(failed) or f"all {len(result['planning']['segments'])} segments planned"})
-    else:
-        result.update(comp.result_fields())
-        out.artifacts.update(composition.export_artifacts(spec, comp, progress=_stage(progress, "urdf")))
-        checks.append({"check": "planning", "ok": False, "detail": "not run: the as-built arm misses the task"})
-    name = comp.catalog.name or "the custom catalog"
-    failing = [c for c in checks if not c["ok"]]
-    if failing:
-        first = failing[0]
+    deadline = time.monotonic() + spec.time_limit_s
+    stage = _stage(progress, "modules")
+    cand = check_design(spec, {**synthesis, "status": "succeeded"}, deadline, stage, thorough=True)
+    result = {**cand.result, "status": "succeeded", "reason": ""}
+    out = pipeline.DesignOutput(result=result, artifacts=cand.artifacts or
+                                composition.export_artifacts(spec, cand.comp, progress=_stage(progress, "urdf")))
+    if cand.ok and spec.selection == "energy":
+        pipeline._select_by_energy(spec, result, cand.comp, out, _stage(progress, "planning"), deadline)
+    name = cand.comp.catalog.name or "the custom catalog"
+    failed = cand.failed_check()
+    if failed:
         result["status"] = "infeasible"
-        result["reason"] = (f"{name} does not meet the task: the {first['check']} check fails: {first['detail']}")
+        result["reason"] = (f"{name} does not meet the task: the {failed} check fails: "
+                            f"{result['checks'][failed]['reason']}")
     else:
-        result["reason"] = (f"{name} realizes the design as {'-'.join(result['modules']['units'])} and meets the "
-                            f"task (as-built arm, torques and planning checked)")
-    result["checks"] = checks
-    result["revision"] = {"of": revision_of, "kind": "mapping", "catalog": comp.catalog.name}
+        result["reason"] = (f"{name} realizes the design as {'-'.join(result['modules']['units'])} and does "
+                            f"the job (reach, clearance, torque and motion checked)")
+    result["revision"] = {"of": revision_of, "kind": "mapping", "catalog": cand.comp.catalog.name}
+    _stage(progress, "planning")(1.0, result["status"])
     return out
