@@ -4,8 +4,12 @@ For each design: 1,000 random reachable full-pose targets (FK of joint values dr
 uniformly in the limits, seeded), both solvers seeded with the same joint values
 (mid-limits), both answers verified by an independent FK (yourdfpy on the same URDF).
 Prints the solve rate and the median time of each, at two budgets (TRAC-IK's default
-5 ms and modsynth's default 50 ms) for both solvers, and the time ratio and solve-rate
-difference against TRAC-IK at the same budget.
+5 ms and modsynth's default 50 ms): TRAC-IK through its Python wrapper (``trac_ik.TracIK``),
+modsynth's ``solve_ik`` as the callers use it (full pose: TRAC-IK on the chain, see
+worker/ik.py) and modsynth's own numpy solvers (``strategies=("dls", "sqp")``, which
+serve position-only targets), with the time ratio and solve-rate difference against
+TRAC-IK at the same budget, and the acceptance check (at the first budget: rate >=
+TRAC-IK's and median time <= 1.2x TRAC-IK's).
 
 The URDF is the project's own export (worker/urdf_export.py): each DH table is mapped
 to catalog modules (lengths and twists snapped), given bodies, and written as the
@@ -30,7 +34,7 @@ import yourdfpy  # noqa: E402
 from trac_ik import TracIK  # noqa: E402
 
 from service.catalog import load_catalog  # noqa: E402
-from worker.ik import Chain, solve_ik  # noqa: E402
+from worker.ik import STRATEGIES, Chain, solve_ik  # noqa: E402
 from worker.mass_model import build_bodies  # noqa: E402
 from worker.module_mapping import map_dh  # noqa: E402
 from worker.urdf_export import urdf_xml  # noqa: E402
@@ -82,32 +86,38 @@ def run_design(name: str, dh: np.ndarray, targets: int, budget: float, mine_budg
         return bool(in_lim and np.linalg.norm(Ts[:3, 3] - T[:3, 3]) <= POS_TOL * np.sqrt(3)
                     and _rot_err(Ts[:3, :3], T[:3, :3]) <= ROT_TOL * np.sqrt(3))
 
-    rows = []
-    solvers = []  # each budget: TRAC-IK, then modsynth with the same budget
+    solvers = []  # each budget: TRAC-IK, then modsynth (as called, and its own solvers) with the same budget
     for b in (budget, mine_budget):
-        ik_rng = np.random.default_rng(7)
         solvers.append((f"TRAC-IK ({b * 1e3:g} ms)", lambda T, t=trac[b]: t.ik(T[:3, 3], T[:3, :3], seed)))
-        solvers.append((f"modsynth ({b * 1e3:g} ms)", lambda T, b=b, r=ik_rng: _mine(chain, T, seed, b, r)))
-    for label, solve in solvers:
-        times, ok = [], 0
-        for T in poses:
+        for tag, strat in (("modsynth", None), ("modsynth own", STRATEGIES)):
+            solvers.append((f"{tag} ({b * 1e3:g} ms)", lambda T, b=b, r=np.random.default_rng(7), s=strat:
+                            _mine(chain, T, seed, b, r, s)))
+    times, ok = np.zeros((len(solvers), targets)), np.zeros(len(solvers))
+    for k, T in enumerate(poses):  # interleaved, so a change of machine load hits every solver alike
+        for j, (label, solve) in enumerate(solvers):
             t0 = time.perf_counter()
             q = solve(T)
-            times.append(time.perf_counter() - t0)
-            ok += verified(q, T)
-        rows.append((label, ok / targets, float(np.median(times))))
+            times[j, k] = time.perf_counter() - t0
+            ok[j] += verified(q, T)
+    rows = [(label, ok[j] / targets, float(np.median(times[j]))) for j, (label, _) in enumerate(solvers)]
     print(f"\n{name}: {targets} random reachable full-pose targets, seed = mid-limits, "
           f"answers verified by yourdfpy FK (<= {POS_TOL * np.sqrt(3):.2g} m, {ROT_TOL * np.sqrt(3):.2g} rad)")
     print(f"  {'solver':22s} {'solve rate':>10s} {'median time':>12s} {'time ratio':>11s} {'rate - TRAC-IK':>15s}")
     for k, (label, rate, med) in enumerate(rows):  # ratios against TRAC-IK at the same budget
-        ref = rows[k - k % 2]
+        ref = rows[k - k % 3]
         print(f"  {label:22s} {100 * rate:9.1f}% {med * 1e3:10.3f} ms {med / ref[2]:10.2f}x "
               f"{100 * (rate - ref[1]):+14.1f}%")
+    (_, r_rate, r_med), (_, m_rate, m_med) = rows[0], rows[1]
+    met = m_rate >= r_rate and m_med <= 1.2 * r_med
+    print(f"  acceptance at {budget * 1e3:g} ms: rate {100 * m_rate:.1f}% >= {100 * r_rate:.1f}% and median "
+          f"{m_med * 1e3:.3f} ms <= 1.2 x {r_med * 1e3:.3f} ms: {'met' if met else 'NOT met'}")
 
 
-def _mine(chain: Chain, T: np.ndarray, seed: np.ndarray, budget: float, rng) -> np.ndarray | None:
-    res = solve_ik(chain, T[:3, 3], T[:3, :3], seed_q=seed, position_tolerance=POS_TOL,
-                   orientation_tolerance=ROT_TOL, time_budget_s=budget, rng=rng)
+def _mine(chain: Chain, T: np.ndarray, seed: np.ndarray, budget: float, rng, strategies) -> np.ndarray | None:
+    # solve_ik's tolerances are norms: the verification's (TRAC-IK's epsilon per component)
+    res = solve_ik(chain, T[:3, 3], T[:3, :3], seed_q=seed, position_tolerance=POS_TOL * np.sqrt(3),
+                   orientation_tolerance=ROT_TOL * np.sqrt(3), time_budget_s=budget, rng=rng,
+                   strategies=strategies)
     return res.q if res.success else None
 
 

@@ -9,7 +9,10 @@ Arm: the paper's Table 2 arm (TSL 2's joint values re-solved by IK, the paper's 
   per call as OMPL calls it, and batched);
 * the floor: one FCL broadphase collide of the same geometry (all link boxes against
   all obstacles, transforms fixed) in a tight loop, and one box-box fcl.collide;
-* the ratio of a state check's time to the floor;
+* the ratio of a state check's time to the floor, timed in back-to-back rounds (the
+  median of the per-round ratios, so a change of machine load cancels);
+* the python-fcl reference validator's time beside the default (compiled) one, and
+  their agreement on the random states;
 * the same for the as-built arm's full geometry, as the pipeline plans it (snapped DH,
   link boxes + joint-module cylinders against the obstacles, and the SRDF's enabled body
   pairs kept out of contact).
@@ -36,7 +39,10 @@ from worker.composition import compose_modules, disabled_pairs  # noqa: E402
 from worker.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
 from worker.motion import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
                            resolve_joint_values)
+from worker.collision import build_scene  # noqa: E402
 from worker.planning import plan  # noqa: E402
+from worker.task import base_matrix  # noqa: E402
+from worker.validity import StateValidator  # noqa: E402
 
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
 TABLE2_Q = np.array([[2.6063, 2.1362, 1.7242], [2.336, 2.8469, 2.0784], [1.4483, 0.2030, 0.6573]])
@@ -78,22 +84,47 @@ def bench_plans(spec, dh, Q, rounds: int) -> None:
           f"({1e6 * dt / checks:.1f} us per check incl. OMPL)")
 
 
-def bench_checks(v) -> float:
+def bench_checks(v, ref) -> None:
+    """Validator alone (the default, compiled path ``v``, and the python-fcl reference
+    ``ref``) on random states, and their agreement on them."""
     rng = np.random.default_rng(0)
     states = rng.uniform(-np.pi, np.pi, (4000, len(v.dh)))
-    it = iter(range(10**9))
-    one = _rate(lambda: v.is_valid(states[next(it) % len(states)]))
-    t0 = time.perf_counter()
-    valid = v.check_many(states)
-    batch = len(states) / (time.perf_counter() - t0)
-    print(f"validator alone: {one:,.0f} checks/s one at a time ({1e6 / one:.1f} us), "
-          f"{batch:,.0f} checks/s batched ({1e6 / batch:.1f} us); {100 * valid.mean():.0f}% of random states valid")
-    return one
+    for label, val in (("validator (compiled)", v), ("validator (python-fcl)", ref)):
+        it = iter(range(10**9))
+        one = _rate(lambda: val.is_valid(states[next(it) % len(states)]))
+        t0 = time.perf_counter()
+        valid = val.check_many(states)
+        batch = len(states) / (time.perf_counter() - t0)
+        print(f"{label}: {one:,.0f} checks/s one at a time ({1e6 / one:.1f} us), "
+              f"{batch:,.0f} checks/s batched ({1e6 / batch:.1f} us); {100 * valid.mean():.0f}% of random states valid")
+    same = int((v.check_many(states) == ref.check_many(states)).sum())
+    print(f"agreement: {same}/{len(states)} random states judged alike by both")
 
 
-def bench_floor(v, q) -> float:
+def paired_ratio(v, floor, rounds: int = 40, chunk: int = 100) -> None:
+    """Median over rounds of (time of ``chunk`` state checks) / (time of ``chunk`` raw
+    collides), the two timed back to back in each round so load changes cancel."""
+    rng = np.random.default_rng(1)
+    states = rng.uniform(-np.pi, np.pi, (rounds * chunk, len(v.dh)))
+    ratios, tc, tf = [], [], []
+    for r in range(rounds):
+        t0 = time.perf_counter()
+        for q in states[r * chunk:(r + 1) * chunk]:
+            v.is_valid(q)
+        t1 = time.perf_counter()
+        for _ in range(chunk):
+            floor()
+        t2 = time.perf_counter()
+        ratios.append((t1 - t0) / (t2 - t1))
+        tc.append((t1 - t0) / chunk)
+        tf.append((t2 - t1) / chunk)
+    print(f"ratio: one state check (one at a time, random states) costs {np.median(ratios):.2f}x one raw broadphase "
+          f"collide (median of {rounds} paired rounds: {1e6 * np.median(tc):.1f} us vs {1e6 * np.median(tf):.1f} us)")
+
+
+def bench_floor(v, q):
     """Raw FCL: the same boxes (and attachments) and obstacles, transforms fixed, collide
-    in a tight loop."""
+    in a tight loop.  Returns the collide as a callable."""
     rot, cen = v.pose_one(q)
     boxes = [fcl.CollisionObject(fcl.Box(v.width, v.width, float(v.length[s])), fcl.Transform(rot[s], cen[s]))
              for s in v.solid]
@@ -114,7 +145,7 @@ def bench_floor(v, q) -> float:
     pair = _rate(lambda: fcl.collide(boxes[-1], v.scene.fcl_objects[0], req))
     print(f"floor: one broadphase collide of {len(boxes)} boxes/cylinders vs {len(v.scene.fcl_objects)} obstacles: "
           f"{floor:,.0f}/s ({1e6 / floor:.1f} us); one box-box fcl.collide: {pair:,.0f}/s ({1e6 / pair:.1f} us)")
-    return floor
+    return manager_collide
 
 
 def main() -> None:
@@ -132,9 +163,8 @@ def main() -> None:
     print(f"paper case, {label} ({len(dh)} DoF), TSL joint values: {notes}")
     bench_plans(spec, dh, Q, args.rounds)
     v = make_validator(spec, dh)
-    one = bench_checks(v)
-    floor = bench_floor(v, Q[0])
-    print(f"ratio: one state check (one at a time) costs {floor / one:.1f}x one raw broadphase collide")
+    bench_checks(v, _reference(spec, dh))
+    paired_ratio(v, bench_floor(v, Q[0]))
     if not args.result:
         bench_as_built(spec)
 
@@ -149,9 +179,15 @@ def bench_as_built(spec) -> None:
     v = make_validator(spec, m.dh, atts, pairs)
     print(f"\nas-built {comp.exported} arm: link boxes + {len(atts)} module cylinders vs obstacles, "
           f"{len(pairs)} SRDF body pairs ({len(v.module_pairs)} part pairs) kept out of contact")
-    one = bench_checks(v)
-    floor = bench_floor(v, comp.as_built.theta[0])
-    print(f"ratio: one state check (one at a time) costs {floor / one:.1f}x one raw broadphase collide")
+    bench_checks(v, _reference(spec, m.dh, atts, pairs))
+    paired_ratio(v, bench_floor(v, comp.as_built.theta[0]))
+
+
+def _reference(spec, dh, attachments=(), pairs=()) -> StateValidator:
+    """The python-fcl validator (the reference) of the same arm and geometry."""
+    scene = build_scene(spec)
+    return StateValidator(dh, base_matrix(spec), spec.link_width, scene, spec.safety_margin, scene.names,
+                          attachments, pairs, backend="fcl")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import pytest
 import yourdfpy
 
 from tests.planning_reference import dh_frames
-from worker.ik import Chain, solve_ik
+from worker.ik import Chain, solve_ik, tracik_available, tracik_urdf
 
 DH6 = np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],
                 [0.0, -np.pi / 2, 0.3], [0.0, np.pi / 2, 0.0], [0.0, 0.0, 0.1]])
@@ -127,3 +127,48 @@ def test_bad_input_names_the_field():
         solve_ik(chain, np.zeros(3), strategies=["newton"])
     with pytest.raises(ValueError, match="limits"):
         Chain.from_dh(TABLE2_DH, np.zeros((2, 2)))
+
+
+def test_tracik_urdf_is_the_chain(tmp_path):
+    """The URDF handed to TRAC-IK has the chain's FK (yourdfpy) and limits (continuous
+    where the range is a whole turn)."""
+    lim = np.tile([-np.pi, np.pi], (6, 1))
+    lim[1], lim[4] = [-2.0, 1.5], [-1.0, 2.5]
+    chain = Chain.from_dh(DH6, lim)
+    path = tmp_path / "chain.urdf"
+    path.write_text(tracik_urdf(chain))
+    robot = yourdfpy.URDF.load(str(path))
+    kinds = [robot.joint_map[f"j{i + 1}"].type for i in range(6)]
+    assert kinds == ["continuous", "revolute", "continuous", "continuous", "revolute", "continuous"]
+    for q in np.random.default_rng(3).uniform(-2, 1.5, (20, 6)):
+        robot.update_cfg({f"j{i + 1}": v for i, v in enumerate(q)})
+        np.testing.assert_allclose(robot.get_transform("tip", "base"), chain.fk(q), atol=1e-12)
+
+
+@pytest.mark.skipif(not tracik_available(), reason="pytracik not installed")
+def test_full_pose_goes_to_tracik_within_limits_and_moved_base():
+    """Full poses take TRAC-IK; answers are checked by an independent FK, within the
+    limits (a bounded joint and full-turn joints wrapped into theirs), base pose applied."""
+    lim = np.tile([-np.pi, np.pi], (6, 1))
+    lim[1] = [-1.5, 1.5]
+    base = np.eye(4)
+    base[:3, 3] = [0.1, -0.2, 0.3]
+    base[:3, :3] = _pose(np.array([[0.0, 0.7, 0.0]]), np.array([0.4]))[:3, :3]
+    chain = Chain.from_dh(DH6, lim, base)
+    rng = np.random.default_rng(5)
+    solved = 0
+    for q_true in rng.uniform(lim[:, 0], lim[:, 1], (40, 6)):
+        T = dh_frames(DH6, q_true, base)[-1]
+        res = solve_ik(chain, T[:3, 3], T[:3, :3], rng=rng, time_budget_s=0.05)
+        assert res.strategy == "tracik"
+        if res.success:
+            solved += 1
+            Ts = dh_frames(DH6, res.q, base)[-1]
+            assert np.linalg.norm(Ts[:3, 3] - T[:3, 3]) <= 1e-5
+            assert _rot_err(Ts[:3, :3], T[:3, :3]) <= 1e-4
+            assert np.all(res.q >= chain.lower) and np.all(res.q <= chain.upper)
+    assert solved >= 39
+    res = solve_ik(chain, np.array([0.3, 0.1, 0.5]), rng=rng)  # position only: the own solvers
+    assert res.strategy in ("dls", "sqp")
+    with pytest.raises(ValueError, match="tracik"):
+        solve_ik(chain, np.zeros(3), strategies=["tracik"])

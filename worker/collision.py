@@ -42,6 +42,8 @@ class Scene:
     meshes: list = field(default_factory=list)
     fcl_objects: list = field(default_factory=list)
     names: list = field(default_factory=list)
+    shapes: list = field(default_factory=list)  # per obstacle ("box", size) or ("mesh", (vertices, faces))
+    poses: list = field(default_factory=list)  # per obstacle (4, 4) world pose
 
     @property
     def count(self) -> int:
@@ -50,7 +52,7 @@ class Scene:
 
 def build_scene(spec: TaskSpec) -> Scene:
     """Prepare the spec's obstacles (world frame) for distance queries."""
-    Rs, cs, hs, meshes, objs, names = [], [], [], [], [], []
+    Rs, cs, hs, meshes, objs, names, shapes, poses = [], [], [], [], [], [], [], []
     for k, ob in enumerate(spec.obstacles):
         T = pose_matrix(ob.position, ob.rpy)
         tf = fcl.Transform(T[:3, :3], T[:3, 3])
@@ -68,6 +70,8 @@ def build_scene(spec: TaskSpec) -> Scene:
             meshes.append(obj)
             objs.append(obj)
         names.append(ob.name or f"obstacle {k}")
+        shapes.append(("box", tuple(ob.size)) if isinstance(ob, BoxObstacle) else ("mesh", (ob.vertices, ob.faces)))
+        poses.append(T)
     return Scene(
         box_R=np.array(Rs).reshape(-1, 3, 3),
         box_c=np.array(cs).reshape(-1, 3),
@@ -75,6 +79,8 @@ def build_scene(spec: TaskSpec) -> Scene:
         meshes=meshes,
         fcl_objects=objs,
         names=names,
+        shapes=shapes,
+        poses=poses,
     )
 
 

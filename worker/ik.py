@@ -1,12 +1,20 @@
 """Joint-limited numerical inverse kinematics of a serial revolute chain.
 
-TRAC-IK's recipe in pure numpy/scipy: two solvers, restarts from random seeds inside
-the joint limits, a wall-time budget, and the first answer within tolerance wins.
+Full-pose targets go to TRAC-IK itself (``pytracik``, the compiled library: KDL's
+Newton with random restarts racing an SQP, first answer wins) on a URDF written from the
+chain (:func:`tracik_urdf`), with joints whose limits span a whole turn passed as
+continuous and the answer wrapped back into the limits.  Position-only targets (and
+explicit ``strategies``) use TRAC-IK's recipe in numpy/scipy: two solvers, restarts from
+random seeds inside the joint limits, a wall-time budget, and the first answer within
+tolerance wins.  ``bench/ik.py`` measures both against TRAC-IK's own Python wrapper.
 
 * ``"dls"``: damped least squares (Levenberg-Marquardt damping adapted per step) on
   the Newton step, with every iterate clamped to the joint limits.
 * ``"sqp"``: :func:`scipy.optimize.least_squares` (trust-region reflective) with the
   joint limits as bounds.
+* ``"tracik"``: TRAC-IK (full-pose targets only), its answer checked by the chain's FK
+  and, if outside the tolerance norms (TRAC-IK bounds each twist component), polished
+  by a few Newton steps.
 
 The chain is ``T_tool = base . prod_i (F_i . Rot(axis_i, q_i)) . F_tool``; it is built
 from a DH table (:meth:`Chain.from_dh`, same convention as :mod:`worker.kinematics`)
@@ -16,6 +24,7 @@ angles in rad.
 from __future__ import annotations
 
 import io
+import math
 import time
 from dataclasses import dataclass
 from typing import Optional, Sequence
@@ -23,9 +32,10 @@ from typing import Optional, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from worker.kinematics import cross, dh_transform, log_so3
+from worker.kinematics import cross, dh_transform, is_full_turn, log_so3, rpy_from_matrix
 
-STRATEGIES = ("dls", "sqp")
+STRATEGIES = ("dls", "sqp")  # the own solvers
+TRACIK = "tracik"
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,7 @@ class Chain:
         object.__setattr__(self, "_K2", K @ K)
         object.__setattr__(self, "_eye4", np.eye(4))
         object.__setattr__(self, "_axes_prev", np.einsum("nij,nj->ni", self.fixed[:-1, :3, :3], ax))
+        object.__setattr__(self, "_tracik", {})  # TRAC-IK solvers by (timeout, epsilon)
 
     @property
     def n(self) -> int:
@@ -287,6 +298,123 @@ def _sqp(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Gen
     return np.clip(res.x, prob.chain.lower, prob.chain.upper)
 
 
+def tracik_urdf(chain: Chain) -> str:
+    """URDF text of ``chain`` from link ``base`` to link ``tip`` (TRAC-IK's input).
+
+    Joint i sits at ``fixed[i]`` with its axis; joints whose limits span a whole turn
+    are ``continuous`` (TRAC-IK then leaves them unbounded: no limit to get stuck at),
+    the others ``revolute`` with their limits; ``fixed[n]`` is a fixed joint to ``tip``.
+    The chain's base pose is not in the file (targets are moved into the base frame).
+    """
+    def origin(T):
+        xyz = " ".join(repr(float(v)) for v in T[:3, 3])
+        rpy = " ".join(repr(float(v)) for v in rpy_from_matrix(T[:3, :3]))
+        return f'<origin xyz="{xyz}" rpy="{rpy}"/>'
+
+    links = ["base"] + [f"l{i + 1}" for i in range(chain.n)] + ["tip"]
+    out = ['<?xml version="1.0"?>', '<robot name="chain">'] + [f'<link name="{n}"/>' for n in links]
+    for i in range(chain.n):
+        axis = " ".join(repr(float(v)) for v in chain.axes[i])
+        full = bool(is_full_turn(chain.lower[i], chain.upper[i]))
+        lim = "" if full else f'<limit lower="{float(chain.lower[i])!r}" upper="{float(chain.upper[i])!r}" effort="1" velocity="1"/>'
+        out.append(f'<joint name="j{i + 1}" type="{"continuous" if full else "revolute"}">'
+                   f'<parent link="{links[i]}"/><child link="{links[i + 1]}"/>{origin(chain.fixed[i])}'
+                   f'<axis xyz="{axis}"/>{lim}</joint>')
+    out.append(f'<joint name="tool" type="fixed"><parent link="{links[-2]}"/><child link="tip"/>'
+               f'{origin(chain.fixed[-1])}</joint>')
+    return "\n".join(out + ["</robot>"])
+
+
+def tracik_available() -> bool:
+    """Whether TRAC-IK (the ``pytracik`` wheel) can be imported on this platform."""
+    try:
+        import pytracik  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _tracik_solver(chain: Chain, timeout: float, epsilon: float):
+    """The chain's TRAC-IK solver for one timeout [s] and epsilon, built once (Speed mode)."""
+    import pytracik
+
+    key = (round(timeout, 4), epsilon)
+    cache = chain._tracik
+    if key not in cache:
+        if len(cache) >= 8:
+            cache.pop(next(iter(cache)))
+        cache[key] = pytracik.TRAC_IK("base", "tip", tracik_urdf(chain), max(key[0], 1e-4), epsilon,
+                                      pytracik.SolveType.Speed)
+    return cache[key]
+
+
+def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix R (3, 3), Shepperd's method."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    tr = m00 + m11 + m22
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        return (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s
+    if m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        return 0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s
+    if m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        return (m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s
+    s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+    return (m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s
+
+
+def _wrap_into(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """q (n,) with every joint whose range spans a whole turn moved by whole turns into it."""
+    full = hi - lo >= 2.0 * np.pi - 1e-9
+    return np.where(full, lo + np.mod(q - lo, 2.0 * np.pi), q)
+
+
+def _tracik_run(prob: _Problem, q_seed: np.ndarray, ok, deadline: float, tolerances: tuple[float, float]):
+    """One TRAC-IK call with the time left before ``deadline``: (q (n,), position error [m],
+    orientation error [rad]) within tolerance, or None.
+
+    TRAC-IK's epsilon bounds each twist component: min(tolerances) / sqrt(3), so that
+    its answers meet the tolerances as norms; each answer is checked with TRAC-IK's FK (the same chain) against the norms and, if outside, polished
+    by Newton steps (:func:`_polish`)."""
+    import pytracik
+
+    chain = prob.chain
+    left = deadline - time.perf_counter()
+    if left <= 0:
+        return None
+    solver = _tracik_solver(chain, left, min(tolerances) / math.sqrt(3.0))
+    Rb, ob = chain.base[:3, :3], chain.base[:3, 3]
+    p = Rb.T @ (prob.p - ob)
+    x, y, z, w = _quaternion(Rb.T @ prob.R)
+    seed = np.clip(q_seed, chain.lower, chain.upper)
+    r = pytracik.ik(solver, seed, float(p[0]), float(p[1]), float(p[2]), x, y, z, w)
+    if r[0] < 0:
+        return None
+    q = _wrap_into(np.asarray(r[1:], dtype=float), chain.lower, chain.upper)
+    T = pytracik.fk(solver, q)
+    ep = float(np.linalg.norm(T[:3, 3] - p))
+    cos = 0.5 * (float(np.einsum("ij,ij->", T[:3, :3], Rb.T @ prob.R)) - 1.0)
+    eo = math.acos(min(1.0, max(-1.0, cos)))
+    if ok(ep, eo):
+        return q, ep, eo
+    q = _polish(prob, q, ok)
+    ep, eo = prob.pose_errors(q)
+    return (q, ep, eo) if ok(ep, eo) else None
+
+
+def _polish(prob: _Problem, q: np.ndarray, ok, steps: int = 4) -> np.ndarray:
+    """Up to ``steps`` Newton (least-squares) steps from q (n,), clamped to the limits."""
+    lo, hi = prob.chain.lower, prob.chain.upper
+    for _ in range(steps):
+        E, J, ep, eo = prob.errors(q[None])
+        if ok(ep, eo)[0]:
+            break
+        q = np.clip(q + np.linalg.lstsq(J[0], E[0], rcond=None)[0], lo, hi)
+    return q
+
+
 _SOLVERS = {"dls": _dls, "sqp": _sqp}
 
 
@@ -294,9 +422,15 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
              seed_q: Optional[np.ndarray] = None, position_tolerance: float = 1e-5,
              orientation_tolerance: float = 1e-4, time_budget_s: float = 0.05,
              max_attempts: int = 1000, rng: Optional[np.random.Generator] = None,
-             strategies: Sequence[str] = STRATEGIES, rot_weight: float = 0.5,
+             strategies: Optional[Sequence[str]] = None, rot_weight: float = 0.5,
              batch: int = 16) -> IKResult:
     """Joint values that put the tool at ``position`` (and ``rotation``).
+
+    strategies : None picks the faster path by target: TRAC-IK (``"tracik"``) for a
+    full pose when pytracik is installed, else the own solvers :data:`STRATEGIES`.
+    A "tracik" run gets the whole remaining budget (TRAC-IK restarts inside it); it is
+    the fastest by ``bench/ik.py`` but not repeatable run to run (its two solvers race
+    in threads and restart from its own random seeds).
 
     position : (3,) [m] world tool position.  rotation : (3, 3) or None (position-only).
     seed_q : (n,) [rad] first seed (default mid-limits); restarts are uniform in the
@@ -309,6 +443,8 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     rot_weight [m/rad] scales the orientation residual against the position residual.
     """
     t0 = time.perf_counter()
+    if strategies is None:
+        strategies = (TRACIK,) if rotation is not None and tracik_available() else STRATEGIES
     p, R, q_seed = _check_inputs(chain, position, rotation, seed_q, strategies)
     rng = np.random.default_rng(0) if rng is None else rng
     prob = _Problem(chain, p, R, rot_weight)
@@ -322,9 +458,14 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     while attempt < max_attempts and (attempt == 0 or time.perf_counter() < deadline):
         name = strategies[attempt % len(strategies)]
         q0 = _seeds(chain, name, attempt, strategies, q_seed, best[1], batch, rng)
-        q = _SOLVERS[name](prob, q0, ok, deadline, rng)
         attempt += 1
-        ep, eo = prob.pose_errors(q)
+        hit = _tracik_run(prob, q0[0], ok, deadline, (position_tolerance, orientation_tolerance)) \
+            if name == TRACIK else None
+        if hit is not None:  # TRAC-IK's answer, its errors by TRAC-IK's FK of the same chain
+            q, ep, eo = hit
+        else:
+            q = q0[0] if name == TRACIK else _SOLVERS[name](prob, q0, ok, deadline, rng)
+            ep, eo = prob.pose_errors(q)
         if ok(ep, eo):
             return IKResult(True, 0, f"converged ({name}, attempt {attempt})", q, ep, eo, name,
                             attempt, time.perf_counter() - t0)
@@ -346,9 +487,12 @@ def _check_inputs(chain: Chain, position, rotation, seed_q, strategies):
     R = None if rotation is None else np.asarray(rotation, dtype=float)
     if R is not None and R.shape != (3, 3):
         raise ValueError(f"rotation must have shape (3, 3), got {R.shape}")
-    bad = [s for s in strategies if s not in STRATEGIES]
+    bad = [s for s in strategies if s not in STRATEGIES + (TRACIK,)]
     if bad or not strategies:
-        raise ValueError(f"strategies must be a non-empty subset of {STRATEGIES}, got {list(strategies)}")
+        raise ValueError(f"strategies must be a non-empty subset of {STRATEGIES + (TRACIK,)}, "
+                         f"got {list(strategies)}")
+    if TRACIK in strategies and R is None:
+        raise ValueError("strategies: 'tracik' needs a full-pose target (rotation is None)")
     q_seed = 0.5 * (chain.lower + chain.upper) if seed_q is None else np.asarray(seed_q, dtype=float)
     if q_seed.shape != (chain.n,):
         raise ValueError(f"seed_q must have shape ({chain.n},), got {q_seed.shape}")
@@ -357,6 +501,8 @@ def _check_inputs(chain: Chain, position, rotation, seed_q, strategies):
 
 def _seeds(chain: Chain, name: str, attempt: int, strategies, q_seed, q_best, batch: int, rng) -> np.ndarray:
     """Start points (B, n) of one solver run (see :func:`solve_ik`)."""
+    if name == TRACIK:
+        return (q_seed if attempt == 0 else rng.uniform(chain.lower, chain.upper))[None]
     if name == "sqp":
         after_dls = attempt > 0 and strategies[(attempt - 1) % len(strategies)] == "dls"
         q0 = q_best if after_dls else q_seed if attempt == 0 else rng.uniform(chain.lower, chain.upper)

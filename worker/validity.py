@@ -10,8 +10,15 @@ with the same margin, and the body pairs given as ``body_pairs`` (an SRDF's enab
 pairs) must not touch: the attachments of one body against the boxes and attachments of
 the other (MoveIt's self-collision test, no padding).
 
-Speed: the FCL objects are built once and only their transforms change.  Each check is
-a broadphase collide (``fcl.DynamicAABBTreeCollisionManager``) of boxes inflated by the
+Speed: by default (``backend="auto"`` with pinocchio installed) one state is one call
+into compiled code, :class:`worker.validity_pin.CompiledCheck` (pinocchio FK + coal
+broadphase and narrowphase over the same geometry and pairs, each pair with its margin);
+the few states with a pair within 10 um of its margin, where coal's tolerance could
+decide, go to the python-fcl reference below, which stays the checked reference
+(``backend="fcl"``; tests/test_validity.py holds the two to the same answers).
+
+The python-fcl reference: the FCL objects are built once and only their transforms
+change.  Each check is a broadphase collide (``fcl.DynamicAABBTreeCollisionManager``) of boxes inflated by the
 margin -- the inflated box contains the box's margin neighbourhood, so no contact proves
 the clearance -- and only the pairs whose inflated boxes touch get an exact
 ``fcl.distance``.  Forward kinematics and box poses are computed in one numpy batch for
@@ -30,6 +37,7 @@ from worker.collision import Scene, exact_clearances, fcl_signed, shape_geometry
 from worker.kinematics import forward_kinematics
 from worker.link_model import segments, self_pairs
 from worker.mass_model import bodies_from_frames
+from worker import validity_pin
 
 
 @dataclass
@@ -111,11 +119,15 @@ class StateValidator:
     (:func:`worker.srdf_export.checked_body_pairs`).  This is MoveIt's self-collision
     test (contact, no padding) for the pairs with an attachment; link box pairs already
     keep the margin.  ``checks`` counts the states checked so far.
+    backend : "auto" (compiled pinocchio + coal where installed, else python-fcl) or
+    "fcl" (the python-fcl reference only); ``compiled`` is the compiled check or None.
     """
 
     def __init__(self, dh: np.ndarray, base: np.ndarray, link_width: float, scene: Scene, margin: float,
                  obstacle_names: Optional[list[str]] = None, attachments: Sequence[Attachment] = (),
-                 body_pairs: Sequence[tuple[int, int]] = ()):
+                 body_pairs: Sequence[tuple[int, int]] = (), backend: str = "auto"):
+        if backend not in ("auto", "fcl"):
+            raise ValueError(f"backend must be 'auto' or 'fcl', got {backend!r}")
         self.dh = np.asarray(dh, dtype=float)
         if self.dh.ndim != 2 or self.dh.shape[1] != 3:
             raise ValueError(f"dh must have shape (n, 3), got {self.dh.shape}")
@@ -145,6 +157,30 @@ class StateValidator:
         self.bodies = [int(s) for s in self.solid] + self._att_ids  # everything checked against obstacles
         self._build_objects()
         self._build_module_pairs(body_pairs)
+        use = backend == "auto" and validity_pin.available() and len(scene.shapes) == n_obs
+        self.compiled = self._build_compiled() if use else None
+
+    def _build_compiled(self) -> "validity_pin.CompiledCheck":
+        """The compiled check of the same geometry: every checked body against every
+        obstacle and the self pairs with the margin, the module pairs with contact."""
+        n = len(self.dh)
+        q0 = np.zeros((1, n))
+        rot, cen = self.poses(q0)
+        body_T = bodies_from_frames(forward_kinematics(self.dh, q0, self.base), q0)[0]
+        parts, index = [], {}
+        for g in self.bodies:
+            W = np.eye(4)
+            W[:3, :3], W[:3, 3] = rot[0, g], cen[0, g]
+            b = self._owner(g)
+            shape = ("box", (self.width, self.width, float(self.length[g]))) if g < 2 * n \
+                else self.attachments[g - 2 * n].shape
+            index[g] = len(parts)
+            parts.append((b, shape, np.linalg.solve(body_T[b], W)))
+        obstacles = list(zip(self.scene.shapes, self.scene.poses))
+        pairs = [(index[g], len(parts) + o, self.margin) for g in self.bodies for o in range(len(obstacles))]
+        pairs += [(index[int(g)], index[int(h)], self.margin) for g, h in self.pairs]
+        pairs += [(index[int(g)], index[int(h)], 0.0) for g, h in self.module_pairs]
+        return validity_pin.CompiledCheck(self.dh, self.base, parts, obstacles, pairs)
 
     def _owner(self, g: int) -> int:
         """Body (0 base, i link_i, n + 1 tool) of geometry id g: segment or attachment."""
@@ -247,6 +283,11 @@ class StateValidator:
 
     def is_valid(self, q) -> bool:
         """Whether joint values q (n,) [rad] clear obstacles and self by the margin."""
+        if self.compiled is not None:
+            c = self.compiled.classify(q)
+            if c != validity_pin.AMBIGUOUS:
+                self.checks += 1
+                return c == validity_pin.VALID
         rot, cen = self.pose_one(q)
         return self._valid_at(rot, cen)
 
@@ -255,12 +296,16 @@ class StateValidator:
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         if Q.shape[1] != len(self.dh):
             raise ValueError(f"Q must have shape (N, {len(self.dh)}), got {Q.shape}")
+        if self.compiled is not None:
+            return np.array([self.is_valid(q) for q in Q], dtype=bool)
         rot, cen = self.poses(Q)
         return np.array([self._valid_at(rot[j], cen[j]) for j in range(len(Q))], dtype=bool)
 
     def first_invalid(self, Q: np.ndarray) -> int:
         """Index of the first invalid row of Q (N, n), or -1 when all are valid."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if self.compiled is not None:
+            return next((j for j, q in enumerate(Q) if not self.is_valid(q)), -1)
         rot, cen = self.poses(Q)
         for j in range(len(Q)):
             if not self._valid_at(rot[j], cen[j]):
