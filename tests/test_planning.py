@@ -130,7 +130,8 @@ def test_start_equals_goal_is_one_point(paper, table2):
     assert res.ok and res.path.shape == (1, 3) and res.length_rad == 0.0
     planning, text = plan_task(paper, TABLE2_DH, table2[[2, 2]], velocity_limits("HLL"))
     seg = json.loads(text)["segments"][0]
-    assert planning["ok"] and seg["points"] == [{"t": 0.0, "q": table2[2].tolist()}]
+    assert planning["ok"] and [{k: p[k] for k in ("t", "q")} for p in seg["points"]] == [
+        {"t": 0.0, "q": table2[2].tolist()}]
 
 
 @pytest.mark.parametrize("name", ["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"])

@@ -22,7 +22,7 @@ from worker.ik import Chain, solve_ik
 from worker.kinematics import is_full_turn
 from worker.mass_model import build_bodies, drawn_parts
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
-from worker.timing import DEFAULT_ACCELERATION, time_parameterize, velocity_limits
+from worker.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
 from worker.task import base_matrix, tsl_targets
 from worker.srdf_export import checked_body_pairs
 from worker.validity import Attachment, StateValidator
@@ -142,7 +142,7 @@ def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng
     return None
 
 
-def _segment_entry(k: int, res: PlanResult, names, vmax, amax) -> dict:
+def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, dynamics=None) -> dict:
     seg = {"from": k, "to": k + 1, "joint_names": list(names), "points": [],
            "planner": res.planner, "planning_seconds": round(res.planning_seconds, 6),
            "length_rad": res.length_rad, "states_checked": res.states_checked}
@@ -151,9 +151,10 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax) -> dict:
         return seg
     if res.wrapped:  # continuous joints that end a whole turn away from the TSL value
         seg["wrapped_joints"] = [names[j] for j in res.wrapped]
-    t, q = time_parameterize(res.path, vmax, amax)
-    seg["points"] = [{"t": float(ti), "q": [float(v) for v in qi]} for ti, qi in zip(t, q)]
-    seg["duration_s"] = float(t[-1])
+    tp = time_optimal(res.path, vmax, amax, validator=validator, dynamics=dynamics)
+    seg["points"] = [{"t": float(ti), "q": qi.tolist(), "qd": vi.tolist(), "qdd": ai.tolist()}
+                     for ti, qi, vi, ai in zip(tp.t, tp.q, tp.qd, tp.qdd)]
+    seg["duration_s"], seg["timing"], seg["waypoints"] = tp.duration, tp.summary(), res.path.tolist()
     return seg
 
 
@@ -163,7 +164,7 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
               joint_names: Optional[Sequence[str]] = None, seed: int = 0,
               continuous: Optional[Sequence[bool]] = None,
               attachments: Sequence[Attachment] = (),
-              self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[dict, str]:
+              self_pairs: Sequence[tuple[int, int]] = (), dynamics=None) -> tuple[dict, str]:
     """Plan and time the motion through the TSLs in order.
 
     dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
@@ -174,7 +175,10 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
     and its last point is the TSL value plus whole turns.  attachments : extra geometry
     (:func:`module_attachments`) checked against the obstacles; self_pairs : body pairs
-    kept out of contact (:func:`module_self_pairs`).  Returns (the ``planning`` dict of
+    kept out of contact (:func:`module_self_pairs`).  dynamics : the arm's
+    :class:`worker.dynamics.ArmDynamics` (nominal-torque limits of the timing; None: none).
+    Each segment is timed by :func:`worker.timing.time_optimal` (smoothed, TOPP-RA, rest
+    to rest at the TSLs, re-checked at 1 deg).  Returns (the ``planning`` dict of
     result.json, the paths.json text).
     """
     dh = np.asarray(dh, dtype=float)
@@ -193,9 +197,10 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
     segs = [_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
                                    continuous=cont),
-                           names, vmax, acceleration_limit) for k in range(len(Q) - 1)]
+                           names, vmax, acceleration_limit, validator, dynamics) for k in range(len(Q) - 1)]
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
-                "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", [])}
+                "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", []),
+                "timing": s.get("timing")}
                for s in segs]
     planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
     return planning, json.dumps({"segments": segs}, indent=1)
@@ -208,7 +213,7 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
               joint_limits: Optional[np.ndarray] = None,
               joint_names: Optional[Sequence[str]] = None,
               attachments: Sequence[Attachment] = (),
-              self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[dict, str]:
+              self_pairs: Sequence[tuple[int, int]] = (), dynamics=None) -> tuple[dict, str]:
     """The pipeline's "planning" stage: re-solve TSL joint values if needed, then plan.
 
     units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
@@ -216,7 +221,8 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
     The speeds are the no-load speeds of the spec's catalog (``spec.catalog`` over the
     default).
     planner, time_budget_s : default to ``spec.planning`` (as does the acceleration limit).
-    progress : ``f(fraction, message)`` or None.  Returns (planning dict, paths.json text);
+    progress : ``f(fraction, message)`` or None.  dynamics : see :func:`plan_task`.
+    Returns (planning dict, paths.json text);
     the planning dict also carries the ``joint_values`` used and a note per TSL.
     """
     dh = np.asarray(dh, dtype=float)
@@ -234,7 +240,7 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
         progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
     planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
                                 joint_names=joint_names, seed=spec.seed, attachments=attachments,
-                                self_pairs=self_pairs,
+                                self_pairs=self_pairs, dynamics=dynamics,
                                 acceleration_limit=spec.planning.acceleration_limit)
     planning["joint_values"] = Q.tolist()
     planning["tsl_notes"] = notes

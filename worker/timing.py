@@ -1,6 +1,19 @@
 """Time parameterization of joint-space paths under per-joint velocity and acceleration limits.
 
-Each straight segment between two waypoints is followed rest to rest with a
+:func:`time_optimal` (the planning stage's timing) shortcuts a planned polyline, lays a
+cubic spline through its waypoints (chord-length parameter) and times it with TOPP-RA
+(``toppra``: time-optimal under the velocity, acceleration and, given the arm's
+:class:`worker.dynamics.ArmDynamics`, nominal-torque limits), starting and ending at
+rest (the TSLs).  The timed trajectory is sampled so that no joint moves more than 1 deg
+between samples, and every sample is re-checked by the validator (smoothing leaves the
+checked polyline); a spline that collides is pulled towards the polyline (extra points
+near its corners), and as a last resort the polyline is timed rest to rest at every
+waypoint.  Each result carries its velocity bound (the largest joint distance over the
+velocity limit) and its velocity-and-acceleration bound along its own path
+(:func:`path_bounds`).
+
+:func:`time_parameterize` (the former timing, kept as the baseline): each straight
+segment between two waypoints is followed rest to rest with a
 trapezoidal (or, when short, triangular) profile of the path parameter s in [0, 1]; the
 joints are synchronized because they all follow the same s(t), scaled so that the most
 constrained joint meets its velocity and acceleration limits.  Stopping at every
@@ -12,6 +25,7 @@ KA-75+ (Heavy) 12.2 rpm, KA-58 (Light) 20.3 rpm.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Mapping, Optional, Sequence
 
 import numpy as np
@@ -92,3 +106,233 @@ def time_parameterize(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERAT
         qs[-1][-1] = b
         t0 += T
     return np.concatenate(ts), np.vstack(qs)
+
+
+def bang_bang_time(distance: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> np.ndarray:
+    """Least time [s] to move ``distance`` [rad] from rest to rest with |v| <= vmax [rad/s]
+    and |a| <= amax [rad/s^2] (trapezoid, or triangle when short); arrays broadcast."""
+    D, v, a = (np.asarray(x, dtype=float) for x in (distance, vmax, amax))
+    return np.where(D >= v * v / a, D / v + v / a, 2.0 * np.sqrt(np.maximum(D, 0.0) / a))
+
+
+def path_bounds(q: np.ndarray, vmax: np.ndarray, amax) -> tuple[float, float]:
+    """(velocity bound [s], velocity-and-acceleration bound [s]) of a path densely sampled
+    as q (M, n) [rad], traversed from rest to rest.
+
+    The velocity bound is max_j D_j / vmax_j, D_j joint j's distance along the path (its
+    total variation).  The velocity-and-acceleration bound: joint j is at rest wherever it
+    reverses, so each of its monotone runs is a rest-to-rest move of at least
+    :func:`bang_bang_time`; no timing of this path is faster than the largest sum over
+    the joints.
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    n = q.shape[1]
+    vmax = np.asarray(vmax, dtype=float)
+    amax = np.broadcast_to(np.asarray(amax, dtype=float), (n,))
+    dq = np.diff(q, axis=0)
+    v_bound, va_bound = 0.0, 0.0  # [s]
+    for j in range(n):
+        d = dq[:, j][dq[:, j] != 0.0]
+        v_bound = max(v_bound, float(np.abs(d).sum() / vmax[j]))
+        if len(d) == 0:
+            continue
+        run = np.concatenate([[0], np.cumsum(np.sign(d[1:]) != np.sign(d[:-1]))])  # monotone run index
+        runs = np.bincount(run, weights=np.abs(d))
+        va_bound = max(va_bound, float(bang_bang_time(runs, vmax[j], amax[j]).sum()))
+    return v_bound, va_bound
+
+
+@dataclass
+class TimedPath:
+    """A timed trajectory from rest to rest (one planned segment).
+
+    t : (M,) [s] from 0; q (M, n) [rad], qd (M, n) [rad/s], qdd (M, n) [rad/s^2] at t,
+    no joint moving more than ``max_step`` between samples.  duration [s].
+    velocity_bound, bound : :func:`path_bounds` of q [s].  rest_to_rest [s]: the
+    polyline timed by :func:`time_parameterize` (the former timing).  method : how the
+    path was made ("spline", "spline, corner points 0.25", "polyline, rest at every
+    waypoint", "trapezoids").  peak_torque_ratio : max |tau| / nominal along the samples
+    (None without dynamics).  waypoints : the shortcut polyline (K, n) the path follows.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    duration: float
+    velocity_bound: float
+    bound: float
+    rest_to_rest: float
+    method: str
+    peak_torque_ratio: Optional[float]
+    waypoints: np.ndarray
+    note: str = ""
+
+    def summary(self) -> dict:
+        """The JSON-able report of this timing (for result.json and paths.json)."""
+        return {"duration_s": self.duration, "velocity_bound_s": self.velocity_bound,
+                "velocity_acceleration_bound_s": self.bound, "rest_to_rest_s": self.rest_to_rest,
+                "method": self.method, "peak_torque_ratio": self.peak_torque_ratio,
+                "waypoints": len(self.waypoints), "note": self.note}
+
+
+def shortcut(path: np.ndarray, validator, max_step: float = MAX_STEP) -> np.ndarray:
+    """Waypoints (K', n) of ``path`` (K, n): from each kept waypoint, straight to the
+    farthest later one whose straight connection is valid at every ``max_step`` state."""
+    from worker.planning import densify
+
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    if validator is None or len(path) <= 2:
+        return path
+    out, i = [0], 0
+    while i < len(path) - 1:
+        j = len(path) - 1
+        while j > i + 1 and validator.first_invalid(densify(path[[i, j]], max_step)) >= 0:
+            j -= 1
+        out.append(j)
+        i = j
+    return path[out]
+
+
+def _corner_points(path: np.ndarray, r: float) -> np.ndarray:
+    """The polyline with two extra points on each edge at fraction r from its ends: a
+    spline through them follows the edges and turns only near the waypoints."""
+    pts = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        pts += [a + r * (b - a), b - r * (b - a), b]
+    return np.array(pts)
+
+
+def _topp(wp: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dynamics, grid: int):
+    """TOPP-RA of the cubic spline through waypoints wp (K, n), rest to rest: the
+    trajectory (callable of t, derivative order) and its duration [s], or None."""
+    import toppra
+    import toppra.algorithm as algo
+    import toppra.constraint as con
+
+    toppra.setup_logging("WARNING")
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
+    path = toppra.SplineInterpolator(ss, wp)
+    cons = [con.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
+            con.JointAccelerationConstraint(np.stack([-amax, amax], axis=1))]
+    if dynamics is not None:
+        lim = dynamics.torque_limits
+        cons.append(con.JointTorqueConstraint(dynamics, np.stack([-lim, lim], axis=1), np.zeros(len(lim))))
+    gridpoints = np.union1d(np.linspace(0.0, ss[-1], grid), ss)
+    traj = algo.TOPPRA(cons, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel").compute_trajectory(0, 0)
+    if traj is None or not np.isfinite(traj.duration) or traj.duration <= 0:
+        return None
+    return traj, float(traj.duration)
+
+
+def _sample(traj, duration: float, wp: np.ndarray, vmax: np.ndarray, max_step: float):
+    """(t, q, qd, qdd) of ``traj`` at uniform times, no joint step above max_step; the
+    first and last q exactly the waypoints' ends, at rest."""
+    m = max(2, math.ceil(duration * float(np.max(vmax)) * 1.05 / max_step) + 1)
+    while True:
+        t = np.linspace(0.0, duration, m)
+        q = np.atleast_2d(traj(t))
+        if np.max(np.abs(np.diff(q, axis=0))) <= max_step:
+            break
+        m *= 2
+    qd, qdd = np.atleast_2d(traj(t, 1)), np.atleast_2d(traj(t, 2))
+    q[0], q[-1] = wp[0], wp[-1]
+    qd[0], qd[-1] = 0.0, 0.0
+    return t, q, qd, qdd
+
+
+def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
+    """Stretch time by the least factor k >= 1 that brings the samples, and the finite
+    differences between them, within the velocity and acceleration limits (TOPP-RA
+    enforces them at its grid points only) and, as far as stretching can, the torques;
+    returns the samples and the peak torque ratio."""
+    dt = np.diff(t)
+    v_fd = np.diff(q, axis=0) / dt[:, None]  # chord velocities, at the interval midpoints
+    a_fd = np.diff(v_fd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None] if len(dt) > 1 else np.zeros((1, q.shape[1]))
+    k = max(1.0, float(np.max(np.abs(qd) / vmax)), float(np.max(np.abs(v_fd) / vmax)),
+            math.sqrt(float(np.max(np.abs(qdd) / amax))), math.sqrt(float(np.max(np.abs(a_fd) / amax))))
+    if dynamics is None:
+        return k * t, q, qd / k, qdd / (k * k), None
+    lim = dynamics.torque_limits
+    still = float(np.max(np.abs(dynamics.torques(q, 0 * qd, 0 * qdd)) / lim))  # gravity alone
+    for _ in range(40):
+        ratio = float(np.max(np.abs(dynamics.torques(q, qd / k, qdd / (k * k))) / lim))
+        if ratio <= 1.0 + 1e-9 or still > 1.0:  # stretching cannot help against gravity
+            break
+        k *= 1.02
+    return k * t, q, qd / k, qdd / (k * k), ratio
+
+
+def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, validator=None,
+                 dynamics=None, max_step: float = MAX_STEP, grid: int = 200) -> TimedPath:
+    """Smooth, time-optimal timing of a planned joint-space path, rest to rest.
+
+    path : (K, n) [rad] waypoints (a planner's collision-free polyline).  vmax : (n,)
+    [rad/s]; amax : scalar or (n,) [rad/s^2]; validator : a
+    :class:`worker.validity.StateValidator` (None: no shortcut and no re-check);
+    dynamics : :class:`worker.dynamics.ArmDynamics` for the nominal-torque limits (None:
+    none); max_step [rad]: the largest joint step between samples (the dense re-check's
+    resolution); grid : TOPP-RA grid points per spline.  See the module docstring for the
+    candidates tried; the first whose samples are all valid is returned.
+    """
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    n = path.shape[1]
+    vmax = np.asarray(vmax, dtype=float)
+    amax = np.broadcast_to(np.asarray(amax, dtype=float), (n,)).copy()
+    t_old, q_old = time_parameterize(path, vmax, amax, max_step)
+    keep = np.concatenate([[True], np.any(np.diff(path, axis=0) != 0.0, axis=1)])
+    if keep.sum() < 2:
+        z = np.zeros_like(path[:1])
+        return TimedPath(np.zeros(1), path[:1], z, z, 0.0, 0.0, 0.0, 0.0, "at rest", None, path[:1])
+    wp = shortcut(path[keep], validator, max_step)
+    candidates = [("spline", wp)]
+    if len(wp) > 2:
+        candidates += [(f"spline, corner points {r:g}", _corner_points(wp, r)) for r in (0.25, 0.1)]
+    for method, pts in candidates:
+        timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
+        if timed is not None and (validator is None or validator.first_invalid(timed[1]) < 0):
+            return _result(timed, method, wp, vmax, amax, float(t_old[-1]))
+    pieces = [_timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid) for k in range(len(wp) - 1)]
+    if all(p is not None for p in pieces) and (validator is None or all(validator.first_invalid(p[1]) < 0
+                                                                        for p in pieces)):
+        return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
+    qd = np.gradient(q_old, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
+    qdd = np.gradient(qd, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
+    ratio = None if dynamics is None else float(np.max(np.abs(dynamics.torques(q_old, qd, qdd))
+                                                       / dynamics.torque_limits))
+    return _result((t_old, q_old, qd, qdd, ratio), "trapezoids", path, vmax, amax, float(t_old[-1]),
+                   "TOPP-RA gave no valid trajectory; the polyline is timed by trapezoids (torques unchecked)")
+
+
+def _timed(pts, vmax, amax, dynamics, max_step, grid):
+    """(t, q, qd, qdd, peak torque ratio) of TOPP-RA on the spline through pts, or None."""
+    out = None
+    for dyn in ((dynamics, None) if dynamics is not None else (None,)):  # torque-infeasible: without
+        try:
+            out = _topp(pts, vmax, amax, dyn, grid)
+        except Exception:  # toppra raises on infeasible or degenerate problems; the next try serves
+            out = None
+        if out is not None:
+            break
+    if out is None:
+        return None
+    return _within_limits(*_sample(out[0], out[1], pts, vmax, max_step), vmax, amax, dynamics)
+
+
+def _concatenate(pieces):
+    """Samples of rest-to-rest pieces one after the other."""
+    t, q, qd, qdd, ratio = [pieces[0][0]], [pieces[0][1]], [pieces[0][2]], [pieces[0][3]], [pieces[0][4]]
+    for p in pieces[1:]:
+        t.append(t[-1][-1] + p[0][1:])
+        q.append(p[1][1:])
+        qd.append(p[2][1:])
+        qdd.append(p[3][1:])
+        ratio.append(p[4])
+    peak = None if ratio[0] is None else max(ratio)
+    return np.concatenate(t), np.vstack(q), np.vstack(qd), np.vstack(qdd), peak
+
+
+def _result(timed, method, wp, vmax, amax, rest_to_rest, note="") -> TimedPath:
+    t, q, qd, qdd, ratio = timed
+    v_bound, bound = path_bounds(q, vmax, amax)
+    return TimedPath(t, q, qd, qdd, float(t[-1]), v_bound, bound, rest_to_rest, method, ratio, wp, note)

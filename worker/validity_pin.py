@@ -56,6 +56,33 @@ def coal_shape(shape: tuple):
     raise ValueError(f"shape kind must be box, cylinder or mesh, got {kind!r}")
 
 
+def dh_model(dh: np.ndarray, base: np.ndarray):
+    """(pinocchio Model, fixed (n, 4, 4)) of a DH arm: joint i a revolute z joint whose
+    frame is link i's (frame i-1 turned by theta_i), placed at the base (i = 1) or at
+    ``fixed[i - 2]`` = Tz(d) Tx(a) Rx(alpha) of row i-1 in joint i-1's frame."""
+    import pinocchio as pin
+
+    dh = np.asarray(dh, dtype=float)
+    n = len(dh)
+    fixed = dh_transform(dh[:, 0], dh[:, 1], dh[:, 2], np.zeros(n))
+    model = pin.Model()
+    joint = 0
+    for i in range(n):
+        place = np.asarray(base, dtype=float) if i == 0 else fixed[i - 1]
+        joint = model.addJoint(joint, pin.JointModelRZ(), pin.SE3(place), f"joint_{i + 1}")
+    return model, fixed
+
+
+def mount(body: int, n: int, base: np.ndarray, fixed: np.ndarray) -> tuple[int, np.ndarray]:
+    """(pinocchio joint of :func:`dh_model`, placement (4, 4) of body ``body``'s frame in
+    that joint's frame): body 0 the base frame, 1..n link i, n + 1 (and beyond) frame n."""
+    if body == 0:
+        return 0, np.asarray(base, dtype=float)
+    if body <= n:
+        return body, np.eye(4)
+    return n, fixed[n - 1]
+
+
 class CompiledCheck:
     """One arm in one scene, checked by pinocchio + coal.
 
@@ -71,18 +98,12 @@ class CompiledCheck:
                  pairs: Sequence[tuple[int, int, float]], band: float = BAND):
         import pinocchio as pin
 
-        dh = np.asarray(dh, dtype=float)
         n = len(dh)
-        fixed = dh_transform(dh[:, 0], dh[:, 1], dh[:, 2], np.zeros(n))  # (n, 4, 4): frame i-1 Rz -> frame i
-        self.model = pin.Model()
-        joint = 0
-        for i in range(n):
-            place = np.asarray(base, dtype=float) if i == 0 else fixed[i - 1]
-            joint = self.model.addJoint(joint, pin.JointModelRZ(), pin.SE3(place), f"joint_{i + 1}")
+        self.model, fixed = dh_model(dh, base)
         self.data = self.model.createData()
         gm = pin.GeometryModel()
         for k, (body, shape, pose) in enumerate(parts):
-            j, place = self._mount(body, n, np.asarray(base, dtype=float), fixed)
+            j, place = mount(body, n, np.asarray(base, dtype=float), fixed)
             gm.addGeometryObject(pin.GeometryObject(f"part_{k}", j, pin.SE3(place @ pose), coal_shape(shape)))
         for k, (shape, pose) in enumerate(obstacles):
             gm.addGeometryObject(pin.GeometryObject(f"obstacle_{k}", 0, pin.SE3(np.asarray(pose, float)),
@@ -106,15 +127,6 @@ class CompiledCheck:
             self.managers.append((gd, manager(self.model, gm, gd)))
         self._pin = pin
         self.pairs = len(pairs)
-
-    @staticmethod
-    def _mount(body: int, n: int, base: np.ndarray, fixed: np.ndarray) -> tuple[int, np.ndarray]:
-        """(pinocchio joint, placement (4, 4) of the body frame in that joint's frame)."""
-        if body == 0:
-            return 0, base
-        if body <= n:
-            return body, np.eye(4)
-        return n, fixed[n - 1]
 
     def classify(self, q) -> int:
         """:data:`VALID`, :data:`INVALID` or :data:`AMBIGUOUS` for joint values q (n,) [rad]."""

@@ -1,0 +1,62 @@
+"""Rigid-body dynamics of a composed arm: pinocchio's RNEA over the mass model's bodies.
+
+:class:`ArmDynamics` builds the pinocchio model of :func:`worker.validity_pin.dh_model`
+(the DH joints) and appends every body of :func:`worker.mass_model.build_bodies` to the
+joint that moves it, with the body's mass, COM and inertia about the COM; gravity is
+(0, 0, -g) in the world (the base pose is the first joint's placement).  The joint
+torques are the actuators' load, to compare with their nominal torques.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from worker.mass_model import Body
+from worker.validity_pin import dh_model, mount
+
+
+class ArmDynamics:
+    """tau = M(q) qdd + C(q, qd) qd + g(q) of one composition.
+
+    dh : (n, 3); base : (4, 4); bodies : base_link, link_1..link_n, tool, payload;
+    gravity [m/s^2]; torque_limits : (n,) nominal torques [N m].
+    """
+
+    def __init__(self, dh: np.ndarray, base: np.ndarray, bodies: Sequence[Body], gravity: float,
+                 torque_limits: np.ndarray):
+        import pinocchio as pin
+
+        self._pin = pin
+        self.model, fixed = dh_model(dh, base)
+        n = len(dh)
+        for b, body in enumerate(bodies):
+            if b == 0 or body.mass <= 0:  # the base does not move
+                continue
+            j, place = mount(b if b <= n else n + 1, n, base, fixed)
+            inertia = pin.Inertia(body.mass, np.asarray(body.com, dtype=float), np.asarray(body.inertia, dtype=float))
+            self.model.appendBodyToJoint(j, inertia, pin.SE3(place))
+        self.model.gravity = pin.Motion(np.array([0.0, 0.0, -float(gravity), 0.0, 0.0, 0.0]))
+        self.data = self.model.createData()
+        self.torque_limits = np.asarray(torque_limits, dtype=float)
+        if self.torque_limits.shape != (n,):
+            raise ValueError(f"torque_limits must have shape ({n},), got {self.torque_limits.shape}")
+
+    @classmethod
+    def of_composition(cls, mapping, variants: str, catalog, base: np.ndarray, link_width: float,
+                       payload_kg: float) -> "ArmDynamics":
+        """The dynamics of the as-built ``mapping`` with units ``variants`` (e.g. "HLL")."""
+        from worker.mass_model import build_bodies
+
+        bodies = build_bodies(mapping, variants, catalog, link_width, payload_kg)
+        limits = np.array([catalog.actuators[v].nominal_torque_nm for v in variants])
+        return cls(mapping.dh, base, bodies, catalog.gravity_m_s2.value, limits)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint torques (n,) [N m] at q [rad], qd [rad/s], qdd [rad/s^2], each (n,)."""
+        return np.array(self._pin.rnea(self.model, self.data, np.asarray(q, float), np.asarray(qd, float),
+                                       np.asarray(qdd, float)))
+
+    def torques(self, Q: np.ndarray, Qd: np.ndarray, Qdd: np.ndarray) -> np.ndarray:
+        """Joint torques (M, n) [N m] along samples (M, n) of q, qd, qdd."""
+        return np.array([self(q, v, a) for q, v, a in zip(Q, Qd, Qdd)]).reshape(len(Q), -1)
