@@ -1,7 +1,7 @@
 """Time parameterization of joint-space paths under per-joint velocity and acceleration limits.
 
-:func:`time_optimal` (the planning stage's timing) shortcuts a planned polyline, lays a
-cubic spline through its waypoints (chord-length parameter) and times it with TOPP-RA
+:func:`time_optimal` (the planning stage's timing) shortcuts a planned polyline (random
+partial shortcuts, then straight to the farthest visible waypoint), lays a natural cubic spline through its waypoints (chord-length parameter) and times it with TOPP-RA
 (``toppra``: time-optimal under the velocity, acceleration and, given the arm's
 :class:`worker.dynamics.ArmDynamics`, nominal-torque limits), starting and ending at
 rest (the TSLs).  The timed trajectory is sampled so that no joint moves more than 1 deg
@@ -24,6 +24,7 @@ KA-75+ (Heavy) 12.2 rpm, KA-58 (Light) 20.3 rpm.
 """
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import Mapping, Optional, Sequence
@@ -194,6 +195,31 @@ def shortcut(path: np.ndarray, validator, max_step: float = MAX_STEP) -> np.ndar
     return path[out]
 
 
+def partial_shortcuts(path: np.ndarray, validator, tries: int, seed: int = 0,
+                      max_step: float = MAX_STEP) -> np.ndarray:
+    """OMPL-style partial shortcuts: ``tries`` times, two random points on the polyline
+    (K, n) (uniform in its length), joined straight when every ``max_step`` state of the
+    join is valid; the waypoints in between are dropped.  Seeded: repeatable."""
+    from worker.planning import densify
+
+    path = np.atleast_2d(np.asarray(path, dtype=float))
+    if validator is None or len(path) <= 2:
+        return path
+    rng = np.random.default_rng(seed)
+    for _ in range(tries):
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        s1, s2 = np.sort(rng.uniform(0.0, cum[-1], 2))
+        i1, i2 = (int(min(np.searchsorted(cum, s, side="right") - 1, len(seg) - 1)) for s in (s1, s2))
+        if i1 == i2 or seg[i1] <= 0 or seg[i2] <= 0:
+            continue
+        p1 = path[i1] + (s1 - cum[i1]) / seg[i1] * (path[i1 + 1] - path[i1])
+        p2 = path[i2] + (s2 - cum[i2]) / seg[i2] * (path[i2 + 1] - path[i2])
+        if validator.first_invalid(densify(np.stack([p1, p2]), max_step)) < 0:
+            path = np.vstack([path[:i1 + 1], p1, p2, path[i2 + 1:]])
+    return path
+
+
 def _corner_points(path: np.ndarray, r: float) -> np.ndarray:
     """The polyline with two extra points on each edge at fraction r from its ends: a
     spline through them follows the edges and turns only near the waypoints."""
@@ -210,9 +236,9 @@ def _topp(wp: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dynamics, grid: in
     import toppra.algorithm as algo
     import toppra.constraint as con
 
-    toppra.setup_logging("WARNING")
+    logging.getLogger("toppra").setLevel(logging.ERROR)  # an infeasible candidate is a result, not news
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
-    path = toppra.SplineInterpolator(ss, wp)
+    path = toppra.SplineInterpolator(ss, wp, bc_type="natural")
     cons = [con.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
             con.JointAccelerationConstraint(np.stack([-amax, amax], axis=1))]
     if dynamics is not None:
@@ -264,7 +290,8 @@ def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
 
 
 def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, validator=None,
-                 dynamics=None, max_step: float = MAX_STEP, grid: int = 200) -> TimedPath:
+                 dynamics=None, max_step: float = MAX_STEP, grid: int = 200,
+                 shortcut_tries: int = 100) -> TimedPath:
     """Smooth, time-optimal timing of a planned joint-space path, rest to rest.
 
     path : (K, n) [rad] waypoints (a planner's collision-free polyline).  vmax : (n,)
@@ -272,7 +299,8 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     :class:`worker.validity.StateValidator` (None: no shortcut and no re-check);
     dynamics : :class:`worker.dynamics.ArmDynamics` for the nominal-torque limits (None:
     none); max_step [rad]: the largest joint step between samples (the dense re-check's
-    resolution); grid : TOPP-RA grid points per spline.  See the module docstring for the
+    resolution); grid : TOPP-RA grid points per spline; shortcut_tries : random partial
+    shortcuts (:func:`partial_shortcuts`) before the vertex shortcut.  See the module docstring for the
     candidates tried; the first whose samples are all valid is returned.
     """
     path = np.atleast_2d(np.asarray(path, dtype=float))
@@ -284,7 +312,7 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     if keep.sum() < 2:
         z = np.zeros_like(path[:1])
         return TimedPath(np.zeros(1), path[:1], z, z, 0.0, 0.0, 0.0, 0.0, "at rest", None, path[:1])
-    wp = shortcut(path[keep], validator, max_step)
+    wp = shortcut(partial_shortcuts(path[keep], validator, shortcut_tries, max_step=max_step), validator, max_step)
     candidates = [("spline", wp)]
     if len(wp) > 2:
         candidates += [(f"spline, corner points {r:g}", _corner_points(wp, r)) for r in (0.25, 0.1)]

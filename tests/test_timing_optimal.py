@@ -1,0 +1,129 @@
+"""TOPP-RA timing and the arm dynamics, against references computed another way:
+pinocchio on the exported URDF, the project's static gravity torques, analytic
+bang-bang durations, finite differences of the samples."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from tests.modules_helpers import paper_spec, table2_synthesis
+from worker import composition
+from worker.combinations import gravity_torques
+from worker.dynamics import ArmDynamics
+from worker.mass_model import build_bodies
+from worker.task import base_matrix
+from worker.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
+
+
+@pytest.fixture(scope="module")
+def arm():
+    spec = paper_spec(payload_kg=0.5)
+    comp = composition.compose_modules(spec, table2_synthesis())
+    m, variants, cat = comp.as_built.mapping, comp.exported, comp.catalog
+    dyn = ArmDynamics.of_composition(m, variants, cat, base_matrix(spec), spec.link_width, spec.payload_kg)
+    urdf = composition.export_artifacts(spec, comp)["robot.urdf"]
+    return spec, comp, dyn, urdf
+
+
+def _urdf_rnea(urdf: str, gravity: float, names, q, qd, qdd) -> np.ndarray:
+    model = pin.buildModelFromXML(urdf)
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity, 0.0, 0.0, 0.0]))
+    data = model.createData()
+    x, v, a = np.zeros(model.nq), np.zeros(model.nv), np.zeros(model.nv)
+    iv = []
+    for j, name in enumerate(names):
+        jid = model.getJointId(name)
+        iq, k = model.idx_qs[jid], model.idx_vs[jid]
+        if model.nqs[jid] == 2:  # continuous: (cos, sin)
+            x[iq:iq + 2] = math.cos(q[j]), math.sin(q[j])
+        else:
+            x[iq] = q[j]
+        v[k], a[k] = qd[j], qdd[j]
+        iv.append(k)
+    return np.asarray(pin.rnea(model, data, x, v, a))[iv]
+
+
+def test_dynamics_agree_with_pinocchio_on_the_urdf_and_the_static_torques(arm):
+    spec, comp, dyn, urdf = arm
+    n = comp.as_built.mapping.n
+    names = [f"joint_{i + 1}" for i in range(n)]
+    g = comp.catalog.gravity_m_s2.value
+    rng = np.random.default_rng(3)
+    for q, qd, qdd in rng.uniform(-2.0, 2.0, (20, 3, n)):
+        np.testing.assert_allclose(dyn(q, qd, qdd), _urdf_rnea(urdf, g, names, q, qd, qdd), atol=1e-6)
+    bodies = build_bodies(comp.as_built.mapping, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
+    Q = rng.uniform(-np.pi, np.pi, (20, n))
+    static = gravity_torques(bodies, comp.as_built.mapping.dh, Q, base_matrix(spec), g)
+    np.testing.assert_allclose(dyn.torques(Q, 0 * Q, 0 * Q), static, atol=1e-6)
+
+
+def _check_samples(tp, vmax, amax, tol=1e-6):
+    dt = np.diff(tp.t)
+    assert tp.t[0] == 0.0 and np.all(dt > 0)
+    assert np.max(np.abs(np.diff(tp.q, axis=0))) <= math.radians(1.0) + 1e-12
+    v = np.diff(tp.q, axis=0) / dt[:, None]
+    a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+    assert np.all(np.abs(v) <= vmax * (1 + tol)) and np.all(np.abs(tp.qd) <= vmax * (1 + tol))
+    assert np.all(np.abs(a) <= amax * (1 + tol) + 1e-9) and np.all(np.abs(tp.qdd) <= amax * (1 + tol))
+    assert np.all(tp.qd[0] == 0) and np.all(tp.qd[-1] == 0)  # rest to rest
+
+
+def test_straight_move_takes_the_bang_bang_time():
+    vmax, amax = np.array([1.0, 0.5]), np.array([2.0, 2.0])
+    path = np.array([[0.0, 0.0], [2.0, 0.3]])  # joint 0: 2 rad at 1 rad/s -> 2 + 1/2 s
+    tp = time_optimal(path, vmax, amax)
+    _check_samples(tp, vmax, amax)
+    assert tp.duration == pytest.approx(2.5, rel=2e-3)
+    assert tp.bound == pytest.approx(2.5, rel=1e-9) and tp.velocity_bound == pytest.approx(2.0, rel=1e-9)
+    np.testing.assert_array_equal(tp.q[[0, -1]], path)
+    # the rest-to-rest trapezoid of the same line is the same time
+    assert tp.rest_to_rest == pytest.approx(float(time_parameterize(path, vmax, amax)[0][-1]))
+
+
+def test_waypoints_are_not_stops():
+    """Through waypoints in free space the smooth timing beats rest at every waypoint."""
+    vmax, amax = velocity_limits("HHL"), 2.0
+    path = np.array([[0.0, 0.0, 0.0], [0.8, 0.5, -0.2], [1.6, 0.4, 0.3], [2.2, -0.2, 0.5]])
+    tp = time_optimal(path, vmax, amax)
+    _check_samples(tp, vmax, amax)
+    assert tp.method == "spline" and tp.duration < 0.8 * tp.rest_to_rest
+    assert tp.bound <= tp.duration <= 1.25 * tp.bound
+
+
+def test_torque_limits_bind_and_hold(arm):
+    spec, comp, dyn, urdf = arm
+    n = comp.as_built.mapping.n
+    q0, q1 = np.array(comp.as_built.theta[0]), np.array(comp.as_built.theta[2])
+    vmax, amax = velocity_limits(comp.exported), 20.0  # a high acceleration limit: torque binds
+    free = time_optimal(np.stack([q0, q1]), vmax, amax)
+    grav = np.abs(dyn.torques(free.q, 0 * free.q, 0 * free.q)).max(axis=0)
+    tight = ArmDynamics(comp.as_built.mapping.dh, base_matrix(spec),
+                        build_bodies(comp.as_built.mapping, comp.exported, comp.catalog, spec.link_width,
+                                     spec.payload_kg), comp.catalog.gravity_m_s2.value, grav + 0.05)
+    free_tau = np.abs(tight.torques(free.q, free.qd, free.qdd)).max(axis=0)
+    assert np.any(free_tau > tight.torque_limits)  # without the torque limit they are exceeded
+    tp = time_optimal(np.stack([q0, q1]), vmax, amax, dynamics=tight)
+    _check_samples(tp, vmax, amax)
+    assert tp.duration > free.duration
+    names = [f"joint_{i + 1}" for i in range(n)]
+    g = comp.catalog.gravity_m_s2.value
+    for k in range(0, len(tp.q), 5):  # torques by pinocchio on the URDF, not the timing's model
+        tau = _urdf_rnea(urdf, g, names, tp.q[k], tp.qd[k], tp.qdd[k])
+        assert np.all(np.abs(tau) <= tight.torque_limits * (1 + 1e-6)), (k, tau, tight.torque_limits)
+    assert tp.peak_torque_ratio <= 1 + 1e-9
+
+
+def test_bounds_rest_where_a_joint_reverses():
+    q = np.concatenate([np.linspace(0, 1, 101), np.linspace(1, 0.5, 51)[1:]])[:, None]
+    v, va = path_bounds(q, np.array([1.0]), 2.0)
+    assert v == pytest.approx(1.5)
+    # 1 rad out: 1 + 0.5 s; 0.5 rad back: 0.5 + 0.5 s
+    assert va == pytest.approx(2.5)
+
+
+def test_single_point_is_at_rest():
+    tp = time_optimal(np.array([[0.1, 0.2]]), np.ones(2))
+    assert tp.duration == 0.0 and tp.q.shape == (1, 2) and tp.method == "at rest"
