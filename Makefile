@@ -29,6 +29,7 @@ bench: setup
 	$(BIN)/python bench/known_arm.py
 	$(BIN)/python bench/ik.py
 	$(BIN)/python bench/planning.py
+	$(BIN)/python bench/timing.py
 	$(BIN)/python bench/api.py
 
 openapi: setup
