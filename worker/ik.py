@@ -316,7 +316,8 @@ def tracik_urdf(chain: Chain) -> str:
     for i in range(chain.n):
         axis = " ".join(repr(float(v)) for v in chain.axes[i])
         full = bool(is_full_turn(chain.lower[i], chain.upper[i]))
-        lim = "" if full else f'<limit lower="{float(chain.lower[i])!r}" upper="{float(chain.upper[i])!r}" effort="1" velocity="1"/>'
+        lo, hi = float(chain.lower[i]), float(chain.upper[i])
+        lim = "" if full else f'<limit lower="{lo!r}" upper="{hi!r}" effort="1" velocity="1"/>'
         out.append(f'<joint name="j{i + 1}" type="{"continuous" if full else "revolute"}">'
                    f'<parent link="{links[i]}"/><child link="{links[i + 1]}"/>{origin(chain.fixed[i])}'
                    f'<axis xyz="{axis}"/>{lim}</joint>')
@@ -367,8 +368,7 @@ def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
 
 def _wrap_into(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """q (n,) with every joint whose range spans a whole turn moved by whole turns into it."""
-    full = hi - lo >= 2.0 * np.pi - 1e-9
-    return np.where(full, lo + np.mod(q - lo, 2.0 * np.pi), q)
+    return np.where(is_full_turn(lo, hi), lo + np.mod(q - lo, 2.0 * np.pi), q)
 
 
 def _tracik_run(prob: _Problem, q_seed: np.ndarray, ok, deadline: float, tolerances: tuple[float, float]):
@@ -376,8 +376,9 @@ def _tracik_run(prob: _Problem, q_seed: np.ndarray, ok, deadline: float, toleran
     orientation error [rad]) within tolerance, or None.
 
     TRAC-IK's epsilon bounds each twist component: min(tolerances) / sqrt(3), so that
-    its answers meet the tolerances as norms; each answer is checked with TRAC-IK's FK (the same chain) against the norms and, if outside, polished
-    by Newton steps (:func:`_polish`)."""
+    its answers meet the tolerances as norms; each answer is checked with TRAC-IK's FK
+    (the same chain) against the norms and, if outside, polished by Newton steps
+    (:func:`_polish`)."""
     import pytracik
 
     chain = prob.chain

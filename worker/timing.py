@@ -1,7 +1,8 @@
 """Time parameterization of joint-space paths under per-joint velocity and acceleration limits.
 
 :func:`time_optimal` (the planning stage's timing) shortcuts a planned polyline (random
-partial shortcuts, then straight to the farthest visible waypoint), lays a natural cubic spline through its waypoints (chord-length parameter) and times it with TOPP-RA
+partial shortcuts, then straight to the farthest visible waypoint), lays a natural cubic
+spline through its waypoints (chord-length parameter) and times it with TOPP-RA
 (``toppra``: time-optimal under the velocity, acceleration and, given the arm's
 :class:`worker.dynamics.ArmDynamics`, nominal-torque limits), starting and ending at
 rest (the TSLs).  The timed trajectory is sampled so that no joint moves more than 1 deg

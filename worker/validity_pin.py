@@ -3,7 +3,8 @@
 :class:`CompiledCheck` holds one pinocchio model of a DH arm (a revolute z joint per DH
 row, the DH offsets as joint placements) with every checked geometry on its body and the
 obstacles on the world, and answers one state with one call into pinocchio
-(forward kinematics, geometry placements, coal's broadphase, and the narrowphase of the candidate pairs, each pair with its own margin).
+(forward kinematics, geometry placements, coal's broadphase, and the narrowphase of
+the candidate pairs, each pair with its own margin).
 
 Two pinocchio/coal answers bracket the exact one: the pair margins raised by ``band``
 (no contact: every pair clears its margin) and lowered by ``band`` (contact: some pair
