@@ -15,8 +15,8 @@ Per segment it prints
   the planner's polyline with a rest at every waypoint (``worker.timing.time_parameterize``);
 * the re-check of every timed trajectory by code apart from the timing code: the joint
   step between samples (<= 1 deg, so the check is dense), clearance >= delta at every
-  sample (the python-fcl reference validator, modules and SRDF pairs included, and the
-  least link-box clearance), velocities and accelerations within the limits (the samples'
+  sample (the python-fcl reference validator, modules and SRDF pairs included; and the
+  least exact link-box clearance on about 200 evenly spaced samples), velocities and accelerations within the limits (the samples'
   and finite differences of the samples), and torques within the nominal torques
   (pinocchio RNEA on the exported URDF, not on the timing's model).
 
