@@ -186,7 +186,7 @@ def _plan_segment(k: int, validator, q_from: np.ndarray, goals: list[tuple[int, 
     for tries, (b, q_to) in enumerate(goals[:MAX_BRANCH_TRIES], start=1):
         res = plan(validator, q_from, q_to, lim, spec.planning.planner, spec.planning.time_budget_s,
                    seed=spec.seed + k, continuous=cont)
-        seg = motion._segment_entry(k, res, names, vmax, spec.planning.acceleration_limit)
+        seg = motion._segment_entry(k, res, names, vmax, spec.planning.acceleration_limit, validator)
         seg["goal_branch"], seg["branches_tried"] = b, tries
         why = seg.get("reason") or _dense_recheck(validator, seg)
         if why is None:
