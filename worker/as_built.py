@@ -94,48 +94,40 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     spec = spec.model_copy(update={"max_starts": min(spec.max_starts, starts)})
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
-    mapping = map_dh(dh, cat, spec.bounds)
-    th, ev = _solve_theta(spec, mapping, theta, scene)
-    attempts = [_record("snapped", mapping, ev)]
-    report(attempts)
-    best = AsBuilt(mapping, th, ev, attempts)
-    if ev["feasible"]:
-        return best
+    attempts: list[dict] = []
+    best: list[AsBuilt] = []
+    solved: list[np.ndarray] = []  # the re-solved joint values of every attempt
+
+    def attempt(step: str, table: np.ndarray, th: np.ndarray, solve_spec: TaskSpec) -> bool:
+        """Map ``table`` to the catalog, re-solve its joint values from ``th``, record it."""
+        m = map_dh(table, cat, spec.bounds)
+        th, ev = _solve_theta(solve_spec, m, th, scene)
+        attempts.append(_record(step, m, ev))
+        solved.append(th)
+        report(attempts)
+        if not best or _merit(ev) < _merit(best[0].evaluation):
+            best[:] = [AsBuilt(m, th, ev, attempts)]
+        return bool(ev["feasible"])
+
+    if attempt("snapped", dh, theta, spec):
+        return best[0]
     one_start = spec.model_copy(update={"max_starts": 1})
     dh0, th0 = _round_all(one_start, dh, theta, cat, scene)
-    if dh0 is not None:
-        m0 = map_dh(dh0, cat, spec.bounds)
-        th0, ev0 = _solve_theta(one_start, m0, th0, scene)
-        attempts.append(_record("twists and lengths rounded one at a time", m0, ev0))
-        report(attempts)
-        if _merit(ev0) < _merit(best.evaluation):
-            best = AsBuilt(m0, th0, ev0, attempts)
-        if ev0["feasible"]:
-            return best
+    if dh0 is not None and attempt("twists and lengths rounded one at a time", dh0, th0, one_start):
+        return best[0]
+    snapped = map_dh(dh, cat, spec.bounds).dh
     fixed = np.zeros(dh.shape, bool)
     fixed[:, 1] = True
-    fixed[:, [0, 2]] = mapping.dh[:, [0, 2]] == 0.0
-    ref = refine_design(spec, mapping.dh, th, fixed, scene)
+    fixed[:, [0, 2]] = snapped[:, [0, 2]] == 0.0
+    ref = refine_design(spec, snapped, solved[0], fixed, scene)
     for cand in _grid_candidates(np.asarray(ref["dh"]), ~fixed, cat, spec)[:grid_trials]:
-        m2 = map_dh(cand, cat, spec.bounds)
-        th2, ev2 = _solve_theta(one_start, m2, np.asarray(ref["joint_values"]), scene)
-        attempts.append(_record("lengths re-optimized", m2, ev2))
-        report(attempts)
-        if _merit(ev2) < _merit(best.evaluation):
-            best = AsBuilt(m2, th2, ev2, attempts)
-        if ev2["feasible"]:
-            return best
-    if not last_resort:
-        return best
-    dh3, th3 = _sequential_rounding(one_start, np.asarray(ref["dh"]), np.asarray(ref["joint_values"]), fixed,
-                                    cat, scene)
-    m3 = map_dh(dh3, cat, spec.bounds)
-    th3, ev3 = _solve_theta(spec, m3, th3, scene)
-    attempts.append(_record("lengths rounded one at a time", m3, ev3))
-    report(attempts)
-    if _merit(ev3) < _merit(best.evaluation):
-        best = AsBuilt(m3, th3, ev3, attempts)
-    return best
+        if attempt("lengths re-optimized", cand, np.asarray(ref["joint_values"]), one_start):
+            return best[0]
+    if last_resort:
+        dh3, th3 = _sequential_rounding(one_start, np.asarray(ref["dh"]), np.asarray(ref["joint_values"]), fixed,
+                                        cat, scene)
+        attempt("lengths rounded one at a time", dh3, th3, spec)
+    return best[0]
 
 
 def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskSpec) -> list[np.ndarray]:
