@@ -6,21 +6,30 @@ route declares its errors in ``responses=`` so they are part of the OpenAPI cont
 """
 from __future__ import annotations
 
+import io
+import json
+import re
+import zipfile
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Annotated, Any, AsyncIterator, Literal, Optional
+from urllib.parse import urlencode
 
-from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
+from fastapi import APIRouter, Body, Depends, FastAPI, Header, Query, Request, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.catalog import default_catalog_dict
-from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, InvalidRequest, NotFound,
+from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
                             install_handlers, responses)
 from service.jobs import Job, JobStatus
-from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, design_item,
-                             design_view, job_view, links)
+from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, JobView, PathsDoc, ResultDoc,
+                             design_item, design_view, job_view, links)
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
+from worker import __version__
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 class BodyLimit:
@@ -60,6 +69,22 @@ class BodyLimit:
 
 
 
+def no_unknown_query(request: Request) -> None:
+    """422 for a query parameter the route does not declare (a typo must not be ignored)."""
+    known: set[str] = set()
+    stack = [getattr(request.scope.get("route"), "dependant", None)]
+    while stack:  # the route's own parameters and those of its dependencies
+        dep = stack.pop()
+        if dep is not None:
+            known.update(p.alias for p in dep.query_params)
+            stack.extend(dep.dependencies)
+    unknown = sorted(set(request.query_params) - known)
+    if unknown:
+        allowed = ", ".join(sorted(known)) or "none"
+        raise InvalidRequest(f"unknown query parameter(s): {', '.join(unknown)} (allowed: {allowed})",
+                             [FieldError(field=k, message="unknown query parameter") for k in unknown])
+
+
 def get_store(request: Request) -> Store:
     return request.app.state.store
 
@@ -87,7 +112,8 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         yield
         app.state.store.close()
 
-    app = FastAPI(title="modsynth", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="modsynth", version=__version__, lifespan=lifespan,
+                  dependencies=[Depends(no_unknown_query)],
                   description="Design a custom modular robot arm for a set of task-space "
                               "locations among obstacles: submit a task spec, poll the job, "
                               "download the URDF, BOM and paths.")
@@ -116,61 +142,105 @@ def _job_or_404(store: Store, job_id: str) -> Job:
 # ---- designs ------------------------------------------------------------------------
 
 
+def _spec_examples() -> dict[str, dict[str, Any]]:
+    """Request examples of ``POST /designs``: a one-TSL spec and the shipped paper case."""
+    paper = json.loads((EXAMPLES / "paper_case.json").read_text()) if (EXAMPLES / "paper_case.json").is_file() else None
+    out = {"one_tsl": {"summary": "one position-only TSL, no obstacles (a 2-DoF arm in seconds)",
+                       "value": {"name": "one-point", "task_locations": [{"position": [0.3, 0.0, 0.3]}],
+                                 "dof_candidates": [2, 3]}}}
+    if paper is not None:
+        out["paper_case"] = {"summary": "examples/paper_case.json: the paper's 3 TSLs among ten 0.1 m cubes",
+                             "value": paper}
+    return out
+
+
 @designs.post("/designs", status_code=202, response_model=Accepted,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
                          **responses(Conflict, BodyTooLarge, InvalidRequest)})
-def submit_design(spec: TaskSpec, store: StoreDep, settings: SettingsDep, response: Response,
+def submit_design(spec: Annotated[TaskSpec, Body(openapi_examples=_spec_examples())], store: StoreDep,
+                  settings: SettingsDep, response: Response,
                   idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None
                   ) -> Accepted:
-    """Queue a design job for a task spec (202), or replay an Idempotency-Key (200)."""
+    """Queue a design job for a task spec (202, ``Location``: the design), or replay an
+    Idempotency-Key (200)."""
     body = spec.model_dump(mode="json")
     d, created = store.create_design(body, settings.max_attempts, idempotency_key)
     if not created:
         if d.spec_hash != spec_hash(body):
             raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different spec")
         response.status_code = 200
+    response.headers["Location"] = f"/designs/{d.id}"
     return Accepted(id=d.id, job_id=d.job.id, status=d.job.status, links=links(d.id, d.job.id))
 
 
 @designs.get("/designs", response_model=DesignPage, responses=responses(InvalidRequest))
 def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 20,
-                 offset: Annotated[int, Query(ge=0, le=2**31)] = 0) -> DesignPage:
-    """Designs, newest first."""
-    page, total = store.list_designs(limit, offset)
+                 offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
+                 status: Annotated[Optional[JobStatus], Query(description="only designs whose job has this status")] = None,
+                 name: Annotated[Optional[str], Query(max_length=200, description="only designs whose name contains "
+                                                                                  "this (case-insensitive)")] = None
+                 ) -> DesignPage:
+    """Designs, newest first; ``total`` counts those that match the filters."""
+    page, total = store.list_designs(limit, offset, status=status.value if status else None, name=name)
     items = [design_item(d) for d in page]
-    nxt = f"/designs?limit={limit}&offset={offset + limit}" if offset + limit < total else None
+    query = {"limit": limit, "offset": offset + limit, "status": status and status.value, "name": name}
+    nxt = "/designs?" + urlencode({k: v for k, v in query.items() if v is not None}) if offset + limit < total else None
     return DesignPage(items=items, total=total, limit=limit, offset=offset, next=nxt)
 
 
-@designs.get("/designs/{design_id}", response_model=DesignView,
+@designs.get("/designs/{design_id}", response_model=DesignView, response_model_exclude_unset=True,
              responses=responses(NotFound, InvalidRequest))
 def get_design(design_id: str, store: StoreDep) -> DesignView:
     """The spec summary, the job, and the result once done."""
     return design_view(_design_or_404(store, design_id))
 
 
+@designs.get("/designs/{design_id}/spec", response_class=Response,
+             responses={200: {"model": TaskSpec, "description": "the spec as submitted (defaults filled in)"},
+                        **responses(NotFound, InvalidRequest)})
+def get_spec(design_id: str, store: StoreDep) -> Response:
+    """The task spec as submitted and validated (every default filled in): re-POST it to
+    run the same design again."""
+    spec = _design_or_404(store, design_id).spec
+    return Response(json.dumps(spec, indent=2), media_type="application/json")
+
+
 # ---- artifacts ----------------------------------------------------------------------
 
 
-def _download(store: Store, design_id: str, name: str, media_type: str) -> Response:
-    d = store.get_design(design_id)
-    if d is None:
-        raise ArtifactNotReady(f"no design with id {design_id!r}")
-    content = store.get_artifact(design_id, name)
-    if content is None:
-        if not d.job.status.terminal:
-            raise ArtifactNotReady(f"design {design_id} is {d.job.status.value}; {name} is "
-                                   "stored when its job succeeds")
-        raise ArtifactNotReady(f"design {design_id} ended {d.job.status.value} without {name} "
-                               f"(artifacts: {', '.join(d.artifacts) or 'none'})")
-    disposition = f'attachment; filename="{design_id}-{name}"'
+def download_name(d: Design, name: str) -> str:
+    """The attachment's file name: the design's name made file-safe, then ``name``
+    (``paper-case-3tsl-10-cubes-robot.urdf``); the design id when it has no name."""
+    stem = re.sub(r"[^A-Za-z0-9._-]+", "-", d.name or "").strip("-.")[:80] or d.id
+    return f"{stem}-{name}"
+
+
+def _attachment(d: Design, name: str, content: str | bytes, media_type: str) -> Response:
+    disposition = f'attachment; filename="{download_name(d, name)}"'
     return Response(content, media_type=media_type, headers={"Content-Disposition": disposition})
 
 
-def _download_doc(*media_types: str) -> dict[int | str, dict[str, Any]]:
-    content = {m: {"schema": {"type": "string"}} for m in media_types}
-    return {200: {"content": content, "description": "the file, as an attachment"},
-            **responses(ArtifactNotReady, InvalidRequest)}
+def _not_ready(d: Design, name: str) -> ArtifactNotReady:
+    if not d.job.status.terminal:
+        return ArtifactNotReady(f"design {d.id} is {d.job.status.value}; {name} is stored when its job ends")
+    return ArtifactNotReady(f"design {d.id} ended {d.job.status.value} without {name} "
+                            f"(artifacts: {', '.join(d.artifacts) or 'none'})")
+
+
+def _download(store: Store, design_id: str, name: str, media_type: str) -> Response:
+    d = _design_or_404(store, design_id)
+    content = store.get_artifact(design_id, name)
+    if content is None:
+        raise _not_ready(d, name)
+    return _attachment(d, name, content, media_type)
+
+
+def _download_doc(*media_types: str, model: Optional[type] = None) -> dict[int | str, dict[str, Any]]:
+    content = {m: {"schema": {"type": "string"}} for m in media_types if m != "application/json" or model is None}
+    doc: dict[str, Any] = {"content": content, "description": "the file, as an attachment named after the design"}
+    if model is not None:
+        doc["model"] = model
+    return {200: doc, **responses(NotFound, ArtifactNotReady, InvalidRequest)}
 
 
 @artifacts.get("/designs/{design_id}/urdf", response_class=Response,
@@ -188,19 +258,46 @@ def get_srdf(design_id: str, store: StoreDep) -> Response:
 
 
 @artifacts.get("/designs/{design_id}/bom", response_class=Response,
-               responses=_download_doc("application/json", "text/csv"))
+               responses=_download_doc("application/json", "text/csv", model=BomDoc))
 def get_bom(design_id: str, store: StoreDep, format: Literal["json", "csv"] = "json") -> Response:
-    """The bill of materials (``bom.json`` or ``bom.csv``)."""
+    """The bill of materials (``bom.json`` or ``bom.csv``; lengths to the mm, masses to the
+    gram, ``mass_assumed`` as yes/no in the CSV)."""
     if format == "csv":
         return _download(store, design_id, "bom.csv", "text/csv")
     return _download(store, design_id, "bom.json", "application/json")
 
 
 @artifacts.get("/designs/{design_id}/paths", response_class=Response,
-               responses=_download_doc("application/json"))
+               responses=_download_doc("application/json", model=PathsDoc))
 def get_paths(design_id: str, store: StoreDep) -> Response:
     """The planned joint-space paths between the task locations (``paths.json``)."""
     return _download(store, design_id, "paths.json", "application/json")
+
+
+@artifacts.get("/designs/{design_id}/result", response_class=Response,
+               responses=_download_doc("application/json", model=ResultDoc))
+def get_result(design_id: str, store: StoreDep) -> Response:
+    """``result.json`` once the job is done (succeeded or infeasible)."""
+    d = _design_or_404(store, design_id)
+    if d.result is None:
+        raise _not_ready(d, "result.json")
+    return _attachment(d, "result.json", json.dumps(d.result, indent=2), "application/json")
+
+
+@artifacts.get("/designs/{design_id}/artifacts.zip", response_class=Response,
+               responses=_download_doc("application/zip"))
+def get_archive(design_id: str, store: StoreDep) -> Response:
+    """Every file of a done design in one ZIP: ``result.json`` and the artifacts (the same
+    files as ``modsynth design --out``)."""
+    d = _design_or_404(store, design_id)
+    if d.result is None:
+        raise _not_ready(d, "result.json")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("result.json", json.dumps(d.result, indent=2))
+        for name in d.artifacts:
+            z.writestr(name, store.get_artifact(design_id, name) or "")
+    return _attachment(d, "artifacts.zip", buf.getvalue(), "application/zip")
 
 
 # ---- jobs ---------------------------------------------------------------------------

@@ -46,11 +46,13 @@ class Job:
     lease_expires_at: Optional[float]
     worker_id: Optional[str]
     cancel_requested: bool
+    message: Optional[str] = None  # the latest progress message (or the outcome once done)
+    eta_s: Optional[float] = None  # estimated seconds left, from the rate of progress
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> "Job":
         """Build from a row mapping (``Row._mapping`` or a dict with the column names)."""
-        values = {f.name: row[f.name] for f in fields(cls)}
+        values = {f.name: row[f.name] for f in fields(cls) if f.name in row}
         values["status"] = JobStatus(values["status"])
         values["cancel_requested"] = bool(values["cancel_requested"])
         return cls(**values)

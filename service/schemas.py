@@ -4,7 +4,7 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from typing import Any, Literal, Optional
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from service.jobs import Job, JobStatus
 from service.store import Design, DesignSummary
@@ -18,6 +18,9 @@ class Links(BaseModel):
     srdf: str
     bom: str
     paths: str
+    spec: str
+    result: str
+    artifacts_zip: str
 
 
 class Accepted(BaseModel):
@@ -31,8 +34,14 @@ class JobView(BaseModel):
     id: str
     design_id: str
     status: JobStatus
-    stage: Optional[str] = Field(description="synthesis, modules, urdf or planning")
-    progress: float = Field(ge=0, le=1)
+    stage: Optional[str] = Field(description="synthesis, modules, urdf or planning; never goes back, and "
+                                             "a succeeded job ends at planning")
+    progress: float = Field(ge=0, le=1, description="overall, over the four stages; never goes back within "
+                                                     "an attempt, 1.0 once done")
+    message: Optional[str] = Field(default=None, description="the latest progress message (as the CLI prints "
+                                                             "it, e.g. 'dof 3: start 5/64'); the outcome once done")
+    eta_s: Optional[float] = Field(default=None, description="estimated seconds left at the mean rate of "
+                                                             "progress so far; null until 1 % is done")
     attempts: int
     max_attempts: int
     error: Optional[str]
@@ -58,7 +67,7 @@ class DesignView(BaseModel):
     status: JobStatus
     job: JobView
     spec: SpecSummary
-    result: Optional[dict[str, Any]] = Field(description="the result.json document once the job is done")
+    result: Optional["ResultDoc"] = Field(description="the result.json document once the job is done")
     artifacts: list[str]
     links: Links
 
@@ -83,6 +92,157 @@ class Health(BaseModel):
     status: Literal["ok"]
 
 
+# ---- the documents a design produces (result.json, bom.json, paths.json) -----------
+# Typed for the OpenAPI contract; each allows further fields, so that a stage may add one.
+
+
+class _Doc(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class DHRow(_Doc):
+    a: float = Field(description="[m]")
+    alpha: float = Field(description="[rad]")
+    d: float = Field(description="[m]")
+
+
+class TslError(_Doc):
+    position: float = Field(description="[m]")
+    orientation: Optional[float] = Field(description="rotation geodesic [rad]; null for a position-only TSL")
+
+
+class SearchStep(_Doc):
+    dof: int
+    feasible: bool
+    objective: Optional[float] = None
+    seconds: float
+    starts: Optional[int] = None
+    reason: Optional[str] = None
+
+
+class AsBuilt(_Doc):
+    dh: list[DHRow]
+    joint_values: Optional[list[list[float]]] = Field(default=None, description="[rad] per TSL, per joint")
+    objective: Optional[float] = None
+    tsl_errors: Optional[list[TslError]] = None
+    min_obstacle_clearance: Optional[float] = None
+    min_self_clearance: Optional[float] = None
+    feasible: bool
+    violations: list[str] = []
+    twists: list[dict[str, Any]] = Field(default=[], description="per twist: method (slot|port|none), angle "
+                                                                 "[rad], slot_index or hole_index, ...")
+    attempts: list[dict[str, Any]] = []
+
+
+class Combination(_Doc):
+    variants: str = Field(examples=["LL"])
+    feasible: bool
+    peak_torque_ratio: float
+    mass_kg: float
+    torques_nm: list[list[float]] = Field(description="[N m] per TSL, per joint")
+    energy_j: Optional[float] = None
+
+
+class Modules(_Doc):
+    units: list[str] = Field(examples=[["L3", "L4"]])
+    exported: Optional[str] = None
+    combinations: list[Combination]
+    selected: Optional[str] = Field(default=None, description="null when no sequence is within the nominal torques")
+    reason: Optional[str] = None
+
+
+class PlannedSegment(_Doc):
+    from_: int = Field(alias="from")
+    to: int
+    ok: bool
+    reason: Optional[str] = None
+    duration_s: Optional[float] = None
+    wrapped_joints: list[str] = Field(default=[], description="continuous joints whose path ends whole turns "
+                                                              "away from the TSL value")
+
+
+class Planning(_Doc):
+    ok: bool
+    planner: Optional[str] = None
+    segments: list[PlannedSegment]
+    joint_values: Optional[list[list[float]]] = Field(default=None, description="[rad] the paths' TSL values")
+
+
+class ResultDoc(_Doc):
+    """``result.json``: the design, or why there is none."""
+
+    status: str = Field(description="succeeded or infeasible", examples=["succeeded"])
+    reason: Optional[str] = None
+    dof: Optional[int] = Field(description="the number of joints; null when no DoF was feasible")
+    dh: Optional[list[DHRow]] = Field(description="standard (distal) DH, one row per joint")
+    joint_values: Optional[list[list[float]]] = Field(description="[rad] per TSL, per joint")
+    objective: Optional[float] = None
+    tsl_errors: Optional[list[TslError]] = None
+    min_obstacle_clearance: Optional[float] = Field(default=None, description="[m], negative = penetration")
+    min_self_clearance: Optional[float] = Field(default=None, description="[m]")
+    search: list[SearchStep] = Field(description="the binary search over the DoF, in the order tried")
+    seconds: float = Field(description="wall time of the synthesis [s]")
+    as_built: Optional[AsBuilt] = None
+    modules: Optional[Modules] = None
+    planning: Optional[Planning] = None
+    buildable_search: Optional[list[dict[str, Any]]] = None
+
+
+class BomPart(_Doc):
+    part: str = Field(examples=["KA-58 actuator"])
+    kind: str = Field(examples=["actuator"])
+    variant: Optional[str] = Field(examples=["L"])
+    length_m: Optional[float] = Field(description="[m], to the mm; null for parts without a length")
+    quantity: int
+    unit_mass_kg: float = Field(description="[kg], to the gram")
+    total_mass_kg: float = Field(description="[kg], to the gram")
+    mass_assumed: bool = Field(description="the mass is an assumption of the catalog (the paper gives none); "
+                                           "yes/no in bom.csv")
+    used_at: list[str] = Field(examples=[["joint 1", "joint 2"]])
+
+
+class BomDoc(_Doc):
+    """``bom.json``: the parts, the assembly notes per joint, and the catalog's assumptions."""
+
+    units: list[str] = Field(examples=[["L3", "L4"]])
+    variants: str = Field(examples=["LL"])
+    parts: list[BomPart]
+    total_mass_kg: float = Field(description="[kg], to the gram")
+    assembly: list[dict[str, Any]] = Field(description="per joint: unit, actuator, input_port, mounting, twist, "
+                                                       "output_links; then the tool flange")
+    assumed_values: list[str]
+
+
+class PathPoint(_Doc):
+    t: float = Field(description="time from the segment's start [s]")
+    q: list[float] = Field(description="joint values [rad], in joint_names order")
+
+
+class PathSegment(_Doc):
+    """One timed motion between consecutive TSLs.  The first point is the ``from`` TSL's
+    joint values (the SRDF state ``tsl_<from>``, within the URDF's limits).  Points are
+    not wrapped into [-pi, pi]: a continuous joint's path is continuous, so a segment that
+    had to turn a joint past +-pi ends whole turns (2 pi) away from the ``to`` TSL's value,
+    and lists that joint in ``wrapped_joints``; a revolute joint stays within its limits."""
+
+    from_: int = Field(alias="from")
+    to: int
+    joint_names: list[str]
+    points: list[PathPoint] = Field(description="empty when the segment failed")
+    planner: str
+    planning_seconds: float
+    length_rad: Optional[float] = None
+    duration_s: Optional[float] = None
+    wrapped_joints: list[str] = []
+    reason: Optional[str] = Field(default=None, description="why the segment failed (absent when planned)")
+
+
+class PathsDoc(_Doc):
+    """``paths.json``: a timed joint-space path per pair of consecutive TSLs."""
+
+    segments: list[PathSegment]
+
+
 def timestamp(t: Optional[float]) -> Optional[datetime]:
     return None if t is None else datetime.fromtimestamp(t, timezone.utc)
 
@@ -90,12 +250,14 @@ def timestamp(t: Optional[float]) -> Optional[datetime]:
 def links(design_id: str, job_id: str) -> Links:
     base = f"/designs/{design_id}"
     return Links(design=base, job=f"/jobs/{job_id}", cancel=f"/jobs/{job_id}/cancel",
-                 urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths")
+                 urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths",
+                 spec=f"{base}/spec", result=f"{base}/result", artifacts_zip=f"{base}/artifacts.zip")
 
 
 def job_view(j: Job) -> JobView:
     return JobView(id=j.id, design_id=j.design_id, status=j.status, stage=j.stage,
-                   progress=min(max(j.progress, 0.0), 1.0), attempts=j.attempts,
+                   progress=min(max(j.progress, 0.0), 1.0), message=j.message, eta_s=j.eta_s,
+                   attempts=j.attempts,
                    max_attempts=j.max_attempts, error=j.error, cancel_requested=j.cancel_requested,
                    created_at=timestamp(j.created_at), started_at=timestamp(j.started_at),
                    finished_at=timestamp(j.finished_at))

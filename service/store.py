@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any, Optional
 
 from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
-                        Integer, MetaData, String, Table, Text, bindparam, create_engine, event,
-                        func, insert, select, text, update)
+                        Integer, MetaData, String, Table, Text, bindparam, case, create_engine, event,
+                        func, insert, inspect, select, text, update)
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
 
@@ -64,6 +64,8 @@ jobs = Table(
     Column("lease_expires_at", Float),
     Column("worker_id", String(100)),
     Column("cancel_requested", Boolean, nullable=False, default=False),
+    Column("message", Text),
+    Column("eta_s", Float),
     Index("ix_jobs_queue", "status", "not_before", "created_at"),
 )
 
@@ -177,6 +179,20 @@ def _wal(cur: Any, tries: int = 100) -> None:
             time.sleep(0.05)
 
 
+def _add_missing_columns(c: Connection) -> None:
+    """Add the nullable columns a database made by an older modsynth lacks (create_all
+    makes missing tables only), so an existing ``./data`` keeps working after an upgrade."""
+    from sqlalchemy import inspect
+
+    insp = inspect(c)
+    for table in metadata.sorted_tables:
+        have = {col["name"] for col in insp.get_columns(table.name)}
+        for col in table.columns:
+            if col.name not in have and col.nullable:
+                ddl = col.type.compile(dialect=c.dialect)
+                c.exec_driver_sql(f'ALTER TABLE {table.name} ADD COLUMN "{col.name}" {ddl}')
+
+
 def host_clock() -> float:
     """This host's clock [s since the epoch]: the queue's clock on SQLite."""
     return time.time()
@@ -198,6 +214,7 @@ class Store:
             if c.dialect.name == "postgresql":  # API and workers may start at once
                 c.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": SCHEMA_LOCK_KEY})
             metadata.create_all(c, checkfirst=True)
+            _add_missing_columns(c)
         return store
 
     def close(self) -> None:
@@ -254,13 +271,24 @@ class Store:
                       created_at=row["created_at"], result=row["result"], job=Job.from_row(job),
                       artifacts=tuple(names))
 
-    def list_designs(self, limit: int, offset: int) -> tuple[list[DesignSummary], int]:
-        """A page of designs, newest first (one query; specs are not loaded), and the total."""
+    def list_designs(self, limit: int, offset: int, status: Optional[str] = None,
+                     name: Optional[str] = None) -> tuple[list[DesignSummary], int]:
+        """A page of designs, newest first (specs are not loaded), and the total that match.
+
+        status : only designs whose job has this status; name : only designs whose name
+        contains this text (case-insensitive).
+        """
+        where = []
+        if status is not None:
+            where.append(jobs.c.status == status)
+        if name is not None:
+            where.append(designs.c.name.icontains(name, autoescape=True))
+        joined = designs.join(jobs, jobs.c.id == designs.c.job_id)
         with self._snapshot.connect() as c:
-            total = c.execute(select(func.count()).select_from(designs)).scalar_one()
+            total = c.execute(select(func.count()).select_from(joined).where(*where)).scalar_one()
             rows = c.execute(
                 select(designs.c.id, designs.c.name, designs.c.created_at, designs.c.job_id, jobs.c.status)
-                .join(jobs, jobs.c.id == designs.c.job_id)
+                .select_from(joined).where(*where)
                 .order_by(designs.c.created_at.desc(), designs.c.id).limit(limit).offset(offset)
             ).mappings().all()
         return [DesignSummary(id=r["id"], name=r["name"], created_at=r["created_at"], job_id=r["job_id"],
@@ -313,7 +341,7 @@ class Store:
             c.execute(update(jobs).where(jobs.c.id == row["id"]).values(
                 status=JobStatus.running.value, attempts=jobs.c.attempts + 1, lease_token=token,
                 lease_expires_at=now + lease_s, worker_id=worker_id, started_at=now,
-                stage=None, progress=0.0))
+                stage=None, progress=0.0, message=None, eta_s=None))
             job = Job.from_row(c.execute(select(jobs).where(jobs.c.id == row["id"])).mappings().one())
             self._event(c, job.id, job.attempts, "claimed", worker_id, None, now)
         return job
@@ -348,26 +376,35 @@ class Store:
                                 f"{job.lease_expires_at:.3f}, now {now:.3f}")
             self._apply(c, job, decide(lost, job), now)
 
-    def heartbeat(self, job: Job, stage: Optional[str], progress: float, lease_s: float) -> Beat:
-        """Renew the lease and record stage/progress; ``held=False`` if the lease was lost."""
+    def heartbeat(self, job: Job, stage: Optional[str], progress: float, lease_s: float,
+                  message: Optional[str] = None, eta_s: Optional[float] = None) -> Beat:
+        """Renew the lease and record stage/progress/message/ETA; ``held=False`` if the lease
+        was lost.  The stored progress of an attempt never goes back."""
         with self._write.begin() as c:
             now = self._now(c)
             flag = c.execute(
                 update(jobs).where(jobs.c.id == job.id, jobs.c.lease_token == job.lease_token,
                                    jobs.c.status == JobStatus.running.value)
-                .values(lease_expires_at=now + lease_s, stage=stage, progress=progress)
+                .values(lease_expires_at=now + lease_s, stage=stage, message=message, eta_s=eta_s,
+                        progress=case((jobs.c.progress > progress, jobs.c.progress), else_=progress))
                 .returning(jobs.c.cancel_requested)).scalar()
             if flag is None:
                 self._event(c, job.id, job.attempts, "stale_heartbeat_rejected", job.worker_id, None, now)
         return Beat(held=flag is not None, cancel_requested=bool(flag))
 
-    def finish(self, job: Job, result: dict, files: dict[str, str]) -> bool:
-        """Store the result and artifacts of the attempt holding the lease; False if stale."""
+    def finish(self, job: Job, result: dict, files: dict[str, str], stage: Optional[str] = None,
+               message: Optional[str] = None) -> bool:
+        """Store the result and artifacts of the attempt holding the lease; False if stale.
+
+        stage, message : the last stage that ran and the outcome's summary (kept as they
+        are when None); progress ends at 1.0.
+        """
         status = JobStatus(result["status"])
+        final = {k: v for k, v in (("stage", stage), ("message", message)) if v is not None}
         with self._write.begin() as c:
             now = self._now(c)
             if not self._fenced(c, job, now, "finished", status=status.value, finished_at=now,
-                                progress=1.0, error=result.get("reason") if status is not JobStatus.succeeded else None,
+                                progress=1.0, eta_s=0.0, **final, error=result.get("reason") if status is not JobStatus.succeeded else None,
                                 lease_expires_at=None):
                 return False
             c.execute(update(designs).where(designs.c.id == job.design_id).values(result=result))
@@ -398,7 +435,7 @@ class Store:
                                 finished_at=now, lease_expires_at=None)
         return self._fenced(c, job, now, "requeued", status=JobStatus.queued.value, error=d.reason,
                             not_before=now + d.delay_s, lease_token=None, lease_expires_at=None,
-                            worker_id=None, stage=None, progress=0.0)
+                            worker_id=None, stage=None, progress=0.0, message=None, eta_s=None)
 
     def _fenced(self, c: Connection, job: Job, now: float, kind: str, **values: Any) -> bool:
         """Update the job only if ``job``'s lease still holds; log the event or the rejection."""

@@ -41,7 +41,8 @@ def test_new_targets_are_solved_and_verified_by_yourdfpy(urdf, tmp_path):
         rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz").tolist() if k % 2 == 0 else None
         targets.append({"position": T[:3, 3].tolist(), "orientation_rpy": rpy})
     (tmp_path / "targets.json").write_text(json.dumps(targets))
-    res = modsynth("ik", str(urdf), "--targets", str(tmp_path / "targets.json"), "--budget", "1.0")
+    res = modsynth("ik", str(urdf), "--targets", str(tmp_path / "targets.json"), "--budget", "1.0",
+                   "--position-tolerance", "1e-5", "--orientation-tolerance", "1e-4")
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     assert out["joint_names"] == names and len(out["solutions"]) == len(targets)

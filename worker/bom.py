@@ -3,7 +3,10 @@
 One row per distinct part (actuator, input/output casing, twist unit, link module
 of a given kind and length, tool flange) with quantity, unit mass and total mass [kg],
 whether that mass is an assumption of the catalog, and the joints it is used at.
-The payload is not a part.  The assembly notes give, per joint, the unit (H^k / L^k),
+The payload is not a part.  Numbers are rounded to what the hardware means: lengths to
+the millimetre (3 decimals of m), masses to the gram (3 decimals of kg; a row's total is
+its quantity times the rounded unit mass, ``total_mass_kg`` of the arm the rounded sum of
+the exact masses).  In ``bom.csv`` ``mass_assumed`` is ``yes`` or ``no``.  The assembly notes give, per joint, the unit (H^k / L^k),
 the actuator, the input port, the twist it sets (method, angle, slot or hole index)
 and the link modules on its output; a last note covers the tool flange.
 """
@@ -46,20 +49,24 @@ def _assumed(p: Part, cat: Catalog) -> bool:
     return kind.flange_pair_kg[p.variant].assumed or kind.kg_per_m[p.variant].assumed
 
 
+MM, GRAM = 3, 3  # decimals of m and kg that the hardware means
+
+
 def bom_rows(bodies: list[Body], cat: Catalog) -> list[dict]:
-    """Part rows, in first-use order; masses [kg], lengths [m]."""
+    """Part rows, in first-use order; masses [kg] to the gram, lengths [m] to the mm."""
     rows: dict[str, dict] = {}
     for b, p in ((b, q) for b in bodies for q in b.parts if q.kind != "payload"):
         name = _part_name(p, cat)
+        length = None if p.length is None else round(float(p.length), MM)
         r = rows.setdefault(name, {"part": name, "kind": p.kind, "variant": p.variant,
-                                   "length_m": p.length, "quantity": 0, "unit_mass_kg": p.mass,
+                                   "length_m": length, "quantity": 0, "unit_mass_kg": round(float(p.mass), GRAM),
                                    "mass_assumed": _assumed(p, cat), "used_at": []})
         r["quantity"] += 1
         where = "tool" if b.name == "tool" else f"joint {p.joint}"
         if where not in r["used_at"]:
             r["used_at"].append(where)
     for r in rows.values():
-        r["total_mass_kg"] = r["unit_mass_kg"] * r["quantity"]
+        r["total_mass_kg"] = round(r["unit_mass_kg"] * r["quantity"], GRAM)
     return list(rows.values())
 
 
@@ -100,7 +107,7 @@ def bom_documents(bodies: list[Body], mapping: Mapping, variants: str, cat: Cata
     """(bom.json text, bom.csv text)."""
     rows = bom_rows(bodies, cat)
     doc = {"units": mapping.labels(variants), "variants": variants, "parts": rows,
-           "total_mass_kg": float(sum(r["total_mass_kg"] for r in rows)),
+           "total_mass_kg": round(float(sum(q.mass for b in bodies for q in b.parts if q.kind != "payload")), GRAM),
            "assembly": assembly_notes(mapping, variants, cat),
            "assumed_values": cat.assumptions()}
     buf = io.StringIO()
@@ -108,5 +115,7 @@ def bom_documents(bodies: list[Body], mapping: Mapping, variants: str, cat: Cata
     w.writeheader()
     for r in rows:
         w.writerow({**r, "length_m": "" if r["length_m"] is None else f"{r['length_m']:.3f}",
+                    "unit_mass_kg": f"{r['unit_mass_kg']:.3f}", "total_mass_kg": f"{r['total_mass_kg']:.3f}",
+                    "mass_assumed": "yes" if r["mass_assumed"] else "no",
                     "variant": r["variant"] or "", "used_at": "; ".join(r["used_at"])})
     return json.dumps(doc, indent=2) + "\n", buf.getvalue()

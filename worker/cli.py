@@ -1,26 +1,51 @@
-"""The ``modsynth`` command line.
+"""modsynth: design a modular robot arm for a task, and serve the design API.
 
-``modsynth design SPEC.json --out DIR`` runs the pipeline and writes ``DIR/result.json``
-(plus the artifacts of the later stages).  Exit codes: 0 feasible, 1 infeasible,
-2 invalid input (the message names the field).  ``modsynth ik`` (:mod:`worker.ik_command`)
-solves new targets of a designed arm; ``serve``/``worker``/``openapi`` run the service.
+Commands:
+  design   SPEC.json --out DIR   design an arm; writes result.json, robot.urdf, robot.srdf,
+                                 bom.json, bom.csv and paths.json into DIR
+  ik       URDF --position/--targets   joint values for new targets of a designed arm
+  serve    the HTTP API and its workers (what `make run` starts)
+  worker   one more queue worker on the same database
+  openapi  write the OpenAPI document
+
+Run `modsynth COMMAND --help` for a command's options, outputs and exit codes.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 from typing import Callable, Optional
 
 from pydantic import ValidationError
 
 from service.spec import TaskSpec, format_validation_error
+from worker import __version__
 from worker.cli_input import InputError, read_json
 from worker.ik_command import add_ik_command
 from worker.serve import add_service_commands
 
-EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID = 0, 1, 2
+EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
+OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json")
+
+DESIGN_EPILOG = f"""\
+outputs (in DIR, written only when the run ends; an earlier DIR's files of the same
+names are replaced):
+  {", ".join(OUTPUTS)}
+  result.json is always written; the other files once a design met the task.
+progress:
+  one line per report on stderr, e.g. "[synthesis  42.0%] dof 3: start 5/64"; then a
+  summary line ("succeeded: dof 2, units L3-L4 -> DIR/result.json").
+exit codes:
+  0  a design that does the task (status succeeded)
+  1  no design does the task (status infeasible; result.json says why)
+  2  invalid input (the message names the field, e.g. bounds.d)
+  130 interrupted (Ctrl-C): nothing is written, DIR is left as it was
+"""
 
 
 def load_spec(path: str) -> TaskSpec:
@@ -36,34 +61,52 @@ def _stderr_progress(stage: str, frac: float, msg: str) -> None:
     print(f"[{stage:9s} {100 * frac:5.1f}%] {msg}", file=sys.stderr, flush=True)
 
 
+def _staging_dir(out: Path) -> Path:
+    """A hidden directory beside ``out`` that the run writes into (InputError if ``out``
+    cannot be the output directory); its files move into ``out`` only at the end."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: cannot be used as the output directory: it is a file")
+    try:
+        out.absolute().parent.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f".{out.name or 'out'}.", suffix=".partial",
+                                     dir=out.absolute().parent))
+    except OSError as e:
+        raise InputError(f"--out {out}: cannot be used as the output directory: {e}")
+
+
 def cmd_design(args: argparse.Namespace) -> int:
+    from worker.outcome import summary
     from worker.pipeline import run_design
 
     spec = load_spec(args.spec)
     out = Path(args.out)
+    staging = _staging_dir(out)
     try:
+        res = run_design(spec, progress=None if args.quiet else _stderr_progress)
+        files = {"result.json": json.dumps(res.result, indent=2), **res.artifacts}
+        for name, text in files.items():
+            (staging / name).write_text(text)
         out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise InputError(f"--out {args.out}: cannot be used as the output directory: {e}")
-    progress = None if args.quiet else _stderr_progress
-    res = run_design(spec, progress=progress)
-    (out / "result.json").write_text(json.dumps(res.result, indent=2))
-    for name, text in res.artifacts.items():
-        (out / name).write_text(text)
-    status = res.result["status"]
-    print(f"{status}: dof={res.result.get('dof')} -> {out / 'result.json'}", file=sys.stderr)
-    if status != "succeeded":
-        print(f"reason: {res.result.get('reason')}", file=sys.stderr)
-    return EXIT_OK if status == "succeeded" else EXIT_INFEASIBLE
+        for name in files:
+            os.replace(staging / name, out / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    print(f"{summary(res.result)} -> {out / 'result.json'}", file=sys.stderr)
+    return EXIT_OK if res.result["status"] == "succeeded" else EXIT_INFEASIBLE
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="modsynth", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("design", help="design an arm for a task spec")
-    d.add_argument("spec", help="task spec JSON file")
-    d.add_argument("--out", required=True, help="output directory")
-    d.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p = argparse.ArgumentParser(prog="modsynth", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"modsynth {__version__}",
+                   help="print the version and exit")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    d = sub.add_parser("design", help="design an arm for a task spec",
+                       description="Design the arm with the fewest joints that does the task in SPEC.",
+                       epilog=DESIGN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    d.add_argument("spec", metavar="SPEC", help="task spec JSON file (the body of POST /designs)")
+    d.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    d.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     d.set_defaults(func=cmd_design)
     add_ik_command(sub)
     add_service_commands(sub)
@@ -79,6 +122,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INVALID
+    except KeyboardInterrupt:
+        print(f"interrupted: modsynth {args.command} stopped, nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

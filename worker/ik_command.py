@@ -1,19 +1,22 @@
-"""``modsynth ik``: joint values for new targets of a designed arm, from its URDF.
+"""modsynth ik: joint values for new targets of a designed arm, from its URDF.
 
     modsynth ik robot.urdf --position X Y Z [--rpy R P Y]
     modsynth ik robot.urdf --targets targets.json
 
-Targets are in the frame of ``--base-link`` (default ``world``, the frame of the task
-spec) and reach ``--tip-link`` (default ``tool``); ``targets.json`` is a list shaped like
-the spec's ``task_locations`` ({position, orientation_rpy (null: position only),
-position_tolerance, orientation_tolerance}).  The answer is JSON on stdout::
+Targets are in the frame of --base-link (default world, the frame of the task spec)
+and reach --tip-link (default tool); targets.json is a list shaped like the spec's
+task_locations ({position, orientation_rpy (null: position only), position_tolerance,
+orientation_tolerance}).  The tolerances default to the task spec's (0.01 m, 0.0175 rad);
+a target's own tolerances override them, as in task_locations.  The answer is JSON on
+stdout:
 
     {"joint_names": [...], "solutions": [{"ok", "q", "position_error", "orientation_error",
                                           "message", "seconds"}]}
 
 Exit codes: 0 every target solved, 1 some target not solved (its best iterate is given,
-``ok`` false), 2 invalid input.  The solver is :func:`worker.ik.solve_ik` (joint limits
-of the URDF, restarts within the time budget); it checks kinematics only, not collisions.
+"ok" false), 2 invalid input, 130 interrupted.  The solver is worker.ik.solve_ik (joint
+limits of the URDF, restarts within the time budget); it checks kinematics only, not
+collisions.
 """
 from __future__ import annotations
 
@@ -25,15 +28,33 @@ from pathlib import Path
 import numpy as np
 from pydantic import TypeAdapter, ValidationError
 
-from service.spec import TaskLocation, format_validation_error
+from service.spec import TaskLocation, TaskSpec, format_validation_error
 from worker.cli_input import InputError, read_json
 
 _TARGETS = TypeAdapter(list[TaskLocation])
+#: the task spec's default tolerances: a target the design met is met here too
+POSITION_TOLERANCE = TaskSpec.model_fields["position_tolerance"].default
+ORIENTATION_TOLERANCE = TaskSpec.model_fields["orientation_tolerance"].default
+
+_DESCRIPTION = "\n\n".join(part.split("The answer")[0].strip() for part in __doc__.split("\n\n")[::2][:2])
+EPILOG = f"""\
+output (stdout, JSON):
+  {{"joint_names": [...], "solutions": [{{"ok", "q" [rad], "position_error" [m],
+   "orientation_error" [rad], "message", "seconds"}}, one per target]}}
+  progress: one "[ik] target k/N: ..." line per target on stderr.
+exit codes:
+  0  every target solved within its tolerances
+  1  some target not solved (its best iterate is given, "ok" false)
+  2  invalid input (the message names the option or the target's field)
+  130 interrupted (Ctrl-C)
+"""
 
 
 def add_ik_command(sub) -> None:
     """Register ``modsynth ik`` on an argparse subparsers object."""
-    p = sub.add_parser("ik", help="joint values for new targets of a designed arm (URDF)")
+    p = sub.add_parser("ik", help="joint values for new targets of a designed arm (URDF)",
+                       description=_DESCRIPTION,
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("urdf", help="the arm's URDF (e.g. robot.urdf of a design)")
     goal = p.add_mutually_exclusive_group(required=True)
     goal.add_argument("--position", nargs=3, type=float, metavar=("X", "Y", "Z"), help="target position [m]")
@@ -44,8 +65,11 @@ def add_ik_command(sub) -> None:
     p.add_argument("--tip-link", default="tool", help="the link that must reach them (default tool)")
     p.add_argument("--seed-q", nargs="+", type=float, help="first seed [rad] per joint (default mid-limits)")
     p.add_argument("--budget", type=float, default=0.05, help="time budget per target [s] (default 0.05)")
-    p.add_argument("--position-tolerance", type=float, default=1e-5, help="[m] (default 1e-5)")
-    p.add_argument("--orientation-tolerance", type=float, default=1e-4, help="[rad] (default 1e-4)")
+    p.add_argument("--position-tolerance", type=float, default=POSITION_TOLERANCE,
+                   help=f"[m] for targets without their own (default {POSITION_TOLERANCE}, the task spec's)")
+    p.add_argument("--orientation-tolerance", type=float, default=ORIENTATION_TOLERANCE,
+                   help=f"rotation geodesic [rad] for targets without their own (default {ORIENTATION_TOLERANCE}, "
+                        "the task spec's)")
     p.add_argument("--random-seed", type=int, default=0, help="seed of the restarts (default 0)")
     p.set_defaults(func=cmd_ik)
 

@@ -31,10 +31,11 @@ import time
 from typing import Callable, Optional
 
 from service.jobs import Job
-from service.retry import HandedBack
+from service.retry import Action, HandedBack
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Store
+from worker.outcome import summary
 from worker.pipeline import STAGES, Cancelled, DesignOutput, run_design
 
 log = logging.getLogger("modsynth.worker")
@@ -56,14 +57,23 @@ class Lease(threading.Thread):
         self.must_stop, self.interrupt = must_stop, interrupt
         self.stage: Optional[str] = None
         self.progress = 0.0
+        self.message: Optional[str] = None
+        self.eta_s: Optional[float] = None
+        self.started = time.monotonic()
         self.lost = False
         self.cancel_requested = False
         self._done = threading.Event()
 
-    def report(self, stage: str, frac: float, _msg: str) -> None:
-        """The pipeline's progress callback: overall progress in [0, 1] over the stages."""
+    def report(self, stage: str, frac: float, msg: str) -> None:
+        """The pipeline's progress callback: overall progress in [0, 1] over the stages,
+        monotone (a stage never goes back to an earlier one, nor the fraction), the
+        message as the CLI prints it, and the ETA [s] from the mean rate of progress."""
         i = STAGES.index(stage) if stage in STAGES else 0
-        self.stage, self.progress = stage, min(max((i + frac) / len(STAGES), 0.0), 1.0)
+        if self.stage in STAGES and i < STAGES.index(self.stage):
+            stage = self.stage
+        self.stage, self.message = stage, msg
+        self.progress = max(self.progress, min(max((i + frac) / len(STAGES), 0.0), 1.0))
+        self.eta_s = eta(time.monotonic() - self.started, self.progress)
 
     def run(self) -> None:
         last_ok = time.monotonic()
@@ -80,7 +90,8 @@ class Lease(threading.Thread):
     def _beat(self) -> bool:
         """One heartbeat; False if the database could not be reached."""
         try:
-            beat = self.store.heartbeat(self.job, self.stage, self.progress, self.settings.lease_s)
+            beat = self.store.heartbeat(self.job, self.stage, self.progress, self.settings.lease_s,
+                                        self.message, self.eta_s)
         except Exception as e:  # the database is briefly unreachable: keep trying
             log.warning("heartbeat of job %s failed: %s", self.job.id, e)
             return False
@@ -90,6 +101,13 @@ class Lease(threading.Thread):
     def release(self) -> None:
         self._done.set()
         self.join()
+
+
+def eta(elapsed_s: float, progress: float) -> Optional[float]:
+    """Seconds left at the mean rate so far (None before 1 % of the work is done)."""
+    if progress < 0.01:
+        return None
+    return round(elapsed_s * (1.0 - progress) / progress, 1)
 
 
 class Worker:
@@ -139,13 +157,16 @@ class Worker:
                 log.exception("job %s: outcome not recorded; it is re-queued when its lease expires", job.id)
 
     def run_job(self, job: Job) -> None:
-        log.info("worker %s runs job %s (attempt %d)", self.id, job.id, job.attempts)
+        log.info("job %s started: design %s, attempt %d, worker %s", job.id, job.design_id,
+                 job.attempts, self.id)
         lease = Lease(self.store, job, self.settings, lambda: self._must_stop(lease), self._interrupt)
         lease.start()
+        status = "not recorded (error)"
         try:
-            self._run(job, lease)
+            status = self._run(job, lease)
         finally:
             lease.release()
+            log.info("job %s ended: %s after %.1f s", job.id, status, time.monotonic() - lease.started)
 
     def _grace_over(self) -> bool:
         return self.stop_deadline is not None and time.monotonic() > self.stop_deadline
@@ -160,7 +181,8 @@ class Worker:
         finally:
             self._interruptible = False
 
-    def _run(self, job: Job, lease: Lease) -> None:
+    def _run(self, job: Job, lease: Lease) -> str:
+        """Run the job and record its outcome; returns the outcome for the log line."""
         try:
             design = self.store.get_design(job.design_id)
             out = self._pipeline(TaskSpec.model_validate(design.spec if design else None), lease)
@@ -172,18 +194,26 @@ class Worker:
             log.exception("job %s raised", job.id)
             decision = self.store.end_attempt(job, e)
             log.info("job %s: %s", job.id, decision.reason if decision else "stale attempt, not recorded")
-            return
+            return ("not recorded (stale attempt)" if decision is None else
+                    "failed" if decision.action is Action.fail else "re-queued after an error")
         lease.release()  # no heartbeat may race the final write
-        if not self.store.finish(job, out.result, out.artifacts):
+        status = out.result["status"]
+        stage = STAGES[-1] if status == "succeeded" else lease.stage  # the last stage that ran
+        if not self.store.finish(job, out.result, out.artifacts, stage=stage,
+                                 message=summary(out.result)):
             log.warning("job %s: lease lost before the result was stored; result discarded", job.id)
+            return "not recorded (lease lost)"
+        return status
 
-    def _stopped(self, job: Job, lease: Lease, why: str) -> None:
+    def _stopped(self, job: Job, lease: Lease, why: str) -> str:
         if lease.lost:
             log.warning("job %s: lease lost (%s); abandoning this attempt", job.id, why)
-        elif lease.cancel_requested:
+            return "abandoned (lease lost)"
+        if lease.cancel_requested:
             self.store.cancelled(job, f"cancelled by request ({why})")
-        else:
-            self.store.end_attempt(job, HandedBack(f"worker {self.id} shut down ({why})"))
+            return "cancelled"
+        self.store.end_attempt(job, HandedBack(f"worker {self.id} shut down ({why})"))
+        return "handed back (shutdown)"
 
 
 def run_worker(settings: Settings) -> int:
