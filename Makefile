@@ -1,27 +1,39 @@
-# modsynth: `make run` sets up and serves; `make test` sets up and runs the tests.
+# modsynth: `make run` sets up (runtime dependencies only) and serves; `make test` sets up
+# (with the test extras) and runs the tests.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
+RUNTIME_STAMP := $(VENV)/.installed-runtime
+TEST_STAMP := $(VENV)/.installed-test
 HOST ?= 127.0.0.1
 PORT ?= 8000
 WORKERS ?= 2
 
-.PHONY: setup test run bench openapi clean
+.PHONY: setup setup-runtime test run bench openapi clean
 
-setup: $(STAMP)
+setup: $(TEST_STAMP)
 
-$(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+setup-runtime: $(RUNTIME_STAMP)
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
+
+# the runtime dependencies of pyproject.toml, no test extras
+$(RUNTIME_STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e .
+	touch $(RUNTIME_STAMP)
+
+# the test extras too, and Debian's check_urdf for the URDF tests
+$(TEST_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test]"
 	@command -v check_urdf >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools) || echo "warning: could not install liburdfdom-tools (check_urdf)"
-	touch $(STAMP)
+	touch $(TEST_STAMP) $(RUNTIME_STAMP)
 
 test: setup
 	$(BIN)/python -m pytest -q
 
-run: setup
+run: setup-runtime
 	MODSYNTH_DATA_DIR=$${MODSYNTH_DATA_DIR:-./data} $(BIN)/modsynth serve --host $(HOST) --port $(PORT) --workers $(WORKERS)
 
 bench: setup

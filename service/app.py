@@ -11,7 +11,6 @@ import json
 import re
 import zipfile
 from contextlib import asynccontextmanager
-from pathlib import Path
 from typing import Annotated, Any, AsyncIterator, Literal, Optional
 from urllib.parse import urlencode
 
@@ -27,9 +26,7 @@ from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, J
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
-from worker import __version__
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+from service import __version__
 
 
 class BodyLimit:
@@ -143,15 +140,22 @@ def _job_or_404(store: Store, job_id: str) -> Job:
 
 
 def _spec_examples() -> dict[str, dict[str, Any]]:
-    """Request examples of ``POST /designs``: a one-TSL spec and the shipped paper case."""
-    paper = json.loads((EXAMPLES / "paper_case.json").read_text()) if (EXAMPLES / "paper_case.json").is_file() else None
-    out = {"one_tsl": {"summary": "one position-only TSL, no obstacles (a 2-DoF arm in seconds)",
-                       "value": {"name": "one-point", "task_locations": [{"position": [0.3, 0.0, 0.3]}],
-                                 "dof_candidates": [2, 3]}}}
-    if paper is not None:
-        out["paper_case"] = {"summary": "examples/paper_case.json: the paper's 3 TSLs among ten 0.1 m cubes",
-                             "value": paper}
-    return out
+    """Request examples of ``POST /designs`` (the README's and examples/ are longer)."""
+    return {
+        "one_tsl": {"summary": "one position-only TSL, no obstacles (a 2-DoF arm in seconds)",
+                    "value": {"name": "one-point", "task_locations": [{"position": [0.3, 0.0, 0.3]}],
+                              "dof_candidates": [2, 3]}},
+        "tsls_among_boxes": {
+            "summary": "two TSLs, one a full pose with its own tolerances, beside a box",
+            "value": {"name": "pick-and-place", "description": "pick at the left, place on the right",
+                      "task_locations": [
+                          {"position": [0.3, 0.2, 0.3]},
+                          {"position": [0.3, -0.2, 0.3], "orientation_rpy": [0.0, 1.5708, 0.0],
+                           "position_tolerance": 0.005, "orientation_tolerance": 0.05}],
+                      "obstacles": [{"type": "box", "name": "table", "size": [0.6, 0.8, 0.05],
+                                     "position": [0.4, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]}],
+                      "payload_kg": 0.2, "seed": 0}},
+    }
 
 
 @designs.post("/designs", status_code=202, response_model=Accepted,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -65,10 +66,11 @@ def check_bom(bom_json: str, bom_csv: str, result: dict) -> None:
     rows = list(csv.DictReader(io.StringIO(bom_csv)))
     assert [(r["part"], int(r["quantity"])) for r in rows] == [(p["part"], p["quantity"]) for p in doc["parts"]]
     total = sum(float(r["total_mass_kg"]) for r in rows)
-    np.testing.assert_allclose(total, doc["total_mass_kg"], rtol=1e-9)
+    grams = 0.0005 * (len(rows) + 1)  # every row and the total are rounded to the gram
+    np.testing.assert_allclose(total, doc["total_mass_kg"], atol=grams)
     modules = result["modules"]
     chosen = [c for c in modules["combinations"] if c["variants"] == modules["selected"]]
-    np.testing.assert_allclose(total, chosen[0]["mass_kg"], rtol=1e-9)
+    np.testing.assert_allclose(doc["total_mass_kg"], chosen[0]["mass_kg"], atol=0.0005)
     assert doc["variants"] == modules["selected"]
 
 
@@ -88,6 +90,10 @@ def check_paths(text: str, result: dict) -> None:
         np.testing.assert_allclose(q[0], Q[g["from"]], atol=1e-9)
         turns = (q[-1] - Q[g["to"]]) / (2 * np.pi)  # continuous joints may end whole turns away
         np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+        # ... and say so: the joints that do are listed (paths.json and result.json)
+        wrapped = [n for n, k in zip(g["joint_names"], np.round(turns)) if k != 0]
+        assert g.get("wrapped_joints", []) == wrapped
+        assert result["planning"]["segments"][g["from"]]["wrapped_joints"] == wrapped
         assert t[0] == 0.0 and np.all(np.diff(t) > 0)
         for qi in q:  # every point
             obst, selfc = clearances(dh, qi, base, spec.link_width, obstacles)
@@ -103,12 +109,48 @@ def stop_serve(c, worker_id: str) -> None:
     wait_for(lambda: not pid_alive(pid), 30, f"worker {pid} to exit with serve")
 
 
+STAGES = ["synthesis", "modules", "urdf", "planning"]
+
+
+def watch_job(c, job_id: str, timeout: float) -> list[dict]:
+    """Every distinct (status, stage, progress, message) the job shows until it ends."""
+    seen: list[dict] = []
+
+    def done() -> bool:
+        j = c.job(job_id)
+        if not seen or [j[k] for k in ("status", "stage", "progress", "message")] != \
+                [seen[-1][k] for k in ("status", "stage", "progress", "message")]:
+            seen.append(j)
+        return j["status"] not in ("queued", "running")
+    wait_for(done, timeout, f"job {job_id} to end", every=0.05)
+    return seen
+
+
+def check_job_progress(seen: list[dict]) -> None:
+    """Stage and progress never go back; a running job says what it does and when it
+    expects to end; the succeeded job ends at ("planning", 1.0) with its summary."""
+    running = [j for j in seen if j["status"] == "running" and j["stage"] is not None]
+    assert running, seen
+    stages = [STAGES.index(j["stage"]) for j in running]
+    progress = [j["progress"] for j in running]
+    assert stages == sorted(stages) and progress == sorted(progress), [(j["stage"], j["progress"]) for j in seen]
+    assert all(j["message"] for j in running)
+    assert any(j["eta_s"] is not None and j["eta_s"] >= 0 for j in running), running
+    last = seen[-1]
+    assert (last["status"], last["stage"], last["progress"], last["eta_s"]) == ("succeeded", "planning", 1.0, 0.0)
+    assert last["message"].startswith("succeeded: dof ")
+
+
 def run_paper_case(c) -> dict:
-    accepted = c.submit(PAPER_SPEC)
+    r = c.http.post("/designs", json=PAPER_SPEC)
+    assert r.status_code == 202 and r.headers["location"] == f"/designs/{r.json()['id']}", r.headers
+    accepted = r.json()
     assert accepted["status"] == "queued"
-    job = c.wait_status(accepted["job_id"], {"succeeded", "infeasible", "failed", "cancelled"}, 150)
+    seen = watch_job(c, accepted["job_id"], 150)
+    job = seen[-1]
     assert job["status"] == "succeeded", (job, c.logs())
     assert job["attempts"] == 1 and job["progress"] == 1.0 and job["error"] is None
+    check_job_progress(seen)
     design = c.http.get(accepted["links"]["design"]).json()
     check_result(design["result"])
     assert set(design["artifacts"]) == set(DOWNLOADS), design["artifacts"]  # every stage ran
@@ -117,9 +159,10 @@ def run_paper_case(c) -> dict:
         path, media = DOWNLOADS[name]
         r = c.http.get(f"/designs/{accepted['id']}{path}")
         assert r.status_code == 200 and r.headers["content-type"].startswith(media)
-        assert f'filename="{accepted["id"]}-{name}"' in r.headers["content-disposition"]
+        assert f'filename="paper-case-3tsl-10-cubes-{name}"' in r.headers["content-disposition"]
         files[name] = r.text
     result = design["result"]
+    check_downloads(c, accepted, design, files)
     check_urdf_reaches(files["robot.urdf"], result, c.tmp)
     check_bom(files["bom.json"], files["bom.csv"], result)
     check_paths(files["paths.json"], result)
@@ -127,6 +170,32 @@ def run_paper_case(c) -> dict:
     check_srdf(files["robot.srdf"], files["robot.urdf"], np.array(result["planning"]["joint_values"]),
                tuple(spec.bounds.theta), spec.seed, c.tmp)
     return design
+
+
+def check_downloads(c, accepted: dict, design: dict, files: dict) -> None:
+    """result.json, the spec as submitted and one ZIP of everything; the job's end is logged."""
+    import zipfile
+
+    links = accepted["links"]
+    r = c.http.get(links["result"])
+    assert r.status_code == 200 and r.json() == design["result"]
+    assert 'filename="paper-case-3tsl-10-cubes-result.json"' in r.headers["content-disposition"]
+    spec = c.http.get(links["spec"]).json()
+    assert spec == TaskSpec.model_validate(PAPER_SPEC).model_dump(mode="json")
+    assert spec["description"] == PAPER_SPEC["description"]
+    r = c.http.get(links["artifacts_zip"])
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    with zipfile.ZipFile(io.BytesIO(r.content)) as z:
+        assert sorted(z.namelist()) == sorted(["result.json", *files])
+        assert json.loads(z.read("result.json")) == design["result"]
+        assert all(z.read(name).decode() == text for name, text in files.items())
+    job_id = accepted["job_id"]
+
+    def log_text() -> str:
+        return "".join(p.read_text(errors="replace") for p in c.tmp.glob("*.log"))
+    ended = re.compile(rf"job {job_id} ended: succeeded after \d+\.\d s")
+    logs = wait_for(lambda: (t := log_text()) and ended.search(t) and t, 10, "the job's end in the log")
+    assert f"job {job_id} started: design {accepted['id']}, attempt 1" in logs
 
 
 def test_paper_case_end_to_end_on_sqlite(cluster_factory, tmp_path: Path) -> None:  # noqa: F811

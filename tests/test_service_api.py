@@ -92,8 +92,8 @@ def test_unknown_ids_are_404(client: TestClient) -> None:
     assert_error(client.get("/jobs/nope"), 404, "not_found")
     assert_error(client.post("/jobs/nope/cancel"), 404, "not_found")
     assert_error(client.get("/designs/nope"), 404, "not_found")
-    for path in ("urdf", "bom", "paths"):
-        assert_error(client.get(f"/designs/nope/{path}"), 404, "artifact_not_available")
+    for path in ("urdf", "srdf", "bom", "paths", "spec", "result", "artifacts.zip"):
+        assert_error(client.get(f"/designs/nope/{path}"), 404, "not_found")
     assert_error(client.get("/no-such-route"), 404, "http_404")
 
 

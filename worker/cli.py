@@ -24,7 +24,7 @@ from typing import Callable, Optional
 from pydantic import ValidationError
 
 from service.spec import TaskSpec, format_validation_error
-from worker import __version__
+from service import __version__
 from worker.cli_input import InputError, read_json
 from worker.ik_command import add_ik_command
 from worker.serve import add_service_commands
