@@ -171,6 +171,17 @@ class Planning(_Doc):
 class ResultDoc(_Doc):
     """``result.json``: the design, or why there is none."""
 
+    model_config = ConfigDict(extra="allow", json_schema_extra={"examples": [{
+        "status": "succeeded", "reason": "smallest feasible DoF among [2, 3, 4, 5, 6, 7, 8] is 2", "dof": 2,
+        "dh": [{"a": 0.267, "alpha": -1.4649, "d": 0.2168}, {"a": 0.2994, "alpha": 1.1759, "d": 0.3074}],
+        "joint_values": [[-1.2172, -2.1434], [-1.6641, -2.9652], [0.7953, -1.0054]], "objective": 0.0034,
+        "tsl_errors": [{"position": 0.0026, "orientation": None}, {"position": 0.0021, "orientation": None},
+                       {"position": 0.0008, "orientation": None}],
+        "min_obstacle_clearance": 0.006, "min_self_clearance": 0.2194,
+        "search": [{"dof": 5, "feasible": True, "objective": 0.0, "seconds": 0.67, "starts": 1, "reason": None},
+                   {"dof": 2, "feasible": True, "objective": 0.0034, "seconds": 1.2, "starts": 3, "reason": None}],
+        "seconds": 3.3}]})
+
     status: str = Field(description="succeeded or infeasible", examples=["succeeded"])
     reason: Optional[str] = None
     dof: Optional[int] = Field(description="the number of joints; null when no DoF was feasible")
@@ -203,6 +214,20 @@ class BomPart(_Doc):
 
 class BomDoc(_Doc):
     """``bom.json``: the parts, the assembly notes per joint, and the catalog's assumptions."""
+
+    model_config = ConfigDict(extra="allow", json_schema_extra={"examples": [{
+        "units": ["L3", "L4"], "variants": "LL",
+        "parts": [{"part": "KA-58 actuator", "kind": "actuator", "variant": "L", "length_m": None, "quantity": 2,
+                   "unit_mass_kg": 0.357, "total_mass_kg": 0.714, "mass_assumed": False,
+                   "used_at": ["joint 1", "joint 2"]},
+                  {"part": "L parallel link module 0.475 m", "kind": "parallel_link", "variant": "L",
+                   "length_m": 0.475, "quantity": 1, "unit_mass_kg": 0.32, "total_mass_kg": 0.32,
+                   "mass_assumed": True, "used_at": ["joint 1"]}],
+        "total_mass_kg": 2.074,
+        "assembly": [{"joint": 1, "unit": "L3", "actuator": "KA-58", "input_port": "Ip1",
+                      "mounting": "base plate through Ip1", "twist": None,
+                      "output_links": ["parallel link 0.475 m", "perpendicular link 0.200 m"]}],
+        "assumed_values": ["casings.L.input_mass_kg", "links.parallel.kg_per_m.L"]}]})
 
     units: list[str] = Field(examples=[["L3", "L4"]])
     variants: str = Field(examples=["LL"])
@@ -239,6 +264,12 @@ class PathSegment(_Doc):
 
 class PathsDoc(_Doc):
     """``paths.json``: a timed joint-space path per pair of consecutive TSLs."""
+
+    model_config = ConfigDict(extra="allow", json_schema_extra={"examples": [{"segments": [{
+        "from": 0, "to": 1, "joint_names": ["joint_1", "joint_2"],
+        "points": [{"t": 0.0, "q": [-1.6493, -3.0302]}, {"t": 4.7, "q": [-1.3828, 2.2591]}],
+        "planner": "RRTConnect", "planning_seconds": 0.4034, "length_rad": 5.959, "duration_s": 4.7,
+        "wrapped_joints": []}]}]})
 
     segments: list[PathSegment]
 

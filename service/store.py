@@ -182,8 +182,6 @@ def _wal(cur: Any, tries: int = 100) -> None:
 def _add_missing_columns(c: Connection) -> None:
     """Add the nullable columns a database made by an older modsynth lacks (create_all
     makes missing tables only), so an existing ``./data`` keeps working after an upgrade."""
-    from sqlalchemy import inspect
-
     insp = inspect(c)
     for table in metadata.sorted_tables:
         have = {col["name"] for col in insp.get_columns(table.name)}
@@ -404,8 +402,8 @@ class Store:
         with self._write.begin() as c:
             now = self._now(c)
             if not self._fenced(c, job, now, "finished", status=status.value, finished_at=now,
-                                progress=1.0, eta_s=0.0, **final, error=result.get("reason") if status is not JobStatus.succeeded else None,
-                                lease_expires_at=None):
+                                progress=1.0, eta_s=0.0, lease_expires_at=None, **final,
+                                error=result.get("reason") if status is not JobStatus.succeeded else None):
                 return False
             c.execute(update(designs).where(designs.c.id == job.design_id).values(result=result))
             for name, content in files.items():

@@ -250,6 +250,11 @@ def test_openapi_types_result_bom_and_paths_and_has_request_examples() -> None:
     assert {"$ref": "#/components/schemas/ResultDoc"} in result["anyOf"]
     assert {"dof", "dh", "as_built", "modules", "planning"} <= set(schemas["ResultDoc"]["properties"])
     assert "wrapped" in schemas["PathSegment"]["description"]  # how joint values are wrapped
+    for name in ("ResultDoc", "BomDoc", "PathsDoc"):  # response examples, valid by their own schema
+        from service import schemas as models
+
+        assert schemas[name]["examples"] and all(getattr(models, name).model_validate(e)
+                                                 for e in schemas[name]["examples"])
     body = paths["/designs"]["post"]["requestBody"]["content"]["application/json"]
     assert body["examples"] and all(TaskSpec.model_validate(e["value"]) for e in body["examples"].values())
     assert {"message", "eta_s"} <= set(schemas["JobView"]["properties"])
