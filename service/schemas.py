@@ -108,7 +108,8 @@ class DHRow(_Doc):
 
 class TslError(_Doc):
     position: float = Field(description="[m]")
-    orientation: Optional[float] = Field(description="rotation geodesic [rad]; null for a position-only TSL")
+    orientation: Optional[float] = Field(default=None, description="rotation geodesic [rad]; null for a "
+                                                                  "position-only TSL")
 
 
 class SearchStep(_Doc):
@@ -202,8 +203,8 @@ class ResultDoc(_Doc):
 class BomPart(_Doc):
     part: str = Field(examples=["KA-58 actuator"])
     kind: str = Field(examples=["actuator"])
-    variant: Optional[str] = Field(examples=["L"])
-    length_m: Optional[float] = Field(description="[m], to the mm; null for parts without a length")
+    variant: Optional[str] = Field(default=None, examples=["L"])
+    length_m: Optional[float] = Field(default=None, description="[m], to the mm; null for parts without a length")
     quantity: int
     unit_mass_kg: float = Field(description="[kg], to the gram")
     total_mass_kg: float = Field(description="[kg], to the gram")
