@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import logging
 import re
 import zipfile
 from contextlib import asynccontextmanager
@@ -27,6 +28,8 @@ from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
 from service import __version__
+
+log = logging.getLogger("modsynth.api")
 
 
 class BodyLimit:
@@ -317,9 +320,12 @@ def get_job(job_id: str, store: StoreDep) -> JobView:
            responses=responses(NotFound, Conflict, InvalidRequest))
 def cancel_job(job_id: str, store: StoreDep) -> JobView:
     """Cancel a queued job now, or ask a running job's worker to stop (within seconds)."""
+    before = _job_or_404(store, job_id)
     job = store.request_cancel(job_id)
     if job is None:
         raise NotFound(f"no job with id {job_id!r}")
+    if before.status is JobStatus.queued and job.status is JobStatus.cancelled:  # it never ran: no worker logs it
+        log.info("job %s ended: cancelled while queued after %.1f s", job.id, job.finished_at - job.created_at)
     if job.status.terminal and job.status is not JobStatus.cancelled:
         raise Conflict(f"job {job_id} already ended {job.status.value}")
     return job_view(job)

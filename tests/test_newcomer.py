@@ -272,3 +272,12 @@ def test_a_real_result_and_paths_validate_against_their_schemas(tmp_path: Path) 
     paths = json.loads((out / "paths.json").read_text())
     assert PathsDoc.model_validate(paths).model_dump(by_alias=True, exclude_unset=True) == paths
     BomDoc.model_validate_json((out / "bom.json").read_text())
+
+
+def test_a_job_cancelled_while_queued_logs_its_end(client: TestClient, caplog: pytest.LogCaptureFixture) -> None:
+    d = client.post("/designs", json=TINY_SPEC).json()
+    with caplog.at_level("INFO", logger="modsynth.api"):
+        client.post(d["links"]["cancel"])
+        client.post(d["links"]["cancel"])  # idempotent: one end, one line
+    lines = [r.getMessage() for r in caplog.records if r.name == "modsynth.api"]
+    assert len(lines) == 1 and lines[0].startswith(f"job {d['job_id']} ended: cancelled while queued after ")

@@ -59,12 +59,15 @@ def _stop_workers(procs: list[subprocess.Popen], grace_s: float) -> None:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    import logging
+
     import uvicorn
 
     from service.app import create_app
     from service.store import Store
 
     settings = Settings()
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
     Store.open(settings.url()).close()  # the schema exists before any worker polls
     # uvicorn shuts down on SIGTERM/SIGINT, then re-raises the signal to the handler it
     # found: make that handler an exit, so the workers below are always stopped
