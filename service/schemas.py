@@ -185,15 +185,16 @@ class ResultDoc(_Doc):
 
     status: str = Field(description="succeeded or infeasible", examples=["succeeded"])
     reason: Optional[str] = None
-    dof: Optional[int] = Field(description="the number of joints; null when no DoF was feasible")
-    dh: Optional[list[DHRow]] = Field(description="standard (distal) DH, one row per joint")
-    joint_values: Optional[list[list[float]]] = Field(description="[rad] per TSL, per joint")
+    dof: Optional[int] = Field(default=None, description="the number of joints; null when no DoF was feasible")
+    dh: Optional[list[DHRow]] = Field(default=None, description="standard (distal) DH, one row per joint")
+    joint_values: Optional[list[list[float]]] = Field(default=None, description="[rad] per TSL, per joint")
     objective: Optional[float] = None
     tsl_errors: Optional[list[TslError]] = None
     min_obstacle_clearance: Optional[float] = Field(default=None, description="[m], negative = penetration")
     min_self_clearance: Optional[float] = Field(default=None, description="[m]")
-    search: list[SearchStep] = Field(description="the binary search over the DoF, in the order tried")
-    seconds: float = Field(description="wall time of the synthesis [s]")
+    search: Optional[list[SearchStep]] = Field(default=None, description="the binary search over the DoF, "
+                                                                         "in the order tried")
+    seconds: Optional[float] = Field(default=None, description="wall time of the synthesis [s]")
     as_built: Optional[AsBuilt] = None
     modules: Optional[Modules] = None
     planning: Optional[Planning] = None
