@@ -22,8 +22,9 @@ ProgressFn = Callable[[str, float, str], None]
 CancelFn = Callable[[], bool]
 
 #: "search": the DoF search, each design synthesized, built, exported and planned;
-#: "selection": the H/L choice by energy (a re-plan) when asked, else a last report
-STAGES = ("search", "selection")
+#: "planning": the reported design's last step, its re-plan for the H/L choice by energy
+#: when asked (else only the closing report)
+STAGES = ("search", "planning")
 SYNTHESIS_SHARE = 0.2  # of the "search" stage: the continuous binary search
 
 
@@ -88,7 +89,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
         syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
                          "torque": not_proven("no design"), "motion": not_proven("no design")}
         syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
-        report("selection")(1.0, "infeasible")
+        report("planning")(1.0, "infeasible")
         return DesignOutput(syn)
     scene = build_scene(spec)
     ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
@@ -117,8 +118,8 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     out.result.update(search=syn["search"], seconds=time.monotonic() - t0, untried_dof=untried,
                       buildable_search=[o.trace() for o in outcomes.values()])
     if won is not None and spec.selection == "energy":
-        _select_by_energy(spec, out.result, won.comp, out, report("selection"), deadline)
-    report("selection")(1.0, out.result["status"])
+        _select_by_energy(spec, out.result, won.comp, out, report("planning"), deadline)
+    report("planning")(1.0, out.result["status"])
     return out
 
 

@@ -59,12 +59,15 @@ def _stop_workers(procs: list[subprocess.Popen], grace_s: float) -> None:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    import logging
+
     import uvicorn
 
     from service.app import create_app
     from service.store import Store
 
     settings = Settings()
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
     Store.open(settings.url()).close()  # the schema exists before any worker polls
     # uvicorn shuts down on SIGTERM/SIGINT, then re-raises the signal to the handler it
     # found: make that handler an exit, so the workers below are always stopped
@@ -102,11 +105,12 @@ def add_service_commands(sub: argparse._SubParsersAction) -> None:
     w = sub.add_parser("worker", help="run one queue worker (until SIGTERM)")
     w.set_defaults(func=cmd_worker)
     s = sub.add_parser("serve", help="run the HTTP API and N workers")
-    s.add_argument("--host", default="127.0.0.1")
-    s.add_argument("--port", type=int, default=8000)
-    s.add_argument("--workers", type=int, default=2, help="worker processes (0: API only)")
-    s.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 for all)")
+    s.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
+    s.add_argument("--workers", type=int, default=2, help="worker processes (default 2; 0: API only)")
+    s.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"],
+                   help="uvicorn's and the workers' log level (default info)")
     s.set_defaults(func=cmd_serve)
     o = sub.add_parser("openapi", help="write the OpenAPI document")
-    o.add_argument("--out", default=DEFAULT_OPENAPI)
+    o.add_argument("--out", default=DEFAULT_OPENAPI, help=f"file to write (default {DEFAULT_OPENAPI})")
     o.set_defaults(func=cmd_openapi)
