@@ -16,7 +16,7 @@ def test_design_paper_case_exit_0(tmp_path):
     assert p.returncode == 0, p.stderr
     r = json.loads((tmp_path / "out" / "result.json").read_text())
     assert r["status"] == "succeeded" and r["dof"] <= 3
-    assert "[synthesis" in p.stderr and "%]" in p.stderr  # progress
+    assert "[search" in p.stderr and "%]" in p.stderr  # progress
 
 
 def test_design_infeasible_exit_1_writes_reason(tmp_path):

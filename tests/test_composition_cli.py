@@ -28,7 +28,7 @@ def run(tmp_path_factory):
                          timeout=300)
     assert res.returncode == 0, res.stderr
     stages = [line[1:].split()[0] for line in res.stderr.splitlines() if line.startswith("[")]
-    first = [stages.index(s) for s in ("synthesis", "modules", "urdf")]  # both stages report, in order
+    first = [stages.index(s) for s in ("search", "planning")]  # both stages report, in order
     assert first == sorted(first)
     return out, json.loads((out / "result.json").read_text())
 

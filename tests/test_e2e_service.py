@@ -109,7 +109,7 @@ def stop_serve(c, worker_id: str) -> None:
     wait_for(lambda: not pid_alive(pid), 30, f"worker {pid} to exit with serve")
 
 
-STAGES = ["synthesis", "modules", "urdf", "planning"]
+from worker.pipeline import STAGES  # noqa: E402
 
 
 def watch_job(c, job_id: str, timeout: float) -> list[dict]:

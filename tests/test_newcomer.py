@@ -68,15 +68,15 @@ def test_stored_progress_never_goes_back_and_the_end_is_final(db_url: str) -> No
         d, _ = store.create_design(TINY_SPEC, 3)
         job = store.claim("w", 30)
         lease = Lease(store, job, Settings(), lambda: False, lambda: None)
-        lease.report("synthesis", 0.5, "dof 2: start 1/2")
-        lease.report("modules", 0.5, "ranking H/L sequences")
-        lease.report("synthesis", 0.9, "buildable search, dof 3: start 1/64")  # a later stage's sub-run
-        assert (lease.stage, lease.progress, lease.message) == ("modules", 0.375, "buildable search, dof 3: start 1/64")
+        lease.report("search", 0.5, "dof 2: start 1/2")
+        lease.report("planning", 0.5, "re-planning for HHL (least energy)")
+        lease.report("search", 0.9, "dof 3: start 1/64")  # an earlier stage's report arriving late
+        assert (lease.stage, lease.progress, lease.message) == ("planning", 0.75, "dof 3: start 1/64")
         assert lease.eta_s is not None and lease.eta_s >= 0
         assert store.heartbeat(job, lease.stage, lease.progress, 30, lease.message, lease.eta_s).held
-        store.heartbeat(job, "modules", 0.2, 30, "late report", 9.0)  # an older value arriving late
+        store.heartbeat(job, "planning", 0.2, 30, "late report", 9.0)  # an older value arriving late
         j = store.get_job(job.id)
-        assert (j.stage, j.progress, j.message) == ("modules", 0.375, "late report")
+        assert (j.stage, j.progress, j.message) == ("planning", 0.75, "late report")
         assert store.finish(job, {"status": "succeeded", "dof": 2}, {}, stage="planning",
                             message="succeeded: dof 2")
         j = store.get_job(job.id)
@@ -144,7 +144,7 @@ def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path: Path) -> No
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         first = proc.stderr.readline()  # a progress line: the run is under way
-        assert first.startswith("[synthesis"), first
+        assert first.startswith("[search"), first
         proc.send_signal(signal.SIGINT)
         rest = proc.stderr.read()
         rc = proc.wait(timeout=60)

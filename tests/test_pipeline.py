@@ -1,11 +1,13 @@
-"""The whole pipeline on a CoBRA task: the minimal continuous design cannot be built
-from the catalog, so larger DoFs are searched until the as-built arm does the task."""
+"""The whole pipeline on a CoBRA task (meshes of a CNC machine): the DoF search reports
+forward only, and the design it reports does the whole job, re-checked apart from the
+engine from its files."""
 import json
 
 import pytest
 
 from service.spec import TaskSpec
 from tests.independent import assert_feasible
+from tests.job_reference import recheck_job
 from worker.pipeline import STAGES, run_design
 
 
@@ -19,24 +21,24 @@ def cobra3():
 
 
 def test_cobra_ptp3_progress_never_goes_back(cobra3):
-    """The buildable search reports inside "modules": stage and overall progress
-    (what a polling client sees) only move forward."""
+    """Stage and overall progress (what a polling client sees) only move forward."""
     overall = [STAGES.index(stage) + frac for stage, frac, _ in cobra3[1].reports]
     assert overall == sorted(overall) and overall[-1] == len(STAGES)
-    assert any(msg.startswith("buildable search, dof ") for stage, _, msg in cobra3[1].reports if stage == "modules")
+    assert any(msg.startswith("dof ") and ", design " in msg for stage, _, msg in cobra3[1].reports
+               if stage == "search")
 
 
-def test_cobra_ptp3_searches_for_a_buildable_dof(cobra3):
+def test_cobra_ptp3_does_the_whole_job(cobra3, tmp_path):
     raw, out = cobra3
     r = out.result
     assert r["status"] == "succeeded", r["reason"]
-    tried = r["buildable_search"]
-    first = tried[0]
-    assert first["synthesis_feasible"] and not first["as_built_feasible"]
-    assert r["dof"] > first["dof"]
-    assert all(not t["as_built_feasible"] for t in tried if t["dof"] < r["dof"])
-    assert any(t["dof"] == r["dof"] and t["as_built_feasible"] for t in tried)
+    assert r["dof"] <= 5  # no more joints than before the whole-job search (5)
+    assert all(c["ok"] for c in r["checks"].values()), r["checks"]
+    first = r["buildable_search"][0]
+    assert first["dof"] == min(s["dof"] for s in r["search"] if s["feasible"])  # from the continuous minimum up
+    assert all(not s["feasible"] for s in r["buildable_search"][:-1]) and r["buildable_search"][-1]["feasible"]
     assert set(out.artifacts) == {"robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json"}
+    recheck_job(raw, r, out.artifacts, tmp_path)
 
 
 def test_cobra_ptp3_as_built_rechecked_independently(cobra3):
@@ -44,5 +46,5 @@ def test_cobra_ptp3_as_built_rechecked_independently(cobra3):
     ab = out.result["as_built"]
     assert ab["feasible"]
     dh = [[row["a"], row["alpha"], row["d"]] for row in ab["dh"]]
-    assert_feasible(raw, dh, ab["joint_values"])  # own FK, own FCL mesh, full-pose tolerances
+    assert_feasible(raw, dh, out.result["planning"]["joint_values"])  # own FK, own FCL mesh, full-pose tolerances
     assert len(dh) == out.result["dof"] == len(out.result["modules"]["units"])

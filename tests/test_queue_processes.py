@@ -129,7 +129,7 @@ def test_cancel_interrupts_a_stage_between_its_progress_reports(cluster_factory,
     tls = [{"position": (rng.normal(size=3) * 0.3 + [0.4, 0, 0.4]).tolist(),
             "orientation_rpy": rng.uniform(-3, 3, 3).tolist()} for _ in range(50)]
     job = c.submit({"task_locations": tls, "dof_candidates": [8], "max_starts": 3})
-    wait_for(lambda: c.job(job["job_id"])["stage"] == "synthesis", 30, "the synthesis stage to start")
+    wait_for(lambda: c.job(job["job_id"])["stage"] == "search", 30, "the search stage to start")
     t0 = time.monotonic()
     c.http.post(job["links"]["cancel"])
     done = c.wait_status(job["job_id"], DONE, 10)

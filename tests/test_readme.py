@@ -111,7 +111,7 @@ def check_output(cmd: str, out: str, err: str, clone: Path, readme: str) -> None
     elif cmd.startswith(".venv/bin/modsynth --version"):
         assert re.fullmatch(r"modsynth \d+\.\d+\.\d+\n", out), out
     elif cmd.startswith(".venv/bin/modsynth design"):
-        assert "[synthesis" in err and "%]" in err
+        assert "[search" in err and "%]" in err
         summary = err.strip().splitlines()[-1]
         assert re.fullmatch(r"succeeded: dof \d+, units [HL]\d(-[HL]\d)* -> out/result\.json", summary), summary
         assert summary in readme, f"the README shows another outcome than {summary!r}"

@@ -39,7 +39,7 @@ names are replaced):
   {", ".join(OUTPUTS)}
   result.json is always written; the other files once a design met the task.
 progress:
-  one line per report on stderr, e.g. "[synthesis  42.0%] dof 3: start 5/64"; then a
+  one line per report on stderr, e.g. "[search     42.0%] dof 3: start 5/64"; then a
   summary line ("succeeded: dof 2, units L3-L4 -> DIR/result.json").
 exit codes:
   0  a design that does the task (status succeeded)
