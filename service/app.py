@@ -21,6 +21,7 @@ from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, 
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
+from service.views import docs as offline_docs, views
 
 
 class BodyLimit:
@@ -87,14 +88,14 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         yield
         app.state.store.close()
 
-    app = FastAPI(title="modsynth", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="modsynth", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Design a custom modular robot arm for a set of task-space "
                               "locations among obstacles: submit a task spec, poll the job, "
                               "download the URDF, BOM and paths.")
     app.state.settings = settings
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     install_handlers(app)
-    for router in (designs, artifacts, jobs, ops):
+    for router in (designs, artifacts, views, jobs, ops, offline_docs):
         app.include_router(router)
     return app
 

@@ -8,6 +8,7 @@ from pydantic import BaseModel, Field
 
 from service.jobs import Job, JobStatus
 from service.store import Design, DesignSummary
+from worker.plots import NAMES as PLOT_NAMES
 
 
 class Links(BaseModel):
@@ -18,6 +19,8 @@ class Links(BaseModel):
     srdf: str
     bom: str
     paths: str
+    viewer: str = Field(description="the 3D viewer page (HTML)")
+    plots: dict[str, str] = Field(description="PNG plots by name: joints, torques, clearance, search")
 
 
 class Accepted(BaseModel):
@@ -90,7 +93,8 @@ def timestamp(t: Optional[float]) -> Optional[datetime]:
 def links(design_id: str, job_id: str) -> Links:
     base = f"/designs/{design_id}"
     return Links(design=base, job=f"/jobs/{job_id}", cancel=f"/jobs/{job_id}/cancel",
-                 urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths")
+                 urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths",
+                 viewer=f"{base}/viewer", plots={n: f"{base}/plots/{n}.png" for n in PLOT_NAMES})
 
 
 def job_view(j: Job) -> JobView:

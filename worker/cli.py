@@ -38,6 +38,7 @@ def _stderr_progress(stage: str, frac: float, msg: str) -> None:
 
 def cmd_design(args: argparse.Namespace) -> int:
     from worker.pipeline import run_design
+    from worker.viewer import write_design_views
 
     spec = load_spec(args.spec)
     out = Path(args.out)
@@ -50,6 +51,9 @@ def cmd_design(args: argparse.Namespace) -> int:
     (out / "result.json").write_text(json.dumps(res.result, indent=2))
     for name, text in res.artifacts.items():
         (out / name).write_text(text)
+    if progress is not None:
+        progress("views", 0.0, "writing viewer.html and plots/")
+    write_design_views(out, spec, res.result, res.artifacts)
     status = res.result["status"]
     print(f"{status}: dof={res.result.get('dof')} -> {out / 'result.json'}", file=sys.stderr)
     if status != "succeeded":

@@ -17,18 +17,22 @@ A design without a planned path plots its TSL poses (x axis: TSL index).
 from __future__ import annotations
 
 import io
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
-from matplotlib.figure import Figure
 
-from worker.path_review import Review
+if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn, not with the names
+    from matplotlib.figure import Figure
+
+    from worker.path_review import Review
 
 WIDTH_PX, HEIGHT_PX, DPI = 1200, 800, 100
 NAMES = ("joints", "torques", "clearance", "search")
 
 
 def _figure() -> Figure:
+    from matplotlib.figure import Figure
+
     return Figure(figsize=(WIDTH_PX / DPI, HEIGHT_PX / DPI), dpi=DPI, layout="constrained")
 
 
@@ -37,14 +41,17 @@ def _xlabel(rv: Review) -> str:
 
 
 def _segment_marks(ax, rv: Review) -> None:
-    """Dotted lines where a new planned segment starts."""
+    """Dotted lines where a new planned segment starts; TSL ticks without a path."""
     if rv.timeline.is_path:
         for s in rv.timeline.segments[1:]:
             ax.axvline(s["t0"], color="0.7", lw=0.8, ls=":")
+    else:
+        ax.set_xticks(rv.timeline.t, [f"TSL {int(k)}" for k in rv.timeline.t])
 
 
-def _style(rv: Review, marker: bool = False) -> dict:
-    return {"marker": "o"} if marker or not rv.timeline.is_path else {}
+def _style(rv: Review) -> dict:
+    """Lines along a path; unconnected markers at the TSL poses of a design without one."""
+    return {} if rv.timeline.is_path else {"marker": "o", "ms": 9, "ls": "none"}
 
 
 def joints_figure(rv: Review) -> Figure:

@@ -20,7 +20,7 @@ from typing import Optional
 import numpy as np
 
 from worker.kinematics import pose_matrix
-from worker.path_review import Review, tsl_joint_values
+from worker.path_review import Review, review_design, tsl_joint_values
 
 ASSETS = Path(__file__).resolve().parent / "viewer_assets"
 SCRIPTS = ("vendor.js", "viewer.js")
@@ -134,3 +134,20 @@ def viewer_html(rv: Review, urdf: Optional[str], script_base: Optional[str] = No
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
     parts = {"TITLE": html.escape(data["title"]), "SCRIPTS": scripts, "DATA": payload}
     return re.sub(r"\{\{(TITLE|SCRIPTS|DATA)\}\}", lambda m: parts[m.group(1)], page)
+
+
+def write_design_views(out: Path, spec, result: dict, artifacts: dict[str, str]) -> list[str]:
+    """Write ``out/viewer.html`` (one self-contained file) and ``out/plots/NAME.png`` for
+    every plot the design has; return the written paths relative to ``out``."""
+    from worker import plots
+
+    rv = review_design(spec, result, artifacts)
+    (out / "viewer.html").write_text(viewer_html(rv, artifacts.get("robot.urdf")))
+    written = ["viewer.html"]
+    names = plots.available(rv)
+    if names:
+        (out / "plots").mkdir(exist_ok=True)
+    for name in names:
+        (out / "plots" / f"{name}.png").write_bytes(plots.render(rv, name))
+        written.append(f"plots/{name}.png")
+    return written

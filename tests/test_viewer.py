@@ -1,0 +1,244 @@
+"""The viewer, the plots and the offline API docs, as a person sees them: in a real
+headless Chromium (tests/browser.py), against a real server with a real worker and
+against the CLI's single-file ``viewer.html`` opened from ``file://``.
+
+Designs: the paper case, CoBRA PTP_3 (a CNC machine mesh) and the paper case with a
+planning budget too small to plan anything (a design whose planning failed).  The API
+runs them with two workers while the CLI runs the paper case and PTP_3 beside it.
+Set ``MODSYNTH_SCREENSHOT_DIR=docs`` to refresh the README's screenshot.
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Iterator
+
+import numpy as np
+import pytest
+
+from tests.browser import Chromium, Page, chromium_path, differs_from_background, image
+from tests.service_harness import PAPER_SPEC, ROOT, Cluster
+
+COBRA_SPEC = json.loads((ROOT / "examples" / "cobra_PTP_3.json").read_text())
+#: a quick 2-DoF design whose motion cannot be planned within a 1 us budget
+UNPLANNED_SPEC = {"name": "unplanned", "task_locations": [{"position": [0.3, 0.0, 0.3]}, {"position": [0.1, 0.3, 0.4]}],
+                  "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.3, 0.3, 0.1]}],
+                  "dof_candidates": [2], "max_starts": 16, "planning": {"time_budget_s": 1e-6}}
+BACKGROUND = (0xEE, 0xF1, 0xF5)  # the viewer's scene background
+PLOT_SIZE = (1200, 800)  # worker.plots.WIDTH_PX, HEIGHT_PX: the size the README states
+
+pytestmark = pytest.mark.timeout(900)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimpleNamespace]:
+    tmp = tmp_path_factory.mktemp("viewer")
+    cluster = Cluster(f"sqlite:///{tmp / 'modsynth.db'}", tmp)
+    cli = {}
+    try:
+        cluster.start_api(workers=2)
+        ids = {name: cluster.submit(spec) for name, spec in
+               (("paper", PAPER_SPEC), ("cobra", COBRA_SPEC), ("unplanned", UNPLANNED_SPEC))}
+        procs = {}
+        for name, spec in (("paper", PAPER_SPEC), ("cobra", COBRA_SPEC)):
+            (tmp / f"{name}.json").write_text(json.dumps(spec))
+            cli[name] = tmp / f"cli-{name}"
+            procs[name] = subprocess.Popen([sys.executable, "-m", "worker.cli", "design", str(tmp / f"{name}.json"),
+                                            "--out", str(cli[name]), "--quiet"], cwd=ROOT,
+                                           env={**os.environ, "PYTHONPATH": str(ROOT)},
+                                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for name, p in procs.items():
+            out, _ = p.communicate(timeout=300)
+            assert p.returncode == 0, f"CLI {name}: {out}"
+        for name, acc in ids.items():
+            job = cluster.wait_status(acc["job_id"], {"succeeded", "infeasible", "failed", "cancelled"}, 300)
+            assert job["status"] == "succeeded", (name, job, cluster.logs())
+        yield SimpleNamespace(cluster=cluster, ids={k: v["id"] for k, v in ids.items()}, cli=cli, tmp=tmp)
+    finally:
+        cluster.close()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Chromium]:
+    if chromium_path() is None:
+        pytest.fail("chromium is not installed: `make setup` installs Debian's chromium")
+    b = Chromium()
+    yield b
+    b.close()
+
+
+@pytest.fixture
+def page(browser: Chromium) -> Iterator[Page]:
+    p = browser.page()
+    yield p
+    p.close()
+
+
+# ---- plots --------------------------------------------------------------------------
+
+
+def _png_ok(png: bytes) -> np.ndarray:
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(png))
+    img.verify()
+    px = image(png)
+    assert (px.shape[1], px.shape[0]) == PLOT_SIZE
+    ink = (px.min(axis=-1) < 200).mean()  # not (near) white: axes, text and data
+    data = (px.max(axis=-1).astype(int) - px.min(axis=-1) > 60).mean()  # coloured: the data (axes are grey)
+    assert ink > 0.005 and data > 0.0002, f"plot looks blank: {ink:.4f} drawn, {data:.4f} in colour"
+    return px
+
+
+def test_cli_writes_plots_and_one_file_viewer(runs) -> None:
+    for name, out in runs.cli.items():
+        for plot in ("joints", "torques", "clearance", "search"):
+            _png_ok((out / "plots" / f"{plot}.png").read_bytes())
+        page = (out / "viewer.html").read_text()
+        assert "<script src" not in page and 'src="http' not in page and "<link rel=\"stylesheet\"" not in page
+        assert "window.MS3" in page and '"urdf":"<?xml' in page.replace("\\u003c", "<")
+
+
+def test_joint_angle_plot_is_the_paths_json_series(runs) -> None:
+    """The plotted joint_1 series is paths.json's, segments back to back in time."""
+    from worker.path_review import review_design
+    from worker.plots import joints_figure
+
+    out = runs.cli["paper"]
+    paths = json.loads((out / "paths.json").read_text())
+    ts, qs, t0 = [], [], 0.0
+    for seg in paths["segments"]:
+        ts += [t0 + p["t"] for p in seg["points"]]
+        qs += [p["q"] for p in seg["points"]]
+        t0 += seg["points"][-1]["t"]
+    result = json.loads((out / "result.json").read_text())
+    rv = review_design(PAPER_SPEC, result, {"paths.json": (out / "paths.json").read_text()})
+    fig = joints_figure(rv)
+    angles = [ln for ln in fig.axes[0].lines if not ln.get_label().startswith("_")]  # not the segment marks
+    assert [ln.get_label() for ln in angles] == paths["segments"][0]["joint_names"]
+    for j, line in enumerate(angles):
+        np.testing.assert_allclose(line.get_xdata(), ts, atol=1e-12)
+        np.testing.assert_allclose(line.get_ydata(), np.array(qs)[:, j], atol=1e-12)
+    # velocities: the interval differences of the same points, within the reported limits
+    v = next(ln for ln in fig.axes[1].lines if ln.get_label() == "joint_1").get_ydata()
+    dq, dt = np.diff(np.array(qs)[:, 0]), np.diff(ts)
+    inside = np.isfinite(v)
+    np.testing.assert_allclose(v[inside], (dq / np.where(dt > 0, dt, 1))[inside], rtol=1e-9)
+    assert np.nanmax(np.abs(v)) <= result["planning"]["velocity_limits"][0] * (1 + 1e-9)
+
+
+def test_api_lists_and_serves_plots(runs) -> None:
+    http = runs.cluster.http
+    for name, design_id in runs.ids.items():
+        links = http.get(f"/designs/{design_id}").json()["links"]
+        assert links["viewer"] == f"/designs/{design_id}/viewer"
+        assert set(links["plots"]) == {"joints", "torques", "clearance", "search"}
+        for plot, url in links["plots"].items():
+            r = http.get(url, timeout=120)
+            assert r.status_code == 200 and r.headers["content-type"] == "image/png", (name, plot, r.text[:300])
+            _png_ok(r.content)
+    r = http.get(f"/designs/{runs.ids['paper']}/plots/nope.png")
+    assert r.status_code == 422 and r.json()["fields"][0]["field"] == "name"
+    assert http.get("/designs/no-such-id/plots/joints.png").status_code == 404
+
+
+# ---- the viewer in Chromium ---------------------------------------------------------
+
+
+def _local(url: str, base: str) -> bool:
+    return url.startswith((base + "/", "file://", "data:", "blob:", "about:"))
+
+
+def _open(page: Page, url: str, base: str) -> dict:
+    page.goto(url)
+    page.wait_for("window.modsynthViewer && window.modsynthViewer.ready", 90)
+    page.pump(0.5)
+    assert page.errors() == []
+    outside = [u for u in page.requests() if not _local(u, base)]
+    assert outside == [], f"requests left 127.0.0.1: {outside}"
+    return page.evaluate("modsynthViewer.state()")
+
+
+def _viewer_url(runs, name: str, where: str) -> str:
+    if where == "api":
+        return f"{runs.cluster.base}/designs/{runs.ids[name]}/viewer"
+    return (runs.cli[name] / "viewer.html").as_uri()
+
+
+@pytest.mark.parametrize("name", ["paper", "cobra"])
+@pytest.mark.parametrize("where", ["api", "file"])
+def test_viewer_draws_the_arm_and_plays_the_path(runs, page: Page, name: str, where: str) -> None:
+    state = _open(page, _viewer_url(runs, name, where) + "?still", runs.cluster.base)
+    assert state["robot"] and state["duration"] > 1 and not state["playing"]
+    shot = page.screenshot()
+    drawn = differs_from_background(shot, BACKGROUND)
+    assert drawn > 0.1, f"canvas looks blank: {drawn:.3f} of the pixels differ from the background"
+    arm = page.evaluate("modsynthViewer.armPixelFraction()")
+    assert arm > 0.003, f"the arm covers {arm:.4f} of the canvas"
+    lc = page.evaluate("modsynthViewer.data.least_clearance")
+    assert lc is not None and lc["value"] >= runs_margin(name) - 1e-9
+    if name == "cobra" and where == "api" and os.environ.get("MODSYNTH_SCREENSHOT_DIR"):
+        page.evaluate(f"modsynthViewer.setTime({lc['t']})")
+        page.pump(1.0)
+        Path(os.environ["MODSYNTH_SCREENSHOT_DIR"], "viewer-cobra-ptp3.png").write_bytes(page.screenshot())
+    page.evaluate("modsynthViewer.play()")
+    page.pump(0.5)
+    first, s1 = page.screenshot(), page.evaluate("modsynthViewer.state()")
+    page.pump(1.0)
+    second, s2 = page.screenshot(), page.evaluate("modsynthViewer.state()")
+    assert s1["playing"] and s2["playing"]
+    assert s2["scrubber"] != s1["scrubber"] and s2["t"] != s1["t"]
+    assert page.evaluate("Number(document.getElementById('scrub').value)") == s2["scrubber"]
+    changed = (np.abs(image(first).astype(int) - image(second).astype(int)).max(axis=-1) > 0).mean()
+    assert changed > 0.001, f"playback: only {changed:.5f} of the pixels changed in 1 s"
+    assert page.errors() == []
+
+
+def runs_margin(name: str) -> float:
+    return {"paper": PAPER_SPEC, "cobra": COBRA_SPEC}[name].get("safety_margin", 0.005)
+
+
+def test_design_whose_planning_failed_shows_its_poses(runs, page: Page) -> None:
+    state = _open(page, _viewer_url(runs, "unplanned", "api"), runs.cluster.base)
+    assert state["robot"] and state["mode"] == "tsl" and state["duration"] == 0 and not state["playing"]
+    assert page.evaluate("document.getElementById('play').disabled")
+    assert "not planned" in page.evaluate("document.getElementById('notes').textContent")
+    assert page.evaluate("modsynthViewer.armPixelFraction()") > 0.003
+    for k in range(len(UNPLANNED_SPEC["task_locations"])):
+        page.evaluate(f"modsynthViewer.showTsl({k})")
+    page.pump(0.3)
+    assert differs_from_background(page.screenshot(), BACKGROUND) > 0.1
+    assert page.errors() == []
+
+
+def test_viewer_of_a_design_without_a_result(runs, page: Page) -> None:
+    """A queued design (no worker picks it up here) shows its task without an arm."""
+    http = runs.cluster.http
+    runs.cluster.stop_api()  # stops its worker too; the next API runs none
+    runs.cluster.start_api(workers=0)
+    acc = runs.cluster.submit({**PAPER_SPEC, "name": "waiting"})
+    assert http.get(f"/designs/{acc['id']}").json()["status"] == "queued"
+    state = _open(page, f"{runs.cluster.base}/designs/{acc['id']}/viewer", runs.cluster.base)
+    assert not state["robot"]
+    assert differs_from_background(page.screenshot(), BACKGROUND) > 0.05
+    assert http.get(f"/designs/{acc['id']}/plots/joints.png").status_code == 404
+
+
+@pytest.mark.parametrize("path, ready", [
+    ("/docs", "document.querySelectorAll('#swagger-ui .opblock').length"),
+    ("/redoc", "document.querySelectorAll('[data-section-id]').length")])
+def test_api_docs_render_offline(runs, page: Page, path: str, ready: str) -> None:
+    base = runs.cluster.base
+    page.goto(base + path)
+    n = page.wait_for(ready, 90)
+    assert n >= 5, f"{path}: only {n} operations rendered"
+    page.pump(0.5)
+    assert page.errors() == []
+    outside = [u for u in page.requests() if not _local(u, base)]
+    assert outside == [], f"requests left 127.0.0.1: {outside}"
