@@ -7,7 +7,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 WORKERS ?= 2
 
-.PHONY: setup test run bench openapi clean
+.PHONY: setup test run bench openapi clean viewer-assets
 
 setup: $(STAMP)
 
@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e ".[test]"
 	@command -v check_urdf >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools) || echo "warning: could not install liburdfdom-tools (check_urdf)"
+	@command -v chromium >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) || echo "warning: could not install chromium (the viewer tests need it)"
 	touch $(STAMP)
 
 test: setup
@@ -33,6 +34,10 @@ bench: setup
 
 openapi: setup
 	$(BIN)/modsynth openapi --out openapi/openapi.json
+
+# rebuild worker/viewer_assets/vendor.js from npm (three, urdf-loader; see its README); not needed to run
+viewer-assets:
+	cd worker/viewer_assets/src && npm install --no-save --no-package-lock && npm run build
 
 clean:
 	rm -rf $(VENV) data .pytest_cache

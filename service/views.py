@@ -138,7 +138,8 @@ def swagger_ui(request: Request) -> HTMLResponse:
     return get_swagger_ui_html(openapi_url=app.openapi_url, title=f"{app.title} - Swagger UI",
                                swagger_js_url="/static/docs/swagger-ui-bundle.js",
                                swagger_css_url="/static/docs/swagger-ui.css",
-                               swagger_favicon_url="/static/docs/favicon.png")
+                               swagger_favicon_url="/static/docs/favicon.png",
+                               swagger_ui_parameters={"validatorUrl": None})  # no badge from swagger.io
 
 
 @docs.get("/redoc")

@@ -8,6 +8,7 @@ records the console errors, uncaught exceptions, failed loads and every request 
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
 import os
@@ -38,7 +39,8 @@ class Page:
     """One tab: send commands, collect events."""
 
     def __init__(self, ws_url: str):
-        self.ws = connect(ws_url, max_size=None, open_timeout=20)
+        self._stack = contextlib.ExitStack()
+        self.ws = self._stack.enter_context(connect(ws_url, max_size=None, open_timeout=20))
         self.next_id = 0
         self.events: list[dict] = []
         for domain in ("Page", "Runtime", "Log", "Network"):
@@ -115,7 +117,7 @@ class Page:
         return [e["params"]["request"]["url"] for e in self.events if e["method"] == "Network.requestWillBeSent"]
 
     def close(self) -> None:
-        self.ws.close()
+        self._stack.close()
 
 
 class Chromium:

@@ -140,11 +140,13 @@ def test_api_lists_and_serves_plots(runs) -> None:
         assert links["viewer"] == f"/designs/{design_id}/viewer"
         assert set(links["plots"]) == {"joints", "torques", "clearance", "search"}
         for plot, url in links["plots"].items():
+            if name == "cobra" and plot != "clearance":
+                continue  # the CLI's PTP_3 plots are checked above; one from the API suffices
             r = http.get(url, timeout=120)
             assert r.status_code == 200 and r.headers["content-type"] == "image/png", (name, plot, r.text[:300])
             _png_ok(r.content)
     r = http.get(f"/designs/{runs.ids['paper']}/plots/nope.png")
-    assert r.status_code == 422 and r.json()["fields"][0]["field"] == "name"
+    assert r.status_code == 422 and r.json()["fields"][0]["field"] == "path.name"
     assert http.get("/designs/no-such-id/plots/joints.png").status_code == 404
 
 

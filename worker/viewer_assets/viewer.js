@@ -50,8 +50,9 @@
     el.className = "label " + (cls || "");
     el.textContent = text;
     $("labels").appendChild(el);
-    labels.push({ el, pos });
-    return el;
+    const entry = { el, pos };
+    labels.push(entry);
+    return entry;
   }
 
   // ---- obstacles --------------------------------------------------------------------
@@ -94,7 +95,10 @@
     tslGroup.add(g);
     const p = new THREE.Vector3().setFromMatrixPosition(g.matrix);
     bounds.expandByPoint(p);
-    label(`TSL ${tsl.index}`, p.clone().add(new THREE.Vector3(0, 0, 0.03)), "tsl");
+    const at = p.clone().add(new THREE.Vector3(0, 0, 0.03));
+    const same = labels.find((l) => l.tsl && l.pos.distanceTo(at) < 1e-6); // e.g. a return to the start
+    if (same) same.el.textContent += `, ${tsl.index}`;
+    else label(`TSL ${tsl.index}`, at, "tsl").tsl = true;
   }
   const grid = new THREE.GridHelper(4, 40, 0x8899aa, 0xc5ccd4);
   grid.rotation.x = Math.PI / 2; // three's grid lies in x-z; the world's floor is x-y
@@ -126,22 +130,19 @@
   const lc = data.least_clearance;
   if (lc) {
     const a = new THREE.Vector3(...lc.on_arm), b = new THREE.Vector3(...lc.on_obstacle);
-    const dot = (p) => {
-      const m = new THREE.Mesh(new THREE.SphereGeometry(0.008, 16, 12),
-        new THREE.MeshBasicMaterial({ color: 0xe02020, depthTest: false }));
-      m.position.copy(p);
-      m.renderOrder = 10;
-      scene.add(m);
-    };
-    dot(a);
-    dot(b);
-    const seg = new THREE.Line(new THREE.BufferGeometry().setFromPoints([a, b]),
-      new THREE.LineBasicMaterial({ color: 0xe02020, depthTest: false }));
-    seg.renderOrder = 10;
-    scene.add(seg);
+    // transparent (opacity 1) so that it is drawn after the translucent obstacles, on top
+    const red = new THREE.MeshBasicMaterial({ color: 0xe02020, depthTest: false, transparent: true });
+    const mark = (m) => { m.renderOrder = 10; scene.add(m); return m; };
+    for (const p of [a, b]) mark(new THREE.Mesh(new THREE.SphereGeometry(0.012, 16, 12), red)).position.copy(p);
+    const len = a.distanceTo(b);
+    if (len > 1e-6) { // a rod from the arm's witness point to the obstacle's (GL lines are 1 px wide)
+      const rod = mark(new THREE.Mesh(new THREE.CylinderGeometry(0.004, 0.004, len, 8), red));
+      rod.position.copy(a).lerp(b, 0.5);
+      rod.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), b.clone().sub(a).normalize());
+    }
     const where = lc.t === null ? `at TSL ${lc.tsl}` : `at t = ${lc.t.toFixed(2)} s`;
     label(`least clearance ${(1e3 * lc.value).toFixed(1)} mm (δ ${(1e3 * data.safety_margin).toFixed(1)} mm)\n` +
-          `${lc.what} ↔ ${lc.obstacle}, ${where}`, a.clone().lerp(b, 0.5), "least");
+          `${lc.what} ↔ ${lc.obstacle}, ${where}`, b.clone(), "least").above = true;
   }
 
   // ---- controls: pose selector, play/pause, scrubber ------------------------------------
@@ -229,11 +230,11 @@
   const proj = new THREE.Vector3();
   function placeLabels() {
     const w = canvas.clientWidth, h = canvas.clientHeight;
-    for (const { el, pos } of labels) {
+    for (const { el, pos, above } of labels) {
       proj.copy(pos).project(camera);
       const hidden = proj.z > 1 || Math.abs(proj.x) > 1.1 || Math.abs(proj.y) > 1.1;
       el.style.display = hidden ? "none" : "block";
-      el.style.transform = `translate(${((proj.x + 1) / 2) * w}px, ${((1 - proj.y) / 2) * h}px)`;
+      el.style.transform = `translate(${((proj.x + 1) / 2) * w + 10}px, ${((1 - proj.y) / 2) * h + 6}px)` + (above ? " translate(0, -100%) translateY(-12px)" : ""); // beside the point
     }
   }
   // frames are drawn on demand: while playing, or after a camera or pose change
