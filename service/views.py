@@ -12,7 +12,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from pathlib import Path
-from typing import Annotated, Any, Callable, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Callable, Literal
 
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
@@ -20,8 +20,10 @@ from fastapi.responses import HTMLResponse
 
 from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
 from service.store import Design, Store
-from worker import plots, viewer
-from worker.path_review import Review, review_design
+from worker import plots  # the names only: matplotlib and the engine load with the first page
+
+if TYPE_CHECKING:
+    from worker.path_review import Review
 
 STATIC = Path(__file__).resolve().parent / "static" / "docs"
 DOC_FILES = {"swagger-ui-bundle.js": "text/javascript", "swagger-ui.css": "text/css",
@@ -69,6 +71,8 @@ def _design(store: Store, design_id: str) -> Design:
 
 
 def _review(store: Store, d: Design) -> Review:
+    from worker.path_review import review_design
+
     def make() -> Review:
         arts = {n: store.get_artifact(d.id, n) for n in ("paths.json",) if n in d.artifacts}
         return review_design(d.spec, d.result, arts)
@@ -81,12 +85,14 @@ _viewer_doc = {200: {"content": {"text/html": {"schema": {"type": "string"}}},
                      "description": "the viewer page"}, **responses(NotFound, InvalidRequest)}
 
 
-@views.get("/designs/{design_id}/viewer", response_class=HTMLResponse, responses=_viewer_doc)
+@views.get("/designs/{design_id}/viewer", response_class=Response, responses=_viewer_doc)
 def get_viewer(design_id: str, store: StoreDep) -> HTMLResponse:
     """A 3D viewer of the design (three.js, served by this service; no CDN): the as-built
     arm, the obstacles, each TSL's frame and tolerance sphere, the planned motion with
     play/pause and a scrubber, the tool trace and the point of least clearance.  A design
     without a planned path shows its TSL poses; one without an arm its task."""
+    from worker import viewer
+
     d = _design(store, design_id)
     urdf = store.get_artifact(d.id, "robot.urdf") if "robot.urdf" in d.artifacts else None
     page = viewer.viewer_html(_review(store, d), urdf, script_base="/viewer-assets/", status=d.job.status.value)
@@ -117,6 +123,8 @@ def get_plot(design_id: str, name: PlotName, store: StoreDep) -> Response:
 
 @views.get("/viewer-assets/{name}", include_in_schema=False)
 def get_viewer_asset(name: str) -> Response:
+    from worker import viewer
+
     try:
         return Response(viewer.asset(name), media_type=viewer.ASSET_TYPES[name],
                         headers={"Cache-Control": "public, max-age=3600"})

@@ -35,7 +35,8 @@ def run(tmp_path_factory):
 
 def test_cli_writes_all_artifacts(run):
     out, result = run
-    assert sorted(p.name for p in out.iterdir()) == ["bom.csv", "bom.json", "paths.json", "result.json", "robot.srdf", "robot.urdf"]
+    assert sorted(p.name for p in out.iterdir()) == ["bom.csv", "bom.json", "paths.json", "plots", "result.json",
+                                                     "robot.srdf", "robot.urdf", "viewer.html"]
     mods = result["modules"]
     assert mods["selected"] and mods["units"] == json.loads((out / "bom.json").read_text())["units"]
     assert len(mods["combinations"]) == 5 - abs(result["dof"] - 4)

@@ -133,6 +133,31 @@ def test_joint_angle_plot_is_the_paths_json_series(runs) -> None:
     assert np.nanmax(np.abs(v)) <= result["planning"]["velocity_limits"][0] * (1 + 1e-9)
 
 
+def test_least_clearance_and_trace_against_brute_force_and_own_kinematics(runs) -> None:
+    """The marked least clearance is the smallest over every path point (the engine's
+    validator at full resolution), its witness points are that far apart, and the
+    evaluated clearances never exceed the link boxes' computed by tests/independent.py
+    (the module cylinders can only come closer); the tool trace is the tool's FK."""
+    from tests import independent as ind
+    from worker.path_review import review_design
+
+    out = runs.cli["paper"]
+    result = json.loads((out / "result.json").read_text())
+    rv = review_design(PAPER_SPEC, result, {"paths.json": (out / "paths.json").read_text()})
+    every = np.array([rv.arm.validator.clearance(q).obstacle for q in rv.timeline.q])
+    assert rv.least.value == pytest.approx(every.min(), abs=1e-12)
+    assert np.linalg.norm(rv.least.on_arm - rv.least.on_obstacle) == pytest.approx(rv.least.value, abs=1e-6)
+    assert rv.least.value >= PAPER_SPEC.get("safety_margin", 0.005) - 1e-9
+    dh = np.array([[r["a"], r["alpha"], r["d"]] for r in result["as_built"]["dh"]])
+    base, obs = ind.base_T(PAPER_SPEC), ind.obstacles(PAPER_SPEC)
+    width = PAPER_SPEC.get("link_width", 0.04)
+    for k, i in enumerate(rv.clearance_at[::10]):
+        q = rv.timeline.q[i]
+        boxes = min(ind.signed_distance(b, o) for _, b in ind.link_boxes(dh, q, width, base) for o in obs)
+        assert rv.obstacle_clearance[10 * k] <= boxes + 1e-9
+        np.testing.assert_allclose(rv.tool_trace[i], (base @ ind.chain(dh, q)[-1])[:3, 3], atol=1e-9)
+
+
 def test_api_lists_and_serves_plots(runs) -> None:
     http = runs.cluster.http
     for name, design_id in runs.ids.items():
