@@ -21,7 +21,7 @@ from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, 
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
-from service.views import docs as offline_docs, views
+from service.views import PagesRenderer, docs as offline_docs, views
 
 
 class BodyLimit:
@@ -78,8 +78,10 @@ jobs = APIRouter(tags=["jobs"])
 ops = APIRouter()
 
 
-def create_app(settings: Optional[Settings] = None) -> FastAPI:
-    """The FastAPI app.  The store is opened on startup (never at import time)."""
+def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None) -> FastAPI:
+    """The FastAPI app.  The store is opened on startup (never at import time).  pages :
+    what draws the viewer and plots (``modsynth serve`` passes the engine's); without it
+    those routes answer 404 saying so."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -93,6 +95,7 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
                               "locations among obstacles: submit a task spec, poll the job, "
                               "download the URDF, BOM and paths.")
     app.state.settings = settings
+    app.state.pages = pages
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     install_handlers(app)
     for router in (designs, artifacts, views, jobs, ops, offline_docs):

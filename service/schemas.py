@@ -8,7 +8,8 @@ from pydantic import BaseModel, Field
 
 from service.jobs import Job, JobStatus
 from service.store import Design, DesignSummary
-from worker.plots import NAMES as PLOT_NAMES
+
+PLOT_NAMES = ("joints", "torques", "clearance", "search")  # the plots of worker.plots (tests/test_viewer.py)
 
 
 class Links(BaseModel):

@@ -4,7 +4,7 @@ import sys
 
 STAGES = ["kinematics", "link_model", "collision", "objective", "synthesis", "module_mapping",
           "as_built", "mass_model", "combinations", "urdf_export", "bom", "composition", "ik",
-          "validity", "planning", "timing", "motion", "pipeline", "path_review", "plots", "viewer"]
+          "validity", "planning", "timing", "motion", "pipeline", "path_review", "plots", "viewer", "pages"]
 
 
 def test_stages_import_no_web_or_database_layer():

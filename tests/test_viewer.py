@@ -269,3 +269,21 @@ def test_api_docs_render_offline(runs, page: Page, path: str, ready: str) -> Non
     assert page.errors() == []
     outside = [u for u in page.requests() if not _local(u, base)]
     assert outside == [], f"requests left 127.0.0.1: {outside}"
+
+
+def test_the_service_names_the_engine_plots_and_needs_a_renderer(tmp_path: Path) -> None:
+    """The service lists the engine's plot names; an app made without a renderer (the
+    service does not import the engine) says so instead of drawing."""
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from service.schemas import PLOT_NAMES
+    from service.settings import Settings
+    from worker.plots import NAMES
+
+    assert PLOT_NAMES == NAMES
+    with TestClient(create_app(Settings(data_dir=tmp_path))) as client:
+        design = client.post("/designs", json=PAPER_SPEC).json()
+        r = client.get(f"/designs/{design['id']}/viewer")
+        assert r.status_code == 404 and "renderer" in r.json()["message"]
+        assert client.get("/docs").status_code == 200  # the docs need no engine
