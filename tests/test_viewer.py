@@ -156,6 +156,11 @@ def test_least_clearance_and_trace_against_brute_force_and_own_kinematics(runs) 
         boxes = min(ind.signed_distance(b, o) for _, b in ind.link_boxes(dh, q, width, base) for o in obs)
         assert rv.obstacle_clearance[10 * k] <= boxes + 1e-9
         np.testing.assert_allclose(rv.tool_trace[i], (base @ ind.chain(dh, q)[-1])[:3, 3], atol=1e-9)
+    # the rebuilt arm's torques at the path's first point (TSL 0) are the pipeline's
+    combo = next(c for c in result["modules"]["combinations"] if c["variants"] == result["modules"]["exported"])
+    assert result["planning"]["tsl_notes"][0] == "kept"  # the path starts at the as-built TSL 0 values
+    np.testing.assert_allclose(rv.timeline.q[0], result["as_built"]["joint_values"][0], atol=1e-12)
+    np.testing.assert_allclose(rv.torques[0], combo["torques_nm"][0], atol=1e-9)
 
 
 def test_api_lists_and_serves_plots(runs) -> None:
