@@ -292,3 +292,14 @@ def test_the_service_names_the_engine_plots_and_needs_a_renderer(tmp_path: Path)
         r = client.get(f"/designs/{design['id']}/viewer")
         assert r.status_code == 404 and "renderer" in r.json()["message"]
         assert client.get("/docs").status_code == 200  # the docs need no engine
+
+
+def test_vendor_bundle_exports_what_the_viewer_uses() -> None:
+    """vendor.js keeps only the named parts of three.js: every THREE.X in viewer.js is one."""
+    import re
+
+    assets = ROOT / "worker" / "viewer_assets"
+    used = set(re.findall(r"THREE\.([A-Za-z0-9_]+)", (assets / "viewer.js").read_text()))
+    entry = (assets / "src" / "vendor-entry.js").read_text()
+    listed = set(re.findall(r"[A-Za-z0-9_]+", entry[entry.index("const THREE = {"):entry.index("};")]))
+    assert used and used <= listed, f"add to src/vendor-entry.js and rebuild: {sorted(used - listed)}"
