@@ -28,6 +28,7 @@ from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, J
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
+from service.views import PagesRenderer, docs as offline_docs, views
 from service import __version__
 
 log = logging.getLogger("modsynth.api")
@@ -104,8 +105,10 @@ revisions = APIRouter(tags=["plans and mappings"])
 ops = APIRouter()
 
 
-def create_app(settings: Optional[Settings] = None) -> FastAPI:
-    """The FastAPI app.  The store is opened on startup (never at import time)."""
+def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None) -> FastAPI:
+    """The FastAPI app.  The store is opened on startup (never at import time).  pages :
+    what draws the viewer and plots (``modsynth serve`` passes the engine's); without it
+    those routes answer 404 saying so."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -114,15 +117,16 @@ def create_app(settings: Optional[Settings] = None) -> FastAPI:
         yield
         app.state.store.close()
 
-    app = FastAPI(title="modsynth", version=__version__, lifespan=lifespan,
+    app = FastAPI(title="modsynth", version=__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
                   dependencies=[Depends(no_unknown_query)],
                   description="Design a custom modular robot arm for a set of task-space "
                               "locations among obstacles: submit a task spec, poll the job, "
                               "download the URDF, BOM and paths.")
     app.state.settings = settings
+    app.state.pages = pages
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     install_handlers(app)
-    for router in (designs, artifacts, jobs, revisions, ops):
+    for router in (designs, artifacts, views, jobs, revisions, ops, offline_docs):
         app.include_router(router)
     return app
 

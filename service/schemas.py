@@ -9,6 +9,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from service.jobs import Job, JobStatus
 from service.store import Design, DesignSummary, Plan
 
+PLOT_NAMES = ("joints", "torques", "clearance", "search")  # the plots of worker.plots (tests/test_viewer.py)
+
 
 class Links(BaseModel):
     design: str
@@ -21,6 +23,8 @@ class Links(BaseModel):
     spec: str
     result: str
     artifacts_zip: str
+    viewer: str = Field(description="the 3D viewer page (HTML)")
+    plots: dict[str, str] = Field(description="PNG plots by name: joints, torques, clearance, search")
 
 
 class Accepted(BaseModel):
@@ -321,7 +325,8 @@ def links(design_id: str, job_id: str) -> Links:
     base = f"/designs/{design_id}"
     return Links(design=base, job=f"/jobs/{job_id}", cancel=f"/jobs/{job_id}/cancel",
                  urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths",
-                 spec=f"{base}/spec", result=f"{base}/result", artifacts_zip=f"{base}/artifacts.zip")
+                 spec=f"{base}/spec", result=f"{base}/result", artifacts_zip=f"{base}/artifacts.zip",
+                 viewer=f"{base}/viewer", plots={n: f"{base}/plots/{n}.png" for n in PLOT_NAMES})
 
 
 def plan_links(plan_id: str, job_id: str, design_id: str) -> PlanLinks:

@@ -78,6 +78,7 @@ def _staging_dir(out: Path) -> Path:
 def cmd_design(args: argparse.Namespace) -> int:
     from worker.outcome import summary
     from worker.pipeline import run_design
+    from worker.viewer import write_design_views
 
     spec = load_spec(args.spec)
     out = Path(args.out)
@@ -89,7 +90,11 @@ def cmd_design(args: argparse.Namespace) -> int:
         for name, text in files.items():
             (staging / name).write_text(text)
         out.mkdir(parents=True, exist_ok=True)
-        for name in files:
+        if not args.quiet:
+            _stderr_progress("views", 0.0, "writing viewer.html and plots/")
+        views = write_design_views(staging, spec, res.result, res.artifacts)
+        for name in [*files, *views]:
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / name, out / name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
