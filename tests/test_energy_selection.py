@@ -11,6 +11,7 @@ import yourdfpy
 from service.catalog import load_catalog
 from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.test_planning import check_paths
+from worker.design_search import export_and_plan
 from worker import composition, pipeline
 
 
@@ -40,7 +41,7 @@ def test_a_different_energy_choice_is_re_exported_and_re_planned():
     heavy = composition.reselect(spec, comp, "HHH", "test setup: HHH planned first")
     result = dict(syn)
     out = pipeline.DesignOutput(result=result)
-    pipeline._export_and_plan(spec, result, heavy, out, lambda f, m: None, lambda f, m: None)
+    out.artifacts = export_and_plan(spec, result, heavy, lambda f, m: None, lambda f, m: None)
     first_energy = {c["variants"]: c["energy_j"] for c in result["modules"]["combinations"]}
     pipeline._select_by_energy(spec, result, heavy, out, lambda f, m: None)
 
@@ -70,7 +71,7 @@ def _heavy_first(spec):
     heavy = composition.reselect(spec, comp, "HHH", "test setup: HHH planned first")
     result = dict(syn)
     out = pipeline.DesignOutput(result=result)
-    pipeline._export_and_plan(spec, result, heavy, out, lambda f, m: None, lambda f, m: None)
+    out.artifacts = export_and_plan(spec, result, heavy, lambda f, m: None, lambda f, m: None)
     assert result["planning"]["ok"]
     return heavy, result, out
 

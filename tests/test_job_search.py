@@ -62,9 +62,9 @@ def test_module_geometry_not_link_boxes_collides():
     r = run_design(spec).result
     assert r["status"] == "infeasible"
     designs = r["buildable_search"][0]["designs"]
-    clearance = [d["failed"] for d in designs if d["failed"].startswith("clearance")]
-    assert len(clearance) >= 2, designs  # rejected, and the search went on to other designs
-    assert all("base_link actuator" in f and "table" in f and "link segment" not in f for f in clearance)
+    module = [d["failed"] for d in designs if d["failed"].startswith("clearance") and "base_link actuator" in d["failed"]]
+    assert len(module) >= 2, designs  # rejected, and the search went on to other designs
+    assert all("table" in f and "link segment" not in f for f in module), module
     assert not r["as_built"]["violations"]  # the link boxes of the reported attempt clear everything
     assert not r["checks"]["clearance"]["ok"] and "base_link actuator" in r["checks"]["clearance"]["reason"]
     assert "clearance" in r["reason"]

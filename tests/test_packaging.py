@@ -71,7 +71,7 @@ def test_make_run_installs_no_test_only_package(tmp_path: Path) -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     runtime = closure(project["dependencies"])
     test_only = closure(project["optional-dependencies"]["test"]) - runtime
-    assert {"pytest", "pin", "pytracik", "schemathesis"} <= test_only, test_only  # the extras are installed here
+    assert {"pytest", "schemathesis", "hypothesis"} <= test_only, test_only  # the extras are installed here
 
     argv = _make_run_install()
     venv = tmp_path / "venv"

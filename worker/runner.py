@@ -158,8 +158,8 @@ class Worker:
                 log.exception("job %s: outcome not recorded; it is re-queued when its lease expires", job.id)
 
     def run_job(self, job: Job) -> None:
-        log.info("job %s started: %s job, design %s, attempt %d, worker %s", job.id, job.kind, job.design_id,
-                 job.attempts, self.id)
+        log.info("job %s started: design %s, attempt %d, worker %s, kind %s", job.id, job.design_id,
+                 job.attempts, self.id, job.kind)
         lease = Lease(self.store, job, self.settings, lambda: self._must_stop(lease), self._interrupt)
         lease.start()
         status = "not recorded (error)"
