@@ -96,7 +96,13 @@ def test_no_energy_selection_on_an_incomplete_first_plan_or_without_feasible_seq
     pipeline._select_by_energy(spec, result, heavy, out, lambda f, m: None)
     sel = result["modules"]["energy_selection"]
     assert sel["selected"] == "HHH" and not sel["replanned"] and "incomplete" in sel["reason"]
-    heavy_payload = pipeline.run_design(paper_spec(selection="energy", payload_kg=6.0))
-    mods = heavy_payload.result["modules"]
+    heavy = paper_spec(selection="energy", payload_kg=6.0)
+    comp = composition.compose_modules(heavy, table2_synthesis())
+    result = dict(table2_synthesis())
+    out = pipeline.DesignOutput(result=result)
+    out.artifacts = export_and_plan(heavy, result, comp, lambda f, m: None, lambda f, m: None)
+    pipeline._select_by_energy(heavy, result, comp, out, lambda f, m: None)
+    mods = result["modules"]
     assert not any(c["feasible"] for c in mods["combinations"]) and mods["selected"] is None
+    assert not result["checks"]["torque"]["ok"]  # such a design never succeeds (the search moves on)
     assert mods["energy_selection"]["selected"] is None and "no torque-feasible" in mods["energy_selection"]["reason"]

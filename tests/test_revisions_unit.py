@@ -96,7 +96,8 @@ def test_plan_and_mapping_routes_validate_and_queue(client: TestClient) -> None:
     store: Store = client.app.state.store
     assert store.request_cancel(store.get_design(queued).job.id).status.value == "cancelled"
     done = _finished_design(client, {"status": "succeeded", "dof": 2, "dh": [{"a": 0.1, "alpha": 0.0, "d": 0.1}] * 2,
-                                     "joint_values": [[0.0, 0.0]], "as_built": {"dh": []}, "modules": {}})
+                                     "joint_values": [[0.0, 0.0]], "as_built": {"dh": [], "feasible": True},
+                                     "modules": {"units": ["L1", "L4"], "combinations": []}})
     r = client.post(f"/designs/{done}/plans", json={"task_locations": [{"position": [0.3, 0.0]}]})
     assert r.status_code == 422 and r.json()["fields"][0]["field"] == "task_locations.0.position"
     box = {"type": "box", "size": [0.1, 0.1, 0.1]}

@@ -7,6 +7,7 @@ import yourdfpy
 
 from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.srdf_reference import check_srdf
+from worker.design_search import export_and_plan
 from worker import composition, pipeline
 
 
@@ -38,7 +39,7 @@ def test_srdf_states_follow_the_planned_tsl_joint_values(tmp_path):
     comp.as_built.theta[1, 0] += 0.15  # TSL 1 now misses by centimetres
     result = dict(table2_synthesis())
     out = pipeline.DesignOutput(result=result)
-    pipeline._export_and_plan(spec, result, comp, out, lambda f, m: None, lambda f, m: None)
+    out.artifacts = export_and_plan(spec, result, comp, lambda f, m: None, lambda f, m: None)
     planned = np.array(result["planning"]["joint_values"])
     assert result["planning"]["tsl_notes"][1].startswith("re-solved by IK")
     assert not np.allclose(planned[1], comp.as_built.theta[1])

@@ -57,7 +57,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimpleNamespace]:
             assert p.returncode == 0, f"CLI {name}: {out}"
         for name, acc in ids.items():
             job = cluster.wait_status(acc["job_id"], {"succeeded", "infeasible", "failed", "cancelled"}, 300)
-            assert job["status"] == "succeeded", (name, job, cluster.logs())
+            # a design whose motion cannot be planned does not do the job: infeasible, its files kept
+            assert job["status"] == ("infeasible" if name == "unplanned" else "succeeded"), (name, job, cluster.logs())
         yield SimpleNamespace(cluster=cluster, ids={k: v["id"] for k, v in ids.items()}, cli=cli, tmp=tmp)
     finally:
         cluster.close()

@@ -112,7 +112,9 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     if attempt("snapped", dh, theta, spec):
         return best[0]
     one_start = spec.model_copy(update={"max_starts": 1})
-    dh0, th0 = _round_all(one_start, dh, theta, cat, scene)
+    dh0, th0 = _round_all(one_start, dh, theta, cat, scene,
+                          tick=lambda k, m: progress and progress(len(attempts) / (grid_trials + 2),
+                                                                  f"as-built rounding {k}/{m}"))
     if dh0 is not None and attempt("twists and lengths rounded one at a time", dh0, th0, one_start):
         return best[0]
     snapped = map_dh(dh, cat, spec.bounds).dh
@@ -181,7 +183,7 @@ def _sequential_rounding(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixe
 
 
 def _round_all(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
-               scene: Scene) -> tuple[np.ndarray | None, np.ndarray]:
+               scene: Scene, tick=lambda k, m: None) -> tuple[np.ndarray | None, np.ndarray]:
     """Snap the DH entries to the catalog one at a time, re-optimizing the free rest.
 
     The entry nearest its grid (in grid steps) first: a twist to the port grid where its
@@ -192,10 +194,12 @@ def _round_all(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
     When the re-solve after a snap misses the task, the entry's other neighbouring grid
     value is tried; when that misses too, the rounding stops (returns (None, theta)).
     Returns (dh (n, 3) on the grid, theta (N, n)) of a design that meets the task.
+    ``tick(k, total)`` is called before each re-solve (progress, and so cancellation).
     """
     dh, theta = np.array(dh, dtype=float), np.asarray(theta, dtype=float)
     fixed = np.zeros(dh.shape, bool)
     while not fixed.all():
+        tick(int(fixed.sum()) + 1, fixed.size)
         options = [(_grid_neighbours(dh, int(i), int(c), cat, spec), int(i), int(c))
                    for i, c in zip(*np.nonzero(~fixed))]
         (near, far), i, c = min(options, key=lambda o: o[0][0][0])
