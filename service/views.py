@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Hashable, Literal, Mapping, Optional, Protocol
 
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse
 
@@ -80,7 +80,10 @@ _viewer_doc = {200: {"content": {"text/html": {"schema": {"type": "string"}}},
 
 
 @views.get("/designs/{design_id}/viewer", response_class=Response, responses=_viewer_doc)
-def get_viewer(design_id: str, store: StoreDep, pages: PagesDep) -> HTMLResponse:
+def get_viewer(design_id: str, store: StoreDep, pages: PagesDep,
+               still: Annotated[Optional[str], Query(description="present (any value): the page does not "
+                                                                 "start playing the path on load")] = None
+               ) -> HTMLResponse:
     """A 3D viewer of the design (three.js, served by this service; no CDN): the as-built
     arm, the obstacles, each TSL's frame and tolerance sphere, the planned motion with
     play/pause and a scrubber, the tool trace and the point of least clearance.  A design
