@@ -87,8 +87,8 @@ def ik_branches(chain: Chain, validator: StateValidator, position: np.ndarray, r
                 budget_s: float = IK_BUDGET_S) -> tuple[list[np.ndarray], dict]:
     """Distinct collision-free IK solutions (each (n,) [rad]) of one TSL, and a record.
 
-    The IK aims at a hundredth of the tolerances and its answer counts when it is within
-    them.  record: {"attempts", "best_position_error" [m], "best_orientation_error" [rad],
+    A seed that meets the TSL within its tolerances and clears counts as it is; the IK
+    aims at a hundredth of the tolerances and its answer counts when it is within them.  record: {"attempts", "best_position_error" [m], "best_orientation_error" [rad],
     "collisions": [descriptions of solutions that collide]}.
     """
     deadline = time.perf_counter() + budget_s
@@ -96,6 +96,10 @@ def ik_branches(chain: Chain, validator: StateValidator, position: np.ndarray, r
     record = {"attempts": 0, "best_position_error": math.inf, "best_orientation_error": math.inf,
               "collisions": []}
     idle = 0
+    for q0 in seeds:  # a seed (the design's own TSL values) that already meets the TSL and clears is a branch
+        if motion._miss(chain.fk(q0), position, rotation, pos_tol, ori_tol) is None and validator.is_valid(q0) \
+                and all(np.max(np.abs(q0 - q)) > DISTINCT_RAD for q in found):
+            found.append(np.asarray(q0, dtype=float))
     while time.perf_counter() < deadline and len(found) < MAX_BRANCHES and idle < IK_PATIENCE:
         k = record["attempts"]
         q0 = seeds[k] if k < len(seeds) else rng.uniform(chain.lower, chain.upper)
