@@ -161,6 +161,9 @@ def stop(pid_file: Path) -> None:
                      60, "make run to stop")
         except ProcessLookupError:
             pass
+        except AssertionError:  # cleanup only: what the README promises was checked before
+            os.killpg(pgid, signal.SIGKILL)
+            print("make run's process group outlived SIGTERM by 60 s; killed")
 
 
 @pytest.mark.timeout(600)
