@@ -162,8 +162,11 @@ def stop(pid_file: Path) -> None:
         except ProcessLookupError:
             pass
         except AssertionError:  # cleanup only: what the README promises was checked before
-            os.killpg(pgid, signal.SIGKILL)
-            print("make run's process group outlived SIGTERM by 60 s; killed")
+            try:
+                os.killpg(pgid, signal.SIGKILL)
+                print("make run's process group outlived SIGTERM by 60 s; killed")
+            except ProcessLookupError:
+                pass  # it ended meanwhile
 
 
 @pytest.mark.timeout(600)
