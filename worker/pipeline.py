@@ -7,7 +7,6 @@ SQLAlchemy.  The CLI and the queue worker both call :func:`run_design`.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
