@@ -6,16 +6,19 @@ Steps (each is recorded in ``attempts``):
      re-solve only the joint values with every DH entry held
      (:func:`worker.synthesis.refine_design`) and re-check tolerances and exact
      clearances (:func:`worker.synthesis.evaluate_design`).
-  2. ``twists and lengths rounded one at a time``, only when step 1 is infeasible: from
+  2. ``pulled to the grid``, only when step 1 is infeasible: the continuous design moved
+     toward a sparse design on the grid by a penalty continuation
+     (:func:`worker.grid_pull.pull_to_grid`), snapped, its joint values re-solved.
+  3. ``twists and lengths rounded one at a time``, only when step 2 is infeasible: from
      the continuous design, snap the entry nearest its grid and re-optimize every free
      entry and the joint values, until all are on the grid (:func:`_round_all`).
-  3. ``lengths re-optimized``, only when step 2 found nothing: hold the twists at their
+  4. ``lengths re-optimized``, only when step 3 found nothing: hold the twists at their
      realizable values and the zero lengths at zero, re-optimize the non-zero lengths
      and the joint values (continuous), then try the offered lengths around that
      optimum: each non-zero length rounded down or up to the catalog grid, the
      combinations nearest the optimum first (at most ``MAX_GRID_TRIALS``), each with a
      one-start re-solve of the joint values, stopping at the first feasible one.
-  4. ``lengths rounded one at a time``, only when step 3 found nothing: from the step-2
+  5. ``lengths rounded one at a time``, only when step 4 found nothing: from the step-4
      optimum, snap the free length nearest its grid, re-optimize the remaining free
      lengths and the joint values, and repeat until every length is on the grid.
 The first feasible attempt is the as-built design; when none is, the best of them is
@@ -32,6 +35,7 @@ import numpy as np
 from service.spec import TaskSpec
 from service.catalog import Catalog
 from worker.collision import Scene, build_scene
+from worker.grid_pull import pull_to_grid
 from worker.kinematics import dh_to_rows
 from worker.module_mapping import Mapping, map_dh, snap_length
 from worker.synthesis import refine_design
@@ -112,6 +116,8 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     if attempt("snapped", dh, theta, spec):
         return best[0]
     one_start = spec.model_copy(update={"max_starts": 1})
+    if attempt("pulled to the grid", *pull_to_grid(spec, dh, theta, cat, scene), one_start):
+        return best[0]
     dh0, th0 = _round_all(one_start, dh, theta, cat, scene,
                           tick=lambda k, m: progress and progress(len(attempts) / (grid_trials + 2),
                                                                   f"as-built rounding {k}/{m}"))
