@@ -12,7 +12,7 @@ import logging
 import re
 import zipfile
 from contextlib import asynccontextmanager
-from typing import Annotated, Any, AsyncIterator, Literal, Optional
+from typing import Annotated, Any, AsyncIterator, Literal, Optional, Protocol
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Body, Depends, FastAPI, Header, Query, Request, Response
@@ -105,10 +105,12 @@ revisions = APIRouter(tags=["plans and mappings"])
 ops = APIRouter()
 
 
-def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None) -> FastAPI:
+def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None,
+               exporter: Optional["Exporter"] = None) -> FastAPI:
     """The FastAPI app.  The store is opened on startup (never at import time).  pages :
-    what draws the viewer and plots (``modsynth serve`` passes the engine's); without it
-    those routes answer 404 saying so."""
+    what draws the viewer and plots, exporter : what builds the MoveIt package and the
+    trajectories (``modsynth serve`` passes the engine's); without them those routes
+    answer 404 saying so."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -124,6 +126,7 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
                               "download the URDF, BOM and paths.")
     app.state.settings = settings
     app.state.pages = pages
+    app.state.exporter = exporter
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     install_handlers(app)
     for router in (designs, artifacts, views, jobs, revisions, ops, offline_docs):
@@ -311,6 +314,61 @@ def get_archive(design_id: str, store: StoreDep) -> Response:
         for name in d.artifacts:
             z.writestr(name, store.get_artifact(design_id, name) or "")
     return _attachment(d, "artifacts.zip", buf.getvalue(), "application/zip")
+
+
+# ---- exports for ROS 2 / MoveIt 2 (built by the engine's exporter from the stored design) ----
+
+
+class Exporter(Protocol):
+    """Builds exports of a stored design (see :class:`worker.exports.DesignExports`)."""
+
+    def moveit_zip(self, spec: dict, urdf: str, srdf: str, timestamp: Optional[float]) -> bytes: ...
+
+    def trajectories(self, paths_json: str, fmt: str) -> str: ...
+
+
+def _exporter(request: Request) -> Exporter:
+    exporter = getattr(request.app.state, "exporter", None)
+    if exporter is None:
+        raise ArtifactNotReady("this server builds no exports: it was created without an exporter "
+                               "(`modsynth serve` provides one)")
+    return exporter
+
+
+ExporterDep = Annotated[Exporter, Depends(_exporter)]
+
+
+def _artifacts(store: Store, d: Design, *names: str) -> list[str]:
+    texts = [store.get_artifact(d.id, n) for n in names]
+    missing = [n for n, t in zip(names, texts) if t is None]
+    if missing:
+        raise _not_ready(d, missing[0])
+    return texts  # type: ignore[return-value]
+
+
+@artifacts.get("/designs/{design_id}/moveit.zip", response_class=Response,
+               responses=_download_doc("application/zip"))
+def get_moveit(design_id: str, store: StoreDep, exporter: ExporterDep) -> Response:
+    """A MoveIt 2 configuration package of the arm (the Setup Assistant's layout; files
+    under ``<robot>_moveit_config/``): URDF with ``<ros2_control>``, SRDF, kinematics
+    (KDL), joint limits, OMPL, controllers, the obstacles as a ``.scene``, launch files."""
+    d = _design_or_404(store, design_id)
+    urdf, srdf = _artifacts(store, d, "robot.urdf", "robot.srdf")
+    return _attachment(d, "moveit.zip", exporter.moveit_zip(d.spec, urdf, srdf, d.job.finished_at),
+                       "application/zip")
+
+
+@artifacts.get("/designs/{design_id}/trajectories", response_class=Response,
+               responses=_download_doc("application/json", "text/csv"))
+def get_trajectories(design_id: str, store: StoreDep, exporter: ExporterDep,
+                     format: Literal["json", "csv"] = "json") -> Response:
+    """Every planned segment as a ``trajectory_msgs/JointTrajectory``-shaped document
+    (``trajectories.json``: joint_names; points with positions, velocities,
+    accelerations, time_from_start {sec, nanosec}) or as ``trajectories.csv``."""
+    d = _design_or_404(store, design_id)
+    (paths,) = _artifacts(store, d, "paths.json")
+    media = "text/csv" if format == "csv" else "application/json"
+    return _attachment(d, f"trajectories.{format}", exporter.trajectories(paths, format), media)
 
 
 # ---- jobs ---------------------------------------------------------------------------

@@ -4,6 +4,7 @@ Commands:
   design   SPEC.json --out DIR   design an arm; writes result.json, robot.urdf, robot.srdf,
                                  bom.json, bom.csv and paths.json into DIR
   ik       URDF --position/--targets   joint values for new targets of a designed arm
+  export   OUTDIR   trajectories (JointTrajectory JSON, CSV) and, with --moveit, a MoveIt 2 package
   serve    the HTTP API and its workers (what `make run` starts)
   worker   one more queue worker on the same database
   openapi  write the OpenAPI document
@@ -26,6 +27,7 @@ from pydantic import ValidationError
 from service.spec import TaskSpec, format_validation_error
 from service import __version__
 from worker.cli_input import InputError, read_json
+from worker.exports import add_export_command, write_package
 from worker.ik_command import add_ik_command
 from worker.revise_command import add_revision_commands
 from worker.serve import add_service_commands
@@ -99,6 +101,12 @@ def cmd_design(args: argparse.Namespace) -> int:
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     print(f"{summary(res.result)} -> {out / 'result.json'}", file=sys.stderr)
+    if args.moveit and "robot.urdf" in res.artifacts:
+        pkg = write_package(Path(args.moveit), spec.model_dump(mode="json"),
+                            res.artifacts["robot.urdf"], res.artifacts["robot.srdf"])
+        print(f"MoveIt package {pkg} -> {args.moveit}", file=sys.stderr)
+    elif args.moveit:
+        print(f"no MoveIt package: the design has no URDF ({res.result['status']})", file=sys.stderr)
     return EXIT_OK if res.result["status"] == "succeeded" else EXIT_INFEASIBLE
 
 
@@ -114,8 +122,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("spec", metavar="SPEC", help="task spec JSON file (the body of POST /designs)")
     d.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     d.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    d.add_argument("--moveit", metavar="PKGDIR", help="also write a MoveIt 2 config package of the arm into "
+                                                      "PKGDIR (see `modsynth export --help`)")
     d.set_defaults(func=cmd_design)
     add_ik_command(sub)
+    add_export_command(sub)
     add_revision_commands(sub)
     add_service_commands(sub)
     return p

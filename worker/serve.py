@@ -65,6 +65,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from service.app import create_app
     from service.store import Store
+    from worker.exports import DesignExports
     from worker.pages import DesignPages
 
     settings = Settings()
@@ -76,7 +77,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, _exit)
     procs = _spawn_workers(args.workers)
     try:
-        uvicorn.run(create_app(settings, pages=DesignPages()), host=args.host, port=args.port, log_level=args.log_level)
+        uvicorn.run(create_app(settings, pages=DesignPages(), exporter=DesignExports()), host=args.host, port=args.port, log_level=args.log_level)
     finally:
         _stop_workers(procs, settings.grace_s)
     return 0

@@ -1,0 +1,88 @@
+"""Exports of a finished design for ROS 2 / MoveIt 2, for the CLI and the API.
+
+    modsynth export OUTDIR [--out DIR] [--moveit PKGDIR]
+    modsynth design SPEC --out OUTDIR --moveit PKGDIR
+
+``export`` reads a result directory (``modsynth design --out``, or ``modsynth plan``'s
+``--out``): it writes ``trajectories.json`` and ``trajectories.csv``
+(:mod:`worker.trajectory_export`) from its ``paths.json`` into ``--out`` (default
+OUTDIR), and with ``--moveit`` the MoveIt 2 package (:mod:`worker.moveit_export`) from
+its ``spec.json``, ``robot.urdf`` and ``robot.srdf`` into PKGDIR.  :class:`DesignExports`
+is what ``modsynth serve`` hands to the API for ``/designs/{id}/moveit.zip`` and
+``/designs/{id}/trajectories`` (the service does not import the engine).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+from worker.cli_input import InputError, read_json
+from worker.moveit_export import package_files, package_zip
+from worker.trajectory_export import trajectories_csv, trajectories_json
+
+
+class DesignExports:
+    """The engine side of the export routes (:class:`service.app.Exporter`)."""
+
+    def moveit_zip(self, spec: Mapping[str, Any], urdf: str, srdf: str, timestamp: Optional[float]) -> bytes:
+        return package_zip(spec, urdf, srdf, timestamp)
+
+    def trajectories(self, paths_json: str, fmt: str) -> str:
+        return trajectories_csv(paths_json) if fmt == "csv" else trajectories_json(paths_json)
+
+
+def write_package(out: Path, spec: Mapping[str, Any], urdf: str, srdf: str) -> str:
+    """Write the MoveIt package's files into ``out`` (created); returns the package name."""
+    pkg, files = package_files(spec, urdf, srdf)
+    try:
+        for path, text in files.items():
+            (out / path).parent.mkdir(parents=True, exist_ok=True)
+            (out / path).write_text(text)
+    except OSError as e:
+        raise InputError(f"--moveit {out}: cannot write the package: {e}")
+    return pkg
+
+
+def _text(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError as e:
+        raise InputError(f"{path}: cannot read: {e.strerror or e}")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    src = Path(args.outdir)
+    paths = _text(src / "paths.json")
+    try:
+        docs = {"trajectories.json": trajectories_json(paths), "trajectories.csv": trajectories_csv(paths)}
+    except (ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{src / 'paths.json'}: not a modsynth paths.json: {e}")
+    out = Path(args.out or src)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, text in docs.items():
+            (out / name).write_text(text)
+    except OSError as e:
+        raise InputError(f"--out {out}: cannot be used as the output directory: {e}")
+    print(f"wrote {out / 'trajectories.json'} and trajectories.csv "
+          f"({len(json.loads(docs['trajectories.json'])['segments'])} segments)", file=sys.stderr)
+    if args.moveit:
+        spec = read_json(str(src / "spec.json"), "spec")
+        pkg = write_package(Path(args.moveit), spec, _text(src / "robot.urdf"), _text(src / "robot.srdf"))
+        print(f"wrote MoveIt package {pkg} -> {args.moveit}", file=sys.stderr)
+    return 0
+
+
+def add_export_command(sub: argparse._SubParsersAction) -> None:
+    """Register ``modsynth export`` on the CLI's subparsers."""
+    e = sub.add_parser("export", help="trajectories (JointTrajectory JSON, CSV) and a MoveIt 2 package "
+                                      "of a result directory",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    e.add_argument("outdir", help="a result directory (of `modsynth design --out` or `modsynth plan`)")
+    e.add_argument("--out", help="where trajectories.json and trajectories.csv go (default OUTDIR)")
+    e.add_argument("--moveit", metavar="PKGDIR", help="also write the MoveIt 2 config package into PKGDIR "
+                                                      "(needs OUTDIR's spec.json, robot.urdf, robot.srdf)")
+    e.set_defaults(func=cmd_export)
