@@ -1,0 +1,251 @@
+"""The MoveIt 2 package of ``modsynth design --moveit``: its layout against the Setup
+Assistant's sources in moveit/moveit2, every file parsed, joint names and limits checked
+against the URDF (yourdfpy, an XML walk), the catalog and the spec, not the exporter."""
+from __future__ import annotations
+
+import ast
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+#: a 2-TSL task among a box and a mesh: designs in about 3 s
+SPEC = {"name": "moveit export", "task_locations": [{"position": [0.3, 0.0, 0.3]}, {"position": [0.1, 0.3, 0.4]}],
+        "dof_candidates": [2, 3], "max_starts": 16,
+        "planning": {"acceleration_limit": 1.5},
+        "obstacles": [{"type": "box", "name": "big crate", "size": [0.1, 0.2, 0.3], "position": [-0.5, -0.5, 0.2],
+                       "rpy": [0.1, 0.2, 0.3]},
+                      {"type": "mesh", "name": "tetra", "vertices": [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]],
+                       "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], "position": [0.5, -0.4, 0.1],
+                       "rpy": [0.0, 0.0, 1.0]}]}
+ROBOT = "modsynth_moveit_export"
+
+# Where each file and its top-level keys come from: moveit/moveit2 at commit
+# 8fcb5d2327767af3c764b1348a69a9b74c5efd18 (paths in that repository).  SA = moveit_setup_assistant.
+MOVEIT2 = "moveit/moveit2@8fcb5d2327767af3c764b1348a69a9b74c5efd18"
+SETUP_ASSISTANT_YAML = {
+    # SA/moveit_setup_framework/src/package_settings_config.cpp (writeYaml: one key per configured
+    # config, each config's saveToYaml: urdf_config.cpp, srdf_config.cpp, package_settings_config.cpp,
+    # SA/moveit_setup_controllers/src/control_xacro_config.cpp)
+    ".setup_assistant": {"moveit_setup_assistant_config": {"urdf": {"package", "relative_path"},
+                                                           "srdf": {"relative_path"},
+                                                           "package_settings": {"author_name", "author_email",
+                                                                                "generated_timestamp"},
+                                                           "control_xacro": {"command", "state"}}},
+    # SA/moveit_setup_srdf_plugins/src/group_meta_config.cpp (GeneratedGroupMetaConfig::writeYaml)
+    "config/kinematics.yaml": {"arm": {"kinematics_solver", "kinematics_solver_search_resolution",
+                                       "kinematics_solver_timeout"}},
+    # SA/moveit_setup_framework/src/srdf_config.cpp (GeneratedJointLimits::writeYaml)
+    "config/joint_limits.yaml": {"default_velocity_scaling_factor": None, "default_acceleration_scaling_factor": None,
+                                 "joint_limits": None},
+    # moveit_configs_utils/default_configs/ompl_planning.yaml (the Setup Assistant for MoveIt 2 leaves
+    # it to MoveItConfigsBuilder) and .../ompl_defaults.yaml (planner_configs)
+    "config/ompl_planning.yaml": {"planning_plugins": None, "request_adapters": None, "response_adapters": None,
+                                  "planner_configs": None, "arm": None},
+    # SA/moveit_setup_controllers/src/moveit_controllers_config.cpp (GeneratedControllersConfig::writeYaml;
+    # trajectory_execution only when parameters are set)
+    "config/moveit_controllers.yaml": {"moveit_controller_manager": None,
+                                       "moveit_simple_controller_manager": {"controller_names", "arm_controller"}},
+    # SA/moveit_setup_controllers/src/ros2_controllers_config.cpp (GeneratedControllersConfig::writeYaml)
+    "config/ros2_controllers.yaml": {"controller_manager": {"ros__parameters"}, "arm_controller": {"ros__parameters"}},
+    # SA/moveit_setup_controllers/src/control_xacro_config.cpp (GeneratedInitialPositions::writeYaml)
+    "config/initial_positions.yaml": {"initial_positions": None},
+    # SA/moveit_setup_framework/templates/config/pilz_cartesian_limits.yaml
+    "config/pilz_cartesian_limits.yaml": {"cartesian_limits": {"max_trans_vel", "max_trans_acc", "max_trans_dec",
+                                                               "max_rot_vel"}},
+}
+# keys modsynth adds to what the Setup Assistant writes, with where they are read
+EXTRA_KEYS = {
+    # moveit_kinematics/kdl_kinematics_plugin/src/kdl_kinematics_parameters.yaml (arms with < 6 joints)
+    "config/kinematics.yaml.arm": {"position_only_ik"},
+}
+SETUP_ASSISTANT_OTHER = {
+    "package.xml": "SA/moveit_setup_framework/templates/package.xml.template",
+    "CMakeLists.txt": "SA/moveit_setup_framework/templates/CMakeLists.txt",
+    # moveit_configs_utils/moveit_configs_utils/moveit_configs_builder.py: config/<robot>.urdf when the
+    # .setup_assistant names it, config/<robot>.srdf
+    f"config/{ROBOT}.urdf": "moveit_configs_utils/moveit_configs_utils/moveit_configs_builder.py",
+    f"config/{ROBOT}.srdf": "moveit_configs_utils/moveit_configs_utils/moveit_configs_builder.py",
+}
+# SA/moveit_setup_app_plugins/src/launches.cpp (the launch bundles), each file from
+# SA/moveit_setup_app_plugins/templates/launch/generic.launch.py.template (calls generate_<name>_launch)
+LAUNCHES = ["rsp", "moveit_rviz", "move_group", "static_virtual_joint_tfs", "spawn_controllers", "demo",
+            "setup_assistant", "warehouse_db"]
+# package.xml.template's elements; CMakeLists.txt's commands
+PACKAGE_XML_TAGS = {"name", "version", "description", "maintainer", "license", "buildtool_depend", "exec_depend",
+                    "export"}
+CMAKE_COMMANDS = {"cmake_minimum_required", "project", "find_package", "ament_package", "install"}
+
+
+def run_design(out: Path, moveit: Path) -> subprocess.CompletedProcess:
+    """``modsynth design SPEC --out out --moveit moveit`` in a real process."""
+    spec = out.parent / "spec.json"
+    spec.write_text(json.dumps(SPEC))
+    return subprocess.run([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(out), "--moveit",
+                           str(moveit), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def design(tmp_path_factory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("moveit")
+    r = run_design(tmp / "out", tmp / "pkg")
+    assert r.returncode == 0, r.stderr
+    assert f"{ROBOT}_moveit_config -> {tmp / 'pkg'}" in r.stderr
+    return tmp / "out", tmp / "pkg"
+
+
+def _yaml(pkg: Path, name: str):
+    return yaml.safe_load((pkg / name).read_text())
+
+
+def _keys_match(doc, expected, where: str) -> None:
+    assert isinstance(doc, dict), where
+    extra = EXTRA_KEYS.get(where, set())
+    assert set(doc) - extra == set(expected), f"{where}: {sorted(doc)} != {sorted(expected)}"
+    if isinstance(expected, dict):
+        for k, sub in expected.items():
+            if sub is not None:
+                _keys_match(doc[k], sub, f"{where}.{k}")
+
+
+def test_files_and_keys_are_the_setup_assistants(design) -> None:
+    _, pkg = design
+    files = {str(p.relative_to(pkg)) for p in pkg.rglob("*") if p.is_file()}
+    expected = {*SETUP_ASSISTANT_YAML, *SETUP_ASSISTANT_OTHER, *(f"launch/{n}.launch.py" for n in LAUNCHES)}
+    assert files == expected | {f"config/{ROBOT}.scene"}, f"vs the Setup Assistant ({MOVEIT2}): {files ^ expected}"
+    for name, keys in SETUP_ASSISTANT_YAML.items():
+        _keys_match(_yaml(pkg, name), keys, name)
+    xml = ET.parse(pkg / "package.xml").getroot()
+    assert xml.tag == "package" and xml.get("format") == "3"
+    assert {c.tag for c in xml} == PACKAGE_XML_TAGS
+    assert xml.findtext("name") == f"{ROBOT}_moveit_config"
+    cmake = (pkg / "CMakeLists.txt").read_text()
+    assert set(re.findall(r"^(\w+)\(", cmake, re.M)) == CMAKE_COMMANDS
+    assert f"project({ROBOT}_moveit_config)" in cmake
+    for n in LAUNCHES:  # each builds the configs and returns moveit_configs_utils' launch of its name
+        tree = ast.parse((pkg / f"launch/{n}.launch.py").read_text())
+        calls = {c.func.id for c in ast.walk(tree) if isinstance(c, ast.Call) and isinstance(c.func, ast.Name)}
+        assert {"MoveItConfigsBuilder", f"generate_{n}_launch"} <= calls, n
+        assert any(isinstance(f, ast.FunctionDef) and f.name == "generate_launch_description" for f in tree.body)
+    setup = _yaml(pkg, ".setup_assistant")["moveit_setup_assistant_config"]
+    assert (pkg / setup["urdf"]["relative_path"]).is_file() and (pkg / setup["srdf"]["relative_path"]).is_file()
+
+
+def test_every_yaml_and_xml_parses(design) -> None:
+    _, pkg = design
+    for p in pkg.rglob("*"):
+        if p.suffix == ".yaml" or p.name == ".setup_assistant":
+            assert isinstance(yaml.safe_load(p.read_text()), dict), p
+        elif p.suffix in (".xml", ".urdf", ".srdf"):
+            ET.parse(p)
+    if shutil.which("check_urdf"):  # urdfdom's own parser (liburdfdom-tools, installed by make setup)
+        r = subprocess.run(["check_urdf", str(pkg / f"config/{ROBOT}.urdf")], capture_output=True, text=True)
+        assert r.returncode == 0 and "Successfully Parsed XML" in r.stdout, r.stdout + r.stderr
+
+
+def _chain_joints(urdf_path: Path, base: str, tip: str) -> list[str]:
+    """The moving joints from ``base`` to ``tip`` in the URDF's tree (yourdfpy)."""
+    import yourdfpy
+
+    robot = yourdfpy.URDF.load(str(urdf_path), load_meshes=False, build_scene_graph=False).robot
+    by_child = {j.child: j for j in robot.joints}
+    out, link = [], tip
+    while link != base:
+        assert link in by_child, f"{base} is not an ancestor of {tip}"
+        j = by_child[link]
+        if j.type != "fixed":
+            out.append(j.name)
+        link = j.parent
+    return out[::-1]
+
+
+def test_joint_names_agree_and_the_srdf_chain_is_the_urdf_tree(design) -> None:
+    import yourdfpy
+
+    out, pkg = design
+    urdf = pkg / f"config/{ROBOT}.urdf"
+    actuated = yourdfpy.URDF.load(str(urdf), load_meshes=False, build_scene_graph=False).actuated_joint_names
+    srdf = ET.parse(pkg / f"config/{ROBOT}.srdf").getroot()
+    chain = srdf.find("group[@name='arm']/chain")
+    assert _chain_joints(urdf, chain.get("base_link"), chain.get("tip_link")) == actuated
+    states = [[j.get("name") for j in s.iter("joint")] for s in srdf.iter("group_state")]
+    ros2 = _yaml(pkg, "config/ros2_controllers.yaml")
+    moveit = _yaml(pkg, "config/moveit_controllers.yaml")["moveit_simple_controller_manager"]
+    control = ET.parse(urdf).getroot().find("ros2_control")
+    named = {**{f"SRDF group state {k}": names for k, names in enumerate(states)},
+             "joint_limits.yaml": list(_yaml(pkg, "config/joint_limits.yaml")["joint_limits"]),
+             "ros2_controllers.yaml": ros2["arm_controller"]["ros__parameters"]["joints"],
+             "moveit_controllers.yaml": moveit["arm_controller"]["joints"],
+             "initial_positions.yaml": list(_yaml(pkg, "config/initial_positions.yaml")["initial_positions"]),
+             "<ros2_control>": [j.get("name") for j in control.findall("joint")]}
+    for where, names in named.items():
+        assert names == actuated, f"{where}: {names} != URDF {actuated}"
+    assert len(actuated) == json.loads((out / "result.json").read_text())["dof"]
+
+
+def test_ros2_control_block_has_one_interface_per_joint_starting_at_the_first_tsl(design) -> None:
+    out, pkg = design
+    control = ET.parse(pkg / f"config/{ROBOT}.urdf").getroot().findall("ros2_control")
+    assert len(control) == 1 and control[0].findtext("hardware/plugin") == "mock_components/GenericSystem"
+    q0 = json.loads((out / "paths.json").read_text())["segments"][0]["points"][0]["q"]
+    initial = _yaml(pkg, "config/initial_positions.yaml")["initial_positions"]
+    for j, q in zip(control[0].findall("joint"), q0):
+        assert [c.get("name") for c in j.findall("command_interface")] == ["position"]
+        assert [s.get("name") for s in j.findall("state_interface")] == ["position", "velocity"]
+        assert float(j.findtext("state_interface/param[@name='initial_value']")) == pytest.approx(q, abs=1e-12)
+        assert initial[j.get("name")] == pytest.approx(q, abs=1e-12)
+    # the rest of the URDF is the design's robot.urdf, unchanged
+    body = (pkg / f"config/{ROBOT}.urdf").read_text()
+    assert re.sub(r"\s*<ros2_control.*</ros2_control>", "", body, flags=re.S) == (out / "robot.urdf").read_text()
+    assert (pkg / f"config/{ROBOT}.srdf").read_text() == (out / "robot.srdf").read_text()
+
+
+def test_velocity_limits_are_the_actuators_and_acceleration_the_specs(design) -> None:
+    out, pkg = design
+    catalog = json.loads((ROOT / "service/data/catalog.json").read_text())
+    units = json.loads((out / "result.json").read_text())["modules"]["units"]  # e.g. ["L3", "L4"]
+    limits = _yaml(pkg, "config/joint_limits.yaml")["joint_limits"]
+    urdf = {j.get("name"): float(j.find("limit").get("velocity"))
+            for j in ET.parse(pkg / f"config/{ROBOT}.urdf").getroot().iter("joint") if j.find("limit") is not None}
+    assert len(limits) == len(units)
+    for (name, lim), unit in zip(limits.items(), units):
+        rad_s = catalog["actuators"][unit[0]]["no_load_speed_rpm"] * 2 * math.pi / 60
+        assert lim["has_velocity_limits"] is True and lim["max_velocity"] == pytest.approx(rad_s, rel=1e-12)
+        assert urdf[name] == pytest.approx(rad_s, rel=1e-12)
+        assert lim["has_acceleration_limits"] is True and lim["max_acceleration"] == SPEC["planning"]["acceleration_limit"]
+
+
+def test_kinematics_is_kdl_with_trac_ik_documented(design) -> None:
+    _, pkg = design
+    text = (pkg / "config/kinematics.yaml").read_text()
+    arm = yaml.safe_load(text)["arm"]
+    assert arm["kinematics_solver"] == "kdl_kinematics_plugin/KDLKinematicsPlugin"  # ships with moveit_kinematics
+    assert arm["position_only_ik"] is True  # a 2-DoF arm reaches positions only
+    assert "trac_ik_kinematics_plugin/TRAC_IKKinematicsPlugin" in text  # the option, in a comment
+    assert "TRAC_IKKinematicsPlugin" in (ROOT / "README.md").read_text()
+    ompl = _yaml(pkg, "config/ompl_planning.yaml")
+    assert ompl["arm"]["default_planner_config"] in ompl["planner_configs"]
+    assert ompl["planner_configs"]["RRTConnect"]["type"] == "geometric::RRTConnect"  # the spec's default planner
+    exec_deps = {e.text for e in ET.parse(pkg / "package.xml").getroot().iter("exec_depend")}
+    assert {"moveit_kinematics", "moveit_ros_move_group", "moveit_configs_utils"} <= exec_deps
+
+
+def test_export_command_writes_the_same_package(design, tmp_path: Path) -> None:
+    out, pkg = design
+    r = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(out), "--out", str(tmp_path / "t"),
+                        "--moveit", str(tmp_path / "pkg")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for p in pkg.rglob("*"):
+        if p.is_file() and p.name != ".setup_assistant":  # that one holds the time of writing
+            assert (tmp_path / "pkg" / p.relative_to(pkg)).read_text() == p.read_text(), p
+    missing = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(tmp_path / "nothing")], cwd=ROOT,
+                             capture_output=True, text=True, timeout=120)
+    assert missing.returncode == 2 and "paths.json" in missing.stderr
