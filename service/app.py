@@ -28,7 +28,7 @@ from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, J
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
-from service.views import PagesRenderer, docs as offline_docs, views
+from service.views import PagesRenderer, docs as offline_docs, engine_part, views
 from service import __version__
 
 log = logging.getLogger("modsynth.api")
@@ -327,15 +327,8 @@ class Exporter(Protocol):
     def trajectories(self, paths_json: str, fmt: str) -> str: ...
 
 
-def _exporter(request: Request) -> Exporter:
-    exporter = getattr(request.app.state, "exporter", None)
-    if exporter is None:
-        raise ArtifactNotReady("this server builds no exports: it was created without an exporter "
-                               "(`modsynth serve` provides one)")
-    return exporter
-
-
-ExporterDep = Annotated[Exporter, Depends(_exporter)]
+ExporterDep = Annotated[Exporter, Depends(engine_part("exporter", "this server builds no exports: it was created "
+                                                                 "without an exporter (`modsynth serve` provides one)"))]
 
 
 def _artifacts(store: Store, d: Design, *names: str) -> list[str]:

@@ -11,7 +11,7 @@ Swagger UI and ReDoc from ``service/static/docs`` (npm ``swagger-ui-dist`` and
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Hashable, Literal, Mapping, Optional, Protocol
+from typing import Annotated, Any, Callable, Hashable, Literal, Mapping, Optional, Protocol
 
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
@@ -49,12 +49,19 @@ def _store(request: Request) -> Store:
     return request.app.state.store
 
 
-def _pages(request: Request) -> PagesRenderer:
-    pages = getattr(request.app.state, "pages", None)
-    if pages is None:
-        raise ArtifactNotReady("this server draws no pages: it was created without a renderer "
-                               "(`modsynth serve` provides one)")
-    return pages
+def engine_part(attr: str, missing: str) -> Callable[[Request], Any]:
+    """A dependency: ``app.state.<attr>`` (an engine object ``create_app`` was given), or a
+    404 with ``missing`` when the app was created without it."""
+    def get(request: Request) -> Any:
+        part = getattr(request.app.state, attr, None)
+        if part is None:
+            raise ArtifactNotReady(missing)
+        return part
+    return get
+
+
+_pages = engine_part("pages", "this server draws no pages: it was created without a renderer "
+                              "(`modsynth serve` provides one)")
 
 
 StoreDep = Annotated[Store, Depends(_store)]
