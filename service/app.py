@@ -12,7 +12,7 @@ import logging
 import re
 import zipfile
 from contextlib import asynccontextmanager
-from typing import Annotated, Any, AsyncIterator, Literal, Optional, Protocol
+from typing import Annotated, Any, AsyncIterator, Literal, Optional
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Body, Depends, FastAPI, Header, Query, Request, Response
@@ -28,7 +28,7 @@ from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, J
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
-from service.views import PagesRenderer, docs as offline_docs, engine_part, views
+from service.views import PagesRenderer, docs as offline_docs, views
 from service import __version__
 
 log = logging.getLogger("modsynth.api")
@@ -106,11 +106,11 @@ ops = APIRouter()
 
 
 def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None,
-               exporter: Optional["Exporter"] = None) -> FastAPI:
+               exporter: Optional[Any] = None) -> FastAPI:
     """The FastAPI app.  The store is opened on startup (never at import time).  pages :
     what draws the viewer and plots, exporter : what builds the MoveIt package and the
-    trajectories (``modsynth serve`` passes the engine's); without them those routes
-    answer 404 saying so."""
+    trajectories (:class:`service.exports.Exporter`; ``modsynth serve`` passes the
+    engine's); without them those routes answer 404 saying so."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -129,7 +129,9 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     app.state.exporter = exporter
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     install_handlers(app)
-    for router in (designs, artifacts, views, jobs, revisions, ops, offline_docs):
+    from service.exports import exports  # it uses this module's download helpers
+
+    for router in (designs, artifacts, exports, views, jobs, revisions, ops, offline_docs):
         app.include_router(router)
     return app
 
@@ -314,54 +316,6 @@ def get_archive(design_id: str, store: StoreDep) -> Response:
         for name in d.artifacts:
             z.writestr(name, store.get_artifact(design_id, name) or "")
     return _attachment(d, "artifacts.zip", buf.getvalue(), "application/zip")
-
-
-# ---- exports for ROS 2 / MoveIt 2 (built by the engine's exporter from the stored design) ----
-
-
-class Exporter(Protocol):
-    """Builds exports of a stored design (see :class:`worker.exports.DesignExports`)."""
-
-    def moveit_zip(self, spec: dict, urdf: str, srdf: str, timestamp: Optional[float]) -> bytes: ...
-
-    def trajectories(self, paths_json: str, fmt: str) -> str: ...
-
-
-ExporterDep = Annotated[Exporter, Depends(engine_part("exporter", "this server builds no exports: it was created "
-                                                                 "without an exporter (`modsynth serve` provides one)"))]
-
-
-def _artifacts(store: Store, d: Design, *names: str) -> list[str]:
-    texts = [store.get_artifact(d.id, n) for n in names]
-    missing = [n for n, t in zip(names, texts) if t is None]
-    if missing:
-        raise _not_ready(d, missing[0])
-    return texts  # type: ignore[return-value]
-
-
-@artifacts.get("/designs/{design_id}/moveit.zip", response_class=Response,
-               responses=_download_doc("application/zip"))
-def get_moveit(design_id: str, store: StoreDep, exporter: ExporterDep) -> Response:
-    """A MoveIt 2 configuration package of the arm (the Setup Assistant's layout; files
-    under ``<robot>_moveit_config/``): URDF with ``<ros2_control>``, SRDF, kinematics
-    (KDL), joint limits, OMPL, controllers, the obstacles as a ``.scene``, launch files."""
-    d = _design_or_404(store, design_id)
-    urdf, srdf = _artifacts(store, d, "robot.urdf", "robot.srdf")
-    return _attachment(d, "moveit.zip", exporter.moveit_zip(d.spec, urdf, srdf, d.job.finished_at),
-                       "application/zip")
-
-
-@artifacts.get("/designs/{design_id}/trajectories", response_class=Response,
-               responses=_download_doc("application/json", "text/csv"))
-def get_trajectories(design_id: str, store: StoreDep, exporter: ExporterDep,
-                     format: Literal["json", "csv"] = "json") -> Response:
-    """Every planned segment as a ``trajectory_msgs/JointTrajectory``-shaped document
-    (``trajectories.json``: joint_names; points with positions, velocities,
-    accelerations, time_from_start {sec, nanosec}) or as ``trajectories.csv``."""
-    d = _design_or_404(store, design_id)
-    (paths,) = _artifacts(store, d, "paths.json")
-    media = "text/csv" if format == "csv" else "application/json"
-    return _attachment(d, f"trajectories.{format}", exporter.trajectories(paths, format), media)
 
 
 # ---- jobs ---------------------------------------------------------------------------
