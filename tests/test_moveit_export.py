@@ -249,3 +249,11 @@ def test_export_command_writes_the_same_package(design, tmp_path: Path) -> None:
     missing = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "paths.json" in missing.stderr
+
+
+def test_the_exporters_load_no_web_or_database_layer() -> None:
+    """Like tests/test_layering.py, for the export modules."""
+    code = ("import sys\nimport worker.moveit_export, worker.moveit_scene, worker.trajectory_export, worker.exports\n"
+            "print(','.join(sorted(k for k in sys.modules if k.split('.')[0] in ('fastapi', 'sqlalchemy', 'starlette'))))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "", out.stdout + out.stderr
