@@ -105,10 +105,12 @@ revisions = APIRouter(tags=["plans and mappings"])
 ops = APIRouter()
 
 
-def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None) -> FastAPI:
+def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None,
+               exporter: Optional[Any] = None) -> FastAPI:
     """The FastAPI app.  The store is opened on startup (never at import time).  pages :
-    what draws the viewer and plots (``modsynth serve`` passes the engine's); without it
-    those routes answer 404 saying so."""
+    what draws the viewer and plots, exporter : what builds the MoveIt package and the
+    trajectories (:class:`service.exports.Exporter`; ``modsynth serve`` passes the
+    engine's); without them those routes answer 404 saying so."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -124,9 +126,12 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
                               "download the URDF, BOM and paths.")
     app.state.settings = settings
     app.state.pages = pages
+    app.state.exporter = exporter
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     install_handlers(app)
-    for router in (designs, artifacts, views, jobs, revisions, ops, offline_docs):
+    from service.exports import exports  # it uses this module's download helpers
+
+    for router in (designs, artifacts, exports, views, jobs, revisions, ops, offline_docs):
         app.include_router(router)
     return app
 
