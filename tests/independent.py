@@ -31,6 +31,10 @@ def obstacles(spec: dict) -> list:
         tf = fcl.Transform(_rpy(*ob.get("rpy", [0, 0, 0])), np.asarray(ob.get("position", [0, 0, 0]), float))
         if ob["type"] == "box":
             out.append(fcl.CollisionObject(fcl.Box(*ob["size"]), tf))
+        elif ob["type"] == "cylinder":
+            out.append(fcl.CollisionObject(fcl.Cylinder(ob["radius"], ob["length"]), tf))
+        elif ob["type"] == "sphere":
+            out.append(fcl.CollisionObject(fcl.Sphere(ob["radius"]), tf))
         else:
             m = fcl.BVHModel()
             m.beginModel(len(ob["vertices"]), len(ob["faces"]))

@@ -32,7 +32,7 @@ class Scene:
     """Obstacles of a task, prepared once.
 
     box_R : (B, 3, 3), box_c : (B, 3) [m], box_half : (B, 3) [m] for box obstacles.
-    meshes : FCL objects of mesh obstacles.  fcl_objects : every obstacle as an FCL
+    meshes : FCL objects of the other obstacles (meshes, cylinders, spheres), in spec order.  fcl_objects : every obstacle as an FCL
     object (boxes as fcl.Box) for the exact check, in spec order.
     """
 
@@ -42,7 +42,7 @@ class Scene:
     meshes: list = field(default_factory=list)
     fcl_objects: list = field(default_factory=list)
     names: list = field(default_factory=list)
-    shapes: list = field(default_factory=list)  # per obstacle ("box", size) or ("mesh", (vertices, faces))
+    shapes: list = field(default_factory=list)  # per obstacle: obstacle_shape()
     poses: list = field(default_factory=list)  # per obstacle (4, 4) world pose
 
     @property
@@ -50,27 +50,40 @@ class Scene:
         return len(self.box_c) + len(self.meshes)
 
 
+def obstacle_shape(ob) -> tuple:
+    """The shape tuple of a spec obstacle: ("box", (sx, sy, sz)), ("mesh", (vertices,
+    faces)), ("cylinder", (radius, length)) or ("sphere", (radius,)) [m]."""
+    if ob.type == "box":
+        return ("box", tuple(ob.size))
+    if ob.type == "mesh":
+        return ("mesh", (ob.vertices, ob.faces))
+    if ob.type == "cylinder":
+        return ("cylinder", (ob.radius, ob.length))
+    if ob.type == "sphere":
+        return ("sphere", (ob.radius,))
+    raise ValueError(f"obstacle type must be box, mesh, cylinder or sphere, got {ob.type!r}")
+
+
 def build_scene(spec: TaskSpec) -> Scene:
-    """Prepare the spec's obstacles (world frame) for distance queries."""
+    """Prepare the spec's obstacles (world frame) for distance queries.
+
+    Boxes get the closed-form path; meshes, cylinders and spheres (FCL primitives) are
+    queried through python-fcl (``Scene.meshes``)."""
     Rs, cs, hs, meshes, objs, names, shapes, poses = [], [], [], [], [], [], [], []
     for k, ob in enumerate(spec.obstacles):
         T = pose_matrix(ob.position, ob.rpy)
         tf = fcl.Transform(T[:3, :3], T[:3, 3])
+        shape = obstacle_shape(ob)
+        obj = fcl.CollisionObject(shape_geometry(shape), tf)
         if isinstance(ob, BoxObstacle):
             Rs.append(T[:3, :3])
             cs.append(T[:3, 3])
             hs.append(np.asarray(ob.size) / 2.0)
-            objs.append(fcl.CollisionObject(fcl.Box(*ob.size), tf))
         else:
-            m = fcl.BVHModel()
-            m.beginModel(len(ob.vertices), len(ob.faces))
-            m.addSubModel(np.asarray(ob.vertices, dtype=float), np.asarray(ob.faces, dtype=np.int32))
-            m.endModel()
-            obj = fcl.CollisionObject(m, tf)
             meshes.append(obj)
-            objs.append(obj)
+        objs.append(obj)
         names.append(ob.name or f"obstacle {k}")
-        shapes.append(("box", tuple(ob.size)) if isinstance(ob, BoxObstacle) else ("mesh", (ob.vertices, ob.faces)))
+        shapes.append(shape)
         poses.append(T)
     return Scene(
         box_R=np.array(Rs).reshape(-1, 3, 3),
@@ -216,16 +229,26 @@ def _frame_z(zx: float, zy: float, zz: float) -> np.ndarray:
 
 
 def shape_geometry(shape: tuple, grow: float = 0.0):
-    """The FCL shape of a part or attachment shape, grown by ``grow`` [m] on every side.
+    """The FCL shape of a part, attachment or obstacle shape, grown by ``grow`` [m] on
+    every side (primitives only; a mesh cannot grow).
 
-    shape : ("cylinder", (radius, length)) or ("box", (sx, sy, sz)) [m].
+    shape : ("cylinder", (radius, length)), ("box", (sx, sy, sz)), ("sphere", (radius,))
+    [m] or ("mesh", (vertices (V, 3) [m], faces (F, 3))).
     """
     kind, dims = shape
     if kind == "cylinder":
         return fcl.Cylinder(float(dims[0]) + grow, float(dims[1]) + 2 * grow)
     if kind == "box":
         return fcl.Box(*(float(x) + 2 * grow for x in dims))
-    raise ValueError(f"shape kind must be cylinder or box, got {kind!r}")
+    if kind == "sphere":
+        return fcl.Sphere(float(dims[0]) + grow)
+    if kind == "mesh" and grow == 0.0:
+        m = fcl.BVHModel()
+        m.beginModel(len(dims[0]), len(dims[1]))
+        m.addSubModel(np.asarray(dims[0], dtype=float), np.asarray(dims[1], dtype=np.int32))
+        m.endModel()
+        return m
+    raise ValueError(f"shape kind must be cylinder, box, sphere or (not grown) mesh, got {kind!r}")
 
 
 def fcl_signed(o1, o2):

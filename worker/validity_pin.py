@@ -37,8 +37,8 @@ def available() -> bool:
 
 
 def coal_shape(shape: tuple):
-    """The coal geometry of a ("box", (sx, sy, sz)), ("cylinder", (radius, length)) [m]
-    or ("mesh", (vertices (V, 3) [m], faces (F, 3))) shape."""
+    """The coal geometry of a ("box", (sx, sy, sz)), ("cylinder", (radius, length)),
+    ("sphere", (radius,)) [m] or ("mesh", (vertices (V, 3) [m], faces (F, 3))) shape."""
     import coal
 
     kind, dims = shape
@@ -46,6 +46,8 @@ def coal_shape(shape: tuple):
         return coal.Box(*(float(x) for x in dims))
     if kind == "cylinder":
         return coal.Cylinder(float(dims[0]), float(dims[1]))
+    if kind == "sphere":
+        return coal.Sphere(float(dims[0]))
     if kind == "mesh":
         verts, faces = (np.asarray(v) for v in dims)
         m = coal.BVHModelOBBRSS()
@@ -54,7 +56,7 @@ def coal_shape(shape: tuple):
         m.addTriangles(np.asarray(faces, dtype=int))
         m.endModel()
         return m
-    raise ValueError(f"shape kind must be box, cylinder or mesh, got {kind!r}")
+    raise ValueError(f"shape kind must be box, cylinder, sphere or mesh, got {kind!r}")
 
 
 def dh_model(dh: np.ndarray, base: np.ndarray):

@@ -45,10 +45,25 @@ def _obstacles(rv: Review) -> list[dict]:
         item = {"type": ob.type, "name": ob.name or f"obstacle {k}", "matrix": _rows(pose_matrix(ob.position, ob.rpy))}
         if ob.type == "box":
             item["size"] = list(ob.size)
-        else:
+        elif ob.type == "mesh":
             item.update(vertices=ob.vertices, faces=ob.faces)
+        else:  # cylinder, sphere: drawn as their triangulation (the page draws meshes)
+            item.update(_primitive_mesh(ob))
         out.append(item)
     return out
+
+
+def _primitive_mesh(ob) -> dict:
+    """The dimensions and a triangulation {vertices (V, 3) [m], faces (F, 3)} of a
+    cylinder (64 sides, along local z) or sphere (icosphere of 2 subdivisions) obstacle."""
+    import trimesh
+
+    if ob.type == "cylinder":
+        m, dims = trimesh.creation.cylinder(radius=ob.radius, height=ob.length, sections=64), \
+            {"radius": ob.radius, "length": ob.length}
+    else:
+        m, dims = trimesh.creation.icosphere(subdivisions=2, radius=ob.radius), {"radius": ob.radius}
+    return {**dims, "vertices": np.round(m.vertices, 9).tolist(), "faces": m.faces.tolist()}
 
 
 def _tsls(rv: Review) -> list[dict]:
