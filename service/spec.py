@@ -61,6 +61,8 @@ class TaskLocation(_Model):
     orientation_rpy: Optional[Vec3] = None
     position_tolerance: Optional[float] = Field(default=None, gt=0)
     orientation_tolerance: Optional[float] = Field(default=None, gt=0)
+    dwell_s: float = Field(default=0.0, ge=0, le=3600.0, allow_inf_nan=False,
+                           description="time [s] the arm rests at this TSL before moving on (a CoBRA pause)")
 
     @field_validator("position", "orientation_rpy")
     @classmethod

@@ -4,6 +4,7 @@ Commands:
   design   SPEC.json --out DIR   design an arm; writes result.json, robot.urdf, robot.srdf,
                                  bom.json, bom.csv and paths.json into DIR
   ik       URDF --position/--targets   joint values for new targets of a designed arm
+  import-cobra TASK.json --out SPEC.json   convert a CoBRA task file to a task spec
   serve    the HTTP API and its workers (what `make run` starts)
   worker   one more queue worker on the same database
   openapi  write the OpenAPI document
@@ -26,7 +27,9 @@ from pydantic import ValidationError
 from service.spec import TaskSpec, format_validation_error
 from service import __version__
 from worker.cli_input import InputError, read_json
+from worker.cobra_command import add_cobra_command
 from worker.ik_command import add_ik_command
+from worker.mesh_files import MeshFileError, file_reader, inline_mesh_files
 from worker.revise_command import add_revision_commands
 from worker.serve import add_service_commands
 
@@ -52,6 +55,10 @@ exit codes:
 def load_spec(path: str) -> TaskSpec:
     """Read and validate a task spec; raise InputError naming the field."""
     raw = read_json(path, "spec")
+    try:  # mesh obstacles given as files (STL, OBJ, PLY) are relative to the spec
+        raw = inline_mesh_files(raw, file_reader(Path(path).absolute().parent))
+    except MeshFileError as e:
+        raise InputError(f"{path}: invalid task spec:\n{e}")
     try:
         return TaskSpec.model_validate(raw)
     except ValidationError as e:
@@ -116,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     d.set_defaults(func=cmd_design)
     add_ik_command(sub)
+    add_cobra_command(sub)
     add_revision_commands(sub)
     add_service_commands(sub)
     return p

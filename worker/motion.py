@@ -211,7 +211,11 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
                 "timing": s.get("timing")}
                for s in segs]
     planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
-    return planning, json.dumps({"segments": segs}, indent=1)
+    # a dwell (CoBRA pause) at TSL k: the arm rests at its last point for that long before segment k
+    waits = [{"tsl": k, "seconds": t.dwell_s} for k, t in enumerate(spec.task_locations) if t.dwell_s > 0]
+    if waits:
+        planning["waits"] = waits
+    return planning, json.dumps({"segments": segs, **({"waits": waits} if waits else {})}, indent=1)
 
 
 
