@@ -16,8 +16,10 @@ from typing import Annotated, Any, AsyncIterator, Literal, Optional
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Body, Depends, FastAPI, Header, Query, Request, Response
+from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service import imports
 from service.catalog import default_catalog_dict
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
                             install_handlers, responses)
@@ -176,7 +178,12 @@ def submit_design(spec: Annotated[TaskSpec, Body(openapi_examples=_spec_examples
                   ) -> Accepted:
     """Queue a design job for a task spec (202, ``Location``: the design), or replay an
     Idempotency-Key (200)."""
-    body = spec.model_dump(mode="json")
+    return _queue(spec.model_dump(mode="json"), store, settings, response, idempotency_key)
+
+
+def _queue(body: dict, store: Store, settings: Settings, response: Response,
+           idempotency_key: Optional[str]) -> Accepted:
+    """Queue the design of a validated spec (JSON dict), or replay an Idempotency-Key."""
     d, created = store.create_design(body, settings.max_attempts, idempotency_key)
     if not created:
         if d.spec_hash != spec_hash(body):
@@ -184,6 +191,28 @@ def submit_design(spec: Annotated[TaskSpec, Body(openapi_examples=_spec_examples
         response.status_code = 200
     response.headers["Location"] = f"/designs/{d.id}"
     return Accepted(id=d.id, job_id=d.job.id, status=d.job.status, links=links(d.id, d.job.id))
+
+
+@designs.post("/designs/cobra", status_code=202, response_model=Accepted, openapi_extra=imports.COBRA_BODY,
+              responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
+                         **responses(Conflict, BodyTooLarge, InvalidRequest)})
+async def submit_cobra(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
+                       idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
+    """Queue a design job for a CoBRA task (converted as `modsynth import-cobra` does; the
+    mesh files it names as multipart file parts).  Unsupported elements are a 422 naming them."""
+    body = await imports.cobra_spec(request)
+    return await run_in_threadpool(_queue, body, store, settings, response, idempotency_key)
+
+
+@designs.post("/designs/files", status_code=202, response_model=Accepted, openapi_extra=imports.FILES_BODY,
+              responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
+                         **responses(Conflict, BodyTooLarge, InvalidRequest)})
+async def submit_with_files(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
+                            idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
+    """Queue a design job for a task spec whose mesh obstacles are uploaded files (STL, OBJ,
+    PLY; multipart part ``spec`` plus one file part per mesh, matched by file name)."""
+    body = await imports.files_spec(request)
+    return await run_in_threadpool(_queue, body, store, settings, response, idempotency_key)
 
 
 @designs.get("/designs", response_model=DesignPage, responses=responses(InvalidRequest))

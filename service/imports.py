@@ -1,0 +1,133 @@
+"""Design requests in other shapes than the JSON task spec, converted to one before queueing.
+
+- ``POST /designs/cobra``: a CoBRA task (``application/vnd.cobra.task+json`` or
+  ``application/json``), or ``multipart/form-data`` with the part ``task`` (the task
+  JSON), an optional part ``options`` (a partial task spec of design settings:
+  dof_candidates, bounds, time_limit_s, ...) and one file part per mesh file the task
+  names (matched by file name), converted by :mod:`worker.cobra`.
+- ``POST /designs/files``: ``multipart/form-data`` with the part ``spec`` (a task spec
+  whose mesh obstacles may name a ``file`` [+ ``scale``] instead of inline vertices and
+  faces) and one file part per mesh file (STL, OBJ, PLY; matched by file name), with the
+  limits of inline meshes.
+
+The converters are the engine's (imported when a request comes, so the app starts
+without them).  Every problem is a 422 naming the element or field.
+"""
+from __future__ import annotations
+
+import json
+from typing import Any, Callable
+
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import UploadFile
+from fastapi import Request
+
+from service.errors import FieldError, InvalidRequest
+from service.spec import TaskSpec, error_field
+
+COBRA_MEDIA_TYPE = "application/vnd.cobra.task+json"
+_JSON = {"type": "object", "additionalProperties": True}
+
+
+def _files_schema(first: str, doc: str) -> dict:
+    return {"type": "object", "required": [first], "additionalProperties": {"type": "string", "format": "binary"},
+            "properties": {first: {"type": "string", "description": doc}}}
+
+
+COBRA_BODY = {"requestBody": {"required": True, "content": {
+    COBRA_MEDIA_TYPE: {"schema": {**_JSON, "description": "a CoBRA task file (header, obstacles, constraints, goals)"}},
+    "application/json": {"schema": {**_JSON, "description": "a CoBRA task file"}},
+    "multipart/form-data": {"schema": {**_files_schema("task", "the CoBRA task JSON"), "properties": {
+        "task": {"type": "string", "description": "the CoBRA task JSON"},
+        "options": {"type": "string", "description": "JSON partial task spec of design settings"}}}}}}}
+FILES_BODY = {"requestBody": {"required": True, "content": {
+    "multipart/form-data": {"schema": _files_schema(
+        "spec", "the task spec JSON; a mesh obstacle may give {file, scale} instead of vertices and faces")}}}}
+
+
+def _invalid(message: str) -> InvalidRequest:
+    field, _, msg = message.partition(": ")
+    return InvalidRequest(f"invalid request: {message}", [FieldError(field=field if msg else "(body)",
+                                                                     message=msg or message)])
+
+
+def _json(text: Any, what: str) -> Any:
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError) as e:
+        raise _invalid(f"{what}: not valid JSON: {e}")
+
+
+async def _form(request: Request, first: str) -> tuple[Any, dict[str, Any], dict[str, bytes]]:
+    """(the JSON of part ``first``, the other text parts as JSON, the file parts by file name)."""
+    try:
+        form = await request.form(max_files=1000, max_fields=100)
+    except Exception as e:  # malformed multipart bodies raise several types
+        raise _invalid(f"(body): not a valid multipart/form-data body: {e}")
+    texts: dict[str, Any] = {}
+    files: dict[str, bytes] = {}
+    for key, value in form.multi_items():
+        if isinstance(value, UploadFile):
+            data = await value.read()
+            if key in (first, "options"):
+                texts[key] = data.decode("utf-8", "replace")
+            else:
+                files[value.filename or key] = data
+        else:
+            texts[key] = value
+    if first not in texts:
+        raise _invalid(f"{first}: missing multipart part {first!r}")
+    unknown = sorted(set(texts) - {first, "options"})
+    if unknown:
+        raise _invalid(f"{unknown[0]}: unknown multipart part (mesh files must be file parts)")
+    return _json(texts[first], first), {k: _json(v, k) for k, v in texts.items() if k != first}, files
+
+
+def _validated(raw: Any) -> dict:
+    try:
+        return TaskSpec.model_validate(raw).model_dump(mode="json")
+    except ValidationError as e:
+        fields = [FieldError(field=f, message=m) for f, m in (error_field(x["loc"], x["msg"]) for x in e.errors())]
+        raise InvalidRequest("invalid request: " + "; ".join(f"{f.field}: {f.message}" for f in fields), fields)
+
+
+def _convert(fn: Callable[[], dict]) -> dict:
+    from worker.cobra import CobraError
+    from worker.mesh_files import MeshFileError
+
+    try:
+        return fn()
+    except (CobraError, MeshFileError) as e:
+        raise _invalid(str(e))
+
+
+async def cobra_spec(request: Request) -> dict:
+    """The validated task spec (JSON dict) of a ``POST /designs/cobra`` request."""
+    from worker.cobra import convert_task, with_options
+    from worker.mesh_files import upload_reader
+
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if kind == "multipart/form-data":
+        task, extra, files = await _form(request, "task")
+    elif kind in (COBRA_MEDIA_TYPE, "application/json"):
+        task, extra, files = _json(await request.body(), "(body)"), {}, {}
+    else:
+        raise _invalid(f"(body): content type {kind or 'none'!r} is not accepted: send {COBRA_MEDIA_TYPE}, "
+                       "application/json or multipart/form-data")
+    raw = await run_in_threadpool(_convert, lambda: with_options(convert_task(task, upload_reader(files)),
+                                                                 extra.get("options")))
+    return _validated(raw)
+
+
+async def files_spec(request: Request) -> dict:
+    """The validated task spec (JSON dict, meshes inlined) of a ``POST /designs/files`` request."""
+    from worker.mesh_files import inline_mesh_files, upload_reader
+
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if kind != "multipart/form-data":
+        raise _invalid(f"(body): content type {kind or 'none'!r} is not accepted: send multipart/form-data")
+    spec, extra, files = await _form(request, "spec")
+    if extra:
+        raise _invalid(f"{sorted(extra)[0]}: unknown multipart part")
+    return _validated(await run_in_threadpool(_convert, lambda: inline_mesh_files(spec, upload_reader(files))))
