@@ -1,0 +1,197 @@
+"""CoBRA task import (worker/cobra.py, `modsynth import-cobra`, POST /designs/cobra).
+
+The task files and meshes in tests/data/cobra are the originals (MIT, its LICENSE).  The
+references are independent of the converter: the examples' hand conversions of PTP_2 /
+PTP_3 (TSLs, tolerances, base), and the STL triangles parsed here from the ASCII STL
+text (``vertex x y z`` lines).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.job_reference import recheck_job
+from tests.service_harness import cluster_factory, wait_for  # noqa: F401
+from worker.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data" / "cobra"
+TASKS = sorted((DATA / "simple").glob("*.json"))
+
+
+def _rpy(r, p, y):
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _import(tmp_path: Path, task: Path, *extra: str) -> tuple[int, dict | None]:
+    out = tmp_path / f"{task.stem}.spec.json"
+    code = main(["import-cobra", str(task), "--out", str(out), *extra])
+    return code, (json.loads(out.read_text()) if code == 0 else None)
+
+
+def _stl_triangles(path: Path, scale: float) -> np.ndarray:
+    """(F, 3, 3) triangle corners [m] of an ASCII STL (as these files are), read without
+    trimesh: every ``vertex x y z`` line, three per facet."""
+    words = [line.split() for line in path.read_text().splitlines()]
+    v = np.array([[float(x) for x in w[1:4]] for w in words if w and w[0] == "vertex"])
+    return v.reshape(-1, 3, 3) * scale
+
+
+def _canonical(tris: np.ndarray) -> np.ndarray:
+    """Triangles as sorted rows (each triangle's corners in lexicographic order) for a set compare."""
+    t = np.round(tris, 8)
+    t = np.array([sorted(map(tuple, tri)) for tri in t]).reshape(len(t), 9)
+    return t[np.lexsort(t.T[::-1])]
+
+
+@pytest.mark.parametrize("task", TASKS, ids=[t.stem for t in TASKS])
+def test_every_simple_task_imports(tmp_path: Path, task: Path, capsys) -> None:
+    code, spec = _import(tmp_path, task)
+    assert code == 0, capsys.readouterr().err
+    goals = [g for g in json.loads(task.read_text())["goals"] if g["type"] in ("reach", "at")]
+    assert len(spec["task_locations"]) == len(goals)
+    if not goals:  # Empty: nothing to design, said so
+        assert "no reach or at goals" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["PTP_2", "PTP_3"])
+def test_ptp_2_and_3_give_the_examples_tasks(tmp_path: Path, name: str) -> None:
+    code, got = _import(tmp_path, DATA / "simple" / f"{name}.json")
+    assert code == 0
+    want = json.loads((ROOT / "examples" / f"cobra_{name}.json").read_text())
+    assert np.allclose(got["base_pose"]["position"], want["base_pose"]["position"], atol=1e-12)
+    assert np.allclose(_rpy(*got["base_pose"]["rpy"]), _rpy(*want["base_pose"]["rpy"]), atol=1e-9)
+    assert len(got["task_locations"]) == len(want["task_locations"])
+    for g, w in zip(got["task_locations"], want["task_locations"]):
+        assert g["position"] == w["position"]
+        assert np.abs(_rpy(*g["orientation_rpy"]) - _rpy(*w["orientation_rpy"])).max() < 1e-9
+        assert (g["position_tolerance"], g["orientation_tolerance"]) == \
+            (w["position_tolerance"], w["orientation_tolerance"])
+    (go,), (wo,) = got["obstacles"], want["obstacles"]
+    assert go["type"] == wo["type"] == "mesh" and go["faces"] == wo["faces"]
+    assert np.abs(np.subtract(go["vertices"], wo["vertices"])).max() <= 1e-9
+    assert np.abs(np.subtract(go["position"], wo["position"])).max() <= 1e-9
+    assert np.allclose(_rpy(*go["rpy"]), _rpy(*wo["rpy"]), atol=1e-12)
+    # the example's triangles are the STL's, read independently
+    stl = json.loads((DATA / "simple" / f"{name}.json").read_text())["obstacles"][0]["collision"][0]
+    ref = _stl_triangles(DATA / stl["parameters"]["file"], stl["parameters"]["scale"])
+    V, F = np.asarray(wo["vertices"]), np.asarray(wo["faces"])
+    assert np.abs(_canonical(V[F]) - _canonical(ref)).max() <= 1e-8  # rounded to 1e-8 for the sort
+
+
+def _task(**change) -> dict:
+    t = json.loads((DATA / "simple" / "PTP_1.json").read_text())
+    t.update(change)
+    return t
+
+
+UNSUPPORTED = {
+    "follow goal": (lambda t: t["goals"].append({"ID": "9", "type": "follow", "trajectory": {}}),
+                    "goals[2] (ID '9', type 'follow'): goal type 'follow' is not supported"),
+    "N_z tolerance": (lambda t: t["goals"][0]["goalPose"].update(toleranceProjection=["r_sph", "N_z"]),
+                      "goals[0] (ID '1', type 'at').goalPose.toleranceProjection: 'N_z' is not supported yet"),
+    "x interval": (lambda t: t["goals"][1]["goalPose"].update(toleranceProjection=["x", "Theta_R"]),
+                   "toleranceProjection: 'x' is not supported yet"),
+    "unknown constraint": (lambda t: t["constraints"].append({"type": "maxEnergy"}),
+                           "constraints[4] (type 'maxEnergy'): constraint type 'maxEnergy' is not supported"),
+    "composed geometry": (lambda t: t["obstacles"].append({"ID": "7", "collision": [{"type": "composed"}]}),
+                          "obstacles[0] (ID '7').collision[0]: geometry type 'composed' is not supported"),
+}
+
+
+@pytest.mark.parametrize("case", UNSUPPORTED, ids=list(UNSUPPORTED))
+def test_unsupported_elements_exit_2_naming_them(tmp_path: Path, case: str, capsys) -> None:
+    edit, message = UNSUPPORTED[case]
+    t = _task()
+    edit(t)
+    path = tmp_path / "task.json"
+    path.write_text(json.dumps(t))
+    assert main(["import-cobra", str(path), "--out", str(tmp_path / "s.json")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "s.json").exists()
+
+
+def test_order_pause_return_and_primitives(tmp_path: Path) -> None:
+    """allGoalsFulfilledInOrder reorders, a pause is the previous TSL's dwell, returnTo
+    repeats a pose, and box/cylinder/sphere obstacles keep their sizes and poses."""
+    t = _task()
+    t["constraints"].append({"type": "allGoalsFulfilledInOrder", "order": ["2", "1"]})
+    t["goals"] += [{"ID": "3", "type": "pause", "duration": 0.4}, {"ID": "4", "type": "returnTo", "returnToGoal": "2"}]
+    pose = [[0, -1, 0, 0.5], [1, 0, 0, 0.25], [0, 0, 1, 1.0], [0, 0, 0, 1]]
+    t["obstacles"] = [{"ID": "b", "name": "crate", "collision": [
+        {"type": "box", "parameters": {"x": 0.1, "y": 0.2, "z": 0.3}, "pose": pose},
+        {"type": "cylinder", "parameters": {"r": 0.05, "z": 0.4}, "pose": pose},
+        {"type": "sphere", "parameters": {"r": 0.07}, "pose": pose}]}]
+    path = tmp_path / "task.json"
+    path.write_text(json.dumps(t))
+    code, spec = _import(tmp_path, path)
+    assert code == 0
+    tsl = spec["task_locations"]
+    assert [x["position"] for x in tsl] == [[2.0, 2.0, 3.0], [1.0, 1.0, 3.0], [2.0, 2.0, 3.0]]
+    assert [x["dwell_s"] for x in tsl] == [0.0, 0.4, 0.0]
+    box, cyl, sph = spec["obstacles"]
+    assert (box["type"], box["size"], cyl["type"], cyl["radius"], cyl["length"], sph["type"], sph["radius"]) == \
+        ("box", [0.1, 0.2, 0.3], "cylinder", 0.05, 0.4, "sphere", 0.07)
+    for ob in spec["obstacles"]:
+        assert ob["position"] == [0.5, 0.25, 1.0]
+        assert np.allclose(_rpy(*ob["rpy"]), np.asarray(pose)[:3, :3], atol=1e-12)
+
+
+def test_missing_mesh_file_names_it(tmp_path: Path, capsys) -> None:
+    t = json.loads((DATA / "simple" / "PTP_3.json").read_text())
+    path = tmp_path / "PTP_3.json"  # no assets/ beside it
+    path.write_text(json.dumps(t))
+    assert main(["import-cobra", str(path), "--out", str(tmp_path / "s.json")]) == 2
+    assert "obstacles[0] (ID '1001').collision[0].parameters.file: 'assets/QUASER_MV205_v3_compressed.stl' " \
+           "not found" in capsys.readouterr().err
+    assert main(["import-cobra", str(path), "--assets", str(DATA / "assets"), "--out", str(tmp_path / "s.json")]) == 0
+
+
+def _post_cobra(c, task: dict, files: dict, options: dict):
+    parts = {"task": ("task.json", json.dumps(task), "application/json"),
+             "options": (None, json.dumps(options))}
+    parts.update({f"mesh{k}": (name, data, "model/stl") for k, (name, data) in enumerate(files.items())})
+    return c.http.post("/designs/cobra", files=parts)
+
+
+def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
+    """A real server and worker on SQLite: PTP_1 as the CoBRA media type runs to a design
+    that succeeds and passes the independent re-check; an unsupported goal is a 422 naming
+    it; the mesh task as multipart is accepted with its uploaded STL."""
+    c = cluster_factory(f"sqlite:///{tmp_path / 'cobra.db'}")
+    c.start_api(workers=1)
+    bad = _task()
+    bad["goals"][1]["type"] = "follow"
+    r = c.http.post("/designs/cobra", content=json.dumps(bad), headers={"Content-Type": "application/vnd.cobra.task+json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["fields"][0]["field"] == "goals[1] (ID '2', type 'follow')"
+    r = c.http.post("/designs/cobra", content=json.dumps(_task()),
+                    headers={"Content-Type": "application/vnd.cobra.task+json"})
+    assert r.status_code == 202, r.text
+    acc = r.json()
+    job = c.wait_status(acc["job_id"], {"succeeded", "failed", "cancelled"}, timeout=240)
+    assert job["status"] == "succeeded", c.logs()
+    get = lambda p: c.http.get(f"/designs/{acc['id']}/{p}")  # noqa: E731
+    spec, result = get("spec").json(), get("result").json()
+    assert result["status"] == "succeeded", result["reason"]
+    assert spec["base_pose"]["position"] == [1.0, 2.0, 3.0] and len(spec["task_locations"]) == 2
+    files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
+    recheck_job(spec, result, files, tmp_path)
+    # the CNC task with its STL uploaded: accepted and converted (not run here: the design is long)
+    t3 = json.loads((DATA / "simple" / "PTP_3.json").read_text())
+    stl = (DATA / "assets" / "QUASER_MV205_v3_compressed.stl").read_bytes()
+    r = _post_cobra(c, t3, {"QUASER_MV205_v3_compressed.stl": stl}, {"dof_candidates": [3]})
+    assert r.status_code == 202, r.text
+    spec3 = c.http.get(f"/designs/{r.json()['id']}/spec").json()
+    assert len(spec3["obstacles"][0]["faces"]) == len(_stl_triangles(DATA / "assets" /
+                                                                     "QUASER_MV205_v3_compressed.stl", 1.0))
+    c.http.post(f"/jobs/{r.json()['job_id']}/cancel")
+    r = _post_cobra(c, t3, {}, {})
+    assert r.status_code == 422 and "was not uploaded" in r.text
