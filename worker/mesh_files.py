@@ -74,6 +74,8 @@ def inline_mesh_files(raw: dict, read: Callable[[str, str], bytes]) -> dict:
         name = ob["file"]
         if not isinstance(name, str) or not name:
             raise MeshFileError(f"{field}: must be a file name, got {name!r}")
+        if PurePosixPath(name).suffix.lower().lstrip(".") not in MESH_TYPES:  # before reading it
+            raise MeshFileError(f"{field}: {name!r} is not a mesh file type modsynth reads ({', '.join(MESH_TYPES)})")
         V, F = mesh_arrays(read(name, field), name, ob.get("scale", 1.0), field)
         rest = {key: v for key, v in ob.items() if key not in ("file", "scale")}
         out.append({**rest, "vertices": V.tolist(), "faces": F.tolist()})
