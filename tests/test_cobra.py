@@ -162,8 +162,9 @@ def _post_cobra(c, task: dict, files: dict, options: dict):
 
 
 def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
-    """A real server and worker on SQLite: PTP_1 as the CoBRA media type runs to a design
-    that succeeds and passes the independent re-check; an unsupported goal is a 422 naming
+    """A real server and worker on SQLite: PTP_1 (plus a pause) as the CoBRA media type runs
+    to a design that succeeds and passes the independent re-check, the pause a wait in
+    paths.json; an unsupported goal is a 422 naming
     it; the mesh task as multipart is accepted with its uploaded STL."""
     c = cluster_factory(f"sqlite:///{tmp_path / 'cobra.db'}")
     c.start_api(workers=1)
@@ -172,7 +173,9 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     r = c.http.post("/designs/cobra", content=json.dumps(bad), headers={"Content-Type": "application/vnd.cobra.task+json"})
     assert r.status_code == 422, r.text
     assert r.json()["fields"][0]["field"] == "goals[1] (ID '2', type 'follow')"
-    r = c.http.post("/designs/cobra", content=json.dumps(_task()),
+    task = _task()
+    task["goals"].insert(1, {"ID": "p", "type": "pause", "duration": 0.4})  # a dwell at goal 1
+    r = c.http.post("/designs/cobra", content=json.dumps(task),
                     headers={"Content-Type": "application/vnd.cobra.task+json"})
     assert r.status_code == 202, r.text
     acc = r.json()
@@ -184,6 +187,8 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     assert spec["base_pose"]["position"] == [1.0, 2.0, 3.0] and len(spec["task_locations"]) == 2
     files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
     recheck_job(spec, result, files, tmp_path)
+    assert [t["dwell_s"] for t in spec["task_locations"]] == [0.4, 0.0]
+    assert json.loads(files["paths.json"])["waits"] == [{"tsl": 0, "seconds": 0.4}]
     # the CNC task with its STL uploaded: accepted and converted (not run here: the design is long)
     t3 = json.loads((DATA / "simple" / "PTP_3.json").read_text())
     stl = (DATA / "assets" / "QUASER_MV205_v3_compressed.stl").read_bytes()
