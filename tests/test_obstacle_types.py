@@ -155,3 +155,23 @@ def test_bad_mesh_files_name_the_field(tmp_path: Path) -> None:
         spec_path.write_text(json.dumps({**BASE, "obstacles": [ob]}))
         with pytest.raises(InputError, match=message.replace(".", r"\.").replace("(", r"\(")):
             load_spec(str(spec_path))
+
+
+def test_a_design_among_a_sphere_and_a_cylinder_passes_the_independent_recheck(tmp_path: Path) -> None:
+    """The whole pipeline with primitive obstacles close to the arm (as-built clearance
+    within a few mm of delta): the design succeeds and tests/job_reference.py's re-check
+    (pinocchio FK of the URDF, python-fcl Sphere/Cylinder built from the spec) agrees."""
+    from tests.job_reference import recheck_job
+    from worker.pipeline import run_design
+
+    raw = {"task_locations": [{"position": [0.35, 0.1, 0.3]}, {"position": [0.1, 0.35, 0.3]}],
+           "obstacles": [{"type": "sphere", "name": "ball", "radius": 0.06, "position": [0.25, 0.25, 0.3]},
+                         {"type": "cylinder", "name": "post", "radius": 0.05, "length": 0.5,
+                          "position": [0.2, -0.12, 0.25]}],
+           "dof_candidates": [2, 3], "max_starts": 16, "time_limit_s": 120}
+    spec = TaskSpec.model_validate(raw)
+    out = run_design(spec)
+    r = out.result
+    assert r["status"] == "succeeded", r["reason"]
+    assert r["as_built"]["min_obstacle_clearance"] < spec.safety_margin + 0.02  # the primitives matter
+    recheck_job(spec.model_dump(mode="json"), r, out.artifacts, tmp_path)
