@@ -133,7 +133,7 @@ class MeshObstacle(_Model):
         return self
 
 
-class CylinderObstacle(_Model):
+class CylinderObstacle(Pose):  # position, rpy: the pose
     """A solid cylinder of ``radius`` [m] and ``length`` [m] along its local z axis,
     centered at ``position`` (as FCL's and URDF's cylinders)."""
 
@@ -141,29 +141,15 @@ class CylinderObstacle(_Model):
     name: Optional[str] = None
     radius: float = Field(gt=0)
     length: float = Field(gt=0)
-    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
-
-    @field_validator("position", "rpy")
-    @classmethod
-    def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "value")
 
 
-class SphereObstacle(_Model):
+class SphereObstacle(Pose):  # position, rpy: the pose
     """A solid sphere of ``radius`` [m] centered at ``position`` (``rpy`` is accepted
     for uniformity and changes nothing)."""
 
     type: Literal["sphere"]
     name: Optional[str] = None
     radius: float = Field(gt=0)
-    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
-
-    @field_validator("position", "rpy")
-    @classmethod
-    def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "value")
 
 
 Obstacle = Annotated[Union[BoxObstacle, MeshObstacle, CylinderObstacle, SphereObstacle],
