@@ -175,3 +175,32 @@ def test_a_design_among_a_sphere_and_a_cylinder_passes_the_independent_recheck(t
     assert r["status"] == "succeeded", r["reason"]
     assert r["as_built"]["min_obstacle_clearance"] < spec.safety_margin + 0.02  # the primitives matter
     recheck_job(spec.model_dump(mode="json"), r, out.artifacts, tmp_path)
+
+
+def test_mesh_files_uploaded_to_the_api(tmp_path: Path, monkeypatch) -> None:
+    """POST /designs/files (the app on a SQLite file): the uploaded STL is inlined into the
+    stored spec; a missing upload and a mesh over the limits are 422s naming the field."""
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from service.settings import Settings
+    import worker.mesh_files as mesh_files
+
+    _write_stl(tmp_path / "cube.stl")
+    stl = (tmp_path / "cube.stl").read_bytes()
+    spec = {**BASE, "obstacles": [{"type": "mesh", "name": "cube", "file": "cube.stl", "scale": 0.1,
+                                   "position": [1.0, 1.0, 0.0]}]}
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data"))) as c:
+        r = c.post("/designs/files", files={"spec": (None, json.dumps(spec)), "m": ("cube.stl", stl, "model/stl")})
+        assert r.status_code == 202, r.text
+        ob = c.get(f"/designs/{r.json()['id']}/spec").json()["obstacles"][0]
+        V, F = np.asarray(ob["vertices"]), np.asarray(ob["faces"])
+        want = {tuple(sorted(map(tuple, np.round(CUBE_V[f] * 0.1, 12)))) for f in CUBE_F}
+        assert {tuple(sorted(map(tuple, np.round(V[f], 12)))) for f in F} == want
+        r = c.post("/designs/files", files={"spec": (None, json.dumps(spec))})
+        assert r.status_code == 422 and r.json()["fields"][0]["field"] == "obstacles.0.file", r.text
+        monkeypatch.setattr(mesh_files, "MAX_MESH_VERTICES", 5)
+        r = c.post("/designs/files", files={"spec": (None, json.dumps(spec)), "m": ("cube.stl", stl, "model/stl")})
+        assert r.status_code == 422 and "at most 5" in r.json()["fields"][0]["message"], r.text
+        r = c.post("/designs/files", json=spec)
+        assert r.status_code == 422 and "multipart/form-data" in r.text
