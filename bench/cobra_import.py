@@ -19,7 +19,8 @@ DATA = ROOT / "tests" / "data" / "cobra"
 
 def baseline(stl: Path) -> float:
     t = time.perf_counter()
-    v = [[float(x) for x in line.split()[1:4]] for line in stl.read_text().splitlines() if line.lstrip().startswith("vertex")]
+    v = [[float(x) for x in line.split()[1:4]] for line in stl.read_text().splitlines()
+         if line.lstrip().startswith("vertex")]
     assert v
     return time.perf_counter() - t
 

@@ -170,7 +170,8 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     c.start_api(workers=1)
     bad = _task()
     bad["goals"][1]["type"] = "follow"
-    r = c.http.post("/designs/cobra", content=json.dumps(bad), headers={"Content-Type": "application/vnd.cobra.task+json"})
+    r = c.http.post("/designs/cobra", content=json.dumps(bad),
+                    headers={"Content-Type": "application/vnd.cobra.task+json"})
     assert r.status_code == 422, r.text
     assert r.json()["fields"][0]["field"] == "goals[1] (ID '2', type 'follow')"
     task = _task()
@@ -200,3 +201,12 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     c.http.post(f"/jobs/{r.json()['job_id']}/cancel")
     r = _post_cobra(c, t3, {}, {})
     assert r.status_code == 422 and "was not uploaded" in r.text
+
+
+def test_unread_keys_are_refused_not_dropped(tmp_path: Path, capsys) -> None:
+    t = _task()
+    t["goals"][0]["goalPose"]["velocity"] = [0, 0, 0]
+    path = tmp_path / "task.json"
+    path.write_text(json.dumps(t))
+    assert main(["import-cobra", str(path), "--out", str(tmp_path / "s.json")]) == 2
+    assert "goals[0] (ID '1', type 'at').goalPose.velocity: not supported here" in capsys.readouterr().err

@@ -70,7 +70,9 @@ def test_compiled_check_agrees_with_fcl_on_primitives() -> None:
 
     if not validity_pin.available():
         pytest.skip("pinocchio/coal not installed")
-    spec = TaskSpec.model_validate({**BASE, "obstacles": [{**SPHERE, "radius": 0.2, "position": [0.3, 0.0, 0.35]}, {**CYL, "position": [-0.25, 0.0, 0.2], "radius": 0.1}, {"type": "box", "size": [0.1, 0.1, 0.1],
+    spec = TaskSpec.model_validate({**BASE, "obstacles": [
+        {**SPHERE, "radius": 0.2, "position": [0.3, 0.0, 0.35]}, {**CYL, "position": [-0.25, 0.0, 0.2], "radius": 0.1},
+        {"type": "box", "size": [0.1, 0.1, 0.1],
                                                                           "position": [0.0, 0.4, 0.3]}]})
     dh = np.array([[0.0, 1.2, 0.25], [0.3, -0.7, 0.0], [0.25, 0.0, 0.05]])
     v = make_validator(spec, dh)
@@ -123,7 +125,8 @@ def _write_obj(path: Path) -> None:
 def _write_ply(path: Path) -> None:
     head = (f"ply\nformat ascii 1.0\nelement vertex {len(CUBE_V)}\nproperty float x\nproperty float y\n"
             f"property float z\nelement face {len(CUBE_F)}\nproperty list uchar int vertex_indices\nend_header\n")
-    path.write_text(head + "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V) + "".join(f"3 {a} {b} {c}\n" for a, b, c in CUBE_F))
+    path.write_text(head + "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_V)
+                    + "".join(f"3 {a} {b} {c}\n" for a, b, c in CUBE_F))
 
 
 def _write_stl(path: Path) -> None:

@@ -22,7 +22,8 @@ dropped.  Supported:
   collision geometry and is not read.
 
 Poses are 4x4 homogeneous matrices (m); header metadata (author, tags, date, time step)
-goes into the description.  Mesh files are read with trimesh (:mod:`worker.mesh_files`).
+goes into the description; any other key modsynth does not read is refused.  Mesh files
+are read with trimesh (:mod:`worker.mesh_files`).
 """
 from __future__ import annotations
 
@@ -35,6 +36,12 @@ from worker.mesh_files import MeshFileError, mesh_arrays
 
 MEDIA_TYPE = "application/vnd.cobra.task+json"
 GOALS = ("reach", "at", "returnTo", "pause")
+GOAL_KEYS = {"reach": ("ID", "type", "goalPose"), "at": ("ID", "type", "goalPose"),
+             "returnTo": ("ID", "type", "returnToGoal"), "pause": ("ID", "type", "duration")}
+CONSTRAINT_KEYS = {"basePlacement": ("type", "pose"), "joint": ("type", "parts"),
+                   "allGoalsFulfilledInOrder": ("type", "order")}
+GEOMETRY_PARAMETERS = {"box": ("x", "y", "z"), "cylinder": ("r", "z"), "sphere": ("r",), "mesh": ("file", "scale")}
+OBSTACLE_KEYS = ("ID", "name", "pose", "collision", "visual", "acknowledgement")
 CONSTRAINTS = ("basePlacement", "collisionFree", "selfCollisionFree", "joint", "allGoalsFulfilled",
                "allGoalsFulfilledInOrder")
 JOINT_PARTS = ("q", "dq", "ddq", "tau")
@@ -73,7 +80,8 @@ def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
         raise CobraError(f"header.gravity: modsynth designs for standard gravity {list(GRAVITY)} m/s^2, got {gravity}")
     ident = str(header.get("ID", header.get("taskName", "task")))
     spec["name"] = f"cobra-{ident.replace('/', '-')}"[:200]
-    by = ", ".join(str(a) for a in header.get("author", []) + header.get("affiliation", []))
+    people = [header.get("author", []), header.get("affiliation", [])]
+    by = ", ".join(str(a) for x in people for a in (x if isinstance(x, list) else [x]))
     spec["description"] = (f"CoBRA task {ident} ({header.get('taskName', ident)})" + (f", by {by}" if by else "")
                            + f"; converted by modsynth import-cobra.{''.join(' ' + n for n in notes)}")[:5000]
     return spec
@@ -83,6 +91,13 @@ def _obj(v: Any, where: str) -> dict:
     if not isinstance(v, dict):
         raise CobraError(f"{where}: must be an object, got {type(v).__name__}")
     return v
+
+
+def _keys(d: dict, allowed: tuple, where: str) -> None:
+    """CobraError for a key of ``d`` modsynth does not read (it is never dropped silently)."""
+    extra = sorted(set(d) - set(allowed))
+    if extra:
+        raise CobraError(f"{where}.{extra[0]}: not supported here (read: {', '.join(allowed)})")
 
 
 def _list(v: Any, where: str) -> list:
@@ -118,9 +133,12 @@ def _constraints(items: list, notes: list[str]) -> tuple[dict, list]:
         kind = c.get("type")
         where = f"constraints[{k}] (type {kind!r})"
         if kind not in CONSTRAINTS:
-            raise CobraError(f"{where}: constraint type {kind!r} is not supported (supported: {', '.join(CONSTRAINTS)})")
+            raise CobraError(f"{where}: constraint type {kind!r} is not supported "
+                             f"(supported: {', '.join(CONSTRAINTS)})")
+        _keys(c, CONSTRAINT_KEYS.get(kind, ("type",)), where)
         if kind == "basePlacement":
             pose = _obj(c.get("pose"), f"{where}.pose")
+            _keys(pose, ("nominal", "toleranceProjection", "tolerance"), f"{where}.pose")
             p, rpy = _pose(pose.get("nominal"), f"{where}.pose.nominal")
             base = {"position": p, "rpy": rpy}
             if pose.get("tolerance") or pose.get("toleranceProjection"):
@@ -187,8 +205,10 @@ def _locations(goals: list, order: list) -> list[dict]:
         kind, where = g.get("type"), _label(g, k)
         if kind not in GOALS:
             raise CobraError(f"{where}: goal type {kind!r} is not supported (supported: {', '.join(GOALS)})")
+        _keys(g, GOAL_KEYS[kind], where)
         if kind in ("reach", "at"):
             pose = _obj(g.get("goalPose"), f"{where}.goalPose")
+            _keys(pose, ("nominal", "toleranceProjection", "tolerance"), f"{where}.goalPose")
             p, rpy = _pose(pose.get("nominal"), f"{where}.goalPose.nominal")
             tol, oriented = _tolerance(pose, f"{where}.goalPose")
             tsl = {"position": p, "orientation_rpy": rpy if oriented else None, **tol}
@@ -222,6 +242,7 @@ def _geometry(geo: dict, where: str, read: Callable[[str, str], bytes]) -> dict:
             raise CobraError(f"{where}.parameters.{key}: must be a positive number, got {v!r}")
         return float(v)
 
+    _keys(par, GEOMETRY_PARAMETERS.get(kind, tuple(par)), f"{where}.parameters")
     if kind == "box":
         return {"type": "box", "size": [num("x"), num("y"), num("z")]}
     if kind == "cylinder":
@@ -246,6 +267,7 @@ def _obstacles(items: list, read: Callable[[str, str], bytes]) -> list[dict]:
     for k, ob in enumerate(items):
         ob = _obj(ob, f"obstacles[{k}]")
         where = f"obstacles[{k}] (ID {ob.get('ID')!r})"
+        _keys(ob, OBSTACLE_KEYS, where)
         geos = ob.get("collision", [])
         geos = [geos] if isinstance(geos, dict) else _list(geos, f"{where}.collision")
         if not geos:
@@ -254,6 +276,7 @@ def _obstacles(items: list, read: Callable[[str, str], bytes]) -> list[dict]:
         for j, geo in enumerate(geos):
             gw = f"{where}.collision[{j}]"
             geo = _obj(geo, gw)
+            _keys(geo, ("type", "parameters", "pose"), gw)
             pose = geo.get("pose", ob.get("pose"))
             if pose is None:
                 p, rpy = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]

@@ -32,8 +32,9 @@ class Scene:
     """Obstacles of a task, prepared once.
 
     box_R : (B, 3, 3), box_c : (B, 3) [m], box_half : (B, 3) [m] for box obstacles.
-    meshes : FCL objects of the other obstacles (meshes, cylinders, spheres), in spec order.  fcl_objects : every obstacle as an FCL
-    object (boxes as fcl.Box) for the exact check, in spec order.
+    meshes : FCL objects of the other obstacles (meshes, cylinders, spheres), in spec
+    order.  fcl_objects : every obstacle as an FCL object (boxes as fcl.Box) for the
+    exact check, in spec order.
     """
 
     box_R: np.ndarray
