@@ -210,3 +210,13 @@ def test_unread_keys_are_refused_not_dropped(tmp_path: Path, capsys) -> None:
     path.write_text(json.dumps(t))
     assert main(["import-cobra", str(path), "--out", str(tmp_path / "s.json")]) == 2
     assert "goals[0] (ID '1', type 'at').goalPose.velocity: not supported here" in capsys.readouterr().err
+
+
+def test_options_add_design_settings_but_not_task_fields(tmp_path: Path, capsys) -> None:
+    opts = tmp_path / "options.json"
+    opts.write_text(json.dumps({"dof_candidates": [3, 4], "link_width": 0.05}))
+    code, spec = _import(tmp_path, DATA / "simple" / "PTP_1.json", "--options", str(opts))
+    assert code == 0 and spec["dof_candidates"] == [3, 4] and spec["link_width"] == 0.05
+    opts.write_text(json.dumps({"base_pose": {"position": [0, 0, 0]}}))
+    assert _import(tmp_path, DATA / "simple" / "PTP_1.json", "--options", str(opts))[0] == 2
+    assert "options.base_pose: defined by the CoBRA task, not an option" in capsys.readouterr().err
