@@ -61,6 +61,8 @@ class TaskLocation(_Model):
     orientation_rpy: Optional[Vec3] = None
     position_tolerance: Optional[float] = Field(default=None, gt=0)
     orientation_tolerance: Optional[float] = Field(default=None, gt=0)
+    dwell_s: float = Field(default=0.0, ge=0, le=3600.0, allow_inf_nan=False,
+                           description="time [s] the arm rests at this TSL before moving on (a CoBRA pause)")
 
     @field_validator("position", "orientation_rpy")
     @classmethod
@@ -131,7 +133,27 @@ class MeshObstacle(_Model):
         return self
 
 
-Obstacle = Annotated[Union[BoxObstacle, MeshObstacle], Field(discriminator="type")]
+class CylinderObstacle(Pose):  # position, rpy: the pose
+    """A solid cylinder of ``radius`` [m] and ``length`` [m] along its local z axis,
+    centered at ``position`` (as FCL's and URDF's cylinders)."""
+
+    type: Literal["cylinder"]
+    name: Optional[str] = None
+    radius: float = Field(gt=0)
+    length: float = Field(gt=0)
+
+
+class SphereObstacle(Pose):  # position, rpy: the pose
+    """A solid sphere of ``radius`` [m] centered at ``position`` (``rpy`` is accepted
+    for uniformity and changes nothing)."""
+
+    type: Literal["sphere"]
+    name: Optional[str] = None
+    radius: float = Field(gt=0)
+
+
+Obstacle = Annotated[Union[BoxObstacle, MeshObstacle, CylinderObstacle, SphereObstacle],
+                     Field(discriminator="type")]
 
 
 def _check_range(v: list[float]) -> list[float]:
