@@ -54,13 +54,78 @@ class Pose(_Model):
         return _finite(v, "value")
 
 
+Interval = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class PositionIntervals(_Model):
+    """Per-axis position intervals [lo, hi] [m] of the tool position minus the TSL position,
+    in the tolerance frame (CoBRA's x/y/z tolerance projections).  A missing axis is free.
+    ``frame_rpy`` (URDF rpy, world) orients the frame; default: the TSL's goal frame
+    (``orientation_rpy``; world axes for a position-only TSL)."""
+
+    x: Optional[Interval] = None
+    y: Optional[Interval] = None
+    z: Optional[Interval] = None
+    frame_rpy: Optional[Vec3] = None
+
+    @field_validator("x", "y", "z")
+    @classmethod
+    def _check_interval(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        if v is not None and (not all(math.isfinite(b) for b in v) or v[0] >= v[1]):
+            raise ValueError(f"must be a finite interval [lo, hi] with lo < hi, got {v}")
+        return v
+
+    @field_validator("frame_rpy")
+    @classmethod
+    def _check_finite(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        return None if v is None else _finite(v, "value")
+
+    @model_validator(mode="after")
+    def _check_some_axis(self) -> "PositionIntervals":
+        if self.x is None and self.y is None and self.z is None:
+            raise ValueError("x: give at least one of x, y, z")
+        return self
+
+
+class ToolAxis(_Model):
+    """The tool's z axis within ``angle`` [rad] of ``direction`` (world, any length > 0;
+    default: the goal frame's z axis), the roll about it free (CoBRA's N_z projection)."""
+
+    angle: float = Field(gt=0, le=PI)
+    direction: Optional[Vec3] = None
+
+    @field_validator("direction")
+    @classmethod
+    def _check_direction(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        if v is not None and (not all(math.isfinite(c) for c in v) or math.hypot(*v) < 1e-9):
+            raise ValueError(f"must be a finite non-zero vector, got {v}")
+        return v
+
+
 class TaskLocation(_Model):
-    """One TSL: a tool position, optionally a full orientation, and tolerances."""
+    """One TSL: a tool position, optionally a full orientation, and tolerances.
+
+    Default tolerance: a sphere (``position_tolerance``) and a geodesic angle
+    (``orientation_tolerance``).  ``position_intervals`` replaces the sphere and
+    ``tool_axis`` the full orientation (see :mod:`worker.tolerance`)."""
 
     position: Vec3
     orientation_rpy: Optional[Vec3] = None
     position_tolerance: Optional[float] = Field(default=None, gt=0)
     orientation_tolerance: Optional[float] = Field(default=None, gt=0)
+    position_intervals: Optional[PositionIntervals] = None
+    tool_axis: Optional[ToolAxis] = None
+
+    @model_validator(mode="after")
+    def _check_tolerance_kinds(self) -> "TaskLocation":
+        if self.position_intervals is not None and self.position_tolerance is not None:
+            raise ValueError("position_intervals: give either position_tolerance or position_intervals")
+        if self.tool_axis is not None:
+            if self.orientation_tolerance is not None:
+                raise ValueError("tool_axis: give either orientation_tolerance or tool_axis")
+            if self.tool_axis.direction is None and self.orientation_rpy is None:
+                raise ValueError("tool_axis: needs a direction or the TSL's orientation_rpy")
+        return self
 
     @field_validator("position", "orientation_rpy")
     @classmethod
