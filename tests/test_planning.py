@@ -35,7 +35,7 @@ def paper():
 def table2(paper):
     """Table 2's arm; TSL 2's joint values re-solved by IK (the paper's are 3 cm off)."""
     Q, notes = resolve_joint_values(paper, TABLE2_DH, TABLE2_Q)
-    assert notes[0] == notes[2] == "kept" and notes[1].startswith("re-solved by IK (30.7 mm off")
+    assert notes[0] == notes[2] == "kept" and notes[1].startswith("re-solved by IK (position error 0.0307 m")
     return Q
 
 

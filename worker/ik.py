@@ -211,6 +211,8 @@ class IKResult:
 class _Problem:
     """Residuals and Jacobians of one IK target (position-only when R is None), batched."""
 
+    near = 1e-3  # [m]: a DLS member farther than this after max_age iterations restarts
+
     def __init__(self, chain: Chain, p: np.ndarray, R: Optional[np.ndarray], rot_weight: float):
         self.chain, self.p, self.R, self.w = chain, p, R, rot_weight
 
@@ -235,7 +237,7 @@ class _Problem:
 
 
 def _dls(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Generator,
-         max_iter: int = 80, max_age: int = 12, near: float = 1e-3) -> np.ndarray:
+         max_iter: int = 80, max_age: int = 12, near: Optional[float] = None) -> np.ndarray:
     """Damped least squares with joint clamping on a batch of seeds Q0 (B, n).
 
     Each member adapts its own Levenberg-Marquardt damping; a member that stalls (damping
@@ -243,6 +245,7 @@ def _dls(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Gen
     after ``max_age`` iterations restarts from a random seed.  Returns the first member within tolerance, else the member of least error.
     """
     lo, hi = prob.chain.lower, prob.chain.upper
+    near = prob.near if near is None else near
     Q = np.clip(Q0, lo, hi)
     E, J, ep, eo = prob.errors(Q)
     cost = np.einsum("bm,bm->b", E, E)
@@ -416,6 +419,40 @@ def _polish(prob: _Problem, q: np.ndarray, ok, steps: int = 4) -> np.ndarray:
     return q
 
 
+class _TolProblem(_Problem):
+    """An IK target given by a tolerance model (:class:`worker.tolerance.Tolerances`, one
+    TSL): position intervals or a free roll, which TRAC-IK's targets cannot express
+    (``pytracik.ik`` takes a full pose and one epsilon).  Residuals and the errors ep, eo
+    are normalized (1 on the tolerance's edge): the box's centre, the rotation vector that
+    turns the tool axis onto its direction (its roll component is zero by construction)."""
+
+    near = 1.0  # normalized: restart members still outside the tolerance
+
+    def __init__(self, chain: Chain, tol) -> None:
+        super().__init__(chain, tol.position[0], tol.rotation[0], 1.0)
+        self.tol = tol
+
+    def errors(self, Q: np.ndarray):
+        T, J = self.chain.fk_jacobian(Q)
+        tol = self.tol.tile(len(Q))
+        S = tol.pos_weight
+        Ep = tol.pos_offset - np.einsum("bij,bj->bi", S, T[:, :3, 3] - tol.position)
+        Jp = S @ J[:, :3]
+        z = T[:, :3, 2]
+        c = cross(z, tol.axis)
+        s = np.linalg.norm(c, axis=1)
+        tilt = np.arctan2(s, np.einsum("bi,bi->b", z, tol.axis))
+        r_axis = c * (tilt / np.where(s < 1e-12, 1.0, s))[:, None]
+        Jw_axis = (np.eye(3) - z[:, :, None] * z[:, None, :]) @ J[:, 3:]
+        r_geo = log_so3(tol.rotation @ np.swapaxes(T[:, :3, :3], 1, 2))
+        kind = tol.o_kind[:, None]
+        Eo = np.where(kind == 2, r_axis, np.where(kind == 1, r_geo, 0.0)) / tol.angle[:, None]
+        Jo = np.where(kind[:, :, None] == 2, Jw_axis, np.where(kind[:, :, None] == 1, J[:, 3:], 0.0)) \
+            / tol.angle[:, None, None]
+        ep, eo = tol.normalized(T)
+        return np.concatenate([Ep, Eo], axis=1), np.concatenate([Jp, Jo], axis=1), ep, eo
+
+
 _SOLVERS = {"dls": _dls, "sqp": _sqp}
 
 
@@ -424,7 +461,7 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
              orientation_tolerance: float = 1e-4, time_budget_s: float = 0.05,
              max_attempts: int = 1000, rng: Optional[np.random.Generator] = None,
              strategies: Optional[Sequence[str]] = None, rot_weight: float = 0.5,
-             batch: int = 16) -> IKResult:
+             batch: int = 16, tolerance=None, aim: float = 0.01) -> IKResult:
     """Joint values that put the tool at ``position`` (and ``rotation``).
 
     strategies : None picks the faster path by target: TRAC-IK (``"tracik"``) for a
@@ -442,13 +479,30 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     "sqp" run polishes the best answer of the "dls" runs (alone: ``seed_q``, then random
     seeds).
     rot_weight [m/rad] scales the orientation residual against the position residual.
+
+    tolerance : one TSL's :class:`worker.tolerance.Tolerances` (N = 1); it replaces
+    ``position``, ``rotation`` and the two tolerances.  The default sphere and geodesic
+    aim at ``aim`` times them, by the path above.  Other kinds (position intervals, a
+    free roll) go to the own solvers (TRAC-IK cannot express them): success is both
+    normalized errors <= ``aim``, and the errors reported are normalized ones.
     """
     t0 = time.perf_counter()
     if strategies is None:
         strategies = (TRACIK,) if rotation is not None and tracik_available() else STRATEGIES
+    own = tolerance is not None and not bool(tolerance.default[0])
+    if own:
+        strategies = STRATEGIES if TRACIK in strategies else strategies
+        position, rotation = tolerance.position[0], None
+        position_tolerance = orientation_tolerance = aim
+    elif tolerance is not None:  # the default kinds: aim at a fraction of the sphere and geodesic
+        position = tolerance.position[0]
+        rotation = tolerance.rotation[0] if tolerance.o_kind[0] else None
+        position_tolerance, orientation_tolerance = aim * tolerance.radius[0], aim * tolerance.angle[0]
+        if rotation is None and TRACIK in strategies:
+            strategies = STRATEGIES
     p, R, q_seed = _check_inputs(chain, position, rotation, seed_q, strategies)
     rng = np.random.default_rng(0) if rng is None else rng
-    prob = _Problem(chain, p, R, rot_weight)
+    prob = _TolProblem(chain, tolerance) if own else _Problem(chain, p, R, rot_weight)
     deadline = t0 + time_budget_s
 
     def ok(ep, eo):

@@ -24,6 +24,7 @@ from worker.mass_model import build_bodies, drawn_parts
 from worker.planning import DEFAULT_PLANNER, PlanResult, plan
 from worker.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
 from worker.task import base_matrix, tsl_targets
+from worker.tolerance import Tolerances
 from worker.srdf_export import checked_body_pairs
 from worker.validity import Attachment, StateValidator
 
@@ -93,18 +94,16 @@ def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarra
     chain = Chain.from_dh(dh, lim, base_matrix(spec))
     validator = make_validator(spec, dh, attachments, self_pairs)
     tg = tsl_targets(spec)
-    pos_tol, ori_tol = tg.tol_p, tg.tol_o
     rng = np.random.default_rng(seed)
     notes = []
-    for k, target in enumerate(tg.position):
-        R = tg.rotation_or_none(k)
-        problem = _miss(chain.fk(Q[k]), target, R, pos_tol[k], ori_tol[k])
+    for k in range(len(tg.position)):
+        problem = _miss(chain.fk(Q[k]), tg.tol.at(k))
         if problem is None and not validator.is_valid(Q[k]):
             problem = validator.clearance(Q[k]).describe(validator.margin)
         if problem is None:
             notes.append("kept")
             continue
-        q = _valid_ik(chain, validator, target, R, Q[k], pos_tol[k], ori_tol[k], time_budget_s, rng)
+        q = _valid_ik(chain, validator, tg.tol.at(k), Q[k], time_budget_s, rng)
         if q is None:
             notes.append(f"kept although {problem}: no collision-free IK solution within {time_budget_s:g} s")
             continue
@@ -113,20 +112,13 @@ def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarra
     return Q, notes
 
 
-def _miss(T: np.ndarray, p: np.ndarray, R: Optional[np.ndarray], pos_tol: float, ori_tol: float) -> Optional[str]:
-    """How the tool pose T (4, 4) misses the TSL (position p, rotation R or None), or None."""
-    err = float(np.linalg.norm(T[:3, 3] - p))
-    if err > pos_tol:
-        return f"{err * 1e3:.1f} mm off, tolerance {pos_tol * 1e3:.1f} mm"
-    if R is not None:
-        ang = float(np.arccos(np.clip((np.trace(R.T @ T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
-        if ang > ori_tol:
-            return f"orientation {ang:.4f} rad off, tolerance {ori_tol:.4f} rad"
-    return None
+def _miss(T: np.ndarray, tol: Tolerances) -> Optional[str]:
+    """How the tool pose T (4, 4) misses the TSL of ``tol`` (one TSL's tolerances), or None."""
+    return tol.misses(T[None])[0]
 
 
-def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng):
-    """First collision-free IK answer within the tolerances, or None.
+def _valid_ik(chain, validator, tol: Tolerances, seed_q, budget, rng):
+    """First collision-free IK answer within the TSL's tolerances ``tol`` (N = 1), or None.
 
     The IK aims at a hundredth of the tolerances (the arm should reach the TSL, not its
     tolerance's edge) and its best answer is taken if it is within the tolerances.
@@ -134,9 +126,8 @@ def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng
     deadline = time.perf_counter() + budget
     q0 = seed_q
     while time.perf_counter() < deadline:
-        res = solve_ik(chain, target, R, seed_q=q0, position_tolerance=0.01 * pos_tol,
-                       orientation_tolerance=0.01 * ori_tol, time_budget_s=min(0.2, budget), rng=rng)
-        if res.position_error <= pos_tol and res.orientation_error <= ori_tol and validator.is_valid(res.q):
+        res = solve_ik(chain, tol.position[0], seed_q=q0, tolerance=tol, time_budget_s=min(0.2, budget), rng=rng)
+        if tol.satisfied(chain.fk(res.q)[None])[0] and validator.is_valid(res.q):
             return res.q
         q0 = rng.uniform(chain.lower, chain.upper)
     return None

@@ -8,12 +8,12 @@ Design vector (the paper's (3 + N) n variables), full layout::
 Units: a, d in m; alpha, theta in rad.  A subset of entries may be held fixed
 (``free`` mask); the solvers see only the free entries z = x[free].
 
-Residuals (per TSL j, normalized by its tolerances):
-``(p_j - p_dj) / tol_p_j`` (3) and, when the TSL has an orientation, the chordal
-``vec(R_j - R_dj) / (sqrt(2) tol_o_j)`` (9), of norm 2 sin(phi_j / 2) / tol_o_j where
-phi_j is the rotation geodesic.  The chordal form is smooth everywhere (the log map is
-not, at pi), so Gauss-Newton behaves from far starts; feasibility and the reported
-errors always use the geodesic itself.
+Residuals (per TSL j, normalized by its tolerances; :mod:`worker.tolerance`):
+``S_j (p_j - p_dj) - c_j`` (3: ``(p_j - p_dj) / tol_p_j`` for the default sphere) and the
+chordal ``W_j * vec(R_j - R_dj)`` (9: ``/ (sqrt(2) tol_o_j)`` for the default geodesic, of
+norm 2 sin(phi_j / 2) / tol_o_j; only the tool axis column for a free roll).  The chordal
+form is smooth everywhere (the log map is not, at pi), so Gauss-Newton behaves from far
+starts; feasibility and the reported errors always use the tolerance model's exact tests.
 
 Constraints (all >= 0): conservative capsule clearance minus the safety margin delta,
 for every segment-obstacle pair at every TSL and every candidate self pair
@@ -28,15 +28,17 @@ import numpy as np
 from service.spec import TaskSpec
 from worker.task import base_matrix, tsl_targets
 from worker.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
-from worker.kinematics import cross, elementary_screws, forward_kinematics, log_so3, point_velocities
+from worker.kinematics import cross, elementary_screws, forward_kinematics, point_velocities
 from worker.link_model import active_pair_mask, candidate_pairs, segments
+from worker.tolerance import Tolerances
 
 
 @dataclass(frozen=True)
 class Problem:
     """Everything the inner solver needs for one DoF n.
 
-    p_target (N, 3) [m]; R_target (N, 3, 3); has_ori (N,) bool; tol_p, tol_o (N,);
+    p_target (N, 3) [m]; R_target (N, 3, 3); has_ori (N,) bool; tol_p (N,) [m] a
+    position scale, tol_o (N,) [rad]; tol the tolerance model of the TSLs;
     lo, hi (3n + nN,) bounds of the full design vector; radius [m] of the capsule
     that circumscribes a link box; delta [m] safety margin.
     """
@@ -49,6 +51,7 @@ class Problem:
     has_ori: np.ndarray
     tol_p: np.ndarray
     tol_o: np.ndarray
+    tol: Tolerances
     lo: np.ndarray
     hi: np.ndarray
     width: float
@@ -72,7 +75,7 @@ def make_problem(spec: TaskSpec, n: int, scene: Scene) -> Problem:
                          np.full(n * N, b.theta[1])])
     return Problem(
         n=n, N=N, base=base_matrix(spec), p_target=tg.position, R_target=tg.rotation,
-        has_ori=tg.has_orientation, tol_p=tg.tol_p, tol_o=tg.tol_o, lo=lo, hi=hi,
+        has_ori=tg.has_orientation, tol_p=tg.tol.scale_p, tol_o=tg.tol_o, tol=tg.tol, lo=lo, hi=hi,
         width=spec.link_width, radius=spec.link_width / np.sqrt(2.0),
         delta=spec.safety_margin, scene=scene,
     )
@@ -119,6 +122,8 @@ class Evaluator:
         self.cmap = column_map(prob.n, prob.N)
         self.pairs = candidate_pairs(prob.n)
         self._x = None
+        t = prob.tol  # residual terms of the tolerance model (see the module docstring)
+        self._S, self._c, self._Rd, self._W = t.pos_weight, t.pos_offset, t.ori_target, t.ori_weight
 
     # -- state -----------------------------------------------------------------
     def _update(self, x: np.ndarray) -> None:
@@ -142,19 +147,15 @@ class Evaluator:
     def residual(self, x: np.ndarray) -> np.ndarray:
         """Normalized pose residuals (12N,): position (3) then chordal orientation (9).
 
-        The orientation part is vec(R - R_d) / (sqrt(2) tol_o): smooth everywhere, zero
-        exactly where the geodesic is, and of norm 2 sin(phi / 2) / tol_o ~ phi / tol_o.
+        The default orientation part is vec(R - R_d) / (sqrt(2) tol_o): smooth everywhere,
+        zero exactly where the geodesic is, and of norm 2 sin(phi / 2) / tol_o ~ phi / tol_o.
         """
         self._update(x)
         p = self.prob
         T = self.frames[:, -1]
-        e_p = (T[:, :3, 3] - p.p_target) / p.tol_p[:, None]
-        e_o = (T[:, :3, :3] - p.R_target).reshape(p.N, 9) * self._w_o[:, None]
+        e_p = np.einsum("nij,nj->ni", self._S, T[:, :3, 3] - p.p_target) - self._c
+        e_o = (T[:, :3, :3] - self._Rd).reshape(p.N, 9) * self._W
         return np.concatenate([e_p, e_o], axis=1).ravel()
-
-    @property
-    def _w_o(self) -> np.ndarray:
-        return self.prob.has_ori / (np.sqrt(2.0) * self.prob.tol_o)
 
     def pose(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalized residuals (12N,) and their Jacobian (12N, nx)."""
@@ -163,22 +164,24 @@ class Evaluator:
         axis, point, is_rot = self.screws
         v = point_velocities(axis, point, is_rot, self.frames[:, -1:, :3, 3])[:, 0]  # (N, 4n, 3)
         omega = axis * is_rot[None, :, None]
-        Jp = np.swapaxes(v, 1, 2) / p.tol_p[:, None, None]  # (N, 3, 4n)
+        Jp = np.einsum("nij,nmj->nim", self._S, v)  # (N, 3, 4n)
         R = self.frames[:, -1, :3, :3]
         # d R[:, c] / d q_m = omega_m x R[:, c]  ->  (N, 4n, 3 rows, 3 cols)
         dR = cross(omega[:, :, None, :], np.swapaxes(R, 1, 2)[:, None, :, :])
-        Jo = np.swapaxes(dR, 2, 3).reshape(p.N, -1, 9).transpose(0, 2, 1) * self._w_o[:, None, None]
+        Jo = np.swapaxes(dR, 2, 3).reshape(p.N, -1, 9).transpose(0, 2, 1) * self._W[:, :, None]
         jac = self._scatter(np.concatenate([Jp, Jo], axis=1)).reshape(12 * p.N, p.nx)
         return res, jac
 
     def tsl_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(position error [m] (N,), orientation geodesic [rad] (N,), 0 where not asked)."""
+        """(position error [m] (N,), orientation angle [rad] (N,): the geodesic or the tool
+        axis tilt, 0 where not asked)."""
         self._update(x)
-        p = self.prob
-        T = self.frames[:, -1]
-        ep = np.linalg.norm(T[:, :3, 3] - p.p_target, axis=1)
-        eo = np.linalg.norm(log_so3(T[:, :3, :3] @ np.swapaxes(p.R_target, 1, 2)), axis=1)
-        return ep, np.where(p.has_ori, eo, 0.0)
+        return self.prob.tol.errors(self.frames[:, -1])
+
+    def normalized_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalized (position, orientation) errors (N,) each, <= 1 within tolerance."""
+        self._update(x)
+        return self.prob.tol.normalized(self.frames[:, -1])
 
     # -- clearance -------------------------------------------------------------
     def clearance(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -42,6 +42,7 @@ from worker.kinematics import dh_from_rows, is_full_turn
 from worker.module_mapping import map_dh
 from worker.planning import MAX_STEP, densify, plan
 from worker.task import base_matrix, tsl_targets
+from worker.tolerance import Tolerances
 from worker.timing import velocity_limits
 from worker.validity import StateValidator
 
@@ -82,10 +83,10 @@ def reach(dh: np.ndarray) -> float:
     return float(np.hypot(dh[:, 0], dh[:, 2]).sum())
 
 
-def ik_branches(chain: Chain, validator: StateValidator, position: np.ndarray, rotation: Optional[np.ndarray],
-                pos_tol: float, ori_tol: float, seeds: list[np.ndarray], rng: np.random.Generator,
-                budget_s: float = IK_BUDGET_S) -> tuple[list[np.ndarray], dict]:
-    """Distinct collision-free IK solutions (each (n,) [rad]) of one TSL, and a record.
+def ik_branches(chain: Chain, validator: StateValidator, tol: Tolerances, seeds: list[np.ndarray],
+                rng: np.random.Generator, budget_s: float = IK_BUDGET_S) -> tuple[list[np.ndarray], dict]:
+    """Distinct collision-free IK solutions (each (n,) [rad]) of one TSL (tolerances ``tol``,
+    N = 1), and a record (its errors normalized for non-default tolerance kinds).
 
     A seed that meets the TSL within its tolerances and clears counts as it is; the IK
     aims at a hundredth of the tolerances and its answer counts when it is within them.  record: {"attempts", "best_position_error" [m], "best_orientation_error" [rad],
@@ -97,20 +98,19 @@ def ik_branches(chain: Chain, validator: StateValidator, position: np.ndarray, r
               "collisions": []}
     idle = 0
     for q0 in seeds:  # a seed (the design's own TSL values) that already meets the TSL and clears is a branch
-        if motion._miss(chain.fk(q0), position, rotation, pos_tol, ori_tol) is None and validator.is_valid(q0) \
+        if motion._miss(chain.fk(q0), tol) is None and validator.is_valid(q0) \
                 and all(np.max(np.abs(q0 - q)) > DISTINCT_RAD for q in found):
             found.append(np.asarray(q0, dtype=float))
     while time.perf_counter() < deadline and len(found) < MAX_BRANCHES and idle < IK_PATIENCE:
         k = record["attempts"]
         q0 = seeds[k] if k < len(seeds) else rng.uniform(chain.lower, chain.upper)
-        res = solve_ik(chain, position, rotation, seed_q=q0, position_tolerance=0.01 * pos_tol,
-                       orientation_tolerance=0.01 * ori_tol, time_budget_s=min(0.2, budget_s), rng=rng)
+        res = solve_ik(chain, tol.position[0], seed_q=q0, tolerance=tol, time_budget_s=min(0.2, budget_s), rng=rng)
         record["attempts"] += 1
         idle += 1
         if res.position_error + res.orientation_error < (record["best_position_error"]
                                                           + record["best_orientation_error"]):
             record["best_position_error"], record["best_orientation_error"] = res.position_error, res.orientation_error
-        if res.position_error > pos_tol or res.orientation_error > ori_tol:
+        if not tol.satisfied(chain.fk(res.q)[None])[0]:
             continue
         if not validator.is_valid(res.q):
             why = validator.clearance(res.q).describe(validator.margin)
@@ -230,8 +230,7 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
         distance = float(np.linalg.norm(p - origin))
         found, record = [], {"attempts": 0, "collisions": []}
         if distance <= arm_reach + tg.tol_p[k]:  # else no IK can help
-            found, record = ik_branches(chain, validator, p, tg.rotation_or_none(k), tg.tol_p[k], tg.tol_o[k],
-                                        seeds, rng)
+            found, record = ik_branches(chain, validator, tg.tol.at(k), seeds, rng)
         branches.append(found)
         entry = {"index": k, "reachable": bool(found), "branches": len(found), "ik_runs": record["attempts"],
                  "reason": None, "joint_values": None}

@@ -71,12 +71,8 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
     obst, selfc = exact_clearances(segments(dh, frames), spec.link_width, scene)
     min_o = float(obst.min()) if np.isfinite(obst).any() else None
     min_s = float(selfc.min()) if selfc.size else None
-    reach, clear = [], []
-    for j in range(prob.N):
-        if ep[j] > prob.tol_p[j]:
-            reach.append(f"TSL {j}: position error {ep[j]:.4f} m > {prob.tol_p[j]:.4f} m")
-        if prob.has_ori[j] and eo[j] > prob.tol_o[j]:
-            reach.append(f"TSL {j}: orientation error {eo[j]:.4f} rad > {prob.tol_o[j]:.4f} rad")
+    clear: list[str] = []
+    reach = [f"TSL {j}: {why}" for j, why in enumerate(prob.tol.misses(frames[:, -1])) if why]
     if min_o is not None and min_o < prob.delta:
         j, s, o = np.unravel_index(np.argmin(obst), obst.shape)
         clear.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene.names[o]} (< delta {prob.delta} m)")
@@ -165,15 +161,13 @@ class _Solver:
 
     def merit(self, z: np.ndarray) -> float:
         """Badness of a start (0 when feasible by the solver's conservative measures)."""
-        ep, eo = self.ev.tsl_errors(self.full(z))
-        e = np.maximum(ep / self.prob.tol_p, eo / self.prob.tol_o)
+        e = np.maximum(*self.ev.normalized_errors(self.full(z)))
         g, _ = self.ev.clearance(self.full(z))
         return float(np.sum(np.maximum(e - 1.0, 0.0)) + np.sum(np.maximum(-g, 0.0)) / self.prob.width)
 
     def pose_ok(self, z: np.ndarray) -> bool:
         """Every TSL within its position and orientation tolerance."""
-        ep, eo = self.ev.tsl_errors(self.full(z))
-        e = np.maximum(ep / self.prob.tol_p, eo / self.prob.tol_o)
+        e = np.maximum(*self.ev.normalized_errors(self.full(z)))
         return bool(np.all(e <= 1.0))
 
     def clear(self, z: np.ndarray) -> bool:
@@ -269,8 +263,8 @@ def _reach_violation(spec: TaskSpec, prob: Problem) -> str:
     b = spec.bounds
     reach = prob.n * (max(abs(b.a[0]), abs(b.a[1])) + max(abs(b.d[0]), abs(b.d[1])))
     dist = np.linalg.norm(prob.p_target - prob.base[:3, 3], axis=1)
-    j = int(np.argmax(dist - prob.tol_p))
-    if dist[j] - prob.tol_p[j] > reach:
+    j = int(np.argmax(dist - prob.tol.reach_radius))
+    if dist[j] - prob.tol.reach_radius[j] > reach:
         return (f"TSL {j} is {dist[j]:.3f} m from the base, but a {prob.n}-DoF arm within the "
                 f"bounds reaches at most {reach:.3f} m")
     return ""

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.spec import TaskSpec
-from worker.kinematics import matrix_from_rpy, pose_matrix
+from worker.kinematics import pose_matrix
+from worker.tolerance import Tolerances, tolerances_of
 
 
 def base_matrix(spec: TaskSpec) -> np.ndarray:
@@ -23,8 +24,11 @@ class Targets:
     """The N TSLs of a spec.
 
     position : (N, 3) [m]; rotation : (N, 3, 3), identity where ``has_orientation`` is
-    False (position-only TSLs); has_orientation : (N,) bool; tol_p : (N,) [m];
-    tol_o : (N,) [rad] (the spec's defaults where a TSL gives none).
+    False (position-only TSLs); has_orientation : (N,) bool (a geodesic or tool-axis
+    tolerance); tol : the tolerance model (every check goes through it); tol_p : (N,) [m]
+    how far the position region reaches from the TSL (the sphere's radius; inf for a free
+    interval axis); tol_o : (N,) [rad] the orientation angle (the spec's defaults where a
+    TSL gives none).
     """
 
     position: np.ndarray
@@ -32,6 +36,7 @@ class Targets:
     has_orientation: np.ndarray
     tol_p: np.ndarray
     tol_o: np.ndarray
+    tol: Tolerances
 
     def rotation_or_none(self, k: int) -> np.ndarray | None:
         """Target rotation (3, 3) of TSL k, or None when it is position-only."""
@@ -40,11 +45,6 @@ class Targets:
 
 def tsl_targets(spec: TaskSpec) -> Targets:
     """The targets of ``spec.task_locations`` in spec order."""
-    tls = spec.task_locations
-    tp, to = spec.tolerances()
-    return Targets(
-        position=np.array([t.position for t in tls], dtype=float).reshape(-1, 3),
-        rotation=np.array([matrix_from_rpy(np.asarray(t.orientation_rpy)) if t.orientation_rpy is not None
-                           else np.eye(3) for t in tls]),
-        has_orientation=np.array([t.orientation_rpy is not None for t in tls]),
-        tol_p=np.asarray(tp, dtype=float), tol_o=np.asarray(to, dtype=float))
+    tol = tolerances_of(spec)
+    return Targets(position=tol.position, rotation=tol.rotation, has_orientation=tol.o_kind != 0,
+                   tol_p=tol.reach_radius, tol_o=tol.angle, tol=tol)
