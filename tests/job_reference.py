@@ -5,7 +5,8 @@ collision geometry placed by pinocchio), python-fcl shapes are made from pinocch
 geometry objects and measured against the spec's obstacles (tests/independent.py),
 the SRDF's enabled pairs are checked with coal, the catalog's torques and speeds are
 read from the catalog file.  The four checks:
-  reach      pinocchio's tool frame at every planned TSL state within tolerance;
+  reach      pinocchio's tool frame at every planned TSL state within tolerance (every
+             tolerance kind of the spec, :func:`tsl_misses`);
   clearance  every URDF collision element >= delta from every obstacle there, and no
              pair the SRDF leaves enabled in contact;
   torque     pinocchio's generalized gravity <= the nominal torque of each joint's module;
@@ -74,19 +75,41 @@ def _dense(a: np.ndarray, b: np.ndarray, step: float = math.radians(1.0)) -> np.
     return a + (np.arange(k + 1)[:, None] / k) * (b - a)
 
 
+def tsl_misses(spec: dict, tsl: dict, p: np.ndarray, R: np.ndarray) -> list[str]:
+    """How the tool pose (p (3,) [m], R (3, 3)) misses one TSL of the spec (JSON), by the
+    spec's text: a sphere or per-axis intervals in the tolerance frame; a geodesic angle
+    or the tool z axis within an angle of a direction (roll free)."""
+    out = []
+    goal = _rpy(*tsl["orientation_rpy"]) if tsl.get("orientation_rpy") is not None else np.eye(3)
+    off = p - np.asarray(tsl["position"], dtype=float)
+    iv = tsl.get("position_intervals")
+    if iv:
+        u = (_rpy(*iv["frame_rpy"]) if iv.get("frame_rpy") is not None else goal).T @ off
+        out += [f"{ax} = {u[i]:.5f} outside {iv[ax]}" for i, ax in enumerate("xyz")
+                if iv.get(ax) is not None and not iv[ax][0] - 1e-9 <= u[i] <= iv[ax][1] + 1e-9]
+    elif np.linalg.norm(off) > (tsl.get("position_tolerance") or spec.get("position_tolerance", 0.01)) + 1e-9:
+        out.append(f"position error {np.linalg.norm(off):.5f}")
+    axis = tsl.get("tool_axis")
+    if axis:
+        d = np.asarray(axis["direction"], float) if axis.get("direction") is not None else goal[:, 2]
+        tilt = math.acos(np.clip(R[:, 2] @ d / np.linalg.norm(d), -1, 1))
+        if tilt > axis["angle"] + 1e-9:
+            out.append(f"tool axis tilt {tilt:.5f}")
+    elif tsl.get("orientation_rpy") is not None:
+        ang = math.acos(np.clip((np.trace(goal.T @ R) - 1) / 2, -1, 1))
+        if ang > (tsl.get("orientation_tolerance") or spec.get("orientation_tolerance", 0.0175)) + 1e-9:
+            out.append(f"orientation error {ang:.5f}")
+    return out
+
+
 def recheck_job(spec: dict, result: dict, files: dict[str, str], tmp: Path) -> None:
     """Assert the four checks of module doc on result.json and the files of a design."""
     arm = Arm(spec, files["robot.urdf"], files["robot.srdf"], tmp)
     Q = np.asarray(result["planning"]["joint_values"], dtype=float)
-    tp, to = spec.get("position_tolerance", 0.01), spec.get("orientation_tolerance", 0.0175)
     for k, (tsl, q) in enumerate(zip(spec["task_locations"], Q)):
         M = arm.tool_pose(q)
-        ep = np.linalg.norm(M.translation - np.asarray(tsl["position"]))
-        assert ep <= (tsl.get("position_tolerance") or tp) + 1e-9, (k, ep)
-        if tsl.get("orientation_rpy") is not None:
-            R = _rpy(*tsl["orientation_rpy"])
-            ang = math.acos(np.clip((np.trace(R.T @ M.rotation) - 1) / 2, -1, 1))
-            assert ang <= (tsl.get("orientation_tolerance") or to) + 1e-9, (k, ang)
+        miss = tsl_misses(spec, tsl, np.asarray(M.translation), np.asarray(M.rotation))
+        assert not miss, (k, miss)
         d, touching = arm.clearance(q)
         assert d >= arm.delta - 1e-6 and not touching, (k, d, touching)
     variants = result["modules"]["selected"]

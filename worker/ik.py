@@ -419,6 +419,9 @@ def _polish(prob: _Problem, q: np.ndarray, ok, steps: int = 4) -> np.ndarray:
     return q
 
 
+BOX_INSIDE = 0.5  # the own IK aims at the inner half of each position interval
+
+
 class _TolProblem(_Problem):
     """An IK target given by a tolerance model (:class:`worker.tolerance.Tolerances`, one
     TSL): position intervals or a free roll, which TRAC-IK's targets cannot express
@@ -435,9 +438,8 @@ class _TolProblem(_Problem):
     def errors(self, Q: np.ndarray):
         T, J = self.chain.fk_jacobian(Q)
         tol = self.tol.tile(len(Q))
-        S = tol.pos_weight
-        Ep = tol.pos_offset - np.einsum("bij,bj->bi", S, T[:, :3, 3] - tol.position)
-        Jp = S @ J[:, :3]
+        e, S = tol.position_residual(T[:, :3, 3], BOX_INSIDE)
+        Ep, Jp = -e, S @ J[:, :3]
         z = T[:, :3, 2]
         c = cross(z, tol.axis)
         s = np.linalg.norm(c, axis=1)
@@ -484,7 +486,8 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     ``position``, ``rotation`` and the two tolerances.  The default sphere and geodesic
     aim at ``aim`` times them, by the path above.  Other kinds (position intervals, a
     free roll) go to the own solvers (TRAC-IK cannot express them): success is both
-    normalized errors <= ``aim``, and the errors reported are normalized ones.
+    normalized errors <= ``aim`` (a box's: <= BOX_INSIDE + ``aim``), and the errors
+    reported are normalized ones.
     """
     t0 = time.perf_counter()
     if strategies is None:
@@ -493,7 +496,8 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     if own:
         strategies = STRATEGIES if TRACIK in strategies else strategies
         position, rotation = tolerance.position[0], None
-        position_tolerance = orientation_tolerance = aim
+        orientation_tolerance = aim
+        position_tolerance = BOX_INSIDE + aim if tolerance.p_kind[0] else aim
     elif tolerance is not None:  # the default kinds: aim at a fraction of the sphere and geodesic
         position = tolerance.position[0]
         rotation = tolerance.rotation[0] if tolerance.o_kind[0] else None

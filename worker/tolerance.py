@@ -20,7 +20,8 @@ a sphere; for a box S = diag(1 / h) F^T and c = centre / h (h the half-widths, 0
 free axes), so the residual pulls to the box's centre and |e_p,i| <= 1 is inside; W is
 1 / (sqrt(2) tol) on all nine entries for a geodesic (norm 2 sin(phi / 2) / tol) and
 1 / (2 sin(angle / 2)) on the third column only for an axis (|z - d| = 2 sin(phi / 2),
-exactly 1 on the cone's edge).
+exactly 1 on the cone's edge).  The own IK solvers (worker/ik.py) use the same position
+residual with a dead zone (:meth:`Tolerances.position_residual`) and rotation vectors.
 """
 from __future__ import annotations
 
@@ -144,6 +145,17 @@ class Tolerances:
         centre, half = self._centre_half()
         c = np.where(np.isfinite(half), centre / half, 0.0)
         return np.where((self.p_kind == BOX)[:, None], c, 0.0)
+
+    def position_residual(self, p: np.ndarray, deadzone: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(e (N, 3), de/dp (N, 3, 3) [1/m]) at tool positions p (N, 3): ``S (p - p_d) - c``,
+        with each box axis's |e_i| <= ``deadzone`` counted as met (the IK aims anywhere in
+        the box's inner part, whose centre the arm may not reach)."""
+        S = self.pos_weight
+        e = np.einsum("nij,nj->ni", S, p - self.position) - self.pos_offset
+        box = (self.p_kind == BOX)[:, None]
+        act = ~box | (np.abs(e) > deadzone)
+        e = np.where(box, np.sign(e) * np.maximum(np.abs(e) - deadzone, 0.0), e)
+        return e, S * act[:, :, None]
 
     @property
     def ori_target(self) -> np.ndarray:
