@@ -486,7 +486,7 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
     ``position``, ``rotation`` and the two tolerances.  The default sphere and geodesic
     aim at ``aim`` times them, by the path above.  Other kinds (position intervals, a
     free roll) go to the own solvers (TRAC-IK cannot express them): success is both
-    normalized errors <= ``aim`` (a box's: <= BOX_INSIDE + ``aim``), and the errors
+    normalized errors <= ``aim`` (a box's: <= min(1, BOX_INSIDE + ``aim``)), and the errors
     reported are normalized ones.
     """
     t0 = time.perf_counter()
@@ -497,7 +497,7 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
         strategies = STRATEGIES if TRACIK in strategies else strategies
         position, rotation = tolerance.position[0], None
         orientation_tolerance = aim
-        position_tolerance = BOX_INSIDE + aim if tolerance.p_kind[0] else aim
+        position_tolerance = min(1.0, BOX_INSIDE + aim) if tolerance.p_kind[0] else aim
     elif tolerance is not None:  # the default kinds: aim at a fraction of the sphere and geodesic
         position = tolerance.position[0]
         rotation = tolerance.rotation[0] if tolerance.o_kind[0] else None

@@ -6,9 +6,10 @@
 Targets are in the frame of --base-link (default world, the frame of the task spec)
 and reach --tip-link (default tool); targets.json is a list shaped like the spec's
 task_locations ({position, orientation_rpy (null: position only), position_tolerance,
-orientation_tolerance}).  The tolerances default to the task spec's (0.01 m, 0.0175 rad);
-a target's own tolerances override them, as in task_locations.  The answer is JSON on
-stdout:
+orientation_tolerance, position_intervals, tool_axis}).  The tolerances default to the
+task spec's (0.01 m, 0.0175 rad); a target's own tolerances override them, as in
+task_locations.  The answer is JSON on stdout (errors: the distance from the target [m],
+the rotation geodesic or, with tool_axis, the tool axis tilt [rad]):
 
     {"joint_names": [...], "solutions": [{"ok", "q", "position_error", "orientation_error",
                                           "message", "seconds"}]}
@@ -93,7 +94,7 @@ def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
 
 def cmd_ik(args: argparse.Namespace) -> int:
     from worker.ik import Chain, solve_ik
-    from worker.kinematics import matrix_from_rpy
+    from worker.tolerance import tolerances_for
 
     for name in ("budget", "position_tolerance", "orientation_tolerance"):
         if not (getattr(args, name) > 0 and np.isfinite(getattr(args, name))):
@@ -117,15 +118,14 @@ def cmd_ik(args: argparse.Namespace) -> int:
     if seed is not None and not np.isfinite(seed).all():
         raise InputError(f"--seed-q: values must be finite, got {args.seed_q}")
     rng = np.random.default_rng(args.random_seed)
+    tol = tolerances_for(targets, args.position_tolerance, args.orientation_tolerance)
     solutions = []
-    for k, t in enumerate(targets):
-        R = None if t.orientation_rpy is None else matrix_from_rpy(np.asarray(t.orientation_rpy))
-        res = solve_ik(chain, np.asarray(t.position, dtype=float), R, seed_q=seed,
-                       position_tolerance=t.position_tolerance or args.position_tolerance,
-                       orientation_tolerance=t.orientation_tolerance or args.orientation_tolerance,
+    for k in range(len(targets)):
+        res = solve_ik(chain, tol.position[k], seed_q=seed, tolerance=tol.at(k), aim=1.0,
                        time_budget_s=args.budget, rng=rng)
-        solutions.append({"ok": res.success, "q": res.q.tolist(), "position_error": res.position_error,
-                          "orientation_error": res.orientation_error, "message": res.message,
+        ep, eo = tol.at(k).errors(chain.fk(res.q)[None])
+        solutions.append({"ok": res.success, "q": res.q.tolist(), "position_error": float(ep[0]),
+                          "orientation_error": float(eo[0]), "message": res.message,
                           "seconds": res.seconds})
         print(f"[ik] target {k + 1}/{len(targets)}: {res.message}", file=sys.stderr, flush=True)
     print(json.dumps({"joint_names": list(chain.joint_names), "solutions": solutions}, indent=2))

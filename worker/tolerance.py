@@ -26,11 +26,11 @@ residual with a dead zone (:meth:`Tolerances.position_residual`) and rotation ve
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
-from service.spec import TaskSpec
+from service.spec import TaskLocation, TaskSpec
 from worker.kinematics import log_so3, matrix_from_rpy
 
 SPHERE, BOX = 0, 1
@@ -189,8 +189,14 @@ class Tolerances:
 
 def tolerances_of(spec: TaskSpec) -> Tolerances:
     """The tolerance model of ``spec.task_locations`` in spec order (spec defaults applied)."""
+    return tolerances_for(spec.task_locations, spec.position_tolerance, spec.orientation_tolerance)
+
+
+def tolerances_for(locations: Sequence[TaskLocation], position_tolerance: float,
+                   orientation_tolerance: float) -> Tolerances:
+    """The tolerance model of TSLs, with these defaults (sphere [m], geodesic [rad])."""
     rows = []
-    for t in spec.task_locations:
+    for t in locations:
         R = matrix_from_rpy(np.asarray(t.orientation_rpy)) if t.orientation_rpy is not None else np.eye(3)
         iv = t.position_intervals
         lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
@@ -206,11 +212,11 @@ def tolerances_of(spec: TaskSpec) -> Tolerances:
             d = np.asarray(ax.direction, dtype=float) if ax.direction is not None else R[:, 2]
             o_kind, angle, axis = AXIS, ax.angle, d / np.linalg.norm(d)
         elif t.orientation_rpy is not None:
-            o_kind, angle, axis = GEODESIC, t.orientation_tolerance or spec.orientation_tolerance, R[:, 2]
+            o_kind, angle, axis = GEODESIC, t.orientation_tolerance or orientation_tolerance, R[:, 2]
         else:
-            o_kind, angle, axis = NONE, spec.orientation_tolerance, R[:, 2]
+            o_kind, angle, axis = NONE, orientation_tolerance, R[:, 2]
         rows.append((np.asarray(t.position, dtype=float), R, BOX if iv is not None else SPHERE,
-                     np.nan if iv is not None else t.position_tolerance or spec.position_tolerance,
+                     np.nan if iv is not None else t.position_tolerance or position_tolerance,
                      frame, lo, hi, o_kind, angle, axis))
     cols = list(zip(*rows))
     return Tolerances(*(np.array(c, dtype=float) if i not in (2, 7) else np.array(c, dtype=int)
