@@ -8,15 +8,22 @@ free; both designs do the whole job, re-checked from their URDF by pinocchio's F
 """
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+import yourdfpy
+from fastapi.testclient import TestClient
 from pydantic import ValidationError
 
+from service.app import create_app
+from service.settings import Settings
 from service.spec import TaskSpec, format_validation_error
 from tests.independent import _rpy
 from tests.job_reference import Arm, recheck_job, tsl_misses
 from tests.known_arm import rpy
+from tests.service_harness import TINY_SPEC
 from tests.witness import witness_task
 from worker.collision import build_scene
 from worker.ik import Chain, solve_ik
@@ -172,3 +179,41 @@ def test_bad_tolerance_names_the_field(tsl, field, text):
         TaskSpec.model_validate({**PAPER, "task_locations": [{"position": [0.3, 0.0, 0.5], **tsl}]})
     msg = format_validation_error(e.value)
     assert msg.startswith(field + ": ") and text in msg, msg
+
+
+def test_ik_cli_free_roll_targets_on_the_designed_urdf(rolled, tmp_path):
+    """``modsynth ik`` (a real subprocess) on the 2-DoF design's robot.urdf: its TSLs with
+    the roll free are solved (exit 0), as full poses they are not (exit 1); yourdfpy's FK
+    re-checks the answers against the spec's text (tests/job_reference.tsl_misses)."""
+    raw, out = rolled["free"]
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_text(out.artifacts["robot.urdf"])
+    free = raw["task_locations"]
+    full = [{"position": t["position"], "orientation_rpy": t["orientation_rpy"]} for t in free]
+    runs = {}
+    for name, targets in (("free", free), ("full", full)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(targets))
+        runs[name] = subprocess.run([sys.executable, "-m", "worker.cli", "ik", str(urdf), "--targets",
+                                     str(tmp_path / f"{name}.json"), "--budget", "0.3"],
+                                    capture_output=True, text=True, timeout=120)
+    assert runs["full"].returncode == 1, runs["full"].stderr
+    assert runs["free"].returncode == 0, runs["free"].stderr
+    robot = yourdfpy.URDF.load(str(urdf))
+    names = [j.name for j in robot.robot.joints if j.type in ("revolute", "continuous")]
+    for t, s in zip(free, json.loads(runs["free"].stdout)["solutions"]):
+        robot.update_cfg(dict(zip(names, s["q"])))
+        T = robot.get_transform("tool", "world")
+        assert s["ok"] and not tsl_misses(raw, t, T[:3, 3], T[:3, :3]), s
+
+
+def test_api_answers_422_naming_the_tolerance_field(tmp_path):
+    """POST /designs (FastAPI over a real SQLite file): a tool axis without a direction on a
+    position-only TSL is refused naming it; the same TSL with a direction is accepted."""
+    tsl = {"position": [0.3, 0.0, 0.5], "tool_axis": {"angle": 0.1}}
+    with TestClient(create_app(Settings(data_dir=tmp_path))) as client:
+        r = client.post("/designs", json={**TINY_SPEC, "task_locations": [tsl]})
+        assert r.status_code == 422, r.text
+        assert [f["field"] for f in r.json()["fields"]] == ["task_locations.0.tool_axis"]
+        tsl["tool_axis"]["direction"] = [0.0, 0.0, -1.0]
+        r = client.post("/designs", json={**TINY_SPEC, "task_locations": [tsl]})
+        assert r.status_code == 202, r.text
