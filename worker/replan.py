@@ -86,7 +86,7 @@ def reach(dh: np.ndarray) -> float:
 def ik_branches(chain: Chain, validator: StateValidator, tol: Tolerances, seeds: list[np.ndarray],
                 rng: np.random.Generator, budget_s: float = IK_BUDGET_S) -> tuple[list[np.ndarray], dict]:
     """Distinct collision-free IK solutions (each (n,) [rad]) of one TSL (tolerances ``tol``,
-    N = 1), and a record (its errors normalized for non-default tolerance kinds).
+    N = 1), and a record.
 
     A seed that meets the TSL within its tolerances and clears counts as it is; the IK
     aims at a hundredth of the tolerances and its answer counts when it is within them.  record: {"attempts", "best_position_error" [m], "best_orientation_error" [rad],
@@ -107,9 +107,9 @@ def ik_branches(chain: Chain, validator: StateValidator, tol: Tolerances, seeds:
         res = solve_ik(chain, tol.position[0], seed_q=q0, tolerance=tol, time_budget_s=min(0.2, budget_s), rng=rng)
         record["attempts"] += 1
         idle += 1
-        if res.position_error + res.orientation_error < (record["best_position_error"]
-                                                          + record["best_orientation_error"]):
-            record["best_position_error"], record["best_orientation_error"] = res.position_error, res.orientation_error
+        ep, eo = (float(e[0]) for e in tol.errors(chain.fk(res.q)[None]))  # [m], [rad] for every kind
+        if ep + eo < record["best_position_error"] + record["best_orientation_error"]:
+            record["best_position_error"], record["best_orientation_error"] = ep, eo
         if not tol.satisfied(chain.fk(res.q)[None])[0]:
             continue
         if not validator.is_valid(res.q):
