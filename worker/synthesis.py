@@ -57,7 +57,8 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
     """Exact check of a design: tolerances and box clearances (python-fcl).
 
     dh : (n, 3) columns a [m], alpha [rad], d [m]; theta : (N, n) [rad].
-    Returns a dict with ``tsl_errors`` [{position [m], orientation [rad] or None}],
+    Returns a dict with ``tsl_errors`` [{position [m] (distance), orientation [rad] (the
+    geodesic, or the tool axis tilt for a free roll) or None}],
     ``objective`` (the paper's f), ``min_obstacle_clearance``, ``min_self_clearance``
     (m, None when nothing is checked), ``feasible`` and ``violations`` (text): the
     ``reach_violations`` (tolerances), then the ``clearance_violations`` (link boxes).
