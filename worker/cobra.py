@@ -9,9 +9,11 @@ dropped.  Supported:
   pose of the goal ``returnToGoal`` names) and ``pause`` (``duration`` [s]: the
   previous TSL's ``dwell_s``); ordered by ``allGoalsFulfilledInOrder`` (the goals it
   lists take the places they hold in the file, in its order; the others keep theirs);
-- goal tolerances: the projections ``r_sph`` [0, r] -> ``position_tolerance`` r and
-  ``Theta_R`` [0, t] -> ``orientation_tolerance`` t; without ``Theta_R`` the TSL is
-  position only; a goal pose without tolerances gets the spec's defaults;
+- goal tolerances (:mod:`worker.cobra_tolerance`, exact or refused): ``r_sph`` ->
+  ``position_tolerance``, ``x``/``y``/``z`` (frames "nominal" and "world") ->
+  ``position_intervals``, ``Theta_R`` -> ``orientation_tolerance``, ``N_x`` = ``N_y`` =
+  [0, 0] (a free roll) -> ``tool_axis``; without a rotation bound the TSL is position
+  only; a goal pose without tolerances gets the spec's defaults;
 - constraints ``basePlacement`` (the nominal pose; a tolerance around it is noted in the
   description: the base stays at the nominal pose), ``collisionFree``,
   ``selfCollisionFree``, ``joint`` (parts q, dq, ddq, tau: modsynth always holds the
@@ -31,6 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from worker.cobra_tolerance import CobraError, goal_tolerance
 from worker.kinematics import rpy_from_matrix
 from worker.mesh_files import MeshFileError, mesh_arrays
 
@@ -45,15 +48,7 @@ OBSTACLE_KEYS = ("ID", "name", "pose", "collision", "visual", "acknowledgement")
 CONSTRAINTS = ("basePlacement", "collisionFree", "selfCollisionFree", "joint", "allGoalsFulfilled",
                "allGoalsFulfilledInOrder")
 JOINT_PARTS = ("q", "dq", "ddq", "tau")
-PROJECTIONS = {"r_sph": "position_tolerance", "Theta_R": "orientation_tolerance"}
-# projections of the richer tolerances (per-axis intervals, the tool axis N_z, ...): refused for now
-LATER = ("x", "y", "z", "N_x", "N_y", "N_z", "Theta_x", "Theta_y", "Theta_z", "r_cyl", "phi_cyl", "R", "P", "Y",
-         "Alpha", "Beta", "Gamma", "A", "B", "C")
 GRAVITY = (0.0, 0.0, -9.81)
-
-
-class CobraError(ValueError):
-    """A task element that cannot be converted; the message names it."""
 
 
 def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
@@ -72,7 +67,7 @@ def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
     notes: list[str] = []
     base, order = _constraints(_list(task.get("constraints", []), "constraints"), notes)
     goals = _list(task.get("goals", []), "goals")
-    spec: dict[str, Any] = {"base_pose": base, "task_locations": _locations(goals, order),
+    spec: dict[str, Any] = {"base_pose": base, "task_locations": _locations(goals, order, notes),
                             "obstacles": _obstacles(_list(task.get("obstacles", []), "obstacles"), read)}
     gravity = header.get("gravity")
     if gravity is not None and not (isinstance(gravity, list) and len(gravity) == 3
@@ -152,35 +147,6 @@ def _constraints(items: list, notes: list[str]) -> tuple[dict, list]:
     return base, order
 
 
-def _tolerance(pose: dict, where: str) -> tuple[dict, bool]:
-    """(the TSL tolerance fields, whether the orientation is bounded) of a goal pose."""
-    proj = pose.get("toleranceProjection")
-    tol = pose.get("tolerance")
-    if proj is None and tol is None:
-        return {}, True
-    proj, tol = _list(proj, f"{where}.toleranceProjection"), _list(tol, f"{where}.tolerance")
-    if len(proj) != len(tol):
-        raise CobraError(f"{where}.tolerance: {len(tol)} intervals for {len(proj)} projections")
-    out: dict[str, float] = {}
-    for name, iv in zip(proj, tol):
-        if name not in PROJECTIONS:
-            later = " (per-axis intervals and the tool axis N_z come with the richer TSL tolerances)" \
-                if name in LATER else ""
-            raise CobraError(f"{where}.toleranceProjection: {name!r} is not supported yet{later}; "
-                             f"supported: {', '.join(PROJECTIONS)}")
-        try:
-            lo, hi = (float(x) for x in iv)
-        except (TypeError, ValueError):
-            raise CobraError(f"{where}.tolerance: the interval of {name!r} must be [lo, hi], got {iv!r}") from None
-        if lo != 0.0 or not hi > 0 or not np.isfinite(hi):
-            raise CobraError(f"{where}.tolerance: the interval of {name!r} must be [0, hi] with hi > 0 "
-                             f"(a sphere or a cone about the nominal), got {iv!r}")
-        out[PROJECTIONS[name]] = hi
-    if "r_sph" not in proj:
-        raise CobraError(f"{where}.toleranceProjection: the position must be bounded by 'r_sph'")
-    return out, "Theta_R" in proj
-
-
 def _ordered(goals: list, order: list) -> list[tuple[int, dict]]:
     """(file index, goal) in visiting order: the goals ``order`` lists fill the places
     they hold in the file, in the order's sequence; the others keep theirs."""
@@ -198,7 +164,7 @@ def _ordered(goals: list, order: list) -> list[tuple[int, dict]]:
     return seq
 
 
-def _locations(goals: list, order: list) -> list[dict]:
+def _locations(goals: list, order: list, notes: list[str]) -> list[dict]:
     tsl_of: dict[str, dict] = {}
     out: list[dict] = []
     for k, g in _ordered(goals, order):
@@ -208,9 +174,10 @@ def _locations(goals: list, order: list) -> list[dict]:
         _keys(g, GOAL_KEYS[kind], where)
         if kind in ("reach", "at"):
             pose = _obj(g.get("goalPose"), f"{where}.goalPose")
-            _keys(pose, ("nominal", "toleranceProjection", "tolerance"), f"{where}.goalPose")
+            _keys(pose, ("nominal", "toleranceProjection", "tolerance", "toleranceFrame"), f"{where}.goalPose")
             p, rpy = _pose(pose.get("nominal"), f"{where}.goalPose.nominal")
-            tol, oriented = _tolerance(pose, f"{where}.goalPose")
+            tol, oriented, note = goal_tolerance(pose, f"{where}.goalPose", np.asarray(pose["nominal"], float)[:3, :3])
+            notes += [note] if note else []
             tsl = {"position": p, "orientation_rpy": rpy if oriented else None, **tol}
         elif kind == "returnTo":
             target = str(g.get("returnToGoal"))
