@@ -92,13 +92,174 @@ def _task(**change) -> dict:
     return t
 
 
+# a goal pose turned by rpy (0.3, -0.5, 1.1): the nominal and world frames differ
+NOMINAL = np.eye(4)
+NOMINAL[:3, :3], NOMINAL[:3, 3] = _rpy(0.3, -0.5, 1.1), [0.5, 0.2, 0.6]
+
+
+def _goal(t: dict, proj: list, tol: list, frames: list | None = None, nominal: list | None = None, k: int = 0) -> None:
+    """Give goal k of task t these tolerance projections (and frames, nominal pose)."""
+    pose = t["goals"][k]["goalPose"]
+    pose.update(toleranceProjection=proj, tolerance=tol)
+    if frames is not None:
+        pose["toleranceFrame"] = frames
+    if nominal is not None:
+        pose["nominal"] = nominal
+
+
+def _cobra_valid(Td: np.ndarray, T: np.ndarray, proj: list, tol: list, frames: list) -> bool:
+    """CoBRA's acceptance of tool pose T (4, 4) for the tolerated goal pose Td, re-done from
+    Timor's definitions (src/timor/task/Tolerance.py, utilities/frames.py) with scipy, not
+    from modsynth: delta = Td^-1 T, in the world frame R_d delta R_d^T; x/y/z its
+    translation's components, r_sph their norm, Theta_R its rotation angle, N_x/N_y/N_z
+    its rotation vector's components; bounds inclusive up to Timor's rounding error 1e-12."""
+    from scipy.spatial.transform import Rotation
+
+    delta = np.linalg.inv(Td) @ T
+    A = np.eye(4)
+    A[:3, :3] = Td[:3, :3]
+    for name, (lo, hi), fr in zip(proj, tol, frames):
+        d = delta if fr == "nominal" else A @ delta @ A.T
+        if name in ("x", "y", "z", "r_sph"):
+            v = np.linalg.norm(d[:3, 3]) if name == "r_sph" else d["xyz".index(name), 3]
+        else:
+            rv = Rotation.from_matrix(d[:3, :3]).as_rotvec()
+            v = np.linalg.norm(rv) if name == "Theta_R" else rv["N_x N_y N_z".split().index(name)]
+        if not lo - 1e-12 <= v <= hi + 1e-12:
+            return False
+    return True
+
+
+def _rotz(g: float) -> np.ndarray:
+    return np.array([[math.cos(g), -math.sin(g), 0], [math.sin(g), math.cos(g), 0], [0, 0, 1]])
+
+
+def _samples(Td: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """(n, 4, 4) tool poses about Td: offsets within 0.025 m per world axis; rotations a random
+    rotation vector of up to 0.15 rad, or (every third) a pure roll of any angle about the
+    nominal tool axis."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    T = np.repeat(Td[None], n, axis=0)
+    T[:, :3, 3] += rng.uniform(-0.025, 0.025, (n, 3))
+    v = rng.normal(size=(n, 3))
+    v *= (rng.uniform(0, 0.15, n) / np.linalg.norm(v, axis=1))[:, None]
+    turn = Rotation.from_rotvec(v).as_matrix()
+    turn[::3] = [_rotz(g) for g in rng.uniform(-math.pi, math.pi, len(turn[::3]))]
+    T[:, :3, :3] = Td[:3, :3] @ turn
+    return T
+
+
+PI8 = 3.14159265  # as the CoBRA files write pi
+EXACT = {  # projections, tolerances, frames -> the TSL fields expected (besides the position)
+    "x/y/z in the nominal frame, Theta_R": (
+        ["x", "y", "z", "Theta_R"], [[-0.01, 0.02], [-0.005, 0.005], [-0.02, 0.01], [0, 0.1]], None,
+        {"position_intervals": {"x": [-0.01, 0.02], "y": [-0.005, 0.005], "z": [-0.02, 0.01]},
+         "orientation_tolerance": 0.1}),
+    "x/z in the world frame, position only": (
+        ["x", "z"], [[-0.01, 0.01], [-0.02, 0.005]], ["world", "world"],
+        {"position_intervals": {"x": [-0.01, 0.01], "z": [-0.02, 0.005], "frame_rpy": [0.0, 0.0, 0.0]},
+         "orientation_rpy": None}),
+    "free roll: N_x = N_y = [0, 0]": (
+        ["r_sph", "N_x", "N_y", "N_z"], [[0, 0.02], [0, 0], [0, 0], [-PI8, PI8]], None,
+        {"position_tolerance": 0.02, "tool_axis": {"angle": 1e-3}}),
+    "N intervals implied by Theta_R": (
+        ["r_sph", "Theta_R", "N_z", "N_x"], [[0, 0.02], [0, 0.1], [-0.2, 0.2], [-0.1, 0.15]],
+        ["nominal", "nominal", "nominal", "world"], {"position_tolerance": 0.02, "orientation_tolerance": 0.1}),
+    "a box inside r_sph": (
+        ["r_sph", "x", "y", "z", "x"], [[0, 0.05], [-0.01, 0.02], [-0.01, 0.01], [-0.01, 0.01], [-0.02, 0.015]], None,
+        {"position_intervals": {"x": [-0.01, 0.015], "y": [-0.01, 0.01], "z": [-0.01, 0.01]}, "orientation_rpy": None}),
+    "r_sph inside a box": (
+        ["r_sph", "x", "Theta_R"], [[0, 0.01], [-0.02, 0.02], [0, 0.1]], None,
+        {"position_tolerance": 0.01, "orientation_tolerance": 0.1}),
+}
+
+
+@pytest.mark.parametrize("case", EXACT, ids=list(EXACT))
+def test_tolerance_projections_import_exactly(case: str) -> None:
+    """Each supported projection set imports to the TSL fields, and worker.tolerance accepts
+    exactly the poses CoBRA's definition (re-done here) accepts, on 3,000 sampled poses with
+    both outcomes well represented; the free roll's exact tool axis is widened to 1 mrad."""
+    from service.spec import TaskSpec
+    from worker.cobra import convert_task
+    from worker.tolerance import tolerances_of
+
+    proj, tol, frames, want = EXACT[case]
+    t = _task()
+    _goal(t, proj, tol, frames, NOMINAL.tolist())
+    spec = convert_task(t, lambda *_: b"")
+    tsl = spec["task_locations"][0]
+    assert {k: tsl.get(k) for k in want if k != "position_intervals"} == \
+        {k: v for k, v in want.items() if k != "position_intervals"}
+    if "position_intervals" in want:
+        iv = dict(tsl["position_intervals"])
+        frame = _rpy(*iv.pop("frame_rpy"))
+        wf = want["position_intervals"].get("frame_rpy")
+        assert np.allclose(frame, NOMINAL[:3, :3] if wf is None else _rpy(*wf), atol=1e-12)
+        assert iv == {k: v for k, v in want["position_intervals"].items() if k != "frame_rpy"}
+    model = tolerances_of(TaskSpec.model_validate(spec)).at(0)
+    T = _samples(NOMINAL, 3000)
+    got = model.tile(len(T)).satisfied(T)
+    ref = np.array([_cobra_valid(NOMINAL, x, proj, tol, frames or ["nominal"] * len(proj)) for x in T])
+    assert 30 <= ref.sum() <= len(T) - 30, ref.sum()
+    assert not np.any(ref & ~got), np.flatnonzero(ref & ~got)[:5]  # never refuses what CoBRA accepts
+    # and accepts nothing more, but for the documented width of the exact tool axis
+    tilt = np.arccos(np.clip(T[:, :3, 2] @ NOMINAL[:3, 2], -1, 1))
+    wider = got & ~ref
+    assert not np.any(wider & ~(tilt <= 1e-3 if "tool_axis" in want else False)), np.flatnonzero(wider)[:5]
+
+
+def test_free_roll_note_and_width() -> None:
+    """The exact tool axis of N_x = N_y = [0, 0] is widened to AXIS_WIDTH (said in the
+    description): a tilt of 0.5 mrad is inside the TSL though CoBRA refuses it; 2 mrad is out of both."""
+    from service.spec import TaskSpec
+    from scipy.spatial.transform import Rotation
+    from worker.cobra import convert_task
+    from worker.tolerance import tolerances_of
+
+    proj, tol = ["r_sph", "N_x", "N_y"], [[0, 0.02], [0, 0], [0, 0]]
+    t = _task()
+    _goal(t, proj, tol, None, NOMINAL.tolist())
+    spec = convert_task(t, lambda *_: b"")
+    assert "N_x = N_y = [0, 0] (the tool axis exactly the nominal's z, the roll free) became tool_axis within " \
+           "0.001 rad" in spec["description"]
+    model = tolerances_of(TaskSpec.model_validate(spec)).at(0)
+    for tilt, inside in ((5e-4, True), (2e-3, False)):
+        T = NOMINAL.copy()
+        T[:3, :3] = NOMINAL[:3, :3] @ _rotz(2.0) @ Rotation.from_rotvec([tilt, 0, 0]).as_matrix()
+        assert bool(model.satisfied(T[None])[0]) is inside
+        assert not _cobra_valid(NOMINAL, T, proj, tol, ["nominal"] * 3)
+
+
 UNSUPPORTED = {
     "follow goal": (lambda t: t["goals"].append({"ID": "9", "type": "follow", "trajectory": {}}),
                     "goals[2] (ID '9', type 'follow'): goal type 'follow' is not supported"),
-    "N_z tolerance": (lambda t: t["goals"][0]["goalPose"].update(toleranceProjection=["r_sph", "N_z"]),
-                      "goals[0] (ID '1', type 'at').goalPose.toleranceProjection: 'N_z' is not supported yet"),
-    "x interval": (lambda t: t["goals"][1]["goalPose"].update(toleranceProjection=["x", "Theta_R"]),
-                   "toleranceProjection: 'x' is not supported yet"),
+    "N_z rotation-vector bound": (lambda t: t["goals"][0]["goalPose"].update(toleranceProjection=["r_sph", "N_z"]),
+                                  "goals[0] (ID '1', type 'at').goalPose.toleranceProjection[1]: 'N_z' [0.0, 0.1] "
+                                  "bounds a component of the rotation vector"),
+    # Timor's tests/data/sample_tasks/simple/PTP_mixed_frames.json, goal 1 (MIT): z in two frames, N_z [0.999, 1]
+    "PTP_mixed_frames goal": (lambda t: _goal(t, ["x", "z", "z", "N_z", "Theta_R"],
+                                              [[-0.01, 0.01], [-0.05, -0.01], [-0.001, 0.001], [0.999, 1.0],
+                                               [0, 3.14159265]], ["nominal", "nominal", "world", "nominal", "nominal"],
+                                              [[0.707106781, 0, 0.707106781, 0.95], [-0.707106781, 0, 0.707106781, 0.95],
+                                               [0, -1.0, 0, 1.0], [0, 0, 0, 1.0]]),
+                              "goalPose.toleranceProjection[2]: 'z' in the 'world' frame, but 'x' is in the 'nominal' "
+                              "frame"),
+    "zero-width x": (lambda t: _goal(t, ["x", "Theta_R"], [[0.01, 0.01], [0, 0.1]]),
+                     "goalPose.tolerance[0]: the interval of 'x' has zero width"),
+    "sphere cut by a box": (lambda t: _goal(t, ["r_sph", "x"], [[0, 0.01], [-0.005, 0.005]]),
+                            "goalPose.toleranceProjection[1]: x/y/z intervals together with r_sph"),
+    "free roll in the world frame, tilted nominal": (
+        lambda t: _goal(t, ["r_sph", "N_x", "N_y"], [[0, 0.01], [0, 0], [0, 0]], ["nominal", "world", "world"],
+                        NOMINAL.tolist()),
+        "goalPose.toleranceProjection[1]: 'N_x' [0.0, 0.0] bounds a component of the rotation vector"),
+    "bounded roll": (lambda t: _goal(t, ["r_sph", "N_x", "N_y", "N_z"], [[0, 0.01], [0, 0], [0, 0], [-1, 1]]),
+                     "goalPose.toleranceProjection[1]: 'N_x'"),
+    "frame tree": (lambda t: _goal(t, ["r_sph"], [[0, 0.01]], ["tcp"]),
+                   "goalPose.toleranceFrame[0]: 'tcp' is not supported"),
+    "cylinder tolerance": (lambda t: _goal(t, ["r_cyl"], [[0, 0.01]]), "goalPose.toleranceProjection[0]: 'r_cyl' is not "
+                           "supported"),
     "unknown constraint": (lambda t: t["constraints"].append({"type": "maxEnergy"}),
                            "constraints[4] (type 'maxEnergy'): constraint type 'maxEnergy' is not supported"),
     "composed geometry": (lambda t: t["obstacles"].append({"ID": "7", "collision": [{"type": "composed"}]}),
