@@ -13,10 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
+from service.spec import TaskSpec
 from tests.job_reference import recheck_job
 from tests.service_harness import cluster_factory, wait_for  # noqa: F401
 from worker.cli import main
+from worker.cobra import convert_task
+from worker.tolerance import tolerances_of
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "cobra"
@@ -113,8 +117,6 @@ def _cobra_valid(Td: np.ndarray, T: np.ndarray, proj: list, tol: list, frames: l
     from modsynth: delta = Td^-1 T, in the world frame R_d delta R_d^T; x/y/z its
     translation's components, r_sph their norm, Theta_R its rotation angle, N_x/N_y/N_z
     its rotation vector's components; bounds inclusive up to Timor's rounding error 1e-12."""
-    from scipy.spatial.transform import Rotation
-
     delta = np.linalg.inv(Td) @ T
     A = np.eye(4)
     A[:3, :3] = Td[:3, :3]
@@ -138,8 +140,6 @@ def _samples(Td: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     """(n, 4, 4) tool poses about Td: offsets within 0.025 m per world axis; rotations a random
     rotation vector of up to 0.15 rad, or (every third) a pure roll of any angle about the
     nominal tool axis."""
-    from scipy.spatial.transform import Rotation
-
     rng = np.random.default_rng(seed)
     T = np.repeat(Td[None], n, axis=0)
     T[:, :3, 3] += rng.uniform(-0.025, 0.025, (n, 3))
@@ -181,10 +181,6 @@ def test_tolerance_projections_import_exactly(case: str) -> None:
     """Each supported projection set imports to the TSL fields, and worker.tolerance accepts
     exactly the poses CoBRA's definition (re-done here) accepts, on 3,000 sampled poses with
     both outcomes well represented; the free roll's exact tool axis is widened to 1 mrad."""
-    from service.spec import TaskSpec
-    from worker.cobra import convert_task
-    from worker.tolerance import tolerances_of
-
     proj, tol, frames, want = EXACT[case]
     t = _task()
     _goal(t, proj, tol, frames, NOMINAL.tolist())
@@ -213,11 +209,6 @@ def test_tolerance_projections_import_exactly(case: str) -> None:
 def test_free_roll_note_and_width() -> None:
     """The exact tool axis of N_x = N_y = [0, 0] is widened to AXIS_WIDTH (said in the
     description): a tilt of 0.5 mrad is inside the TSL though CoBRA refuses it; 2 mrad is out of both."""
-    from service.spec import TaskSpec
-    from scipy.spatial.transform import Rotation
-    from worker.cobra import convert_task
-    from worker.tolerance import tolerances_of
-
     proj, tol = ["r_sph", "N_x", "N_y"], [[0, 0.02], [0, 0], [0, 0]]
     t = _task()
     _goal(t, proj, tol, None, NOMINAL.tolist())
@@ -239,13 +230,13 @@ UNSUPPORTED = {
                                   "goals[0] (ID '1', type 'at').goalPose.toleranceProjection[1]: 'N_z' [0.0, 0.1] "
                                   "bounds a component of the rotation vector"),
     # Timor's tests/data/sample_tasks/simple/PTP_mixed_frames.json, goal 1 (MIT): z in two frames, N_z [0.999, 1]
-    "PTP_mixed_frames goal": (lambda t: _goal(t, ["x", "z", "z", "N_z", "Theta_R"],
-                                              [[-0.01, 0.01], [-0.05, -0.01], [-0.001, 0.001], [0.999, 1.0],
-                                               [0, 3.14159265]], ["nominal", "nominal", "world", "nominal", "nominal"],
-                                              [[0.707106781, 0, 0.707106781, 0.95], [-0.707106781, 0, 0.707106781, 0.95],
-                                               [0, -1.0, 0, 1.0], [0, 0, 0, 1.0]]),
-                              "goalPose.toleranceProjection[2]: 'z' in the 'world' frame, but 'x' is in the 'nominal' "
-                              "frame"),
+    "PTP_mixed_frames goal": (
+        lambda t: _goal(t, ["x", "z", "z", "N_z", "Theta_R"],
+                        [[-0.01, 0.01], [-0.05, -0.01], [-0.001, 0.001], [0.999, 1.0], [0, 3.14159265]],
+                        ["nominal", "nominal", "world", "nominal", "nominal"],
+                        [[0.707106781, 0, 0.707106781, 0.95], [-0.707106781, 0, 0.707106781, 0.95],
+                         [0, -1.0, 0, 1.0], [0, 0, 0, 1.0]]),
+        "goalPose.toleranceProjection[2]: 'z' in the 'world' frame, but 'x' is in the 'nominal' frame"),
     "zero-width x": (lambda t: _goal(t, ["x", "Theta_R"], [[0.01, 0.01], [0, 0.1]]),
                      "goalPose.tolerance[0]: the interval of 'x' has zero width"),
     "sphere cut by a box": (lambda t: _goal(t, ["r_sph", "x"], [[0, 0.01], [-0.005, 0.005]]),
@@ -258,8 +249,8 @@ UNSUPPORTED = {
                      "goalPose.toleranceProjection[1]: 'N_x'"),
     "frame tree": (lambda t: _goal(t, ["r_sph"], [[0, 0.01]], ["tcp"]),
                    "goalPose.toleranceFrame[0]: 'tcp' is not supported"),
-    "cylinder tolerance": (lambda t: _goal(t, ["r_cyl"], [[0, 0.01]]), "goalPose.toleranceProjection[0]: 'r_cyl' is not "
-                           "supported"),
+    "cylinder tolerance": (lambda t: _goal(t, ["r_cyl"], [[0, 0.01]]),
+                           "goalPose.toleranceProjection[0]: 'r_cyl' is not supported"),
     "unknown constraint": (lambda t: t["constraints"].append({"type": "maxEnergy"}),
                            "constraints[4] (type 'maxEnergy'): constraint type 'maxEnergy' is not supported"),
     "composed geometry": (lambda t: t["obstacles"].append({"ID": "7", "collision": [{"type": "composed"}]}),
