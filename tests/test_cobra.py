@@ -16,7 +16,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from service.spec import TaskSpec
-from tests.job_reference import recheck_job
+from tests.job_reference import Arm, recheck_job
 from tests.service_harness import cluster_factory, wait_for  # noqa: F401
 from worker.cli import main
 from worker.cobra import convert_task
@@ -314,8 +314,9 @@ def _post_cobra(c, task: dict, files: dict, options: dict):
 
 
 def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
-    """A real server and worker on SQLite: PTP_1 (plus a pause) as the CoBRA media type runs
-    to a design that succeeds and passes the independent re-check, the pause a wait in
+    """A real server and worker on SQLite: PTP_1 (plus a pause, goal 1 with x/y/z intervals and
+    a free roll) as the CoBRA media type runs to a design that succeeds and passes the
+    independent re-check and CoBRA's own definition of its goals, the pause a wait in
     paths.json; an unsupported goal is a 422 naming
     it; the mesh task as multipart is accepted with its uploaded STL."""
     c = cluster_factory(f"sqlite:///{tmp_path / 'cobra.db'}")
@@ -327,6 +328,8 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     assert r.status_code == 422, r.text
     assert r.json()["fields"][0]["field"] == "goals[1] (ID '2', type 'follow')"
     task = _task()
+    free = (["x", "y", "z", "N_x", "N_y"], [[-0.01, 0.01], [-0.01, 0.01], [-0.005, 0.01], [0, 0], [0, 0]])
+    _goal(task, *free)  # goal 1: a box in its frame and a free roll
     task["goals"].insert(1, {"ID": "p", "type": "pause", "duration": 0.4})  # a dwell at goal 1
     r = c.http.post("/designs/cobra", content=json.dumps(task),
                     headers={"Content-Type": "application/vnd.cobra.task+json"})
@@ -341,6 +344,15 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
     recheck_job(spec, result, files, tmp_path)
     assert [t["dwell_s"] for t in spec["task_locations"]] == [0.4, 0.0]
+    # the as-built tool poses (pinocchio FK of the URDF) meet the CoBRA goals by Timor's definition:
+    # goal 2 in full, goal 1's box, and its tool axis within the documented 1 mrad
+    arm = Arm(spec, files["robot.urdf"], files["robot.srdf"], tmp_path)
+    (T1, T2) = [arm.tool_pose(q).homogeneous for q in result["planning"]["joint_values"]]
+    nominal = [np.asarray(g["goalPose"]["nominal"], float) for g in task["goals"] if "goalPose" in g]
+    g2 = task["goals"][2]["goalPose"]
+    assert _cobra_valid(nominal[1], T2, g2["toleranceProjection"], g2["tolerance"], ["nominal"] * 2)
+    assert _cobra_valid(nominal[0], T1, free[0][:3], free[1][:3], ["nominal"] * 3)
+    assert math.acos(min(1.0, T1[:3, 2] @ nominal[0][:3, 2])) <= 1e-3 + 1e-9
     assert json.loads(files["paths.json"])["waits"] == [{"tsl": 0, "seconds": 0.4}]
     # the CNC task with its STL uploaded: accepted and converted (not run here: the design is long)
     t3 = json.loads((DATA / "simple" / "PTP_3.json").read_text())
