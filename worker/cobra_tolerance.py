@@ -104,7 +104,7 @@ def _items(pose: dict, where: str) -> list[tuple[str, float, float, str, str]]:
                              f"(a sphere or a geodesic ball about the nominal; Theta_R hi <= pi), got {iv!r}")
         if name.startswith("N_") and (lo < -np.pi - PI_SLACK or hi > np.pi + PI_SLACK):
             raise CobraError(f"{where}.tolerance[{i}]: the interval of {name!r} must lie in [-pi, pi], got {iv!r}")
-        if name in "xyz" and lo == hi:
+        if name in ("x", "y", "z") and lo == hi:
             raise CobraError(f"{where}.tolerance[{i}]: the interval of {name!r} has zero width; the TSL model "
                              "needs lo < hi (no arm meets an exact offset): give the width you accept")
         out.append((name, lo, hi, fr, at))
@@ -114,7 +114,7 @@ def _items(pose: dict, where: str) -> list[tuple[str, float, float, str, str]]:
 def _position(items: list, where: str, frame_of: dict) -> dict:
     """The position fields of the r_sph and x/y/z items (refused where not one region)."""
     spheres = [hi for name, _, hi, _, _ in items if name == "r_sph"]
-    boxes = [x for x in items if x[0] in "xyz"]
+    boxes = [x for x in items if x[0] in ("x", "y", "z")]
     if not spheres and not boxes:
         raise CobraError(f"{where}.toleranceProjection: the position must be bounded (r_sph or x/y/z)")
     r = min(spheres) if spheres else None
