@@ -89,7 +89,8 @@ class PositionIntervals(_Model):
 
 class ToolAxis(_Model):
     """The tool's z axis within ``angle`` [rad] of ``direction`` (world, any length > 0;
-    default: the goal frame's z axis), the roll about it free (CoBRA's N_z projection)."""
+    default: the goal frame's z axis), the roll about it free (in CoBRA: N_x = N_y =
+    [0, 0] with N_z and Theta_R free)."""
 
     angle: float = Field(gt=0, le=PI)
     direction: Optional[Vec3] = None
