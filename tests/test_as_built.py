@@ -34,9 +34,10 @@ def test_snapping_that_breaks_the_design_is_reported_and_searched_again():
     ab = build_as_built(spec, SYN2, SYN2_THETA, CAT)
     steps = [a["step"] for a in ab.attempts]
     assert steps[0] == "snapped" and not ab.attempts[0]["feasible"]
-    assert steps[1] == "pulled to the grid" and not ab.attempts[1]["feasible"]
-    assert 3 <= len(steps) <= 3 + MAX_GRID_TRIALS and "lengths re-optimized" in steps[2:]
-    assert set(steps[2:]) <= {"lengths re-optimized", "lengths rounded one at a time"}
+    assert steps[1:3] == ["pulled to the grid", "pulled to the grid (sparse first)"]
+    assert not any(a["feasible"] for a in ab.attempts[:3])
+    assert 4 <= len(steps) <= 4 + MAX_GRID_TRIALS and "lengths re-optimized" in steps[3:]
+    assert set(steps[3:]) <= {"lengths re-optimized", "lengths rounded one at a time"}
     if "lengths rounded one at a time" in steps:  # only after the grid found nothing
         assert steps[-1] == "lengths rounded one at a time" and not any(a["feasible"] for a in ab.attempts[:-1])
     mods = [0.0] + CAT.links.parallel.lengths_m.value  # up to 3 modules in series
@@ -44,7 +45,7 @@ def test_snapping_that_breaks_the_design_is_reported_and_searched_again():
     for a in ab.attempts:  # every trial is buildable: grid lengths, the snapped twists
         dh = np.array(a["dh"])  # (the pulled design may have moved to other twists)
         assert all(round(abs(v), 9) in offered for v in dh[:, [0, 2]].ravel())
-        if a["step"] != "pulled to the grid":
+        if not a["step"].startswith("pulled to the grid"):
             np.testing.assert_allclose(dh[:, 1], np.array(ab.attempts[0]["dh"])[:, 1])
     if ab.feasible:  # a grid trial repaired the design: it is the last one
         assert ab.attempts[-1]["feasible"] and not ab.evaluation["violations"]

@@ -6,9 +6,10 @@ Steps (each is recorded in ``attempts``):
      re-solve only the joint values with every DH entry held
      (:func:`worker.synthesis.refine_design`) and re-check tolerances and exact
      clearances (:func:`worker.synthesis.evaluate_design`).
-  2. ``pulled to the grid``, only when step 1 is infeasible: the continuous design moved
-     toward a sparse design on the grid by a penalty continuation
-     (:func:`worker.grid_pull.pull_to_grid`), snapped, its joint values re-solved.
+  2. ``pulled to the grid``, then ``pulled to the grid (sparse first)``, only when step 1
+     is infeasible: the continuous design moved toward the grid (toward zero lengths
+     first) by a penalty continuation (:func:`worker.grid_pull.pull_to_grid`), snapped,
+     its joint values re-solved.
   3. ``twists and lengths rounded one at a time``, only when step 2 is infeasible: from
      the continuous design, snap the entry nearest its grid and re-optimize every free
      entry and the joint values, until all are on the grid (:func:`_round_all`).
@@ -116,8 +117,10 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     if attempt("snapped", dh, theta, spec):
         return best[0]
     one_start = spec.model_copy(update={"max_starts": 1})
-    if attempt("pulled to the grid", *pull_to_grid(spec, dh, theta, cat, scene), one_start):
-        return best[0]
+    for sparse_first in (False, True):
+        if attempt("pulled to the grid" + (" (sparse first)" if sparse_first else ""),
+                   *pull_to_grid(spec, dh, theta, cat, scene, sparse_first), one_start):
+            return best[0]
     dh0, th0 = _round_all(one_start, dh, theta, cat, scene,
                           tick=lambda k, m: progress and progress(len(attempts) / (grid_trials + 2),
                                                                   f"as-built rounding {k}/{m}"))

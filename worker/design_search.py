@@ -36,6 +36,8 @@ CHECKS = ("reach", "clearance", "torque", "motion")
 MAX_DESIGNS = 8  # continuous designs checked for buildability per DoF
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
 GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step 4)
+GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF before the multi-start
+GRID_SECONDS = 15.0  # [s] at most this long on them per DoF
 
 
 def scaled(f: Progress, lo: float, hi: float) -> Progress:
@@ -218,6 +220,8 @@ class DofOutcome:
 
 def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: Progress) -> DofOutcome:
     """Search DoF n for a design that does the job (module doc)."""
+    from worker.grid_pull import grid_starts
+    from worker.objective import pack
     from worker.synthesis import SynthesisResult, solve_inner
 
     t0 = time.monotonic()
@@ -230,8 +234,8 @@ def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: 
         frac[0] = f
         progress(f, msg)
 
-    def on_feasible(x: np.ndarray, ev: dict) -> Optional[bool]:
-        syn = SynthesisResult("succeeded", f"a continuous design at dof {n}", n, x, ev).to_dict()
+    def on_feasible(x: np.ndarray, ev: dict, what: str = "a continuous design") -> Optional[bool]:
+        syn = SynthesisResult("succeeded", f"{what} at dof {n}", n, x, ev).to_dict()
         key = np.round(map_dh(dh_from_rows(syn["dh"]), cat, spec.bounds).dh, 9).tobytes()
         if key in seen:
             return False
@@ -245,13 +249,26 @@ def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: 
             return True
         return None if len(out.candidates) >= MAX_DESIGNS or time.monotonic() > deadline else False
 
-    att = solve_inner(spec, n, scene, deadline, synth_progress, on_feasible=on_feasible)
-    out.starts, out.seconds = att.starts, time.monotonic() - t0
-    out.objective = att.evaluation["objective"] if att.evaluation else None
+    # first the cheap grid designs (pose-only starts pulled to the grid), then the
+    # continuous multi-start, whose designs the as-built step pulls and rounds
+    pre_deadline = min(deadline, t0 + GRID_SECONDS)
+    for table, theta, ev in grid_starts(spec, n, scene, cat, pre_deadline, GRID_STARTS):
+        progress(0.0, f"dof {n}: a design on the grid from a pose-only start")
+        if on_feasible(pack(table, theta), ev, "a design pulled to the grid") is not False:
+            break
+    if out.feasible:
+        out.seconds = time.monotonic() - t0
+        return out
+    att = None
+    if len(out.candidates) < MAX_DESIGNS:
+        att = solve_inner(spec, n, scene, deadline, synth_progress, on_feasible=on_feasible)
+        out.starts = att.starts
+        out.objective = att.evaluation["objective"] if att.evaluation else None
+    out.seconds = time.monotonic() - t0
     if not out.feasible:
         if out.candidates:
             best = max(out.candidates, key=lambda c: c.score)
-            out.reason = (f"{len(out.candidates)} continuous design(s) checked as built, none does the job; "
+            out.reason = (f"{len(out.candidates)} design(s) checked as built, none does the job; "
                           f"best: {best.failed()}")
         else:
             out.reason = f"reach: {att.reason}"

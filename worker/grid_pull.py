@@ -28,7 +28,7 @@ from service.spec import TaskSpec
 from worker.collision import Scene
 from worker.module_mapping import map_dh
 from worker.objective import make_problem, pack, unpack
-from worker.synthesis import _Solver
+from worker.synthesis import _Solver, refine_design
 
 SPARSITY_WEIGHTS = (0.3, 1.0, 3.0, 0.0)  # the last stage (0) polishes the pose alone
 GRID_WEIGHTS = (0.3, 1.0, 3.0, 10.0, 30.0)
@@ -50,9 +50,12 @@ def _units(snapped: np.ndarray, cat: Catalog) -> np.ndarray:
 
 
 def pull_to_grid(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
-                 scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Move the design (dh (n, 3) [m, rad, m], theta (N, n) [rad]) toward a sparse design
-    on the catalog grid while keeping its pose residuals small (module doc).
+                 scene: Scene, sparse_first: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Move the design (dh (n, 3) [m, rad, m], theta (N, n) [rad]) toward the catalog
+    grid (after a sparsity stage when ``sparse_first``) while keeping its pose residuals
+    small (module doc).  The sparsity stage finds arms with zero lengths that the design
+    is far from; it loses designs already near the grid with few zero lengths, so
+    callers try both.
 
     Returns (dh (n, 3), theta (N, n)), continuous, near the grid; the caller snaps them.
     """
@@ -80,7 +83,8 @@ def pull_to_grid(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog
         return w * (x[:3 * n] - snapped.T.ravel()) / unit, G
 
     z = x0[free]
-    for penalty, weights in ((sparse, SPARSITY_WEIGHTS), (grid, GRID_WEIGHTS)):
+    stages = ((sparse, SPARSITY_WEIGHTS),) if sparse_first else ()
+    for penalty, weights in stages + ((grid, GRID_WEIGHTS),):
         for w in weights:
             def fun(zz: np.ndarray, w: float = w, penalty=penalty) -> tuple[np.ndarray, np.ndarray]:
                 x = solver.full(zz)
@@ -93,3 +97,38 @@ def pull_to_grid(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog
                                 max_nfev=NFEV, xtol=1e-10, ftol=1e-10)
             z = solver.wrap(sol.x)
     return unpack(solver.full(z), n, N)
+
+
+def grid_starts(spec: TaskSpec, n: int, scene: Scene, cat: Catalog, deadline: float, starts: int):
+    """Buildable designs found cheaply: from each of ``starts`` seeded random starts, one
+    Gauss-Newton solve of the pose (no clearance phases), then, where the pose is within
+    tolerance, both pulls to the grid, each snapped to the catalog and its joint values
+    re-solved (with the clearance phases) and checked exactly.
+
+    Yields ``(dh (n, 3), theta (N, n), evaluation)`` of every snapped design that meets
+    the task with its link boxes (:func:`worker.synthesis.evaluate_design` feasible),
+    until ``deadline`` (time.monotonic()) or the starts run out.  A continuous design
+    costs the multi-start its clearance phases (SLSQP) before it can be pulled; here a
+    pose-only solve is enough to start from, so many more designs are pulled per second.
+    """
+    import time
+
+    prob = make_problem(spec, n, scene)
+    free = prob.lo < prob.hi
+    solver = _Solver(prob, free, np.where(free, 0.0, prob.lo))
+    rng = np.random.default_rng([spec.seed, n, 1])
+    one = spec.model_copy(update={"max_starts": 1})
+    for _ in range(starts):
+        if time.monotonic() > deadline:
+            return
+        z = solver.phase_a(rng.uniform(prob.lo[free], prob.hi[free]), hinge=False)
+        if not solver.pose_ok(z):
+            continue
+        dh, theta = unpack(solver.full(z), n, prob.N)
+        for sparse_first in (False, True):
+            table, th = pull_to_grid(spec, dh, theta, cat, scene, sparse_first)
+            m = map_dh(table, cat, spec.bounds)
+            ev = refine_design(one, m.dh, th, np.ones(m.dh.shape, bool), scene)  # joint values only
+            if ev["feasible"]:
+                yield m.dh, np.asarray(ev["joint_values"], dtype=float), ev
+                break
