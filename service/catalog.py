@@ -37,9 +37,15 @@ from typing import Any, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from service.spec import format_validation_error
+from service.spec import MAX_DOF, format_validation_error
 
 VARIANTS = ("H", "L")
+#: catalog size limits (checked at the door): the search enumerates sums of up to
+#: ``max_in_series`` offered lengths, so the count of lengths multiplies the work
+MAX_CATALOG_LENGTHS = 32
+MAX_LINK_LENGTH_M = 10.0
+MAX_HOLES = 360  # port, mounting and output holes per part
+MAX_CATALOG_VALUE = 1e6  # any other catalog number (kg, m, m/s^2, ...)
 
 
 class _Model(BaseModel):
@@ -49,7 +55,7 @@ class _Model(BaseModel):
 class Value(_Model):
     """A catalog number, flagged when it is an assumption rather than a paper value."""
 
-    value: float = Field(ge=0)
+    value: float = Field(ge=0, le=MAX_CATALOG_VALUE)
     assumed: bool = False
     note: Optional[str] = None
 
@@ -62,7 +68,7 @@ class Value(_Model):
 class Lengths(_Model):
     """Offered link lengths [m], sorted, all > 0."""
 
-    value: list[float] = Field(min_length=1)
+    value: list[float] = Field(min_length=1, max_length=MAX_CATALOG_LENGTHS)
     assumed: bool = False
     note: Optional[str] = None
 
@@ -74,19 +80,19 @@ class Lengths(_Model):
     @field_validator("value")
     @classmethod
     def _check(cls, v: list[float]) -> list[float]:
-        if any(x <= 0 for x in v) or any(b <= a for a, b in zip(v, v[1:])):
-            raise ValueError(f"lengths must be positive, sorted and unique, got {v}")
+        if any(x < 1e-4 or x > MAX_LINK_LENGTH_M for x in v) or any(b <= a for a, b in zip(v, v[1:])):
+            raise ValueError(f"lengths must be in [0.0001, {MAX_LINK_LENGTH_M:g}] m, sorted and unique, got {v}")
         return v
 
 
 class Actuator(_Model):
     model: str
     source: Optional[str] = None
-    mass_kg: float = Field(gt=0)
-    no_load_speed_rpm: float = Field(gt=0)
-    nominal_torque_nm: float = Field(gt=0)
-    max_torque_nm: float = Field(gt=0)
-    epsilon: int = Field(ge=0, description="modules of its kind a module can carry: epsilon + 1 in series")
+    mass_kg: float = Field(gt=0, le=MAX_CATALOG_VALUE)
+    no_load_speed_rpm: float = Field(gt=0, le=MAX_CATALOG_VALUE)
+    nominal_torque_nm: float = Field(gt=0, le=MAX_CATALOG_VALUE)
+    max_torque_nm: float = Field(gt=0, le=MAX_CATALOG_VALUE)
+    epsilon: int = Field(ge=0, le=MAX_DOF, description="modules of its kind a module can carry: epsilon + 1 in series")
     diameter_m: Value
     length_m: Value
 
@@ -94,8 +100,8 @@ class Actuator(_Model):
 class Casings(_Model):
     input_mass_kg: Value
     output_mass_kg: Value
-    mounting_holes: int = Field(default=8, ge=1)
-    output_holes: int = Field(default=12, ge=1)
+    mounting_holes: int = Field(default=8, ge=1, le=MAX_HOLES)
+    output_holes: int = Field(default=12, ge=1, le=MAX_HOLES)
 
 
 class TwistUnit(_Model):
@@ -103,8 +109,8 @@ class TwistUnit(_Model):
     slot_step_deg: float = Field(gt=0, le=90)
     slot_limit_deg: float = Field(ge=45, le=180, description="the Ip1/Ip2 rule pivots at most 45 deg")
     ports: list[Literal["Ip1", "Ip2"]] = Field(default_factory=lambda: ["Ip1", "Ip2"])
-    port_holes: int = Field(ge=1)
-    port_step_deg: float = Field(gt=0)
+    port_holes: int = Field(ge=1, le=MAX_HOLES)
+    port_step_deg: float = Field(gt=0, le=360)
     mass_kg: dict[Literal["H", "L"], Value]
 
     @model_validator(mode="after")

@@ -24,22 +24,34 @@ MAX_MESH_VERTICES = 50_000
 MAX_MESH_FACES = 100_000
 MAX_DOF = 12
 MAX_TSL_OBSTACLE_PAIRS = 2000  # len(task_locations) * len(obstacles): bounds the constraint count
+#: physical ranges, checked at the door so the engine never sees an absurd finite number
+MAX_COORD_M = 1000.0  # |coordinate|, size, DH length bound [m]
+MAX_ANGLE_RAD = 4 * math.pi  # |angle| (rpy, DH angle bounds) [rad]
+MIN_TOLERANCE = 1e-6  # smallest position [m] / orientation [rad] tolerance, and smallest size [m]
+MAX_NAME_LENGTH = 200  # obstacle and spec names [characters]
 
 PI = math.pi
 
 
-def _finite(values: list[float], what: str) -> list[float]:
+def _finite(values: list[float], what: str, limit: float = MAX_COORD_M) -> list[float]:
+    """``values`` unchanged if each is finite with ``|v| <= limit``, else ValueError."""
     for v in values:
         if not math.isfinite(v):
             raise ValueError(f"{what} must be finite, got {v}")
+        if abs(v) > limit:
+            raise ValueError(f"{what} must be within +-{limit:g}, got {v:g}")
     return values
+
+
+def _angles(values: Optional[list[float]]) -> Optional[list[float]]:
+    return None if values is None else _finite(values, "angle [rad]", MAX_ANGLE_RAD)
 
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)  # "0.3" or true is not a number
 
 
 class Pose(_Model):
@@ -48,10 +60,15 @@ class Pose(_Model):
     position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
-    @field_validator("position", "rpy")
+    @field_validator("position")
     @classmethod
     def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "value")
+        return _finite(v, "coordinate [m]")
+
+    @field_validator("rpy")
+    @classmethod
+    def _check_rpy(cls, v: list[float]) -> list[float]:
+        return _angles(v)
 
 
 class TaskLocation(_Model):
@@ -59,13 +76,18 @@ class TaskLocation(_Model):
 
     position: Vec3
     orientation_rpy: Optional[Vec3] = None
-    position_tolerance: Optional[float] = Field(default=None, gt=0)
-    orientation_tolerance: Optional[float] = Field(default=None, gt=0)
+    position_tolerance: Optional[float] = Field(default=None, ge=MIN_TOLERANCE, le=MAX_COORD_M)
+    orientation_tolerance: Optional[float] = Field(default=None, ge=MIN_TOLERANCE, le=PI)
 
-    @field_validator("position", "orientation_rpy")
+    @field_validator("position")
     @classmethod
-    def _check_finite(cls, v: Optional[list[float]]) -> Optional[list[float]]:
-        return None if v is None else _finite(v, "value")
+    def _check_finite(cls, v: list[float]) -> list[float]:
+        return _finite(v, "coordinate [m]")
+
+    @field_validator("orientation_rpy")
+    @classmethod
+    def _check_rpy(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        return _angles(v)
 
     @field_validator("position_tolerance", "orientation_tolerance")
     @classmethod
@@ -77,7 +99,7 @@ class TaskLocation(_Model):
 
 class BoxObstacle(_Model):
     type: Literal["box"]
-    name: Optional[str] = None
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
     size: Vec3
     position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -85,20 +107,25 @@ class BoxObstacle(_Model):
     @field_validator("size")
     @classmethod
     def _check_size(cls, v: list[float]) -> list[float]:
-        _finite(v, "size")
-        if any(s <= 0 for s in v):
-            raise ValueError(f"box sizes must be positive, got {v}")
+        _finite(v, "size [m]", 2 * MAX_COORD_M)
+        if any(s < MIN_TOLERANCE for s in v):
+            raise ValueError(f"box sizes must be at least {MIN_TOLERANCE:g} m, got {v}")
         return v
 
-    @field_validator("position", "rpy")
+    @field_validator("position")
     @classmethod
     def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "value")
+        return _finite(v, "coordinate [m]")
+
+    @field_validator("rpy")
+    @classmethod
+    def _check_rpy(cls, v: list[float]) -> list[float]:
+        return _angles(v)
 
 
 class MeshObstacle(_Model):
     type: Literal["mesh"]
-    name: Optional[str] = None
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
     vertices: list[Vec3] = Field(min_length=3, max_length=MAX_MESH_VERTICES)
     faces: list[Annotated[list[int], Field(min_length=3, max_length=3)]] = Field(
         min_length=1, max_length=MAX_MESH_FACES
@@ -112,12 +139,19 @@ class MeshObstacle(_Model):
         for i, p in enumerate(v):
             if not all(math.isfinite(c) for c in p):
                 raise ValueError(f"vertex {i} is not finite: {p}")
+            if not all(abs(c) <= MAX_COORD_M for c in p):
+                raise ValueError(f"vertex {i} has a coordinate beyond +-{MAX_COORD_M:g} m: {p}")
         return v
 
-    @field_validator("position", "rpy")
+    @field_validator("position")
     @classmethod
     def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "value")
+        return _finite(v, "coordinate [m]")
+
+    @field_validator("rpy")
+    @classmethod
+    def _check_rpy(cls, v: list[float]) -> list[float]:
+        return _angles(v)
 
     @model_validator(mode="after")
     def _check_faces(self) -> "MeshObstacle":
@@ -134,8 +168,8 @@ class MeshObstacle(_Model):
 Obstacle = Annotated[Union[BoxObstacle, MeshObstacle], Field(discriminator="type")]
 
 
-def _check_range(v: list[float]) -> list[float]:
-    _finite(v, "bound")
+def _check_range(v: list[float], limit: float = MAX_COORD_M) -> list[float]:
+    _finite(v, "bound", limit)
     if v[0] > v[1]:
         raise ValueError(f"lo > hi: [{v[0]}, {v[1]}]")
     return v
@@ -152,10 +186,15 @@ class Bounds(_Model):
     d: Interval = Field(default_factory=lambda: [0.0, 0.5])
     theta: Interval = Field(default_factory=lambda: [-PI, PI])
 
-    @field_validator("a", "alpha", "d", "theta")
+    @field_validator("a", "d")
     @classmethod
     def _check(cls, v: list[float]) -> list[float]:
         return _check_range(v)
+
+    @field_validator("alpha", "theta")
+    @classmethod
+    def _check_angles(cls, v: list[float]) -> list[float]:
+        return _check_range(v, MAX_ANGLE_RAD)
 
 
 PLANNERS = ("RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1", "RRT", "PRMstar", "BKPIECE1")
@@ -172,21 +211,21 @@ class PlanningOptions(_Model):
 class TaskSpec(_Model):
     """A design request.  See the README for every field."""
 
-    name: Optional[str] = Field(default=None, max_length=200)
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
     description: Optional[str] = Field(default=None, max_length=5000)
     base_pose: Pose = Field(default_factory=Pose)
     task_locations: list[TaskLocation] = Field(min_length=1, max_length=MAX_TASK_LOCATIONS)
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     dof_candidates: list[int] = Field(default_factory=lambda: [2, 3, 4, 5, 6, 7, 8], min_length=1)
     bounds: Bounds = Field(default_factory=Bounds)
-    link_width: float = Field(default=0.04, gt=0, le=1.0)
+    link_width: float = Field(default=0.04, ge=MIN_TOLERANCE, le=1.0)
     safety_margin: float = Field(default=0.005, ge=0, le=1.0)
-    position_tolerance: float = Field(default=0.01, gt=0)
-    orientation_tolerance: float = Field(default=0.0175, gt=0)
+    position_tolerance: float = Field(default=0.01, ge=MIN_TOLERANCE, le=MAX_COORD_M)
+    orientation_tolerance: float = Field(default=0.0175, ge=MIN_TOLERANCE, le=PI)
     payload_kg: float = Field(default=0.0, ge=0, le=1000.0)
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
     max_starts: int = Field(default=64, ge=1, le=1000, description="multi-starts per DoF candidate")
-    time_limit_s: float = Field(default=600.0, gt=0, le=86400.0, description="wall-time budget of the synthesis")
+    time_limit_s: float = Field(default=600.0, ge=0.01, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
     planning: PlanningOptions = Field(default_factory=PlanningOptions)
     selection: Literal["mass", "energy"] = Field(
