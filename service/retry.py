@@ -27,6 +27,30 @@ class HandedBack(Exception):
     """The worker is shutting down and returns the job unfinished."""
 
 
+class AttemptCrashed(Exception):
+    """The attempt's engine process died without an answer (a signal, or an exit code).
+
+    ``how``: ``"SIGSEGV"`` or ``"exit code 3"``: the same ``how`` twice in a row on one job is
+    a deterministic crash of the engine on that spec."""
+
+    def __init__(self, how: str):
+        super().__init__(f"the engine crashed ({how})")
+        self.how = how
+
+
+class AttemptOutOfMemory(Exception):
+    """The attempt's engine process needed more than its memory limit (deterministic)."""
+
+
+class AttemptRaised(Exception):
+    """An exception raised in the attempt's engine process, by its class name;
+    ``transient``: it is one of :data:`TRANSIENT` (the machine's or the database's)."""
+
+    def __init__(self, name: str, message: str, transient: bool):
+        super().__init__(f"{name}: {message}")
+        self.name, self.transient = name, transient
+
+
 class Action(str, enum.Enum):
     requeue = "requeue"
     fail = "fail"
@@ -34,11 +58,13 @@ class Action(str, enum.Enum):
 
 @dataclass(frozen=True)
 class Decision:
-    """``delay_s``: how long a requeued job waits before it can be claimed again [s]."""
+    """``delay_s``: how long a requeued job waits before it can be claimed again [s];
+    ``refund``: the attempt does not count (a hand-back on shutdown)."""
 
     action: Action
     reason: str
     delay_s: float = 0.0
+    refund: bool = False
 
 
 def decide(exc: BaseException, job: Job) -> Decision:
@@ -48,13 +74,25 @@ def decide(exc: BaseException, job: Job) -> Decision:
     - a lost worker (``LeaseExpired``) or a transient failure of the machine or the
       database (``TRANSIENT``): requeue (the latter with exponential backoff) until
       ``job.attempts`` reaches ``job.max_attempts``, then fail;
+    - an engine crash is retried like a transient failure, unless the previous attempt
+      crashed the same way (then it fails: deterministic); running out of the attempt's
+      memory limit fails at once (the same spec needs the same memory);
     - any other exception comes from the design stages, which are deterministic for a
       spec and seed: it would fail again, so fail now with the error.
     """
-    if isinstance(exc, HandedBack):
-        return Decision(Action.requeue, f"handed back on attempt {job.attempts}: {exc}")
-    if not isinstance(exc, (LeaseExpired,) + TRANSIENT):
-        return Decision(Action.fail, f"design failed: {type(exc).__name__}: {exc}")
+    if isinstance(exc, HandedBack):  # the store does not count this attempt
+        return Decision(Action.requeue, f"handed back on shutdown: {exc}", refund=True)
+    if isinstance(exc, AttemptOutOfMemory):
+        return Decision(Action.fail, f"design failed: {exc}")
+    if isinstance(exc, AttemptCrashed) and exc.args[0] in (job.error or ""):
+        return Decision(Action.fail, f"design failed: {exc} on attempt {job.attempts}, as on the attempt "
+                                     "before: a deterministic crash of the engine on this spec, not retried")
+    transient = isinstance(exc, (LeaseExpired, AttemptCrashed) + TRANSIENT) or \
+        (isinstance(exc, AttemptRaised) and exc.transient)
+    if not transient:  # the exception text is internal: it stays in the worker's log
+        name = exc.name if isinstance(exc, AttemptRaised) else type(exc).__name__
+        return Decision(Action.fail, f"design failed: {name} (an internal error of the engine; "
+                                     "the worker log has the details)")
     if isinstance(exc, LeaseExpired):
         what, delay = f"lease expired (worker lost): {exc}", 0.0
     else:

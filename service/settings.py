@@ -24,6 +24,8 @@ class Settings(BaseSettings):
     heartbeat_s: float = Field(default=2.0, gt=0, description="lease renewal and cancel check period")
     poll_s: float = Field(default=0.5, gt=0, description="idle worker's queue polling period")
     grace_s: float = Field(default=20.0, ge=0, description="SIGTERM: time a running job may finish")
+    attempt_memory_mb: int = Field(default=4096, ge=0, description="address-space limit of one attempt's "
+                                   "engine process [MiB]; 0: no limit")
     worker_nice: int = Field(default=10, ge=0, le=19, description="added to the workers' niceness")
 
     @model_validator(mode="after")

@@ -406,6 +406,17 @@ class Store:
             self._event(c, job.id, job.attempts, "claimed", worker_id, None, now)
         return job
 
+    def reap_expired(self) -> int:
+        """Re-queue (or fail) the running jobs whose lease expired; how many.  ``serve``
+        calls it, so a lost worker's job is noticed even while no worker is alive."""
+        with self.engine.connect() as c:
+            now = self._now(c)
+            if c.execute(select(jobs.c.id).where(jobs.c.status == JobStatus.running.value,
+                                                 jobs.c.lease_expires_at < now).limit(1)).first() is None:
+                return 0  # the common case reads only: no write lock taken
+        with self._write.begin() as c:
+            return self._reap(c, self._now(c))
+
     def _work_due(self) -> bool:
         with self.engine.connect() as c:
             now = self._now(c)
@@ -422,7 +433,7 @@ class Store:
             return float(c.execute(text("SELECT EXTRACT(EPOCH FROM clock_timestamp())")).scalar())
         return host_clock()
 
-    def _reap(self, c: Connection, now: float) -> None:
+    def _reap(self, c: Connection, now: float) -> int:
         expired = c.execute(
             select(jobs).where(jobs.c.status == JobStatus.running.value, jobs.c.lease_expires_at < now)
             .with_for_update(skip_locked=True)).mappings().all()
@@ -435,6 +446,7 @@ class Store:
             lost = LeaseExpired(f"worker {job.worker_id} last renewed its lease at "
                                 f"{job.lease_expires_at:.3f}, now {now:.3f}")
             self._apply(c, job, decide(lost, job), now)
+        return len(expired)
 
     def heartbeat(self, job: Job, stage: Optional[str], progress: float, lease_s: float,
                   message: Optional[str] = None, eta_s: Optional[float] = None) -> Beat:
@@ -497,9 +509,10 @@ class Store:
         if d.action is Action.fail:
             return self._fenced(c, job, now, "failed", status=JobStatus.failed.value, error=d.reason,
                                 finished_at=now, lease_expires_at=None)
+        refund = {"attempts": jobs.c.attempts - 1} if d.refund else {}  # a hand-back spends no attempt
         return self._fenced(c, job, now, "requeued", status=JobStatus.queued.value, error=d.reason,
                             not_before=now + d.delay_s, lease_token=None, lease_expires_at=None,
-                            worker_id=None, stage=None, progress=0.0, message=None, eta_s=None)
+                            worker_id=None, stage=None, progress=0.0, message=None, eta_s=None, **refund)
 
     def _fenced(self, c: Connection, job: Job, now: float, kind: str, **values: Any) -> bool:
         """Update the job only if ``job``'s lease still holds; log the event or the rejection."""

@@ -120,10 +120,11 @@ def test_sigterm_past_grace_hands_new_kinds_back_and_a_worker_retries_them(clust
     running = each_once_running(c, [mapping, plan], lambda j: by_pid[worker_pid(j, store)].send_signal(signal.SIGTERM))
     assert [w.wait(timeout=30) for w in workers] == [0, 0]
     back = [c.job(j["id"]) for j in running]
-    assert all(b["status"] == "queued" and b["attempts"] == 1 and "handed back" in b["error"] for b in back), back
+    assert all(b["status"] == "queued" and b["attempts"] == 0 and "handed back on shutdown" in b["error"]
+               for b in back), back  # a hand-back spends no attempt (issue 11 item 5)
     c.start_worker(), c.start_worker()
     done = [c.wait_status(j["id"], DONE, 240) for j in running]
-    assert [(d["status"], d["attempts"], d["error"]) for d in done] == [("succeeded", 2, None)] * 2, (done, c.logs())
+    assert [(d["status"], d["attempts"], d["error"]) for d in done] == [("succeeded", 1, None)] * 2, (done, c.logs())
     try:
         assert all(kinds(store, d["id"])["requeued"] == 1 for d in done)
     finally:

@@ -158,10 +158,11 @@ def test_sigterm_past_grace_hands_the_job_back(cluster_factory, tmp_path: Path) 
     worker.send_signal(signal.SIGTERM)
     assert worker.wait(timeout=15) == 0
     back = c.job(job["id"])
-    assert back["status"] == "queued" and back["attempts"] == 1 and "handed back" in back["error"]
+    # a hand-back spends no attempt (issue 11 item 5)
+    assert back["status"] == "queued" and back["attempts"] == 0 and "handed back on shutdown" in back["error"]
     c.start_worker()
     again = running_with_progress(c, job["id"])
-    assert again["attempts"] == 2
+    assert again["attempts"] == 1
     c.http.post(f"/jobs/{job['id']}/cancel")
     assert c.wait_status(job["id"], DONE, 10)["status"] == "cancelled"
 
@@ -201,4 +202,4 @@ def test_restarting_the_embedded_serve_hands_jobs_back_and_loses_nothing(cluster
     finally:
         store.close()
     assert ev[0]["requeued"] == 1 and all(e["finished"] == 1 for e in ev), ev
-    assert c.job(accepted[0]["job_id"])["attempts"] == 2
+    assert c.job(accepted[0]["job_id"])["attempts"] == 1  # the hand-back spent no attempt

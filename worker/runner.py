@@ -10,11 +10,11 @@ when
   the attempt is abandoned; any write it tried would be rejected by the lease token;
 - SIGTERM arrived and the grace period ran out -> the job is handed back (re-queued).
 
-A stage may go seconds between progress reports (one multi-start of a large arm), so
-the heartbeat thread does not wait for the next report: once the job must stop, it
-interrupts the pipeline with SIGUSR1, whose handler raises :class:`Interrupted` (a
-``BaseException``, so a stage's ``except Exception`` cannot swallow it) in the main
-thread at its next bytecode, i.e. as soon as the current C call returns.
+Each attempt's engine work runs in a child process under a memory limit
+(:mod:`worker.attempt`): a segfault, a runaway footprint or any exception of the engine
+ends that attempt, never the worker.  A stage may go seconds between progress reports
+(one multi-start of a large arm), so the worker does not wait for the next report: once
+the job must stop, it kills the child at once.
 
 On SIGTERM the worker claims nothing more; a job that finishes within ``grace_s`` is
 stored normally.  The worker lowers its own CPU priority (``os.nice``) so the API keeps
@@ -32,29 +32,22 @@ from typing import Callable, Optional
 
 from service.jobs import Job
 from service.retry import Action, HandedBack
+from service.store import make_engine
 from service.settings import Settings
 from service.store import Store
+from worker.attempt import AttemptStopped, run_attempt
 from worker.kinds import STAGES, run_kind
 from worker.outcome import summary
 from worker.pipeline import Cancelled, DesignOutput
 
 log = logging.getLogger("modsynth.worker")
 
-INTERRUPT_SIGNAL = signal.SIGUSR1
-
-
-class Interrupted(BaseException):
-    """Raised in the pipeline by the interrupt signal when its job must stop."""
-
-
 class Lease(threading.Thread):
     """Renews one job's lease and reports its progress until :meth:`release`."""
 
-    def __init__(self, store: Store, job: Job, settings: Settings,
-                 must_stop: Callable[[], bool], interrupt: Callable[[], None]):
+    def __init__(self, store: Store, job: Job, settings: Settings):
         super().__init__(name=f"lease-{job.id[:8]}", daemon=True)
         self.store, self.job, self.settings = store, job, settings
-        self.must_stop, self.interrupt = must_stop, interrupt
         self.stage: Optional[str] = None
         self.stages = STAGES[job.kind]  # the job kind's stages, in order
         self.progress = 0.0
@@ -83,8 +76,6 @@ class Lease(threading.Thread):
                 last_ok = time.monotonic()
             elif time.monotonic() - last_ok > self.settings.lease_s:
                 self.lost = True  # the database was out of reach for a whole lease
-            if self.must_stop():
-                self.interrupt()
             if self.lost:
                 return
 
@@ -101,7 +92,8 @@ class Lease(threading.Thread):
 
     def release(self) -> None:
         self._done.set()
-        self.join()
+        if self.ident is not None:  # started
+            self.join()
 
 
 def eta(elapsed_s: float, progress: float) -> Optional[float]:
@@ -109,6 +101,15 @@ def eta(elapsed_s: float, progress: float) -> Optional[float]:
     if progress < 0.01:
         return None
     return round(elapsed_s * (1.0 - progress) / progress, 1)
+
+
+#: the longest wait between two failed claims [s]
+CLAIM_BACKOFF_CAP_S = 30.0
+
+
+def claim_backoff(failures: int, poll_s: float) -> float:
+    """Seconds before the next claim after ``failures`` failed ones in a row (0: ``poll_s``)."""
+    return min(poll_s * 2 ** failures, max(CLAIM_BACKOFF_CAP_S, poll_s))
 
 
 class Worker:
@@ -119,21 +120,11 @@ class Worker:
         self.id = worker_id or f"{socket.gethostname()}:{os.getpid()}"
         self.stop_deadline: Optional[float] = None  # monotonic time; set by SIGTERM
         self._wake = threading.Event()
-        self._interruptible = False  # True only while the main thread runs the pipeline
 
     def install_signals(self) -> None:
-        """SIGTERM/SIGINT stop the worker; the interrupt signal stops the running pipeline."""
+        """SIGTERM/SIGINT stop the worker (a running job has ``grace_s`` to finish)."""
         signal.signal(signal.SIGTERM, self.request_stop)
         signal.signal(signal.SIGINT, self.request_stop)
-        signal.signal(INTERRUPT_SIGNAL, self._on_interrupt)
-
-    def _on_interrupt(self, *_args: object) -> None:
-        if self._interruptible:
-            raise Interrupted("interrupted mid-stage")
-
-    def _interrupt(self) -> None:
-        if self._interruptible and threading.current_thread() is not threading.main_thread():
-            signal.pthread_kill(threading.main_thread().ident, INTERRUPT_SIGNAL)
 
     def request_stop(self, *_args: object) -> None:
         """SIGTERM/SIGINT: claim nothing more; a running job has ``grace_s`` to finish."""
@@ -143,14 +134,18 @@ class Worker:
         self._wake.set()
 
     def run(self) -> None:
+        failures = 0  # claims failed in a row: the wait between them doubles, capped
         while self.stop_deadline is None:
             try:
                 job = self.store.claim(self.id, self.settings.lease_s)
-            except Exception as e:  # database down: wait and retry
-                log.warning("claim failed: %s", e)
+                failures = 0
+            except Exception as e:  # database down: back off and retry
+                failures += 1
+                log.warning("claim failed (%d in a row; next try in %.1f s): %s", failures,
+                            claim_backoff(failures, self.settings.poll_s), e)
                 job = None
             if job is None:
-                self._wake.wait(self.settings.poll_s)
+                self._wake.wait(claim_backoff(failures, self.settings.poll_s))
                 continue
             try:
                 self.run_job(job)
@@ -160,8 +155,7 @@ class Worker:
     def run_job(self, job: Job) -> None:
         log.info("job %s started: design %s, attempt %d, worker %s, kind %s", job.id, job.design_id,
                  job.attempts, self.id, job.kind)
-        lease = Lease(self.store, job, self.settings, lambda: self._must_stop(lease), self._interrupt)
-        lease.start()
+        lease = Lease(self.store, job, self.settings)
         status = "not recorded (error)"
         try:
             status = self._run(job, lease)
@@ -176,11 +170,17 @@ class Worker:
         return lease.lost or lease.cancel_requested or self._grace_over()
 
     def _pipeline(self, job: Job, lease: Lease) -> DesignOutput:
-        self._interruptible = True
-        try:
-            return run_kind(self.store, job, progress=lease.report, should_cancel=lambda: self._must_stop(lease))
-        finally:
-            self._interruptible = False
+        """The job's engine work in a child process; the lease is renewed meanwhile."""
+        url = self.settings.url()
+
+        def engine(progress: Callable[[str, float, str], None]) -> DesignOutput:  # runs in the child
+            self.store.engine.dispose(close=False)  # the parent's connections are not the child's
+            store = Store(make_engine(url))
+            return run_kind(store, job, progress=progress, should_cancel=lambda: False)
+
+        memory = self.settings.attempt_memory_mb or None
+        return run_attempt(engine, lease.report, lambda: self._must_stop(lease), memory,
+                           on_start=lease.start)
 
     def _run(self, job: Job, lease: Lease) -> str:
         """Run the job and record its outcome; returns the outcome for the log line."""
@@ -188,7 +188,7 @@ class Worker:
             out = self._pipeline(job, lease)
             if out.result.get("status") not in ("succeeded", "infeasible"):
                 raise RuntimeError(f"the pipeline returned status {out.result.get('status')!r}")
-        except (Cancelled, Interrupted) as e:
+        except (Cancelled, AttemptStopped) as e:
             return self._stopped(job, lease, str(e))
         except Exception as e:
             log.exception("job %s raised", job.id)
@@ -212,7 +212,7 @@ class Worker:
         if lease.cancel_requested:
             self.store.cancelled(job, f"cancelled by request ({why})")
             return "cancelled"
-        self.store.end_attempt(job, HandedBack(f"worker {self.id} shut down ({why})"))
+        self.store.end_attempt(job, HandedBack(f"worker {self.id} stopped after its grace period"))
         return "handed back (shutdown)"
 
 

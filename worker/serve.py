@@ -2,7 +2,9 @@
 
 ``serve`` is the embedded deployment: the API in this process and ``--workers N``
 worker processes beside it (niced), all on one database (SQLite under
-``MODSYNTH_DATA_DIR`` unless ``MODSYNTH_DATABASE_URL`` is set).
+``MODSYNTH_DATA_DIR`` unless ``MODSYNTH_DATABASE_URL`` is set).  A supervisor thread
+restarts a worker that died (with backoff, logged) and reaps expired leases itself, so a
+job whose worker was lost is re-queued even while no worker is alive.
 """
 from __future__ import annotations
 
@@ -10,9 +12,13 @@ import argparse
 import json
 import os
 import signal
+import logging
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
+from typing import Callable, Optional
 
 from service.settings import Settings
 
@@ -33,13 +39,65 @@ def _die_with_parent() -> None:
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def _spawn_workers(n: int) -> list[subprocess.Popen]:
+def _spawn_worker() -> subprocess.Popen:
     root = str(Path(__file__).resolve().parent.parent)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     preexec = _die_with_parent if sys.platform.startswith("linux") else None
-    return [subprocess.Popen([sys.executable, "-m", "worker.cli", "worker"], env=env,
-                             preexec_fn=preexec) for _ in range(n)]
+    return subprocess.Popen([sys.executable, "-m", "worker.cli", "worker"], env=env, preexec_fn=preexec)
+
+
+#: restart backoff of a worker that keeps dying: 1, 2, 4 ... s, capped; reset once it has
+#: lived ``RESTART_RESET_S``
+RESTART_BASE_S, RESTART_CAP_S, RESTART_RESET_S = 1.0, 60.0, 60.0
+
+
+class Supervisor(threading.Thread):
+    """Keeps ``n`` workers alive and reaps expired leases every ``period_s``."""
+
+    def __init__(self, n: int, reap: Callable[[], int], spawn: Callable[[], subprocess.Popen] = _spawn_worker,
+                 period_s: float = 1.0):
+        super().__init__(name="supervisor", daemon=True)
+        self.spawn, self.reap, self.period_s = spawn, reap, period_s
+        self.procs: list[subprocess.Popen] = [spawn() for _ in range(n)]
+        self.born = [time.monotonic()] * n
+        self.deaths = [0] * n  # deaths in a row of each slot
+        self.due: list[Optional[float]] = [None] * n  # when a dead slot is restarted
+        self.stopping = threading.Event()
+        self.log = logging.getLogger("modsynth.serve")
+
+    def run(self) -> None:
+        while not self.stopping.wait(self.period_s):
+            self.check()
+
+    def check(self) -> None:
+        """One round: restart the workers that died (after their backoff), reap leases."""
+        now = time.monotonic()
+        for i, p in enumerate(self.procs):
+            if p.poll() is None or self.stopping.is_set():  # poll() also reaps a dead child
+                continue
+            if self.due[i] is None:
+                lived = now - self.born[i]
+                self.deaths[i] = 1 if lived > RESTART_RESET_S else self.deaths[i] + 1
+                delay = min(RESTART_BASE_S * 2 ** (self.deaths[i] - 1), RESTART_CAP_S)
+                self.due[i] = now + delay
+                self.log.warning("worker pid %d exited with %s after %.0f s; restarting it in %.0f s",
+                                 p.pid, p.returncode, lived, delay)
+            elif now >= self.due[i]:
+                self.procs[i], self.born[i], self.due[i] = self.spawn(), now, None
+                self.log.warning("worker restarted: pid %d (was pid %d)", self.procs[i].pid, p.pid)
+        try:
+            n = self.reap()
+            if n:
+                self.log.warning("re-queued or failed %d job(s) whose worker's lease expired", n)
+        except Exception as e:  # the database is out of reach: the next round tries again
+            self.log.warning("reaping expired leases failed: %s", e)
+
+    def stop(self, grace_s: float) -> None:
+        self.stopping.set()
+        if self.is_alive():
+            self.join()
+        _stop_workers(self.procs, grace_s)
 
 
 def _exit(_signum: int, _frame: object) -> None:
@@ -69,16 +127,19 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     settings = Settings()
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
-    Store.open(settings.url()).close()  # the schema exists before any worker polls
+    Store.open(settings.url()).close()  # the schema exists before any worker polls (names the data dir)
     # uvicorn shuts down on SIGTERM/SIGINT, then re-raises the signal to the handler it
     # found: make that handler an exit, so the workers below are always stopped
     signal.signal(signal.SIGTERM, _exit)
     signal.signal(signal.SIGINT, _exit)
-    procs = _spawn_workers(args.workers)
+    reaper = Store.open(settings.url())
+    supervisor = Supervisor(args.workers, reaper.reap_expired)
+    supervisor.start()
     try:
         uvicorn.run(create_app(settings, pages=DesignPages()), host=args.host, port=args.port, log_level=args.log_level)
     finally:
-        _stop_workers(procs, settings.grace_s)
+        supervisor.stop(settings.grace_s)
+        reaper.close()
     return 0
 
 
