@@ -21,8 +21,8 @@ RUN pip install . && useradd --system --create-home modsynth && mkdir -p /data &
 USER modsynth
 VOLUME ["/data"]
 EXPOSE 8000
-HEALTHCHECK --interval=10s --timeout=3s --retries=3 \
-    CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=2)"
+HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
+    CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=2)"
 
 ENTRYPOINT ["modsynth"]
 # the embedded default: API + 2 workers on SQLite under /data

@@ -15,16 +15,18 @@ from contextlib import asynccontextmanager
 from typing import Annotated, Any, AsyncIterator, Literal, Optional
 from urllib.parse import urlencode
 
+import anyio
 from fastapi import APIRouter, Body, Depends, FastAPI, Header, Query, Request, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.catalog import default_catalog_dict
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
-                            install_handlers, responses)
+                            Unavailable, install_handlers, responses)
+from service.guards import nul_field, nul_in_url
 from service.jobs import Job, JobStatus
 from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
 from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, JobView, PathsDoc, PlanAccepted,
-                             PlanView, ResultDoc, design_item, design_view, job_view, links, plan_links, plan_view)
+                             PlanView, Readiness, ResultDoc, design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
 from service.spec import TaskSpec
 from service.store import Design, Store, spec_hash
@@ -35,7 +37,8 @@ log = logging.getLogger("modsynth.api")
 
 
 class BodyLimit:
-    """ASGI middleware: 413 for a body over ``limit`` bytes, declared or streamed."""
+    """ASGI middleware: 413 for a body over ``limit`` bytes, declared or streamed; 422 for
+    a NUL character in the URL or the body (no database column takes it)."""
 
     def __init__(self, app: ASGIApp, limit: int):
         self.app, self.limit = app, limit
@@ -43,6 +46,9 @@ class BodyLimit:
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        where = nul_in_url(scope["path"], scope.get("query_string", b""))
+        if where:
+            return await _nul(where).response()(scope, receive, send)
         too_large = BodyTooLarge(f"request body is over the limit of {self.limit} bytes")
         declared = dict(scope["headers"]).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
@@ -58,6 +64,10 @@ class BodyLimit:
             if size > self.limit:
                 return await too_large.response()(scope, receive, send)
         body = b"".join(chunks)
+        if b"\\u0000" in body.lower():  # rare: only then is the body parsed here (off the event loop)
+            field = await anyio.to_thread.run_sync(nul_field, body)
+            if field:
+                return await _nul(field).response()(scope, receive, send)
         sent = False
 
         async def replay() -> Message:
@@ -68,6 +78,11 @@ class BodyLimit:
             return await receive()
 
         await self.app(scope, replay, send)
+
+
+def _nul(field: str) -> InvalidRequest:
+    return InvalidRequest(f"{field}: NUL characters are not allowed", [FieldError(field=field, message="contains a "
+                                                                                  "NUL character")])
 
 
 
@@ -348,10 +363,26 @@ def get_modules() -> dict[str, Any]:
     return default_catalog_dict()
 
 
+@ops.head("/healthz", include_in_schema=False)
 @ops.get("/healthz", response_model=Health, tags=["ops"])
 def healthz() -> Health:
     """Liveness: answers while the API process serves (touches no database)."""
     return Health(status="ok")
+
+
+@ops.head("/readyz", include_in_schema=False)
+@ops.get("/readyz", response_model=Readiness, tags=["ops"], responses=responses(Unavailable))
+def readyz(store: StoreDep, settings: SettingsDep) -> Readiness:
+    """Readiness: the database can be read and written and is the file opened at start, a
+    worker heartbeat is fresh (within ``lease_s``), and the disk has headroom; else 503
+    naming each failed check in ``fields``."""
+    checks = store.readiness(settings.lease_s, settings.min_free_mb * 2**20)
+    if not settings.readyz_workers:
+        checks["workers"] = None
+    failed = [FieldError(field=k, message=v) for k, v in checks.items() if v]
+    if failed:
+        raise Unavailable("not ready: " + "; ".join(f"{f.field}: {f.message}" for f in failed), failed)
+    return Readiness(status="ready", checks={k: "ok" for k in checks})
 
 
 # ---- plans and mappings: jobs on a stored design -------------------------------------

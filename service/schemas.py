@@ -133,6 +133,13 @@ class Health(BaseModel):
     status: Literal["ok"]
 
 
+class Readiness(BaseModel):
+    """Every check of ``GET /readyz`` passed (each maps to ``"ok"``)."""
+
+    status: Literal["ready"]
+    checks: dict[str, str] = Field(description="database, database_file, workers, disk -> ok")
+
+
 # ---- the documents a design produces (result.json, bom.json, paths.json) -----------
 # Typed for the OpenAPI contract; each allows further fields, so that a stage may add one.
 

@@ -26,6 +26,8 @@ class Settings(BaseSettings):
     grace_s: float = Field(default=20.0, ge=0, description="SIGTERM: time a running job may finish")
     attempt_memory_mb: int = Field(default=4096, ge=0, description="address-space limit of one attempt's "
                                    "engine process [MiB]; 0: no limit")
+    min_free_mb: int = Field(default=100, ge=0, description="/readyz: free disk beside the SQLite file [MiB]")
+    readyz_workers: bool = Field(default=True, description="/readyz: require a fresh worker heartbeat")
     worker_nice: int = Field(default=10, ge=0, le=19, description="added to the workers' niceness")
 
     @model_validator(mode="after")

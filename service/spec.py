@@ -29,6 +29,18 @@ MAX_COORD_M = 1000.0  # |coordinate|, size, DH length bound [m]
 MAX_ANGLE_RAD = 4 * math.pi  # |angle| (rpy, DH angle bounds) [rad]
 MIN_TOLERANCE = 1e-6  # smallest position [m] / orientation [rad] tolerance, and smallest size [m]
 MAX_NAME_LENGTH = 200  # obstacle and spec names [characters]
+MAX_NESTING = 16  # depth of a custom catalog's objects and lists
+
+
+def _depth(node: object) -> int:
+    """How deeply ``node``'s dicts and lists nest (iterative: any depth is measured safely)."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        n, d = stack.pop()
+        if isinstance(n, (dict, list)):
+            deepest = max(deepest, d)
+            stack.extend((v, d + 1) for v in (n.values() if isinstance(n, dict) else n))
+    return deepest
 
 PI = math.pi
 
@@ -244,6 +256,8 @@ class TaskSpec(_Model):
     @field_validator("catalog")
     @classmethod
     def _check_catalog(cls, v: Optional[dict]) -> Optional[dict]:
+        if v and _depth(v) > MAX_NESTING:
+            raise ValueError(f"nested deeper than {MAX_NESTING} levels")
         if v:
             from service.catalog import load_catalog  # late: catalog.py imports this module
 

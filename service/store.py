@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sqlite3
 import time
 import uuid
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Iterator, Optional
 
 from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
                         Integer, MetaData, String, Table, Text, bindparam, case, create_engine, event,
@@ -30,6 +32,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.schema import CreateColumn
 
 from service.jobs import Job, JobStatus
+from service.presence import DatabaseUnavailable, Presence, presence_metadata
 from service.retry import Action, Decision, LeaseExpired, decide
 
 metadata = MetaData()
@@ -223,13 +226,37 @@ def host_clock() -> float:
     return time.time()
 
 
-class Store:
+class Store(Presence):
     """Designs, jobs and artifacts over one engine.  Create with :meth:`open`."""
 
     def __init__(self, engine: Engine):
         self.engine = engine
         self._write = engine.execution_options(immediate=True)  # one short write transaction
         self._snapshot = engine.execution_options(snapshot=True)  # reads of several statements
+        db = make_url(str(engine.url)).database if engine.dialect.name == "sqlite" else None
+        self.db_file: Optional[Path] = Path(db).resolve() if db and db != ":memory:" else None
+        self._identity: Optional[tuple[int, int]] = None  # (st_dev, st_ino) of db_file once open
+
+    def _file_identity(self) -> Optional[tuple[int, int]]:
+        try:
+            st = os.stat(self.db_file) if self.db_file else None
+        except FileNotFoundError:
+            return None
+        return (st.st_dev, st.st_ino) if st else None
+
+    def check_file(self) -> None:
+        """DatabaseUnavailable if the SQLite file is gone or is not the one opened (an open
+        connection would go on writing into the deleted file: acknowledged work, lost)."""
+        if self._identity is not None and self._file_identity() != self._identity:
+            raise DatabaseUnavailable(f"the database file {self.db_file} was deleted or replaced "
+                                      "since the service started; restart it")
+
+    @contextmanager
+    def _writing(self) -> Iterator[Connection]:
+        """One short write transaction, on the database file this store opened."""
+        self.check_file()
+        with self._write.begin() as c:
+            yield c
 
     @classmethod
     def open(cls, url: str) -> "Store":
@@ -239,7 +266,9 @@ class Store:
             if c.dialect.name == "postgresql":  # API and workers may start at once
                 c.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": SCHEMA_LOCK_KEY})
             metadata.create_all(c, checkfirst=True)
+            presence_metadata.create_all(c, checkfirst=True)
             _add_missing_columns(c)
+        store._identity = store._file_identity()
         return store
 
     def close(self) -> None:
@@ -262,7 +291,7 @@ class Store:
                 return existing, False
         design_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
         try:
-            with self._write.begin() as c:
+            with self._writing() as c:
                 now = self._now(c)
                 c.execute(insert(designs).values(
                     id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec),
@@ -287,7 +316,7 @@ class Store:
     def create_plan(self, design_id: str, request: dict, max_attempts: int) -> Plan:
         """Store a re-plan request for ``design_id``'s arm and queue its ``planning`` job."""
         plan_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             c.execute(insert(plans).values(id=plan_id, design_id=design_id, job_id=job_id, request=request,
                                            created_at=now))
@@ -366,7 +395,7 @@ class Store:
 
     def request_cancel(self, job_id: str) -> Optional[Job]:
         """Cancel a queued job now; flag a running one for its worker; leave finished ones."""
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             row = c.execute(select(jobs).where(jobs.c.id == job_id).with_for_update()).mappings().first()
             if row is None:
@@ -388,7 +417,7 @@ class Store:
         """Reap expired leases, then take the oldest claimable queued job with a new lease."""
         if not self._work_due():  # idle polls read only; no write lock taken
             return None
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             self._reap(c, now)
             row = c.execute(
@@ -414,7 +443,7 @@ class Store:
             if c.execute(select(jobs.c.id).where(jobs.c.status == JobStatus.running.value,
                                                  jobs.c.lease_expires_at < now).limit(1)).first() is None:
                 return 0  # the common case reads only: no write lock taken
-        with self._write.begin() as c:
+        with self._writing() as c:
             return self._reap(c, self._now(c))
 
     def _work_due(self) -> bool:
@@ -452,7 +481,7 @@ class Store:
                   message: Optional[str] = None, eta_s: Optional[float] = None) -> Beat:
         """Renew the lease and record stage/progress/message/ETA; ``held=False`` if the lease
         was lost.  The stored progress of an attempt never goes back."""
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             flag = c.execute(
                 update(jobs).where(jobs.c.id == job.id, jobs.c.lease_token == job.lease_token,
@@ -473,7 +502,7 @@ class Store:
         """
         status = JobStatus(result["status"])
         final = {k: v for k, v in (("stage", stage), ("message", message)) if v is not None}
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             if not self._fenced(c, job, now, "finished", status=status.value, finished_at=now,
                                 progress=1.0, eta_s=0.0, lease_expires_at=None, **final,
@@ -491,7 +520,7 @@ class Store:
 
     def cancelled(self, job: Job, detail: str) -> bool:
         """Record that the worker stopped the job on request; False if stale."""
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             return self._fenced(c, job, now, "cancelled", status=JobStatus.cancelled.value,
                                 finished_at=now, error=detail, lease_expires_at=None)
@@ -499,7 +528,7 @@ class Store:
     def end_attempt(self, job: Job, exc: BaseException) -> Optional[Decision]:
         """Apply the retry policy to an attempt that raised; None if the write was stale."""
         decision = decide(exc, job)
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             return decision if self._apply(c, job, decision, now) else None
 

@@ -85,7 +85,7 @@ def test_hand_back_requeues_without_delay(store: Store) -> None:
     job = store.claim("w", 30)
     assert store.end_attempt(job, HandedBack("SIGTERM")).action.value == "requeue"
     again = store.claim("w2", 30)
-    assert again.id == job.id and again.attempts == 2
+    assert again.id == job.id and again.attempts == 1  # the hand-back spent no attempt
 
 
 def test_idempotency_key_returns_the_same_design(store: Store) -> None:

@@ -72,7 +72,7 @@ class Lease(threading.Thread):
     def run(self) -> None:
         last_ok = time.monotonic()
         while not self._done.wait(self.settings.heartbeat_s):
-            if self._beat():
+            if self._beat() and self._present():
                 last_ok = time.monotonic()
             elif time.monotonic() - last_ok > self.settings.lease_s:
                 self.lost = True  # the database was out of reach for a whole lease
@@ -88,6 +88,14 @@ class Lease(threading.Thread):
             log.warning("heartbeat of job %s failed: %s", self.job.id, e)
             return False
         self.cancel_requested, self.lost = beat.cancel_requested, not beat.held
+        return True
+
+    def _present(self) -> bool:
+        try:
+            self.store.worker_beat(self.job.worker_id or "")
+        except Exception as e:  # noqa: BLE001 - as a failed heartbeat
+            log.warning("presence of worker %s not recorded: %s", self.job.worker_id, e)
+            return False
         return True
 
     def release(self) -> None:
@@ -135,8 +143,12 @@ class Worker:
 
     def run(self) -> None:
         failures = 0  # claims failed in a row: the wait between them doubles, capped
+        beat_at = 0.0
         while self.stop_deadline is None:
             try:
+                if time.monotonic() - beat_at >= self.settings.heartbeat_s:  # /readyz sees this worker
+                    self.store.worker_beat(self.id)
+                    beat_at = time.monotonic()
                 job = self.store.claim(self.id, self.settings.lease_s)
                 failures = 0
             except Exception as e:  # database down: back off and retry
@@ -227,5 +239,9 @@ def run_worker(settings: Settings) -> int:
     try:
         worker.run()
     finally:
+        try:
+            store.worker_gone(worker.id)
+        except Exception as e:  # noqa: BLE001 - the row just goes stale
+            log.warning("worker %s: presence not cleared: %s", worker.id, e)
         store.close()
     return 0

@@ -127,7 +127,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     settings = Settings()
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
-    Store.open(settings.url()).close()  # the schema exists before any worker polls (names the data dir)
+    try:
+        Store.open(settings.url()).close()  # the schema exists before any worker polls
+    except Exception as e:  # noqa: BLE001 - said in one line, naming the setting
+        where = "MODSYNTH_DATABASE_URL" if settings.database_url else f"MODSYNTH_DATA_DIR ({settings.data_dir.resolve()})"
+        print(f"modsynth serve: cannot open the database at {where}: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
     # uvicorn shuts down on SIGTERM/SIGINT, then re-raises the signal to the handler it
     # found: make that handler an exit, so the workers below are always stopped
     signal.signal(signal.SIGTERM, _exit)
