@@ -16,12 +16,14 @@ from typing import Annotated, Any, AsyncIterator, Literal, Optional
 from urllib.parse import urlencode
 
 import anyio
-from fastapi import APIRouter, Body, Depends, FastAPI, Header, Query, Request, Response
+from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from pydantic import ValidationError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.catalog import default_catalog_dict
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
-                            Unavailable, install_handlers, responses)
+                            RequestTimeout, Unavailable, install_handlers, invalid_request, responses)
 from service.guards import nul_field, nul_in_url
 from service.jobs import Job, JobStatus
 from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
@@ -40,8 +42,8 @@ class BodyLimit:
     """ASGI middleware: 413 for a body over ``limit`` bytes, declared or streamed; 422 for
     a NUL character in the URL or the body (no database column takes it)."""
 
-    def __init__(self, app: ASGIApp, limit: int):
-        self.app, self.limit = app, limit
+    def __init__(self, app: ASGIApp, limit: int, timeout_s: float = 30.0):
+        self.app, self.limit, self.timeout_s = app, limit, timeout_s
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -54,15 +56,19 @@ class BodyLimit:
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             return await too_large.response()(scope, receive, send)
         chunks, size, more = [], 0, True
-        while more:
-            message = await receive()
-            if message["type"] != "http.request":
-                break
-            chunks.append(message.get("body", b""))
-            size += len(chunks[-1])
-            more = message.get("more_body", False)
-            if size > self.limit:
-                return await too_large.response()(scope, receive, send)
+        with anyio.move_on_after(self.timeout_s) as read:  # a slow upload must not hold a slot forever
+            while more:
+                message = await receive()
+                if message["type"] != "http.request":
+                    break
+                chunks.append(message.get("body", b""))
+                size += len(chunks[-1])
+                more = message.get("more_body", False)
+                if size > self.limit:
+                    return await too_large.response()(scope, receive, send)
+        if read.cancelled_caught:
+            slow = RequestTimeout(f"the request body was not received within {self.timeout_s:g} s")
+            return await slow.response()(scope, receive, send)
         body = b"".join(chunks)
         if b"\\u0000" in body.lower():  # rare: only then is the body parsed here (off the event loop)
             field = await anyio.to_thread.run_sync(nul_field, body)
@@ -139,15 +145,15 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
                               "download the URDF, BOM and paths.")
     app.state.settings = settings
     app.state.pages = pages
-    app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_handlers(app)
     for router in (designs, artifacts, views, jobs, revisions, ops, offline_docs):
         app.include_router(router)
     return app
 
 
-def _design_or_404(store: Store, design_id: str) -> Design:
-    d = store.get_design(design_id)
+def _design_or_404(store: Store, design_id: str, with_spec: bool = False) -> Design:
+    d = store.get_design(design_id, with_spec=with_spec)
     if d is None:
         raise NotFound(f"no design with id {design_id!r}")
     return d
@@ -182,15 +188,29 @@ def _spec_examples() -> dict[str, dict[str, Any]]:
     }
 
 
+def _parse_spec(raw: bytes) -> TaskSpec:
+    """The body as a validated spec (in a worker thread: an 8 MB mesh takes seconds)."""
+    try:
+        return TaskSpec.model_validate_json(raw or b"null")
+    except ValidationError as e:
+        raise invalid_request(e.errors()) from None
+
+
 @designs.post("/designs", status_code=202, response_model=Accepted,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
-                         **responses(Conflict, BodyTooLarge, InvalidRequest)})
-def submit_design(spec: Annotated[TaskSpec, Body(openapi_examples=_spec_examples())], store: StoreDep,
-                  settings: SettingsDep, response: Response,
-                  idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None
-                  ) -> Accepted:
+                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)},
+              openapi_extra={"requestBody": {"required": True, "content": {"application/json": {
+                  "schema": {"$ref": "#/components/schemas/TaskSpec"}, "examples": _spec_examples()}}}})
+async def submit_design(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
+                        idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a task spec (202, ``Location``: the design), or replay an
-    Idempotency-Key (200)."""
+    Idempotency-Key (200).  The body is parsed and validated off the event loop."""
+    spec = await run_in_threadpool(_parse_spec, await request.body())
+    return await run_in_threadpool(_submit, spec, store, settings, response, idempotency_key)
+
+
+def _submit(spec: TaskSpec, store: Store, settings: Settings, response: Response,
+            idempotency_key: Optional[str]) -> Accepted:
     body = spec.model_dump(mode="json")
     d, created = store.create_design(body, settings.max_attempts, idempotency_key)
     if not created:
@@ -220,7 +240,8 @@ def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 2
              responses=responses(NotFound, InvalidRequest))
 def get_design(design_id: str, store: StoreDep) -> DesignView:
     """The spec summary, the job, and the result once done."""
-    return design_view(_design_or_404(store, design_id))
+    d = _design_or_404(store, design_id)
+    return design_view(d if d.summary is not None else _design_or_404(store, design_id, with_spec=True))
 
 
 @designs.get("/designs/{design_id}/spec", response_class=Response,
@@ -229,7 +250,7 @@ def get_design(design_id: str, store: StoreDep) -> DesignView:
 def get_spec(design_id: str, store: StoreDep) -> Response:
     """The task spec as submitted and validated (every default filled in): re-POST it to
     run the same design again."""
-    spec = _design_or_404(store, design_id).spec
+    spec = _design_or_404(store, design_id, with_spec=True).spec
     return Response(json.dumps(spec, indent=2), media_type="application/json")
 
 
@@ -399,7 +420,7 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
     """Queue a ``planning`` job: the design's as-built arm, unchanged, through new task locations
     (among the design's obstacles, or the request's): collision-aware IK per TSL, branches that
     connect, every segment planned, timed and re-checked densely."""
-    d = _design_or_404(store, design_id)
+    d = _design_or_404(store, design_id, with_spec=True)
     if not (d.result or {}).get("as_built"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no as-built arm to plan for")
     try:
@@ -441,7 +462,7 @@ def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settin
     """Queue a ``mapping`` job: the design's DH table mapped to another catalog's modules, the
     as-built arm re-checked on the design's task, H/L selected, URDF/SRDF/BOM exported, as a
     new design (``revision_of`` this one); its result's ``checks`` say which check fails."""
-    d = _design_or_404(store, design_id)
+    d = _design_or_404(store, design_id, with_spec=True)
     if not (d.result or {}).get("dh"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no DH design to re-map")
     try:

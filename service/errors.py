@@ -89,6 +89,12 @@ class BodyTooLarge(ServiceError):
     status_code, code = 413, "body_too_large"
 
 
+class RequestTimeout(ServiceError):
+    """the request body did not arrive within the body-read timeout"""
+
+    status_code, code = 408, "request_timeout"
+
+
 class Conflict(ServiceError):
     """the request conflicts with the resource's state"""
 
@@ -105,9 +111,15 @@ def responses(*classes: type[ServiceError]) -> dict[int | str, dict[str, Any]]:
 
 
 
-def _field_errors(exc: RequestValidationError) -> list[FieldError]:
+def invalid_request(errors: list[Any]) -> InvalidRequest:
+    """The 422 of a list of pydantic errors, each naming its field."""
+    fields = _field_errors(errors)
+    return InvalidRequest("invalid request: " + "; ".join(f"{f.field}: {f.message}" for f in fields), fields)
+
+
+def _field_errors(errors: Any) -> list[FieldError]:
     out = []
-    for e in exc.errors():
+    for e in errors:
         loc = [str(p) for p in e.get("loc", ())]
         if loc and loc[0] == "body":
             loc = loc[1:]
@@ -127,9 +139,7 @@ def install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(_req: Request, exc: RequestValidationError) -> JSONResponse:
-        fields = _field_errors(exc)
-        msg = "; ".join(f"{f.field}: {f.message}" for f in fields)
-        return InvalidRequest(f"invalid request: {msg}", fields).response()
+        return invalid_request(exc.errors()).response()
 
     @app.exception_handler(DBAPIError)
     @app.exception_handler(DatabaseUnavailable)

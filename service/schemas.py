@@ -7,7 +7,7 @@ from typing import Any, Literal, Optional
 from pydantic import BaseModel, ConfigDict, Field
 
 from service.jobs import Job, JobStatus
-from service.store import Design, DesignSummary, Plan
+from service.store import Design, DesignSummary, Plan, spec_summary
 
 PLOT_NAMES = ("joints", "torques", "clearance", "search")  # the plots of worker.plots (tests/test_viewer.py)
 
@@ -363,10 +363,8 @@ def design_item(d: DesignSummary) -> DesignItem:
 
 
 def design_view(d: Design) -> DesignView:
-    s = d.spec
-    summary = SpecSummary(name=s.get("name"), n_task_locations=len(s["task_locations"]),
-                          n_obstacles=len(s.get("obstacles", [])), dof_candidates=s["dof_candidates"],
-                          payload_kg=s["payload_kg"], seed=s["seed"])
+    """The design as ``GET /designs/{id}`` shows it; reads the spec only for an old row."""
+    summary = SpecSummary(**(d.summary or spec_summary(d.spec)))  # a design stored before the summary: from the spec
     return DesignView(id=d.id, name=d.name, created_at=timestamp(d.created_at), status=d.job.status,
                       job=job_view(d.job), spec=summary, result=d.result,
                       artifacts=list(d.artifacts), links=links(d.id, d.job.id), revision_of=d.revision_of)

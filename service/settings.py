@@ -19,6 +19,7 @@ class Settings(BaseSettings):
     data_dir: Path = Path("./data")
     database_url: Optional[str] = None
     max_body_bytes: int = Field(default=8 * 1024 * 1024, gt=0, description="413 above this")
+    body_timeout_s: float = Field(default=30.0, gt=0, description="408 if a body takes longer to arrive [s]")
     max_attempts: int = Field(default=3, ge=1)
     lease_s: float = Field(default=30.0, gt=0, description="a job whose lease is older is re-queued")
     heartbeat_s: float = Field(default=2.0, gt=0, description="lease renewal and cancel check period")

@@ -49,6 +49,7 @@ designs = Table(
     Column("created_at", Float, nullable=False),
     Column("result", JSON),
     Column("revision_of", String(32)),  # a mapping's revision: the design it re-maps
+    Column("summary", JSON),  # a few fields of the spec: a design read need not parse the spec
 )
 
 jobs = Table(
@@ -124,6 +125,14 @@ class Design:
     job: Job
     artifacts: tuple[str, ...]
     revision_of: Optional[str] = None
+    summary: Optional[dict] = None  # see :func:`spec_summary`; ``spec`` is {} when not loaded
+
+
+def spec_summary(spec: dict) -> dict:
+    """The spec's fields a design view shows (stored beside the spec, which may be MBs)."""
+    return {"name": spec.get("name"), "n_task_locations": len(spec["task_locations"]),
+            "n_obstacles": len(spec.get("obstacles", [])), "dof_candidates": spec["dof_candidates"],
+            "payload_kg": spec["payload_kg"], "seed": spec["seed"]}
 
 
 @dataclass(frozen=True)
@@ -294,7 +303,7 @@ class Store(Presence):
             with self._writing() as c:
                 now = self._now(c)
                 c.execute(insert(designs).values(
-                    id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec),
+                    id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec), summary=spec_summary(spec),
                     idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of))
                 self._queue(c, job_id, design_id, max_attempts, "mapping" if revision_of else "design", now)
         except IntegrityError:  # a concurrent request with the same key won the race
@@ -302,7 +311,7 @@ class Store(Presence):
             if existing is None:
                 raise
             return existing, False
-        design = self.get_design(design_id)
+        design = self.get_design(design_id, with_spec=False)
         assert design is not None
         return design, True
 
@@ -346,19 +355,23 @@ class Store(Presence):
     def _design_by_key(self, key: str) -> Optional[Design]:
         with self.engine.connect() as c:
             did = c.execute(select(designs.c.id).where(designs.c.idempotency_key == key)).scalar()
-        return None if did is None else self.get_design(did)
+        return None if did is None else self.get_design(did, with_spec=False)
 
-    def get_design(self, design_id: str) -> Optional[Design]:
+    def get_design(self, design_id: str, with_spec: bool = True) -> Optional[Design]:
+        """The design with its job and artifact names; ``with_spec=False``: without the
+        spec (``{}``), which is the largest column, so that a read need not parse it."""
+        cols = [col for col in designs.c if with_spec or col.name != "spec"]
         with self._snapshot.connect() as c:
-            row = c.execute(select(designs).where(designs.c.id == design_id)).mappings().first()
+            row = c.execute(select(*cols).where(designs.c.id == design_id)).mappings().first()
             if row is None:
                 return None
             job = c.execute(select(jobs).where(jobs.c.id == row["job_id"])).mappings().one()
             names = c.execute(select(artifacts.c.name).where(artifacts.c.design_id == design_id)
                               .order_by(artifacts.c.name)).scalars().all()
-        return Design(id=row["id"], name=row["name"], spec=row["spec"], spec_hash=row["spec_hash"],
-                      created_at=row["created_at"], result=row["result"], job=Job.from_row(job),
-                      artifacts=tuple(names), revision_of=row["revision_of"])
+        return Design(id=row["id"], name=row["name"], spec=row["spec"] if with_spec else {},
+                      spec_hash=row["spec_hash"], created_at=row["created_at"], result=row["result"],
+                      job=Job.from_row(job), artifacts=tuple(names), revision_of=row["revision_of"],
+                      summary=row["summary"])
 
     def list_designs(self, limit: int, offset: int, status: Optional[str] = None,
                      name: Optional[str] = None) -> tuple[list[DesignSummary], int]:

@@ -52,7 +52,7 @@ def test_malformed_json_names_the_body_not_an_offset(tmp_path: Path) -> None:
     with _client(tmp_path) as c:
         body = assert_error(c.post("/designs", content=b'{"name": x}', headers={"content-type": "application/json"}),
                             422, "invalid_request")
-        assert [f["field"] for f in body["fields"]] == ["(body)"] and "character" in body["fields"][0]["message"]
+        assert [f["field"] for f in body["fields"]] == ["(body)"] and "not valid JSON" in body["fields"][0]["message"]
 
 
 def test_head_healthz_is_200(tmp_path: Path) -> None:
@@ -123,3 +123,28 @@ def test_a_deleted_database_gets_503_not_202(cluster_factory, tmp_path: Path) ->
         r = c.http.post("/designs", json=TINY_SPEC)
         assert_error(r, 503, "unavailable")
         assert r.headers["Retry-After"]
+
+
+def test_a_slow_upload_gets_408_after_the_body_timeout(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
+    import socket
+    import time
+
+    c = cluster_factory(f"sqlite:///{tmp_path / 'slow.db'}", MODSYNTH_BODY_TIMEOUT_S="1")
+    c.start_api()
+    with socket.create_connection(("127.0.0.1", c.port), timeout=10) as s:
+        s.sendall(b"POST /designs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                  b"Content-Length: 1000\r\n\r\n{\"name\": ")  # and then nothing more
+        t0 = time.monotonic()
+        reply = s.recv(4096).decode()
+    assert reply.startswith("HTTP/1.1 408") and '"code":"request_timeout"' in reply, reply
+    assert time.monotonic() - t0 < 5
+
+
+def test_a_design_read_does_not_load_the_spec(tmp_path: Path) -> None:
+    with _client(tmp_path) as c:
+        did = c.post("/designs", json=TINY_SPEC).json()["id"]
+        store = c.app.state.store
+        light = store.get_design(did, with_spec=False)
+        assert light.spec == {} and light.summary["n_task_locations"] == 1
+        assert c.get(f"/designs/{did}").json()["spec"]["dof_candidates"] == TINY_SPEC["dof_candidates"]
+        assert c.get(f"/designs/{did}/spec").json()["max_starts"] == TINY_SPEC["max_starts"]
