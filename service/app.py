@@ -21,6 +21,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
 from service.catalog import default_catalog_dict
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
                             RequestTimeout, Unavailable, install_handlers, invalid_request, responses)
@@ -135,6 +136,8 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.store = Store.open(settings.url())
+        if not app.state.api_keys:
+            log.warning("authentication is off (MODSYNTH_API_KEYS is unset): every client sees every design")
         yield
         app.state.store.close()
 
@@ -145,23 +148,30 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
                               "download the URDF, BOM and paths.")
     app.state.settings = settings
     app.state.pages = pages
+    admins = parse_keys(settings.admin_keys)
+    app.state.api_keys = {**parse_keys(settings.api_keys), **admins}
+    app.state.admin_names = set(admins.values())
+    app.state.rate_limit = RateLimit(settings.rate_per_min) if settings.rate_per_min else None
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_handlers(app)
-    for router in (designs, artifacts, views, jobs, revisions, ops, offline_docs):
+    guarded = {"dependencies": [Depends(authenticate)], "responses": responses(Unauthorized, TooManyRequests)}
+    for router in (designs, artifacts, views, jobs, revisions):
+        app.include_router(router, **guarded)
+    for router in (ops, offline_docs):
         app.include_router(router)
     return app
 
 
 def _design_or_404(store: Store, design_id: str, with_spec: bool = False) -> Design:
     d = store.get_design(design_id, with_spec=with_spec)
-    if d is None:
+    if d is None or not caller().may_see(d.owner):  # another key's design is as unknown
         raise NotFound(f"no design with id {design_id!r}")
     return d
 
 
 def _job_or_404(store: Store, job_id: str) -> Job:
     j = store.get_job(job_id)
-    if j is None:
+    if j is None or not caller().may_see(store.owner_of(j.design_id)[1]):
         raise NotFound(f"no job with id {job_id!r}")
     return j
 
@@ -212,7 +222,11 @@ async def submit_design(request: Request, store: StoreDep, settings: SettingsDep
 def _submit(spec: TaskSpec, store: Store, settings: Settings, response: Response,
             idempotency_key: Optional[str]) -> Accepted:
     body = spec.model_dump(mode="json")
-    d, created = store.create_design(body, settings.max_attempts, idempotency_key)
+    who = caller().name
+    if who is not None and settings.quota_designs and store.count_designs(who) >= settings.quota_designs:
+        raise TooManyRequests(f"the quota of {settings.quota_designs} designs of this key is reached; "
+                              "DELETE some (or wait for the retention to purge them)", 3600)
+    d, created = store.create_design(body, settings.max_attempts, idempotency_key, owner=who)
     if not created:
         if d.spec_hash != spec_hash(body):
             raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different spec")
@@ -229,7 +243,8 @@ def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 2
                                                                                   "this (case-insensitive)")] = None
                  ) -> DesignPage:
     """Designs, newest first; ``total`` counts those that match the filters."""
-    page, total = store.list_designs(limit, offset, status=status.value if status else None, name=name)
+    page, total = store.list_designs(limit, offset, status=status.value if status else None, name=name,
+                                     owner=caller().scope)
     items = [design_item(d) for d in page]
     query = {"limit": limit, "offset": offset + limit, "status": status and status.value, "name": name}
     nxt = "/designs?" + urlencode({k: v for k, v in query.items() if v is not None}) if offset + limit < total else None
@@ -252,6 +267,17 @@ def get_spec(design_id: str, store: StoreDep) -> Response:
     run the same design again."""
     spec = _design_or_404(store, design_id, with_spec=True).spec
     return Response(json.dumps(spec, indent=2), media_type="application/json")
+
+
+@designs.delete("/designs/{design_id}", status_code=204, response_class=Response,
+                responses=responses(NotFound, Conflict, InvalidRequest))
+def delete_design(design_id: str, store: StoreDep) -> Response:
+    """Delete a design whose jobs ended, with its files, plans and job history (204)."""
+    _design_or_404(store, design_id)
+    live = store.delete_design(design_id)
+    if live is not None:
+        raise Conflict(f"design {design_id} has a {live.value} job; cancel it first")
+    return Response(status_code=204)
 
 
 # ---- artifacts ----------------------------------------------------------------------
@@ -436,7 +462,7 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
 def get_plan(plan_id: str, store: StoreDep) -> PlanView:
     """The plan: its job, and once done which TSLs were reached and which segments planned."""
     p = store.get_plan(plan_id)
-    if p is None:
+    if p is None or not caller().may_see(store.owner_of(p.design_id)[1]):
         raise NotFound(f"no plan with id {plan_id!r}")
     return plan_view(p)
 
@@ -445,7 +471,7 @@ def get_plan(plan_id: str, store: StoreDep) -> PlanView:
 def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
     """The plan's timed joint-space paths (``paths.json``, shaped like a design's)."""
     p = store.get_plan(plan_id)
-    if p is None:
+    if p is None or not caller().may_see(store.owner_of(p.design_id)[1]):
         raise ArtifactNotReady(f"no plan with id {plan_id!r}")
     content = store.get_plan_paths(plan_id)
     if content is None:
@@ -469,6 +495,7 @@ def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settin
         spec = mapping_spec(d.spec, d.result["dof"], body)
     except RequestError as e:
         raise _request_error(e)
-    rev, _ = store.create_design(spec.model_dump(mode="json"), settings.max_attempts, revision_of=design_id)
+    rev, _ = store.create_design(spec.model_dump(mode="json"), settings.max_attempts, revision_of=design_id,
+                                 owner=caller().name)
     return Accepted(id=rev.id, job_id=rev.job.id, status=rev.job.status, links=links(rev.id, rev.job.id),
                     revision_of=design_id)

@@ -29,6 +29,11 @@ class Settings(BaseSettings):
                                    "engine process [MiB]; 0: no limit")
     min_free_mb: int = Field(default=100, ge=0, description="/readyz: free disk beside the SQLite file [MiB]")
     readyz_workers: bool = Field(default=True, description="/readyz: require a fresh worker heartbeat")
+    api_keys: Optional[str] = Field(default=None, description="name=key,...: API keys; unset: no authentication")
+    admin_keys: Optional[str] = Field(default=None, description="name=key,...: keys that see every design")
+    rate_per_min: int = Field(default=120, ge=0, description="writes (POST, DELETE) a minute per key; 0: no limit")
+    quota_designs: int = Field(default=0, ge=0, description="designs a key may keep; 0: no quota")
+    retention_days: float = Field(default=0, ge=0, description="serve purges ended designs older than this; 0: keep")
     worker_nice: int = Field(default=10, ge=0, le=19, description="added to the workers' niceness")
 
     @model_validator(mode="after")

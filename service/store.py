@@ -50,6 +50,7 @@ designs = Table(
     Column("result", JSON),
     Column("revision_of", String(32)),  # a mapping's revision: the design it re-maps
     Column("summary", JSON),  # a few fields of the spec: a design read need not parse the spec
+    Column("owner", String(100), index=True),  # the API key's name that made it (None: auth off)
 )
 
 jobs = Table(
@@ -126,13 +127,14 @@ class Design:
     artifacts: tuple[str, ...]
     revision_of: Optional[str] = None
     summary: Optional[dict] = None  # see :func:`spec_summary`; ``spec`` is {} when not loaded
+    owner: Optional[str] = None  # the name of the API key that made it
 
 
 def spec_summary(spec: dict) -> dict:
     """The spec's fields a design view shows (stored beside the spec, which may be MBs)."""
-    return {"name": spec.get("name"), "n_task_locations": len(spec["task_locations"]),
-            "n_obstacles": len(spec.get("obstacles", [])), "dof_candidates": spec["dof_candidates"],
-            "payload_kg": spec["payload_kg"], "seed": spec["seed"]}
+    return {"name": spec.get("name"), "n_task_locations": len(spec.get("task_locations", [])),
+            "n_obstacles": len(spec.get("obstacles", [])), "dof_candidates": spec.get("dof_candidates", []),
+            "payload_kg": spec.get("payload_kg", 0.0), "seed": spec.get("seed", 0)}
 
 
 @dataclass(frozen=True)
@@ -287,13 +289,16 @@ class Store(Presence):
 
     def create_design(self, spec: dict, max_attempts: int,
                       idempotency_key: Optional[str] = None,
-                      revision_of: Optional[str] = None) -> tuple[Design, bool]:
+                      revision_of: Optional[str] = None, owner: Optional[str] = None) -> tuple[Design, bool]:
         """Store a design and queue its job; with a known key, return that design instead.
 
         Returns ``(design, created)``.  The caller compares ``design.spec_hash`` to detect
         a key reused with a different spec.  ``revision_of``: the design is a revision of
-        that one, made by a job of kind ``mapping`` (else ``design``).
+        that one, made by a job of kind ``mapping`` (else ``design``).  ``owner``: the API
+        key's name; idempotency keys are scoped to it.
         """
+        if idempotency_key is not None and owner is not None:
+            idempotency_key = f"{owner}\x1f{idempotency_key}"  # one namespace per owner
         if idempotency_key is not None:
             existing = self._design_by_key(idempotency_key)
             if existing is not None:
@@ -304,7 +309,8 @@ class Store(Presence):
                 now = self._now(c)
                 c.execute(insert(designs).values(
                     id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec), summary=spec_summary(spec),
-                    idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of))
+                    idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of,
+                    owner=owner))
                 self._queue(c, job_id, design_id, max_attempts, "mapping" if revision_of else "design", now)
         except IntegrityError:  # a concurrent request with the same key won the race
             existing = self._design_by_key(idempotency_key) if idempotency_key else None
@@ -371,16 +377,16 @@ class Store(Presence):
         return Design(id=row["id"], name=row["name"], spec=row["spec"] if with_spec else {},
                       spec_hash=row["spec_hash"], created_at=row["created_at"], result=row["result"],
                       job=Job.from_row(job), artifacts=tuple(names), revision_of=row["revision_of"],
-                      summary=row["summary"])
+                      summary=row["summary"], owner=row["owner"])
 
     def list_designs(self, limit: int, offset: int, status: Optional[str] = None,
-                     name: Optional[str] = None) -> tuple[list[DesignSummary], int]:
+                     name: Optional[str] = None, owner: Optional[str] = None) -> tuple[list[DesignSummary], int]:
         """A page of designs, newest first (specs are not loaded), and the total that match.
 
         status : only designs whose job has this status; name : only designs whose name
-        contains this text (case-insensitive).
+        contains this text (case-insensitive); owner : only this API key's designs.
         """
-        where = []
+        where = [] if owner is None else [designs.c.owner == owner]
         if status is not None:
             where.append(jobs.c.status == status)
         if name is not None:
@@ -395,6 +401,48 @@ class Store(Presence):
             ).mappings().all()
         return [DesignSummary(id=r["id"], name=r["name"], created_at=r["created_at"], job_id=r["job_id"],
                               status=JobStatus(r["status"])) for r in rows], total
+
+    def owner_of(self, design_id: str) -> tuple[bool, Optional[str]]:
+        """(the design exists, its owner)."""
+        with self.engine.connect() as c:
+            row = c.execute(select(designs.c.owner).where(designs.c.id == design_id)).first()
+        return (row is not None, row[0] if row else None)
+
+    def count_designs(self, owner: str) -> int:
+        with self.engine.connect() as c:
+            return c.execute(select(func.count()).select_from(designs).where(designs.c.owner == owner)).scalar_one()
+
+    def delete_design(self, design_id: str) -> Optional[JobStatus]:
+        """Delete a design whose jobs all ended, with its artifacts, plans, jobs and events.
+        Returns None if deleted (or unknown), else the status of a job still queued/running."""
+        with self._writing() as c:
+            return self._delete(c, design_id)
+
+    def _delete(self, c: Connection, design_id: str) -> Optional[JobStatus]:
+        live = c.execute(select(jobs.c.status).where(
+            jobs.c.design_id == design_id,
+            jobs.c.status.in_([JobStatus.queued.value, JobStatus.running.value])).limit(1)).scalar()
+        if live is not None:
+            return JobStatus(live)
+        job_ids = select(jobs.c.id).where(jobs.c.design_id == design_id).scalar_subquery()
+        c.execute(events.delete().where(events.c.job_id.in_(job_ids)))
+        c.execute(artifacts.delete().where(artifacts.c.design_id == design_id))
+        c.execute(plans.delete().where(plans.c.design_id == design_id))
+        c.execute(jobs.delete().where(jobs.c.design_id == design_id))
+        c.execute(designs.delete().where(designs.c.id == design_id))
+        return None
+
+    def purge_before(self, cutoff: float, batch: int = 100) -> int:
+        """Delete up to ``batch`` designs made before ``cutoff`` [s since the epoch] whose jobs
+        all ended (the retention setting); how many."""
+        with self.engine.connect() as c:
+            old = c.execute(select(designs.c.id).where(designs.c.created_at < cutoff)
+                            .order_by(designs.c.created_at).limit(batch)).scalars().all()
+        n = 0
+        for design_id in old:
+            with self._writing() as c:
+                n += self._delete(c, design_id) is None
+        return n
 
     def get_job(self, job_id: str) -> Optional[Job]:
         with self.engine.connect() as c:

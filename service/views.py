@@ -17,6 +17,7 @@ from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse
 
+from service.auth import caller
 from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
 from service.schemas import PLOT_NAMES
 from service.store import Design, Store
@@ -63,7 +64,7 @@ PagesDep = Annotated[PagesRenderer, Depends(_pages)]
 
 def _design(store: Store, design_id: str) -> Design:
     d = store.get_design(design_id)
-    if d is None:
+    if d is None or not caller().may_see(d.owner):  # another key's design is as unknown
         raise NotFound(f"no design with id {design_id!r}")
     return d
 

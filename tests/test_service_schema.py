@@ -42,7 +42,7 @@ OPERATIONS = [op.ok() for op in schemathesis.openapi.from_path(str(ROOT / DEFAUL
 @pytest.fixture(scope="module")
 def api_schema(tmp_path_factory: pytest.TempPathFactory):
     app = create_app(Settings(data_dir=tmp_path_factory.mktemp("schemathesis"), max_body_bytes=64 * 1024,
-                              readyz_workers=False))  # no worker here: /readyz 503 would be right
+                              readyz_workers=False, rate_per_min=0))  # no worker here: /readyz 503 would be right
     with TestClient(app):  # runs the lifespan: the store is open for every generated call
         yield schemathesis.openapi.from_asgi("/openapi.json", app)
 

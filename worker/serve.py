@@ -56,9 +56,10 @@ class Supervisor(threading.Thread):
     """Keeps ``n`` workers alive and reaps expired leases every ``period_s``."""
 
     def __init__(self, n: int, reap: Callable[[], int], spawn: Callable[[], subprocess.Popen] = _spawn_worker,
-                 period_s: float = 1.0):
+                 period_s: float = 1.0, purge: Optional[Callable[[], int]] = None, purge_every_s: float = 60.0):
         super().__init__(name="supervisor", daemon=True)
         self.spawn, self.reap, self.period_s = spawn, reap, period_s
+        self.purge, self.purge_every_s, self.purged_at = purge, purge_every_s, float("-inf")
         self.procs: list[subprocess.Popen] = [spawn() for _ in range(n)]
         self.born = [time.monotonic()] * n
         self.deaths = [0] * n  # deaths in a row of each slot
@@ -92,6 +93,14 @@ class Supervisor(threading.Thread):
                 self.log.warning("re-queued or failed %d job(s) whose worker's lease expired", n)
         except Exception as e:  # the database is out of reach: the next round tries again
             self.log.warning("reaping expired leases failed: %s", e)
+        if self.purge is not None and now - self.purged_at >= self.purge_every_s:
+            self.purged_at = now
+            try:
+                n = self.purge()
+                if n:
+                    self.log.warning("retention: purged %d design(s)", n)
+            except Exception as e:  # noqa: BLE001 - retried at the next period
+                self.log.warning("retention purge failed: %s", e)
 
     def stop(self, grace_s: float) -> None:
         self.stopping.set()
@@ -138,7 +147,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _exit)
     signal.signal(signal.SIGINT, _exit)
     reaper = Store.open(settings.url())
-    supervisor = Supervisor(args.workers, reaper.reap_expired)
+    days = settings.retention_days
+    purge = (lambda: reaper.purge_before(time.time() - days * 86400)) if days else None
+    supervisor = Supervisor(args.workers, reaper.reap_expired, purge=purge)
     supervisor.start()
     try:
         uvicorn.run(create_app(settings, pages=DesignPages()), host=args.host, port=args.port, log_level=args.log_level)
