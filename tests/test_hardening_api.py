@@ -135,7 +135,9 @@ def test_a_slow_upload_gets_408_after_the_body_timeout(cluster_factory, tmp_path
         s.sendall(b"POST /designs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
                   b"Content-Length: 1000\r\n\r\n{\"name\": ")  # and then nothing more
         t0 = time.monotonic()
-        reply = s.recv(4096).decode()
+        reply = ""
+        while "request_timeout" not in reply and (chunk := s.recv(4096)):
+            reply += chunk.decode()
     assert reply.startswith("HTTP/1.1 408") and '"code":"request_timeout"' in reply, reply
     assert time.monotonic() - t0 < 5
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import schemathesis
 from fastapi.testclient import TestClient
-from schemathesis.checks import positive_data_acceptance
+from schemathesis.checks import ignored_auth, positive_data_acceptance
 from hypothesis import HealthCheck, given, settings
 
 from service.app import create_app
@@ -61,6 +61,8 @@ def test_api_conforms_to_its_schema(api_schema, label: str) -> None:
         # TaskSpec has rules JSON Schema cannot state (bounds lo <= hi, sorted DoF candidates,
         # mesh faces indexing existing vertices): a schema-valid body may rightly get a 422
         # naming the field, so "positive data is accepted" is the one check left out.
-        case.call_and_validate(excluded_checks=[positive_data_acceptance])
+        # auth is off here (no MODSYNTH_API_KEYS): a request without a key is rightly served,
+        # so "the declared API key is enforced" is left to tests/test_hardening_auth.py
+        case.call_and_validate(excluded_checks=[positive_data_acceptance, ignored_auth])
 
     run()
