@@ -18,7 +18,6 @@ from urllib.parse import urlencode
 import anyio
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from pydantic import ValidationError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
@@ -32,7 +31,8 @@ from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, J
                              PlanView, Readiness, ResultDoc, design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
 from service.spec import TaskSpec
-from service.store import Design, Store, spec_hash
+from service.store import Design, Store, StoredSpec
+from service.validation import Validator
 from service.views import PagesRenderer, docs as offline_docs, views
 from service import __version__
 
@@ -71,7 +71,7 @@ class BodyLimit:
             slow = RequestTimeout(f"the request body was not received within {self.timeout_s:g} s")
             return await slow.response()(scope, receive, send)
         body = b"".join(chunks)
-        if b"\\u0000" in body.lower():  # rare: only then is the body parsed here (off the event loop)
+        if b"\\u0000" in body:  # rare: only then is the body parsed here, off the loop
             field = await anyio.to_thread.run_sync(nul_field, body)
             if field:
                 return await _nul(field).response()(scope, receive, send)
@@ -136,9 +136,11 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.store = Store.open(settings.url())
+        app.state.validator = Validator()
         if not app.state.api_keys:
             log.warning("authentication is off (MODSYNTH_API_KEYS is unset): every client sees every design")
         yield
+        app.state.validator.close()
         app.state.store.close()
 
     app = FastAPI(title="modsynth", version=__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
@@ -198,14 +200,6 @@ def _spec_examples() -> dict[str, dict[str, Any]]:
     }
 
 
-def _parse_spec(raw: bytes) -> TaskSpec:
-    """The body as a validated spec (in a worker thread: an 8 MB mesh takes seconds)."""
-    try:
-        return TaskSpec.model_validate_json(raw or b"null")
-    except ValidationError as e:
-        raise invalid_request(e.errors()) from None
-
-
 @designs.post("/designs", status_code=202, response_model=Accepted,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
                          **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)},
@@ -215,20 +209,21 @@ async def submit_design(request: Request, store: StoreDep, settings: SettingsDep
                         idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a task spec (202, ``Location``: the design), or replay an
     Idempotency-Key (200).  The body is parsed and validated off the event loop."""
-    spec = await run_in_threadpool(_parse_spec, await request.body())
-    return await run_in_threadpool(_submit, spec, store, settings, response, idempotency_key)
+    checked = await run_in_threadpool(request.app.state.validator.check, await request.body())
+    if isinstance(checked, list):
+        raise invalid_request(checked)
+    return await run_in_threadpool(_submit, checked, store, settings, response, idempotency_key)
 
 
-def _submit(spec: TaskSpec, store: Store, settings: Settings, response: Response,
+def _submit(spec: StoredSpec, store: Store, settings: Settings, response: Response,
             idempotency_key: Optional[str]) -> Accepted:
-    body = spec.model_dump(mode="json")
     who = caller().name
     if who is not None and settings.quota_designs and store.count_designs(who) >= settings.quota_designs:
         raise TooManyRequests(f"the quota of {settings.quota_designs} designs of this key is reached; "
                               "DELETE some (or wait for the retention to purge them)", 3600)
-    d, created = store.create_design(body, settings.max_attempts, idempotency_key, owner=who)
+    d, created = store.create_design(spec, settings.max_attempts, idempotency_key, owner=who)
     if not created:
-        if d.spec_hash != spec_hash(body):
+        if d.spec_hash != spec.hash:
             raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different spec")
         response.status_code = 200
     response.headers["Location"] = f"/designs/{d.id}"

@@ -10,7 +10,7 @@ from urllib.parse import unquote
 def nul_field(raw: bytes) -> Optional[str]:
     """The dotted path of the first key or string of a JSON body that holds a NUL character;
     None if there is none (or the body is not JSON: the parser reports that)."""
-    if b"\\u0000" not in raw.lower():  # JSON can only carry NUL escaped
+    if b"\\u0000" not in raw:  # JSON can only carry NUL escaped (\\u0000, lowercase u)
         return None
     try:
         doc = json.loads(raw)

@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any, Iterator, Optional
 
 from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
-                        Integer, MetaData, String, Table, Text, bindparam, case, create_engine, event,
-                        func, insert, inspect, select, text, update)
+                        Integer, MetaData, String, Table, Text, bindparam, case, cast, create_engine, event,
+                        func, insert, inspect, select, text, type_coerce, update)
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.schema import CreateColumn
@@ -128,6 +128,17 @@ class Design:
     revision_of: Optional[str] = None
     summary: Optional[dict] = None  # see :func:`spec_summary`; ``spec`` is {} when not loaded
     owner: Optional[str] = None  # the name of the API key that made it
+
+
+@dataclass(frozen=True)
+class StoredSpec:
+    """A validated spec ready to store: its canonical JSON ``text`` (so the API process
+    need not build the document), :func:`spec_hash`, :func:`spec_summary` and name."""
+
+    text: str
+    hash: str
+    summary: dict
+    name: Optional[str]
 
 
 def spec_summary(spec: dict) -> dict:
@@ -287,7 +298,7 @@ class Store(Presence):
 
     # ---- the API's side -------------------------------------------------------------
 
-    def create_design(self, spec: dict, max_attempts: int,
+    def create_design(self, spec: dict | StoredSpec, max_attempts: int,
                       idempotency_key: Optional[str] = None,
                       revision_of: Optional[str] = None, owner: Optional[str] = None) -> tuple[Design, bool]:
         """Store a design and queue its job; with a known key, return that design instead.
@@ -307,8 +318,12 @@ class Store(Presence):
         try:
             with self._writing() as c:
                 now = self._now(c)
+                stored = spec if isinstance(spec, StoredSpec) else StoredSpec(
+                    json.dumps(spec), spec_hash(spec), spec_summary(spec), spec.get("name"))
+                text_value = (type_coerce(stored.text, Text) if c.dialect.name == "sqlite"  # stored as is
+                              else cast(type_coerce(stored.text, Text), JSON))
                 c.execute(insert(designs).values(
-                    id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec), summary=spec_summary(spec),
+                    id=design_id, name=stored.name, spec=text_value, spec_hash=stored.hash, summary=stored.summary,
                     idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of,
                     owner=owner))
                 self._queue(c, job_id, design_id, max_attempts, "mapping" if revision_of else "design", now)
