@@ -3,7 +3,6 @@ types are refused at the door (HTTP 422), naming the field; the old code accepte
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient

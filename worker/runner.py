@@ -1,9 +1,9 @@
 """The queue worker: claim a job with a lease, run the pipeline, store the outcome.
 
-One worker runs one job at a time in its main thread; a heartbeat thread renews the
-lease every ``heartbeat_s`` and carries the latest stage/progress to the store.  The
-pipeline's ``should_cancel`` callback (checked at every progress report) stops the job
-when
+One worker runs one job at a time; a heartbeat thread renews the lease every
+``heartbeat_s``, carries the latest stage/progress to the store and records that the
+worker is alive (``GET /readyz`` looks for it).  The main thread watches the attempt and
+stops the job when
 
 - the user cancelled it (the heartbeat saw ``cancel_requested``) -> ``cancelled``;
 - the lease was lost (this worker was frozen past its lease and the job re-queued) ->
