@@ -69,7 +69,10 @@ class Supervisor(threading.Thread):
 
     def run(self) -> None:
         while not self.stopping.wait(self.period_s):
-            self.check()
+            try:
+                self.check()
+            except Exception:  # noqa: BLE001 - e.g. a spawn that failed: next round again
+                self.log.exception("supervisor round failed")
 
     def check(self) -> None:
         """One round: restart the workers that died (after their backoff), reap leases."""
