@@ -45,7 +45,9 @@ log = logging.getLogger("modsynth.worker")
 class Lease(threading.Thread):
     """Renews one job's lease and reports its progress until :meth:`release`."""
 
-    def __init__(self, store: Store, job: Job, settings: Settings):
+    def __init__(self, store: Store, job: Job, settings: Settings, *_unused: object):
+        """The trailing arguments (once a stop test and an interrupt) are ignored: the
+        worker now stops an attempt by killing its engine process."""
         super().__init__(name=f"lease-{job.id[:8]}", daemon=True)
         self.store, self.job, self.settings = store, job, settings
         self.stage: Optional[str] = None
