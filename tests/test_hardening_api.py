@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.settings import Settings
-from tests.service_harness import ROOT, TINY_SPEC, cluster_factory, db_url, wait_for  # noqa: F401
+from tests.service_harness import ROOT, TINY_SPEC, cluster_factory, db_url, pg_url, wait_for  # noqa: F401
 
 
 def assert_error(r, status: int, code: str) -> dict:
@@ -149,3 +149,21 @@ def test_a_design_read_does_not_load_the_spec(tmp_path: Path) -> None:
         assert light.spec == {} and light.summary["n_task_locations"] == 1
         assert c.get(f"/designs/{did}").json()["spec"]["dof_candidates"] == TINY_SPEC["dof_candidates"]
         assert c.get(f"/designs/{did}/spec").json()["max_starts"] == TINY_SPEC["max_starts"]
+
+
+def test_a_dropped_postgresql_schema_is_503_not_202(pg_url: str, tmp_path: Path) -> None:  # noqa: F811
+    from sqlalchemy import create_engine, text
+
+    from tests.service_harness import PG_ADMIN_URL
+
+    schema = pg_url.rsplit("%3D", 1)[1]
+    with _client(tmp_path, pg_url, readyz_workers=False) as c:
+        assert c.get("/readyz").status_code == 200
+        admin = create_engine(PG_ADMIN_URL)
+        with admin.begin() as conn:  # the database loses its tables under the running API
+            conn.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+            conn.execute(text(f'CREATE SCHEMA "{schema}"'))  # for the fixture's own DROP
+        admin.dispose()
+        for r in (c.post("/designs", json=TINY_SPEC), c.get("/designs"), c.get("/readyz")):
+            body = assert_error(r, 503, "unavailable")
+            assert r.headers["Retry-After"] and "relation" not in body["message"]
