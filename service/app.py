@@ -15,21 +15,25 @@ from contextlib import asynccontextmanager
 from typing import Annotated, Any, AsyncIterator, Literal, Optional
 from urllib.parse import urlencode
 
-from fastapi import APIRouter, Body, Depends, FastAPI, Header, Query, Request, Response
-from starlette.concurrency import run_in_threadpool
+import anyio
+from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service import imports
+from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
 from service.catalog import default_catalog_dict
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
-                            install_handlers, responses)
+                            RequestTimeout, Unavailable, install_handlers, invalid_request, responses)
+from service.guards import nul_field, nul_in_url
 from service.jobs import Job, JobStatus
 from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
 from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, JobView, PathsDoc, PlanAccepted,
-                             PlanView, ResultDoc, design_item, design_view, job_view, links, plan_links, plan_view)
+                             PlanView, Readiness, ResultDoc, design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
 from service.spec import TaskSpec
-from service.store import Design, Store, spec_hash
+from service.store import Design, Store, StoredSpec
+from service.validation import Validator, stored_spec
 from service.views import PagesRenderer, docs as offline_docs, views
 from service import __version__
 
@@ -37,29 +41,41 @@ log = logging.getLogger("modsynth.api")
 
 
 class BodyLimit:
-    """ASGI middleware: 413 for a body over ``limit`` bytes, declared or streamed."""
+    """ASGI middleware: 413 for a body over ``limit`` bytes, declared or streamed; 422 for
+    a NUL character in the URL or the body (no database column takes it)."""
 
-    def __init__(self, app: ASGIApp, limit: int):
-        self.app, self.limit = app, limit
+    def __init__(self, app: ASGIApp, limit: int, timeout_s: float = 30.0):
+        self.app, self.limit, self.timeout_s = app, limit, timeout_s
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
+        where = nul_in_url(scope["path"], scope.get("query_string", b""))
+        if where:
+            return await _nul(where).response()(scope, receive, send)
         too_large = BodyTooLarge(f"request body is over the limit of {self.limit} bytes")
         declared = dict(scope["headers"]).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             return await too_large.response()(scope, receive, send)
         chunks, size, more = [], 0, True
-        while more:
-            message = await receive()
-            if message["type"] != "http.request":
-                break
-            chunks.append(message.get("body", b""))
-            size += len(chunks[-1])
-            more = message.get("more_body", False)
-            if size > self.limit:
-                return await too_large.response()(scope, receive, send)
+        with anyio.move_on_after(self.timeout_s) as read:  # a slow upload must not hold a slot forever
+            while more:
+                message = await receive()
+                if message["type"] != "http.request":
+                    break
+                chunks.append(message.get("body", b""))
+                size += len(chunks[-1])
+                more = message.get("more_body", False)
+                if size > self.limit:
+                    return await too_large.response()(scope, receive, send)
+        if read.cancelled_caught:
+            slow = RequestTimeout(f"the request body was not received within {self.timeout_s:g} s")
+            return await slow.response()(scope, receive, send)
         body = b"".join(chunks)
+        if b"\\u0000" in body:  # rare: only then is the body parsed here, off the loop
+            field = await anyio.to_thread.run_sync(nul_field, body)
+            if field:
+                return await _nul(field).response()(scope, receive, send)
         sent = False
 
         async def replay() -> Message:
@@ -70,6 +86,11 @@ class BodyLimit:
             return await receive()
 
         await self.app(scope, replay, send)
+
+
+def _nul(field: str) -> InvalidRequest:
+    return InvalidRequest(f"{field}: NUL characters are not allowed", [FieldError(field=field, message="contains a "
+                                                                                  "NUL character")])
 
 
 
@@ -118,7 +139,11 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.store = Store.open(settings.url())
+        app.state.validator = Validator()
+        if not app.state.api_keys:
+            log.warning("authentication is off (MODSYNTH_API_KEYS is unset): every client sees every design")
         yield
+        app.state.validator.close()
         app.state.store.close()
 
     app = FastAPI(title="modsynth", version=__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
@@ -129,25 +154,32 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     app.state.settings = settings
     app.state.pages = pages
     app.state.exporter = exporter
-    app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    admins = parse_keys(settings.admin_keys)
+    app.state.api_keys = {**parse_keys(settings.api_keys), **admins}
+    app.state.admin_names = set(admins.values())
+    app.state.rate_limit = RateLimit(settings.rate_per_min) if settings.rate_per_min else None
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_handlers(app)
     from service.exports import exports  # it uses this module's download helpers
 
-    for router in (designs, artifacts, exports, views, jobs, revisions, ops, offline_docs):
+    guarded = {"dependencies": [Depends(authenticate)], "responses": responses(Unauthorized, TooManyRequests)}
+    for router in (designs, artifacts, exports, views, jobs, revisions):
+        app.include_router(router, **guarded)
+    for router in (ops, offline_docs):
         app.include_router(router)
     return app
 
 
-def _design_or_404(store: Store, design_id: str) -> Design:
-    d = store.get_design(design_id)
-    if d is None:
+def _design_or_404(store: Store, design_id: str, with_spec: bool = False) -> Design:
+    d = store.get_design(design_id, with_spec=with_spec)
+    if d is None or not caller().may_see(d.owner):  # another key's design is as unknown
         raise NotFound(f"no design with id {design_id!r}")
     return d
 
 
 def _job_or_404(store: Store, job_id: str) -> Job:
     j = store.get_job(job_id)
-    if j is None:
+    if j is None or not caller().may_see(store.owner_of(j.design_id)[1]):
         raise NotFound(f"no job with id {job_id!r}")
     return j
 
@@ -176,22 +208,28 @@ def _spec_examples() -> dict[str, dict[str, Any]]:
 
 @designs.post("/designs", status_code=202, response_model=Accepted,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
-                         **responses(Conflict, BodyTooLarge, InvalidRequest)})
-def submit_design(spec: Annotated[TaskSpec, Body(openapi_examples=_spec_examples())], store: StoreDep,
-                  settings: SettingsDep, response: Response,
-                  idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None
-                  ) -> Accepted:
+                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)},
+              openapi_extra={"requestBody": {"required": True, "content": {"application/json": {
+                  "schema": {"$ref": "#/components/schemas/TaskSpec"}, "examples": _spec_examples()}}}})
+async def submit_design(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
+                        idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a task spec (202, ``Location``: the design), or replay an
-    Idempotency-Key (200)."""
-    return _queue(spec.model_dump(mode="json"), store, settings, response, idempotency_key)
+    Idempotency-Key (200).  The body is parsed and validated off the event loop."""
+    checked = await run_in_threadpool(request.app.state.validator.check, await request.body())
+    if isinstance(checked, list):
+        raise invalid_request(checked)
+    return await run_in_threadpool(_submit, checked, store, settings, response, idempotency_key)
 
 
-def _queue(body: dict, store: Store, settings: Settings, response: Response,
-           idempotency_key: Optional[str]) -> Accepted:
-    """Queue the design of a validated spec (JSON dict), or replay an Idempotency-Key."""
-    d, created = store.create_design(body, settings.max_attempts, idempotency_key)
+def _submit(spec: StoredSpec, store: Store, settings: Settings, response: Response,
+            idempotency_key: Optional[str]) -> Accepted:
+    who = caller().name
+    if who is not None and settings.quota_designs and store.count_designs(who) >= settings.quota_designs:
+        raise TooManyRequests(f"the quota of {settings.quota_designs} designs of this key is reached; "
+                              "DELETE some (or wait for the retention to purge them)", 3600)
+    d, created = store.create_design(spec, settings.max_attempts, idempotency_key, owner=who)
     if not created:
-        if d.spec_hash != spec_hash(body):
+        if d.spec_hash != spec.hash:
             raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different spec")
         response.status_code = 200
     response.headers["Location"] = f"/designs/{d.id}"
@@ -200,24 +238,24 @@ def _queue(body: dict, store: Store, settings: Settings, response: Response,
 
 @designs.post("/designs/cobra", status_code=202, response_model=Accepted, openapi_extra=imports.COBRA_BODY,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
-                         **responses(Conflict, BodyTooLarge, InvalidRequest)})
+                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)})
 async def submit_cobra(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
                        idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a CoBRA task (converted as `modsynth import-cobra` does; the
     mesh files it names as multipart file parts).  Unsupported elements are a 422 naming them."""
     body = await imports.cobra_spec(request)
-    return await run_in_threadpool(_queue, body, store, settings, response, idempotency_key)
+    return await run_in_threadpool(_submit, stored_spec(body), store, settings, response, idempotency_key)
 
 
 @designs.post("/designs/files", status_code=202, response_model=Accepted, openapi_extra=imports.FILES_BODY,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
-                         **responses(Conflict, BodyTooLarge, InvalidRequest)})
+                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)})
 async def submit_with_files(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
                             idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a task spec whose mesh obstacles are uploaded files (STL, OBJ,
     PLY; multipart part ``spec`` plus one file part per mesh, matched by file name)."""
     body = await imports.files_spec(request)
-    return await run_in_threadpool(_queue, body, store, settings, response, idempotency_key)
+    return await run_in_threadpool(_submit, stored_spec(body), store, settings, response, idempotency_key)
 
 
 @designs.get("/designs", response_model=DesignPage, responses=responses(InvalidRequest))
@@ -228,7 +266,8 @@ def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 2
                                                                                   "this (case-insensitive)")] = None
                  ) -> DesignPage:
     """Designs, newest first; ``total`` counts those that match the filters."""
-    page, total = store.list_designs(limit, offset, status=status.value if status else None, name=name)
+    page, total = store.list_designs(limit, offset, status=status.value if status else None, name=name,
+                                     owner=caller().scope)
     items = [design_item(d) for d in page]
     query = {"limit": limit, "offset": offset + limit, "status": status and status.value, "name": name}
     nxt = "/designs?" + urlencode({k: v for k, v in query.items() if v is not None}) if offset + limit < total else None
@@ -239,7 +278,8 @@ def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 2
              responses=responses(NotFound, InvalidRequest))
 def get_design(design_id: str, store: StoreDep) -> DesignView:
     """The spec summary, the job, and the result once done."""
-    return design_view(_design_or_404(store, design_id))
+    d = _design_or_404(store, design_id)
+    return design_view(d if d.summary is not None else _design_or_404(store, design_id, with_spec=True))
 
 
 @designs.get("/designs/{design_id}/spec", response_class=Response,
@@ -248,8 +288,19 @@ def get_design(design_id: str, store: StoreDep) -> DesignView:
 def get_spec(design_id: str, store: StoreDep) -> Response:
     """The task spec as submitted and validated (every default filled in): re-POST it to
     run the same design again."""
-    spec = _design_or_404(store, design_id).spec
+    spec = _design_or_404(store, design_id, with_spec=True).spec
     return Response(json.dumps(spec, indent=2), media_type="application/json")
+
+
+@designs.delete("/designs/{design_id}", status_code=204, response_class=Response,
+                responses=responses(NotFound, Conflict, InvalidRequest))
+def delete_design(design_id: str, store: StoreDep) -> Response:
+    """Delete a design whose jobs ended, with its files, plans and job history (204)."""
+    _design_or_404(store, design_id)
+    live = store.delete_design(design_id)
+    if live is not None:
+        raise Conflict(f"design {design_id} has a {live.value} job; cancel it first")
+    return Response(status_code=204)
 
 
 # ---- artifacts ----------------------------------------------------------------------
@@ -382,10 +433,26 @@ def get_modules() -> dict[str, Any]:
     return default_catalog_dict()
 
 
+@ops.head("/healthz", include_in_schema=False)
 @ops.get("/healthz", response_model=Health, tags=["ops"])
 def healthz() -> Health:
     """Liveness: answers while the API process serves (touches no database)."""
     return Health(status="ok")
+
+
+@ops.head("/readyz", include_in_schema=False)
+@ops.get("/readyz", response_model=Readiness, tags=["ops"], responses=responses(Unavailable))
+def readyz(store: StoreDep, settings: SettingsDep) -> Readiness:
+    """Readiness: the database can be read and written and is the file opened at start, a
+    worker heartbeat is fresh (within ``lease_s``), and the disk has headroom; else 503
+    naming each failed check in ``fields``."""
+    checks = store.readiness(settings.lease_s, settings.min_free_mb * 2**20)
+    if not settings.readyz_workers:
+        checks["workers"] = None
+    failed = [FieldError(field=k, message=v) for k, v in checks.items() if v]
+    if failed:
+        raise Unavailable("not ready: " + "; ".join(f"{f.field}: {f.message}" for f in failed), failed)
+    return Readiness(status="ready", checks={k: "ok" for k in checks})
 
 
 # ---- plans and mappings: jobs on a stored design -------------------------------------
@@ -402,7 +469,7 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
     """Queue a ``planning`` job: the design's as-built arm, unchanged, through new task locations
     (among the design's obstacles, or the request's): collision-aware IK per TSL, branches that
     connect, every segment planned, timed and re-checked densely."""
-    d = _design_or_404(store, design_id)
+    d = _design_or_404(store, design_id, with_spec=True)
     if not (d.result or {}).get("as_built"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no as-built arm to plan for")
     try:
@@ -418,7 +485,7 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
 def get_plan(plan_id: str, store: StoreDep) -> PlanView:
     """The plan: its job, and once done which TSLs were reached and which segments planned."""
     p = store.get_plan(plan_id)
-    if p is None:
+    if p is None or not caller().may_see(store.owner_of(p.design_id)[1]):
         raise NotFound(f"no plan with id {plan_id!r}")
     return plan_view(p)
 
@@ -427,7 +494,7 @@ def get_plan(plan_id: str, store: StoreDep) -> PlanView:
 def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
     """The plan's timed joint-space paths (``paths.json``, shaped like a design's)."""
     p = store.get_plan(plan_id)
-    if p is None:
+    if p is None or not caller().may_see(store.owner_of(p.design_id)[1]):
         raise ArtifactNotReady(f"no plan with id {plan_id!r}")
     content = store.get_plan_paths(plan_id)
     if content is None:
@@ -444,13 +511,14 @@ def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settin
     """Queue a ``mapping`` job: the design's DH table mapped to another catalog's modules, the
     as-built arm re-checked on the design's task, H/L selected, URDF/SRDF/BOM exported, as a
     new design (``revision_of`` this one); its result's ``checks`` say which check fails."""
-    d = _design_or_404(store, design_id)
+    d = _design_or_404(store, design_id, with_spec=True)
     if not (d.result or {}).get("dh"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no DH design to re-map")
     try:
         spec = mapping_spec(d.spec, d.result["dof"], body)
     except RequestError as e:
         raise _request_error(e)
-    rev, _ = store.create_design(spec.model_dump(mode="json"), settings.max_attempts, revision_of=design_id)
+    rev, _ = store.create_design(spec.model_dump(mode="json"), settings.max_attempts, revision_of=design_id,
+                                 owner=caller().name)
     return Accepted(id=rev.id, job_id=rev.job.id, status=rev.job.status, links=links(rev.id, rev.job.id),
                     revision_of=design_id)

@@ -45,7 +45,7 @@ def get_moveit(design_id: str, store: StoreDep, exporter: ExporterDep) -> Respon
     """A MoveIt 2 configuration package of the arm (the Setup Assistant's layout; files
     under ``<robot>_moveit_config/``): URDF with ``<ros2_control>``, SRDF, kinematics
     (KDL), joint limits, OMPL, controllers, the obstacles as a ``.scene``, launch files."""
-    d = _design_or_404(store, design_id)
+    d = _design_or_404(store, design_id, with_spec=True)  # the obstacles go into the .scene
     urdf, srdf = _artifacts(store, d, "robot.urdf", "robot.srdf")
     return _attachment(d, "moveit.zip", exporter.moveit_zip(d.spec, urdf, srdf, d.job.finished_at),
                        "application/zip")

@@ -19,11 +19,21 @@ class Settings(BaseSettings):
     data_dir: Path = Path("./data")
     database_url: Optional[str] = None
     max_body_bytes: int = Field(default=8 * 1024 * 1024, gt=0, description="413 above this")
+    body_timeout_s: float = Field(default=30.0, gt=0, description="408 if a body takes longer to arrive [s]")
     max_attempts: int = Field(default=3, ge=1)
     lease_s: float = Field(default=30.0, gt=0, description="a job whose lease is older is re-queued")
     heartbeat_s: float = Field(default=2.0, gt=0, description="lease renewal and cancel check period")
     poll_s: float = Field(default=0.5, gt=0, description="idle worker's queue polling period")
     grace_s: float = Field(default=20.0, ge=0, description="SIGTERM: time a running job may finish")
+    attempt_memory_mb: int = Field(default=4096, ge=0, description="address-space limit of one attempt's "
+                                   "engine process [MiB]; 0: no limit")
+    min_free_mb: int = Field(default=100, ge=0, description="/readyz: free disk beside the SQLite file [MiB]")
+    readyz_workers: bool = Field(default=True, description="/readyz: require a fresh worker heartbeat")
+    api_keys: Optional[str] = Field(default=None, description="name=key,...: API keys; unset: no authentication")
+    admin_keys: Optional[str] = Field(default=None, description="name=key,...: keys that see every design")
+    rate_per_min: int = Field(default=120, ge=0, description="writes (POST, DELETE) a minute per key; 0: no limit")
+    quota_designs: int = Field(default=0, ge=0, description="designs a key may keep; 0: no quota")
+    retention_days: float = Field(default=0, ge=0, description="serve purges ended designs older than this; 0: keep")
     worker_nice: int = Field(default=10, ge=0, le=19, description="added to the workers' niceness")
 
     @model_validator(mode="after")

@@ -15,21 +15,24 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sqlite3
 import time
 import uuid
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Iterator, Optional
 
 from sqlalchemy import (JSON, Boolean, Column, Connection, Engine, Float, ForeignKey, Index,
-                        Integer, MetaData, String, Table, Text, bindparam, case, create_engine, event,
-                        func, insert, inspect, select, text, update)
+                        Integer, MetaData, String, Table, Text, bindparam, case, cast, create_engine, event,
+                        func, insert, inspect, select, text, type_coerce, update)
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.schema import CreateColumn
 
 from service.jobs import Job, JobStatus
+from service.presence import DatabaseUnavailable, Presence, presence_metadata
 from service.retry import Action, Decision, LeaseExpired, decide
 
 metadata = MetaData()
@@ -46,6 +49,8 @@ designs = Table(
     Column("created_at", Float, nullable=False),
     Column("result", JSON),
     Column("revision_of", String(32)),  # a mapping's revision: the design it re-maps
+    Column("summary", JSON),  # a few fields of the spec: a design read need not parse the spec
+    Column("owner", String(100), index=True),  # the API key's name that made it (None: auth off)
 )
 
 jobs = Table(
@@ -121,6 +126,26 @@ class Design:
     job: Job
     artifacts: tuple[str, ...]
     revision_of: Optional[str] = None
+    summary: Optional[dict] = None  # see :func:`spec_summary`; ``spec`` is {} when not loaded
+    owner: Optional[str] = None  # the name of the API key that made it
+
+
+@dataclass(frozen=True)
+class StoredSpec:
+    """A validated spec ready to store: its canonical JSON ``text`` (so the API process
+    need not build the document), :func:`spec_hash`, :func:`spec_summary` and name."""
+
+    text: str
+    hash: str
+    summary: dict
+    name: Optional[str]
+
+
+def spec_summary(spec: dict) -> dict:
+    """The spec's fields a design view shows (stored beside the spec, which may be MBs)."""
+    return {"name": spec.get("name"), "n_task_locations": len(spec.get("task_locations", [])),
+            "n_obstacles": len(spec.get("obstacles", [])), "dof_candidates": spec.get("dof_candidates", []),
+            "payload_kg": spec.get("payload_kg", 0.0), "seed": spec.get("seed", 0)}
 
 
 @dataclass(frozen=True)
@@ -223,13 +248,37 @@ def host_clock() -> float:
     return time.time()
 
 
-class Store:
+class Store(Presence):
     """Designs, jobs and artifacts over one engine.  Create with :meth:`open`."""
 
     def __init__(self, engine: Engine):
         self.engine = engine
         self._write = engine.execution_options(immediate=True)  # one short write transaction
         self._snapshot = engine.execution_options(snapshot=True)  # reads of several statements
+        db = make_url(str(engine.url)).database if engine.dialect.name == "sqlite" else None
+        self.db_file: Optional[Path] = Path(db).resolve() if db and db != ":memory:" else None
+        self._identity: Optional[tuple[int, int]] = None  # (st_dev, st_ino) of db_file once open
+
+    def _file_identity(self) -> Optional[tuple[int, int]]:
+        try:
+            st = os.stat(self.db_file) if self.db_file else None
+        except FileNotFoundError:
+            return None
+        return (st.st_dev, st.st_ino) if st else None
+
+    def check_file(self) -> None:
+        """DatabaseUnavailable if the SQLite file is gone or is not the one opened (an open
+        connection would go on writing into the deleted file: acknowledged work, lost)."""
+        if self._identity is not None and self._file_identity() != self._identity:
+            raise DatabaseUnavailable(f"the database file {self.db_file} was deleted or replaced "
+                                      "since the service started; restart it")
+
+    @contextmanager
+    def _writing(self) -> Iterator[Connection]:
+        """One short write transaction, on the database file this store opened."""
+        self.check_file()
+        with self._write.begin() as c:
+            yield c
 
     @classmethod
     def open(cls, url: str) -> "Store":
@@ -239,7 +288,9 @@ class Store:
             if c.dialect.name == "postgresql":  # API and workers may start at once
                 c.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": SCHEMA_LOCK_KEY})
             metadata.create_all(c, checkfirst=True)
+            presence_metadata.create_all(c, checkfirst=True)
             _add_missing_columns(c)
+        store._identity = store._file_identity()
         return store
 
     def close(self) -> None:
@@ -247,33 +298,41 @@ class Store:
 
     # ---- the API's side -------------------------------------------------------------
 
-    def create_design(self, spec: dict, max_attempts: int,
+    def create_design(self, spec: dict | StoredSpec, max_attempts: int,
                       idempotency_key: Optional[str] = None,
-                      revision_of: Optional[str] = None) -> tuple[Design, bool]:
+                      revision_of: Optional[str] = None, owner: Optional[str] = None) -> tuple[Design, bool]:
         """Store a design and queue its job; with a known key, return that design instead.
 
         Returns ``(design, created)``.  The caller compares ``design.spec_hash`` to detect
         a key reused with a different spec.  ``revision_of``: the design is a revision of
-        that one, made by a job of kind ``mapping`` (else ``design``).
+        that one, made by a job of kind ``mapping`` (else ``design``).  ``owner``: the API
+        key's name; idempotency keys are scoped to it.
         """
+        if idempotency_key is not None and owner is not None:
+            idempotency_key = f"{owner}\x1f{idempotency_key}"  # one namespace per owner
         if idempotency_key is not None:
             existing = self._design_by_key(idempotency_key)
             if existing is not None:
                 return existing, False
         design_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
         try:
-            with self._write.begin() as c:
+            with self._writing() as c:
                 now = self._now(c)
+                stored = spec if isinstance(spec, StoredSpec) else StoredSpec(
+                    json.dumps(spec), spec_hash(spec), spec_summary(spec), spec.get("name"))
+                text_value = (type_coerce(stored.text, Text) if c.dialect.name == "sqlite"  # stored as is
+                              else cast(type_coerce(stored.text, Text), JSON))
                 c.execute(insert(designs).values(
-                    id=design_id, name=spec.get("name"), spec=spec, spec_hash=spec_hash(spec),
-                    idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of))
+                    id=design_id, name=stored.name, spec=text_value, spec_hash=stored.hash, summary=stored.summary,
+                    idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of,
+                    owner=owner))
                 self._queue(c, job_id, design_id, max_attempts, "mapping" if revision_of else "design", now)
         except IntegrityError:  # a concurrent request with the same key won the race
             existing = self._design_by_key(idempotency_key) if idempotency_key else None
             if existing is None:
                 raise
             return existing, False
-        design = self.get_design(design_id)
+        design = self.get_design(design_id, with_spec=False)
         assert design is not None
         return design, True
 
@@ -287,7 +346,7 @@ class Store:
     def create_plan(self, design_id: str, request: dict, max_attempts: int) -> Plan:
         """Store a re-plan request for ``design_id``'s arm and queue its ``planning`` job."""
         plan_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             c.execute(insert(plans).values(id=plan_id, design_id=design_id, job_id=job_id, request=request,
                                            created_at=now))
@@ -317,28 +376,32 @@ class Store:
     def _design_by_key(self, key: str) -> Optional[Design]:
         with self.engine.connect() as c:
             did = c.execute(select(designs.c.id).where(designs.c.idempotency_key == key)).scalar()
-        return None if did is None else self.get_design(did)
+        return None if did is None else self.get_design(did, with_spec=False)
 
-    def get_design(self, design_id: str) -> Optional[Design]:
+    def get_design(self, design_id: str, with_spec: bool = True) -> Optional[Design]:
+        """The design with its job and artifact names; ``with_spec=False``: without the
+        spec (``{}``), which is the largest column, so that a read need not parse it."""
+        cols = [col for col in designs.c if with_spec or col.name != "spec"]
         with self._snapshot.connect() as c:
-            row = c.execute(select(designs).where(designs.c.id == design_id)).mappings().first()
+            row = c.execute(select(*cols).where(designs.c.id == design_id)).mappings().first()
             if row is None:
                 return None
             job = c.execute(select(jobs).where(jobs.c.id == row["job_id"])).mappings().one()
             names = c.execute(select(artifacts.c.name).where(artifacts.c.design_id == design_id)
                               .order_by(artifacts.c.name)).scalars().all()
-        return Design(id=row["id"], name=row["name"], spec=row["spec"], spec_hash=row["spec_hash"],
-                      created_at=row["created_at"], result=row["result"], job=Job.from_row(job),
-                      artifacts=tuple(names), revision_of=row["revision_of"])
+        return Design(id=row["id"], name=row["name"], spec=row["spec"] if with_spec else {},
+                      spec_hash=row["spec_hash"], created_at=row["created_at"], result=row["result"],
+                      job=Job.from_row(job), artifacts=tuple(names), revision_of=row["revision_of"],
+                      summary=row["summary"], owner=row["owner"])
 
     def list_designs(self, limit: int, offset: int, status: Optional[str] = None,
-                     name: Optional[str] = None) -> tuple[list[DesignSummary], int]:
+                     name: Optional[str] = None, owner: Optional[str] = None) -> tuple[list[DesignSummary], int]:
         """A page of designs, newest first (specs are not loaded), and the total that match.
 
         status : only designs whose job has this status; name : only designs whose name
-        contains this text (case-insensitive).
+        contains this text (case-insensitive); owner : only this API key's designs.
         """
-        where = []
+        where = [] if owner is None else [designs.c.owner == owner]
         if status is not None:
             where.append(jobs.c.status == status)
         if name is not None:
@@ -354,6 +417,48 @@ class Store:
         return [DesignSummary(id=r["id"], name=r["name"], created_at=r["created_at"], job_id=r["job_id"],
                               status=JobStatus(r["status"])) for r in rows], total
 
+    def owner_of(self, design_id: str) -> tuple[bool, Optional[str]]:
+        """(the design exists, its owner)."""
+        with self.engine.connect() as c:
+            row = c.execute(select(designs.c.owner).where(designs.c.id == design_id)).first()
+        return (row is not None, row[0] if row else None)
+
+    def count_designs(self, owner: str) -> int:
+        with self.engine.connect() as c:
+            return c.execute(select(func.count()).select_from(designs).where(designs.c.owner == owner)).scalar_one()
+
+    def delete_design(self, design_id: str) -> Optional[JobStatus]:
+        """Delete a design whose jobs all ended, with its artifacts, plans, jobs and events.
+        Returns None if deleted (or unknown), else the status of a job still queued/running."""
+        with self._writing() as c:
+            return self._delete(c, design_id)
+
+    def _delete(self, c: Connection, design_id: str) -> Optional[JobStatus]:
+        live = c.execute(select(jobs.c.status).where(
+            jobs.c.design_id == design_id,
+            jobs.c.status.in_([JobStatus.queued.value, JobStatus.running.value])).limit(1)).scalar()
+        if live is not None:
+            return JobStatus(live)
+        job_ids = select(jobs.c.id).where(jobs.c.design_id == design_id).scalar_subquery()
+        c.execute(events.delete().where(events.c.job_id.in_(job_ids)))
+        c.execute(artifacts.delete().where(artifacts.c.design_id == design_id))
+        c.execute(plans.delete().where(plans.c.design_id == design_id))
+        c.execute(jobs.delete().where(jobs.c.design_id == design_id))
+        c.execute(designs.delete().where(designs.c.id == design_id))
+        return None
+
+    def purge_before(self, cutoff: float, batch: int = 100) -> int:
+        """Delete up to ``batch`` designs made before ``cutoff`` [s since the epoch] whose jobs
+        all ended (the retention setting); how many."""
+        with self.engine.connect() as c:
+            old = c.execute(select(designs.c.id).where(designs.c.created_at < cutoff)
+                            .order_by(designs.c.created_at).limit(batch)).scalars().all()
+        n = 0
+        for design_id in old:
+            with self._writing() as c:
+                n += self._delete(c, design_id) is None
+        return n
+
     def get_job(self, job_id: str) -> Optional[Job]:
         with self.engine.connect() as c:
             row = c.execute(_JOB_BY_ID, {"job_id": job_id}).mappings().first()
@@ -366,7 +471,7 @@ class Store:
 
     def request_cancel(self, job_id: str) -> Optional[Job]:
         """Cancel a queued job now; flag a running one for its worker; leave finished ones."""
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             row = c.execute(select(jobs).where(jobs.c.id == job_id).with_for_update()).mappings().first()
             if row is None:
@@ -388,7 +493,7 @@ class Store:
         """Reap expired leases, then take the oldest claimable queued job with a new lease."""
         if not self._work_due():  # idle polls read only; no write lock taken
             return None
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             self._reap(c, now)
             row = c.execute(
@@ -406,6 +511,17 @@ class Store:
             self._event(c, job.id, job.attempts, "claimed", worker_id, None, now)
         return job
 
+    def reap_expired(self) -> int:
+        """Re-queue (or fail) the running jobs whose lease expired; how many.  ``serve``
+        calls it, so a lost worker's job is noticed even while no worker is alive."""
+        with self.engine.connect() as c:
+            now = self._now(c)
+            if c.execute(select(jobs.c.id).where(jobs.c.status == JobStatus.running.value,
+                                                 jobs.c.lease_expires_at < now).limit(1)).first() is None:
+                return 0  # the common case reads only: no write lock taken
+        with self._writing() as c:
+            return self._reap(c, self._now(c))
+
     def _work_due(self) -> bool:
         with self.engine.connect() as c:
             now = self._now(c)
@@ -422,7 +538,7 @@ class Store:
             return float(c.execute(text("SELECT EXTRACT(EPOCH FROM clock_timestamp())")).scalar())
         return host_clock()
 
-    def _reap(self, c: Connection, now: float) -> None:
+    def _reap(self, c: Connection, now: float) -> int:
         expired = c.execute(
             select(jobs).where(jobs.c.status == JobStatus.running.value, jobs.c.lease_expires_at < now)
             .with_for_update(skip_locked=True)).mappings().all()
@@ -435,12 +551,13 @@ class Store:
             lost = LeaseExpired(f"worker {job.worker_id} last renewed its lease at "
                                 f"{job.lease_expires_at:.3f}, now {now:.3f}")
             self._apply(c, job, decide(lost, job), now)
+        return len(expired)
 
     def heartbeat(self, job: Job, stage: Optional[str], progress: float, lease_s: float,
                   message: Optional[str] = None, eta_s: Optional[float] = None) -> Beat:
         """Renew the lease and record stage/progress/message/ETA; ``held=False`` if the lease
         was lost.  The stored progress of an attempt never goes back."""
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             flag = c.execute(
                 update(jobs).where(jobs.c.id == job.id, jobs.c.lease_token == job.lease_token,
@@ -461,7 +578,7 @@ class Store:
         """
         status = JobStatus(result["status"])
         final = {k: v for k, v in (("stage", stage), ("message", message)) if v is not None}
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             if not self._fenced(c, job, now, "finished", status=status.value, finished_at=now,
                                 progress=1.0, eta_s=0.0, lease_expires_at=None, **final,
@@ -479,7 +596,7 @@ class Store:
 
     def cancelled(self, job: Job, detail: str) -> bool:
         """Record that the worker stopped the job on request; False if stale."""
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             return self._fenced(c, job, now, "cancelled", status=JobStatus.cancelled.value,
                                 finished_at=now, error=detail, lease_expires_at=None)
@@ -487,7 +604,7 @@ class Store:
     def end_attempt(self, job: Job, exc: BaseException) -> Optional[Decision]:
         """Apply the retry policy to an attempt that raised; None if the write was stale."""
         decision = decide(exc, job)
-        with self._write.begin() as c:
+        with self._writing() as c:
             now = self._now(c)
             return decision if self._apply(c, job, decision, now) else None
 
@@ -497,9 +614,10 @@ class Store:
         if d.action is Action.fail:
             return self._fenced(c, job, now, "failed", status=JobStatus.failed.value, error=d.reason,
                                 finished_at=now, lease_expires_at=None)
+        refund = {"attempts": jobs.c.attempts - 1} if d.refund else {}  # a hand-back spends no attempt
         return self._fenced(c, job, now, "requeued", status=JobStatus.queued.value, error=d.reason,
                             not_before=now + d.delay_s, lease_token=None, lease_expires_at=None,
-                            worker_id=None, stage=None, progress=0.0, message=None, eta_s=None)
+                            worker_id=None, stage=None, progress=0.0, message=None, eta_s=None, **refund)
 
     def _fenced(self, c: Connection, job: Job, now: float, kind: str, **values: Any) -> bool:
         """Update the job only if ``job``'s lease still holds; log the event or the rejection."""
