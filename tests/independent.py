@@ -64,7 +64,7 @@ def link_boxes(dh, q, width, base):
 
 
 def signed_distance(o1, o2) -> float:
-    req = fcl.DistanceRequest(enable_signed_distance=True)
+    req = fcl.DistanceRequest(enable_signed_distance=False)  # signed: libccd EPA can abort
     res = fcl.DistanceResult()
     d = fcl.distance(o1, o2, req, res)
     if d > 0:

@@ -161,14 +161,14 @@ def test_bad_mesh_files_name_the_field(tmp_path: Path) -> None:
 
 
 def test_a_design_among_a_sphere_and_a_cylinder_passes_the_independent_recheck(tmp_path: Path) -> None:
-    """The whole pipeline with primitive obstacles close to the arm (as-built clearance
-    within a few mm of delta): the design succeeds and tests/job_reference.py's re-check
+    """The whole pipeline with primitive obstacles close to the arm (the ball 0.045 m
+    beyond a TSL): the design succeeds and tests/job_reference.py's re-check
     (pinocchio FK of the URDF, python-fcl Sphere/Cylinder built from the spec) agrees."""
     from tests.job_reference import recheck_job
     from worker.pipeline import run_design
 
     raw = {"task_locations": [{"position": [0.35, 0.1, 0.3]}, {"position": [0.1, 0.35, 0.3]}],
-           "obstacles": [{"type": "sphere", "name": "ball", "radius": 0.06, "position": [0.25, 0.25, 0.3]},
+           "obstacles": [{"type": "sphere", "name": "ball", "radius": 0.06, "position": [0.1, 0.455, 0.3]},
                          {"type": "cylinder", "name": "post", "radius": 0.05, "length": 0.5,
                           "position": [0.2, -0.12, 0.25]}],
            "dof_candidates": [2, 3], "max_starts": 16, "time_limit_s": 120}
@@ -176,7 +176,9 @@ def test_a_design_among_a_sphere_and_a_cylinder_passes_the_independent_recheck(t
     out = run_design(spec)
     r = out.result
     assert r["status"] == "succeeded", r["reason"]
-    assert r["as_built"]["min_obstacle_clearance"] < spec.safety_margin + 0.02  # the primitives matter
+    # the primitives matter: the ball's surface is 0.045 m beyond TSL 1, so the link box
+    # that ends there comes at least that close
+    assert r["as_built"]["min_obstacle_clearance"] <= 0.045 + 1e-9
     recheck_job(spec.model_dump(mode="json"), r, out.artifacts, tmp_path)
 
 
@@ -207,3 +209,23 @@ def test_mesh_files_uploaded_to_the_api(tmp_path: Path, monkeypatch) -> None:
         assert r.status_code == 422 and "at most 5" in r.json()["fields"][0]["message"], r.text
         r = c.post("/designs/files", json=spec)
         assert r.status_code == 422 and "multipart/form-data" in r.text
+
+
+def test_shallow_capsule_sphere_penetration_does_not_abort() -> None:
+    """FCL's signed distance (libccd EPA) aborted the process on this capsule (a link's
+    clearance capsule, seen in a synthesis) 0.65 mm inside a sphere; the clearance is the
+    collide query's depth, and agrees with the closed form segment-to-center distance."""
+    import fcl
+    from worker.collision import fcl_signed
+
+    R = np.array([[-0.0, 0.99603444338850377626, -0.088968463984456166993],
+                  [0.66793950647341326921, 0.066211716199673559258, 0.74126434173643274139],
+                  [0.74421557071325317168, -0.059425551925475293691, -0.66529075454743813456]])
+    t = np.array([0.10510734714400392364, 0.2975298433760784067, 0.33993745598275981745])
+    r, L, c = 0.028284271247461897913, 0.12097388871332097338, np.array([0.1, 0.43, 0.3])
+    capsule = fcl.CollisionObject(fcl.Capsule(r, L), fcl.Transform(R, t))
+    ball = fcl.CollisionObject(fcl.Sphere(0.06), fcl.Transform(np.eye(3), c))
+    d, _, _ = fcl_signed(capsule, ball)
+    a, b = t - R[:, 2] * L / 2, t + R[:, 2] * L / 2
+    s = np.clip((c - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    assert d == pytest.approx(np.linalg.norm(a + s * (b - a) - c) - 0.06 - r, abs=1e-6) and d < 0

@@ -260,8 +260,12 @@ def fcl_signed(o1, o2):
     mesh cannot put a link inside it without a segment crossing the surface (a
     collision); a closed mesh around the base is an enclosure.  A crossing reports the
     contacts' penetration depth, which for meshes is only a lower bound.
+
+    The distance query is unsigned: FCL's signed distance runs libccd's EPA, which
+    aborts the process (an uncaught C++ logic_error) on some shallow capsule-sphere
+    penetrations; the collide query's contacts give the depth instead.
     """
-    req = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
+    req = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=False)
     res = fcl.DistanceResult()
     d = fcl.distance(o1, o2, req, res)
     if d > 0:

@@ -36,8 +36,8 @@ CHECKS = ("reach", "clearance", "torque", "motion")
 MAX_DESIGNS = 8  # continuous designs checked for buildability per DoF
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
 GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step 4)
-GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF before the multi-start
-GRID_SECONDS = 15.0  # [s] at most this long on them per DoF
+GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF before the multi-start (a count,
+# not a time: a given spec and seed give the same design at any machine load)
 
 
 def scaled(f: Progress, lo: float, hi: float) -> Progress:
@@ -251,8 +251,7 @@ def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: 
 
     # first the cheap grid designs (pose-only starts pulled to the grid), then the
     # continuous multi-start, whose designs the as-built step pulls and rounds
-    pre_deadline = min(deadline, t0 + GRID_SECONDS)
-    for table, theta, ev in grid_starts(spec, n, scene, cat, pre_deadline, GRID_STARTS):
+    for table, theta, ev in grid_starts(spec, n, scene, cat, deadline, GRID_STARTS):
         progress(0.0, f"dof {n}: a design on the grid from a pose-only start")
         if on_feasible(pack(table, theta), ev, "a design pulled to the grid") is not False:
             break
