@@ -1,8 +1,8 @@
 """Timed motion: TOPP-RA on the smoothed path beside today's rest-to-rest timing, re-checked.
 
-For each task (default: the paper case and CoBRA PTP_2 and PTP_3 from examples/; more
-task files, e.g. the buildable bench tasks of bench/buildable.py, can be given as
-arguments) the pipeline designs the arm (``worker.pipeline.run_design``); then the
+For each task (default: the paper case and CoBRA PTP_2 and PTP_3 from examples/, and
+the buildable bench tasks: ``--buildable-seeds`` seeds of every tests/witness.py family,
+built as bench/buildable.py builds them; more task files can be given as arguments) the pipeline designs the arm (``worker.pipeline.run_design``); then the
 planning stage (``worker.motion.run_stage``) plans it again as the pipeline does (link
 boxes, module cylinders, SRDF pairs) with the arm's dynamics (pinocchio RNEA over the
 mass model, nominal torques), so every segment is timed by ``worker.timing.time_optimal``.
@@ -22,7 +22,7 @@ Per segment it prints
 
 Then the total cycle time (rest at every TSL) beside today's.
 
-Run: python bench/timing.py [extra_task.json ...] [--only-extra]
+Run: python bench/timing.py [extra_task.json ...] [--only-extra] [--buildable-seeds 1] [--families ...]
 """
 from __future__ import annotations
 
@@ -49,10 +49,16 @@ from worker.pipeline import run_design  # noqa: E402
 from worker.task import base_matrix  # noqa: E402
 from worker.timing import time_parameterize  # noqa: E402
 from worker.validity import StateValidator  # noqa: E402
+from tests.witness import FAMILIES, witness_task as _witness  # noqa: E402
 
 TASKS = ["examples/paper_case.json", "examples/cobra_PTP_2.json", "examples/cobra_PTP_3.json"]
 RATIO = 1.25  # acceptance: duration <= RATIO x the velocity-and-acceleration bound
 STEP = math.radians(1.0)
+
+
+def witness_task(n: int, N: int, position_only: bool, boxes: int, seed: int) -> TaskSpec:
+    """The buildable bench task of one family and seed (as bench/buildable.py builds it)."""
+    return _witness(n, N, seed, position_only, boxes)[0]
 
 
 def bounds(q: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> tuple[float, float]:
@@ -120,17 +126,17 @@ def recheck(seg: dict, Q: np.ndarray, ref: StateValidator, vmax, amax, model, ta
     }
 
 
-def run_task(path: Path) -> tuple[float, float, bool]:
-    """Design, plan, print; returns (cycle time, today's cycle time, all checks met)."""
-    spec = TaskSpec.model_validate(json.loads(path.read_text()))
+def run_task(name: str, spec: TaskSpec) -> tuple[float, float, float, bool]:
+    """Design, plan, print; returns (cycle time, today's cycle time, the largest duration
+    over bound ratio, all checks met)."""
     t0 = time.perf_counter()
     out = run_design(spec)
     res = out.result
-    print(f"\n{path.name}: design {res['status']} in {time.perf_counter() - t0:.1f} s"
+    print(f"\n{name}: design {res['status']} in {time.perf_counter() - t0:.1f} s"
           + (f", {res['dof']} DoF, units {res['modules'].get('exported')}" if res["status"] == "succeeded" else
              f": {res.get('reason')}"))
     if res["status"] != "succeeded":
-        return 0.0, 0.0, False
+        return 0.0, 0.0, 0.0, False
     comp = composition.compose_modules(spec, res)
     m, variants, cat = comp.as_built.mapping, comp.exported, comp.catalog
     built = res["as_built"]
@@ -154,7 +160,7 @@ def run_task(path: Path) -> tuple[float, float, bool]:
     tau_lim = dyn.torque_limits
     print(f"  {'seg':5s} {'wp':>3s} {'v bound':>8s} {'v+a bound':>9s} {'duration':>9s} {'ratio':>6s} "
           f"{'today':>8s}  re-check: step, clear, clearance, |v|/v, |a|/a, |tau|/nom, rest   method")
-    total = today = 0.0
+    total = today = worst = 0.0
     ok_all = planning["ok"]
     for seg in json.loads(text)["segments"]:
         if "reason" in seg:
@@ -170,6 +176,7 @@ def run_task(path: Path) -> tuple[float, float, bool]:
                and chk["clearance"] >= spec.safety_margin - 1e-9 and chk["v"] <= 1 + 1e-6 and chk["a"] <= 1 + 1e-6
                and chk["tau"] <= 1 + 1e-6 and chk["rest"] and chk["ends"])
         ok_all &= met
+        worst = max(worst, dur / vab if vab else 1.0)
         total += dur
         today += old
         print(f"  {seg['from']}->{seg['to']}  {len(seg['waypoints']):3d} {vb:7.2f}s {vab:8.2f}s {dur:8.2f}s "
@@ -179,19 +186,27 @@ def run_task(path: Path) -> tuple[float, float, bool]:
               f"{seg['timing']['method']}{'' if met else '   NOT MET'}")
     print(f"  cycle time (rest at every TSL): {total:.2f} s, today's (rest at every waypoint) {today:.2f} s "
           f"({total / today if today else 1.0:.2f}x); all checks {'met' if ok_all else 'NOT met'}")
-    return total, today, ok_all
+    return total, today, worst, ok_all
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("tasks", nargs="*", help="more task files (e.g. bench/buildable.py's tasks)")
     p.add_argument("--only-extra", action="store_true", help="skip the default tasks")
+    p.add_argument("--buildable-seeds", type=int, default=1,
+                   help="seeds per family of the buildable bench tasks (tests/witness.py FAMILIES, as "
+                        "bench/buildable.py builds them); 0: none")
+    p.add_argument("--families", default=",".join(FAMILIES), help="buildable families")
     args = p.parse_args()
     files = ([] if args.only_extra else [ROOT / t for t in TASKS]) + [Path(t) for t in args.tasks]
-    rows = [(f.name, *run_task(f)) for f in files]
-    print(f"\n{'task':24s} {'cycle time':>10s} {'today':>8s} {'ratio':>6s}  checks")
-    for name, total, today, ok in rows:
-        print(f"{name:24s} {total:9.2f}s {today:7.2f}s {total / today if today else 0:5.2f}x  {'met' if ok else 'NOT met'}")
+    tasks = [(f.name, lambda f=f: TaskSpec.model_validate(json.loads(f.read_text()))) for f in files]
+    tasks += [(f"{fam} seed {seed}", lambda fam=fam, seed=seed: witness_task(*FAMILIES[fam], seed))
+              for fam in args.families.split(",") if args.buildable_seeds for seed in range(args.buildable_seeds)]
+    rows = [(name, *run_task(name, make())) for name, make in tasks]
+    print(f"\n{'task':30s} {'cycle time':>10s} {'today':>8s} {'ratio':>6s} {'worst seg/bound':>15s}  checks")
+    for name, total, today, worst, ok in rows:
+        print(f"{name:30s} {total:9.2f}s {today:7.2f}s {total / today if today else 0:5.2f}x {worst:14.2f}x  "
+              f"{'met' if ok else 'NOT met'}")
 
 
 if __name__ == "__main__":

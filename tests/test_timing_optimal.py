@@ -3,6 +3,7 @@ pinocchio on the exported URDF, the project's static gravity torques, analytic
 bang-bang durations, finite differences of the samples."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from worker import composition
 from worker.combinations import gravity_torques
 from worker.dynamics import ArmDynamics
 from worker.mass_model import build_bodies
+from worker.motion import plan_task
 from worker.task import base_matrix
 from worker.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
 
@@ -127,3 +129,43 @@ def test_bounds_rest_where_a_joint_reverses():
 def test_single_point_is_at_rest():
     tp = time_optimal(np.array([[0.1, 0.2]]), np.ones(2))
     assert tp.duration == 0.0 and tp.q.shape == (1, 2) and tp.method == "at rest"
+
+
+def _limited(comp, spec, limits) -> ArmDynamics:
+    m = comp.as_built.mapping
+    return ArmDynamics(m.dh, base_matrix(spec), build_bodies(m, comp.exported, comp.catalog, spec.link_width,
+                                                             spec.payload_kg),
+                       comp.catalog.gravity_m_s2.value, np.asarray(limits, dtype=float))
+
+
+def test_planning_keeps_to_states_the_actuators_hold(arm):
+    """Joint 2's nominal torque (3 N m here) holds both TSLs at rest but not the straight
+    line between them (by pinocchio on the URDF): the planned, timed path goes around,
+    and its torques (RNEA on the URDF) stay within the limits."""
+    spec, comp, dyn, urdf = arm
+    n, g = comp.as_built.mapping.n, comp.catalog.gravity_m_s2.value
+    names = [f"joint_{i + 1}" for i in range(n)]
+    Q = np.array(comp.as_built.theta)[[0, 1]]
+    limits = np.array([12.0, 3.0, 3.6])
+    line = Q[0] + np.linspace(0.0, 1.0, 101)[:, None] * (Q[1] - Q[0])
+    static = np.array([_urdf_rnea(urdf, g, names, q, 0 * q, 0 * q) for q in line])
+    assert np.all(np.abs(static[[0, -1]]) <= limits) and np.any(np.abs(static) > limits)
+    planning, text = plan_task(spec, comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
+                               time_budget_s=3.0, dynamics=_limited(comp, spec, limits))
+    assert planning["ok"], planning
+    seg = json.loads(text)["segments"][0]
+    for p in seg["points"]:
+        q = np.array(p["q"])
+        assert np.all(np.abs(_urdf_rnea(urdf, g, names, q, 0 * q, 0 * q)) <= limits * (1 + 1e-9))
+        tau = _urdf_rnea(urdf, g, names, q, np.array(p["qd"]), np.array(p["qdd"]))
+        assert np.all(np.abs(tau) <= limits * (1 + 1e-6)), (p, tau)
+    assert seg["timing"]["peak_torque_ratio"] <= 1 + 1e-6
+
+
+def test_a_tsl_the_actuators_cannot_hold_fails_the_motion(arm):
+    spec, comp, dyn, urdf = arm
+    Q = np.array(comp.as_built.theta)[[0, 1]]  # TSL 1 needs 2.97 N m at joint 2 at rest
+    planning, _ = plan_task(spec, comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
+                            time_budget_s=1.0, dynamics=_limited(comp, spec, [12.0, 2.9, 3.6]))
+    assert not planning["ok"]
+    assert "joint 2 needs 1.025x its nominal torque" in planning["segments"][0]["reason"]

@@ -147,7 +147,7 @@ def export_and_plan(spec: TaskSpec, result: dict, comp, urdf_progress: Progress,
     result["planning"], artifacts["paths.json"] = motion.run_stage(
         spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
         attachments=attachments, self_pairs=self_pairs, progress=plan_progress,
-        time_budget_s=time_budget_s, stop_on_failure=stop_on_failure)
+        time_budget_s=time_budget_s, stop_on_failure=stop_on_failure, dynamics=motion.arm_dynamics(spec, comp))
     planned = result["planning"]["joint_values"]
     if planned != built["joint_values"]:
         artifacts["robot.srdf"] = composition.export_srdf(spec, comp, planned, pairs)

@@ -8,6 +8,7 @@ torques are the actuators' load, to compare with their nominal torques.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -60,3 +61,67 @@ class ArmDynamics:
     def torques(self, Q: np.ndarray, Qd: np.ndarray, Qdd: np.ndarray) -> np.ndarray:
         """Joint torques (M, n) [N m] along samples (M, n) of q, qd, qdd."""
         return np.array([self(q, v, a) for q, v, a in zip(Q, Qd, Qdd)]).reshape(len(Q), -1)
+
+    def gravity_ratio(self, q: np.ndarray) -> np.ndarray:
+        """|g(q)| / nominal torque (n,) at rest at q (n,) [rad]."""
+        g = self._pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float))
+        return np.abs(np.asarray(g)) / self.torque_limits
+
+
+@dataclass
+class _HeldClearance:
+    """A validator's :class:`worker.validity.Clearance` plus the gravity torque check."""
+
+    inner: object
+    ratio: np.ndarray  # (n,) |g(q)| / nominal
+
+    def describe(self, margin: float) -> str:
+        text = self.inner.describe(margin)
+        j = int(np.argmax(self.ratio))
+        if self.ratio[j] <= 1.0:
+            return text
+        held = f"joint {j + 1} needs {self.ratio[j]:.3f}x its nominal torque to hold the arm against gravity"
+        return held if text == "clear" else f"{text}; {held}"
+
+
+class HeldValidator:
+    """A state validator whose valid states also hold the arm at rest within the nominal
+    torques (|g(q)| <= nominal at every joint): the states where slowing down keeps the
+    torques within limits, so a path through them can be timed under the torque limits.
+
+    inner : a :class:`worker.validity.StateValidator`; dynamics : :class:`ArmDynamics`;
+    share : the largest |g(q)| / nominal of a valid state (below 1 keeps torque for
+    accelerating, and room for a smoothed path between the planned states).
+    """
+
+    def __init__(self, inner, dynamics: ArmDynamics, share: float = 1.0):
+        self.inner, self.dynamics, self.share = inner, dynamics, float(share)
+        self.margin = inner.margin
+
+    def with_share(self, share: float) -> "HeldValidator":
+        """The same validator with another ``share``."""
+        return HeldValidator(self.inner, self.dynamics, share)
+
+    @property
+    def checks(self) -> int:
+        return self.inner.checks
+
+    def holds(self, q) -> bool:
+        """Whether ``share`` of the nominal torques holds the arm at rest at q (n,) [rad]."""
+        return bool(np.all(self.dynamics.gravity_ratio(q) <= self.share))
+
+    def is_valid(self, q) -> bool:
+        """Collision-free by the margin and held against gravity at q (n,) [rad]."""
+        return self.holds(q) and self.inner.is_valid(q)
+
+    def check_many(self, Q: np.ndarray) -> np.ndarray:
+        """Validity (N,) bool of Q (N, n) [rad]."""
+        return np.array([self.is_valid(q) for q in np.atleast_2d(np.asarray(Q, dtype=float))], dtype=bool)
+
+    def first_invalid(self, Q: np.ndarray) -> int:
+        """Index of the first invalid row of Q (N, n), or -1."""
+        return next((j for j, q in enumerate(np.atleast_2d(np.asarray(Q, dtype=float))) if not self.is_valid(q)), -1)
+
+    def clearance(self, q: np.ndarray) -> _HeldClearance:
+        """The inner validator's clearances at q, with the gravity check in ``describe``."""
+        return _HeldClearance(self.inner.clearance(q), self.dynamics.gravity_ratio(q))

@@ -18,6 +18,7 @@ import numpy as np
 from service.catalog import load_catalog
 from service.spec import TaskSpec
 from worker.collision import build_scene
+from worker.dynamics import ArmDynamics, HeldValidator
 from worker.ik import Chain, solve_ik
 from worker.kinematics import is_full_turn
 from worker.mass_model import build_bodies, drawn_parts
@@ -26,6 +27,9 @@ from worker.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
 from worker.task import base_matrix, tsl_targets
 from worker.srdf_export import checked_body_pairs
 from worker.validity import Attachment, StateValidator
+
+
+PLAN_SHARE = 0.85  # planned states need at most this share of the nominal torques at rest
 
 
 def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = (),
@@ -45,6 +49,15 @@ def module_self_pairs(spec: TaskSpec, mapping, variants: Optional[str], catalog,
     if variants is None:
         return []
     return checked_body_pairs(build_bodies(mapping, variants, catalog, spec.link_width, spec.payload_kg), disabled)
+
+
+def arm_dynamics(spec: TaskSpec, comp) -> Optional[ArmDynamics]:
+    """The :class:`worker.dynamics.ArmDynamics` of a composition's exported sequence
+    (nominal-torque limits of the planning stage), or None without a composition."""
+    if comp is None or comp.exported is None:
+        return None
+    return ArmDynamics.of_composition(comp.as_built.mapping, comp.exported, comp.catalog, base_matrix(spec),
+                                      spec.link_width, spec.payload_kg)
 
 
 def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:
@@ -142,7 +155,17 @@ def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng
     return None
 
 
-def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, dynamics=None) -> dict:
+def _held_share(validator, a: np.ndarray, b: np.ndarray):
+    """The planning validator of the segment a -> b (n,) [rad]: with dynamics, the states
+    held at rest by :data:`PLAN_SHARE` of the nominal torques (or by what the TSLs need)."""
+    if not isinstance(validator, HeldValidator):
+        return validator
+    need = max(float(np.max(validator.dynamics.gravity_ratio(q))) for q in (a, b))
+    return validator.with_share(min(1.0, max(PLAN_SHARE, need)))
+
+
+def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, dynamics=None,
+                   recheck=None) -> dict:
     seg = {"from": k, "to": k + 1, "joint_names": list(names), "points": [],
            "planner": res.planner, "planning_seconds": round(res.planning_seconds, 6),
            "length_rad": res.length_rad, "states_checked": res.states_checked}
@@ -151,7 +174,10 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, d
         return seg
     if res.wrapped:  # continuous joints that end a whole turn away from the TSL value
         seg["wrapped_joints"] = [names[j] for j in res.wrapped]
-    tp = time_optimal(res.path, vmax, amax, validator=validator, dynamics=dynamics)
+    tp = time_optimal(res.path, vmax, amax, validator=validator, dynamics=dynamics, recheck=recheck)
+    if tp.peak_torque_ratio is not None and tp.peak_torque_ratio > 1.0 + 1e-6:
+        seg["reason"] = (f"the timed path needs {tp.peak_torque_ratio:.3f}x the nominal torque "
+                         f"({tp.method}): not within the actuator limits")
     seg["points"] = [{"t": float(ti), "q": qi.tolist(), "qd": vi.tolist(), "qdd": ai.tolist()}
                      for ti, qi, vi, ai in zip(tp.t, tp.q, tp.qd, tp.qdd)]
     seg["duration_s"], seg["timing"], seg["waypoints"] = tp.duration, tp.summary(), res.path.tolist()
@@ -177,8 +203,9 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     and its last point is the TSL value plus whole turns.  attachments : extra geometry
     (:func:`module_attachments`) checked against the obstacles; self_pairs : body pairs
     kept out of contact (:func:`module_self_pairs`).  dynamics : the arm's
-    :class:`worker.dynamics.ArmDynamics` (nominal-torque limits of the timing; None: none).
-    Each segment is timed by :func:`worker.timing.time_optimal` (smoothed, TOPP-RA, rest
+    :class:`worker.dynamics.ArmDynamics` (None: none): the path keeps to states the
+    nominal torques hold at rest, the timing keeps within them, and a segment whose
+    timed torques exceed them fails.  Each segment is timed by :func:`worker.timing.time_optimal` (smoothed, TOPP-RA, rest
     to rest at the TSLs, re-checked at 1 deg).  stop_on_failure : segments after a
     failed one are not planned (their reason says so).  Returns (the ``planning`` dict of
     result.json, the paths.json text).
@@ -196,6 +223,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
         raise ValueError(f"joint_names must have {n} names, got {len(names)}")
     lim = joint_limits_of(spec, n, joint_limits)
     validator = make_validator(spec, dh, attachments, self_pairs)
+    if dynamics is not None:  # plan only through states the actuators hold at rest
+        validator = HeldValidator(validator, dynamics)
     cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
     segs: list[dict] = []
     for k in range(len(Q) - 1):
@@ -203,9 +232,10 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
             segs.append({"from": k, "to": k + 1, "joint_names": names, "points": [],
                          "reason": f"not planned: segment {k - 1}->{k} failed"})
             continue
-        segs.append(_segment_entry(k, plan(validator, Q[k], Q[k + 1], lim, planner, time_budget_s,
+        held = _held_share(validator, Q[k], Q[k + 1])
+        segs.append(_segment_entry(k, plan(held, Q[k], Q[k + 1], lim, planner, time_budget_s,
                                            seed=seed + k, continuous=cont),
-                                   names, vmax, acceleration_limit, validator, dynamics))
+                                   names, vmax, acceleration_limit, held, dynamics, validator))
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
                 "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", []),
                 "timing": s.get("timing")}

@@ -292,7 +292,7 @@ def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
 
 def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, validator=None,
                  dynamics=None, max_step: float = MAX_STEP, grid: int = 200,
-                 shortcut_tries: int = 100) -> TimedPath:
+                 shortcut_tries: int = 100, recheck=None) -> TimedPath:
     """Smooth, time-optimal timing of a planned joint-space path, rest to rest.
 
     path : (K, n) [rad] waypoints (a planner's collision-free polyline).  vmax : (n,)
@@ -301,9 +301,12 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     dynamics : :class:`worker.dynamics.ArmDynamics` for the nominal-torque limits (None:
     none); max_step [rad]: the largest joint step between samples (the dense re-check's
     resolution); grid : TOPP-RA grid points per spline; shortcut_tries : random partial
-    shortcuts (:func:`partial_shortcuts`) before the vertex shortcut.  See the module docstring for the
-    candidates tried; the first whose samples are all valid is returned.
+    shortcuts (:func:`partial_shortcuts`) before the vertex shortcut; recheck : the
+    validator of the timed samples (default: ``validator``; a looser one lets the smoothed
+    path leave the shortcuts' margin).  See the module docstring for the candidates
+    tried; the first whose samples are all valid is returned.
     """
+    recheck = validator if recheck is None else recheck
     path = np.atleast_2d(np.asarray(path, dtype=float))
     n = path.shape[1]
     vmax = np.asarray(vmax, dtype=float)
@@ -319,11 +322,11 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
         candidates += [(f"spline, corner points {r:g}", _corner_points(wp, r)) for r in (0.25, 0.1)]
     for method, pts in candidates:
         timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
-        if timed is not None and (validator is None or validator.first_invalid(timed[1]) < 0):
+        if timed is not None and (recheck is None or recheck.first_invalid(timed[1]) < 0):
             return _result(timed, method, wp, vmax, amax, float(t_old[-1]))
     pieces = [_timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid) for k in range(len(wp) - 1)]
-    if all(p is not None for p in pieces) and (validator is None or all(validator.first_invalid(p[1]) < 0
-                                                                        for p in pieces)):
+    if all(p is not None for p in pieces) and (recheck is None or all(recheck.first_invalid(p[1]) < 0
+                                                                      for p in pieces)):
         return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
     qd = np.gradient(q_old, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
     qdd = np.gradient(qd, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
@@ -335,14 +338,10 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
 
 def _timed(pts, vmax, amax, dynamics, max_step, grid):
     """(t, q, qd, qdd, peak torque ratio) of TOPP-RA on the spline through pts, or None."""
-    out = None
-    for dyn in ((dynamics, None) if dynamics is not None else (None,)):  # torque-infeasible: without
-        try:
-            out = _topp(pts, vmax, amax, dyn, grid)
-        except Exception:  # toppra raises on infeasible or degenerate problems; the next try serves
-            out = None
-        if out is not None:
-            break
+    try:
+        out = _topp(pts, vmax, amax, dynamics, grid)
+    except Exception:  # toppra raises on infeasible or degenerate problems; the next candidate serves
+        out = None
     if out is None:
         return None
     return _within_limits(*_sample(out[0], out[1], pts, vmax, max_step), vmax, amax, dynamics)
