@@ -157,15 +157,31 @@ def _valid_ik(chain, validator, target, R, seed_q, pos_tol, ori_tol, budget, rng
 
 def _held_share(validator, a: np.ndarray, b: np.ndarray):
     """The planning validator of the segment a -> b (n,) [rad]: with dynamics, the states
-    held at rest by :data:`PLAN_SHARE` of the nominal torques (or by what the TSLs need)."""
+    held at rest by :data:`PLAN_SHARE` of the nominal torques, or by what the TSLs need."""
     if not isinstance(validator, HeldValidator):
         return validator
     need = max(float(np.max(validator.dynamics.gravity_ratio(q))) for q in (a, b))
     return validator.with_share(min(1.0, max(PLAN_SHARE, need)))
 
 
+def _earlier_paths(segs: list[dict], path: np.ndarray) -> list[np.ndarray]:
+    """The timed polylines of earlier segments between the same two states as ``path``
+    (K, n), turned to run its way (a move back may retrace the move out)."""
+    out = []
+    if len(path) < 2:
+        return out
+    for s in segs:
+        wp = s.get("timing") and np.asarray(s["timed_waypoints"], dtype=float)
+        if wp is None or wp is False or len(wp) < 2:
+            continue
+        for cand in (wp, wp[::-1]):
+            if np.allclose(cand[[0, -1]], path[[0, -1]], rtol=0.0, atol=1e-9):
+                out.append(cand)
+    return out
+
+
 def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, dynamics=None,
-                   recheck=None) -> dict:
+                   recheck=None, alternatives=()) -> dict:
     seg = {"from": k, "to": k + 1, "joint_names": list(names), "points": [],
            "planner": res.planner, "planning_seconds": round(res.planning_seconds, 6),
            "length_rad": res.length_rad, "states_checked": res.states_checked}
@@ -174,13 +190,15 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, d
         return seg
     if res.wrapped:  # continuous joints that end a whole turn away from the TSL value
         seg["wrapped_joints"] = [names[j] for j in res.wrapped]
-    tp = time_optimal(res.path, vmax, amax, validator=validator, dynamics=dynamics, recheck=recheck)
+    tp = time_optimal(res.path, vmax, amax, validator=validator, dynamics=dynamics, recheck=recheck,
+                      alternatives=alternatives)
     if tp.peak_torque_ratio is not None and tp.peak_torque_ratio > 1.0 + 1e-6:
         seg["reason"] = (f"the timed path needs {tp.peak_torque_ratio:.3f}x the nominal torque "
                          f"({tp.method}): not within the actuator limits")
     seg["points"] = [{"t": float(ti), "q": qi.tolist(), "qd": vi.tolist(), "qdd": ai.tolist()}
                      for ti, qi, vi, ai in zip(tp.t, tp.q, tp.qd, tp.qdd)]
     seg["duration_s"], seg["timing"], seg["waypoints"] = tp.duration, tp.summary(), res.path.tolist()
+    seg["timed_waypoints"] = tp.waypoints.tolist()
     return seg
 
 
@@ -233,9 +251,9 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
                          "reason": f"not planned: segment {k - 1}->{k} failed"})
             continue
         held = _held_share(validator, Q[k], Q[k + 1])
-        segs.append(_segment_entry(k, plan(held, Q[k], Q[k + 1], lim, planner, time_budget_s,
-                                           seed=seed + k, continuous=cont),
-                                   names, vmax, acceleration_limit, held, dynamics, validator))
+        res = plan(held, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k, continuous=cont)
+        segs.append(_segment_entry(k, res, names, vmax, acceleration_limit, held, dynamics, validator,
+                                   _earlier_paths(segs, res.path)))
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
                 "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", []),
                 "timing": s.get("timing")}

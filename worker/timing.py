@@ -1,14 +1,16 @@
 """Time parameterization of joint-space paths under per-joint velocity and acceleration limits.
 
 :func:`time_optimal` (the planning stage's timing) shortcuts a planned polyline (random
-partial shortcuts, then straight to the farthest visible waypoint), lays a natural cubic
-spline through its waypoints (chord-length parameter) and times it with TOPP-RA
-(``toppra``: time-optimal under the velocity, acceleration and, given the arm's
-:class:`worker.dynamics.ArmDynamics`, nominal-torque limits), starting and ending at
-rest (the TSLs).  The timed trajectory is sampled so that no joint moves more than 1 deg
-between samples, and every sample is re-checked by the validator (smoothing leaves the
-checked polyline); a spline that collides is pulled towards the polyline (extra points
-near its corners), and as a last resort the polyline is timed rest to rest at every
+partial shortcuts from a few seeds, then straight to the farthest visible waypoint; and
+the vertex shortcut alone), lays a natural cubic spline through each polyline's
+waypoints (chord-length parameter) and times it with TOPP-RA (``toppra``: time-optimal
+under the velocity, acceleration and, given the arm's
+:class:`worker.dynamics.ArmDynamics`, nominal-torque limits, enforced over every grid
+interval), starting and ending at rest (the TSLs).  The timed trajectory is sampled so
+that no joint moves more than 1 deg between samples, and every sample is re-checked by
+the validator (smoothing leaves the checked polyline); splines pulled towards their
+polyline (extra points near its corners) are candidates too, and the fastest valid
+candidate wins.  As a last resort the polyline is timed rest to rest at every
 waypoint.  Each result carries its velocity bound (the largest joint distance over the
 velocity limit) and its velocity-and-acceleration bound along its own path
 (:func:`path_bounds`).
@@ -35,6 +37,7 @@ import numpy as np
 NO_LOAD_RPM = {"H": 12.2, "L": 20.3}  # KA-75+ (Heavy), KA-58 (Light)
 DEFAULT_ACCELERATION = 2.0  # [rad/s^2] per joint unless configured
 MAX_STEP = math.radians(1.0)  # [rad] largest joint step between timed points
+SHORTCUT_SEEDS = 3  # random partial-shortcut runs whose polylines are timed (the fastest wins)
 
 
 def velocity_limits(units: Sequence[str], rpm: Optional[Mapping[str, float]] = None) -> np.ndarray:
@@ -240,11 +243,15 @@ def _topp(wp: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dynamics, grid: in
     logging.getLogger("toppra").setLevel(logging.ERROR)  # an infeasible candidate is a result, not news
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
     path = toppra.SplineInterpolator(ss, wp, bc_type="natural")
+    # interpolation: the constraints hold on the whole grid interval, not at its ends only,
+    # so little is left for _within_limits' stretch (which slows the whole path)
+    scheme = con.DiscretizationType.Interpolation
     cons = [con.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
-            con.JointAccelerationConstraint(np.stack([-amax, amax], axis=1))]
+            con.JointAccelerationConstraint(np.stack([-amax, amax], axis=1), discretization_scheme=scheme)]
     if dynamics is not None:
         lim = dynamics.torque_limits
-        cons.append(con.JointTorqueConstraint(dynamics, np.stack([-lim, lim], axis=1), np.zeros(len(lim))))
+        cons.append(con.JointTorqueConstraint(dynamics, np.stack([-lim, lim], axis=1), np.zeros(len(lim)),
+                                              discretization_scheme=scheme))
     gridpoints = np.union1d(np.linspace(0.0, ss[-1], grid), ss)
     traj = algo.TOPPRA(cons, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel").compute_trajectory(0, 0)
     if traj is None or not np.isfinite(traj.duration) or traj.duration <= 0:
@@ -292,7 +299,7 @@ def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
 
 def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, validator=None,
                  dynamics=None, max_step: float = MAX_STEP, grid: int = 200,
-                 shortcut_tries: int = 100, recheck=None) -> TimedPath:
+                 shortcut_tries: int = 100, recheck=None, alternatives: Sequence[np.ndarray] = ()) -> TimedPath:
     """Smooth, time-optimal timing of a planned joint-space path, rest to rest.
 
     path : (K, n) [rad] waypoints (a planner's collision-free polyline).  vmax : (n,)
@@ -304,7 +311,9 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     shortcuts (:func:`partial_shortcuts`) before the vertex shortcut; recheck : the
     validator of the timed samples (default: ``validator``; a looser one lets the smoothed
     path leave the shortcuts' margin).  See the module docstring for the candidates
-    tried; the first whose samples are all valid is returned.
+    tried; the fastest whose samples are all valid is returned.  alternatives : other
+    valid polylines (K', n) between the same ends (e.g. an earlier segment's path
+    reversed: the reversed trajectory needs the same torques), timed as candidates too.
     """
     recheck = validator if recheck is None else recheck
     path = np.atleast_2d(np.asarray(path, dtype=float))
@@ -316,24 +325,48 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     if keep.sum() < 2:
         z = np.zeros_like(path[:1])
         return TimedPath(np.zeros(1), path[:1], z, z, 0.0, 0.0, 0.0, 0.0, "at rest", None, path[:1])
-    wp = shortcut(partial_shortcuts(path[keep], validator, shortcut_tries, max_step=max_step), validator, max_step)
-    candidates = [("spline", wp)]
-    if len(wp) > 2:
-        candidates += [(f"spline, corner points {r:g}", _corner_points(wp, r)) for r in (0.25, 0.1)]
-    for method, pts in candidates:
-        timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
-        if timed is not None and (recheck is None or recheck.first_invalid(timed[1]) < 0):
-            return _result(timed, method, wp, vmax, amax, float(t_old[-1]))
-    pieces = [_timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid) for k in range(len(wp) - 1)]
-    if all(p is not None for p in pieces) and (recheck is None or all(recheck.first_invalid(p[1]) < 0
-                                                                      for p in pieces)):
-        return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
-    qd = np.gradient(q_old, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
-    qdd = np.gradient(qd, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
-    ratio = None if dynamics is None else float(np.max(np.abs(dynamics.torques(q_old, qd, qdd))
-                                                       / dynamics.torque_limits))
-    return _result((t_old, q_old, qd, qdd, ratio), "trapezoids", path, vmax, amax, float(t_old[-1]),
-                   "TOPP-RA gave no valid trajectory; the polyline is timed by trapezoids (torques unchecked)")
+    # shortest is not fastest: several shortcut polylines (random partial shortcuts from
+    # SHORTCUT_SEEDS, and the vertex shortcut alone), each splined as it is and hugging its
+    # corners; the fastest valid timing wins
+    polylines = [shortcut(partial_shortcuts(path[keep], validator, shortcut_tries, seed=k, max_step=max_step),
+                          validator, max_step) for k in range(SHORTCUT_SEEDS)]
+    polylines.append(shortcut(path[keep], validator, max_step))
+    polylines += [np.atleast_2d(np.asarray(a, dtype=float)) for a in alternatives]
+    wp = polylines[0]
+    best = None
+    for k, poly in enumerate(polylines):
+        candidates = [("spline", poly)]
+        if len(poly) > 2:
+            candidates += [(f"spline, corner points {r:g}", _corner_points(poly, r)) for r in (0.25, 0.1)]
+        for method, pts in candidates:
+            timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
+            if timed is not None and (best is None or timed[0][-1] < best[0][0][-1]) and \
+                    (recheck is None or recheck.first_invalid(timed[1]) < 0):
+                best = (timed, method + (f" (shortcut {k})" if k < SHORTCUT_SEEDS + 1 and k else
+                                         " (an earlier path)" if k else ""), poly)
+    if best is not None:
+        return _result(best[0], best[1], best[2], vmax, amax, float(t_old[-1]))
+    # last resort: the shortcut polyline (valid at every max_step state), rest at every
+    # waypoint; a piece TOPP-RA cannot time gets a trapezoid, stretched to the torques
+    pieces = [_timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid)
+              or _trapezoid(wp[k], wp[k + 1], vmax, amax, dynamics, max_step) for k in range(len(wp) - 1)]
+    return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
+
+
+def _trapezoid(a: np.ndarray, b: np.ndarray, vmax, amax, dynamics, max_step: float):
+    """(t, q, qd, qdd, peak torque ratio) of the straight move a -> b (n,) [rad] with the
+    trapezoid of :func:`time_parameterize`, its derivatives analytic."""
+    delta = b - a
+    sd, sdd, T = _profile(delta, vmax, amax)
+    k = max(1, math.ceil(float(np.max(np.abs(delta))) / max_step))
+    s = np.arange(k + 1) / k
+    t = _time_at(s, sd, sdd, T)
+    t[-1] = T
+    s_dot = np.minimum.reduce([sdd * t, np.full_like(t, sd), sdd * (T - t)])
+    s_ddot = np.where(sdd * t < sd, sdd, np.where(sdd * (T - t) < sd, -sdd, 0.0))
+    s_dot[[0, -1]] = 0.0
+    return _within_limits(t, a + s[:, None] * delta, s_dot[:, None] * delta, s_ddot[:, None] * delta,
+                          vmax, amax, dynamics)
 
 
 def _timed(pts, vmax, amax, dynamics, max_step, grid):
