@@ -12,12 +12,13 @@ Arm: the paper's Table 2 arm (TSL 2's joint values re-solved by IK, the paper's 
 * the ratio of a state check's time to the floor, timed in back-to-back rounds (the
   median of the per-round ratios, so a change of machine load cancels);
 * the python-fcl reference validator's time beside the default (compiled) one, and
-  their agreement on the random states;
+  their agreement on --states random states (default 10,000; a state judged differently
+  is shown with its clearance's distance from the margin);
 * the same for the as-built arm's full geometry, as the pipeline plans it (snapped DH,
   link boxes + joint-module cylinders against the obstacles, and the SRDF's enabled body
   pairs kept out of contact).
 
-Run: python bench/planning.py [--rounds 10] [--result result.json]
+Run: python bench/planning.py [--rounds 10] [--states 10000] [--result result.json]
 """
 from __future__ import annotations
 
@@ -84,11 +85,12 @@ def bench_plans(spec, dh, Q, rounds: int) -> None:
           f"({1e6 * dt / checks:.1f} us per check incl. OMPL)")
 
 
-def bench_checks(v, ref) -> None:
+def bench_checks(v, ref, n_states: int = 10000) -> None:
     """Validator alone (the default, compiled path ``v``, and the python-fcl reference
-    ``ref``) on random states, and their agreement on them."""
+    ``ref``) on ``n_states`` random states, and their agreement on them (a state judged
+    differently is shown with its exact clearance's distance from the margin)."""
     rng = np.random.default_rng(0)
-    states = rng.uniform(-np.pi, np.pi, (4000, len(v.dh)))
+    states = rng.uniform(-np.pi, np.pi, (n_states, len(v.dh)))
     for label, val in (("validator (compiled)", v), ("validator (python-fcl)", ref)):
         it = iter(range(10**9))
         one = _rate(lambda: val.is_valid(states[next(it) % len(states)]))
@@ -97,8 +99,11 @@ def bench_checks(v, ref) -> None:
         batch = len(states) / (time.perf_counter() - t0)
         print(f"{label}: {one:,.0f} checks/s one at a time ({1e6 / one:.1f} us), "
               f"{batch:,.0f} checks/s batched ({1e6 / batch:.1f} us); {100 * valid.mean():.0f}% of random states valid")
-    same = int((v.check_many(states) == ref.check_many(states)).sum())
-    print(f"agreement: {same}/{len(states)} random states judged alike by both")
+    differ = np.flatnonzero(v.check_many(states) != ref.check_many(states))
+    print(f"agreement: {len(states) - len(differ)}/{len(states)} random states judged alike by both")
+    for k in differ:
+        c = ref.clearance(states[k])
+        print(f"  state {k}: clearance {min(c.obstacle, c.self_) - ref.margin:+.3g} m from the margin ({c.describe(ref.margin)})")
 
 
 def paired_ratio(v, floor, rounds: int = 40, chunk: int = 100) -> None:
@@ -151,6 +156,7 @@ def bench_floor(v, q):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--rounds", type=int, default=10)
+    p.add_argument("--states", type=int, default=10000, help="random states for the agreement check")
     p.add_argument("--result", help="a result.json whose dh/joint_values to use instead of Table 2")
     args = p.parse_args()
     spec = TaskSpec.model_validate(json.loads((ROOT / "examples/paper_case.json").read_text()))
@@ -163,13 +169,13 @@ def main() -> None:
     print(f"paper case, {label} ({len(dh)} DoF), TSL joint values: {notes}")
     bench_plans(spec, dh, Q, args.rounds)
     v = make_validator(spec, dh)
-    bench_checks(v, _reference(spec, dh))
+    bench_checks(v, _reference(spec, dh), args.states)
     paired_ratio(v, bench_floor(v, Q[0]))
     if not args.result:
-        bench_as_built(spec)
+        bench_as_built(spec, args.states)
 
 
-def bench_as_built(spec) -> None:
+def bench_as_built(spec, n_states: int = 10000) -> None:
     """The Table 2 arm as the pipeline plans it: snapped, with its modules and SRDF pairs."""
     syn = {"status": "succeeded", "dh": dh_to_rows(TABLE2_DH), "joint_values": TABLE2_Q.tolist()}
     comp = compose_modules(spec, syn)
@@ -179,7 +185,7 @@ def bench_as_built(spec) -> None:
     v = make_validator(spec, m.dh, atts, pairs)
     print(f"\nas-built {comp.exported} arm: link boxes + {len(atts)} module cylinders vs obstacles, "
           f"{len(pairs)} SRDF body pairs ({len(v.module_pairs)} part pairs) kept out of contact")
-    bench_checks(v, _reference(spec, m.dh, atts, pairs))
+    bench_checks(v, _reference(spec, m.dh, atts, pairs), n_states)
     paired_ratio(v, bench_floor(v, comp.as_built.theta[0]))
 
 
