@@ -169,3 +169,41 @@ def test_a_tsl_the_actuators_cannot_hold_fails_the_motion(arm):
                             time_budget_s=1.0, dynamics=_limited(comp, spec, [12.0, 2.9, 3.6]))
     assert not planning["ok"]
     assert "joint 2 needs 1.025x its nominal torque" in planning["segments"][0]["reason"]
+
+
+def test_an_earlier_path_is_a_candidate_and_reversal_keeps_the_torques(arm):
+    spec, comp, dyn, urdf = arm
+    vmax, amax = velocity_limits(comp.exported), 2.0
+    q0, q1 = np.array(comp.as_built.theta[0]), np.array(comp.as_built.theta[2])
+    detour = np.stack([q0, 0.5 * (q0 + q1) + np.array([0.6, -0.5, 0.4]), q1])
+    straight = time_optimal(np.stack([q0, q1]), vmax, amax, dynamics=dyn)
+    tp = time_optimal(detour, vmax, amax, dynamics=dyn, alternatives=[np.stack([q0, q1])])
+    assert tp.method.endswith("(an earlier path)") and tp.duration == pytest.approx(straight.duration, rel=1e-9)
+    # the reversed trajectory q(T - t) has the same torques: the same time-optimal duration
+    there = time_optimal(detour, vmax, amax, dynamics=dyn)
+    back = time_optimal(detour[::-1], vmax, amax, dynamics=dyn)
+    assert back.duration == pytest.approx(there.duration, rel=2e-3)
+
+
+def test_last_resort_trapezoid_is_rest_to_rest_within_the_limits(arm):
+    from worker.timing import _trapezoid
+
+    spec, comp, dyn, urdf = arm
+    vmax = velocity_limits(comp.exported)
+    amax, fast = np.full(len(vmax), 2.0), np.full(len(vmax), 20.0)
+    a, b = np.array(comp.as_built.theta[0]), np.array(comp.as_built.theta[2])
+    t, q, qd, qdd, ratio = _trapezoid(a, b, vmax, amax, None, math.radians(1.0))
+    assert ratio is None and t[-1] == pytest.approx(time_parameterize(np.stack([a, b]), vmax, amax)[0][-1])
+    np.testing.assert_allclose(np.gradient(q, t, axis=0)[1:-1], qd[1:-1], atol=0.05 * vmax.max())
+    _check_samples(type("T", (), {"t": t, "q": q, "qd": qd, "qdd": qdd}), vmax, amax)
+    grav = np.abs(dyn.torques(q, 0 * q, 0 * q)).max(axis=0)
+    tight = _limited(comp, spec, grav + 0.02)
+    names = [f"joint_{i + 1}" for i in range(comp.as_built.mapping.n)]
+    g = comp.catalog.gravity_m_s2.value
+    free = _trapezoid(a, b, vmax, fast, None, math.radians(1.0))
+    tau = np.array([_urdf_rnea(urdf, g, names, *x) for x in zip(*free[1:4])])
+    assert np.any(np.abs(tau) > tight.torque_limits)  # a high acceleration limit: torque binds
+    held = _trapezoid(a, b, vmax, fast, tight, math.radians(1.0))
+    tau = np.array([_urdf_rnea(urdf, g, names, *x) for x in zip(*held[1:4])])
+    assert held[0][-1] > free[0][-1] and held[4] <= 1 + 1e-9
+    assert np.all(np.abs(tau) <= tight.torque_limits * (1 + 1e-6))

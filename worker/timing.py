@@ -15,15 +15,11 @@ waypoint.  Each result carries its velocity bound (the largest joint distance ov
 velocity limit) and its velocity-and-acceleration bound along its own path
 (:func:`path_bounds`).
 
-:func:`time_parameterize` (the former timing, kept as the baseline): each straight
-segment between two waypoints is followed rest to rest with a
-trapezoidal (or, when short, triangular) profile of the path parameter s in [0, 1]; the
-joints are synchronized because they all follow the same s(t), scaled so that the most
-constrained joint meets its velocity and acceleration limits.  Stopping at every
-waypoint keeps the motion exactly on the checked polyline.
-
-Velocity limits come from the actuators' no-load speeds (:data:`NO_LOAD_RPM`):
-KA-75+ (Heavy) 12.2 rpm, KA-58 (Light) 20.3 rpm.
+:func:`time_parameterize` (the former timing, the baseline): each straight segment is
+followed rest to rest by a trapezoidal (or triangular) profile of one path parameter
+s(t) in [0, 1], scaled to the most constrained joint; it stays on the checked polyline.
+Velocity limits: the actuators' no-load speeds (:data:`NO_LOAD_RPM`), KA-75+ (Heavy)
+12.2 rpm, KA-58 (Light) 20.3 rpm.
 """
 from __future__ import annotations
 
@@ -127,9 +123,7 @@ def path_bounds(q: np.ndarray, vmax: np.ndarray, amax) -> tuple[float, float]:
     The velocity bound is max_j D_j / vmax_j, D_j joint j's distance along the path (its
     total variation).  The velocity-and-acceleration bound: joint j is at rest wherever it
     reverses, so each of its monotone runs is a rest-to-rest move of at least
-    :func:`bang_bang_time`; no timing of this path is faster than the largest sum over
-    the joints.
-    """
+    :func:`bang_bang_time`; no timing of this path beats the largest sum over the joints."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     n = q.shape[1]
     vmax = np.asarray(vmax, dtype=float)
@@ -154,11 +148,10 @@ class TimedPath:
     t : (M,) [s] from 0; q (M, n) [rad], qd (M, n) [rad/s], qdd (M, n) [rad/s^2] at t,
     no joint moving more than ``max_step`` between samples.  duration [s].
     velocity_bound, bound : :func:`path_bounds` of q [s].  rest_to_rest [s]: the
-    polyline timed by :func:`time_parameterize` (the former timing).  method : how the
-    path was made ("spline", "spline, corner points 0.25", "polyline, rest at every
-    waypoint", "trapezoids").  peak_torque_ratio : max |tau| / nominal along the samples
-    (None without dynamics).  waypoints : the shortcut polyline (K, n) the path follows.
-    """
+    polyline by :func:`time_parameterize`.  method : how the path was made ("spline",
+    "spline, corner points 0.25 (shortcut 1)", "polyline, rest at every waypoint", ...).
+    peak_torque_ratio : max |tau| / nominal along the samples (None without dynamics).
+    waypoints : the polyline (K, n) the path follows."""
 
     t: np.ndarray
     q: np.ndarray
@@ -278,8 +271,8 @@ def _sample(traj, duration: float, wp: np.ndarray, vmax: np.ndarray, max_step: f
 def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
     """Stretch time by the least factor k >= 1 that brings the samples, and the finite
     differences between them, within the velocity and acceleration limits (TOPP-RA
-    enforces them at its grid points only) and, as far as stretching can, the torques;
-    returns the samples and the peak torque ratio."""
+    enforces them over its grid, the samples lie between) and, where gravity alone is
+    within them, the torques; returns the samples and the peak torque ratio."""
     dt = np.diff(t)
     v_fd = np.diff(q, axis=0) / dt[:, None]  # chord velocities, at the interval midpoints
     a_fd = np.diff(v_fd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None] if len(dt) > 1 else np.zeros((1, q.shape[1]))
@@ -288,12 +281,21 @@ def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
     if dynamics is None:
         return k * t, q, qd / k, qdd / (k * k), None
     lim = dynamics.torque_limits
-    still = float(np.max(np.abs(dynamics.torques(q, 0 * qd, 0 * qdd)) / lim))  # gravity alone
-    for _ in range(40):
-        ratio = float(np.max(np.abs(dynamics.torques(q, qd / k, qdd / (k * k))) / lim))
-        if ratio <= 1.0 + 1e-9 or still > 1.0:  # stretching cannot help against gravity
-            break
-        k *= 1.02
+    grav = dynamics.torques(q, 0 * qd, 0 * qdd)  # (M, n) at rest
+    room = lim - np.abs(grav)
+
+    def ratio_at(x: float) -> float:
+        return float(np.max(np.abs(dynamics.torques(q, qd / x, qdd / (x * x))) / lim))
+
+    ratio = ratio_at(k)
+    if ratio > 1.0 + 1e-9 and np.all(room > 0):  # else stretching cannot help against gravity
+        # tau - g scales as 1/k^2, so |tau| <= |tau - g| / s^2 + |g| <= lim from s below; bisect
+        moving = dynamics.torques(q, qd / k, qdd / (k * k)) - grav
+        lo, hi = k, k * math.sqrt(max(1.0, float(np.max(np.abs(moving) / room))))
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if ratio_at(mid) <= 1.0 else (mid, hi)
+        k, ratio = hi, ratio_at(hi)
     return k * t, q, qd / k, qdd / (k * k), ratio
 
 
@@ -309,11 +311,10 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     none); max_step [rad]: the largest joint step between samples (the dense re-check's
     resolution); grid : TOPP-RA grid points per spline; shortcut_tries : random partial
     shortcuts (:func:`partial_shortcuts`) before the vertex shortcut; recheck : the
-    validator of the timed samples (default: ``validator``; a looser one lets the smoothed
-    path leave the shortcuts' margin).  See the module docstring for the candidates
-    tried; the fastest whose samples are all valid is returned.  alternatives : other
-    valid polylines (K', n) between the same ends (e.g. an earlier segment's path
-    reversed: the reversed trajectory needs the same torques), timed as candidates too.
+    validator of the timed samples (default ``validator``; a looser one lets the smoothed
+    path leave the shortcuts' margin); alternatives : other valid polylines (K', n)
+    between the same ends (e.g. an earlier segment's path reversed: the same torques).
+    The fastest candidate (module docstring) whose samples are all valid is returned.
     """
     recheck = validator if recheck is None else recheck
     path = np.atleast_2d(np.asarray(path, dtype=float))
@@ -354,8 +355,7 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
 
 
 def _trapezoid(a: np.ndarray, b: np.ndarray, vmax, amax, dynamics, max_step: float):
-    """(t, q, qd, qdd, peak torque ratio) of the straight move a -> b (n,) [rad] with the
-    trapezoid of :func:`time_parameterize`, its derivatives analytic."""
+    """(t, q, qd, qdd, torque ratio) of a -> b (n,) [rad] by :func:`time_parameterize`'s trapezoid."""
     delta = b - a
     sd, sdd, T = _profile(delta, vmax, amax)
     k = max(1, math.ceil(float(np.max(np.abs(delta))) / max_step))
