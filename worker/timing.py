@@ -327,11 +327,13 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
         z = np.zeros_like(path[:1])
         return TimedPath(np.zeros(1), path[:1], z, z, 0.0, 0.0, 0.0, 0.0, "at rest", None, path[:1])
     # shortest is not fastest: several shortcut polylines (random partial shortcuts from
-    # SHORTCUT_SEEDS, and the vertex shortcut alone), each splined as it is and hugging its
-    # corners; the fastest valid timing wins
-    polylines = [shortcut(partial_shortcuts(path[keep], validator, shortcut_tries, seed=k, max_step=max_step),
-                          validator, max_step) for k in range(SHORTCUT_SEEDS)]
-    polylines.append(shortcut(path[keep], validator, max_step))
+    # SHORTCUT_SEEDS, and the vertex shortcut alone; by the planner's validator and by the
+    # looser recheck), each splined as it is and hugging its corners; the fastest wins
+    polylines = []
+    for chk in [validator] + ([recheck] if recheck is not validator else []):
+        polylines += [shortcut(partial_shortcuts(path[keep], chk, shortcut_tries, seed=k, max_step=max_step),
+                               chk, max_step) for k in range(SHORTCUT_SEEDS)] + [shortcut(path[keep], chk, max_step)]
+    own = len(polylines)
     polylines += [np.atleast_2d(np.asarray(a, dtype=float)) for a in alternatives]
     wp = polylines[0]
     best = None
@@ -343,8 +345,7 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
             timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
             if timed is not None and (best is None or timed[0][-1] < best[0][0][-1]) and \
                     (recheck is None or recheck.first_invalid(timed[1]) < 0):
-                best = (timed, method + (f" (shortcut {k})" if k < SHORTCUT_SEEDS + 1 and k else
-                                         " (an earlier path)" if k else ""), poly)
+                best = (timed, method + (f" (shortcut {k})" if 0 < k < own else " (an earlier path)" if k else ""), poly)
     if best is not None:
         return _result(best[0], best[1], best[2], vmax, amax, float(t_old[-1]))
     # last resort: the shortcut polyline (valid at every max_step state), rest at every
@@ -385,10 +386,7 @@ def _concatenate(pieces):
     t, q, qd, qdd, ratio = [pieces[0][0]], [pieces[0][1]], [pieces[0][2]], [pieces[0][3]], [pieces[0][4]]
     for p in pieces[1:]:
         t.append(t[-1][-1] + p[0][1:])
-        q.append(p[1][1:])
-        qd.append(p[2][1:])
-        qdd.append(p[3][1:])
-        ratio.append(p[4])
+        q.append(p[1][1:]), qd.append(p[2][1:]), qdd.append(p[3][1:]), ratio.append(p[4])
     peak = None if ratio[0] is None else max(ratio)
     return np.concatenate(t), np.vstack(q), np.vstack(qd), np.vstack(qdd), peak
 
