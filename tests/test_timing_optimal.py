@@ -3,6 +3,7 @@ pinocchio on the exported URDF, the project's static gravity torques, analytic
 bang-bang durations, finite differences of the samples."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from worker import composition
 from worker.combinations import gravity_torques
 from worker.dynamics import ArmDynamics
 from worker.mass_model import build_bodies
+from worker.motion import plan_task
 from worker.task import base_matrix
 from worker.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
 
@@ -127,3 +129,81 @@ def test_bounds_rest_where_a_joint_reverses():
 def test_single_point_is_at_rest():
     tp = time_optimal(np.array([[0.1, 0.2]]), np.ones(2))
     assert tp.duration == 0.0 and tp.q.shape == (1, 2) and tp.method == "at rest"
+
+
+def _limited(comp, spec, limits) -> ArmDynamics:
+    m = comp.as_built.mapping
+    return ArmDynamics(m.dh, base_matrix(spec), build_bodies(m, comp.exported, comp.catalog, spec.link_width,
+                                                             spec.payload_kg),
+                       comp.catalog.gravity_m_s2.value, np.asarray(limits, dtype=float))
+
+
+def test_planning_keeps_to_states_the_actuators_hold(arm):
+    """Joint 2's nominal torque (3 N m here) holds both TSLs at rest but not the straight
+    line between them (by pinocchio on the URDF): the planned, timed path goes around,
+    and its torques (RNEA on the URDF) stay within the limits."""
+    spec, comp, dyn, urdf = arm
+    n, g = comp.as_built.mapping.n, comp.catalog.gravity_m_s2.value
+    names = [f"joint_{i + 1}" for i in range(n)]
+    Q = np.array(comp.as_built.theta)[[0, 1]]
+    limits = np.array([12.0, 3.0, 3.6])
+    line = Q[0] + np.linspace(0.0, 1.0, 101)[:, None] * (Q[1] - Q[0])
+    static = np.array([_urdf_rnea(urdf, g, names, q, 0 * q, 0 * q) for q in line])
+    assert np.all(np.abs(static[[0, -1]]) <= limits) and np.any(np.abs(static) > limits)
+    planning, text = plan_task(spec, comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
+                               time_budget_s=3.0, dynamics=_limited(comp, spec, limits))
+    assert planning["ok"], planning
+    seg = json.loads(text)["segments"][0]
+    for p in seg["points"]:
+        q = np.array(p["q"])
+        assert np.all(np.abs(_urdf_rnea(urdf, g, names, q, 0 * q, 0 * q)) <= limits * (1 + 1e-9))
+        tau = _urdf_rnea(urdf, g, names, q, np.array(p["qd"]), np.array(p["qdd"]))
+        assert np.all(np.abs(tau) <= limits * (1 + 1e-6)), (p, tau)
+    assert seg["timing"]["peak_torque_ratio"] <= 1 + 1e-6
+
+
+def test_a_tsl_the_actuators_cannot_hold_fails_the_motion(arm):
+    spec, comp, dyn, urdf = arm
+    Q = np.array(comp.as_built.theta)[[0, 1]]  # TSL 1 needs 2.97 N m at joint 2 at rest
+    planning, _ = plan_task(spec, comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
+                            time_budget_s=1.0, dynamics=_limited(comp, spec, [12.0, 2.9, 3.6]))
+    assert not planning["ok"]
+    assert "joint 2 needs 1.025x its nominal torque" in planning["segments"][0]["reason"]
+
+
+def test_an_earlier_path_is_a_candidate_and_reversal_keeps_the_torques(arm):
+    spec, comp, dyn, urdf = arm
+    vmax, amax = velocity_limits(comp.exported), 2.0
+    q0, q1 = np.array(comp.as_built.theta[0]), np.array(comp.as_built.theta[2])
+    detour = np.stack([q0, 0.5 * (q0 + q1) + np.array([0.6, -0.5, 0.4]), q1])
+    straight = time_optimal(np.stack([q0, q1]), vmax, amax, dynamics=dyn)
+    tp = time_optimal(detour, vmax, amax, dynamics=dyn, alternatives=[np.stack([q0, q1])])
+    assert tp.method.endswith("(an earlier path)") and tp.duration == pytest.approx(straight.duration, rel=1e-9)
+    # the reversed trajectory q(T - t) has the same torques: the same time-optimal duration
+    there = time_optimal(detour, vmax, amax, dynamics=dyn)
+    back = time_optimal(detour[::-1], vmax, amax, dynamics=dyn)
+    assert back.duration == pytest.approx(there.duration, rel=2e-3)
+
+
+def test_last_resort_trapezoid_is_rest_to_rest_within_the_limits(arm):
+    from worker.timing import _trapezoid
+
+    spec, comp, dyn, urdf = arm
+    vmax = velocity_limits(comp.exported)
+    amax, fast = np.full(len(vmax), 2.0), np.full(len(vmax), 20.0)
+    a, b = np.array(comp.as_built.theta[0]), np.array(comp.as_built.theta[2])
+    t, q, qd, qdd, ratio = _trapezoid(a, b, vmax, amax, None, math.radians(1.0))
+    assert ratio is None and t[-1] == pytest.approx(time_parameterize(np.stack([a, b]), vmax, amax)[0][-1])
+    np.testing.assert_allclose(np.gradient(q, t, axis=0)[1:-1], qd[1:-1], atol=0.05 * vmax.max())
+    _check_samples(type("T", (), {"t": t, "q": q, "qd": qd, "qdd": qdd}), vmax, amax)
+    grav = np.abs(dyn.torques(q, 0 * q, 0 * q)).max(axis=0)
+    tight = _limited(comp, spec, grav + 0.02)
+    names = [f"joint_{i + 1}" for i in range(comp.as_built.mapping.n)]
+    g = comp.catalog.gravity_m_s2.value
+    free = _trapezoid(a, b, vmax, fast, None, math.radians(1.0))
+    tau = np.array([_urdf_rnea(urdf, g, names, *x) for x in zip(*free[1:4])])
+    assert np.any(np.abs(tau) > tight.torque_limits)  # a high acceleration limit: torque binds
+    held = _trapezoid(a, b, vmax, fast, tight, math.radians(1.0))
+    tau = np.array([_urdf_rnea(urdf, g, names, *x) for x in zip(*held[1:4])])
+    assert held[0][-1] > free[0][-1] and held[4] <= 1 + 1e-9
+    assert np.all(np.abs(tau) <= tight.torque_limits * (1 + 1e-6))

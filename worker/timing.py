@@ -1,27 +1,25 @@
 """Time parameterization of joint-space paths under per-joint velocity and acceleration limits.
 
 :func:`time_optimal` (the planning stage's timing) shortcuts a planned polyline (random
-partial shortcuts, then straight to the farthest visible waypoint), lays a natural cubic
-spline through its waypoints (chord-length parameter) and times it with TOPP-RA
-(``toppra``: time-optimal under the velocity, acceleration and, given the arm's
-:class:`worker.dynamics.ArmDynamics`, nominal-torque limits), starting and ending at
-rest (the TSLs).  The timed trajectory is sampled so that no joint moves more than 1 deg
-between samples, and every sample is re-checked by the validator (smoothing leaves the
-checked polyline); a spline that collides is pulled towards the polyline (extra points
-near its corners), and as a last resort the polyline is timed rest to rest at every
+partial shortcuts from a few seeds, then straight to the farthest visible waypoint; and
+the vertex shortcut alone), lays a natural cubic spline through each polyline's
+waypoints (chord-length parameter) and times it with TOPP-RA (``toppra``: time-optimal
+under the velocity, acceleration and, given the arm's
+:class:`worker.dynamics.ArmDynamics`, nominal-torque limits, enforced over every grid
+interval), starting and ending at rest (the TSLs).  The timed trajectory is sampled so
+that no joint moves more than 1 deg between samples, and every sample is re-checked by
+the validator (smoothing leaves the checked polyline); splines pulled towards their
+polyline (extra points near its corners) are candidates too, and the fastest valid
+candidate wins.  As a last resort the polyline is timed rest to rest at every
 waypoint.  Each result carries its velocity bound (the largest joint distance over the
 velocity limit) and its velocity-and-acceleration bound along its own path
 (:func:`path_bounds`).
 
-:func:`time_parameterize` (the former timing, kept as the baseline): each straight
-segment between two waypoints is followed rest to rest with a
-trapezoidal (or, when short, triangular) profile of the path parameter s in [0, 1]; the
-joints are synchronized because they all follow the same s(t), scaled so that the most
-constrained joint meets its velocity and acceleration limits.  Stopping at every
-waypoint keeps the motion exactly on the checked polyline.
-
-Velocity limits come from the actuators' no-load speeds (:data:`NO_LOAD_RPM`):
-KA-75+ (Heavy) 12.2 rpm, KA-58 (Light) 20.3 rpm.
+:func:`time_parameterize` (the former timing, the baseline): each straight segment is
+followed rest to rest by a trapezoidal (or triangular) profile of one path parameter
+s(t) in [0, 1], scaled to the most constrained joint; it stays on the checked polyline.
+Velocity limits: the actuators' no-load speeds (:data:`NO_LOAD_RPM`), KA-75+ (Heavy)
+12.2 rpm, KA-58 (Light) 20.3 rpm.
 """
 from __future__ import annotations
 
@@ -35,6 +33,7 @@ import numpy as np
 NO_LOAD_RPM = {"H": 12.2, "L": 20.3}  # KA-75+ (Heavy), KA-58 (Light)
 DEFAULT_ACCELERATION = 2.0  # [rad/s^2] per joint unless configured
 MAX_STEP = math.radians(1.0)  # [rad] largest joint step between timed points
+SHORTCUT_SEEDS = 3  # random partial-shortcut runs whose polylines are timed (the fastest wins)
 
 
 def velocity_limits(units: Sequence[str], rpm: Optional[Mapping[str, float]] = None) -> np.ndarray:
@@ -124,9 +123,7 @@ def path_bounds(q: np.ndarray, vmax: np.ndarray, amax) -> tuple[float, float]:
     The velocity bound is max_j D_j / vmax_j, D_j joint j's distance along the path (its
     total variation).  The velocity-and-acceleration bound: joint j is at rest wherever it
     reverses, so each of its monotone runs is a rest-to-rest move of at least
-    :func:`bang_bang_time`; no timing of this path is faster than the largest sum over
-    the joints.
-    """
+    :func:`bang_bang_time`; no timing of this path beats the largest sum over the joints."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     n = q.shape[1]
     vmax = np.asarray(vmax, dtype=float)
@@ -151,11 +148,10 @@ class TimedPath:
     t : (M,) [s] from 0; q (M, n) [rad], qd (M, n) [rad/s], qdd (M, n) [rad/s^2] at t,
     no joint moving more than ``max_step`` between samples.  duration [s].
     velocity_bound, bound : :func:`path_bounds` of q [s].  rest_to_rest [s]: the
-    polyline timed by :func:`time_parameterize` (the former timing).  method : how the
-    path was made ("spline", "spline, corner points 0.25", "polyline, rest at every
-    waypoint", "trapezoids").  peak_torque_ratio : max |tau| / nominal along the samples
-    (None without dynamics).  waypoints : the shortcut polyline (K, n) the path follows.
-    """
+    polyline by :func:`time_parameterize`.  method : how the path was made ("spline",
+    "spline, corner points 0.25 (shortcut 1)", "polyline, rest at every waypoint", ...).
+    peak_torque_ratio : max |tau| / nominal along the samples (None without dynamics).
+    waypoints : the polyline (K, n) the path follows."""
 
     t: np.ndarray
     q: np.ndarray
@@ -240,11 +236,15 @@ def _topp(wp: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dynamics, grid: in
     logging.getLogger("toppra").setLevel(logging.ERROR)  # an infeasible candidate is a result, not news
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
     path = toppra.SplineInterpolator(ss, wp, bc_type="natural")
+    # interpolation: the constraints hold on the whole grid interval, not at its ends only,
+    # so little is left for _within_limits' stretch (which slows the whole path)
+    scheme = con.DiscretizationType.Interpolation
     cons = [con.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
-            con.JointAccelerationConstraint(np.stack([-amax, amax], axis=1))]
+            con.JointAccelerationConstraint(np.stack([-amax, amax], axis=1), discretization_scheme=scheme)]
     if dynamics is not None:
         lim = dynamics.torque_limits
-        cons.append(con.JointTorqueConstraint(dynamics, np.stack([-lim, lim], axis=1), np.zeros(len(lim))))
+        cons.append(con.JointTorqueConstraint(dynamics, np.stack([-lim, lim], axis=1), np.zeros(len(lim)),
+                                              discretization_scheme=scheme))
     gridpoints = np.union1d(np.linspace(0.0, ss[-1], grid), ss)
     traj = algo.TOPPRA(cons, path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel").compute_trajectory(0, 0)
     if traj is None or not np.isfinite(traj.duration) or traj.duration <= 0:
@@ -271,8 +271,8 @@ def _sample(traj, duration: float, wp: np.ndarray, vmax: np.ndarray, max_step: f
 def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
     """Stretch time by the least factor k >= 1 that brings the samples, and the finite
     differences between them, within the velocity and acceleration limits (TOPP-RA
-    enforces them at its grid points only) and, as far as stretching can, the torques;
-    returns the samples and the peak torque ratio."""
+    enforces them over its grid, the samples lie between) and, where gravity alone is
+    within them, the torques; returns the samples and the peak torque ratio."""
     dt = np.diff(t)
     v_fd = np.diff(q, axis=0) / dt[:, None]  # chord velocities, at the interval midpoints
     a_fd = np.diff(v_fd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None] if len(dt) > 1 else np.zeros((1, q.shape[1]))
@@ -281,18 +281,27 @@ def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
     if dynamics is None:
         return k * t, q, qd / k, qdd / (k * k), None
     lim = dynamics.torque_limits
-    still = float(np.max(np.abs(dynamics.torques(q, 0 * qd, 0 * qdd)) / lim))  # gravity alone
-    for _ in range(40):
-        ratio = float(np.max(np.abs(dynamics.torques(q, qd / k, qdd / (k * k))) / lim))
-        if ratio <= 1.0 + 1e-9 or still > 1.0:  # stretching cannot help against gravity
-            break
-        k *= 1.02
+    grav = dynamics.torques(q, 0 * qd, 0 * qdd)  # (M, n) at rest
+    room = lim - np.abs(grav)
+
+    def ratio_at(x: float) -> float:
+        return float(np.max(np.abs(dynamics.torques(q, qd / x, qdd / (x * x))) / lim))
+
+    ratio = ratio_at(k)
+    if ratio > 1.0 + 1e-9 and np.all(room > 0):  # else stretching cannot help against gravity
+        # tau - g scales as 1/k^2, so |tau| <= |tau - g| / s^2 + |g| <= lim from s below; bisect
+        moving = dynamics.torques(q, qd / k, qdd / (k * k)) - grav
+        lo, hi = k, k * math.sqrt(max(1.0, float(np.max(np.abs(moving) / room))))
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if ratio_at(mid) <= 1.0 else (mid, hi)
+        k, ratio = hi, ratio_at(hi)
     return k * t, q, qd / k, qdd / (k * k), ratio
 
 
 def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, validator=None,
                  dynamics=None, max_step: float = MAX_STEP, grid: int = 200,
-                 shortcut_tries: int = 100) -> TimedPath:
+                 shortcut_tries: int = 100, recheck=None, alternatives: Sequence[np.ndarray] = ()) -> TimedPath:
     """Smooth, time-optimal timing of a planned joint-space path, rest to rest.
 
     path : (K, n) [rad] waypoints (a planner's collision-free polyline).  vmax : (n,)
@@ -301,9 +310,13 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     dynamics : :class:`worker.dynamics.ArmDynamics` for the nominal-torque limits (None:
     none); max_step [rad]: the largest joint step between samples (the dense re-check's
     resolution); grid : TOPP-RA grid points per spline; shortcut_tries : random partial
-    shortcuts (:func:`partial_shortcuts`) before the vertex shortcut.  See the module docstring for the
-    candidates tried; the first whose samples are all valid is returned.
+    shortcuts (:func:`partial_shortcuts`) before the vertex shortcut; recheck : the
+    validator of the timed samples (default ``validator``; a looser one lets the smoothed
+    path leave the shortcuts' margin); alternatives : other valid polylines (K', n)
+    between the same ends (e.g. an earlier segment's path reversed: the same torques).
+    The fastest candidate (module docstring) whose samples are all valid is returned.
     """
+    recheck = validator if recheck is None else recheck
     path = np.atleast_2d(np.asarray(path, dtype=float))
     n = path.shape[1]
     vmax = np.asarray(vmax, dtype=float)
@@ -313,36 +326,56 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     if keep.sum() < 2:
         z = np.zeros_like(path[:1])
         return TimedPath(np.zeros(1), path[:1], z, z, 0.0, 0.0, 0.0, 0.0, "at rest", None, path[:1])
-    wp = shortcut(partial_shortcuts(path[keep], validator, shortcut_tries, max_step=max_step), validator, max_step)
-    candidates = [("spline", wp)]
-    if len(wp) > 2:
-        candidates += [(f"spline, corner points {r:g}", _corner_points(wp, r)) for r in (0.25, 0.1)]
-    for method, pts in candidates:
-        timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
-        if timed is not None and (validator is None or validator.first_invalid(timed[1]) < 0):
-            return _result(timed, method, wp, vmax, amax, float(t_old[-1]))
-    pieces = [_timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid) for k in range(len(wp) - 1)]
-    if all(p is not None for p in pieces) and (validator is None or all(validator.first_invalid(p[1]) < 0
-                                                                        for p in pieces)):
-        return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
-    qd = np.gradient(q_old, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
-    qdd = np.gradient(qd, t_old, axis=0) if len(t_old) > 1 else np.zeros_like(q_old)
-    ratio = None if dynamics is None else float(np.max(np.abs(dynamics.torques(q_old, qd, qdd))
-                                                       / dynamics.torque_limits))
-    return _result((t_old, q_old, qd, qdd, ratio), "trapezoids", path, vmax, amax, float(t_old[-1]),
-                   "TOPP-RA gave no valid trajectory; the polyline is timed by trapezoids (torques unchecked)")
+    # shortest is not fastest: several shortcut polylines (random partial shortcuts from
+    # SHORTCUT_SEEDS, and the vertex shortcut alone; by the planner's validator and by the
+    # looser recheck), each splined as it is and hugging its corners; the fastest wins
+    polylines = []
+    for chk in [validator] + ([recheck] if recheck is not validator else []):
+        polylines += [shortcut(partial_shortcuts(path[keep], chk, shortcut_tries, seed=k, max_step=max_step),
+                               chk, max_step) for k in range(SHORTCUT_SEEDS)] + [shortcut(path[keep], chk, max_step)]
+    own = len(polylines)
+    polylines += [np.atleast_2d(np.asarray(a, dtype=float)) for a in alternatives]
+    wp = polylines[0]
+    best = None
+    for k, poly in enumerate(polylines):
+        candidates = [("spline", poly)]
+        if len(poly) > 2:
+            candidates += [(f"spline, corner points {r:g}", _corner_points(poly, r)) for r in (0.25, 0.1)]
+        for method, pts in candidates:
+            timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
+            if timed is not None and (best is None or timed[0][-1] < best[0][0][-1]) and \
+                    (recheck is None or recheck.first_invalid(timed[1]) < 0):
+                best = (timed, method + (f" (shortcut {k})" if 0 < k < own else " (an earlier path)" if k else ""), poly)
+    if best is not None:
+        return _result(best[0], best[1], best[2], vmax, amax, float(t_old[-1]))
+    # last resort: the shortcut polyline (valid at every max_step state), rest at every
+    # waypoint; a piece TOPP-RA cannot time gets a trapezoid, stretched to the torques
+    pieces = [_timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid)
+              or _trapezoid(wp[k], wp[k + 1], vmax, amax, dynamics, max_step) for k in range(len(wp) - 1)]
+    return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
+
+
+def _trapezoid(a: np.ndarray, b: np.ndarray, vmax, amax, dynamics, max_step: float):
+    """(t, q, qd, qdd, torque ratio) of a -> b (n,) [rad] by :func:`time_parameterize`'s trapezoid."""
+    delta = b - a
+    sd, sdd, T = _profile(delta, vmax, amax)
+    k = max(1, math.ceil(float(np.max(np.abs(delta))) / max_step))
+    s = np.arange(k + 1) / k
+    t = _time_at(s, sd, sdd, T)
+    t[-1] = T
+    s_dot = np.minimum.reduce([sdd * t, np.full_like(t, sd), sdd * (T - t)])
+    s_ddot = np.where(sdd * t < sd, sdd, np.where(sdd * (T - t) < sd, -sdd, 0.0))
+    s_dot[[0, -1]] = 0.0
+    return _within_limits(t, a + s[:, None] * delta, s_dot[:, None] * delta, s_ddot[:, None] * delta,
+                          vmax, amax, dynamics)
 
 
 def _timed(pts, vmax, amax, dynamics, max_step, grid):
     """(t, q, qd, qdd, peak torque ratio) of TOPP-RA on the spline through pts, or None."""
-    out = None
-    for dyn in ((dynamics, None) if dynamics is not None else (None,)):  # torque-infeasible: without
-        try:
-            out = _topp(pts, vmax, amax, dyn, grid)
-        except Exception:  # toppra raises on infeasible or degenerate problems; the next try serves
-            out = None
-        if out is not None:
-            break
+    try:
+        out = _topp(pts, vmax, amax, dynamics, grid)
+    except Exception:  # toppra raises on infeasible or degenerate problems; the next candidate serves
+        out = None
     if out is None:
         return None
     return _within_limits(*_sample(out[0], out[1], pts, vmax, max_step), vmax, amax, dynamics)
@@ -353,10 +386,7 @@ def _concatenate(pieces):
     t, q, qd, qdd, ratio = [pieces[0][0]], [pieces[0][1]], [pieces[0][2]], [pieces[0][3]], [pieces[0][4]]
     for p in pieces[1:]:
         t.append(t[-1][-1] + p[0][1:])
-        q.append(p[1][1:])
-        qd.append(p[2][1:])
-        qdd.append(p[3][1:])
-        ratio.append(p[4])
+        q.append(p[1][1:]), qd.append(p[2][1:]), qdd.append(p[3][1:]), ratio.append(p[4])
     peak = None if ratio[0] is None else max(ratio)
     return np.concatenate(t), np.vstack(q), np.vstack(qd), np.vstack(qdd), peak
 
