@@ -180,7 +180,7 @@ def _dense_recheck(validator: StateValidator, seg: dict) -> Optional[str]:
 
 
 def _plan_segment(k: int, validator, q_from: np.ndarray, goals: list[tuple[int, np.ndarray]], lim, cont,
-                  spec: TaskSpec, names, vmax) -> tuple[dict, Optional[int]]:
+                  spec: TaskSpec, names, vmax, dynamics=None) -> tuple[dict, Optional[int]]:
     """Plan segment k from ``q_from`` to the first goal branch that connects.
 
     goals : (branch index, q) in the order to try.  Returns (paths.json segment with
@@ -190,7 +190,8 @@ def _plan_segment(k: int, validator, q_from: np.ndarray, goals: list[tuple[int, 
     for tries, (b, q_to) in enumerate(goals[:MAX_BRANCH_TRIES], start=1):
         res = plan(validator, q_from, q_to, lim, spec.planning.planner, spec.planning.time_budget_s,
                    seed=spec.seed + k, continuous=cont)
-        seg = motion._segment_entry(k, res, names, vmax, spec.planning.acceleration_limit, validator)
+        seg = motion._segment_entry(k, res, names, vmax, spec.planning.acceleration_limit, validator,
+                                    dynamics=dynamics)  # timed within the nominal torques
         seg["goal_branch"], seg["branches_tried"] = b, tries
         why = seg.get("reason") or _dense_recheck(validator, seg)
         if why is None:
@@ -247,6 +248,7 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
                            {kind: act.no_load_speed_rpm for kind, act in cat.actuators.items()})
     names = [f"joint_{i + 1}" for i in range(m.n)]
     cont = is_full_turn(lim[:, 0], lim[:, 1])
+    dynamics = motion.arm_dynamics(spec, comp)
     segs = []
     for k in range(N - 1):
         report("planning", k / max(N - 1, 1), f"planning segment {k} -> {k + 1}")
@@ -259,7 +261,7 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
         order = sorted(range(len(branches[k + 1])), key=lambda b: (b != choice[k + 1],
                                                                    float(np.linalg.norm(branches[k + 1][b] - q_from))))
         seg, b = _plan_segment(k, validator, q_from, [(b, branches[k + 1][b]) for b in order], lim, cont,
-                               spec, names, vmax)
+                               spec, names, vmax, dynamics)
         if b is not None:
             choice[k + 1] = b
         segs.append(seg)
