@@ -1,0 +1,46 @@
+"""The pull to the grid (worker/grid_pull.py) finds a buildable arm near a continuous one.
+
+Reference: a witness arm (tests/witness.py) whose DH table is on the catalog grid and
+whose tool poses are the task.  A continuous design a little off the witness (its
+table perturbed by about 1 cm / 3 deg, the pose re-solved so it meets the task again) is
+pulled to the grid: snapped, it must be the witness's own table, and its joint values
+re-solved must meet the task exactly as checked.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from service.catalog import load_catalog
+from tests.witness import FAMILIES, witness_task
+from worker.collision import build_scene
+from worker.grid_pull import pull_to_grid
+from worker.module_mapping import map_dh
+from worker.objective import make_problem, pack, unpack
+from worker.synthesis import _Solver, evaluate_design, refine_design
+
+
+def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():
+    n, N, position_only, boxes = FAMILIES["4dof_4poses"]
+    spec, dh, q = witness_task(n, N, 0, position_only, boxes)
+    scene, cat = build_scene(spec), load_catalog(spec.catalog)
+    assert np.allclose(map_dh(dh, cat, spec.bounds).dh, dh)  # the reference is on the grid
+    prob = make_problem(spec, n, scene)
+    free = prob.lo < prob.hi
+    rng = np.random.default_rng(0)
+    recovered = 0
+    for _ in range(5):
+        d = dh.copy()
+        d[:, [0, 2]] = np.clip(d[:, [0, 2]] + rng.normal(0, 0.01, (n, 2)), 0.0, 0.5)
+        d[:, 1] = np.clip(d[:, 1] + rng.normal(0, 0.03, n), -np.pi / 2, np.pi / 2)
+        solver = _Solver(prob, free, pack(d, q))
+        z = solver.phase_a(pack(d, q)[free], hinge=False)
+        assert solver.pose_ok(z)  # a continuous design that meets the task, off the grid
+        d1, th1 = unpack(solver.full(z), n, N)
+        assert not np.allclose(map_dh(d1, cat, spec.bounds).dh, d1)
+        d2, th2 = pull_to_grid(spec, d1, th1, cat, scene)
+        table = map_dh(d2, cat, spec.bounds).dh
+        if np.allclose(table, dh):
+            recovered += 1
+            ev = refine_design(spec.model_copy(update={"max_starts": 1}), table, th2, np.ones(dh.shape, bool), scene)
+            assert evaluate_design(spec, table, np.asarray(ev["joint_values"]), scene)["feasible"]
+    assert recovered >= 3, f"the witness table came back from {recovered} of 5 perturbations"
