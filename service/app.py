@@ -227,7 +227,8 @@ def _submit(spec: StoredSpec, store: Store, settings: Settings, response: Respon
     if who is not None and settings.quota_designs and store.count_designs(who) >= settings.quota_designs:
         raise TooManyRequests(f"the quota of {settings.quota_designs} designs of this key is reached; "
                               "DELETE some (or wait for the retention to purge them)", 3600)
-    d, created = store.create_design(spec, settings.max_attempts, idempotency_key, owner=who)
+    d, created = store.create_design(spec, settings.max_attempts, idempotency_key, owner=who,
+                                     key_ttl_s=settings.idempotency_ttl_s or None)
     if not created:
         if d.spec_hash != spec.hash:
             raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different spec")

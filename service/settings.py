@@ -34,6 +34,8 @@ class Settings(BaseSettings):
     rate_per_min: int = Field(default=120, ge=0, description="writes (POST, DELETE) a minute per key; 0: no limit")
     quota_designs: int = Field(default=0, ge=0, description="designs a key may keep; 0: no quota")
     retention_days: float = Field(default=0, ge=0, description="serve purges ended designs older than this; 0: keep")
+    idempotency_ttl_s: float = Field(default=86400.0, ge=0, description="an Idempotency-Key older than this [s] "
+                                     "has expired (a new request); 0: keys never expire")
     worker_nice: int = Field(default=10, ge=0, le=19, description="added to the workers' niceness")
 
     @model_validator(mode="after")

@@ -300,18 +300,25 @@ class Store(Presence):
 
     def create_design(self, spec: dict | StoredSpec, max_attempts: int,
                       idempotency_key: Optional[str] = None,
-                      revision_of: Optional[str] = None, owner: Optional[str] = None) -> tuple[Design, bool]:
+                      revision_of: Optional[str] = None, owner: Optional[str] = None,
+                      key_ttl_s: Optional[float] = None) -> tuple[Design, bool]:
         """Store a design and queue its job; with a known key, return that design instead.
 
         Returns ``(design, created)``.  The caller compares ``design.spec_hash`` to detect
         a key reused with a different spec.  ``revision_of``: the design is a revision of
         that one, made by a job of kind ``mapping`` (else ``design``).  ``owner``: the API
-        key's name; idempotency keys are scoped to it.
+        key's name; idempotency keys are scoped to it.  ``key_ttl_s``: a key older than
+        this [s] has expired: it is released from its design and means a new request.
         """
         if idempotency_key is not None and owner is not None:
             idempotency_key = f"{owner}\x1f{idempotency_key}"  # one namespace per owner
         if idempotency_key is not None:
             existing = self._design_by_key(idempotency_key)
+            if existing is not None and key_ttl_s is not None:
+                with self._writing() as c:  # on the queue's clock (the server's on PostgreSQL)
+                    if self._now(c) - existing.created_at > key_ttl_s:  # the old design keeps all but the key
+                        c.execute(update(designs).where(designs.c.id == existing.id).values(idempotency_key=None))
+                        existing = None
             if existing is not None:
                 return existing, False
         design_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex

@@ -163,3 +163,18 @@ def test_sqlite_leases_run_on_the_host_clock(tmp_path, monkeypatch) -> None:
         assert held is not None and store.get_job(d.job.id).lease_expires_at == later + 30
     finally:
         store.close()
+
+
+def test_an_expired_idempotency_key_is_a_new_request(store: Store) -> None:
+    """A key replays its design while fresh; once older than the TTL (on the queue's
+    clock) it is released, and the old design keeps everything but the key."""
+    first, created = store.create_design(TINY_SPEC, 3, "k-ttl", key_ttl_s=3600.0)
+    assert created
+    again, created = store.create_design(TINY_SPEC, 3, "k-ttl", key_ttl_s=3600.0)
+    assert not created and again.id == first.id
+    time.sleep(0.3)
+    fresh, created = store.create_design(TINY_SPEC, 3, "k-ttl", key_ttl_s=0.2)
+    assert created and fresh.id != first.id
+    assert store.get_design(first.id) is not None
+    replay, created = store.create_design(TINY_SPEC, 3, "k-ttl", key_ttl_s=3600.0)
+    assert not created and replay.id == fresh.id
