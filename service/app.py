@@ -129,11 +129,12 @@ ops = APIRouter()
 
 
 def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRenderer] = None,
-               exporter: Optional[Any] = None) -> FastAPI:
+               exporter: Optional[Any] = None, importer: Optional[Any] = None) -> FastAPI:
     """The FastAPI app.  The store is opened on startup (never at import time).  pages :
     what draws the viewer and plots, exporter : what builds the MoveIt package and the
-    trajectories (:class:`service.exports.Exporter`; ``modsynth serve`` passes the
-    engine's); without them those routes answer 404 saying so."""
+    trajectories (:class:`service.exports.Exporter`), importer : what converts CoBRA
+    tasks and uploaded mesh files (``modsynth serve`` passes the engine's); without
+    them those routes answer 404 saying so."""
     settings = settings or Settings()
 
     @asynccontextmanager
@@ -154,6 +155,7 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     app.state.settings = settings
     app.state.pages = pages
     app.state.exporter = exporter
+    app.state.importer = importer
     admins = parse_keys(settings.admin_keys)
     app.state.api_keys = {**parse_keys(settings.api_keys), **admins}
     app.state.admin_names = set(admins.values())

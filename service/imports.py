@@ -10,8 +10,9 @@
   faces) and one file part per mesh file (STL, OBJ, PLY; matched by file name), with the
   limits of inline meshes.
 
-The converters are the engine's (imported when a request comes, so the app starts
-without them).  Every problem is a 422 naming the element or field.
+The converters are the engine's (:class:`worker.task_imports.TaskImports`), which
+``modsynth serve`` gives ``create_app`` as ``importer``: the service imports no engine
+stage.  Every problem is a 422 naming the element or field.
 """
 from __future__ import annotations
 
@@ -25,6 +26,10 @@ from fastapi import Request
 
 from service.errors import FieldError, InvalidRequest
 from service.spec import TaskSpec, error_field
+from service.views import engine_part
+
+_importer = engine_part("importer", "this server imports no task files: it was created without an importer "
+                                    "(`modsynth serve` provides one)")
 
 COBRA_MEDIA_TYPE = "application/vnd.cobra.task+json"
 _JSON = {"type": "object", "additionalProperties": True}
@@ -92,21 +97,16 @@ def _validated(raw: Any) -> dict:
         raise InvalidRequest("invalid request: " + "; ".join(f"{f.field}: {f.message}" for f in fields), fields)
 
 
-def _convert(fn: Callable[[], dict]) -> dict:
-    from worker.cobra import CobraError
-    from worker.mesh_files import MeshFileError
-
+def _convert(fn: Callable[[], dict], errors: tuple) -> dict:
     try:
         return fn()
-    except (CobraError, MeshFileError) as e:
+    except errors as e:
         raise _invalid(str(e))
 
 
 async def cobra_spec(request: Request) -> dict:
     """The validated task spec (JSON dict) of a ``POST /designs/cobra`` request."""
-    from worker.cobra import convert_task, with_options
-    from worker.mesh_files import upload_reader
-
+    importer = _importer(request)
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if kind == "multipart/form-data":
         task, extra, files = await _form(request, "task")
@@ -115,19 +115,18 @@ async def cobra_spec(request: Request) -> dict:
     else:
         raise _invalid(f"(body): content type {kind or 'none'!r} is not accepted: send {COBRA_MEDIA_TYPE}, "
                        "application/json or multipart/form-data")
-    raw = await run_in_threadpool(_convert, lambda: with_options(convert_task(task, upload_reader(files)),
-                                                                 extra.get("options")))
+    raw = await run_in_threadpool(_convert, lambda: importer.cobra(task, files, extra.get("options")),
+                                  importer.errors)
     return _validated(raw)
 
 
 async def files_spec(request: Request) -> dict:
     """The validated task spec (JSON dict, meshes inlined) of a ``POST /designs/files`` request."""
-    from worker.mesh_files import inline_mesh_files, upload_reader
-
+    importer = _importer(request)
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if kind != "multipart/form-data":
         raise _invalid(f"(body): content type {kind or 'none'!r} is not accepted: send multipart/form-data")
     spec, extra, files = await _form(request, "spec")
     if extra:
         raise _invalid(f"{sorted(extra)[0]}: unknown multipart part")
-    return _validated(await run_in_threadpool(_convert, lambda: inline_mesh_files(spec, upload_reader(files))))
+    return _validated(await run_in_threadpool(_convert, lambda: importer.with_files(spec, files), importer.errors))

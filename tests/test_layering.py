@@ -5,7 +5,8 @@ import sys
 STAGES = ["kinematics", "link_model", "collision", "objective", "synthesis", "module_mapping",
           "as_built", "mass_model", "combinations", "urdf_export", "bom", "composition", "ik",
           "validity", "planning", "timing", "motion", "pipeline", "replan", "remap", "path_review", "plots",
-          "viewer", "pages", "design_search", "cobra", "mesh_files"]
+          "viewer", "pages", "design_search", "cobra", "cobra_tolerance", "mesh_files", "task_imports",
+          "grid_pull", "tolerance", "moveit_export", "moveit_scene", "trajectory_export", "exports", "dynamics"]
 
 
 def test_stages_import_no_web_or_database_layer():

@@ -195,7 +195,9 @@ def test_mesh_files_uploaded_to_the_api(tmp_path: Path, monkeypatch) -> None:
     stl = (tmp_path / "cube.stl").read_bytes()
     spec = {**BASE, "obstacles": [{"type": "mesh", "name": "cube", "file": "cube.stl", "scale": 0.1,
                                    "position": [1.0, 1.0, 0.0]}]}
-    with TestClient(create_app(Settings(data_dir=tmp_path / "data"))) as c:
+    from worker.task_imports import TaskImports
+
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data"), importer=TaskImports())) as c:
         r = c.post("/designs/files", files={"spec": (None, json.dumps(spec)), "m": ("cube.stl", stl, "model/stl")})
         assert r.status_code == 202, r.text
         ob = c.get(f"/designs/{r.json()['id']}/spec").json()["obstacles"][0]

@@ -76,11 +76,22 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+EXPORT_HELP = """\
+Export a result directory (of `modsynth design --out DIR` or `modsynth plan --out DIR`):
+  trajectories.json   every planned segment as a trajectory_msgs/JointTrajectory-shaped
+                      document (joint_names; points with positions, velocities,
+                      accelerations, time_from_start)
+  trajectories.csv    the same points, one row each
+from its paths.json, into --out (default: OUTDIR); with --moveit PKGDIR, also a MoveIt 2
+config package (the Setup Assistant's layout) from its spec.json, robot.urdf, robot.srdf.
+Exit codes: 0 written, 2 bad input (a missing or unreadable file, named)."""
+
+
 def add_export_command(sub: argparse._SubParsersAction) -> None:
     """Register ``modsynth export`` on the CLI's subparsers."""
     e = sub.add_parser("export", help="trajectories (JointTrajectory JSON, CSV) and a MoveIt 2 package "
                                       "of a result directory",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=EXPORT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     e.add_argument("outdir", help="a result directory (of `modsynth design --out` or `modsynth plan`)")
     e.add_argument("--out", help="where trajectories.json and trajectories.csv go (default OUTDIR)")
     e.add_argument("--moveit", metavar="PKGDIR", help="also write the MoveIt 2 config package into PKGDIR "

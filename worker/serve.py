@@ -136,6 +136,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from service.app import create_app
     from service.store import Store
     from worker.exports import DesignExports
+    from worker.task_imports import TaskImports
     from worker.pages import DesignPages
 
     settings = Settings()
@@ -156,7 +157,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     supervisor = Supervisor(args.workers, reaper.reap_expired, purge=purge)
     supervisor.start()
     try:
-        uvicorn.run(create_app(settings, pages=DesignPages(), exporter=DesignExports()), host=args.host, port=args.port, log_level=args.log_level)
+        uvicorn.run(create_app(settings, pages=DesignPages(), exporter=DesignExports(),
+                               importer=TaskImports()), host=args.host, port=args.port, log_level=args.log_level)
     finally:
         supervisor.stop(settings.grace_s)
         reaper.close()
