@@ -11,12 +11,12 @@ def run(*args, cwd=None):
                           timeout=300, cwd=cwd)
 
 
-def test_design_paper_case_exit_0(tmp_path):
-    p = run("design", "examples/paper_case.json", "--out", str(tmp_path / "out"))
-    assert p.returncode == 0, p.stderr
-    r = json.loads((tmp_path / "out" / "result.json").read_text())
+def test_design_paper_case_exit_0(paper_cli):
+    # the session's one real `modsynth design examples/paper_case.json --out OUT` (tests/conftest.py)
+    assert paper_cli.returncode == 0, paper_cli.stderr
+    r = json.loads((paper_cli.out / "result.json").read_text())
     assert r["status"] == "succeeded" and r["dof"] <= 3
-    assert "[search" in p.stderr and "%]" in p.stderr  # progress
+    assert "[search" in paper_cli.stderr and "%]" in paper_cli.stderr  # progress
 
 
 def test_design_infeasible_exit_1_writes_reason(tmp_path):

@@ -4,9 +4,6 @@ The re-check uses this file's own DH chain and its own FCL link boxes (not the e
 kinematics, link model or clearance code).
 """
 import json
-import os
-import subprocess
-import sys
 
 import fcl
 import numpy as np
@@ -16,18 +13,15 @@ import yourdfpy
 
 from service.catalog import load_catalog
 
-from tests.modules_helpers import ROOT, dh_chain, paper_spec, pin_q
+from tests.modules_helpers import dh_chain, paper_spec, pin_q
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    res = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples" / "paper_case.json"),
-                          "--out", str(out)], cwd=ROOT, env=env, capture_output=True, text=True,
-                         timeout=300)
-    assert res.returncode == 0, res.stderr
-    stages = [line[1:].split()[0] for line in res.stderr.splitlines() if line.startswith("[")]
+def run(paper_cli):
+    """The session's one real `modsynth design examples/paper_case.json --out OUT` (tests/conftest.py)."""
+    out = paper_cli.out
+    assert paper_cli.returncode == 0, paper_cli.stderr
+    stages = [line[1:].split()[0] for line in paper_cli.stderr.splitlines() if line.startswith("[")]
     first = [stages.index(s) for s in ("search", "planning")]  # both stages report, in order
     assert first == sorted(first)
     return out, json.loads((out / "result.json").read_text())

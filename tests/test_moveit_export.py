@@ -94,12 +94,11 @@ def run_design(out: Path, moveit: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def design(tmp_path_factory) -> tuple[Path, Path]:
-    tmp = tmp_path_factory.mktemp("moveit")
-    r = run_design(tmp / "out", tmp / "pkg")
-    assert r.returncode == 0, r.stderr
-    assert f"{ROBOT}_moveit_config -> {tmp / 'pkg'}" in r.stderr
-    return tmp / "out", tmp / "pkg"
+def design(moveit_cli) -> tuple[Path, Path]:
+    """The session's one real run of :func:`run_design` (tests/conftest.py); read only."""
+    assert moveit_cli.returncode == 0, moveit_cli.stderr
+    assert f"{ROBOT}_moveit_config -> {moveit_cli.pkg}" in moveit_cli.stderr
+    return moveit_cli.out, moveit_cli.pkg
 
 
 def _yaml(pkg: Path, name: str):

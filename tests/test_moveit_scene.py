@@ -135,12 +135,12 @@ def test_scene_reads_back_with_moveits_parser() -> None:
         assert params == expected, oid
 
 
-def test_package_scene_has_the_specs_obstacles_in_the_world_frame(tmp_path) -> None:
-    from tests.test_moveit_export import ROBOT, run_design
+def test_package_scene_has_the_specs_obstacles_in_the_world_frame(moveit_cli) -> None:
+    """The package of the session's one real ``design --moveit`` run of SPEC (tests/conftest.py)."""
+    from tests.test_moveit_export import ROBOT
 
-    r = run_design(tmp_path / "out", tmp_path / "pkg")
-    assert r.returncode == 0, r.stderr
-    text = (tmp_path / "pkg" / "config" / f"{ROBOT}.scene").read_text()
+    assert moveit_cli.returncode == 0, moveit_cli.stderr
+    text = (moveit_cli.pkg / "config" / f"{ROBOT}.scene").read_text()
     name, objects = load_geometry(text)
     assert name == ROBOT and list(objects) == ["big_crate", "tetra"]
     assert scene_text(ROBOT, []) == f"{ROBOT}\n.\n"  # no obstacles: an empty scene MoveIt accepts

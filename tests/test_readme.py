@@ -197,7 +197,8 @@ def test_every_readme_command_runs_as_printed(tmp_path: Path) -> None:
         names = {p.name for p in listed}
         stem = "paper-case-3tsl-10-cubes-"
         assert names == {stem + n for n in ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv",
-                                            "paths.json", "artifacts.zip")}, names
+                                            "paths.json", "artifacts.zip", "moveit.zip", "trajectories.json",
+                                            "trajectories.csv")}, names  # what the README says `ls downloads` shows
         with zipfile.ZipFile(clone / "downloads" / f"{stem}artifacts.zip") as z:
             assert sorted(z.namelist()) == sorted(["result.json", "robot.urdf", "robot.srdf", "bom.json",
                                                    "bom.csv", "paths.json"])

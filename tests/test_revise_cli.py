@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -24,10 +25,12 @@ def modsynth(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def design(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("design")
-    res = modsynth("design", str(ROOT / "examples" / "paper_case.json"), "--out", str(out), "--quiet")
-    assert res.returncode == 0, res.stderr
+def design(paper_cli, tmp_path_factory) -> Path:
+    """A copy of the session's real `modsynth design examples/paper_case.json` directory
+    (tests/conftest.py): plan and remap write into it, the shared one stays as designed."""
+    assert paper_cli.returncode == 0, paper_cli.stderr
+    out = tmp_path_factory.mktemp("design") / "out"
+    shutil.copytree(paper_cli.out, out)
     return out
 
 

@@ -7,6 +7,7 @@ import csv
 import io
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,16 +15,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_moveit_export import ROOT, SPEC, run_design
+from tests.test_moveit_export import ROOT, SPEC
 from worker.trajectory_export import duration_msg, trajectories, trajectories_csv
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory) -> tuple[dict, dict, str, dict]:
+def exported(moveit_cli, tmp_path_factory) -> tuple[dict, dict, str, dict]:
     """(paths.json, trajectories.json, trajectories.csv, result.json) of a real CLI run."""
     tmp = tmp_path_factory.mktemp("traj")
-    r = run_design(tmp / "out", tmp / "pkg")
-    assert r.returncode == 0, r.stderr
+    # a copy of the session's one real run_design output (tests/conftest.py): export writes into it
+    assert moveit_cli.returncode == 0, moveit_cli.stderr
+    shutil.copytree(moveit_cli.out, tmp / "out")
     e = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(tmp / "out")], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert e.returncode == 0, e.stderr

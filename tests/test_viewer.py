@@ -4,7 +4,8 @@ against the CLI's single-file ``viewer.html`` opened from ``file://``.
 
 Designs: the paper case, CoBRA PTP_3 (a CNC machine mesh) and the paper case with a
 planning budget too small to plan anything (a design whose planning failed).  The API
-runs them with two workers while the CLI runs the paper case and PTP_3 beside it.
+runs them with two workers while the CLI runs PTP_3 beside it (the CLI's paper case is
+the session's shared run, tests/conftest.py).
 Set ``MODSYNTH_SCREENSHOT_DIR=docs`` to refresh the README's screenshot.
 """
 from __future__ import annotations
@@ -36,7 +37,7 @@ pytestmark = pytest.mark.timeout(900)
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimpleNamespace]:
+def runs(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest) -> Iterator[SimpleNamespace]:
     tmp = tmp_path_factory.mktemp("viewer")
     cluster = Cluster(f"sqlite:///{tmp / 'modsynth.db'}", tmp)
     cli = {}
@@ -45,13 +46,18 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimpleNamespace]:
         ids = {name: cluster.submit(spec) for name, spec in
                (("paper", PAPER_SPEC), ("cobra", COBRA_SPEC), ("unplanned", UNPLANNED_SPEC))}
         procs = {}
-        for name, spec in (("paper", PAPER_SPEC), ("cobra", COBRA_SPEC)):
+        for name, spec in (("cobra", COBRA_SPEC),):
             (tmp / f"{name}.json").write_text(json.dumps(spec))
             cli[name] = tmp / f"cli-{name}"
             procs[name] = subprocess.Popen([sys.executable, "-m", "worker.cli", "design", str(tmp / f"{name}.json"),
                                             "--out", str(cli[name]), "--quiet"], cwd=ROOT,
                                            env={**os.environ, "PYTHONPATH": str(ROOT)},
                                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        # the CLI's paper case: the session's one real run (tests/conftest.py), made now if
+        # no other file made it yet (beside the API's designs and the PTP_3 CLI run)
+        paper = request.getfixturevalue("paper_cli")
+        assert paper.returncode == 0, f"CLI paper: {paper.stderr}"
+        cli = {"paper": paper.out, **cli}
         for name, p in procs.items():
             out, _ = p.communicate(timeout=300)
             assert p.returncode == 0, f"CLI {name}: {out}"
