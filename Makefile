@@ -31,8 +31,10 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 	@command -v chromium >/dev/null 2>&1 || (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) || echo "warning: could not install chromium (the viewer tests need it)"
 	touch $(TEST_STAMP) $(RUNTIME_STAMP)
 
+# two pytest-xdist workers (the suite is safe under it: free ports, a tmp dir and a PostgreSQL schema per
+# test); --dist loadgroup keeps each file (or the files that share a run, tests/conftest.py) on one worker
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 run: setup-runtime
 	MODSYNTH_DATA_DIR=$${MODSYNTH_DATA_DIR:-./data} $(BIN)/modsynth serve --host $(HOST) --port $(PORT) --workers $(WORKERS)
