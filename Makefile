@@ -32,9 +32,10 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 	touch $(TEST_STAMP) $(RUNTIME_STAMP)
 
 # two pytest-xdist workers (the suite is safe under it: free ports, a tmp dir and a PostgreSQL schema per
-# test); --dist loadgroup keeps each file (or the files that share a run, tests/conftest.py) on one worker
+# test); --dist loadgroup keeps each file (or the files that share a run, tests/conftest.py) on one worker,
+# --no-loadscope-reorder keeps conftest.py's order (slowest files first, so both workers end together)
 test: setup
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
 
 run: setup-runtime
 	MODSYNTH_DATA_DIR=$${MODSYNTH_DATA_DIR:-./data} $(BIN)/modsynth serve --host $(HOST) --port $(PORT) --workers $(WORKERS)
