@@ -20,6 +20,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # under -n 2 the other xdist worker's CPU-bound tests (not niced) would starve the queue
+    # workers (niced +10 by default) of this one's servers for minutes; the same processes, but
+    # the test servers' workers compete at equal priority (no test checks the niceness)
+    os.environ.setdefault("MODSYNTH_WORKER_NICE", "0")
+
 #: files that use one session run: one xdist group each
 SHARED_GROUPS = {
     "paper_cli": ("test_cli.py", "test_composition_cli.py", "test_revise_cli.py", "test_viewer.py"),
