@@ -241,7 +241,7 @@ def _submit(spec: StoredSpec, store: Store, settings: Settings, response: Respon
 
 @designs.post("/designs/cobra", status_code=202, response_model=Accepted, openapi_extra=imports.COBRA_BODY,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
-                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)})
+                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest, ArtifactNotReady)})
 async def submit_cobra(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
                        idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a CoBRA task (converted as `modsynth import-cobra` does; the
@@ -252,7 +252,7 @@ async def submit_cobra(request: Request, store: StoreDep, settings: SettingsDep,
 
 @designs.post("/designs/files", status_code=202, response_model=Accepted, openapi_extra=imports.FILES_BODY,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
-                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)})
+                         **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest, ArtifactNotReady)})
 async def submit_with_files(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
                             idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a task spec whose mesh obstacles are uploaded files (STL, OBJ,

@@ -177,12 +177,12 @@ class TaskLocation(_Model):
         return v
 
 
-class BoxObstacle(_Model):
+class BoxObstacle(Pose):  # position, rpy: the pose
+    """A solid box of ``size`` [m] (x, y, z), centered at ``position``."""
+
     type: Literal["box"]
     name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
     size: Vec3
-    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     @field_validator("size")
     @classmethod
@@ -192,26 +192,17 @@ class BoxObstacle(_Model):
             raise ValueError(f"box sizes must be at least {MIN_TOLERANCE:g} m, got {v}")
         return v
 
-    @field_validator("position")
-    @classmethod
-    def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "coordinate [m]")
 
-    @field_validator("rpy")
-    @classmethod
-    def _check_rpy(cls, v: list[float]) -> list[float]:
-        return _angles(v)
+class MeshObstacle(Pose):  # position, rpy: the pose
+    """A triangle mesh (a surface, as in FCL and MoveIt): ``vertices`` [m] in its own frame,
+    ``faces`` indexing them."""
 
-
-class MeshObstacle(_Model):
     type: Literal["mesh"]
     name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
     vertices: list[Vec3] = Field(min_length=3, max_length=MAX_MESH_VERTICES)
     faces: list[Annotated[list[int], Field(min_length=3, max_length=3)]] = Field(
         min_length=1, max_length=MAX_MESH_FACES
     )
-    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     @field_validator("vertices")
     @classmethod
@@ -222,16 +213,6 @@ class MeshObstacle(_Model):
             if not all(abs(c) <= MAX_COORD_M for c in p):
                 raise ValueError(f"vertex {i} has a coordinate beyond +-{MAX_COORD_M:g} m: {p}")
         return v
-
-    @field_validator("position")
-    @classmethod
-    def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "coordinate [m]")
-
-    @field_validator("rpy")
-    @classmethod
-    def _check_rpy(cls, v: list[float]) -> list[float]:
-        return _angles(v)
 
     @model_validator(mode="after")
     def _check_faces(self) -> "MeshObstacle":
