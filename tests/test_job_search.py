@@ -64,7 +64,10 @@ def test_module_geometry_not_link_boxes_collides():
     designs = r["buildable_search"][0]["designs"]
     module = [d["failed"] for d in designs if d["failed"].startswith("clearance") and "base_link actuator" in d["failed"]]
     assert len(module) >= 2, designs  # rejected, and the search went on to other designs
-    assert all("table" in f and "link segment" not in f for f in module), module
+    # the table is hit by module housings, never by a link box (a design may also miss
+    # elsewhere, e.g. at a TSL the planner re-solved: that part names its own obstacle)
+    assert all("table" in f for f in module), module
+    assert not any("link segment" in part and "table" in part for f in module for part in f.split("; ")), module
     assert not r["as_built"]["violations"]  # the link boxes of the reported attempt clear everything
     assert not r["checks"]["clearance"]["ok"] and "base_link actuator" in r["checks"]["clearance"]["reason"]
     assert "clearance" in r["reason"]
