@@ -42,6 +42,12 @@ class AttemptOutOfMemory(Exception):
     """The attempt's engine process needed more than its memory limit (deterministic)."""
 
 
+class AttemptTimedOut(Exception):
+    """The attempt's engine process ran past its hard wall-clock limit (the spec's
+    ``time_limit_s`` plus ``MODSYNTH_ATTEMPT_GRACE_S``) and was killed (deterministic
+    enough: the same spec would run as long again)."""
+
+
 class AttemptRaised(Exception):
     """An exception raised in the attempt's engine process, by its class name;
     ``transient``: it is one of :data:`TRANSIENT` (the machine's or the database's)."""
@@ -76,13 +82,14 @@ def decide(exc: BaseException, job: Job) -> Decision:
       ``job.attempts`` reaches ``job.max_attempts``, then fail;
     - an engine crash is retried like a transient failure, unless the previous attempt
       crashed the same way (then it fails: deterministic); running out of the attempt's
-      memory limit fails at once (the same spec needs the same memory);
+      memory limit or its hard wall-clock limit fails at once (the same spec needs the
+      same memory and time);
     - any other exception comes from the design stages, which are deterministic for a
       spec and seed: it would fail again, so fail now with the error.
     """
     if isinstance(exc, HandedBack):  # the store does not count this attempt
         return Decision(Action.requeue, f"handed back on shutdown: {exc}", refund=True)
-    if isinstance(exc, AttemptOutOfMemory):
+    if isinstance(exc, (AttemptOutOfMemory, AttemptTimedOut)):
         return Decision(Action.fail, f"design failed: {exc}")
     if isinstance(exc, AttemptCrashed) and exc.args[0] in (job.error or ""):
         return Decision(Action.fail, f"design failed: {exc} on attempt {job.attempts}, as on the attempt "

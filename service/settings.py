@@ -27,6 +27,8 @@ class Settings(BaseSettings):
     grace_s: float = Field(default=20.0, ge=0, description="SIGTERM: time a running job may finish")
     attempt_memory_mb: int = Field(default=4096, ge=0, description="address-space limit of one attempt's "
                                    "engine process [MiB]; 0: no limit")
+    attempt_grace_s: float = Field(default=120.0, ge=0, description="an attempt still running this long past "
+                                   "its spec's time_limit_s is killed and fails [s]; 0: no hard limit")
     min_free_mb: int = Field(default=100, ge=0, description="/readyz: free disk beside the SQLite file [MiB]")
     readyz_workers: bool = Field(default=True, description="/readyz: require a fresh worker heartbeat")
     api_keys: Optional[str] = Field(default=None, description="name=key,...: API keys; unset: no authentication")

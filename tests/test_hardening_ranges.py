@@ -101,3 +101,22 @@ def test_values_at_the_documented_limits_are_accepted(client: TestClient) -> Non
     r = client.post("/designs", json=edge)
     assert r.status_code == 202, r.text
     assert client.post("/designs", json=PAPER_SPEC).status_code == 202  # the paper case is well inside
+
+
+def test_a_catalog_at_the_limit_keeps_a_short_time_limit() -> None:
+    """Issue 11 item 4: a catalog of 32 + 32 link lengths (the most accepted) with
+    ``time_limit_s`` 1 s.  Before, one SLSQP solve of the search ran past the deadline
+    (4.8 s in all); the solvers now check it at every evaluation."""
+    import time
+
+    from service.spec import TaskSpec
+    from worker.pipeline import run_design
+
+    cat = _catalog("links.parallel.lengths_m.value", [0.01 * (i + 1) for i in range(32)])
+    cat["links"]["perpendicular"]["lengths_m"]["value"] = [0.01 * (i + 1) for i in range(32)]
+    spec = TaskSpec.model_validate({**PAPER_SPEC, "catalog": cat, "time_limit_s": 1.0})
+    t0 = time.monotonic()
+    r = run_design(spec).result
+    took = time.monotonic() - t0
+    assert r["status"] == "infeasible" and "time limit of 1.0 s" in r["reason"], r["reason"]
+    assert took < 2.5, took

@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine
 
-from service.retry import Action, AttemptCrashed, AttemptOutOfMemory, HandedBack, LeaseExpired, decide
+from service.retry import (Action, AttemptCrashed, AttemptOutOfMemory, AttemptTimedOut, HandedBack, LeaseExpired,
+                           decide)
 from service.store import Store
 from tests.service_harness import (TINY_SPEC, cluster_factory, db_url, pid_alive, wait_for)  # noqa: F401
 from worker.attempt import AttemptStopped, run_attempt
@@ -63,6 +64,36 @@ def test_progress_and_answer_come_back_and_stop_kills_the_child() -> None:
     assert time.monotonic() - t0 < 5
 
 
+def test_the_wall_clock_backstop_kills_an_attempt_that_overruns() -> None:
+    t0 = time.monotonic()
+    with pytest.raises(AttemptTimedOut, match="hard wall-clock limit of 0.3 s"):
+        run_attempt(lambda _p: time.sleep(60), lambda *a: None, lambda: False, memory_mb=None, wall_s=0.3)
+    assert time.monotonic() - t0 < 5
+
+
+def test_a_job_past_its_time_limit_and_grace_fails_and_the_worker_goes_on(db_url: str) -> None:  # noqa: F811
+    """Issue 11 item 4's backstop, through a real worker, store and forked attempt: with a
+    grace of 0.01 s past a 0.05 s ``time_limit_s`` the attempt is killed mid-run, the job
+    fails at once (not retried) naming the limit, and the worker takes the next job."""
+    from service.settings import Settings
+
+    store = Store.open(db_url)
+    try:
+        spec = {**TINY_SPEC, "time_limit_s": 0.05}
+        d, _ = store.create_design(spec, max_attempts=3)
+        worker = Worker(store, Settings(database_url=db_url, poll_s=0.1, lease_s=30, heartbeat_s=0.3, attempt_grace_s=0.01))
+        worker.run_job(store.claim(worker.id, 30))
+        job = store.get_job(d.job.id)
+        assert job.status.value == "failed" and job.attempts == 1, job
+        assert "hard wall-clock limit of 0.06 s" in job.error and "MODSYNTH_ATTEMPT_GRACE_S" in job.error
+        d2, _ = store.create_design(TINY_SPEC, max_attempts=3)
+        worker.settings = Settings(database_url=db_url, poll_s=0.1, lease_s=30, heartbeat_s=0.3)
+        worker.run_job(store.claim(worker.id, 30))
+        assert store.get_job(d2.job.id).status.value in ("succeeded", "infeasible")
+    finally:
+        store.close()
+
+
 def test_the_same_crash_twice_fails_the_job_and_memory_is_not_retried() -> None:
     from tests.test_service_retry import JOB
 
@@ -74,6 +105,8 @@ def test_the_same_crash_twice_fails_the_job_and_memory_is_not_retried() -> None:
     assert other.action is Action.requeue  # a different crash may be the machine's
     oom = decide(AttemptOutOfMemory("the attempt needed more than its memory limit of 300 MiB"), JOB)
     assert oom.action is Action.fail and "memory limit" in oom.reason
+    late = decide(AttemptTimedOut("the attempt ran past its hard wall-clock limit of 9 s"), JOB)
+    assert late.action is Action.fail and "wall-clock limit" in late.reason
 
 
 def test_hand_backs_spend_no_attempt_and_attempts_never_exceed_the_limit(db_url: str) -> None:  # noqa: F811

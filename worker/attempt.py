@@ -6,6 +6,9 @@ The worker (the parent) keeps the lease, watches the pipe and the child, and
 
 - a segfault or any death by signal of the child -> :class:`AttemptCrashed`;
 - ``MemoryError`` in the child (its limit reached) -> :class:`AttemptOutOfMemory`;
+- the child still running at its hard wall-clock limit -> it is killed,
+  :class:`AttemptTimedOut` (a backstop: the engine keeps ``time_limit_s`` by its own
+  deadlines and returns a result; this catches a stage that does not);
 - any other exception -> :class:`AttemptRaised` (its class name; the text stays in the log);
 - the job must stop (cancel, lost lease, shutdown) -> the child is killed at once and
   :class:`AttemptStopped` is raised.
@@ -19,9 +22,10 @@ import multiprocessing as mp
 import resource
 import signal
 import sys
+import time
 from typing import Any, Callable, Optional
 
-from service.retry import TRANSIENT, AttemptCrashed, AttemptOutOfMemory, AttemptRaised
+from service.retry import TRANSIENT, AttemptCrashed, AttemptOutOfMemory, AttemptRaised, AttemptTimedOut
 
 log = logging.getLogger("modsynth.worker")
 
@@ -72,23 +76,28 @@ def _how(exitcode: Optional[int]) -> str:
 
 def run_attempt(target: Callable[[Progress], Any], progress: Progress, must_stop: Callable[[], bool],
                 memory_mb: Optional[int], poll_s: float = 0.1,
-                on_start: Callable[[], None] = lambda: None) -> Any:
+                on_start: Callable[[], None] = lambda: None, wall_s: Optional[float] = None) -> Any:
     """Run ``target(progress)`` in a forked child; return its answer or raise (see the module doc).
 
     memory_mb : the child's address-space limit [MiB] (None: no limit); poll_s : how often
     ``must_stop`` is checked while the child runs [s]; on_start : called once the child is
-    forked (threads started before the fork would be copied into the child half-way).
+    forked (threads started before the fork would be copied into the child half-way);
+    wall_s : the child's hard wall-clock limit [s] (None: none).
     """
     ctx = mp.get_context("fork")
     recv, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(target, send, memory_mb), name="modsynth-attempt")
     proc.start()
     send.close()
+    t0 = time.monotonic()
     try:
         on_start()
         while True:
             if must_stop():
                 raise AttemptStopped("interrupted mid-stage")
+            if wall_s is not None and time.monotonic() - t0 > wall_s:
+                raise AttemptTimedOut(f"the attempt ran past its hard wall-clock limit of {wall_s:g} s "
+                                      "(time_limit_s plus MODSYNTH_ATTEMPT_GRACE_S) and was stopped")
             if not recv.poll(poll_s):
                 continue
             try:

@@ -131,8 +131,10 @@ def _best_attempt(spec: TaskSpec, syn: dict, outcomes: dict[int, DofOutcome],
 
     tried = [c for o in outcomes.values() for c in o.candidates]
     why = "; ".join(f"dof {n}: {o.reason}" for n, o in outcomes.items())
-    reason = (f"no DoF in {[n for n in spec.dof_candidates if n >= syn['dof']]} gives an arm that does the "
-              f"job as built (none below {syn['dof']} has a continuous design)" + (f"; {why}" if why else ""))
+    below = [n for n in spec.dof_candidates if n < syn["dof"] and n not in syn.get("untried_dof", [])]
+    reason = ((f"no DoF in {list(outcomes)} gives an arm that does the job as built" if outcomes else
+               "no design was checked as built") + f" (the continuous synthesis found dof {syn['dof']}"
+              + (f"; none of {below} has a continuous design)" if below else ")") + (f"; {why}" if why else ""))
     if untried:
         reason += f"; not tried within the time limit of {spec.time_limit_s} s: {untried}"
     if not tried:

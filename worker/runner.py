@@ -194,7 +194,15 @@ class Worker:
 
         memory = self.settings.attempt_memory_mb or None
         return run_attempt(engine, lease.report, lambda: self._must_stop(lease), memory,
-                           on_start=lease.start)
+                           on_start=lease.start, wall_s=self._wall_s(job))
+
+    def _wall_s(self, job: Job) -> Optional[float]:
+        """The attempt's hard wall-clock limit [s]: its design's ``time_limit_s`` plus the grace."""
+        if not self.settings.attempt_grace_s:
+            return None
+        design = self.store.get_design(job.design_id)
+        limit = (design.spec or {}).get("time_limit_s", 600.0) if design else 600.0
+        return float(limit) + self.settings.attempt_grace_s
 
     def _run(self, job: Job, lease: Lease) -> str:
         """Run the job and record its outcome; returns the outcome for the log line."""

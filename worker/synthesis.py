@@ -50,6 +50,13 @@ class Attempt:
     reason: str
     seconds: float
     starts: int = 0
+    cut: bool = False  # the time limit stopped the starts of an infeasible attempt
+
+    @property
+    def decided(self) -> bool:
+        """Whether this DoF was shown feasible, or infeasible by all its starts or by the
+        reach bound (not cut by the time limit)."""
+        return self.feasible or not self.cut and (self.starts > 0 or self.x is None)
 
 
 def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
@@ -93,11 +100,21 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
     }
 
 
-class _Solver:
-    """Phase A / phase B solves over the free entries of the design vector."""
+class _PastDeadline(Exception):
+    """Raised inside a solve at the deadline; the solve returns its latest point."""
 
-    def __init__(self, prob: Problem, free: np.ndarray, x_fixed: np.ndarray) -> None:
-        self.prob, self.free, self.xf = prob, free, x_fixed
+
+class _Solver:
+    """Phase A / phase B solves over the free entries of the design vector.
+
+    ``deadline`` (time.monotonic()) is checked at every evaluation: past it, a solve
+    stops and returns the latest point it evaluated (one SLSQP solve of a large problem
+    can take seconds, longer than a whole small ``time_limit_s``)."""
+
+    def __init__(self, prob: Problem, free: np.ndarray, x_fixed: np.ndarray,
+                 deadline: float = np.inf) -> None:
+        self.prob, self.free, self.xf, self.deadline = prob, free, x_fixed, deadline
+        self._last: Optional[np.ndarray] = None
         self.ev = Evaluator(prob)
         self.w_c = 1.0 / float(np.mean(prob.tol_p))
         # a joint whose range is a full turn is periodic: solve unbounded, then wrap
@@ -122,8 +139,15 @@ class _Solver:
         x[self.free] = z
         return x
 
+    def _at(self, z: np.ndarray) -> np.ndarray:
+        """The full vector of a point a solve evaluates; stops the solve past the deadline."""
+        if time.monotonic() > self.deadline:
+            raise _PastDeadline
+        self._last = z
+        return self.full(z)
+
     def _hinge(self, z):
-        x = self.full(z)
+        x = self._at(z)
         r, J = self.ev.pose(x)
         g, G = self.ev.clearance(x)
         act = g < HINGE_MARGIN
@@ -132,33 +156,41 @@ class _Solver:
         return np.concatenate([r, h]), np.concatenate([J, H])[:, self.free]
 
     def _pose(self, z):
-        r, J = self.ev.pose(self.full(z))
+        r, J = self.ev.pose(self._at(z))
         return r, J[:, self.free]
 
     def phase_a(self, z0: np.ndarray, hinge: bool, max_nfev: int = 60) -> np.ndarray:
         """Bounded Gauss-Newton on the pose residuals (plus clearance hinges if ``hinge``)."""
         fun = self._hinge if hinge else self._pose
-        res = (lambda z: fun(z)[0]) if hinge else (lambda z: self.ev.residual(self.full(z)))
-        sol = least_squares(res, np.clip(z0, self.lo, self.hi), jac=lambda z: fun(z)[1],
-                            bounds=(self.lo, self.hi), method="trf", max_nfev=max_nfev,
-                            xtol=1e-10, ftol=1e-10, callback=lambda *_: self.tick())
-        return self.wrap(sol.x)
+        res = (lambda z: fun(z)[0]) if hinge else (lambda z: self.ev.residual(self._at(z)))
+        return self._until_deadline(z0, lambda: least_squares(
+            res, np.clip(z0, self.lo, self.hi), jac=lambda z: fun(z)[1], bounds=(self.lo, self.hi),
+            method="trf", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10, callback=lambda *_: self.tick()))
+
+    def _until_deadline(self, z0: np.ndarray, solve: Callable[[], object]) -> np.ndarray:
+        """``solve()``'s point, or the latest one evaluated when the deadline cut it short."""
+        self._last = z0
+        try:
+            z = solve().x  # type: ignore[attr-defined]
+        except _PastDeadline:
+            z = self._last
+        return self.wrap(np.asarray(z, dtype=float))
 
     def phase_b(self, z0: np.ndarray, maxiter: int = 80) -> np.ndarray:
         ev, free = self.ev, self.free
 
         def f(z):
-            r, J = ev.pose(self.full(z))
+            r, J = ev.pose(self._at(z))
             return 0.5 * r @ r, J[:, free].T @ r
 
         cons = {"type": "ineq",
-                "fun": lambda z: ev.clearance(self.full(z))[0],
-                "jac": lambda z: ev.clearance(self.full(z))[1][:, free]}
+                "fun": lambda z: ev.clearance(self._at(z))[0],
+                "jac": lambda z: ev.clearance(self._at(z))[1][:, free]}
         bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b)
                   for a, b in zip(self.lo, self.hi)]
-        sol = minimize(f, z0, jac=True, method="SLSQP", bounds=bounds, constraints=[cons],
-                       options={"maxiter": maxiter, "ftol": 1e-10}, callback=lambda *_: self.tick())
-        return self.wrap(sol.x)
+        return self._until_deadline(z0, lambda: minimize(
+            f, z0, jac=True, method="SLSQP", bounds=bounds, constraints=[cons],
+            options={"maxiter": maxiter, "ftol": 1e-10}, callback=lambda *_: self.tick()))
 
     def merit(self, z: np.ndarray) -> float:
         """Badness of a start (0 when feasible by the solver's conservative measures)."""
@@ -197,7 +229,7 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
     free = np.asarray(prob.lo < prob.hi) if free is None else (free & (prob.lo < prob.hi))
     rng = np.random.default_rng([spec.seed, n])
     x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
-    solver = _Solver(prob, free, x_fixed)
+    solver = _Solver(prob, free, x_fixed, deadline)
     solver.tick = _throttled(progress, n, spec.max_starts)
     best_z, best_merit, feasible_ev, ran = None, np.inf, None, 0
     for k in range(spec.max_starts):
@@ -233,14 +265,16 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
             break
     if best_z is None:
         return Attempt(n, False, None, None, "time limit reached before the first start",
-                       time.monotonic() - t0)
+                       time.monotonic() - t0, cut=True)
     x = solver.full(best_z)
     ev = feasible_ev or evaluate_design(spec, *unpack(x, n, prob.N), scene)
     best = Attempt(n, ev["feasible"] and (feasible_ev is not None or on_feasible is None), x, ev,
                    "; ".join(ev["violations"]) or "no feasible design was accepted", 0.0, ran)
     best.seconds = time.monotonic() - t0
     if not best.feasible:
-        best.reason = f"no feasible design in {best.starts} starts; best: {best.reason}"
+        best.cut = time.monotonic() > deadline
+        best.reason = (f"no feasible design in {best.starts} starts"
+                       + (" (cut by the time limit)" if best.cut else "") + f"; best: {best.reason}")
     return best
 
 
@@ -357,7 +391,7 @@ def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult
     if progress is not None:
         progress(1.0, "synthesis done")
     # monotone: a DoF tried (at least one start) and infeasible decides every smaller one
-    floor = max((a.dof for a in attempts.values() if a.starts and not a.feasible), default=-1)
+    floor = max((a.dof for a in attempts.values() if a.decided and not a.feasible), default=-1)
     untried = [c for c in cands if c > floor and (best is None or c < best)]
     note = f"; not tried within the time limit of {spec.time_limit_s} s: {untried}" if untried else ""
     if best is not None:
@@ -365,8 +399,9 @@ def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult
         found = "found " if untried else ""
         return SynthesisResult("succeeded", f"smallest feasible DoF {found}among {cands} is {best}{note}",
                                best, a.x, a.evaluation, trace, secs, untried)
-    last = attempts[max(attempts)]
-    reason = f"no DoF in {cands} gave a feasible design; at dof {last.dof}: {last.reason}{note}"
+    tried = sorted(a.dof for a in attempts.values() if a.decided)
+    reason = (f"no DoF in {tried} gave a feasible design; at dof {tried[-1]}: {attempts[tried[-1]].reason}"
+              if tried else f"no DoF was decided: the time limit cut the search at dof {sorted(attempts)}") + note
     return SynthesisResult("infeasible", reason, None, None, None, trace, secs, untried)
 
 
