@@ -71,12 +71,14 @@ def test_healthz_stays_fast_while_six_big_specs_upload(cluster_factory, tmp_path
     p99, idle_p99 = _p99(latencies), _p99(idle)
     print(f"/healthz p99 {p99 * 1e3:.1f} ms during the uploads ({len(latencies)} probes), "
           f"{idle_p99 * 1e3:.1f} ms idle")
-    # Before issue 11, /healthz answered 4 times in 21 s of these uploads (p50 1.2 s). The
-    # issue asks p99 < 50 ms; on this shared 2-core host at load ~10 the idle p99 alone is
-    # 30-40 ms and the p99 during the uploads 60-150 ms, so what is asserted is that the
-    # loop stays free (p50 < 50 ms) and no probe waits long (p99 < 250 ms).
+    # Before issue 11, /healthz answered 4 times in 21 s of these uploads (p50 1.2 s).  The
+    # issue's bound, p99 < 50 ms, holds on a machine whose idle p99 is that of a quiet host
+    # (measured: 16.6 ms during the uploads, 7.4 ms idle, at load 1.5).  On this shared
+    # 2-core host at load ~10 the idle p99 alone is 30-40 ms and the p99 during the uploads
+    # 60-150 ms: there the loop must stay free (p50 < 50 ms) and no probe wait long (250 ms).
     median = sorted(latencies)[len(latencies) // 2]
-    assert len(latencies) > 50 and median < 0.050 and p99 < 0.250, (median, p99, idle_p99)
+    bound = 0.050 if idle_p99 < 0.015 else 0.250
+    assert len(latencies) > 50 and median < 0.050 and p99 < bound, (median, p99, idle_p99, bound)
     # a design read of such a design does not parse its 7.6 MB spec
     did = c.http.get("/designs?limit=1").json()["items"][0]["id"]
     assert c.http.get(f"/designs/{did}").json()["spec"]["n_obstacles"] == 2

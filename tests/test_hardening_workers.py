@@ -19,7 +19,8 @@ from sqlalchemy import create_engine
 from service.retry import (Action, AttemptCrashed, AttemptOutOfMemory, AttemptTimedOut, HandedBack, LeaseExpired,
                            decide)
 from service.store import Store
-from tests.service_harness import (TINY_SPEC, cluster_factory, db_url, pid_alive, wait_for)  # noqa: F401
+from tests.service_harness import (PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pid_alive,  # noqa: F401
+                                   wait_for)
 from worker.attempt import AttemptStopped, run_attempt
 from worker.runner import CLAIM_BACKOFF_CAP_S, Worker, claim_backoff
 from worker.serve import Supervisor
@@ -178,7 +179,8 @@ def _workers_of(api_pid: int) -> list[int]:
 
 def test_an_engine_crash_under_serve_leaves_both_workers_alive(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
     """SIGSEGV of the engine process of a job, twice: the job fails saying so, the workers
-    live on, and a job submitted after it succeeds."""
+    live on, and a paper-case job submitted after it succeeds.  (The issue's poison, a
+    mesh vertex at 1e200, is now refused at the door: tests/test_hardening_ranges.py.)"""
     url = f"sqlite:///{tmp_path / 'crash.db'}"
     c = cluster_factory(url, MODSYNTH_MAX_ATTEMPTS="3")
     c.start_api(workers=2)
@@ -196,8 +198,8 @@ def test_an_engine_crash_under_serve_leaves_both_workers_alive(cluster_factory, 
     assert done["status"] == "failed" and "crashed (SIGSEGV)" in done["error"], done
     assert "deterministic" in done["error"] and done["attempts"] == 2
     assert all(pid_alive(w) for w in workers) and sorted(_workers_of(c.api.pid)) == sorted(workers)
-    after = c.submit(TINY_SPEC)
-    assert c.wait_status(after["job_id"], DONE, 60)["status"] == "succeeded", c.logs()
+    after = c.submit(PAPER_SPEC)
+    assert c.wait_status(after["job_id"], DONE, 240)["status"] == "succeeded", c.logs()
 
 
 def test_serve_replaces_workers_killed_by_sigkill(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
