@@ -33,7 +33,7 @@ SHARED_GROUPS = {
 }
 #: the slowest files first (measured with --durations), longest groups first
 FIRST = ("test_viewer.py", "test_readme.py", "test_e2e_service.py", "test_e2e_revisions.py",
-         "test_queue_processes.py", "test_moveit_service.py", "test_cobra.py")
+         "test_queue_processes.py", "test_moveit_service.py", "test_cobra.py", "test_golden.py")
 
 
 def _group(path: Path) -> str:

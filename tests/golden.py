@@ -1,0 +1,123 @@
+"""Golden snapshots of whole designs: ``result.json`` and every artifact of the paper case
+and of CoBRA PTP_3, for showing that a restructure changes no output.
+
+``python -m tests.golden`` compares the current output with ``tests/data/golden/`` (exit 1
+and the differing files on a mismatch); ``python -m tests.golden --update`` rewrites the
+snapshots (do it only when behaviour changes on purpose, and say why in the commit).
+``tests/test_golden.py`` runs the comparison in the suite.
+
+A snapshot is made in-process as ``modsynth design`` makes it: :func:`run_design`, then the
+views of :func:`write_design_views`.  What is normalized, and why (everything else, every
+float included, must match to the byte):
+
+- ``seconds`` (wall-clock durations of the design, the synthesis starts, the IK calls),
+  except a wait's ``seconds`` in ``waits`` (a TSL's ``dwell_s``, an input), and in
+  ``paths.json`` each segment's ``planning_seconds`` (the planner's wall time) and
+  ``states_checked``.  The last is timing-dependent although the path is not: a segment
+  whose first attempt (within the joint limits, with continuous joints) fails runs that
+  attempt until its share of the time budget, checking as many states as the clock allows;
+  the second attempt is re-seeded (``worker.planning.plan``), so its path repeats.  Two runs
+  on unchanged main differed in exactly these fields (CoBRA PTP_3's first segment).  No
+  other field depends on the clock: neither case comes near its ``time_limit_s``.
+- the ``search`` plot, which draws those seconds; it is left out.  The other plots
+  (``joints``, ``torques``, ``clearance``) are compared by the SHA-256 of their PNG.
+- ``viewer.html`` is compared as its inlined data (the JSON the page draws, with the same
+  ``seconds`` keys removed), not as the page, whose scripts are the vendored three.js.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+GOLDEN = ROOT / "tests" / "data" / "golden"
+CASES = {"paper_case": ROOT / "examples" / "paper_case.json", "cobra_PTP_3": ROOT / "examples" / "cobra_PTP_3.json"}
+#: keys whose values are wall-clock durations [s] or depend on them (see the module docstring)
+TIMING_KEYS = frozenset({"seconds", "planning_seconds", "states_checked"})
+#: plots that draw wall-clock durations
+TIMING_PLOTS = frozenset({"search.png"})
+
+
+def _strip_timing(doc, parent: str = ""):
+    """``doc`` (parsed JSON) without the :data:`TIMING_KEYS`, at any depth (a wait's
+    ``seconds``, its dwell, is kept)."""
+    if isinstance(doc, dict):
+        keep = parent == "waits"
+        return {k: _strip_timing(v, k) for k, v in doc.items() if keep or k not in TIMING_KEYS}
+    if isinstance(doc, list):
+        return [_strip_timing(v, parent) for v in doc]
+    return doc
+
+
+def _json_text(doc) -> str:
+    return json.dumps(_strip_timing(doc), indent=1, sort_keys=True) + "\n"
+
+
+def _viewer_data(page: str) -> str:
+    """The JSON payload a viewer page draws (inlined by :func:`worker.viewer.viewer_html`)."""
+    return re.search(r'id="modsynth-data">(.*?)</script>', page, re.S).group(1)
+
+
+def snapshot(spec_path: Path) -> dict[str, str]:
+    """The normalized outputs of one design: file name -> text (JSON normalized, other
+    artifacts verbatim, PNG plots as ``sha256 HEX``)."""
+    from worker.cli import load_spec
+    from worker.pipeline import run_design
+    from worker.viewer import write_design_views
+
+    spec = load_spec(str(spec_path))
+    res = run_design(spec)
+    files = {"result.json": _json_text(res.result)}
+    for name, text in res.artifacts.items():
+        files[name] = _json_text(json.loads(text)) if name.endswith(".json") else text
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in write_design_views(Path(tmp), spec, res.result, res.artifacts):
+            path = Path(tmp) / name
+            if name == "viewer.html":
+                files["viewer.json"] = _json_text(json.loads(_viewer_data(path.read_text())))
+            elif Path(name).name not in TIMING_PLOTS:
+                files[name.replace("/", "__") + ".sha256"] = hashlib.sha256(path.read_bytes()).hexdigest() + "\n"
+    return files
+
+
+def compare(case: str, got: dict[str, str]) -> list[str]:
+    """The names of the files that differ from (or are missing in) the snapshot of ``case``."""
+    folder = GOLDEN / case
+    want = {p.name: p.read_text() for p in folder.iterdir()} if folder.is_dir() else {}
+    return sorted(n for n in set(want) | set(got) if want.get(n) != got.get(n))
+
+
+def write(case: str, files: dict[str, str]) -> None:
+    folder = GOLDEN / case
+    folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.iterdir():
+        old.unlink()
+    for name, text in files.items():
+        (folder / name).write_text(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--update", action="store_true", help="rewrite the snapshots in tests/data/golden/")
+    p.add_argument("cases", nargs="*", default=list(CASES), help=f"cases (default: all of {list(CASES)})")
+    args = p.parse_args(argv)
+    bad = 0
+    for case in args.cases:
+        files = snapshot(CASES[case])
+        if args.update:
+            write(case, files)
+            print(f"{case}: wrote {len(files)} files to {GOLDEN / case}")
+            continue
+        diff = compare(case, files)
+        bad += bool(diff)
+        print(f"{case}: " + (f"differs in {diff}" if diff else "identical"))
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
