@@ -51,9 +51,9 @@ bench: setup
 openapi: setup
 	$(BIN)/modsynth openapi --out openapi/openapi.json
 
-# rebuild worker/viewer_assets/vendor.js from npm (three, urdf-loader; see its README); not needed to run
+# rebuild engine/export/viewer_assets/vendor.js from npm (three, urdf-loader; see its README); not needed to run
 viewer-assets:
-	cd worker/viewer_assets/src && npm install --no-save --no-package-lock && npm run build
+	cd engine/export/viewer_assets/src && npm install --no-save --no-package-lock && npm run build
 
 clean:
 	rm -rf $(VENV) data .pytest_cache

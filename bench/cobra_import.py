@@ -35,7 +35,7 @@ def main() -> None:
             subprocess.run([sys.executable, "-m", "worker.cli", "import-cobra", str(task), "--out",
                             f"{tmp}/{name}.json"], cwd=ROOT, check=True, capture_output=True)
             cli = time.perf_counter() - t
-            code = ("import time, json; t = time.perf_counter(); from worker.cobra import convert_task; "
+            code = ("import time, json; t = time.perf_counter(); from engine.importers.cobra import convert_task; "
                     "from worker.cobra_command import cobra_reader; from pathlib import Path; import trimesh; "
                     f"p = Path({str(task)!r}); t1 = time.perf_counter(); "
                     "convert_task(json.loads(p.read_text()), cobra_reader(p, None)); "

@@ -6,12 +6,12 @@ uniformly in the limits, seeded), both solvers seeded with the same joint values
 Prints the solve rate and the median time of each, at two budgets (TRAC-IK's default
 5 ms and modsynth's default 50 ms): TRAC-IK through its Python wrapper (``trac_ik.TracIK``),
 modsynth's ``solve_ik`` as the callers use it (full pose: TRAC-IK on the chain, see
-worker/ik.py) and modsynth's own numpy solvers (``strategies=("dls", "sqp")``, which
+engine/motion/ik.py) and modsynth's own numpy solvers (``strategies=("dls", "sqp")``, which
 serve position-only targets), with the time ratio and solve-rate difference against
 TRAC-IK at the same budget, and the acceptance check (at the first budget: rate >=
 TRAC-IK's and median time <= 1.2x TRAC-IK's).
 
-The URDF is the project's own export (worker/urdf_export.py): each DH table is mapped
+The URDF is the project's own export (engine/export/urdf.py): each DH table is mapped
 to catalog modules (lengths and twists snapped), given bodies, and written as the
 as-built URDF (world -> base_link -> joint_1 .. joint_n -> tool); both solvers work on
 the chain base_link -> tool of that file.
@@ -33,11 +33,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import yourdfpy  # noqa: E402
 from trac_ik import TracIK  # noqa: E402
 
-from service.catalog import load_catalog  # noqa: E402
-from worker.ik import STRATEGIES, Chain, solve_ik  # noqa: E402
-from worker.mass_model import build_bodies  # noqa: E402
-from worker.module_mapping import map_dh  # noqa: E402
-from worker.urdf_export import urdf_xml  # noqa: E402
+from engine.modules.catalog import load_catalog  # noqa: E402
+from engine.motion.ik import STRATEGIES, Chain, solve_ik  # noqa: E402
+from engine.modules.mass_model import build_bodies  # noqa: E402
+from engine.modules.mapping import map_dh  # noqa: E402
+from engine.export.urdf import urdf_xml  # noqa: E402
 
 DESIGNS = {
     "6-DoF": np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],

@@ -1,7 +1,7 @@
 """Free-roll IK (the own solvers on a tool-axis tolerance) beside TRAC-IK on full poses.
 
 ``pytracik.ik`` takes a full pose and one epsilon for every twist component, so a free
-roll cannot be passed to TRAC-IK as a bound; the own solvers (worker/ik.py, ``_TolProblem``)
+roll cannot be passed to TRAC-IK as a bound; the own solvers (engine/motion/ik.py, ``_TolProblem``)
 serve it.  This measures what that costs and what it buys, in one run:
 
 * 6-DoF design (bench/ik.py's): random reachable poses, each with an extra roll about
@@ -29,10 +29,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from service.spec import TaskSpec  # noqa: E402
-from worker.ik import Chain, solve_ik  # noqa: E402
-from worker.kinematics import rpy_from_matrix  # noqa: E402
-from worker.tolerance import tolerances_of  # noqa: E402
+from engine.spec import TaskSpec  # noqa: E402
+from engine.motion.ik import Chain, solve_ik  # noqa: E402
+from engine.synthesis.kinematics import rpy_from_matrix  # noqa: E402
+from engine.tolerance import tolerances_of  # noqa: E402
 
 DH6 = np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],
                 [0.0, -np.pi / 2, 0.3], [0.0, np.pi / 2, 0.0], [0.0, 0.0, 0.1]])

@@ -16,7 +16,7 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from tests.known_arm import known_arm_task  # noqa: E402
-from worker.synthesis import synthesize  # noqa: E402
+from engine.synthesis.search import synthesize  # noqa: E402
 
 
 def main() -> None:

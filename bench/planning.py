@@ -35,15 +35,15 @@ sys.path.insert(0, str(ROOT))
 
 import fcl  # noqa: E402
 
-from service.spec import TaskSpec  # noqa: E402
-from worker.composition import compose_modules, disabled_pairs  # noqa: E402
-from worker.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
-from worker.motion import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
+from engine.spec import TaskSpec  # noqa: E402
+from engine.composition import compose_modules, disabled_pairs  # noqa: E402
+from engine.synthesis.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
+from engine.motion.stage import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
                            resolve_joint_values)
-from worker.collision import build_scene  # noqa: E402
-from worker.planning import plan  # noqa: E402
-from worker.task import base_matrix  # noqa: E402
-from worker.validity import StateValidator  # noqa: E402
+from engine.synthesis.collision import build_scene  # noqa: E402
+from engine.motion.planning import plan  # noqa: E402
+from engine.task import base_matrix  # noqa: E402
+from engine.motion.validity import StateValidator  # noqa: E402
 
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
 TABLE2_Q = np.array([[2.6063, 2.1362, 1.7242], [2.336, 2.8469, 2.0784], [1.4483, 0.2030, 0.6573]])

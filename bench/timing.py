@@ -3,8 +3,8 @@
 For each task (default: the paper case and CoBRA PTP_2 and PTP_3 from examples/, and
 the buildable bench tasks: ``--buildable-seeds`` seeds of every tests/witness.py family,
 built as bench/buildable.py builds them; more task files can be given as arguments)
-the pipeline designs the arm (``worker.pipeline.run_design``: its planning stage times
-every segment with ``worker.timing.time_optimal`` under the velocity, acceleration and
+the pipeline designs the arm (``engine.pipeline.run_design``: its planning stage times
+every segment with ``engine.motion.timing.time_optimal`` under the velocity, acceleration and
 nominal-torque limits).  From the job's own files (result.json, paths.json, robot.urdf,
 robot.srdf) it prints per segment
 
@@ -12,7 +12,7 @@ robot.srdf) it prints per segment
   limit) and the velocity-and-acceleration bound along the same path (every monotone run
   of every joint a rest-to-rest bang-bang move; computed here, not by the timing code);
 * the duration, its ratio to that bound (acceptance: <= 1.25), and today's duration:
-  the planner's polyline with a rest at every waypoint (``worker.timing.time_parameterize``);
+  the planner's polyline with a rest at every waypoint (``engine.motion.timing.time_parameterize``);
 * the re-check of the timed trajectory by code apart from the timing code
   (tests/job_reference.py: pinocchio and python-fcl on the URDF's own collision
   geometry, the SRDF's enabled pairs by coal): the joint step between samples (<= 1
@@ -44,12 +44,12 @@ sys.path.insert(0, str(ROOT))
 
 import pinocchio as pin  # noqa: E402
 
-from service.spec import TaskSpec  # noqa: E402
+from engine.spec import TaskSpec  # noqa: E402
 from tests.job_reference import CATALOG, Arm, recheck_job  # noqa: E402
 from tests.modules_helpers import pin_q  # noqa: E402
 from tests.witness import FAMILIES, witness_task as _witness  # noqa: E402
-from worker.pipeline import run_design  # noqa: E402
-from worker.timing import time_parameterize  # noqa: E402
+from engine.pipeline import run_design  # noqa: E402
+from engine.motion.timing import time_parameterize  # noqa: E402
 
 TASKS = ["examples/paper_case.json", "examples/cobra_PTP_2.json", "examples/cobra_PTP_3.json"]
 RATIO = 1.25  # acceptance: duration <= RATIO x the velocity-and-acceleration bound

@@ -6,92 +6,35 @@ route declares its errors in ``responses=`` so they are part of the OpenAPI cont
 """
 from __future__ import annotations
 
-import io
 import json
 import logging
-import re
-import zipfile
 from contextlib import asynccontextmanager
-from typing import Annotated, Any, AsyncIterator, Literal, Optional
+from typing import Annotated, Any, AsyncIterator, Optional
 from urllib.parse import urlencode
 
-import anyio
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service import imports
+from engine.modules.catalog import default_catalog_dict
+from engine.spec import TaskSpec
+from service import __version__, imports
+from service.artifacts import artifacts, download_doc
 from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
-from service.catalog import default_catalog_dict
+from service.deps import SettingsDep, StoreDep, design_or_404
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
                             RequestTimeout, Unavailable, install_handlers, invalid_request, responses)
-from service.guards import nul_field, nul_in_url
+from service.exports import exports
+from service.guards import BodyLimit
 from service.jobs import Job, JobStatus
 from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
-from service.schemas import (Accepted, BomDoc, DesignPage, DesignView, Health, JobView, PathsDoc, PlanAccepted,
-                             PlanView, Readiness, ResultDoc, design_item, design_view, job_view, links, plan_links, plan_view)
+from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, PlanAccepted,
+                             PlanView, Readiness, design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
-from service.spec import TaskSpec
-from service.store import Design, Store, StoredSpec
+from service.store import Store, StoredSpec
 from service.validation import Validator, stored_spec
 from service.views import PagesRenderer, docs as offline_docs, views
-from service import __version__
 
 log = logging.getLogger("modsynth.api")
-
-
-class BodyLimit:
-    """ASGI middleware: 413 for a body over ``limit`` bytes, declared or streamed; 422 for
-    a NUL character in the URL or the body (no database column takes it)."""
-
-    def __init__(self, app: ASGIApp, limit: int, timeout_s: float = 30.0):
-        self.app, self.limit, self.timeout_s = app, limit, timeout_s
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            return await self.app(scope, receive, send)
-        where = nul_in_url(scope["path"], scope.get("query_string", b""))
-        if where:
-            return await _nul(where).response()(scope, receive, send)
-        too_large = BodyTooLarge(f"request body is over the limit of {self.limit} bytes")
-        declared = dict(scope["headers"]).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            return await too_large.response()(scope, receive, send)
-        chunks, size, more = [], 0, True
-        with anyio.move_on_after(self.timeout_s) as read:  # a slow upload must not hold a slot forever
-            while more:
-                message = await receive()
-                if message["type"] != "http.request":
-                    break
-                chunks.append(message.get("body", b""))
-                size += len(chunks[-1])
-                more = message.get("more_body", False)
-                if size > self.limit:
-                    return await too_large.response()(scope, receive, send)
-        if read.cancelled_caught:
-            slow = RequestTimeout(f"the request body was not received within {self.timeout_s:g} s")
-            return await slow.response()(scope, receive, send)
-        body = b"".join(chunks)
-        if b"\\u0000" in body:  # rare: only then is the body parsed here, off the loop
-            field = await anyio.to_thread.run_sync(nul_field, body)
-            if field:
-                return await _nul(field).response()(scope, receive, send)
-        sent = False
-
-        async def replay() -> Message:
-            nonlocal sent
-            if not sent:
-                sent = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
-
-        await self.app(scope, replay, send)
-
-
-def _nul(field: str) -> InvalidRequest:
-    return InvalidRequest(f"{field}: NUL characters are not allowed", [FieldError(field=field, message="contains a "
-                                                                                  "NUL character")])
-
 
 
 def no_unknown_query(request: Request) -> None:
@@ -110,19 +53,7 @@ def no_unknown_query(request: Request) -> None:
                              [FieldError(field=k, message="unknown query parameter") for k in unknown])
 
 
-def get_store(request: Request) -> Store:
-    return request.app.state.store
-
-
-def get_settings(request: Request) -> Settings:
-    return request.app.state.settings
-
-
-StoreDep = Annotated[Store, Depends(get_store)]
-SettingsDep = Annotated[Settings, Depends(get_settings)]
-
 designs = APIRouter(tags=["designs"])
-artifacts = APIRouter(tags=["artifacts"])
 jobs = APIRouter(tags=["jobs"])
 revisions = APIRouter(tags=["plans and mappings"])
 ops = APIRouter()
@@ -162,21 +93,12 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     app.state.rate_limit = RateLimit(settings.rate_per_min) if settings.rate_per_min else None
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_handlers(app)
-    from service.exports import exports  # it uses this module's download helpers
-
     guarded = {"dependencies": [Depends(authenticate)], "responses": responses(Unauthorized, TooManyRequests)}
     for router in (designs, artifacts, exports, views, jobs, revisions):
         app.include_router(router, **guarded)
     for router in (ops, offline_docs):
         app.include_router(router)
     return app
-
-
-def _design_or_404(store: Store, design_id: str, with_spec: bool = False) -> Design:
-    d = store.get_design(design_id, with_spec=with_spec)
-    if d is None or not caller().may_see(d.owner):  # another key's design is as unknown
-        raise NotFound(f"no design with id {design_id!r}")
-    return d
 
 
 def _job_or_404(store: Store, job_id: str) -> Job:
@@ -281,8 +203,8 @@ def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 2
              responses=responses(NotFound, InvalidRequest))
 def get_design(design_id: str, store: StoreDep) -> DesignView:
     """The spec summary, the job, and the result once done."""
-    d = _design_or_404(store, design_id)
-    return design_view(d if d.summary is not None else _design_or_404(store, design_id, with_spec=True))
+    d = design_or_404(store, design_id)
+    return design_view(d if d.summary is not None else design_or_404(store, design_id, with_spec=True))
 
 
 @designs.get("/designs/{design_id}/spec", response_class=Response,
@@ -291,7 +213,7 @@ def get_design(design_id: str, store: StoreDep) -> DesignView:
 def get_spec(design_id: str, store: StoreDep) -> Response:
     """The task spec as submitted and validated (every default filled in): re-POST it to
     run the same design again."""
-    spec = _design_or_404(store, design_id, with_spec=True).spec
+    spec = design_or_404(store, design_id, with_spec=True).spec
     return Response(json.dumps(spec, indent=2), media_type="application/json")
 
 
@@ -299,106 +221,11 @@ def get_spec(design_id: str, store: StoreDep) -> Response:
                 responses=responses(NotFound, Conflict, InvalidRequest))
 def delete_design(design_id: str, store: StoreDep) -> Response:
     """Delete a design whose jobs ended, with its files, plans and job history (204)."""
-    _design_or_404(store, design_id)
+    design_or_404(store, design_id)
     live = store.delete_design(design_id)
     if live is not None:
         raise Conflict(f"design {design_id} has a {live.value} job; cancel it first")
     return Response(status_code=204)
-
-
-# ---- artifacts ----------------------------------------------------------------------
-
-
-def download_name(d: Design, name: str) -> str:
-    """The attachment's file name: the design's name made file-safe, then ``name``
-    (``paper-case-3tsl-10-cubes-robot.urdf``); the design id when it has no name."""
-    stem = re.sub(r"[^A-Za-z0-9._-]+", "-", d.name or "").strip("-.")[:80] or d.id
-    return f"{stem}-{name}"
-
-
-def _attachment(d: Design, name: str, content: str | bytes, media_type: str) -> Response:
-    disposition = f'attachment; filename="{download_name(d, name)}"'
-    return Response(content, media_type=media_type, headers={"Content-Disposition": disposition})
-
-
-def _not_ready(d: Design, name: str) -> ArtifactNotReady:
-    if not d.job.status.terminal:
-        return ArtifactNotReady(f"design {d.id} is {d.job.status.value}; {name} is stored when its job ends")
-    return ArtifactNotReady(f"design {d.id} ended {d.job.status.value} without {name} "
-                            f"(artifacts: {', '.join(d.artifacts) or 'none'})")
-
-
-def _download(store: Store, design_id: str, name: str, media_type: str) -> Response:
-    d = _design_or_404(store, design_id)
-    content = store.get_artifact(design_id, name)
-    if content is None:
-        raise _not_ready(d, name)
-    return _attachment(d, name, content, media_type)
-
-
-def _download_doc(*media_types: str, model: Optional[type] = None) -> dict[int | str, dict[str, Any]]:
-    content = {m: {"schema": {"type": "string"}} for m in media_types if m != "application/json" or model is None}
-    doc: dict[str, Any] = {"content": content, "description": "the file, as an attachment named after the design"}
-    if model is not None:
-        doc["model"] = model
-    return {200: doc, **responses(NotFound, ArtifactNotReady, InvalidRequest)}
-
-
-@artifacts.get("/designs/{design_id}/urdf", response_class=Response,
-               responses=_download_doc("application/xml"))
-def get_urdf(design_id: str, store: StoreDep) -> Response:
-    """The arm as URDF (``robot.urdf``)."""
-    return _download(store, design_id, "robot.urdf", "application/xml")
-
-
-@artifacts.get("/designs/{design_id}/srdf", response_class=Response,
-               responses=_download_doc("application/xml"))
-def get_srdf(design_id: str, store: StoreDep) -> Response:
-    """The MoveIt SRDF (``robot.srdf``): group ``arm``, a state per TSL, allowed collisions."""
-    return _download(store, design_id, "robot.srdf", "application/xml")
-
-
-@artifacts.get("/designs/{design_id}/bom", response_class=Response,
-               responses=_download_doc("application/json", "text/csv", model=BomDoc))
-def get_bom(design_id: str, store: StoreDep, format: Literal["json", "csv"] = "json") -> Response:
-    """The bill of materials (``bom.json`` or ``bom.csv``; lengths to the mm, masses to the
-    gram, ``mass_assumed`` as yes/no in the CSV)."""
-    if format == "csv":
-        return _download(store, design_id, "bom.csv", "text/csv")
-    return _download(store, design_id, "bom.json", "application/json")
-
-
-@artifacts.get("/designs/{design_id}/paths", response_class=Response,
-               responses=_download_doc("application/json", model=PathsDoc))
-def get_paths(design_id: str, store: StoreDep) -> Response:
-    """The planned joint-space paths between the task locations (``paths.json``)."""
-    return _download(store, design_id, "paths.json", "application/json")
-
-
-@artifacts.get("/designs/{design_id}/result", response_class=Response,
-               responses=_download_doc("application/json", model=ResultDoc))
-def get_result(design_id: str, store: StoreDep) -> Response:
-    """``result.json`` once the job is done (succeeded or infeasible)."""
-    d = _design_or_404(store, design_id)
-    if d.result is None:
-        raise _not_ready(d, "result.json")
-    return _attachment(d, "result.json", json.dumps(d.result, indent=2), "application/json")
-
-
-@artifacts.get("/designs/{design_id}/artifacts.zip", response_class=Response,
-               responses=_download_doc("application/zip"))
-def get_archive(design_id: str, store: StoreDep) -> Response:
-    """Every file of a done design in one ZIP: ``result.json`` and the artifacts (the same
-    files as ``modsynth design --out``)."""
-    d = _design_or_404(store, design_id)
-    if d.result is None:
-        raise _not_ready(d, "result.json")
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("result.json", json.dumps(d.result, indent=2))
-        for name in d.artifacts:
-            z.writestr(name, store.get_artifact(design_id, name) or "")
-    return _attachment(d, "artifacts.zip", buf.getvalue(), "application/zip")
 
 
 # ---- jobs ---------------------------------------------------------------------------
@@ -472,7 +299,7 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
     """Queue a ``planning`` job: the design's as-built arm, unchanged, through new task locations
     (among the design's obstacles, or the request's): collision-aware IK per TSL, branches that
     connect, every segment planned, timed and re-checked densely."""
-    d = _design_or_404(store, design_id, with_spec=True)
+    d = design_or_404(store, design_id, with_spec=True)
     if not (d.result or {}).get("as_built"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no as-built arm to plan for")
     try:
@@ -493,7 +320,7 @@ def get_plan(plan_id: str, store: StoreDep) -> PlanView:
     return plan_view(p)
 
 
-@revisions.get("/plans/{plan_id}/paths", response_class=Response, responses=_download_doc("application/json"))
+@revisions.get("/plans/{plan_id}/paths", response_class=Response, responses=download_doc("application/json"))
 def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
     """The plan's timed joint-space paths (``paths.json``, shaped like a design's)."""
     p = store.get_plan(plan_id)
@@ -514,7 +341,7 @@ def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settin
     """Queue a ``mapping`` job: the design's DH table mapped to another catalog's modules, the
     as-built arm re-checked on the design's task, H/L selected, URDF/SRDF/BOM exported, as a
     new design (``revision_of`` this one); its result's ``checks`` say which check fails."""
-    d = _design_or_404(store, design_id, with_spec=True)
+    d = design_or_404(store, design_id, with_spec=True)
     if not (d.result or {}).get("dh"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no DH design to re-map")
     try:

@@ -17,7 +17,7 @@ from sqlalchemy.exc import DBAPIError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.presence import DatabaseUnavailable
-from service.spec import error_field
+from engine.spec import error_field
 
 log = logging.getLogger("modsynth.api")
 #: seconds a client should wait before retrying a 503

@@ -12,7 +12,8 @@ from typing import Annotated, Literal, Optional, Protocol
 
 from fastapi import APIRouter, Depends, Response
 
-from service.app import StoreDep, _attachment, _design_or_404, _download_doc, _not_ready
+from service.artifacts import attachment, download_doc, not_ready
+from service.deps import StoreDep, design_or_404
 from service.store import Design, Store
 from service.views import engine_part
 
@@ -35,30 +36,30 @@ def _artifacts(store: Store, d: Design, *names: str) -> list[str]:
     texts = [store.get_artifact(d.id, n) for n in names]
     missing = [n for n, t in zip(names, texts) if t is None]
     if missing:
-        raise _not_ready(d, missing[0])
+        raise not_ready(d, missing[0])
     return texts  # type: ignore[return-value]
 
 
 @exports.get("/designs/{design_id}/moveit.zip", response_class=Response,
-               responses=_download_doc("application/zip"))
+               responses=download_doc("application/zip"))
 def get_moveit(design_id: str, store: StoreDep, exporter: ExporterDep) -> Response:
     """A MoveIt 2 configuration package of the arm (the Setup Assistant's layout; files
     under ``<robot>_moveit_config/``): URDF with ``<ros2_control>``, SRDF, kinematics
     (KDL), joint limits, OMPL, controllers, the obstacles as a ``.scene``, launch files."""
-    d = _design_or_404(store, design_id, with_spec=True)  # the obstacles go into the .scene
+    d = design_or_404(store, design_id, with_spec=True)  # the obstacles go into the .scene
     urdf, srdf = _artifacts(store, d, "robot.urdf", "robot.srdf")
-    return _attachment(d, "moveit.zip", exporter.moveit_zip(d.spec, urdf, srdf, d.job.finished_at),
+    return attachment(d, "moveit.zip", exporter.moveit_zip(d.spec, urdf, srdf, d.job.finished_at),
                        "application/zip")
 
 
 @exports.get("/designs/{design_id}/trajectories", response_class=Response,
-               responses=_download_doc("application/json", "text/csv"))
+               responses=download_doc("application/json", "text/csv"))
 def get_trajectories(design_id: str, store: StoreDep, exporter: ExporterDep,
                      format: Literal["json", "csv"] = "json") -> Response:
     """Every planned segment as a ``trajectory_msgs/JointTrajectory``-shaped document
     (``trajectories.json``: joint_names; points with positions, velocities,
     accelerations, time_from_start {sec, nanosec}) or as ``trajectories.csv``."""
-    d = _design_or_404(store, design_id)
+    d = design_or_404(store, design_id)
     (paths,) = _artifacts(store, d, "paths.json")
     media = "text/csv" if format == "csv" else "application/json"
-    return _attachment(d, f"trajectories.{format}", exporter.trajectories(paths, format), media)
+    return attachment(d, f"trajectories.{format}", exporter.trajectories(paths, format), media)

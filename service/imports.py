@@ -4,7 +4,7 @@
   ``application/json``), or ``multipart/form-data`` with the part ``task`` (the task
   JSON), an optional part ``options`` (a partial task spec of design settings:
   dof_candidates, bounds, time_limit_s, ...) and one file part per mesh file the task
-  names (matched by file name), converted by :mod:`worker.cobra`.
+  names (matched by file name), converted by :mod:`engine.importers.cobra`.
 - ``POST /designs/files``: ``multipart/form-data`` with the part ``spec`` (a task spec
   whose mesh obstacles may name a ``file`` [+ ``scale``] instead of inline vertices and
   faces) and one file part per mesh file (STL, OBJ, PLY; matched by file name), with the
@@ -25,7 +25,7 @@ from starlette.datastructures import UploadFile
 from fastapi import Request
 
 from service.errors import FieldError, InvalidRequest
-from service.spec import TaskSpec, error_field
+from engine.spec import TaskSpec, error_field
 from service.views import engine_part
 
 _importer = engine_part("importer", "this server imports no task files: it was created without an importer "

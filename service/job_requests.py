@@ -1,7 +1,7 @@
 """The bodies of ``POST /designs/{id}/plans`` and ``POST /designs/{id}/mappings`` (and of
 ``modsynth plan`` / ``modsynth remap``), and the task specs they make from a stored design.
 
-Pure pydantic, like :mod:`service.spec`, so the CLI and the worker can import it.
+Pure pydantic, like :mod:`engine.spec`, so the CLI and the worker can import it.
 
 - A **plan** re-plans the stored arm for new ``task_locations`` (shaped like the spec's)
   among the design's obstacles, or ``obstacles`` when given: :func:`plan_spec` is the
@@ -17,7 +17,8 @@ from typing import Optional
 
 from pydantic import Field, ValidationError
 
-from service.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, Obstacle, TaskLocation, TaskSpec, _Model
+from engine.modules.catalog import load_catalog
+from engine.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, Obstacle, TaskLocation, TaskSpec, _Model, error_field
 
 
 class PlanRequest(_Model):
@@ -48,8 +49,6 @@ class RequestError(ValueError):
 def _validated(raw: dict, prefix: dict[str, str]) -> TaskSpec:
     """``raw`` as a TaskSpec; RequestError with the request's field names (``prefix`` maps
     a spec field to the request field it came from)."""
-    from service.spec import error_field
-
     try:
         return TaskSpec.model_validate(raw)
     except ValidationError as e:
@@ -72,8 +71,6 @@ def plan_spec(design_spec: dict, request: PlanRequest) -> TaskSpec:
 def mapping_spec(design_spec: dict, dof: int, request: MappingRequest) -> TaskSpec:
     """The spec of a mapping's revision: the design's with the request's catalog, its DoF
     as the only candidate (and the request's name when given)."""
-    from service.catalog import load_catalog
-
     try:
         cat = load_catalog(request.catalog)
     except ValueError as e:

@@ -16,7 +16,7 @@ float included, must match to the byte):
   ``states_checked``.  The last is timing-dependent although the path is not: a segment
   whose first attempt (within the joint limits, with continuous joints) fails runs that
   attempt until its share of the time budget, checking as many states as the clock allows;
-  the second attempt is re-seeded (``worker.planning.plan``), so its path repeats.  Two runs
+  the second attempt is re-seeded (``engine.motion.planning.plan``), so its path repeats.  Two runs
   on unchanged main differed in exactly these fields (CoBRA PTP_3's first segment).  No
   other field depends on the clock: neither case comes near its ``time_limit_s``.
 - the ``search`` plot, which draws those seconds; it is left out.  The other plots
@@ -59,7 +59,7 @@ def _json_text(doc) -> str:
 
 
 def _viewer_data(page: str) -> str:
-    """The JSON payload a viewer page draws (inlined by :func:`worker.viewer.viewer_html`)."""
+    """The JSON payload a viewer page draws (inlined by :func:`engine.export.viewer.viewer_html`)."""
     return re.search(r'id="modsynth-data">(.*?)</script>', page, re.S).group(1)
 
 
@@ -67,8 +67,8 @@ def snapshot(spec_path: Path) -> dict[str, str]:
     """The normalized outputs of one design: file name -> text (JSON normalized, other
     artifacts verbatim, PNG plots as ``sha256 HEX``)."""
     from worker.cli import load_spec
-    from worker.pipeline import run_design
-    from worker.viewer import write_design_views
+    from engine.pipeline import run_design
+    from engine.export.viewer import write_design_views
 
     spec = load_spec(str(spec_path))
     res = run_design(spec)

@@ -27,7 +27,7 @@ import pinocchio as pin
 from tests.independent import _rpy, obstacles, signed_distance
 from tests.modules_helpers import pin_q
 
-CATALOG = json.loads((Path(__file__).resolve().parents[1] / "service" / "data" / "catalog.json").read_text())
+CATALOG = json.loads((Path(__file__).resolve().parents[1] / "engine" / "data" / "catalog.json").read_text())
 
 
 class Arm:

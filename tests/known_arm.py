@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 
 
 def _dh_T(a, alpha, d, th):

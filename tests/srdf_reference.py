@@ -1,5 +1,5 @@
 """Re-checks of an exported SRDF with pinocchio (its SRDF parser, its URDF collision
-geometry and coal), written apart from worker/srdf_export.py."""
+geometry and coal), written apart from engine/export/srdf.py."""
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET

@@ -1,10 +1,10 @@
-"""Snapping to the hardware, re-solving and re-checking (worker.as_built)."""
+"""Snapping to the hardware, re-solving and re-checking (engine.modules.as_built)."""
 import numpy as np
 import pytest
 
-from worker.as_built import MAX_GRID_TRIALS, build_as_built
-from service.catalog import load_catalog
-from worker.composition import compose_modules
+from engine.modules.as_built import MAX_GRID_TRIALS, build_as_built
+from engine.modules.catalog import load_catalog
+from engine.composition import compose_modules
 
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, dh_chain, paper_spec
 

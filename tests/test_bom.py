@@ -6,8 +6,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from service.catalog import load_catalog
-from worker.composition import compose
+from engine.modules.catalog import load_catalog
+from engine.composition import compose
 
 from tests.modules_helpers import paper_spec, table2_synthesis
 

@@ -1,4 +1,4 @@
-"""CoBRA task import (worker/cobra.py, `modsynth import-cobra`, POST /designs/cobra).
+"""CoBRA task import (engine/importers/cobra.py, `modsynth import-cobra`, POST /designs/cobra).
 
 The task files and meshes in tests/data/cobra are the originals (MIT, its LICENSE).  The
 references are independent of the converter: the examples' hand conversions of PTP_2 /
@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.job_reference import Arm, recheck_job
 from tests.service_harness import cluster_factory, wait_for  # noqa: F401
 from worker.cli import main
-from worker.cobra import convert_task
-from worker.tolerance import tolerances_of
+from engine.importers.cobra import convert_task
+from engine.tolerance import tolerances_of
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "cobra"
@@ -178,7 +178,7 @@ EXACT = {  # projections, tolerances, frames -> the TSL fields expected (besides
 
 @pytest.mark.parametrize("case", EXACT, ids=list(EXACT))
 def test_tolerance_projections_import_exactly(case: str) -> None:
-    """Each supported projection set imports to the TSL fields, and worker.tolerance accepts
+    """Each supported projection set imports to the TSL fields, and engine.tolerance accepts
     exactly the poses CoBRA's definition (re-done here) accepts, on 3,000 sampled poses with
     both outcomes well represented; the free roll's exact tool axis is widened to 1 mrad."""
     proj, tol, frames, want = EXACT[case]

@@ -4,13 +4,13 @@ import itertools
 import numpy as np
 import pytest
 
-from worker.as_built import build_as_built
-from service.catalog import load_catalog
-from worker.combinations import evaluate, gravity_torques, rank, sequences
-from worker.composition import compose_modules
-from worker.kinematics import pose_matrix
-from worker.mass_model import body_poses, build_bodies
-from worker.module_mapping import map_dh
+from engine.modules.as_built import build_as_built
+from engine.modules.catalog import load_catalog
+from engine.modules.combinations import evaluate, gravity_torques, rank, sequences
+from engine.composition import compose_modules
+from engine.synthesis.kinematics import pose_matrix
+from engine.modules.mass_model import body_poses, build_bodies
+from engine.modules.mapping import map_dh
 
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, paper_spec, table2_synthesis
 

@@ -3,7 +3,7 @@ artifact, wall-clock timings aside (the paper case through the whole pipeline)."
 import json
 
 from tests.modules_helpers import paper_spec
-from worker.pipeline import run_design
+from engine.pipeline import run_design
 
 TIMINGS = {"seconds", "planning_seconds", "states_checked"}  # wall clock, and work done within a budget
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.planning_reference import base_pose, clearances, obstacle_objects
 from tests.srdf_reference import check_srdf
 from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
@@ -109,7 +109,7 @@ def stop_serve(c, worker_id: str) -> None:
     wait_for(lambda: not pid_alive(pid), 30, f"worker {pid} to exit with serve")
 
 
-from worker.pipeline import STAGES  # noqa: E402
+from engine.pipeline import STAGES  # noqa: E402
 
 
 def watch_job(c, job_id: str, timeout: float) -> list[dict]:

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import yourdfpy
 
-from service.catalog import load_catalog
+from engine.modules.catalog import load_catalog
 from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.test_planning import check_paths
-from worker.design_search import export_and_plan
-from worker import composition, pipeline
+from engine.design_search import export_and_plan
+from engine import composition, pipeline
 
 
 def _rad_s(units: str) -> list[float]:

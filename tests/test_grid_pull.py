@@ -1,4 +1,4 @@
-"""The pull to the grid (worker/grid_pull.py) finds a buildable arm near a continuous one.
+"""The pull to the grid (engine/modules/grid_pull.py) finds a buildable arm near a continuous one.
 
 Reference: a witness arm (tests/witness.py) whose DH table is on the catalog grid and
 whose tool poses are the task.  A continuous design a little off the witness (its
@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from service.catalog import load_catalog
+from engine.modules.catalog import load_catalog
 from tests.witness import FAMILIES, witness_task
-from worker.collision import build_scene
-from worker.grid_pull import pull_to_grid
-from worker.module_mapping import map_dh
-from worker.objective import make_problem, pack, unpack
-from worker.synthesis import _Solver, evaluate_design, refine_design
+from engine.synthesis.collision import build_scene
+from engine.modules.grid_pull import pull_to_grid
+from engine.modules.mapping import map_dh
+from engine.synthesis.objective import make_problem, pack, unpack
+from engine.synthesis.search import _Solver, evaluate_design, refine_design
 
 
 def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():

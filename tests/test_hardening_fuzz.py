@@ -66,8 +66,8 @@ def client(tmp_path_factory: pytest.TempPathFactory):
 def _run_all(specs: list[dict]):
     """The engine on each stored spec (in the attempt child): (status, reason) each."""
     def engine(_progress):
-        from service.spec import TaskSpec
-        from worker.pipeline import run_design
+        from engine.spec import TaskSpec
+        from engine.pipeline import run_design
 
         out = []
         for spec in specs:

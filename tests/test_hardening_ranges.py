@@ -8,7 +8,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service.app import create_app
-from service.catalog import default_catalog_dict
+from engine.modules.catalog import default_catalog_dict
 from service.settings import Settings
 from tests.service_harness import PAPER_SPEC, TINY_SPEC
 

@@ -8,7 +8,7 @@ import pytest
 import yourdfpy
 
 from tests.planning_reference import dh_frames
-from worker.ik import Chain, solve_ik, tracik_available, tracik_urdf
+from engine.motion.ik import Chain, solve_ik, tracik_available, tracik_urdf
 
 DH6 = np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],
                 [0.0, -np.pi / 2, 0.3], [0.0, np.pi / 2, 0.0], [0.0, 0.0, 0.1]])

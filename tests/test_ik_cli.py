@@ -10,7 +10,7 @@ import yourdfpy
 from scipy.spatial.transform import Rotation
 
 from tests.modules_helpers import ROOT, paper_spec, table2_synthesis
-from worker import composition
+from engine import composition
 
 
 def modsynth(*args: str) -> subprocess.CompletedProcess:

@@ -5,11 +5,11 @@ import json
 
 import pytest
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.job_reference import recheck_job
 from tests.witness import FAMILIES, witness_task
-from worker.design_search import CHECKS
-from worker.pipeline import run_design
+from engine.design_search import CHECKS
+from engine.pipeline import run_design
 
 PAPER = json.load(open("examples/paper_case.json"))
 

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from service.spec import Bounds
-from service.catalog import load_catalog
-from worker.module_mapping import map_dh, snap_length, snap_twist
+from engine.spec import Bounds
+from engine.modules.catalog import load_catalog
+from engine.modules.mapping import map_dh, snap_length, snap_twist
 
 from tests.modules_helpers import TABLE2_DH
 

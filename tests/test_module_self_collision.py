@@ -6,7 +6,8 @@ import numpy as np
 import pinocchio as pin
 
 from tests.modules_helpers import paper_spec, pin_q, table2_synthesis
-from worker import composition, motion
+from engine import composition
+from engine.motion import stage as motion
 
 
 def _arm(tmp_path, **changes):

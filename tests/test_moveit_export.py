@@ -209,7 +209,7 @@ def test_ros2_control_block_has_one_interface_per_joint_starting_at_the_first_ts
 
 def test_velocity_limits_are_the_actuators_and_acceleration_the_specs(design) -> None:
     out, pkg = design
-    catalog = json.loads((ROOT / "service/data/catalog.json").read_text())
+    catalog = json.loads((ROOT / "engine/data/catalog.json").read_text())
     units = json.loads((out / "result.json").read_text())["modules"]["units"]  # e.g. ["L3", "L4"]
     limits = _yaml(pkg, "config/joint_limits.yaml")["joint_limits"]
     urdf = {j.get("name"): float(j.find("limit").get("velocity"))
@@ -252,7 +252,7 @@ def test_export_command_writes_the_same_package(design, tmp_path: Path) -> None:
 
 def test_the_exporters_load_no_web_or_database_layer() -> None:
     """Like tests/test_layering.py, for the export modules."""
-    code = ("import sys\nimport worker.moveit_export, worker.moveit_scene, worker.trajectory_export, worker.exports\n"
+    code = ("import sys\nimport engine.export.moveit, engine.export.moveit_scene, engine.export.trajectories, worker.exports\n"
             "print(','.join(sorted(k for k in sys.modules if k.split('.')[0] in ('fastapi', 'sqlalchemy', 'starlette'))))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "", out.stdout + out.stderr

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tests.test_moveit_export import SPEC
-from worker.moveit_scene import scene_text
+from engine.export.moveit_scene import scene_text
 
 
 class _Stream:
@@ -112,7 +112,7 @@ OBSTACLES = [*SPEC["obstacles"],
              {"type": "box", "name": "big crate", "size": [0.3, 0.3, 0.3], "position": [1, 2, 3], "rpy": [np.pi, 0, 0]},
              {"type": "box", "size": [0.1, 0.1, 0.1], "position": [0, 0, -1], "rpy": [0.0, np.pi, 0.5]},
              {"type": "box", "size": [0.1, 0.1, 0.1], "rpy": [3.0, -1.2, 2.9]},
-             # the types the obstacle helper adds (one branch each in worker/moveit_scene.py)
+             # the types the obstacle helper adds (one branch each in engine/export/moveit_scene.py)
              {"type": "cylinder", "name": "post", "radius": 0.05, "length": 0.4, "position": [0.4, 0.4, 0.2],
               "rpy": [0.3, 0.0, 0.0]},
              {"type": "sphere", "name": "ball", "radius": 0.07, "position": [-0.3, 0.2, 0.5]}]

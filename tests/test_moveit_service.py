@@ -12,8 +12,8 @@ import yaml
 
 from tests.service_harness import cluster_factory  # noqa: F401
 from tests.test_moveit_export import ROBOT, SPEC
-from worker.moveit_export import package_files
-from worker.trajectory_export import trajectories_csv, trajectories_json
+from engine.export.moveit import package_files
+from engine.export.trajectories import trajectories_csv, trajectories_json
 
 
 def test_moveit_zip_and_trajectories_from_the_api(cluster_factory, tmp_path: Path) -> None:  # noqa: F811

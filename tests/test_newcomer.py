@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.settings import Settings
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from service.store import Store
 from tests.service_harness import ROOT, TINY_SPEC, db_url, pg_url  # noqa: F401  (fixtures)
 from worker.cli import build_parser
@@ -218,7 +218,7 @@ def test_spec_as_submitted_location_and_not_found(client: TestClient) -> None:
 
 def test_bom_numbers_are_rounded_to_mm_and_gram_and_csv_says_yes_or_no() -> None:
     from tests.modules_helpers import paper_spec, table2_synthesis
-    from worker.composition import compose
+    from engine.composition import compose
 
     _, files = compose(paper_spec(), table2_synthesis())
     rows = list(csv.DictReader(io.StringIO(files["bom.csv"])))

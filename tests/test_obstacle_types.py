@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from service.spec import TaskSpec, format_validation_error
+from engine.spec import TaskSpec, format_validation_error
 from worker.cli import load_spec
 from worker.cli_input import InputError
-from worker.collision import build_scene, exact_clearances, segment_mesh_distances
-from worker.kinematics import forward_kinematics
-from worker.link_model import segments
+from engine.synthesis.collision import build_scene, exact_clearances, segment_mesh_distances
+from engine.synthesis.kinematics import forward_kinematics
+from engine.synthesis.link_model import segments
 
 BASE = {"task_locations": [{"position": [0.3, 0.0, 0.3]}]}
 SPHERE = {"type": "sphere", "radius": 0.1, "position": [0.5, 0.2, 0.3]}
@@ -65,8 +65,8 @@ def test_exact_box_clearance_to_the_primitives_matches_sampling() -> None:
 
 
 def test_compiled_check_agrees_with_fcl_on_primitives() -> None:
-    from worker import validity_pin
-    from worker.motion import make_validator
+    from engine.motion import validity_pin
+    from engine.motion.stage import make_validator
 
     if not validity_pin.available():
         pytest.skip("pinocchio/coal not installed")
@@ -101,7 +101,7 @@ def test_primitive_sizes_are_checked_naming_the_field() -> None:
 def test_viewer_draws_the_primitives_on_their_surfaces() -> None:
     from types import SimpleNamespace
 
-    from worker.viewer import _obstacles
+    from engine.export.viewer import _obstacles
 
     spec = TaskSpec.model_validate({**BASE, "obstacles": [SPHERE, CYL]})
     sph, cyl = _obstacles(SimpleNamespace(spec=spec))
@@ -165,7 +165,7 @@ def test_a_design_among_a_sphere_and_a_cylinder_passes_the_independent_recheck(t
     beyond a TSL): the design succeeds and tests/job_reference.py's re-check
     (pinocchio FK of the URDF, python-fcl Sphere/Cylinder built from the spec) agrees."""
     from tests.job_reference import recheck_job
-    from worker.pipeline import run_design
+    from engine.pipeline import run_design
 
     raw = {"task_locations": [{"position": [0.35, 0.1, 0.3]}, {"position": [0.1, 0.35, 0.3]}],
            "obstacles": [{"type": "sphere", "name": "ball", "radius": 0.06, "position": [0.1, 0.455, 0.3]},
@@ -189,7 +189,7 @@ def test_mesh_files_uploaded_to_the_api(tmp_path: Path, monkeypatch) -> None:
 
     from service.app import create_app
     from service.settings import Settings
-    import worker.mesh_files as mesh_files
+    import engine.importers.mesh_files as mesh_files
 
     _write_stl(tmp_path / "cube.stl")
     stl = (tmp_path / "cube.stl").read_bytes()
@@ -218,7 +218,7 @@ def test_shallow_capsule_sphere_penetration_does_not_abort() -> None:
     clearance capsule, seen in a synthesis) 0.65 mm inside a sphere; the clearance is the
     collide query's depth, and agrees with the closed form segment-to-center distance."""
     import fcl
-    from worker.collision import fcl_signed
+    from engine.synthesis.collision import fcl_signed
 
     R = np.array([[-0.0, 0.99603444338850377626, -0.088968463984456166993],
                   [0.66793950647341326921, 0.066211716199673559258, 0.74126434173643274139],

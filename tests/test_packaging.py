@@ -11,7 +11,7 @@ to keep the suite fast).  The test-only packages are the dependency closure of t
 installed metadata (``make test`` installed both); none may be in the report.  Then the
 wheel is built (``pip wheel --no-deps``, with build isolation as pip does on a fresh
 machine), its log must hold no setuptools warning about the packages configuration, and
-the wheel must carry the catalog (``service/data/catalog.json``).
+the wheel must carry the catalog (``engine/data/catalog.json``).
 """
 from __future__ import annotations
 
@@ -94,4 +94,4 @@ def test_make_run_installs_no_test_only_package(tmp_path: Path) -> None:
     for warning in ("absent from the", "Package would be ignored", "SetuptoolsDeprecationWarning"):
         assert warning not in build_log, build_log[max(0, build_log.find(warning) - 2000):][:4000]
     wheel = next((tmp_path / "wheel").glob("modsynth-*.whl"))
-    assert "service/data/catalog.json" in zipfile.ZipFile(wheel).namelist()
+    assert "engine/data/catalog.json" in zipfile.ZipFile(wheel).namelist()

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.independent import signed_distance
 from tests.planning_reference import base_pose, clearances, obstacle_objects
-from worker.motion import make_validator, plan_task, resolve_joint_values
-from worker.planning import PLANNERS, densify, plan
-from worker.timing import velocity_limits
+from engine.motion.stage import make_validator, plan_task, resolve_joint_values
+from engine.motion.planning import PLANNERS, densify, plan
+from engine.motion.timing import velocity_limits
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -175,7 +175,7 @@ def test_motion_validator_checks_the_dense_states(paper, table2):
     """OMPL's motion check = every densified state valid (reference FK + FCL)."""
     from ompl import base as ob
 
-    from worker.planning import DenseMotionValidator
+    from engine.motion.planning import DenseMotionValidator
 
     v = make_validator(paper, TABLE2_DH)
     si = ob.SpaceInformation(ob.RealVectorStateSpace(3))
@@ -220,7 +220,7 @@ def test_continuous_joint_turns_past_the_limit_only_when_needed():
 def test_spec_planning_options_reach_the_stage(paper, table2):
     """spec.planning picks the planner and the acceleration limit: a 10x lower limit
     makes the same (seeded) motion slower, and every accel between points stays within it."""
-    from worker.motion import run_stage
+    from engine.motion.stage import run_stage
 
     durations = {}
     for acc in (2.0, 0.2):

@@ -8,7 +8,7 @@ import signal
 import time
 from pathlib import Path
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from service.store import Store
 from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, wait_for  # noqa: F401
 from tests.test_e2e_revisions import HEAVY_ONLY, _dh, fk_targets

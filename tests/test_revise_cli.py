@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.modules_helpers import ROOT, dh_chain
 from tests.planning_reference import base_pose
 from tests.test_e2e_revisions import HEAVY_ONLY, LONG_LINKS, _dh, check_plan_paths, fk_targets

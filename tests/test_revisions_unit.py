@@ -12,14 +12,14 @@ from fastapi.testclient import TestClient
 from sqlalchemy import text
 
 from service.app import create_app
-from service.catalog import deep_merge, load_catalog
+from engine.modules.catalog import deep_merge, load_catalog
 from service.settings import Settings
 from service.store import Store
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA
 from tests.service_harness import TINY_SPEC, db_url  # noqa: F401
-from worker.combinations import rank
-from worker.module_mapping import map_dh
-from worker.replan import choose_branches
+from engine.modules.combinations import rank
+from engine.modules.mapping import map_dh
+from engine.replan import choose_branches
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -129,7 +129,7 @@ def test_designs_are_paginated_newest_first(client: TestClient) -> None:
 
 def test_healthz_and_modules(client: TestClient) -> None:
     assert client.get("/healthz").json() == {"status": "ok"}
-    shipped = json.loads((Path(__file__).resolve().parent.parent / "service/data/catalog.json").read_text())
+    shipped = json.loads((Path(__file__).resolve().parent.parent / "engine/data/catalog.json").read_text())
     r = client.get("/modules")
     assert r.status_code == 200 and r.json() == shipped
     assert {"H", "L"} <= set(r.json()["actuators"])

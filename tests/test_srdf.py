@@ -7,8 +7,8 @@ import yourdfpy
 
 from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.srdf_reference import check_srdf
-from worker.design_search import export_and_plan
-from worker import composition, pipeline
+from engine.design_search import export_and_plan
+from engine import composition, pipeline
 
 
 def test_table2_srdf_loads_in_pinocchio_and_its_pairs_are_right(tmp_path):

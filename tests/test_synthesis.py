@@ -5,10 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.independent import assert_feasible
 from tests.known_arm import known_arm_task
-from worker.synthesis import binary_search_order, synthesize
+from engine.synthesis.search import binary_search_order, synthesize
 
 PAPER = json.load(open("examples/paper_case.json"))
 

@@ -11,13 +11,13 @@ import pinocchio as pin
 import pytest
 
 from tests.modules_helpers import paper_spec, table2_synthesis
-from worker import composition
-from worker.combinations import gravity_torques
-from worker.dynamics import ArmDynamics
-from worker.mass_model import build_bodies
-from worker.motion import plan_task
-from worker.task import base_matrix
-from worker.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
+from engine import composition
+from engine.modules.combinations import gravity_torques
+from engine.motion.dynamics import ArmDynamics
+from engine.modules.mass_model import build_bodies
+from engine.motion.stage import plan_task
+from engine.task import base_matrix
+from engine.motion.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
 
 
 @pytest.fixture(scope="module")
@@ -186,7 +186,7 @@ def test_an_earlier_path_is_a_candidate_and_reversal_keeps_the_torques(arm):
 
 
 def test_last_resort_trapezoid_is_rest_to_rest_within_the_limits(arm):
-    from worker.timing import _trapezoid
+    from engine.motion.timing import _trapezoid
 
     spec, comp, dyn, urdf = arm
     vmax = velocity_limits(comp.exported)

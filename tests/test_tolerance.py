@@ -1,5 +1,5 @@
 """Richer TSL tolerances: per-axis position intervals in a tolerance frame and a tool axis
-within an angle of a direction with the roll free (worker/tolerance.py).
+within an angle of a direction with the roll free (engine/tolerance.py).
 
 The headline: a task whose tool poses come from a buildable 2-DoF arm, each with a
 random extra roll about the tool axis, needs 3 joints as full poses but 2 with the roll
@@ -19,17 +19,17 @@ from pydantic import ValidationError
 
 from service.app import create_app
 from service.settings import Settings
-from service.spec import TaskSpec, format_validation_error
+from engine.spec import TaskSpec, format_validation_error
 from tests.independent import _rpy
 from tests.job_reference import Arm, recheck_job, tsl_misses
 from tests.known_arm import rpy
 from tests.service_harness import TINY_SPEC
 from tests.witness import witness_task
-from worker.collision import build_scene
-from worker.ik import Chain, solve_ik
-from worker.objective import Evaluator, make_problem, pack
-from worker.pipeline import run_design
-from worker.tolerance import tolerances_of
+from engine.synthesis.collision import build_scene
+from engine.motion.ik import Chain, solve_ik
+from engine.synthesis.objective import Evaluator, make_problem, pack
+from engine.pipeline import run_design
+from engine.tolerance import tolerances_of
 
 PAPER = json.load(open("examples/paper_case.json"))
 INTERVALS = {"x": [-0.01, 0.01], "y": [-0.005, 0.01], "z": [-0.008, 0.008]}
@@ -126,7 +126,7 @@ def test_default_tolerances_keep_the_residual_of_before():
 
 
 def test_checks_agree_with_the_independent_reading_of_the_spec():
-    """worker.tolerance's verdict equals tests/job_reference.tsl_misses on random poses
+    """engine.tolerance's verdict equals tests/job_reference.tsl_misses on random poses
     near each TSL (about half of them inside)."""
     spec = _mixed_spec()
     raw = spec.model_dump(mode="json")

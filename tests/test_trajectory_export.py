@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tests.test_moveit_export import ROOT, SPEC
-from worker.trajectory_export import duration_msg, trajectories, trajectories_csv
+from engine.export.trajectories import duration_msg, trajectories, trajectories_csv
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +58,7 @@ def test_positions_and_times_are_paths_json(exported) -> None:
 
 def test_velocities_and_accelerations_match_finite_differences_and_limits(exported) -> None:
     _, traj, _, result = exported
-    catalog = json.loads((ROOT / "service/data/catalog.json").read_text())
+    catalog = json.loads((ROOT / "engine/data/catalog.json").read_text())
     vmax = np.array([catalog["actuators"][u[0]]["no_load_speed_rpm"] * 2 * math.pi / 60
                      for u in result["modules"]["units"]])
     amax = SPEC["planning"]["acceleration_limit"]

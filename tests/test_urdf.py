@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from worker.composition import compose
+from engine.composition import compose
 
 from tests.modules_helpers import dh_chain, paper_spec, pin_q, table2_synthesis
 

@@ -8,12 +8,12 @@ import fcl
 import numpy as np
 import pytest
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.independent import signed_distance
 from tests.planning_reference import base_pose, clearances, dh_frames, obstacle_objects
-from worker.collision import build_scene
-from worker.motion import make_validator
-from worker.validity import Attachment, StateValidator
+from engine.synthesis.collision import build_scene
+from engine.motion.stage import make_validator
+from engine.motion.validity import Attachment, StateValidator
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])

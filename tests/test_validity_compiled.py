@@ -12,14 +12,14 @@ import json
 import numpy as np
 import pytest
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.modules_helpers import ROOT, TABLE2_DH, paper_spec, table2_synthesis
-from worker import validity_pin
-from worker.collision import build_scene
-from worker.composition import compose_modules, disabled_pairs
-from worker.motion import module_attachments, module_self_pairs
-from worker.task import base_matrix
-from worker.validity import StateValidator
+from engine.motion import validity_pin
+from engine.synthesis.collision import build_scene
+from engine.composition import compose_modules, disabled_pairs
+from engine.motion.stage import module_attachments, module_self_pairs
+from engine.task import base_matrix
+from engine.motion.validity import StateValidator
 
 pytestmark = pytest.mark.skipif(not validity_pin.available(), reason="pinocchio/coal not installed")
 

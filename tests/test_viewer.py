@@ -31,7 +31,7 @@ UNPLANNED_SPEC = {"name": "unplanned", "task_locations": [{"position": [0.3, 0.0
                   "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.3, 0.3, 0.1]}],
                   "dof_candidates": [2], "max_starts": 16, "planning": {"time_budget_s": 1e-6}}
 BACKGROUND = (0xEE, 0xF1, 0xF5)  # the viewer's scene background
-PLOT_SIZE = (1200, 800)  # worker.plots.WIDTH_PX, HEIGHT_PX: the size the README states
+PLOT_SIZE = (1200, 800)  # engine.export.plots.WIDTH_PX, HEIGHT_PX: the size the README states
 
 pytestmark = pytest.mark.timeout(900)
 
@@ -114,8 +114,8 @@ def test_cli_writes_plots_and_one_file_viewer(runs) -> None:
 
 def test_joint_angle_plot_is_the_paths_json_series(runs) -> None:
     """The plotted joint_1 series is paths.json's, segments back to back in time."""
-    from worker.path_review import review_design
-    from worker.plots import joints_figure
+    from engine.export.review import review_design
+    from engine.export.plots import joints_figure
 
     out = runs.cli["paper"]
     paths = json.loads((out / "paths.json").read_text())
@@ -146,7 +146,7 @@ def test_least_clearance_and_trace_against_brute_force_and_own_kinematics(runs) 
     evaluated clearances never exceed the link boxes' computed by tests/independent.py
     (the module cylinders can only come closer); the tool trace is the tool's FK."""
     from tests import independent as ind
-    from worker.path_review import review_design
+    from engine.export.review import review_design
 
     out = runs.cli["paper"]
     result = json.loads((out / "result.json").read_text())
@@ -291,7 +291,7 @@ def test_the_service_names_the_engine_plots_and_needs_a_renderer(tmp_path: Path)
     from service.app import create_app
     from service.schemas import PLOT_NAMES
     from service.settings import Settings
-    from worker.plots import NAMES
+    from engine.export.plots import NAMES
 
     assert PLOT_NAMES == NAMES
     with TestClient(create_app(Settings(data_dir=tmp_path))) as client:
@@ -305,7 +305,7 @@ def test_vendor_bundle_exports_what_the_viewer_uses() -> None:
     """vendor.js keeps only the named parts of three.js: every THREE.X in viewer.js is one."""
     import re
 
-    assets = ROOT / "worker" / "viewer_assets"
+    assets = ROOT / "engine" / "export" / "viewer_assets"
     used = set(re.findall(r"THREE\.([A-Za-z0-9_]+)", (assets / "viewer.js").read_text()))
     entry = (assets / "src" / "vendor-entry.js").read_text()
     listed = set(re.findall(r"[A-Za-z0-9_]+", entry[entry.index("const THREE = {"):entry.index("};")]))

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from tests.known_arm import chain, rpy
 
 STEP = 0.025  # [m] length grid
@@ -46,15 +46,16 @@ def _spec(dh, q, position_only: bool, boxes: list, seed: int, margin: float = 0.
 
 
 def _composition(spec: TaskSpec, dh: np.ndarray, q: np.ndarray):
-    from worker import composition
-    from worker.kinematics import dh_to_rows
+    from engine import composition
+    from engine.synthesis.kinematics import dh_to_rows
     syn = {"status": "succeeded", "dof": len(dh), "dh": dh_to_rows(dh), "joint_values": q.tolist()}
     return composition.compose_modules(spec, syn)
 
 
 def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
     """(module attachments, SRDF-enabled body pairs) of the composition's exported arm."""
-    from worker import composition, motion
+    from engine import composition
+    from engine.motion import stage as motion
     m = comp.as_built.mapping
     atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
     pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog, composition.disabled_pairs(spec, comp))
@@ -64,8 +65,8 @@ def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
 def _motion_ok(spec: TaskSpec, dh: np.ndarray, geometry: tuple[list, list], q: np.ndarray) -> bool:
     """Every TSL configuration and every 1-deg state of the straight lines between
     consecutive ones is valid with the as-built arm's whole geometry."""
-    from worker import motion
-    from worker.planning import densify
+    from engine.motion import stage as motion
+    from engine.motion.planning import densify
     return bool(motion.make_validator(spec, dh, *geometry).check_many(densify(q)).all())
 
 

@@ -25,13 +25,13 @@ from typing import Callable, Optional
 
 from pydantic import ValidationError
 
-from service.spec import TaskSpec, format_validation_error
+from engine.spec import TaskSpec, format_validation_error
 from service import __version__
 from worker.cli_input import InputError, read_json
 from worker.exports import add_export_command, write_package
 from worker.cobra_command import add_cobra_command
 from worker.ik_command import add_ik_command
-from worker.mesh_files import MeshFileError, file_reader, inline_mesh_files
+from engine.importers.mesh_files import MeshFileError, file_reader, inline_mesh_files
 from worker.revise_command import add_revision_commands
 from worker.serve import add_service_commands
 
@@ -86,8 +86,8 @@ def _staging_dir(out: Path) -> Path:
 
 def cmd_design(args: argparse.Namespace) -> int:
     from worker.outcome import summary
-    from worker.pipeline import run_design
-    from worker.viewer import write_design_views
+    from engine.pipeline import run_design
+    from engine.export.viewer import write_design_views
 
     spec = load_spec(args.spec)
     out = Path(args.out)

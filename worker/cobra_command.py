@@ -1,4 +1,4 @@
-"""modsynth import-cobra: a CoBRA task file converted to a task spec (worker.cobra).
+"""modsynth import-cobra: a CoBRA task file converted to a task spec (engine.importers.cobra).
 
     modsynth import-cobra TASK.json [--assets DIR] [--options OPTIONS.json] --out SPEC.json
 
@@ -17,10 +17,10 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from service.spec import TaskSpec, format_validation_error
+from engine.spec import TaskSpec, format_validation_error
 from worker.cli_input import InputError, read_json
-from worker.cobra import CobraError, convert_task, with_options
-from worker.mesh_files import MeshFileError, file_reader
+from engine.importers.cobra import CobraError, convert_task, with_options
+from engine.importers.mesh_files import MeshFileError, file_reader
 
 
 def cobra_reader(task_path: Path, assets: Path | None):

@@ -5,8 +5,8 @@
 
 ``export`` reads a result directory (``modsynth design --out``, or ``modsynth plan``'s
 ``--out``): it writes ``trajectories.json`` and ``trajectories.csv``
-(:mod:`worker.trajectory_export`) from its ``paths.json`` into ``--out`` (default
-OUTDIR), and with ``--moveit`` the MoveIt 2 package (:mod:`worker.moveit_export`) from
+(:mod:`engine.export.trajectories`) from its ``paths.json`` into ``--out`` (default
+OUTDIR), and with ``--moveit`` the MoveIt 2 package (:mod:`engine.export.moveit`) from
 its ``spec.json``, ``robot.urdf`` and ``robot.srdf`` into PKGDIR.  :class:`DesignExports`
 is what ``modsynth serve`` hands to the API for ``/designs/{id}/moveit.zip`` and
 ``/designs/{id}/trajectories`` (the service does not import the engine).
@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from worker.cli_input import InputError, read_json
-from worker.moveit_export import package_files, package_zip
-from worker.trajectory_export import trajectories_csv, trajectories_json
+from engine.export.moveit import package_files, package_zip
+from engine.export.trajectories import trajectories_csv, trajectories_json
 
 
 class DesignExports:

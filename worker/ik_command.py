@@ -15,7 +15,7 @@ the rotation geodesic or, with tool_axis, the tool axis tilt [rad]):
                                           "message", "seconds"}]}
 
 Exit codes: 0 every target solved, 1 some target not solved (its best iterate is given,
-"ok" false), 2 invalid input, 130 interrupted.  The solver is worker.ik.solve_ik (joint
+"ok" false), 2 invalid input, 130 interrupted.  The solver is engine.motion.ik.solve_ik (joint
 limits of the URDF, restarts within the time budget); it checks kinematics only, not
 collisions.
 """
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import TypeAdapter, ValidationError
 
-from service.spec import TaskLocation, TaskSpec, format_validation_error
+from engine.spec import TaskLocation, TaskSpec, format_validation_error
 from worker.cli_input import InputError, read_json
 
 _TARGETS = TypeAdapter(list[TaskLocation])
@@ -93,8 +93,8 @@ def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
 
 
 def cmd_ik(args: argparse.Namespace) -> int:
-    from worker.ik import Chain, solve_ik
-    from worker.tolerance import tolerances_for
+    from engine.motion.ik import Chain, solve_ik
+    from engine.tolerance import tolerances_for
 
     for name in ("budget", "position_tolerance", "orientation_tolerance"):
         if not (getattr(args, name) > 0 and np.isfinite(getattr(args, name))):

@@ -1,9 +1,9 @@
 """The three job kinds of the queue: what a worker runs for a claimed job.
 
-- ``design``: the pipeline (:func:`worker.pipeline.run_design`) on the design's spec;
-- ``mapping``: :func:`worker.remap.remap` of the parent design (``revision_of``) to the
+- ``design``: the pipeline (:func:`engine.pipeline.run_design`) on the design's spec;
+- ``mapping``: :func:`engine.remap.remap` of the parent design (``revision_of``) to the
   revision's catalog; the result and files are the revision's;
-- ``planning``: :func:`worker.replan.replan` of the design's arm for the plan's targets;
+- ``planning``: :func:`engine.replan.replan` of the design's arm for the plan's targets;
   the result and ``paths.json`` are the plan's.
 
 Every kind reports (stage, fraction, message) through the same callback and checks the
@@ -16,10 +16,10 @@ from typing import Callable, Optional
 
 from service.jobs import Job
 from service.job_requests import PlanRequest, plan_spec
-from service.spec import TaskSpec
+from engine.spec import TaskSpec
 from service.store import Store
-from worker.pipeline import STAGES as DESIGN_STAGES
-from worker.pipeline import Cancelled, DesignOutput, run_design
+from engine.pipeline import STAGES as DESIGN_STAGES
+from engine.pipeline import Cancelled, DesignOutput, run_design
 
 STAGES = {"design": DESIGN_STAGES, "mapping": ("modules", "urdf", "planning"), "planning": ("ik", "planning")}
 
@@ -51,12 +51,12 @@ def run_kind(store: Store, job: Job, progress: Callable[[str, float, str], None]
     report = _checked(progress, should_cancel)
     with threadpool_limits(limits=1):  # as the pipeline: the stages' matrices are small
         if job.kind == "mapping":
-            from worker.remap import remap
+            from engine.remap import remap
 
             parent = _stored_design(store, design.revision_of if design else None, "design")
             return remap(TaskSpec.model_validate(design.spec), parent.result, parent.id, progress=report)
         if job.kind == "planning":
-            from worker.replan import replan
+            from engine.replan import replan
 
             plan = store.get_plan(job.id, by_job=True)
             if plan is None:

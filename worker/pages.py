@@ -3,7 +3,7 @@
 :class:`DesignPages` is what ``modsynth serve`` hands to :func:`service.app.create_app`
 (the service does not import the engine; it calls this object through
 :class:`service.views.PagesRenderer`).  A finished design never changes, so its
-evaluation (:func:`worker.path_review.review_design`) and PNGs are cached per
+evaluation (:func:`engine.export.review.review_design`) and PNGs are cached per
 ``cache_key``; a running design's are not (pass ``cache_key=None``).
 """
 from __future__ import annotations
@@ -12,8 +12,8 @@ import threading
 from collections import OrderedDict
 from typing import Any, Callable, Hashable, Mapping, Optional
 
-from worker import plots, viewer
-from worker.path_review import Review, review_design
+from engine.export import plots, viewer
+from engine.export.review import Review, review_design
 
 
 class _Lru:

@@ -5,10 +5,10 @@
 
 OUTDIR is what ``modsynth design --out`` wrote: ``result.json`` and ``spec.json`` (give
 ``--spec`` for a directory without one).  ``plan`` re-plans the as-built arm for new targets
-(:func:`worker.replan.replan`): FILE is a list shaped like ``task_locations``, or the body of
+(:func:`engine.replan.replan`): FILE is a list shaped like ``task_locations``, or the body of
 ``POST /designs/{id}/plans`` (``{"task_locations": [...], "obstacles": [...]}``); it writes
 ``plan.json`` and ``paths.json`` to ``--out`` (default ``OUTDIR/plan``).  ``remap`` maps the
-design to another catalog (:func:`worker.remap.remap`): FILE is the catalog (merged over the
+design to another catalog (:func:`engine.remap.remap`): FILE is the catalog (merged over the
 default, ``null`` removes a key); it writes a design revision (``result.json``, ``spec.json``,
 ``robot.urdf``, ``robot.srdf``, ``bom.json``, ``bom.csv``, ``paths.json``) to ``--out``
 (default ``OUTDIR/remap``).  Progress on stderr.  Exit codes: 0 done (every TSL reached and
@@ -25,7 +25,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
-from service.spec import format_validation_error
+from engine.spec import format_validation_error
 from worker.cli_input import InputError, read_json
 
 
@@ -76,7 +76,7 @@ def _finish(status: str, reason: str, written: Path) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from worker.replan import replan
+    from engine.replan import replan
 
     spec_raw, result = _design(args)
     raw = read_json(args.targets, "targets")
@@ -95,7 +95,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_remap(args: argparse.Namespace) -> int:
-    from worker.remap import remap
+    from engine.remap import remap
 
     spec_raw, result = _design(args)
     request = _validated(MappingRequest, {"catalog": read_json(args.catalog, "catalog")}, args.catalog)

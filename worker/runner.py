@@ -38,7 +38,7 @@ from service.store import Store
 from worker.attempt import AttemptStopped, run_attempt
 from worker.kinds import STAGES, run_kind
 from worker.outcome import summary
-from worker.pipeline import Cancelled, DesignOutput
+from engine.pipeline import Cancelled, DesignOutput
 
 log = logging.getLogger("modsynth.worker")
 

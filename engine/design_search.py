@@ -1,0 +1,271 @@
+"""A DoF is feasible when an arm *as built* does the whole job.
+
+The four checks of a design that does the job (``result.json``'s ``checks``):
+  reach      the as-built arm (catalog twists and lengths) meets every TSL's tolerances;
+  clearance  at every TSL its physical geometry (link boxes, joint-module cylinders,
+             tool flange) clears the obstacles by delta, the link boxes clear each other
+             by delta, and the SRDF's enabled body pairs do not touch;
+  torque     an H/L sequence holds every joint within its nominal torque at every TSL;
+  motion     every consecutive TSL pair is joined by a planned, densely re-checked path
+             (same geometry as clearance), timed within the actuator limits.
+
+For one DoF n, :func:`search_dof` runs the continuous multi-start
+(:func:`engine.synthesis.search.solve_inner`) and hands every continuous-feasible design to
+:func:`check_design`: snap to the catalog and re-solve (:mod:`engine.modules.as_built`), rank
+H/L, export, plan (TSL joint values re-solved by collision-aware IK where the modules
+collide) and check.  The first design that passes all four makes n feasible; a design
+whose snapped DH table was checked already is skipped; at most ``MAX_DESIGNS`` designs
+are checked per DoF.  Nothing here raises for an infeasible design: the checks say why.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from engine import composition
+from engine.modules.catalog import load_catalog
+from engine.modules.combinations import evaluate
+from engine.modules.grid_pull import grid_starts
+from engine.modules.mapping import map_dh
+from engine.motion import stage as motion
+from engine.spec import TaskSpec
+from engine.synthesis.collision import Scene
+from engine.synthesis.kinematics import dh_from_rows
+from engine.synthesis.objective import pack
+from engine.synthesis.search import SynthesisResult, evaluate_design, solve_inner
+from engine.task import base_matrix
+
+Progress = Callable[[float, str], None]
+CHECKS = ("reach", "clearance", "torque", "motion")
+MAX_DESIGNS = 8  # continuous designs checked for buildability per DoF
+AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
+GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step 4)
+GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF before the multi-start (a count,
+# not a time: a given spec and seed give the same design at any machine load)
+
+
+def scaled(f: Progress, lo: float, hi: float) -> Progress:
+    """A stage reporter whose fraction 0..1 lands in [lo, hi] of ``f``'s."""
+    return lambda frac, msg: f(lo + (hi - lo) * min(max(frac, 0.0), 1.0), msg)
+
+
+def check(ok: bool, reason: str) -> dict:
+    return {"ok": bool(ok), "reason": reason}
+
+
+def not_proven(why: str) -> dict:
+    return check(False, f"not proven: {why}")
+
+
+@dataclass
+class Candidate:
+    """One checked design: its result.json fields, composition, artifacts and checks."""
+
+    dof: int
+    result: dict
+    comp: object = None  # engine.composition.Composition, None without a continuous design
+    artifacts: dict = field(default_factory=dict)
+
+    @property
+    def checks(self) -> dict:
+        return self.result["checks"]
+
+    @property
+    def ok(self) -> bool:
+        return all(self.checks[k]["ok"] for k in CHECKS)
+
+    @property
+    def score(self) -> int:
+        """How many of the checks pass."""
+        return sum(bool(self.checks[k]["ok"]) for k in CHECKS)
+
+    def failed_check(self) -> Optional[str]:
+        """The first check that failed (one that was not proven only when none failed)."""
+        bad = [k for k in CHECKS if not self.checks[k]["ok"]]
+        real = [k for k in bad if not self.checks[k]["reason"].startswith("not proven")]
+        return (real or bad or [None])[0]
+
+    def failed(self) -> str:
+        """'check: reason' of :meth:`failed_check` ('' when all pass)."""
+        k = self.failed_check()
+        return f"{k}: {self.checks[k]['reason']}" if k else ""
+
+
+def check_design(spec: TaskSpec, syn: dict, deadline: float, progress: Progress,
+                 thorough: bool = False) -> Candidate:
+    """Build the continuous design ``syn`` (a succeeded synthesis result dict) from the
+    catalog, plan it and run the four checks.  Planning runs only for a design that
+    reaches, clears at its as-built joint values or can be re-solved, and has a
+    torque-feasible sequence.  In the search (``thorough`` False) the as-built step
+    spends less (:data:`AS_BUILT_STARTS`, :data:`GRID_TRIALS`) and planning stops at the
+    first failed segment; ``thorough`` gives one design the whole as-built search and
+    plans every segment."""
+    effort = {} if thorough else {"starts": AS_BUILT_STARTS, "grid_trials": GRID_TRIALS, "last_resort": False}
+    comp = composition.compose_modules(spec, syn, progress=scaled(progress, 0.0, 0.4), **effort)
+    result = dict(syn)
+    result.update(comp.result_fields())
+    cand = Candidate(syn["dof"], result, comp)
+    ev = comp.as_built.evaluation
+    reach = check(not ev["reach_violations"], "; ".join(ev["reach_violations"]) or "every TSL within tolerance")
+    if not reach["ok"] or ev["clearance_violations"] or comp.selected is None:
+        result["checks"] = {
+            "reach": reach,
+            "clearance": (check(False, "; ".join(ev["clearance_violations"])) if ev["clearance_violations"]
+                          else not_proven("the module geometry was not checked") if not reach["ok"]
+                          else not_proven("the module geometry is checked with a torque-feasible sequence")),
+            "torque": check(comp.selected is not None, comp.reason),
+            "motion": not_proven("not planned: " + ("the as-built arm misses the task" if not reach["ok"] or
+                                                     ev["clearance_violations"] else "no torque-feasible sequence"))}
+        return cand
+    left = deadline - time.monotonic()
+    if left <= 0:
+        result["checks"] = {"reach": reach, "clearance": not_proven("time limit reached"),
+                            "torque": check(True, comp.reason), "motion": not_proven("time limit reached")}
+        return cand
+    segments = max(1, len(spec.task_locations) - 1)
+    budget = min(spec.planning.time_budget_s, max(0.2, left / segments))
+    out = export_and_plan(spec, result, comp, scaled(progress, 0.4, 0.5), scaled(progress, 0.5, 1.0),
+                          time_budget_s=budget, stop_on_failure=not thorough)
+    cand.artifacts = out
+    return cand
+
+
+def export_and_plan(spec: TaskSpec, result: dict, comp, urdf_progress: Progress, plan_progress: Progress,
+                    time_budget_s: Optional[float] = None, stop_on_failure: bool = False) -> dict[str, str]:
+    """Export ``comp``'s sequence and plan it: result.json's ``as_built``/``modules``/
+    ``planning``/``checks`` fields (updated in ``result``) and the artifacts (returned).
+
+    The planner checks the exported arm's geometry (link boxes, module cylinders, the
+    SRDF's enabled pairs); its joint speeds are the selection's.  When planning re-solves
+    a TSL's joint values, the SRDF's ``tsl_k`` states are rewritten with the planned
+    ones, and the checks are made at the planned values.
+    """
+    result.update(comp.result_fields())
+    pairs = composition.disabled_pairs(spec, comp)  # one sampling for the SRDF and the planner
+    artifacts = composition.export_artifacts(spec, comp, progress=urdf_progress, pairs=pairs)
+    built, m = result["as_built"], comp.as_built.mapping
+    attachments = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
+    self_pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog, pairs)
+    result["planning"], artifacts["paths.json"] = motion.run_stage(
+        spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
+        attachments=attachments, self_pairs=self_pairs, progress=plan_progress,
+        time_budget_s=time_budget_s, stop_on_failure=stop_on_failure, dynamics=motion.arm_dynamics(spec, comp))
+    planned = result["planning"]["joint_values"]
+    if planned != built["joint_values"]:
+        artifacts["robot.srdf"] = composition.export_srdf(spec, comp, planned, pairs)
+    composition.add_path_energies(spec, comp, result["modules"], artifacts["paths.json"])
+    result["checks"] = final_checks(spec, result, comp, motion.make_validator(
+        spec, m.dh, attachments, self_pairs))
+    return artifacts
+
+
+def final_checks(spec: TaskSpec, result: dict, comp, validator) -> dict:
+    """The four checks at the planned TSL joint values of an exported, planned design.
+
+    validator : the :class:`engine.motion.validity.StateValidator` of the exported arm's whole
+    geometry (modules and the SRDF's enabled pairs)."""
+    m = comp.as_built.mapping
+    Q = np.asarray(result["planning"]["joint_values"], dtype=float)
+    ev = evaluate_design(spec, m.dh, Q)
+    clear = list(ev["clearance_violations"])
+    clear += [f"TSL {k}: {validator.clearance(q).describe(validator.margin)}"
+              for k, q in enumerate(Q) if not validator.is_valid(q)]
+    held = evaluate(m, comp.exported, comp.catalog, Q, base_matrix(spec), spec.link_width, spec.payload_kg)
+    torque = (f"{comp.exported}: peak torque ratio {held.peak_torque_ratio:.3f} at the planned TSL joint values"
+              + ("" if comp.selected else "; no sequence is within the nominal torques"))
+    failed = [f"segment {s['from']}->{s['to']}: {s['reason']}" for s in result["planning"]["segments"] if not s["ok"]]
+    return {"reach": check(not ev["reach_violations"], "; ".join(ev["reach_violations"]) or
+                           "every TSL within tolerance at the planned joint values"),
+            "clearance": check(not clear, "; ".join(clear) or
+                               "link boxes and module geometry clear by delta at every TSL; no SRDF pair touches"),
+            "torque": check(comp.selected is not None and held.feasible, torque),
+            "motion": check(not failed, "; ".join(failed) or
+                            f"{len(result['planning']['segments'])} segments planned, densely re-checked and timed")}
+
+
+@dataclass
+class DofOutcome:
+    """The search at one DoF: the designs checked and the accepted one (if any)."""
+
+    dof: int
+    candidates: list[Candidate]
+    starts: int = 0
+    seconds: float = 0.0
+    reason: str = ""  # why no design was accepted
+    objective: Optional[float] = None
+
+    @property
+    def accepted(self) -> Optional[Candidate]:
+        return next((c for c in self.candidates if c.ok), None)
+
+    @property
+    def feasible(self) -> bool:
+        return self.accepted is not None
+
+    def trace(self) -> dict:
+        """The entry of result.json's ``search`` for this DoF."""
+        best = max(self.candidates, key=lambda c: c.score, default=None)
+        failed = None if self.feasible or best is None else best.failed_check()
+        return {"dof": self.dof, "feasible": self.feasible, "objective": self.objective,
+                "seconds": round(self.seconds, 4), "starts": self.starts,
+                "designs_checked": len(self.candidates),
+                "designs": [{"checks_passed": c.score, "failed": c.failed() or None} for c in self.candidates],
+                "failed_check": failed if self.candidates else ("reach" if not self.feasible else None),
+                "reason": None if self.feasible else self.reason}
+
+
+def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: Progress) -> DofOutcome:
+    """Search DoF n for a design that does the job (module doc)."""
+    t0 = time.monotonic()
+    cat = load_catalog(spec.catalog)
+    seen: set[bytes] = set()
+    out = DofOutcome(n, [])
+    frac = [0.0]
+
+    def synth_progress(f: float, msg: str) -> None:
+        frac[0] = f
+        progress(f, msg)
+
+    def on_feasible(x: np.ndarray, ev: dict, what: str = "a continuous design") -> Optional[bool]:
+        syn = SynthesisResult("succeeded", f"{what} at dof {n}", n, x, ev).to_dict()
+        key = np.round(map_dh(dh_from_rows(syn["dh"]), cat, spec.bounds).dh, 9).tobytes()
+        if key in seen:
+            return False
+        seen.add(key)
+        k = len(out.candidates) + 1
+        f0 = frac[0]
+        c = check_design(spec, syn, deadline, lambda f, msg: progress(f0, f"dof {n}, design {k}: {msg}"))
+        out.candidates.append(c)
+        progress(f0, f"dof {n}, design {k}: " + ("does the job" if c.ok else c.failed()))
+        if c.ok:
+            return True
+        return None if len(out.candidates) >= MAX_DESIGNS or time.monotonic() > deadline else False
+
+    # first the cheap grid designs (pose-only starts pulled to the grid), then the
+    # continuous multi-start, whose designs the as-built step pulls and rounds
+    for table, theta, ev in grid_starts(spec, n, scene, cat, deadline, GRID_STARTS):
+        progress(0.0, f"dof {n}: a design on the grid from a pose-only start")
+        if on_feasible(pack(table, theta), ev, "a design pulled to the grid") is not False:
+            break
+    if out.feasible:
+        out.seconds = time.monotonic() - t0
+        return out
+    att = None
+    if len(out.candidates) < MAX_DESIGNS:
+        att = solve_inner(spec, n, scene, deadline, synth_progress, on_feasible=on_feasible)
+        out.starts = att.starts
+        out.objective = att.evaluation["objective"] if att.evaluation else None
+    out.seconds = time.monotonic() - t0
+    if not out.feasible:
+        if out.candidates:
+            best = max(out.candidates, key=lambda c: c.score)
+            out.reason = (f"{len(out.candidates)} design(s) checked as built, none does the job; "
+                          f"best: {best.failed()}")
+        else:
+            out.reason = f"reach: {att.reason}"
+        if time.monotonic() > deadline:
+            out.reason += f" (time limit of {spec.time_limit_s} s reached)"
+    return out

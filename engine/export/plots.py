@@ -1,0 +1,208 @@
+"""PNG plots of a design (matplotlib, Agg; no pyplot state, so safe in a server).
+
+Each plot is :data:`WIDTH_PX` x :data:`HEIGHT_PX` pixels and is drawn from a
+:class:`engine.export.review.Review`:
+
+* ``joints``: joint angles [rad] and interval velocities [rad/s] against time, with the
+  velocity limits;
+* ``torques``: the static gravity torque of every joint along the path [N m], against
+  its actuator's nominal and maximum torque;
+* ``clearance``: the exact obstacle and self clearances along the path [mm] against the
+  safety margin delta, the least obstacle clearance marked;
+* ``search``: the DoF search trace (DoF tried, feasible or not, objective, seconds).
+
+A design without a planned path plots its TSL poses (x axis: TSL index).
+:func:`available` says which plots a design has and why the others are missing.
+"""
+from __future__ import annotations
+
+import io
+from typing import TYPE_CHECKING, Callable, Optional
+
+import numpy as np
+
+if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn, not with the names
+    from matplotlib.figure import Figure
+
+    from engine.export.review import Review
+
+WIDTH_PX, HEIGHT_PX, DPI = 1200, 800, 100
+NAMES = ("joints", "torques", "clearance", "search")
+
+
+def _figure() -> Figure:
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(WIDTH_PX / DPI, HEIGHT_PX / DPI), dpi=DPI, layout="constrained")
+
+
+def _xlabel(rv: Review) -> str:
+    return "time along the planned path [s]" if rv.timeline.is_path else "TSL (no planned path)"
+
+
+def _segment_marks(ax, rv: Review) -> None:
+    """Dotted lines where a new planned segment starts; TSL ticks without a path."""
+    if rv.timeline.is_path:
+        for s in rv.timeline.segments[1:]:
+            ax.axvline(s["t0"], color="0.7", lw=0.8, ls=":")
+    else:
+        ax.set_xticks(rv.timeline.t, [f"TSL {int(k)}" for k in rv.timeline.t])
+
+
+def _style(rv: Review) -> dict:
+    """Lines along a path; unconnected markers at the TSL poses of a design without one."""
+    return {} if rv.timeline.is_path else {"marker": "o", "ms": 9, "ls": "none"}
+
+
+def joints_figure(rv: Review) -> Figure:
+    """Joint angles (top) and velocities with their limits (bottom) against time."""
+    tl = rv.timeline
+    fig = _figure()
+    ax_q, ax_v = fig.subplots(2, 1, sharex=True)
+    for j, name in enumerate(tl.joint_names):
+        ax_q.plot(tl.t, tl.q[:, j], label=name, **_style(rv))
+    ax_q.set_ylabel("joint angle [rad]")
+    ax_q.set_title(f"joint angles and velocities ({len(tl.t)} points)")
+    ax_q.legend(loc="upper right", fontsize="small", ncols=min(4, len(tl.joint_names)))
+    if rv.velocity is not None:
+        mid = 0.5 * (tl.t[1:] + tl.t[:-1])
+        for j, name in enumerate(tl.joint_names):
+            ax_v.plot(mid, rv.velocity[:, j], lw=1, label=name)
+        if rv.velocity_limits is not None:  # one pair of lines per distinct limit
+            for k, lim in enumerate(sorted(set(np.round(rv.velocity_limits, 9)))):
+                which = [i + 1 for i, v in enumerate(rv.velocity_limits) if abs(v - lim) < 1e-9]
+                for sign in (1, -1):
+                    ax_v.axhline(sign * lim, color="k", ls=("--", ":")[k % 2], lw=0.9,
+                                 label=f"±{lim:.3f} rad/s limit (joints {', '.join(map(str, which))})"
+                                 if sign > 0 else None)
+        ax_v.legend(loc="upper right", fontsize="small", ncols=min(4, len(tl.joint_names) + 1))
+    else:
+        ax_v.text(0.5, 0.5, "no planned path: no velocities", ha="center", va="center",
+                  transform=ax_v.transAxes)
+    ax_v.set_ylabel("joint velocity [rad/s]\n(over each interval)")
+    ax_v.set_xlabel(_xlabel(rv))
+    for ax in (ax_q, ax_v):
+        _segment_marks(ax, rv)
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def torques_figure(rv: Review) -> Figure:
+    """Gravity torque per joint against its nominal and maximum torque, one panel each."""
+    tl = rv.timeline
+    n = len(tl.joint_names)
+    cols = 1 if n <= 4 else 2
+    rows = -(-n // cols)
+    fig = _figure()
+    axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel()
+    for j, name in enumerate(tl.joint_names):
+        ax, unit = axes[j], rv.arm.mapping.labels(rv.arm.variants)[j]
+        ax.plot(tl.t, rv.torques[:, j], color="C0", label="gravity torque", **_style(rv))
+        for sign in (1, -1):
+            ax.axhline(sign * rv.nominal_torque[j], color="C1", ls="--", lw=1,
+                       label=f"nominal {rv.nominal_torque[j]:g} N·m" if sign > 0 else None)
+            ax.axhline(sign * rv.max_torque[j], color="C3", ls=":", lw=1,
+                       label=f"max {rv.max_torque[j]:g} N·m" if sign > 0 else None)
+        ax.set_ylabel(f"{name} ({unit})\n[N·m]")
+        _segment_marks(ax, rv)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize="x-small", ncols=3)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    for ax in axes[max(0, n - cols):n]:
+        ax.set_xlabel(_xlabel(rv))
+        ax.tick_params(labelbottom=True)
+    fig.suptitle(f"static gravity torque per joint ({rv.arm.variants}, payload {rv.spec.payload_kg:g} kg)")
+    return fig
+
+
+def clearance_figure(rv: Review) -> Figure:
+    """Exact obstacle and self clearance [mm] against the safety margin delta."""
+    tl, at = rv.timeline, rv.clearance_at
+    fig = _figure()
+    ax = fig.subplots()
+    t = tl.t[at]
+    if np.isfinite(rv.obstacle_clearance).any():
+        ax.plot(t, 1e3 * rv.obstacle_clearance, label="to obstacles", **_style(rv))
+    if np.isfinite(rv.self_clearance).any():
+        ax.plot(t, 1e3 * rv.self_clearance, label="self (link boxes)", **_style(rv))
+    delta = 1e3 * rv.spec.safety_margin
+    ax.axhline(delta, color="C3", ls="--", label=f"δ = {delta:g} mm")
+    if rv.least is not None:
+        lc = rv.least
+        ax.plot([lc.t], [1e3 * lc.value], "v", color="C3", ms=10)
+        ax.annotate(f"least {1e3 * lc.value:.1f} mm\n{lc.what}\n↔ {lc.obstacle}", (lc.t, 1e3 * lc.value),
+                    xytext=(12 if lc.t <= 0.6 * tl.t[-1] else -190, 30), textcoords="offset points",
+                    fontsize="small",
+                    arrowprops={"arrowstyle": "-", "color": "C3"})
+    ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
+    ax.set_ylabel("exact clearance [mm]")
+    ax.set_xlabel(_xlabel(rv))
+    ax.set_title(f"clearance along the path ({len(at)} states: link boxes and module cylinders)")
+    _segment_marks(ax, rv)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right")
+    return fig
+
+
+def search_figure(rv: Review) -> Figure:
+    """The DoF search in the order tried: seconds per DoF (bars, green feasible, red not)
+    and the objective reached (markers, log scale)."""
+    trace = rv.result["search"]
+    fig = _figure()
+    ax = fig.subplots()
+    x = np.arange(len(trace))
+    feasible = [bool(s["feasible"]) for s in trace]
+    ax.bar(x, [s["seconds"] for s in trace], color=["tab:green" if f else "tab:red" for f in feasible])
+    ax.set_xticks(x, [f"#{i + 1}\ndof {s['dof']}\n{'feasible' if s['feasible'] else 'infeasible'}"
+                      for i, s in enumerate(trace)])
+    ax.set_ylabel("synthesis time [s] (bars)")
+    ax.set_xlabel("DoF tried, in order")
+    obj = [s.get("objective") for s in trace]
+    ax2 = ax.twinx()
+    ok = [i for i, o in enumerate(obj) if o is not None and o > 0]
+    if ok:
+        ax2.semilogy(ok, [obj[i] for i in ok], "kD", label="objective f")
+        ax2.set_ylabel("objective f = sqrt(P_err) + sqrt(O_err) (markers)")
+    for i, s in enumerate(trace):
+        ax.annotate(f"{s['seconds']:.2f} s", (i, s["seconds"]), ha="center", va="bottom", fontsize="small")
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color="tab:green", label="feasible"), Patch(color="tab:red", label="infeasible")],
+              loc="upper left")
+    ax.set_title(f"DoF search: {rv.result['status']}, dof {rv.result.get('dof')}")
+    ax.grid(axis="y", alpha=0.3)
+    return fig
+
+
+FIGURES: dict[str, Callable[[Review], Figure]] = {
+    "joints": joints_figure, "torques": torques_figure, "clearance": clearance_figure, "search": search_figure}
+
+
+def missing(rv: Review, name: str) -> Optional[str]:
+    """Why plot ``name`` cannot be drawn for this design, or None when it can."""
+    if rv.result is None:
+        return "the design has no result (its job did not end with one)"
+    if name == "search":
+        return None if rv.result.get("search") else "result.json has no search trace"
+    if rv.timeline is None or rv.arm is None:
+        return "the design has no as-built arm (the synthesis found no design to build)"
+    if name == "clearance" and rv.clearance_at is None:
+        return "no clearances were evaluated"
+    return None
+
+
+def available(rv: Review) -> list[str]:
+    """The names of the plots this design has."""
+    return [name for name in NAMES if missing(rv, name) is None]
+
+
+def render(rv: Review, name: str) -> bytes:
+    """Plot ``name`` as PNG bytes (:data:`WIDTH_PX` x :data:`HEIGHT_PX`)."""
+    why = missing(rv, name)
+    if why is not None:
+        raise ValueError(f"plot {name!r} is not available: {why}")
+    fig = FIGURES[name](rv)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    return buf.getvalue()

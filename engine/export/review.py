@@ -1,0 +1,228 @@
+"""What a stored design does along its motion, recomputed from its stored artifacts.
+
+The viewer (:mod:`engine.export.viewer`) and the plots (:mod:`engine.export.plots`) read a design as
+the service stores it: the spec, ``result.json`` and ``paths.json``.  From these this
+module rebuilds the as-built arm with the engine's own code (the catalog mapping of the
+as-built DH table, its bodies and joint-module cylinders, the FCL state validator) and
+evaluates, along the planned motion: joint angles and interval velocities, the static
+gravity torque at every joint, the exact clearances and the point of least clearance to
+the obstacles.  A design whose planning failed has no motion: its "timeline" is then the
+TSL poses themselves (``Timeline.is_path`` False), so every design gets its poses.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Mapping, Optional
+
+import numpy as np
+
+from engine.modules.catalog import Catalog, load_catalog
+from engine.spec import TaskSpec
+from engine.synthesis.collision import fcl_signed, link_box
+from engine.modules.combinations import gravity_torques
+from engine.synthesis.kinematics import dh_from_rows, forward_kinematics
+from engine.synthesis.link_model import segments
+from engine.modules.mass_model import build_bodies
+from engine.modules.mapping import Mapping as ModuleMapping, map_dh
+from engine.motion.stage import make_validator, module_attachments
+from engine.task import base_matrix
+from engine.motion.validity import StateValidator
+
+MAX_CLEARANCE_SAMPLES = 200  # exact clearances along the path: at most this many, then refined
+
+
+@dataclass
+class Timeline:
+    """The motion as one time series, the planned segments back to back.
+
+    t : (M,) [s] (for a design without a planned path: the TSL index 0..N-1);
+    q : (M, n) [rad]; segment : (M,) index into ``segments`` (-1 for TSL poses);
+    segments : paths.json's segments without points, each with its start ``t0`` [s];
+    is_path : whether ``t`` is time along a planned path.
+    """
+
+    joint_names: list[str]
+    t: np.ndarray
+    q: np.ndarray
+    segment: np.ndarray
+    segments: list[dict]
+    is_path: bool
+
+
+@dataclass
+class Arm:
+    """The as-built arm: DH table (n, 3), base pose (4, 4), catalog mapping and variants."""
+
+    dh: np.ndarray
+    base: np.ndarray
+    mapping: ModuleMapping
+    variants: str
+    catalog: Catalog
+    validator: StateValidator
+
+
+@dataclass
+class LeastClearance:
+    """The smallest exact clearance to an obstacle [m] over the evaluated states.
+
+    at : index into the timeline; t [s] (or TSL index); q (n,) [rad]; what : the part of
+    the arm (a link segment or a module cylinder); obstacle : its name; on_arm, on_obstacle :
+    (3,) world witness points [m] (equal when touching).
+    """
+
+    value: float
+    at: int
+    t: float
+    q: np.ndarray
+    what: str
+    obstacle: str
+    on_arm: np.ndarray
+    on_obstacle: np.ndarray
+
+
+@dataclass
+class Review:
+    """Everything the viewer and the plots show of one design (see the module docstring)."""
+
+    spec: TaskSpec
+    result: Optional[dict]
+    timeline: Optional[Timeline]
+    arm: Optional[Arm]
+    velocity: Optional[np.ndarray] = None  # (M - 1, n) [rad/s] over each interval
+    velocity_limits: Optional[np.ndarray] = None  # (n,) [rad/s]
+    torques: Optional[np.ndarray] = None  # (M, n) [N m]
+    nominal_torque: Optional[np.ndarray] = None  # (n,) [N m]
+    max_torque: Optional[np.ndarray] = None  # (n,) [N m]
+    clearance_at: Optional[np.ndarray] = None  # (K,) timeline indices where clearances were evaluated
+    obstacle_clearance: Optional[np.ndarray] = None  # (K,) [m]
+    self_clearance: Optional[np.ndarray] = None  # (K,) [m]
+    least: Optional[LeastClearance] = None
+    tool_trace: Optional[np.ndarray] = None  # (M, 3) [m] tool origin in the world
+
+
+def tsl_joint_values(result: dict) -> Optional[list]:
+    """The TSL joint values the paths start and end at: the planning stage's, else the
+    as-built ones, else the synthesis' (None without any)."""
+    for src in (result.get("planning") or {}, result.get("as_built") or {}, result):
+        if src.get("joint_values"):
+            return src["joint_values"]
+    return None
+
+
+def timeline(paths: Optional[dict], result: dict) -> Optional[Timeline]:
+    """The planned segments of ``paths`` (paths.json) back to back; without any planned
+    point, the TSL poses of ``result``; None when there are neither."""
+    segs, ts, qs, idx, names, t0 = [], [], [], [], None, 0.0
+    for k, s in enumerate((paths or {}).get("segments", [])):
+        names = names or s.get("joint_names")
+        pts = s.get("points") or []
+        segs.append({**{key: v for key, v in s.items() if key != "points"}, "t0": t0, "ok": bool(pts)})
+        if not pts:
+            continue
+        t = np.array([p["t"] for p in pts], dtype=float)
+        ts.append(t0 + t)
+        qs.append(np.array([p["q"] for p in pts], dtype=float))
+        idx.append(np.full(len(t), k))
+        t0 += float(t[-1])
+    if ts:
+        return Timeline(list(names), np.concatenate(ts), np.vstack(qs), np.concatenate(idx), segs, True)
+    q = tsl_joint_values(result)
+    if not q:
+        return None
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    names = names or [f"joint_{i + 1}" for i in range(q.shape[1])]
+    return Timeline(list(names), np.arange(len(q), dtype=float), q, np.full(len(q), -1), segs, False)
+
+
+def as_built_arm(spec: TaskSpec, result: dict) -> Optional[Arm]:
+    """The exported arm of ``result`` (its as-built DH table mapped to the catalog again,
+    which is idempotent on a snapped table), or None when the design has none."""
+    built, mods = result.get("as_built") or {}, result.get("modules") or {}
+    if not built.get("dh") or not mods.get("exported"):
+        return None
+    cat = load_catalog(spec.catalog)
+    dh = dh_from_rows(built["dh"])
+    mapping = map_dh(dh, cat, spec.bounds)
+    variants = mods["exported"]
+    attachments = module_attachments(mapping, variants, cat, spec.link_width)
+    return Arm(dh, base_matrix(spec), mapping, variants, cat, make_validator(spec, dh, attachments))
+
+
+def review_design(spec: dict | TaskSpec, result: Optional[dict], artifacts: Mapping[str, str]) -> Review:
+    """Evaluate a stored design.  spec : the task spec (dict or model); result :
+    result.json (None for a job that ended without one); artifacts : file name -> text
+    (``paths.json`` is used when present)."""
+    spec = spec if isinstance(spec, TaskSpec) else TaskSpec.model_validate(spec)
+    if not result:
+        return Review(spec, result, None, None)
+    paths = json.loads(artifacts["paths.json"]) if artifacts.get("paths.json") else None
+    tl = timeline(paths, result)
+    arm = as_built_arm(spec, result)
+    rv = Review(spec, result, tl, arm)
+    if tl is None or arm is None or tl.q.shape[1] != len(arm.dh):
+        return rv
+    n = len(arm.dh)
+    if tl.is_path and len(tl.t) > 1:
+        dt = np.diff(tl.t)
+        same = tl.segment[1:] == tl.segment[:-1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = np.diff(tl.q, axis=0) / dt[:, None]
+        v[~same | (dt <= 0)] = np.nan  # no velocity across a segment boundary
+        rv.velocity = v
+    vl = (result.get("planning") or {}).get("velocity_limits")
+    rv.velocity_limits = np.asarray(vl, dtype=float) if vl else None
+    bodies = build_bodies(arm.mapping, arm.variants, arm.catalog, spec.link_width, spec.payload_kg)
+    rv.torques = gravity_torques(bodies, arm.dh, tl.q, arm.base, arm.catalog.gravity_m_s2.value)
+    rv.nominal_torque = np.array([arm.catalog.actuators[u].nominal_torque_nm for u in arm.variants])
+    rv.max_torque = np.array([arm.catalog.actuators[u].max_torque_nm for u in arm.variants])
+    rv.tool_trace = forward_kinematics(arm.dh, tl.q, arm.base)[:, n, :3, 3]
+    _clearances(rv)
+    return rv
+
+
+def _clearances(rv: Review) -> None:
+    """Exact clearances at up to :data:`MAX_CLEARANCE_SAMPLES` evenly spread timeline
+    states, refined at full resolution between the samples around the smallest, and the
+    witness points of the least obstacle clearance."""
+    tl, v = rv.timeline, rv.arm.validator
+    M = len(tl.t)
+    stride = max(1, int(np.ceil(M / MAX_CLEARANCE_SAMPLES)))
+    at = sorted(set(range(0, M, stride)) | {M - 1})
+    cl = {i: v.clearance(tl.q[i]) for i in at}
+    if stride > 1:
+        k = min(cl, key=lambda i: cl[i].obstacle)
+        for i in range(max(0, k - stride + 1), min(M, k + stride)):
+            cl.setdefault(i, v.clearance(tl.q[i]))
+    order = sorted(cl)
+    rv.clearance_at = np.array(order)
+    rv.obstacle_clearance = np.array([cl[i].obstacle for i in order])
+    rv.self_clearance = np.array([cl[i].self_ for i in order])
+    if not np.isfinite(rv.obstacle_clearance).any():
+        return
+    k = order[int(np.argmin(rv.obstacle_clearance))]
+    c = cl[k]
+    on_arm, on_obstacle, what = _witness(rv.arm, tl.q[k], c.link, c.part, c.obstacle_name)
+    rv.least = LeastClearance(float(c.obstacle), int(k), float(tl.t[k]), tl.q[k].copy(), what,
+                              c.obstacle_name, on_arm, on_obstacle)
+
+
+def _witness(arm: Arm, q: np.ndarray, link: Optional[int], part: Optional[str],
+             obstacle: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """World witness points (on the arm, on the obstacle) [m] of the clearance between
+    link segment ``link`` (or attachment ``part``) at q (n,) and the named obstacle."""
+    import fcl
+
+    v = arm.validator
+    ob = v.scene.fcl_objects[v.obstacle_names.index(obstacle)]
+    if part is None:
+        seg = segments(arm.dh, forward_kinematics(arm.dh, q, arm.base))
+        body, what = link_box(seg, 0, link, v.width), f"link segment {link}"
+    else:
+        k = next(i for i, a in enumerate(v.attachments) if a.name == part)
+        rot, cen = v.poses(np.asarray(q, dtype=float)[None])
+        g = 2 * len(arm.dh) + k
+        body = fcl.CollisionObject(v.attachments[k].geometry(), fcl.Transform(rot[0, g], cen[0, g]))
+        what = part
+    d, p, normal = fcl_signed(body, ob)
+    return p, p - d * normal if d > 0 else p.copy(), what

@@ -1,0 +1,167 @@
+"""The design viewer: one HTML page with three.js, urdf-loader and the design's data.
+
+:func:`viewer_html` assembles the page from ``engine/export/viewer_assets`` (the template
+``viewer.html``, the app ``viewer.js`` and ``vendor.js``, the bundle of the npm packages
+``three`` and ``urdf-loader``; see that folder's README).  The data (URDF text,
+obstacles, TSL frames with their tolerances, the planned motion with the tool's trace,
+and the point of least clearance from :mod:`engine.export.review`) is inlined as JSON.
+With ``script_base=None`` the scripts are inlined too, so the page is one file that
+draws from ``file://`` (browsers refuse module scripts there); with a URL prefix it loads
+them from there (the service serves them under ``/viewer-assets/``).
+"""
+from __future__ import annotations
+
+import html
+import json
+import re
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from engine.synthesis.kinematics import pose_matrix
+from engine.export import plots
+from engine.export.review import Review, review_design, tsl_joint_values
+
+ASSETS = Path(__file__).resolve().parent / "viewer_assets"
+SCRIPTS = ("vendor.js", "viewer.js")
+ASSET_TYPES = {"vendor.js": "text/javascript", "viewer.js": "text/javascript"}
+
+
+def asset(name: str) -> bytes:
+    """The bytes of a served viewer asset (``vendor.js`` or ``viewer.js``)."""
+    if name not in ASSET_TYPES:
+        raise KeyError(name)
+    return (ASSETS / name).read_bytes()
+
+
+def _rows(T: np.ndarray) -> list[float]:
+    """A (4, 4) pose as 16 row-major floats (three.js ``Matrix4.set`` order)."""
+    return [round(float(x), 9) for x in np.asarray(T).reshape(-1)]
+
+
+def _obstacles(rv: Review) -> list[dict]:
+    out = []
+    for k, ob in enumerate(rv.spec.obstacles):
+        item = {"type": ob.type, "name": ob.name or f"obstacle {k}", "matrix": _rows(pose_matrix(ob.position, ob.rpy))}
+        if ob.type == "box":
+            item["size"] = list(ob.size)
+        elif ob.type == "mesh":
+            item.update(vertices=ob.vertices, faces=ob.faces)
+        else:  # cylinder, sphere: drawn as their triangulation (the page draws meshes)
+            item.update(_primitive_mesh(ob))
+        out.append(item)
+    return out
+
+
+def _primitive_mesh(ob) -> dict:
+    """The dimensions and a triangulation {vertices (V, 3) [m], faces (F, 3)} of a
+    cylinder (64 sides, along local z) or sphere (icosphere of 2 subdivisions) obstacle."""
+    import trimesh
+
+    if ob.type == "cylinder":
+        m, dims = trimesh.creation.cylinder(radius=ob.radius, height=ob.length, sections=64), \
+            {"radius": ob.radius, "length": ob.length}
+    else:
+        m, dims = trimesh.creation.icosphere(subdivisions=2, radius=ob.radius), {"radius": ob.radius}
+    return {**dims, "vertices": np.round(m.vertices, 9).tolist(), "faces": m.faces.tolist()}
+
+
+def _tsls(rv: Review) -> list[dict]:
+    tp, to = rv.spec.tolerances()
+    q = tsl_joint_values(rv.result or {}) or []
+    n = len(rv.timeline.joint_names) if rv.timeline is not None else None
+    out = []
+    for k, t in enumerate(rv.spec.task_locations):
+        rpy = t.orientation_rpy if t.orientation_rpy is not None else (0.0, 0.0, 0.0)
+        qk = q[k] if k < len(q) and (n is None or len(q[k]) == n) else None
+        out.append({"index": k, "matrix": _rows(pose_matrix(t.position, rpy)),
+                    "has_orientation": t.orientation_rpy is not None, "position_tolerance": tp[k],
+                    "orientation_tolerance": to[k], "q": qk})
+    return out
+
+
+def _path(rv: Review) -> Optional[dict]:
+    tl = rv.timeline
+    if tl is None or not tl.is_path or rv.arm is None:
+        return None
+    return {"t": [round(float(x), 6) for x in tl.t], "q": np.round(tl.q, 6).tolist(),
+            "trace": np.round(rv.tool_trace, 5).tolist(),
+            "segments": [{"from": s["from"], "to": s["to"], "ok": s["ok"], "t0": s["t0"],
+                          "reason": s.get("reason")} for s in tl.segments]}
+
+
+def _least(rv: Review) -> Optional[dict]:
+    lc = rv.least
+    if lc is None:
+        return None
+    on_path = rv.timeline.is_path
+    return {"value": lc.value, "t": lc.t if on_path else None, "tsl": None if on_path else int(lc.t),
+            "what": lc.what, "obstacle": lc.obstacle, "q": lc.q.tolist(),
+            "on_arm": lc.on_arm.tolist(), "on_obstacle": lc.on_obstacle.tolist()}
+
+
+def _summary(rv: Review, status: str) -> tuple[str, list[str]]:
+    """The status line and the notes (what is missing and why) of the panel."""
+    r, notes = rv.result, []
+    if r is None:
+        return f"job {status}: no result", ["no arm to show: the job ended without a result"]
+    mods = r.get("modules") or {}
+    units = "-".join(mods.get("units") or [])
+    line = f"{r.get('status')}: {r.get('dof')}-DoF arm" + (f" {units}" if units else "")
+    if r.get("status") != "succeeded" and r.get("reason"):
+        notes.append(f"reason: {r['reason']}")
+    if rv.arm is None:
+        notes.append("no as-built arm to show (no URDF)")
+    plan = r.get("planning")
+    if plan is not None:
+        line += ", planned" if plan.get("ok") else ", planning incomplete"
+        for s in plan.get("segments", []):
+            if not s.get("ok"):
+                notes.append(f"segment TSL {s['from']} → {s['to']} not planned: {s.get('reason')}")
+        if rv.timeline is not None and not rv.timeline.is_path:
+            notes.append("no planned motion: the arm is shown at its TSL poses")
+    if rv.least is not None:
+        line += f"; least clearance {1e3 * rv.least.value:.1f} mm (δ {1e3 * rv.spec.safety_margin:g} mm)"
+    return line, notes
+
+
+def viewer_data(rv: Review, urdf: Optional[str], status: Optional[str] = None) -> dict:
+    """The JSON the page draws.  urdf : robot.urdf text (None: no arm); status : the
+    job's status, shown when the design has no result."""
+    summary, notes = _summary(rv, status or (rv.result or {}).get("status", "unknown"))
+    return {"title": rv.spec.name or "modsynth design", "summary": summary, "notes": notes,
+            "urdf": urdf if rv.arm is not None else None,
+            "joint_names": rv.timeline.joint_names if rv.timeline is not None else [],
+            "safety_margin": rv.spec.safety_margin, "obstacles": _obstacles(rv), "tsls": _tsls(rv),
+            "path": _path(rv), "least_clearance": _least(rv)}
+
+
+def viewer_html(rv: Review, urdf: Optional[str], script_base: Optional[str] = None,
+                status: Optional[str] = None) -> str:
+    """The viewer page.  script_base None inlines the scripts (a single file for
+    ``file://``); else e.g. ``"/viewer-assets/"``, where :data:`SCRIPTS` are served."""
+    data = viewer_data(rv, urdf, status)
+    if script_base is None:
+        scripts = "\n".join(f"<script>\n{(ASSETS / s).read_text()}\n</script>" for s in SCRIPTS)
+    else:
+        scripts = "\n".join(f'<script src="{html.escape(script_base + s)}"></script>' for s in SCRIPTS)
+    page = (ASSETS / "viewer.html").read_text()
+    payload = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
+    parts = {"TITLE": html.escape(data["title"]), "SCRIPTS": scripts, "DATA": payload}
+    return re.sub(r"\{\{(TITLE|SCRIPTS|DATA)\}\}", lambda m: parts[m.group(1)], page)
+
+
+def write_design_views(out: Path, spec, result: dict, artifacts: dict[str, str]) -> list[str]:
+    """Write ``out/viewer.html`` (one self-contained file) and ``out/plots/NAME.png`` for
+    every plot the design has; return the written paths relative to ``out``."""
+    rv = review_design(spec, result, artifacts)
+    (out / "viewer.html").write_text(viewer_html(rv, artifacts.get("robot.urdf")))
+    written = ["viewer.html"]
+    names = plots.available(rv)
+    if names:
+        (out / "plots").mkdir(exist_ok=True)
+    for name in names:
+        (out / "plots" / f"{name}.png").write_bytes(plots.render(rv, name))
+        written.append(f"plots/{name}.png")
+    return written

@@ -1,0 +1,295 @@
+// modsynth design viewer: a classic script (no modules), so that viewer.html also draws
+// when opened from file://.  It needs window.MS3 = {THREE, OrbitControls, URDFLoader}
+// (vendor.js) and the design's data in <script type="application/json" id="modsynth-data">
+// (written by engine/export/viewer.py).  World frame: z up, metres, as in the task spec.
+// window.modsynthViewer exposes the state for tests: ready, play(), pause(), setTime(t),
+// showTsl(k), state(), armPixelFraction().
+(function () {
+  "use strict";
+  const { THREE, OrbitControls, URDFLoader } = window.MS3;
+  const data = JSON.parse(document.getElementById("modsynth-data").textContent);
+  const $ = (id) => document.getElementById(id);
+
+  const canvas = $("view");
+  // software WebGL (SwiftShader, llvmpipe) is fill-rate bound: no MSAA there
+  const software = (() => {
+    const gl = document.createElement("canvas").getContext("webgl2");
+    const info = gl && gl.getExtension("WEBGL_debug_renderer_info");
+    const name = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)) : "";
+    return /swiftshader|llvmpipe|software/i.test(name);
+  })();
+  const renderer = new THREE.WebGLRenderer({ canvas, antialias: !software, preserveDrawingBuffer: true });
+  renderer.setPixelRatio(window.devicePixelRatio || 1);
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color(0xeef1f5);
+  const camera = new THREE.PerspectiveCamera(45, 1, 0.01, 100);
+  camera.up.set(0, 0, 1);
+  const controls = new OrbitControls(camera, canvas);
+  controls.enableDamping = false;
+
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x8090a0, 1.6));
+  const sun = new THREE.DirectionalLight(0xffffff, 2.2);
+  sun.position.set(2, -3, 5);
+  scene.add(sun);
+  const fill = new THREE.DirectionalLight(0xffffff, 0.6);
+  fill.position.set(-3, 2, 1);
+  scene.add(fill);
+
+  const mat4 = (rows) => new THREE.Matrix4().set(...rows);
+  const placed = (obj, rows) => {
+    obj.matrixAutoUpdate = false;
+    obj.matrix.copy(mat4(rows));
+    return obj;
+  };
+  const bounds = new THREE.Box3(); // what the camera frames: the arm, the TSLs, the trace
+  const scenery = new THREE.Box3(); // the obstacles, framed only when there is nothing else
+  const labels = []; // {el, pos: Vector3}
+  let dirty = true; // a frame is due (see frame())
+  function label(text, pos, cls) {
+    const el = document.createElement("div");
+    el.className = "label " + (cls || "");
+    el.textContent = text;
+    $("labels").appendChild(el);
+    const entry = { el, pos };
+    labels.push(entry);
+    return entry;
+  }
+
+  // ---- obstacles --------------------------------------------------------------------
+  const obstacleGroup = new THREE.Group();
+  scene.add(obstacleGroup);
+  for (const ob of data.obstacles) {
+    let geom;
+    if (ob.type === "box") {
+      geom = new THREE.BoxGeometry(ob.size[0], ob.size[1], ob.size[2]);
+    } else {
+      geom = new THREE.BufferGeometry();
+      geom.setAttribute("position", new THREE.Float32BufferAttribute(ob.vertices.flat(), 3));
+      geom.setIndex(ob.faces.flat());
+      geom.computeVertexNormals();
+    }
+    const mesh = placed(new THREE.Mesh(geom, new THREE.MeshLambertMaterial({
+      color: ob.type === "box" ? 0xc8a26b : 0x9aa7b4, transparent: true, opacity: ob.type === "box" ? 0.75 : 0.45,
+      side: THREE.DoubleSide, forceSinglePass: true, depthWrite: false,
+    })), ob.matrix);
+    const edges = new THREE.LineSegments(new THREE.EdgesGeometry(geom, 30),
+      new THREE.LineBasicMaterial({ color: 0x5a4a30, transparent: true, opacity: 0.5 }));
+    mesh.add(edges);
+    mesh.name = ob.name;
+    obstacleGroup.add(mesh);
+    mesh.updateMatrixWorld(true);
+    scenery.expandByObject(mesh);
+  }
+
+  // ---- TSLs: a frame and the position-tolerance sphere --------------------------------
+  const tslGroup = new THREE.Group();
+  scene.add(tslGroup);
+  for (const tsl of data.tsls) {
+    const g = placed(new THREE.Group(), tsl.matrix);
+    g.add(new THREE.AxesHelper(tsl.has_orientation ? 0.08 : 0.04));
+    const r = Math.max(tsl.position_tolerance, 0.002);
+    g.add(new THREE.Mesh(new THREE.SphereGeometry(r, 24, 16), new THREE.MeshBasicMaterial({
+      color: 0x22aa55, transparent: true, opacity: 0.35, depthWrite: false })));
+    g.add(new THREE.Mesh(new THREE.SphereGeometry(r, 12, 8), new THREE.MeshBasicMaterial({
+      color: 0x118844, wireframe: true, transparent: true, opacity: 0.6 })));
+    tslGroup.add(g);
+    const p = new THREE.Vector3().setFromMatrixPosition(g.matrix);
+    bounds.expandByPoint(p);
+    const at = p.clone().add(new THREE.Vector3(0, 0, 0.03));
+    const same = labels.find((l) => l.tsl && l.pos.distanceTo(at) < 1e-6); // e.g. a return to the start
+    if (same) same.el.textContent += `, ${tsl.index}`;
+    else label(`TSL ${tsl.index}`, at, "tsl").tsl = true;
+  }
+  const grid = new THREE.GridHelper(4, 40, 0x8899aa, 0xc5ccd4);
+  grid.rotation.x = Math.PI / 2; // three's grid lies in x-z; the world's floor is x-y
+  scene.add(grid);
+
+  // ---- the arm ----------------------------------------------------------------------
+  let robot = null;
+  if (data.urdf) {
+    robot = new URDFLoader().parse(data.urdf);
+    scene.add(robot);
+  }
+  const names = data.joint_names || [];
+  function pose(q) {
+    dirty = true;
+    if (!robot || !q) return;
+    names.forEach((n, j) => robot.setJointValue(n, q[j]));
+    robot.updateMatrixWorld(true);
+  }
+
+  // ---- path: tool trace, least clearance ----------------------------------------------
+  const path = data.path;
+  const T = path ? path.t[path.t.length - 1] : 0;
+  if (path && path.trace.length > 1) {
+    const g = new THREE.BufferGeometry().setFromPoints(path.trace.map((p) => new THREE.Vector3(...p)));
+    scene.add(new THREE.Line(g, new THREE.LineBasicMaterial({ color: 0xd0206a })));
+    g.computeBoundingBox();
+    bounds.union(g.boundingBox);
+  }
+  const lc = data.least_clearance;
+  if (lc) {
+    const a = new THREE.Vector3(...lc.on_arm), b = new THREE.Vector3(...lc.on_obstacle);
+    // transparent (opacity 1) so that it is drawn after the translucent obstacles, on top
+    const red = new THREE.MeshBasicMaterial({ color: 0xe02020, depthTest: false, transparent: true });
+    const mark = (m) => { m.renderOrder = 10; scene.add(m); return m; };
+    for (const p of [a, b]) mark(new THREE.Mesh(new THREE.SphereGeometry(0.012, 16, 12), red)).position.copy(p);
+    const len = a.distanceTo(b);
+    if (len > 1e-6) { // a rod from the arm's witness point to the obstacle's (GL lines are 1 px wide)
+      const rod = mark(new THREE.Mesh(new THREE.CylinderGeometry(0.004, 0.004, len, 8), red));
+      rod.position.copy(a).lerp(b, 0.5);
+      rod.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), b.clone().sub(a).normalize());
+    }
+    const where = lc.t === null ? `at TSL ${lc.tsl}` : `at t = ${lc.t.toFixed(2)} s`;
+    label(`least clearance ${(1e3 * lc.value).toFixed(1)} mm (δ ${(1e3 * data.safety_margin).toFixed(1)} mm)\n` +
+          `${lc.what} ↔ ${lc.obstacle}, ${where}`, b.clone(), "least").above = true;
+  }
+
+  // ---- controls: pose selector, play/pause, scrubber ------------------------------------
+  const select = $("pose"), playBtn = $("play"), scrub = $("scrub"), clock = $("clock");
+  if (path) select.add(new Option("planned path (animated)", "path"));
+  data.tsls.forEach((tsl) => select.add(new Option(`arm at TSL ${tsl.index}`, String(tsl.index))));
+  if (lc && lc.t !== null) select.add(new Option("least clearance", "least"));
+  const state = { t: 0, playing: false, mode: path ? "path" : "tsl", tsl: 0, last: null, frames: 0 };
+
+  function qAt(t) {
+    const ts = path.t;
+    let lo = 0, hi = ts.length - 1;
+    if (t <= ts[0]) return path.q[0];
+    if (t >= ts[hi]) return path.q[hi];
+    while (hi - lo > 1) {
+      const mid = (lo + hi) >> 1;
+      if (ts[mid] <= t) lo = mid; else hi = mid;
+    }
+    const f = ts[hi] > ts[lo] ? (t - ts[lo]) / (ts[hi] - ts[lo]) : 0;
+    return path.q[lo].map((v, j) => v + f * (path.q[hi][j] - v));
+  }
+  function setTime(t) {
+    state.mode = "path";
+    state.t = Math.min(Math.max(t, 0), T);
+    pose(qAt(state.t));
+    scrub.value = String(T > 0 ? Math.round(1000 * state.t / T) : 0);
+    clock.textContent = `t = ${state.t.toFixed(2)} / ${T.toFixed(2)} s`;
+  }
+  function showTsl(k) {
+    pause();
+    state.mode = "tsl";
+    state.tsl = k;
+    pose(data.tsls[k].q);
+    clock.textContent = data.tsls[k].q ? `TSL ${k}` : `TSL ${k}: no joint values`;
+  }
+  function play() {
+    if (!path) return;
+    if (state.mode !== "path") { select.value = "path"; setTime(0); }
+    if (state.t >= T) setTime(0);
+    state.playing = true;
+    state.last = null;
+    playBtn.textContent = "❚❚ pause";
+  }
+  function pause() {
+    state.playing = false;
+    playBtn.textContent = "▶ play";
+  }
+  playBtn.onclick = () => (state.playing ? pause() : play());
+  scrub.oninput = () => { pause(); select.value = "path"; setTime(T * Number(scrub.value) / 1000); };
+  select.onchange = () => {
+    if (select.value === "path") setTime(state.t);
+    else if (select.value === "least") { pause(); setTime(lc.t); select.value = "least"; }
+    else showTsl(Number(select.value));
+  };
+  if (!path) {
+    playBtn.disabled = true;
+    scrub.disabled = true;
+  }
+  $("status").textContent = data.summary;
+  if (data.notes.length) $("notes").textContent = data.notes.join("\n");
+
+  // ---- camera, resize, loop -----------------------------------------------------------
+  if (path) setTime(0);
+  else showTsl(0);
+  if (robot) bounds.expandByObject(robot);
+  if (bounds.isEmpty()) bounds.copy(scenery);
+  if (bounds.isEmpty()) bounds.setFromCenterAndSize(new THREE.Vector3(), new THREE.Vector3(1, 1, 1));
+  const center = bounds.getCenter(new THREE.Vector3());
+  const radius = Math.max(bounds.getSize(new THREE.Vector3()).length() / 2, 0.2);
+  function fit() {
+    const dist = radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * 1.1;
+    camera.position.copy(center).add(new THREE.Vector3(1.0, -1.3, 0.8).normalize().multiplyScalar(dist));
+    controls.target.copy(center);
+    controls.update();
+  }
+  function resize() {
+    const w = canvas.clientWidth, h = canvas.clientHeight;
+    renderer.setSize(w, h, false);
+    camera.aspect = w / Math.max(h, 1);
+    camera.updateProjectionMatrix();
+  }
+  window.addEventListener("resize", resize);
+  resize();
+  fit();
+  const proj = new THREE.Vector3();
+  function placeLabels() {
+    const w = canvas.clientWidth, h = canvas.clientHeight;
+    for (const { el, pos, above } of labels) {
+      proj.copy(pos).project(camera);
+      const hidden = proj.z > 1 || Math.abs(proj.x) > 1.1 || Math.abs(proj.y) > 1.1;
+      el.style.display = hidden ? "none" : "block";
+      el.style.transform = `translate(${((proj.x + 1) / 2) * w + 10}px, ${((1 - proj.y) / 2) * h + 6}px)` + (above ? " translate(0, -100%) translateY(-12px)" : ""); // beside the point
+    }
+  }
+  // frames are drawn on demand: while playing, or after a camera or pose change
+  controls.addEventListener("change", () => (dirty = true));
+  window.addEventListener("resize", () => (dirty = true));
+  function frame(now) {
+    if (state.playing) {
+      if (state.last !== null) {
+        const t = state.t + (now - state.last) / 1000;
+        setTime(t > T ? 0 : t);
+      }
+      state.last = now;
+    }
+    if (dirty || state.playing) {
+      dirty = false;
+      renderer.render(scene, camera);
+      placeLabels();
+      state.frames++;
+    }
+    requestAnimationFrame(frame);
+  }
+
+  // the share of the canvas the arm covers, from a render of the arm alone
+  function armPixelFraction() {
+    if (!robot) return 0;
+    const size = renderer.getDrawingBufferSize(new THREE.Vector2());
+    const w = size.x, h = size.y;
+    const rt = new THREE.WebGLRenderTarget(w, h);
+    const shown = scene.children.filter((o) => o !== robot && o.visible);
+    shown.forEach((o) => (o.visible = false));
+    const bg = scene.background;
+    scene.background = new THREE.Color(0x000000);
+    scene.overrideMaterial = new THREE.MeshBasicMaterial({ color: 0xffffff });
+    renderer.setRenderTarget(rt);
+    renderer.render(scene, camera);
+    const px = new Uint8Array(w * h * 4);
+    renderer.readRenderTargetPixels(rt, 0, 0, w, h, px);
+    renderer.setRenderTarget(null);
+    scene.overrideMaterial = null;
+    scene.background = bg;
+    shown.forEach((o) => (o.visible = true));
+    rt.dispose();
+    let lit = 0;
+    for (let i = 0; i < px.length; i += 4) if (px[i] > 127) lit++;
+    return lit / (w * h);
+  }
+
+  if (path && !/[?&]still\b/.test(location.search)) play();
+  else select.value = path ? "path" : "0";
+  requestAnimationFrame(frame);
+  window.modsynthViewer = {
+    ready: true, data, scene, play, pause, setTime, showTsl, armPixelFraction,
+    renderMs: () => { const t0 = performance.now(); renderer.render(scene, camera);
+                      renderer.getContext().finish(); return performance.now() - t0; },
+    state: () => ({ t: state.t, duration: T, playing: state.playing, mode: state.mode,
+                    scrubber: Number(scrub.value), robot: !!robot, frames: state.frames, software }),
+  };
+})();

@@ -1,0 +1,1 @@
+"""Stage 4, motion: IK, state validity, planning, timing and dynamics between the TSLs."""

@@ -1,0 +1,293 @@
+"""Joint-space motion planning with OMPL and the FCL state validator.
+
+One query plans from a start to a goal configuration in a ``RealVectorStateSpace``
+bounded by the joint limits.  OMPL checks motions with :class:`DenseMotionValidator`:
+the states of :func:`densify`, every joint step <= ``max_step`` (1 deg by default),
+checked as one batch -- the same states the timed path is made of.  The simplified
+path is re-checked densely the same way before it is accepted.  Start and goal validity
+are checked first, so a query whose goal is in collision ends at once with a reason
+naming the obstacle.  Failure is a result, never an exception.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from functools import lru_cache
+from itertools import product
+from typing import Optional
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from engine.spec import PLANNERS as PLANNER_NAMES
+from engine.motion.validity import StateValidator
+
+DEFAULT_PLANNER = "RRTConnect"
+MAX_STEP = math.radians(1.0)  # [rad] dense check: largest joint step between checked states
+SOLVE_SHARE = 0.8  # share of the time budget for the planner; the rest simplifies
+WRAP_FIRST_SHARE = 0.4  # with continuous joints: share of the budget for planning within the limits
+PLANNERS = {name: getattr(og, name) for name in PLANNER_NAMES if hasattr(og, name)}
+
+ou.setLogLevel(ou.LOG_WARN)
+
+
+@dataclass
+class PlanResult:
+    """Outcome of :func:`plan`.
+
+    ok : a collision-free path was found and passed the dense re-check.
+    reason : why not (None when ok).
+    path : (K, n) [rad] waypoints from start to goal (K = 1 when start == goal;
+        empty (0, n) when not ok).
+    planner : planner name; planning_seconds : wall time [s];
+    length_rad : joint-space (L2) path length [rad]; states_checked : validity checks.
+    status : OMPL's status name (or INVALID_START / INVALID_GOAL / DENSE_CHECK_FAILED).
+    wrapped : joints (0-based) whose path ends a whole turn away from the goal value.
+    """
+
+    ok: bool
+    reason: Optional[str]
+    path: np.ndarray
+    planner: str
+    planning_seconds: float
+    length_rad: float = 0.0
+    states_checked: int = 0
+    status: str = field(default="")
+    wrapped: list = field(default_factory=list)
+
+
+def path_length(path: np.ndarray) -> float:
+    """Joint-space length [rad] of waypoints (K, n): sum of L2 norms of the steps."""
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
+
+
+def densify(path: np.ndarray, max_step: float = MAX_STEP) -> np.ndarray:
+    """Waypoints (K, n) -> states (M, n) on the same polyline, every joint step <= max_step."""
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        k = max(1, math.ceil(float(np.max(np.abs(b - a))) / max_step))
+        s = np.arange(1, k + 1)[:, None] / k
+        out.append(a + s * (b - a))
+    return np.vstack(out)
+
+
+def _check_query(validator: StateValidator, q: np.ndarray, lower, upper, what: str) -> Optional[str]:
+    """Reason why the start/goal ``q`` is unusable, or None."""
+    if q.shape != lower.shape:
+        raise ValueError(f"{what} must have shape {lower.shape}, got {q.shape}")
+    out = np.flatnonzero((q < lower - 1e-9) | (q > upper + 1e-9))
+    if len(out):
+        j = int(out[0])
+        return (f"{what} configuration outside the joint limits: joint {j + 1} = {q[j]:.4f} rad "
+                f"not in [{lower[j]:.4f}, {upper[j]:.4f}]")
+    if not validator.is_valid(q):
+        return f"{what} configuration in collision: {validator.clearance(q).describe(validator.margin)}"
+    return None
+
+
+class DenseMotionValidator(ob.MotionValidator):
+    """OMPL motion check by the same dense states as the final re-check and the timed path.
+
+    A motion s1 -> s2 is valid when s2 and every state of :func:`densify` between them
+    (joint steps <= ``max_step``) are valid; s1 is valid by OMPL's convention.  The
+    states go to the validator as one batch (one forward-kinematics call), checked
+    midpoints first.
+    """
+
+    def __init__(self, si, validator: StateValidator, n: int, max_step: float):
+        super().__init__(si)
+        self.validator, self.n, self.max_step = validator, n, max_step
+
+    def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
+        a = np.array([s1[j] for j in range(self.n)])
+        b = np.array([s2[j] for j in range(self.n)])
+        if not self.validator.is_valid(b):
+            return False
+        dense = densify(np.stack([a, b]), self.max_step)[1:-1]
+        return len(dense) == 0 or self.validator.first_invalid(dense[_bisection_order(len(dense))]) < 0
+
+
+@lru_cache(maxsize=4096)
+def _bisection_order(k: int) -> np.ndarray:
+    """Indices 0..k-1, midpoints first (as OMPL's motion validator): collisions show early."""
+    order, queue = [], deque([(0, k - 1)])
+    while queue:
+        lo, hi = queue.popleft()
+        if lo <= hi:
+            mid = (lo + hi) // 2
+            order.append(mid)
+            queue.extend(((lo, mid - 1), (mid + 1, hi)))
+    return np.array(order, dtype=int)
+
+
+def _setup(validator: StateValidator, lower, upper, planner: str, max_step: float):
+    n = len(lower)
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for j in range(n):
+        bounds.setLow(j, float(lower[j]))
+        bounds.setHigh(j, float(upper[j]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(lambda s: validator.is_valid([s[j] for j in range(n)]))
+    si.setStateValidityCheckingResolution(min(1.0, max_step / max(space.getMaximumExtent(), 1e-12)))
+    mv = DenseMotionValidator(si, validator, n, max_step)
+    si.setMotionValidator(mv)
+    si.setup()
+    ss = og.SimpleSetup(si)
+    ss.setPlanner(PLANNERS[planner](si))
+    ss._keep = mv  # the Python validator must outlive the planning
+    return space, ss
+
+
+def _state(space, q: np.ndarray):
+    s = space.allocState()
+    for j, v in enumerate(q):
+        s[j] = float(v)
+    return s
+
+
+def _simplify(si, path, deadline: float, steps: int = 4, patience: int = 6) -> None:
+    """Shorten ``path`` in place with OMPL's PathSimplifier in small bounded rounds.
+
+    OMPL's own ``simplify`` finishes its current pass past the time limit (each pass
+    checks many motions at 1 deg); here each round tries ``steps`` vertex reductions
+    and partial shortcuts, and stops at ``deadline`` or after ``patience`` rounds
+    without a change.
+    """
+    ps = og.PathSimplifier(si)
+    idle = 0
+    while idle < patience and time.perf_counter() < deadline:
+        changed = ps.reduceVertices(path, steps)
+        if time.perf_counter() < deadline:
+            changed = ps.partialShortcutPath(path, steps) or changed
+        idle = 0 if changed else idle + 1
+
+
+def seed_ompl(seed: int) -> None:
+    """Re-seed OMPL's random numbers (process-wide) so a query can be repeated.
+
+    OMPL logs an error when re-seeding after sampling started; re-seeding still resets
+    its seed generator, so the message is silenced.
+    """
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(seed) % (2**32 - 1) + 1)  # OMPL wants a positive seed
+    ou.setLogLevel(level)
+
+
+def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper, planner: str,
+           deadline: float, max_step: float):
+    """One OMPL query to any of ``goals``; returns (path (K, n) or None, OMPL status name).
+
+    No time left before ``deadline``: no query ("Timeout"), so a budget is a budget."""
+    left = SOLVE_SHARE * (deadline - time.perf_counter())
+    if left <= 0:
+        return None, "Timeout"
+    space, ss = _setup(validator, lower, upper, planner, max_step)
+    ss.setStartState(_state(space, qs))
+    goal = ob.GoalStates(ss.getSpaceInformation())
+    for g in goals:
+        goal.addState(_state(space, g))
+    ss.setGoal(goal)
+    # the planner gets most of the time, simplification the rest (0 would mean "no limit")
+    status = ss.solve(max(SOLVE_SHARE * (deadline - time.perf_counter()), 1e-6))
+    name = status.asString() if hasattr(status, "asString") else str(status)
+    if not ss.haveExactSolutionPath():
+        return None, name
+    gp = ss.getSolutionPath()
+    _simplify(ss.getSpaceInformation(), gp, deadline)
+    n = len(lower)
+    path = np.array([[gp.getState(i)[j] for j in range(n)] for i in range(gp.getStateCount())])
+    end = min(goals, key=lambda g: float(np.abs(path[-1] - g).max()))
+    path[0], path[-1] = qs, end  # exact endpoints (OMPL copies them; this removes float noise)
+    return path, name
+
+
+def _wrapped_goals(qs: np.ndarray, qg: np.ndarray, continuous: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """Bounds and goals: a continuous joint within one turn of the start with goal +- 2 pi,
+    every other joint within its limits."""
+    lo = np.where(continuous, qs - 2 * np.pi, lower)
+    hi = np.where(continuous, qs + 2 * np.pi, upper)
+    shifts = [np.array(m) for m in product((-1, 0, 1), repeat=int(continuous.sum()))]
+    goals = []
+    for m in shifts:
+        g = qg.copy()
+        g[continuous] += 2 * np.pi * m
+        if np.all(g[continuous] >= lo[continuous]) and np.all(g[continuous] <= hi[continuous]):
+            goals.append(g)
+    return lo, hi, goals
+
+
+def _check_args(planner: str, limits, continuous):
+    """(lower (n,), upper (n,), continuous (n,) bool), or ValueError naming the argument."""
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {sorted(PLANNERS)}, got {planner!r}")
+    lim = np.asarray(limits, dtype=float)
+    if lim.ndim != 2 or lim.shape[1] != 2:
+        raise ValueError(f"limits must have shape (n, 2), got {lim.shape}")
+    cont = np.zeros(len(lim), bool) if continuous is None else np.asarray(continuous, dtype=bool)
+    if cont.shape != (len(lim),):
+        raise ValueError(f"continuous must have shape ({len(lim)},), got {cont.shape}")
+    return lim[:, 0], lim[:, 1], cont
+
+
+def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, limits: np.ndarray,
+         planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
+         max_step: float = MAX_STEP, seed: Optional[int] = None,
+         continuous: Optional[np.ndarray] = None) -> PlanResult:
+    """Plan a collision-free joint-space path from ``q_start`` to ``q_goal``.
+
+    q_start, q_goal : (n,) [rad].  limits : (n, 2) [rad] joint limits.
+    planner : one of :data:`PLANNERS`.  time_budget_s [s] bounds the whole query
+    (planning, simplification and the dense re-check).  max_step [rad] is the largest
+    joint step between checked states.  seed : re-seed OMPL before each attempt (see
+    :func:`seed_ompl`); a planner that ends on its first exact solution then repeats its
+    path, however long a failed first attempt ran.
+    continuous : (n,) bool, joints that may turn past their limits (full turns).  The
+    query first plans within the limits; only if that fails, a second attempt lets those
+    joints move up to one turn either way and accepts the goal up to whole turns: the
+    path's angles are then unwrapped (``PlanResult.wrapped`` lists the joints whose end
+    value differs from ``q_goal`` by a turn).
+    """
+    t0 = time.perf_counter()
+    lower, upper, cont = _check_args(planner, limits, continuous)
+    qs, qg = (np.asarray(q, dtype=float) for q in (q_start, q_goal))
+    checks0 = validator.checks
+
+    def result(ok, reason, path, status, wrapped=()):
+        path = np.asarray(path, dtype=float).reshape(-1, len(lower))
+        return PlanResult(ok, reason, path, planner, time.perf_counter() - t0, path_length(path),
+                          validator.checks - checks0, status, list(wrapped))
+
+    for q, what in ((qs, "start"), (qg, "goal")):
+        reason = _check_query(validator, q, lower, upper, what)
+        if reason:
+            return result(False, reason, [], "INVALID_" + what.upper())
+    if np.allclose(qs, qg, rtol=0.0, atol=1e-12):
+        return result(True, None, qs[None], "EXACT_SOLUTION")
+    deadline = t0 + time_budget_s
+    attempts = [(lower, upper, [qg], deadline)]
+    if cont.any():  # within the limits first, with part of the budget
+        attempts = [(lower, upper, [qg], t0 + WRAP_FIRST_SHARE * time_budget_s),
+                    (*_wrapped_goals(qs, qg, cont, lower, upper), deadline)]
+    name = ""
+    for k, (lo, hi, goals, until) in enumerate(attempts):
+        if seed is not None:  # each attempt from its own seed: a time-limited attempt that fails
+            seed_ompl(seed + 7919 * k)  # must not leave the next one a load-dependent RNG state
+        path, name = _solve(validator, qs, goals, lo, hi, planner, until, max_step)
+        if path is None:
+            continue
+        if validator.first_invalid(densify(path, max_step)) >= 0:
+            return result(False, f"dense re-check (joint step <= {math.degrees(max_step):.2g} deg) found a "
+                          f"colliding state on the {planner} path", [], "DENSE_CHECK_FAILED")
+        wrapped = [int(j) for j in np.flatnonzero(np.abs(path[-1] - qg) > 1e-9)]
+        return result(True, None, path, name, wrapped)
+    turns = " (also with full turns of the continuous joints)" if cont.any() else ""
+    return result(False, f"{planner} found no path within the {time_budget_s:g} s budget{turns} ({name})",
+                  [], name)

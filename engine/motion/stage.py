@@ -1,0 +1,305 @@
+"""The planning stage: timed, collision-free motion between consecutive TSLs.
+
+:func:`plan_task` takes the designed arm (DH table), its joint values at the TSLs and
+per-joint velocity limits and returns the ``planning`` block of ``result.json`` and the
+text of ``paths.json``.  :func:`resolve_joint_values` re-solves TSL joint values that
+miss their target (e.g. an as-built arm whose parameters moved) with the IK, keeping
+only collision-free solutions.  :func:`run_stage` is the pipeline's "planning" stage
+(both, with the module cylinders of :func:`module_attachments` and the units' speeds).
+"""
+from __future__ import annotations
+
+import json
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from engine.modules.catalog import load_catalog
+from engine.spec import TaskSpec
+from engine.synthesis.collision import build_scene
+from engine.motion.dynamics import ArmDynamics, HeldValidator
+from engine.motion.ik import Chain, solve_ik
+from engine.synthesis.kinematics import is_full_turn
+from engine.modules.mass_model import build_bodies, drawn_parts
+from engine.motion.planning import DEFAULT_PLANNER, PlanResult, plan
+from engine.motion.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
+from engine.task import base_matrix, tsl_targets
+from engine.tolerance import Tolerances
+from engine.export.srdf import checked_body_pairs
+from engine.motion.validity import Attachment, StateValidator
+
+
+PLAN_SHARE = 0.85  # planned states need at most this share of the nominal torques at rest
+
+
+def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = (),
+                   self_pairs: Sequence[tuple[int, int]] = ()) -> StateValidator:
+    """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin
+    (attachments, self_pairs: see :class:`engine.motion.validity.StateValidator`)."""
+    scene = build_scene(spec)
+    return StateValidator(dh, base_matrix(spec), spec.link_width, scene, spec.safety_margin, scene.names,
+                          attachments, self_pairs)
+
+
+def module_self_pairs(spec: TaskSpec, mapping, variants: Optional[str], catalog,
+                      disabled: dict[tuple[str, str], str]) -> list[tuple[int, int]]:
+    """The body pairs the composition's SRDF leaves enabled, for the validator's module
+    self-collision check.  disabled : the SRDF's pairs
+    (:func:`engine.composition.disabled_pairs`)."""
+    if variants is None:
+        return []
+    return checked_body_pairs(build_bodies(mapping, variants, catalog, spec.link_width, spec.payload_kg), disabled)
+
+
+def arm_dynamics(spec: TaskSpec, comp) -> Optional[ArmDynamics]:
+    """The :class:`engine.motion.dynamics.ArmDynamics` of a composition's exported sequence
+    (nominal-torque limits of the planning stage), or None without a composition."""
+    if comp is None or comp.exported is None:
+        return None
+    return ArmDynamics.of_composition(comp.as_built.mapping, comp.exported, comp.catalog, base_matrix(spec),
+                                      spec.link_width, spec.payload_kg)
+
+
+def module_attachments(mapping, variants: Optional[str], catalog, link_width: float) -> list[Attachment]:
+    """The joint modules' cylinders and the tool flange of a composition, as attachments.
+
+    mapping : the as-built :class:`engine.modules.mapping.Mapping`; variants : e.g. "HLL"
+    (None: no composition, no attachments); catalog : its :class:`engine.modules.catalog.Catalog`.
+    The link modules are the link model's boxes already; the drawn cylinders are the
+    URDF's other collision elements (body 0 = base_link, i = link_i, n + 1 = tool).
+    """
+    if variants is None:
+        return []
+    bodies = build_bodies(mapping, variants, catalog, link_width, 0.0)
+    out = []
+    for b, body in enumerate(bodies[:mapping.n + 2]):  # base_link, link_1..link_n, tool
+        for k, part in enumerate(drawn_parts(body)):
+            if part.shape[0] == "cylinder":
+                out.append(Attachment(f"{body.name} {part.kind} {k} ({part.variant}, joint {part.joint})",
+                                      b, part.shape, np.asarray(part.pose, dtype=float)))
+    return out
+
+
+def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None) -> np.ndarray:
+    """Joint limits (n, 2) [rad]: ``limits`` if given, else the spec's theta bounds."""
+    if limits is None:
+        return np.tile(np.asarray(spec.bounds.theta, dtype=float), (n, 1))
+    lim = np.asarray(limits, dtype=float)
+    if lim.shape != (n, 2):
+        raise ValueError(f"joint_limits must have shape ({n}, 2), got {lim.shape}")
+    return lim
+
+
+def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray,
+                         joint_limits: Optional[np.ndarray] = None, time_budget_s: float = 2.0,
+                         seed: int = 0, attachments: Sequence[Attachment] = (),
+                         self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[np.ndarray, list[str]]:
+    """TSL joint values (N, n) [rad] that reach every TSL within tolerance and clear by delta.
+
+    Rows that already do are kept; the others are re-solved by IK (seeded with the given
+    row, then random restarts) until a collision-free solution is found or the per-TSL
+    ``time_budget_s`` [s] runs out.  Returns (joint values, one note per TSL).
+    """
+    Q = np.array(joint_values, dtype=float)
+    dh = np.asarray(dh, dtype=float)
+    lim = joint_limits_of(spec, len(dh), joint_limits)
+    chain = Chain.from_dh(dh, lim, base_matrix(spec))
+    validator = make_validator(spec, dh, attachments, self_pairs)
+    tg = tsl_targets(spec)
+    rng = np.random.default_rng(seed)
+    notes = []
+    for k in range(len(tg.position)):
+        problem = _miss(chain.fk(Q[k]), tg.tol.at(k))
+        if problem is None and not validator.is_valid(Q[k]):
+            problem = validator.clearance(Q[k]).describe(validator.margin)
+        if problem is None:
+            notes.append("kept")
+            continue
+        q = _valid_ik(chain, validator, tg.tol.at(k), Q[k], time_budget_s, rng)
+        if q is None:
+            notes.append(f"kept although {problem}: no collision-free IK solution within {time_budget_s:g} s")
+            continue
+        notes.append(f"re-solved by IK ({problem})")
+        Q[k] = q
+    return Q, notes
+
+
+def _miss(T: np.ndarray, tol: Tolerances) -> Optional[str]:
+    """How the tool pose T (4, 4) misses the TSL of ``tol`` (one TSL's tolerances), or None."""
+    return tol.misses(T[None])[0]
+
+
+def _valid_ik(chain, validator, tol: Tolerances, seed_q, budget, rng):
+    """First collision-free IK answer within the TSL's tolerances ``tol`` (N = 1), or None.
+
+    The IK aims at a hundredth of the tolerances (the arm should reach the TSL, not its
+    tolerance's edge) and its best answer is taken if it is within the tolerances.
+    """
+    deadline = time.perf_counter() + budget
+    q0 = seed_q
+    while time.perf_counter() < deadline:
+        res = solve_ik(chain, tol.position[0], seed_q=q0, tolerance=tol, time_budget_s=min(0.2, budget), rng=rng)
+        if tol.satisfied(chain.fk(res.q)[None])[0] and validator.is_valid(res.q):
+            return res.q
+        q0 = rng.uniform(chain.lower, chain.upper)
+    return None
+
+
+def _held_share(validator, a: np.ndarray, b: np.ndarray):
+    """The planning validator of the segment a -> b (n,) [rad]: with dynamics, the states
+    held at rest by :data:`PLAN_SHARE` of the nominal torques, or by what the TSLs need."""
+    if not isinstance(validator, HeldValidator):
+        return validator
+    need = max(float(np.max(validator.dynamics.gravity_ratio(q))) for q in (a, b))
+    return validator.with_share(min(1.0, max(PLAN_SHARE, need)))
+
+
+def _earlier_paths(segs: list[dict], path: np.ndarray) -> list[np.ndarray]:
+    """The timed polylines of earlier segments between the same two states as ``path``
+    (K, n), turned to run its way (a move back may retrace the move out)."""
+    out = []
+    if len(path) < 2:
+        return out
+    for s in segs:
+        wp = s.get("timing") and np.asarray(s["timed_waypoints"], dtype=float)
+        if wp is None or wp is False or len(wp) < 2:
+            continue
+        for cand in (wp, wp[::-1]):
+            if np.allclose(cand[[0, -1]], path[[0, -1]], rtol=0.0, atol=1e-9):
+                out.append(cand)
+    return out
+
+
+def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, dynamics=None,
+                   recheck=None, alternatives=()) -> dict:
+    seg = {"from": k, "to": k + 1, "joint_names": list(names), "points": [],
+           "planner": res.planner, "planning_seconds": round(res.planning_seconds, 6),
+           "length_rad": res.length_rad, "states_checked": res.states_checked}
+    if not res.ok:
+        seg["reason"] = res.reason
+        return seg
+    if res.wrapped:  # continuous joints that end a whole turn away from the TSL value
+        seg["wrapped_joints"] = [names[j] for j in res.wrapped]
+    tp = time_optimal(res.path, vmax, amax, validator=validator, dynamics=dynamics, recheck=recheck,
+                      alternatives=alternatives)
+    if tp.peak_torque_ratio is not None and tp.peak_torque_ratio > 1.0 + 1e-6:
+        seg["reason"] = (f"the timed path needs {tp.peak_torque_ratio:.3f}x the nominal torque "
+                         f"({tp.method}): not within the actuator limits")
+    seg["points"] = [{"t": float(ti), "q": qi.tolist(), "qd": vi.tolist(), "qdd": ai.tolist()}
+                     for ti, qi, vi, ai in zip(tp.t, tp.q, tp.qd, tp.qdd)]
+    seg["duration_s"], seg["timing"], seg["waypoints"] = tp.duration, tp.summary(), res.path.tolist()
+    seg["timed_waypoints"] = tp.waypoints.tolist()
+    return seg
+
+
+def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
+              joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
+              planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
+              joint_names: Optional[Sequence[str]] = None, seed: int = 0,
+              continuous: Optional[Sequence[bool]] = None,
+              attachments: Sequence[Attachment] = (),
+              self_pairs: Sequence[tuple[int, int]] = (), dynamics=None,
+              stop_on_failure: bool = False) -> tuple[dict, str]:
+    """Plan and time the motion through the TSLs in order.
+
+    dh : (n, 3) (a [m], alpha [rad], d [m]).  joint_values : (N, n) [rad], one row per TSL.
+    velocity_limits : (n,) [rad/s].  joint_limits : (n, 2) [rad] (default: spec theta
+    bounds).  acceleration_limit : scalar or (n,) [rad/s^2].  time_budget_s [s] per
+    segment.  seed : OMPL seed of segment k is ``seed + k``.  continuous : (n,) bool, joints
+    that may make full turns when no path exists within the limits (default: the joints
+    whose limits span a whole turn); a segment that uses them lists ``wrapped_joints``,
+    and its last point is the TSL value plus whole turns.  attachments : extra geometry
+    (:func:`module_attachments`) checked against the obstacles; self_pairs : body pairs
+    kept out of contact (:func:`module_self_pairs`).  dynamics : the arm's
+    :class:`engine.motion.dynamics.ArmDynamics` (None: none): the path keeps to states the
+    nominal torques hold at rest, the timing keeps within them, and a segment whose
+    timed torques exceed them fails.  Each segment is timed by :func:`engine.motion.timing.time_optimal` (smoothed, TOPP-RA, rest
+    to rest at the TSLs, re-checked at 1 deg).  stop_on_failure : segments after a
+    failed one are not planned (their reason says so).  Returns (the ``planning`` dict of
+    result.json, the paths.json text).
+    """
+    dh = np.asarray(dh, dtype=float)
+    Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
+    n = len(dh)
+    if Q.shape[1] != n:
+        raise ValueError(f"joint_values must have shape (N, {n}), got {Q.shape}")
+    vmax = np.asarray(velocity_limits, dtype=float)
+    if vmax.shape != (n,):
+        raise ValueError(f"velocity_limits must have shape ({n},), got {vmax.shape}")
+    names = list(joint_names) if joint_names is not None else [f"joint_{i + 1}" for i in range(n)]
+    if len(names) != n:
+        raise ValueError(f"joint_names must have {n} names, got {len(names)}")
+    lim = joint_limits_of(spec, n, joint_limits)
+    validator = make_validator(spec, dh, attachments, self_pairs)
+    if dynamics is not None:  # plan only through states the actuators hold at rest
+        validator = HeldValidator(validator, dynamics)
+    cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
+    segs: list[dict] = []
+    for k in range(len(Q) - 1):
+        if stop_on_failure and segs and "reason" in segs[-1]:
+            segs.append({"from": k, "to": k + 1, "joint_names": names, "points": [],
+                         "reason": f"not planned: segment {k - 1}->{k} failed"})
+            continue
+        held = _held_share(validator, Q[k], Q[k + 1])
+        res = plan(held, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k, continuous=cont)
+        segs.append(_segment_entry(k, res, names, vmax, acceleration_limit, held, dynamics, validator,
+                                   _earlier_paths(segs, res.path)))
+    summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
+                "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", []),
+                "timing": s.get("timing")}
+               for s in segs]
+    planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
+    # a dwell (CoBRA pause) at TSL k: the arm rests at its last point for that long before segment k
+    waits = [{"tsl": k, "seconds": t.dwell_s} for k, t in enumerate(spec.task_locations) if t.dwell_s > 0]
+    if waits:
+        planning["waits"] = waits
+    return planning, json.dumps({"segments": segs, **({"waits": waits} if waits else {})}, indent=1)
+
+
+
+
+def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,
+              progress=None, planner: Optional[str] = None, time_budget_s: Optional[float] = None,
+              joint_limits: Optional[np.ndarray] = None,
+              joint_names: Optional[Sequence[str]] = None,
+              attachments: Sequence[Attachment] = (),
+              self_pairs: Sequence[tuple[int, int]] = (), dynamics=None,
+              stop_on_failure: bool = False) -> tuple[dict, str]:
+    """The pipeline's "planning" stage: re-solve TSL joint values if needed, then plan.
+
+    units : "H"/"L" per joint (the module variants); None plans with the Heavy no-load
+    speed on every joint, the slower of the two, so the timing never outruns hardware.
+    The speeds are the no-load speeds of the spec's catalog (``spec.catalog`` over the
+    default).
+    planner, time_budget_s : default to ``spec.planning`` (as does the acceleration limit).
+    progress : ``f(fraction, message)`` or None.  dynamics : see :func:`plan_task`.
+    Returns (planning dict, paths.json text);
+    the planning dict also carries the ``joint_values`` used and a note per TSL.
+    """
+    dh = np.asarray(dh, dtype=float)
+    n = len(dh)
+    planner = planner or spec.planning.planner
+    time_budget_s = time_budget_s or spec.planning.time_budget_s
+    cat = load_catalog(spec.catalog)
+    rpm = {kind: act.no_load_speed_rpm for kind, act in cat.actuators.items()}
+    vmax = velocity_limits(units if units is not None else "H" * n, rpm)
+    if progress:
+        progress(0.0, "checking TSL joint values")
+    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments,
+                                    self_pairs=self_pairs)
+    if progress:
+        progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
+    planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
+                                joint_names=joint_names, seed=spec.seed, attachments=attachments,
+                                self_pairs=self_pairs, dynamics=dynamics, stop_on_failure=stop_on_failure,
+                                acceleration_limit=spec.planning.acceleration_limit)
+    planning["joint_values"] = Q.tolist()
+    planning["tsl_notes"] = notes
+    planning["velocity_limits"] = vmax.tolist()
+    planning["checked_geometry"] = ("link boxes" + (f" + {len(attachments)} module cylinders" if attachments else "")
+                                    + (f"; self collision of {len(self_pairs)} body pairs (the SRDF's enabled pairs)"
+                                       if len(self_pairs) else ""))
+    if progress:
+        progress(1.0, "planned" if planning["ok"] else "some segments failed")
+    return planning, paths

@@ -1,0 +1,199 @@
+"""The design pipeline: the DoF search over designs that do the whole job, then the
+H/L selection by energy when asked.
+
+Pure orchestration of the stage modules (:mod:`engine.design_search` checks each
+design: synthesis -> as-built modules -> urdf/bom -> planning); no FastAPI, no
+SQLAlchemy.  The CLI and the queue worker both call :func:`run_design`.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from threadpoolctl import threadpool_limits
+
+from engine import composition
+from engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
+from engine.spec import TaskSpec
+from engine.synthesis.collision import build_scene
+from engine.synthesis.search import synthesize
+
+# progress(stage, fraction in [0, 1] of that stage, message)
+ProgressFn = Callable[[str, float, str], None]
+CancelFn = Callable[[], bool]
+
+#: "search": the DoF search, each design synthesized, built, exported and planned;
+#: "planning": the reported design's last step, its re-plan for the H/L choice by energy
+#: when asked (else only the closing report)
+STAGES = ("search", "planning")
+SYNTHESIS_SHARE = 0.2  # of the "search" stage: the continuous binary search
+
+
+class Cancelled(Exception):
+    """Raised between (or inside) stages when the caller asked to stop."""
+
+
+@dataclass
+class DesignOutput:
+    """What a design run produces.
+
+    result : the ``result.json`` document (status "succeeded" | "infeasible").
+    artifacts : file name -> text content (``robot.urdf``, ``robot.srdf``, ``bom.json``, ``bom.csv``,
+        ``paths.json``), only for the stages that ran.
+    """
+
+    result: dict
+    artifacts: dict[str, str] = field(default_factory=dict)
+
+
+def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
+               should_cancel: Optional[CancelFn] = None) -> DesignOutput:
+    """Run every stage on ``spec`` with single-threaded BLAS (see
+    :func:`engine.synthesis.search.synthesize`): the stages' matrices are small."""
+    with threadpool_limits(limits=1):
+        return _run_design(spec, progress, should_cancel)
+
+
+def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
+                should_cancel: Optional[CancelFn]) -> DesignOutput:
+    """The paper's binary search for the smallest DoF with a continuous design, then the
+    whole-job search upward from it, then the selection by energy when asked.
+
+    1. :func:`engine.synthesis.search.synthesize`: the binary search over ``dof_candidates`` on
+       the continuous relaxation (feasibility there is monotone in the DoF; the whole
+       job's is not: a larger arm is heavier, so torque can fail above and pass below).
+       It gives n0, below which no arm reaches the task (``search``).
+    2. For n = n0, n0 + 1, ... among the candidates: :func:`engine.design_search.search_dof`
+       until a design does the job (``buildable_search``, one entry per DoF).
+    ``status`` is "succeeded" only when every check (reach, clearance, torque, motion)
+    holds for the reported arm as built; otherwise "infeasible", the reason naming the
+    check that failed at each DoF tried and the candidates left untried, with the best
+    attempt's fields and artifacts.  ``time_limit_s`` bounds both phases and the energy
+    re-plan (skipped, and said so, when no time is left).
+    """
+    def report(stage: str) -> Callable[[float, str], None]:
+        def f(frac: float, msg: str) -> None:
+            if should_cancel is not None and should_cancel():
+                raise Cancelled(f"cancelled during {stage}")
+            if progress is not None:
+                progress(stage, frac, msg)
+        return f
+
+    t0 = time.monotonic()
+    deadline = t0 + spec.time_limit_s
+    search = report("search")
+    syn = synthesize(spec, progress=scaled(search, 0.0, SYNTHESIS_SHARE)).to_dict()
+    if syn["status"] != "succeeded":
+        syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
+                         "torque": not_proven("no design"), "motion": not_proven("no design")}
+        syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
+        report("planning")(1.0, "infeasible")
+        return DesignOutput(syn)
+    scene = build_scene(spec)
+    ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
+    outcomes: dict[int, DofOutcome] = {}
+    for i, n in enumerate(ladder):
+        if time.monotonic() >= deadline:
+            break
+        within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * i / len(ladder),
+                        SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * (i + 1) / len(ladder))
+        outcomes[n] = search_dof(spec, n, scene, deadline, within)
+        if outcomes[n].feasible:
+            break
+    search(1.0, "search done")
+    untried = list(syn.get("untried_dof", [])) + [n for n in ladder if n not in outcomes and
+                                                   not any(o.feasible for o in outcomes.values())]
+    won = next((o.accepted for o in outcomes.values() if o.feasible), None)
+    if won is not None:
+        out = DesignOutput(won.result, won.artifacts)
+        out.result.update(status="succeeded", reason=(
+            f"{won.dof} DoF: the smallest DoF whose as-built arm does the job (reach, clearance, torque, "
+            f"motion); no continuous design exists below {syn['dof']} (binary search over "
+            f"{spec.dof_candidates})" + (f"; not tried within the time limit of {spec.time_limit_s} s: "
+                                         f"{untried}, so minimality is not proven" if untried else "")))
+    else:
+        out = _best_attempt(spec, syn, outcomes, untried)
+    out.result.update(search=syn["search"], seconds=time.monotonic() - t0, untried_dof=untried,
+                      buildable_search=[o.trace() for o in outcomes.values()])
+    if won is not None and spec.selection == "energy":
+        _select_by_energy(spec, out.result, won.comp, out, report("planning"), deadline)
+    report("planning")(1.0, out.result["status"])
+    return out
+
+
+def _best_attempt(spec: TaskSpec, syn: dict, outcomes: dict[int, DofOutcome],
+                  untried: list[int]) -> DesignOutput:
+    """The infeasible result: the attempt that passed the most checks (the smaller DoF on
+    ties), with its artifacts (exported here when its planning did not run); the
+    continuous design of the synthesis when no design was checked."""
+    tried = [c for o in outcomes.values() for c in o.candidates]
+    why = "; ".join(f"dof {n}: {o.reason}" for n, o in outcomes.items())
+    reason = (f"no DoF in {[n for n in spec.dof_candidates if n >= syn['dof']]} gives an arm that does the "
+              f"job as built (none below {syn['dof']} has a continuous design)" + (f"; {why}" if why else ""))
+    if untried:
+        reason += f"; not tried within the time limit of {spec.time_limit_s} s: {untried}"
+    if not tried:
+        syn["checks"] = {"reach": not_proven("the as-built arm was not checked"),
+                         "clearance": not_proven("not checked"), "torque": not_proven("not checked"),
+                         "motion": not_proven("not checked")}
+        syn.update(status="infeasible", reason=reason)
+        return DesignOutput(syn)
+    best = max(tried, key=lambda c: (c.score, -c.dof))
+    if not best.artifacts:
+        best.artifacts = composition.export_artifacts(spec, best.comp)
+    best.result.update(status="infeasible", reason=reason)
+    return DesignOutput(best.result, best.artifacts)
+
+
+def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
+                      progress: Callable[[float, str], None], deadline: float = float("inf")) -> None:
+    """``spec.selection == "energy"``: select the torque-feasible sequence with the least
+    work against gravity along the path planned for the mass-ranked one.  When that is
+    another sequence, its URDF/BOM/SRDF are written and it is re-planned (its module
+    geometry and speeds differ), and the energies are reported along its own path; if
+    that re-plan fails where the first plan succeeded, the first sequence is kept.  No
+    selection by energy without a torque-feasible sequence or without a complete first
+    plan (the energies would cover part of the motion); ``modules.energy_selection``
+    says which happened."""
+    mods = result["modules"]
+    energies = {c["variants"]: c["energy_j"] for c in mods["combinations"]}
+    record = {"first_planned_for": comp.selected, "energies_j": energies, "selected": comp.selected,
+              "replanned": False}
+    pick = composition.least_energy(mods["combinations"])
+    if pick is None or not result["planning"]["ok"]:
+        record["reason"] = ("no torque-feasible sequence to select by energy" if pick is None else
+                            "not selected by energy: the first plan is incomplete, so the energies cover "
+                            "part of the motion; the mass ranking stands")
+        mods["energy_selection"] = record
+        progress(1.0, record["reason"])
+        return
+    first = comp.selected
+    why = (f"{pick['variants']}: least energy along the planned path ({pick['energy_j']:.3f} J, "
+           f"{pick['mass_kg']:.3f} kg) of the torque-feasible sequences; energies along the path "
+           f"planned for {first} (the lightest)")
+    new = composition.reselect(spec, comp, pick["variants"], why)
+    if pick["variants"] == first:
+        mods.update(reason=new.reason, ranking=composition.RANKING["energy"])
+    elif time.monotonic() >= deadline:
+        record["reason"] = (f"{pick['variants']} has the least energy, but the time limit of {spec.time_limit_s} s "
+                            f"left no time to re-plan it; {first} is kept")
+        pick = {"variants": first}
+    else:
+        progress(0.0, f"re-planning for {pick['variants']} (least energy)")
+        kept = copy.deepcopy(result), dict(out.artifacts)
+        out.artifacts = export_and_plan(spec, result, new, scaled(progress, 0.0, 0.5), scaled(progress, 0.5, 1.0))
+        failed = [f"{k}: {c['reason']}" for k, c in result["checks"].items() if not c["ok"]]
+        if failed:  # keep the sequence that does the job
+            result.clear()
+            result.update(kept[0])
+            out.artifacts.clear()
+            out.artifacts.update(kept[1])
+            record["reason"] = (f"{pick['variants']} has the least energy but its re-plan failed "
+                                f"({'; '.join(failed)}); {first} is kept")
+            pick = {"variants": first}
+        record["replanned"] = True
+    record["selected"] = pick["variants"]
+    result["modules"]["energy_selection"] = record
+    progress(1.0, f"selected {pick['variants']} by energy")

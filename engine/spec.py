@@ -1,0 +1,359 @@
+"""The task spec: the JSON body of ``POST /designs`` and of ``modsynth design SPEC.json``.
+
+Pure pydantic (no FastAPI, no SQLAlchemy), so the worker's stages can import it.
+Units are SI: lengths in m, angles in rad, masses in kg.  Euler angles are URDF
+rpy (fixed axes X, then Y, then Z).
+
+Documented limits (a spec beyond them is rejected, naming the field):
+``MAX_TASK_LOCATIONS`` locations, ``MAX_OBSTACLES`` obstacles,
+``MAX_MESH_VERTICES`` / ``MAX_MESH_FACES`` per mesh, ``MAX_DOF`` joints, and at most
+``MAX_TSL_OBSTACLE_PAIRS`` (task location, obstacle) pairs, which bounds the number of
+clearance constraints of the synthesis.
+"""
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from engine.limits import (  # noqa: F401 (the limits and error formatting are re-exported: the spec's API)
+    MAX_ANGLE_RAD, MAX_COORD_M, MAX_DOF, MAX_MESH_FACES, MAX_MESH_VERTICES, MAX_NAME_LENGTH, MAX_NESTING,
+    MAX_OBSTACLES, MAX_TASK_LOCATIONS, MAX_TSL_OBSTACLE_PAIRS, MIN_TOLERANCE, error_field, format_validation_error)
+from engine.modules.catalog import load_catalog
+
+
+def _depth(node: object) -> int:
+    """How deeply ``node``'s dicts and lists nest (iterative: any depth is measured safely)."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        n, d = stack.pop()
+        if isinstance(n, (dict, list)):
+            deepest = max(deepest, d)
+            stack.extend((v, d + 1) for v in (n.values() if isinstance(n, dict) else n))
+    return deepest
+
+PI = math.pi
+
+
+def _finite(values: list[float], what: str, limit: float = MAX_COORD_M) -> list[float]:
+    """``values`` unchanged if each is finite with ``|v| <= limit``, else ValueError."""
+    for v in values:
+        if not math.isfinite(v):
+            raise ValueError(f"{what} must be finite, got {v}")
+        if abs(v) > limit:
+            raise ValueError(f"{what} must be within +-{limit:g}, got {v:g}")
+    return values
+
+
+def _angles(values: Optional[list[float]]) -> Optional[list[float]]:
+    return None if values is None else _finite(values, "angle [rad]", MAX_ANGLE_RAD)
+
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)  # "0.3" or true is not a number
+
+
+class Pose(_Model):
+    """A rigid placement: ``position`` [m] (3,), ``rpy`` [rad] (3,)."""
+
+    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    @field_validator("position")
+    @classmethod
+    def _check_finite(cls, v: list[float]) -> list[float]:
+        return _finite(v, "coordinate [m]")
+
+    @field_validator("rpy")
+    @classmethod
+    def _check_rpy(cls, v: list[float]) -> list[float]:
+        return _angles(v)
+
+
+Interval = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class PositionIntervals(_Model):
+    """Per-axis position intervals [lo, hi] [m] of the tool position minus the TSL position,
+    in the tolerance frame (CoBRA's x/y/z tolerance projections).  A missing axis is free.
+    ``frame_rpy`` (URDF rpy, world) orients the frame; default: the TSL's goal frame
+    (``orientation_rpy``; world axes for a position-only TSL)."""
+
+    x: Optional[Interval] = None
+    y: Optional[Interval] = None
+    z: Optional[Interval] = None
+    frame_rpy: Optional[Vec3] = None
+
+    @field_validator("x", "y", "z")
+    @classmethod
+    def _check_interval(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        if v is not None and (_finite(v, "interval [m]")[0] >= v[1]):
+            raise ValueError(f"must be an interval [lo, hi] with lo < hi, got {v}")
+        return v
+
+    @field_validator("frame_rpy")
+    @classmethod
+    def _check_rpy(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        return _angles(v)
+
+    @model_validator(mode="after")
+    def _check_some_axis(self) -> "PositionIntervals":
+        if self.x is None and self.y is None and self.z is None:
+            raise ValueError("x: give at least one of x, y, z")
+        return self
+
+
+class ToolAxis(_Model):
+    """The tool's z axis within ``angle`` [rad] of ``direction`` (world, any length > 0;
+    default: the goal frame's z axis), the roll about it free (in CoBRA: N_x = N_y =
+    [0, 0] with N_z and Theta_R free)."""
+
+    angle: float = Field(ge=MIN_TOLERANCE, le=PI)
+    direction: Optional[Vec3] = None
+
+    @field_validator("direction")
+    @classmethod
+    def _check_direction(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        if v is not None and math.hypot(*_finite(v, "direction")) < 1e-9:
+            raise ValueError(f"must be a finite non-zero vector, got {v}")
+        return v
+
+
+class TaskLocation(_Model):
+    """One TSL: a tool position, optionally a full orientation, and tolerances.
+
+    Default tolerance: a sphere (``position_tolerance``) and a geodesic angle
+    (``orientation_tolerance``).  ``position_intervals`` replaces the sphere and
+    ``tool_axis`` the full orientation (see :mod:`engine.tolerance`)."""
+
+    position: Vec3
+    orientation_rpy: Optional[Vec3] = None
+    position_tolerance: Optional[float] = Field(default=None, ge=MIN_TOLERANCE, le=MAX_COORD_M)
+    orientation_tolerance: Optional[float] = Field(default=None, ge=MIN_TOLERANCE, le=PI)
+    dwell_s: float = Field(default=0.0, ge=0, le=3600.0, allow_inf_nan=False,
+                           description="time [s] the arm rests at this TSL before moving on (a CoBRA pause)")
+    position_intervals: Optional[PositionIntervals] = None
+    tool_axis: Optional[ToolAxis] = None
+
+    @model_validator(mode="after")
+    def _check_tolerance_kinds(self) -> "TaskLocation":
+        if self.position_intervals is not None and self.position_tolerance is not None:
+            raise ValueError("position_intervals: give either position_tolerance or position_intervals")
+        if self.tool_axis is not None:
+            if self.orientation_tolerance is not None:
+                raise ValueError("tool_axis: give either orientation_tolerance or tool_axis")
+            if self.tool_axis.direction is None and self.orientation_rpy is None:
+                raise ValueError("tool_axis: needs a direction or the TSL's orientation_rpy")
+        return self
+
+    @field_validator("position")
+    @classmethod
+    def _check_finite(cls, v: list[float]) -> list[float]:
+        return _finite(v, "coordinate [m]")
+
+    @field_validator("orientation_rpy")
+    @classmethod
+    def _check_rpy(cls, v: Optional[list[float]]) -> Optional[list[float]]:
+        return _angles(v)
+
+    @field_validator("position_tolerance", "orientation_tolerance")
+    @classmethod
+    def _check_tol(cls, v: Optional[float]) -> Optional[float]:
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"must be finite, got {v}")
+        return v
+
+
+class BoxObstacle(Pose):  # position, rpy: the pose
+    """A solid box of ``size`` [m] (x, y, z), centered at ``position``."""
+
+    type: Literal["box"]
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
+    size: Vec3
+
+    @field_validator("size")
+    @classmethod
+    def _check_size(cls, v: list[float]) -> list[float]:
+        _finite(v, "size [m]", 2 * MAX_COORD_M)
+        if any(s < MIN_TOLERANCE for s in v):
+            raise ValueError(f"box sizes must be at least {MIN_TOLERANCE:g} m, got {v}")
+        return v
+
+
+class MeshObstacle(Pose):  # position, rpy: the pose
+    """A triangle mesh (a surface, as in FCL and MoveIt): ``vertices`` [m] in its own frame,
+    ``faces`` indexing them."""
+
+    type: Literal["mesh"]
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
+    vertices: list[Vec3] = Field(min_length=3, max_length=MAX_MESH_VERTICES)
+    faces: list[Annotated[list[int], Field(min_length=3, max_length=3)]] = Field(
+        min_length=1, max_length=MAX_MESH_FACES
+    )
+
+    @field_validator("vertices")
+    @classmethod
+    def _check_vertices(cls, v: list[list[float]]) -> list[list[float]]:
+        for i, p in enumerate(v):
+            if not all(math.isfinite(c) for c in p):
+                raise ValueError(f"vertex {i} is not finite: {p}")
+            if not all(abs(c) <= MAX_COORD_M for c in p):
+                raise ValueError(f"vertex {i} has a coordinate beyond +-{MAX_COORD_M:g} m: {p}")
+        return v
+
+    @model_validator(mode="after")
+    def _check_faces(self) -> "MeshObstacle":
+        nv = len(self.vertices)
+        for i, f in enumerate(self.faces):
+            bad = [k for k in f if k < 0 or k >= nv]
+            if bad:
+                raise ValueError(
+                    f"faces: faces[{i}] indexes vertex {bad[0]} outside vertices (0..{nv - 1})"
+                )
+        return self
+
+
+class CylinderObstacle(Pose):  # position, rpy: the pose
+    """A solid cylinder of ``radius`` [m] and ``length`` [m] along its local z axis,
+    centered at ``position`` (as FCL's and URDF's cylinders)."""
+
+    type: Literal["cylinder"]
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
+    radius: float = Field(ge=MIN_TOLERANCE, le=MAX_COORD_M)
+    length: float = Field(ge=MIN_TOLERANCE, le=2 * MAX_COORD_M)
+
+
+class SphereObstacle(Pose):  # position, rpy: the pose
+    """A solid sphere of ``radius`` [m] centered at ``position`` (``rpy`` is accepted
+    for uniformity and changes nothing)."""
+
+    type: Literal["sphere"]
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
+    radius: float = Field(ge=MIN_TOLERANCE, le=MAX_COORD_M)
+
+
+Obstacle = Annotated[Union[BoxObstacle, MeshObstacle, CylinderObstacle, SphereObstacle],
+                     Field(discriminator="type")]
+
+
+def _check_range(v: list[float], limit: float = MAX_COORD_M) -> list[float]:
+    _finite(v, "bound", limit)
+    if v[0] > v[1]:
+        raise ValueError(f"lo > hi: [{v[0]}, {v[1]}]")
+    return v
+
+
+class Bounds(_Model):
+    """Bounds on the DH parameters: a, d [m]; alpha, theta [rad]."""
+
+    a: Interval = Field(default_factory=lambda: [0.0, 0.5])
+    alpha: Interval = Field(default_factory=lambda: [-PI / 2, PI / 2])
+    d: Interval = Field(default_factory=lambda: [0.0, 0.5])
+    theta: Interval = Field(default_factory=lambda: [-PI, PI])
+
+    @field_validator("a", "d")
+    @classmethod
+    def _check(cls, v: list[float]) -> list[float]:
+        return _check_range(v)
+
+    @field_validator("alpha", "theta")
+    @classmethod
+    def _check_angles(cls, v: list[float]) -> list[float]:
+        return _check_range(v, MAX_ANGLE_RAD)
+
+
+PLANNERS = ("RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1", "RRT", "PRMstar", "BKPIECE1")
+
+
+class PlanningOptions(_Model):
+    """How the motion between consecutive TSLs is planned (OMPL, joint space)."""
+
+    planner: Literal[PLANNERS] = "RRTConnect"  # type: ignore[valid-type]
+    time_budget_s: float = Field(default=5.0, gt=0, le=300, description="per segment [s]")
+    acceleration_limit: float = Field(default=2.0, gt=0, le=1000, description="per joint [rad/s^2]")
+
+
+class TaskSpec(_Model):
+    """A design request.  See the README for every field."""
+
+    name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
+    description: Optional[str] = Field(default=None, max_length=5000)
+    base_pose: Pose = Field(default_factory=Pose)
+    task_locations: list[TaskLocation] = Field(min_length=1, max_length=MAX_TASK_LOCATIONS)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
+    dof_candidates: list[int] = Field(default_factory=lambda: [2, 3, 4, 5, 6, 7, 8], min_length=1)
+    bounds: Bounds = Field(default_factory=Bounds)
+    link_width: float = Field(default=0.04, ge=MIN_TOLERANCE, le=1.0)
+    safety_margin: float = Field(default=0.005, ge=0, le=1.0)
+    position_tolerance: float = Field(default=0.01, ge=MIN_TOLERANCE, le=MAX_COORD_M)
+    orientation_tolerance: float = Field(default=0.0175, ge=MIN_TOLERANCE, le=PI)
+    payload_kg: float = Field(default=0.0, ge=0, le=1000.0)
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    max_starts: int = Field(default=64, ge=1, le=1000, description="multi-starts per DoF candidate")
+    time_limit_s: float = Field(default=600.0, ge=0.01, le=86400.0, description="wall-time budget of the synthesis")
+    catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
+    planning: PlanningOptions = Field(default_factory=PlanningOptions)
+    selection: Literal["mass", "energy"] = Field(
+        default="mass", description="how the H/L sequence is chosen among those within the nominal torques: "
+        "'mass' = least total mass, then least peak torque ratio; 'energy' = least work against gravity "
+        "along the planned path, then least mass (the arm is re-planned when that changes the choice)")
+
+    @field_validator("link_width", "safety_margin", "position_tolerance", "orientation_tolerance",
+                     "payload_kg", "time_limit_s")
+    @classmethod
+    def _check_finite(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError(f"must be finite, got {v}")
+        return v
+
+    @field_validator("catalog")
+    @classmethod
+    def _check_catalog(cls, v: Optional[dict]) -> Optional[dict]:
+        if v and _depth(v) > MAX_NESTING:
+            raise ValueError(f"nested deeper than {MAX_NESTING} levels")
+        if v:
+            try:
+                load_catalog(v)
+            except ValueError as e:
+                raise ValueError(str(e).removeprefix("catalog.")) from None
+        return v
+
+    @field_validator("dof_candidates")
+    @classmethod
+    def _check_candidates(cls, v: list[int]) -> list[int]:
+        if any(n < 1 for n in v):
+            raise ValueError(f"every DoF candidate must be >= 1, got {v}")
+        if any(n > MAX_DOF for n in v):
+            raise ValueError(f"every DoF candidate must be <= {MAX_DOF}, got {v}")
+        if any(b <= a for a, b in zip(v, v[1:])):
+            raise ValueError(f"DoF candidates must be sorted and unique, got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _check_dof_vs_catalog(self) -> "TaskSpec":
+        cat = load_catalog(self.catalog)
+        most = sum(int(a.epsilon) + 1 for a in cat.actuators.values())
+        if max(self.dof_candidates) > most:
+            raise ValueError(
+                f"dof_candidates: at most {most} joints can be built from the catalog (each variant "
+                f"carries at most epsilon + 1 modules of its kind in series), got {self.dof_candidates}")
+        return self
+
+    @model_validator(mode="after")
+    def _check_size(self) -> "TaskSpec":
+        pairs = len(self.task_locations) * len(self.obstacles)
+        if pairs > MAX_TSL_OBSTACLE_PAIRS:
+            raise ValueError(
+                f"obstacles: {len(self.task_locations)} task locations x {len(self.obstacles)} obstacles = "
+                f"{pairs} exceeds {MAX_TSL_OBSTACLE_PAIRS}; merge obstacles into meshes")
+        return self
+
+    def tolerances(self) -> tuple[list[float], list[float]]:
+        """Per-TSL (position [m], orientation [rad]) tolerances with defaults applied."""
+        pt = [t.position_tolerance or self.position_tolerance for t in self.task_locations]
+        ot = [t.orientation_tolerance or self.orientation_tolerance for t in self.task_locations]
+        return pt, ot

@@ -1,0 +1,1 @@
+"""Stage 1, synthesis: kinematics, the link model, collision, the objective and the DoF search."""

@@ -1,0 +1,244 @@
+"""The inner problem of the synthesis: pose residuals and clearance constraints with
+exact (analytic) Jacobians.
+
+Design vector (the paper's (3 + N) n variables), full layout::
+
+    x = [a_1..a_n, alpha_1..alpha_n, d_1..d_n, theta_11..theta_1n, ..., theta_N1..theta_Nn]
+
+Units: a, d in m; alpha, theta in rad.  A subset of entries may be held fixed
+(``free`` mask); the solvers see only the free entries z = x[free].
+
+Residuals (per TSL j, normalized by its tolerances; :mod:`engine.tolerance`):
+``S_j (p_j - p_dj) - c_j`` (3: ``(p_j - p_dj) / tol_p_j`` for the default sphere) and the
+chordal ``W_j * vec(R_j - R_dj)`` (9: ``/ (sqrt(2) tol_o_j)`` for the default geodesic, of
+norm 2 sin(phi_j / 2) / tol_o_j; only the tool axis column for a free roll).  The chordal
+form is smooth everywhere (the log map is not, at pi), so Gauss-Newton behaves from far
+starts; feasibility and the reported errors always use the tolerance model's exact tests.
+
+Constraints (all >= 0): conservative capsule clearance minus the safety margin delta,
+for every segment-obstacle pair at every TSL and every candidate self pair
+(degenerate segments and inactive pairs give a constant 1, as they have no box).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine.spec import TaskSpec
+from engine.task import base_matrix, tsl_targets
+from engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
+from engine.synthesis.kinematics import cross, elementary_screws, forward_kinematics, point_velocities
+from engine.synthesis.link_model import active_pair_mask, candidate_pairs, segments
+from engine.tolerance import Tolerances
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything the inner solver needs for one DoF n.
+
+    p_target (N, 3) [m]; R_target (N, 3, 3); has_ori (N,) bool; tol_p (N,) [m] a
+    position scale, tol_o (N,) [rad]; tol the tolerance model of the TSLs;
+    lo, hi (3n + nN,) bounds of the full design vector; radius [m] of the capsule
+    that circumscribes a link box; delta [m] safety margin.
+    """
+
+    n: int
+    N: int
+    base: np.ndarray
+    p_target: np.ndarray
+    R_target: np.ndarray
+    has_ori: np.ndarray
+    tol_p: np.ndarray
+    tol_o: np.ndarray
+    tol: Tolerances
+    lo: np.ndarray
+    hi: np.ndarray
+    width: float
+    radius: float
+    delta: float
+    scene: Scene
+
+    @property
+    def nx(self) -> int:
+        return (3 + self.N) * self.n
+
+
+def make_problem(spec: TaskSpec, n: int, scene: Scene) -> Problem:
+    """The inner problem of ``spec`` for an n-joint arm."""
+    tg = tsl_targets(spec)
+    b = spec.bounds
+    N = len(tg.position)
+    lo = np.concatenate([np.full(n, b.a[0]), np.full(n, b.alpha[0]), np.full(n, b.d[0]),
+                         np.full(n * N, b.theta[0])])
+    hi = np.concatenate([np.full(n, b.a[1]), np.full(n, b.alpha[1]), np.full(n, b.d[1]),
+                         np.full(n * N, b.theta[1])])
+    return Problem(
+        n=n, N=N, base=base_matrix(spec), p_target=tg.position, R_target=tg.rotation,
+        has_ori=tg.has_orientation, tol_p=tg.tol.scale_p, tol_o=tg.tol_o, tol=tg.tol, lo=lo, hi=hi,
+        width=spec.link_width, radius=spec.link_width / np.sqrt(2.0),
+        delta=spec.safety_margin, scene=scene,
+    )
+
+
+def unpack(x: np.ndarray, n: int, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Full design vector -> (dh (n, 3) columns a, alpha, d; theta (N, n))."""
+    dh = np.stack([x[:n], x[n:2 * n], x[2 * n:3 * n]], axis=1)
+    return dh, x[3 * n:].reshape(N, n)
+
+
+def pack(dh: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`unpack`."""
+    dh = np.asarray(dh, dtype=float)
+    return np.concatenate([dh[:, 0], dh[:, 1], dh[:, 2], np.asarray(theta, dtype=float).ravel()])
+
+
+def column_map(n: int, N: int) -> np.ndarray:
+    """(N, 4n) index into the full design vector of each elementary motion per TSL."""
+    i = np.arange(n)
+    per_joint = np.stack([np.zeros(n, int), 2 * n + i, i, n + i], axis=1)  # theta, d, a, alpha
+    cm = np.tile(per_joint.reshape(1, 4 * n), (N, 1))
+    cm[:, 0::4] = 3 * n + np.arange(N)[:, None] * n + i[None, :]
+    return cm
+
+
+def _inv_left_jacobian(r: np.ndarray) -> np.ndarray:
+    """Inverse left Jacobian of SO(3) at rotation vectors r (N, 3) -> (N, 3, 3)."""
+    th = np.linalg.norm(r, axis=-1)
+    K = np.zeros(r.shape + (3,))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    safe = np.where(th < 1e-6, 1.0, th)
+    c = np.where(th < 1e-6, 1.0 / 12.0,
+                 1.0 / safe**2 - (1.0 + np.cos(safe)) / (2.0 * safe * np.sin(np.minimum(safe, np.pi - 1e-9))))
+    return np.eye(3) - 0.5 * K + c[:, None, None] * (K @ K)
+
+
+class Evaluator:
+    """Residuals, clearances and their Jacobians at a design vector, cached per x."""
+
+    def __init__(self, prob: Problem) -> None:
+        self.prob = prob
+        self.cmap = column_map(prob.n, prob.N)
+        self.pairs = candidate_pairs(prob.n)
+        self._x = None
+        t = prob.tol  # residual terms of the tolerance model (see the module docstring)
+        self._S, self._c, self._Rd, self._W = t.pos_weight, t.pos_offset, t.ori_target, t.ori_weight
+
+    # -- state -----------------------------------------------------------------
+    def _update(self, x: np.ndarray) -> None:
+        if self._x is not None and np.array_equal(x, self._x):
+            return
+        p = self.prob
+        self._x = x.copy()
+        self.dh, self.theta = unpack(x, p.n, p.N)
+        self.frames = forward_kinematics(self.dh, self.theta, p.base)
+        self.screws = elementary_screws(self.dh, self.frames)
+        self._clear = None
+
+    def _scatter(self, g_elem: np.ndarray) -> np.ndarray:
+        """(N, K, 4n) per-TSL elementary gradients -> (N, K, nx) design-vector gradients."""
+        N, K, _ = g_elem.shape
+        out = np.zeros((N, K, self.prob.nx))
+        out[np.arange(N)[:, None, None], np.arange(K)[None, :, None], self.cmap[:, None, :]] = g_elem
+        return out
+
+    # -- pose ------------------------------------------------------------------
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """Normalized pose residuals (12N,): position (3) then chordal orientation (9).
+
+        The default orientation part is vec(R - R_d) / (sqrt(2) tol_o): smooth everywhere,
+        zero exactly where the geodesic is, and of norm 2 sin(phi / 2) / tol_o ~ phi / tol_o.
+        """
+        self._update(x)
+        p = self.prob
+        T = self.frames[:, -1]
+        e_p = np.einsum("nij,nj->ni", self._S, T[:, :3, 3] - p.p_target) - self._c
+        e_o = (T[:, :3, :3] - self._Rd).reshape(p.N, 9) * self._W
+        return np.concatenate([e_p, e_o], axis=1).ravel()
+
+    def pose(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalized residuals (12N,) and their Jacobian (12N, nx)."""
+        res = self.residual(x)
+        p = self.prob
+        axis, point, is_rot = self.screws
+        v = point_velocities(axis, point, is_rot, self.frames[:, -1:, :3, 3])[:, 0]  # (N, 4n, 3)
+        omega = axis * is_rot[None, :, None]
+        Jp = np.einsum("nij,nmj->nim", self._S, v)  # (N, 3, 4n)
+        R = self.frames[:, -1, :3, :3]
+        # d R[:, c] / d q_m = omega_m x R[:, c]  ->  (N, 4n, 3 rows, 3 cols)
+        dR = cross(omega[:, :, None, :], np.swapaxes(R, 1, 2)[:, None, :, :])
+        Jo = np.swapaxes(dR, 2, 3).reshape(p.N, -1, 9).transpose(0, 2, 1) * self._W[:, :, None]
+        jac = self._scatter(np.concatenate([Jp, Jo], axis=1)).reshape(12 * p.N, p.nx)
+        return res, jac
+
+    def tsl_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(position error [m] (N,), orientation angle [rad] (N,): the geodesic or the tool
+        axis tilt, 0 where not asked)."""
+        self._update(x)
+        return self.prob.tol.errors(self.frames[:, -1])
+
+    def normalized_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalized (position, orientation) errors (N,) each, <= 1 within tolerance."""
+        self._update(x)
+        return self.prob.tol.normalized(self.frames[:, -1])
+
+    # -- clearance -------------------------------------------------------------
+    def clearance(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Constraint values g (G,) [m] (>= 0 is feasible) and Jacobian (G, nx)."""
+        self._update(x)
+        if self._clear is None:
+            g_o, J_o = self._obstacle_terms()
+            g_s, J_s = self._self_terms()
+            self._clear = (np.concatenate([g_o, g_s]), np.concatenate([J_o, J_s]))
+        return self._clear
+
+    def _witness_grad(self, pts, seg_idx, tpar, normal, own) -> np.ndarray:
+        """d(normal . p)/d(motion) for witness points p on segments: (N, K, 4n)."""
+        axis, point, is_rot = self.screws
+        v = point_velocities(axis, point, is_rot, pts)
+        m = np.arange(axis.shape[1])
+        own_k = own[seg_idx]
+        g = np.einsum("nkmc,nkc->nkm", v, normal) * (m[None, :] < own_k[:, None])[None]
+        own_axis = axis[:, own_k]  # (N, K, 3)
+        g[:, np.arange(len(seg_idx)), own_k] += tpar * np.einsum("nkc,nkc->nk", own_axis, normal)
+        return g
+
+    def _obstacle_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        p = self.prob
+        seg = segments(self.dh, self.frames)
+        N, S = seg.start.shape[:2]
+        M = p.scene.count
+        if M == 0:
+            return np.zeros(0), np.zeros((0, p.nx))
+        a, b = seg.start.reshape(-1, 3), seg.end.reshape(-1, 3)
+        db, tb, nb = segment_box_distances(a, b, p.scene)
+        dm, tm, nm = segment_mesh_distances(a, b, p.radius, p.scene)
+        dist = np.concatenate([db - p.radius, dm], axis=1).reshape(N, S * M)
+        t = np.concatenate([tb, tm], axis=1).reshape(N, S * M)
+        nrm = np.concatenate([nb, nm], axis=1).reshape(N, S * M, 3)
+        seg_idx = np.repeat(np.arange(S), M)
+        pts = (seg.start[:, seg_idx] + t[..., None] * (seg.end - seg.start)[:, seg_idx])
+        g = self._witness_grad(pts, seg_idx, t, nrm, seg.own_motion)
+        # degenerate segments have no box (as in the exact check): no constraint
+        solid = seg.solid[seg_idx]
+        val = np.where(solid[None], dist - p.delta, 1.0)
+        return val.ravel(), (self._scatter(g) * solid[None, :, None]).reshape(N * S * M, p.nx)
+
+    def _self_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        p = self.prob
+        P = len(self.pairs)
+        if P == 0:
+            return np.zeros(0), np.zeros((0, p.nx))
+        seg = segments(self.dh, self.frames)
+        s1, s2 = self.pairs[:, 0], self.pairs[:, 1]
+        st, en = seg.start, seg.end
+        dist, s, t, nrm = segment_segment(st[:, s1], en[:, s1], st[:, s2], en[:, s2])
+        pp = st[:, s1] + s[..., None] * (en - st)[:, s1]
+        qq = st[:, s2] + t[..., None] * (en - st)[:, s2]
+        g = (self._witness_grad(pp, s1, s, nrm, seg.own_motion)
+             - self._witness_grad(qq, s2, t, nrm, seg.own_motion))
+        active = active_pair_mask(seg.length, self.pairs)
+        val = np.where(active[None], dist - 2 * p.radius - p.delta, 1.0)
+        J = self._scatter(g * active[None, :, None])
+        return val.ravel(), J.reshape(p.N * P, p.nx)

@@ -1,0 +1,393 @@
+"""Minimal-DoF synthesis: the paper's bi-level search (its section 2), made exact.
+
+Outer level: binary search over the sorted ``dof_candidates`` (the paper's
+Algorithm 1), corrected to return the *smallest candidate found feasible* rather than
+the last one tried.  For [2..8] the first DoF tried is 5.
+
+Inner level, for one DoF n, a seeded multi-start over the (3 + N) n variables:
+  1. phase A: bounded Gauss-Newton (scipy ``least_squares``, trf) on the normalized
+     pose residuals, with analytic Jacobians (see :mod:`engine.synthesis.objective`);
+  2. when the pose is within tolerance but a clearance is short: phase A again with
+     hinge residuals on the clearances, then, if still not feasible, phase B: SLSQP
+     minimizing the pose error with clearance >= delta constraints and the bounds,
+     analytic gradients;
+  3. the exact check (:func:`evaluate_design`): every TSL within its tolerances and
+     every exact box clearance (python-fcl) >= delta.
+The multi-start stops at the first feasible design.  Starts use
+``np.random.default_rng([seed, n])``, so a spec and seed give the same result.
+
+Orientation error is the rotation geodesic.  The paper's f = sqrt(P_err) + sqrt(O_err)
+is reported as ``objective`` with O_err the sum of squared geodesics.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+from scipy.optimize import least_squares, minimize
+from threadpoolctl import threadpool_limits
+
+from engine.spec import TaskSpec
+from engine.synthesis.collision import Scene, build_scene, exact_clearances
+from engine.synthesis.kinematics import dh_to_rows, forward_kinematics, is_full_turn
+from engine.synthesis.link_model import segments
+from engine.synthesis.objective import Evaluator, Problem, make_problem, pack, unpack
+
+Progress = Callable[[float, str], None]
+HINGE_MARGIN = 0.002  # [m] extra clearance aimed at by phase A
+
+
+@dataclass
+class Attempt:
+    """The best design of one inner solve."""
+
+    dof: int
+    feasible: bool
+    x: Optional[np.ndarray]
+    evaluation: Optional[dict]
+    reason: str
+    seconds: float
+    starts: int = 0
+
+
+def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
+                    scene: Optional[Scene] = None) -> dict:
+    """Exact check of a design: tolerances and box clearances (python-fcl).
+
+    dh : (n, 3) columns a [m], alpha [rad], d [m]; theta : (N, n) [rad].
+    Returns a dict with ``tsl_errors`` [{position [m] (distance), orientation [rad] (the
+    geodesic, or the tool axis tilt for a free roll) or None}],
+    ``objective`` (the paper's f), ``min_obstacle_clearance``, ``min_self_clearance``
+    (m, None when nothing is checked), ``feasible`` and ``violations`` (text): the
+    ``reach_violations`` (tolerances), then the ``clearance_violations`` (link boxes).
+    """
+    scene = scene if scene is not None else build_scene(spec)
+    dh = np.asarray(dh, dtype=float)
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    prob = make_problem(spec, dh.shape[0], scene)
+    ep, eo = Evaluator(prob).tsl_errors(pack(dh, theta))
+    frames = forward_kinematics(dh, theta, prob.base)
+    obst, selfc = exact_clearances(segments(dh, frames), spec.link_width, scene)
+    min_o = float(obst.min()) if np.isfinite(obst).any() else None
+    min_s = float(selfc.min()) if selfc.size else None
+    clear: list[str] = []
+    reach = [f"TSL {j}: {why}" for j, why in enumerate(prob.tol.misses(frames[:, -1])) if why]
+    if min_o is not None and min_o < prob.delta:
+        j, s, o = np.unravel_index(np.argmin(obst), obst.shape)
+        clear.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene.names[o]} (< delta {prob.delta} m)")
+    if min_s is not None and min_s < prob.delta:
+        clear.append(f"self clearance {min_s:.4f} m < delta {prob.delta} m")
+    viol = reach + clear
+    return {
+        "reach_violations": reach,
+        "clearance_violations": clear,
+        "tsl_errors": [{"position": float(ep[j]), "orientation": float(eo[j]) if prob.has_ori[j] else None}
+                       for j in range(prob.N)],
+        "objective": float(np.sqrt(np.sum(ep**2)) + np.sqrt(np.sum(eo**2))),
+        "min_obstacle_clearance": min_o,
+        "min_self_clearance": min_s,
+        "feasible": not viol,
+        "violations": viol,
+    }
+
+
+class _Solver:
+    """Phase A / phase B solves over the free entries of the design vector."""
+
+    def __init__(self, prob: Problem, free: np.ndarray, x_fixed: np.ndarray) -> None:
+        self.prob, self.free, self.xf = prob, free, x_fixed
+        self.ev = Evaluator(prob)
+        self.w_c = 1.0 / float(np.mean(prob.tol_p))
+        # a joint whose range is a full turn is periodic: solve unbounded, then wrap
+        lo, hi = prob.lo.copy(), prob.hi.copy()
+        self.periodic = np.zeros(prob.nx, bool)
+        if is_full_turn(prob.lo[-1], prob.hi[-1]):
+            self.periodic[3 * prob.n:] = True
+            lo[self.periodic], hi[self.periodic] = -np.inf, np.inf
+        self.tick: Callable[[], None] = lambda: None  # called every solver iteration
+        self.lo, self.hi = lo[free], hi[free]
+
+    def wrap(self, z: np.ndarray) -> np.ndarray:
+        """Bring periodic joint values back into their range."""
+        per = self.periodic[self.free]
+        lo = self.prob.lo[self.free][per]
+        z = z.copy()
+        z[per] = lo + np.mod(z[per] - lo, 2 * np.pi)
+        return np.clip(z, self.prob.lo[self.free], self.prob.hi[self.free])
+
+    def full(self, z: np.ndarray) -> np.ndarray:
+        x = self.xf.copy()
+        x[self.free] = z
+        return x
+
+    def _hinge(self, z):
+        x = self.full(z)
+        r, J = self.ev.pose(x)
+        g, G = self.ev.clearance(x)
+        act = g < HINGE_MARGIN
+        h = np.where(act, self.w_c * (HINGE_MARGIN - g), 0.0)
+        H = -self.w_c * G * act[:, None]
+        return np.concatenate([r, h]), np.concatenate([J, H])[:, self.free]
+
+    def _pose(self, z):
+        r, J = self.ev.pose(self.full(z))
+        return r, J[:, self.free]
+
+    def phase_a(self, z0: np.ndarray, hinge: bool, max_nfev: int = 60) -> np.ndarray:
+        """Bounded Gauss-Newton on the pose residuals (plus clearance hinges if ``hinge``)."""
+        fun = self._hinge if hinge else self._pose
+        res = (lambda z: fun(z)[0]) if hinge else (lambda z: self.ev.residual(self.full(z)))
+        sol = least_squares(res, np.clip(z0, self.lo, self.hi), jac=lambda z: fun(z)[1],
+                            bounds=(self.lo, self.hi), method="trf", max_nfev=max_nfev,
+                            xtol=1e-10, ftol=1e-10, callback=lambda *_: self.tick())
+        return self.wrap(sol.x)
+
+    def phase_b(self, z0: np.ndarray, maxiter: int = 80) -> np.ndarray:
+        ev, free = self.ev, self.free
+
+        def f(z):
+            r, J = ev.pose(self.full(z))
+            return 0.5 * r @ r, J[:, free].T @ r
+
+        cons = {"type": "ineq",
+                "fun": lambda z: ev.clearance(self.full(z))[0],
+                "jac": lambda z: ev.clearance(self.full(z))[1][:, free]}
+        bounds = [(None if not np.isfinite(a) else a, None if not np.isfinite(b) else b)
+                  for a, b in zip(self.lo, self.hi)]
+        sol = minimize(f, z0, jac=True, method="SLSQP", bounds=bounds, constraints=[cons],
+                       options={"maxiter": maxiter, "ftol": 1e-10}, callback=lambda *_: self.tick())
+        return self.wrap(sol.x)
+
+    def merit(self, z: np.ndarray) -> float:
+        """Badness of a start (0 when feasible by the solver's conservative measures)."""
+        e = np.maximum(*self.ev.normalized_errors(self.full(z)))
+        g, _ = self.ev.clearance(self.full(z))
+        return float(np.sum(np.maximum(e - 1.0, 0.0)) + np.sum(np.maximum(-g, 0.0)) / self.prob.width)
+
+    def pose_ok(self, z: np.ndarray) -> bool:
+        """Every TSL within its position and orientation tolerance."""
+        e = np.maximum(*self.ev.normalized_errors(self.full(z)))
+        return bool(np.all(e <= 1.0))
+
+    def clear(self, z: np.ndarray) -> bool:
+        g, _ = self.ev.clearance(self.full(z))
+        return bool(np.all(g >= 0.0))
+
+
+def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
+                progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
+                free: Optional[np.ndarray] = None,
+                on_feasible: Optional[Callable[[np.ndarray, dict], Optional[bool]]] = None) -> Attempt:
+    """Multi-start solve for an n-joint arm; stops at the first accepted feasible design.
+
+    x_start : optional full design vector (3n + nN,) used as the first start; it also
+    provides the values of entries that ``free`` (bool, same shape) holds fixed.
+    on_feasible : called with (x, evaluation) of every continuous-feasible start; True
+    accepts it (the search stops), False rejects it and the starts go on, None rejects
+    it and stops.  Without it the first feasible design is accepted.  ``Attempt.starts``
+    counts the starts run.
+    """
+    t0 = time.monotonic()
+    prob = make_problem(spec, n, scene)
+    reach = _reach_violation(spec, prob)
+    if reach:
+        return Attempt(n, False, None, None, reach, time.monotonic() - t0)
+    free = np.asarray(prob.lo < prob.hi) if free is None else (free & (prob.lo < prob.hi))
+    rng = np.random.default_rng([spec.seed, n])
+    x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
+    solver = _Solver(prob, free, x_fixed)
+    solver.tick = _throttled(progress, n, spec.max_starts)
+    best_z, best_merit, feasible_ev, ran = None, np.inf, None, 0
+    for k in range(spec.max_starts):
+        if time.monotonic() > deadline:
+            break
+        ran = k + 1
+        solver.tick.start = k  # type: ignore[attr-defined]
+        if k == 0 and x_start is not None:
+            z0 = np.asarray(x_start, float)[free]
+        else:
+            z0 = rng.uniform(prob.lo[free], prob.hi[free])
+        z = solver.phase_a(z0, hinge=False)
+        # the constrained phases only pay off where the pose itself is reachable: from a
+        # pose-only local minimum above tolerance they cannot do better
+        if solver.pose_ok(z) and not solver.clear(z):
+            z = solver.phase_a(z, hinge=True)
+            if not (solver.pose_ok(z) and solver.clear(z)):
+                z = solver.phase_b(z)
+        m = solver.merit(z)
+        if m < best_merit:
+            best_z, best_merit = z, m
+        if solver.pose_ok(z):  # only then can the exact check pass
+            ev = evaluate_design(spec, *unpack(solver.full(z), n, prob.N), scene)
+            verdict = True if not ev["feasible"] or on_feasible is None else on_feasible(solver.full(z), ev)
+            if ev["feasible"] and verdict:
+                best_z, feasible_ev = z, ev
+            elif ev["feasible"] and verdict is None:
+                break
+        if progress is not None:
+            progress((k + 1) / spec.max_starts, f"dof {n}: start {k + 1}/{spec.max_starts}"
+                     + (" feasible" if feasible_ev else ""))
+        if feasible_ev:
+            break
+    if best_z is None:
+        return Attempt(n, False, None, None, "time limit reached before the first start",
+                       time.monotonic() - t0)
+    x = solver.full(best_z)
+    ev = feasible_ev or evaluate_design(spec, *unpack(x, n, prob.N), scene)
+    best = Attempt(n, ev["feasible"] and (feasible_ev is not None or on_feasible is None), x, ev,
+                   "; ".join(ev["violations"]) or "no feasible design was accepted", 0.0, ran)
+    best.seconds = time.monotonic() - t0
+    if not best.feasible:
+        best.reason = f"no feasible design in {best.starts} starts; best: {best.reason}"
+    return best
+
+
+def _throttled(progress: Optional[Progress], n: int, starts: int, every_s: float = 1.0):
+    """A per-iteration tick that reports progress (and so checks cancellation) at most
+    every ``every_s`` seconds while one start runs; its ``start`` attribute is the index."""
+    last = [time.monotonic()]
+
+    def tick() -> None:
+        now = time.monotonic()
+        if progress is not None and now - last[0] >= every_s:
+            last[0] = now
+            progress(tick.start / starts, f"dof {n}: start {tick.start + 1}/{starts} running")  # type: ignore[attr-defined]
+
+    tick.start = 0  # type: ignore[attr-defined]
+    return tick
+
+
+def _reach_violation(spec: TaskSpec, prob: Problem) -> str:
+    """A reason when some TSL is farther from the base than any arm within bounds reaches."""
+    b = spec.bounds
+    reach = prob.n * (max(abs(b.a[0]), abs(b.a[1])) + max(abs(b.d[0]), abs(b.d[1])))
+    dist = np.linalg.norm(prob.p_target - prob.base[:3, 3], axis=1)
+    j = int(np.argmax(dist - prob.tol.reach_radius))
+    if dist[j] - prob.tol.reach_radius[j] > reach:
+        return (f"TSL {j} is {dist[j]:.3f} m from the base, but a {prob.n}-DoF arm within the "
+                f"bounds reaches at most {reach:.3f} m")
+    return ""
+
+
+@dataclass
+class SynthesisResult:
+    """Outcome of :func:`synthesize`; :meth:`to_dict` is the ``result.json`` document."""
+
+    status: str  # "succeeded" | "infeasible"
+    reason: str
+    dof: Optional[int]
+    x: Optional[np.ndarray]
+    evaluation: Optional[dict]
+    search: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+    untried: list[int] = field(default_factory=list)  # not decided: the time limit came first
+
+    def to_dict(self) -> dict:
+        d: dict = {"status": self.status, "reason": self.reason, "dof": self.dof,
+                   "dh": None, "joint_values": None, "objective": None, "tsl_errors": None,
+                   "min_obstacle_clearance": None, "min_self_clearance": None}
+        if self.x is not None and self.dof is not None:
+            n = self.dof
+            N = (len(self.x) - 3 * n) // n
+            dh, theta = unpack(self.x, n, N)
+            d["dh"] = dh_to_rows(dh)
+            d["joint_values"] = theta.tolist()
+            for k in ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance"):
+                d[k] = self.evaluation[k]
+        d["search"] = self.search
+        d["seconds"] = self.seconds
+        d["untried_dof"] = self.untried
+        return d
+
+
+def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) -> Optional[int]:
+    """The paper's Algorithm 1, corrected: the smallest candidate found feasible.
+
+    Assumes feasibility is monotone in the DoF; ``feasible`` is called on the
+    candidates the search visits (A[floor((lo + hi) / 2)] first).
+    """
+    lo, hi, best = 0, len(candidates) - 1, None
+    while lo <= hi:
+        m = (lo + hi) // 2
+        if feasible(candidates[m]):
+            best, hi = candidates[m], m - 1
+        else:
+            lo = m + 1
+    return best
+
+
+def synthesize(spec: TaskSpec, progress: Optional[Progress] = None) -> SynthesisResult:
+    """Find the arm with the fewest joints among ``spec.dof_candidates`` that does the task.
+
+    BLAS runs single-threaded here: the matrices are small (tens of columns) and with
+    several worker processes on few cores, threaded OpenBLAS spins and makes one SVD
+    ~100x slower.
+    """
+    with threadpool_limits(limits=1):
+        return _synthesize(spec, progress)
+
+
+def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult:
+    t0 = time.monotonic()
+    deadline = t0 + spec.time_limit_s
+    scene = build_scene(spec)
+    cands = spec.dof_candidates
+    steps = max(1, int(np.ceil(np.log2(len(cands) + 1))))
+    attempts: dict[int, Attempt] = {}
+
+    def feasible(n: int) -> bool:
+        done = len(attempts)
+
+        def sub(frac: float, msg: str) -> None:
+            if progress is not None:
+                progress(min(1.0, (done + frac) / steps), msg)
+
+        sub(0.0, f"trying dof {n}")
+        attempts[n] = solve_inner(spec, n, scene, deadline, sub)
+        return attempts[n].feasible
+
+    best = binary_search_order(cands, feasible)
+    trace = [{"dof": a.dof, "feasible": a.feasible,
+              "objective": a.evaluation["objective"] if a.evaluation else None,
+              "seconds": round(a.seconds, 4), "starts": a.starts,
+              "reason": None if a.feasible else a.reason} for a in attempts.values()]
+    secs = time.monotonic() - t0
+    if progress is not None:
+        progress(1.0, "synthesis done")
+    # monotone: a DoF tried (at least one start) and infeasible decides every smaller one
+    floor = max((a.dof for a in attempts.values() if a.starts and not a.feasible), default=-1)
+    untried = [c for c in cands if c > floor and (best is None or c < best)]
+    note = f"; not tried within the time limit of {spec.time_limit_s} s: {untried}" if untried else ""
+    if best is not None:
+        a = attempts[best]
+        found = "found " if untried else ""
+        return SynthesisResult("succeeded", f"smallest feasible DoF {found}among {cands} is {best}{note}",
+                               best, a.x, a.evaluation, trace, secs, untried)
+    last = attempts[max(attempts)]
+    reason = f"no DoF in {cands} gave a feasible design; at dof {last.dof}: {last.reason}{note}"
+    return SynthesisResult("infeasible", reason, None, None, None, trace, secs, untried)
+
+
+def refine_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixed: np.ndarray,
+                  scene: Optional[Scene] = None) -> dict:
+    """Re-optimize a design with some DH parameters held at given values.
+
+    dh : (n, 3) [a, alpha, d]; theta : (N, n) start joint values [rad];
+    fixed : (n, 3) bool, True where the DH entry is held.  The given design is the
+    first start; further starts perturb nothing held.  Returns :func:`evaluate_design`'s
+    dict plus ``dh`` and ``joint_values`` of the best design found.
+    """
+    scene = scene if scene is not None else build_scene(spec)
+    dh = np.asarray(dh, dtype=float)
+    n = dh.shape[0]
+    x0 = pack(dh, theta)
+    free = np.concatenate([~np.asarray(fixed, bool).T.ravel(), np.ones(len(x0) - 3 * n, bool)])
+    att = solve_inner(spec, n, scene, time.monotonic() + spec.time_limit_s, x_start=x0, free=free)
+    x = att.x if att.x is not None else x0
+    dh2, th2 = unpack(x, n, len(spec.task_locations))
+    out = evaluate_design(spec, dh2, th2, scene)
+    out["dh"] = dh2.tolist()
+    out["joint_values"] = th2.tolist()
+    return out
