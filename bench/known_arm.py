@@ -17,6 +17,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from tests.known_arm import known_arm_task  # noqa: E402
 from engine.synthesis.search import synthesize  # noqa: E402
+from engine.task import prepare_task
 
 
 def main() -> None:
@@ -27,7 +28,7 @@ def main() -> None:
         hits, dofs, t0 = 0, [], time.perf_counter()
         for seed in range(args.seeds):
             spec = known_arm_task(n, N, seed)[0]
-            r = synthesize(spec)
+            r = synthesize(prepare_task(spec))
             dofs.append(r.dof)
             hits += r.dof == n
         dt = time.perf_counter() - t0

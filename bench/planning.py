@@ -44,6 +44,7 @@ from engine.synthesis.collision import build_scene  # noqa: E402
 from engine.motion.planning import plan  # noqa: E402
 from engine.task import base_matrix  # noqa: E402
 from engine.motion.validity import StateValidator  # noqa: E402
+from engine.task import prepare_task
 
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
 TABLE2_Q = np.array([[2.6063, 2.1362, 1.7242], [2.336, 2.8469, 2.0784], [1.4483, 0.2030, 0.6573]])
@@ -61,8 +62,8 @@ def _rate(fn, min_seconds: float = 1.0) -> float:
 
 
 def bench_plans(spec, dh, Q, rounds: int) -> None:
-    v = make_validator(spec, dh)
-    lim = joint_limits_of(spec, len(dh))
+    v = make_validator(prepare_task(spec), dh)
+    lim = joint_limits_of(prepare_task(spec), len(dh))
     ok = checks = 0
     t0 = time.perf_counter()
     worst = 0.0
@@ -165,10 +166,10 @@ def main() -> None:
         dh, Q0, label = dh_from_rows(res["dh"]), np.array(res["joint_values"]), args.result
     else:
         dh, Q0, label = TABLE2_DH, TABLE2_Q, "Table 2 arm"
-    Q, notes = resolve_joint_values(spec, dh, Q0)
+    Q, notes = resolve_joint_values(prepare_task(spec), dh, Q0)
     print(f"paper case, {label} ({len(dh)} DoF), TSL joint values: {notes}")
     bench_plans(spec, dh, Q, args.rounds)
-    v = make_validator(spec, dh)
+    v = make_validator(prepare_task(spec), dh)
     bench_checks(v, _reference(spec, dh), args.states)
     paired_ratio(v, bench_floor(v, Q[0]))
     if not args.result:
@@ -178,11 +179,11 @@ def main() -> None:
 def bench_as_built(spec, n_states: int = 10000) -> None:
     """The Table 2 arm as the pipeline plans it: snapped, with its modules and SRDF pairs."""
     syn = {"status": "succeeded", "dh": dh_to_rows(TABLE2_DH), "joint_values": TABLE2_Q.tolist()}
-    comp = compose_modules(spec, syn)
+    comp = compose_modules(prepare_task(spec), syn)
     m = comp.as_built.mapping
     atts = module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    pairs = module_self_pairs(spec, m, comp.exported, comp.catalog, disabled_pairs(spec, comp))
-    v = make_validator(spec, m.dh, atts, pairs)
+    pairs = module_self_pairs(prepare_task(spec), m, comp.exported, comp.catalog, disabled_pairs(prepare_task(spec), comp))
+    v = make_validator(prepare_task(spec), m.dh, atts, pairs)
     print(f"\nas-built {comp.exported} arm: link boxes + {len(atts)} module cylinders vs obstacles, "
           f"{len(pairs)} SRDF body pairs ({len(v.module_pairs)} part pairs) kept out of contact")
     bench_checks(v, _reference(spec, m.dh, atts, pairs), n_states)

@@ -33,11 +33,12 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from engine.spec import TaskSpec  # noqa: E402
 from tests.known_arm import known_arm_task  # noqa: E402
-from engine.synthesis.collision import build_scene, link_box  # noqa: E402
+from engine.synthesis.collision import link_box  # noqa: E402
 from engine.synthesis.kinematics import forward_kinematics, rotation_geodesic  # noqa: E402
 from engine.synthesis.link_model import segments, self_pairs  # noqa: E402
 from engine.synthesis.objective import make_problem, unpack  # noqa: E402
 from engine.synthesis.search import binary_search_order, evaluate_design, synthesize  # noqa: E402
+from engine.task import prepare_task
 
 
 def _fcl_dist(o1, o2) -> float:
@@ -47,8 +48,9 @@ def _fcl_dist(o1, o2) -> float:
 
 
 def naive_inner(spec: TaskSpec, n: int, deadline: float) -> bool:
-    scene = build_scene(spec)
-    prob = make_problem(spec, n, scene)
+    task = prepare_task(spec)
+    scene = task.scene
+    prob = make_problem(task, n)
     N = prob.N
 
     def f(x):
@@ -83,7 +85,7 @@ def naive_inner(spec: TaskSpec, n: int, deadline: float) -> bool:
         sol = minimize(f, x0, method="SLSQP", bounds=list(zip(prob.lo, prob.hi)),
                        constraints=[{"type": "ineq", "fun": g}], options={"maxiter": 100})
         dh, th = unpack(sol.x, n, N)
-        if evaluate_design(spec, dh, th, scene)["feasible"]:
+        if evaluate_design(task, dh, th)["feasible"]:
             return True
     return False
 
@@ -111,7 +113,7 @@ def main() -> None:
         if args.starts:
             spec = spec.model_copy(update={"max_starts": args.starts})
         t0 = time.perf_counter()
-        r = synthesize(spec)
+        r = synthesize(prepare_task(spec))
         te = time.perf_counter() - t0
         t0 = time.perf_counter()
         nd, capped = naive_synthesize(spec, args.cap)

@@ -23,11 +23,11 @@ import numpy as np
 from engine.spec import TaskSpec
 from engine.modules.as_built import AsBuilt, build_as_built
 from engine.export.bom import bom_documents
-from engine.modules.catalog import Catalog, load_catalog
+from engine.modules.catalog import Catalog
 from engine.modules.combinations import Combination, path_energy, rank
 from engine.synthesis.kinematics import dh_from_rows
-from engine.task import base_matrix
-from engine.synthesis.collision import build_scene, fcl_signed, shape_geometry
+from engine.synthesis.collision import fcl_signed, shape_geometry
+from engine.task import Task
 from engine.modules.mass_model import body_poses, build_bodies, drawn_parts
 from engine.export.srdf import collision_pairs, srdf_xml
 from engine.export.urdf import urdf_xml
@@ -74,21 +74,22 @@ def _noop(frac: float, msg: str) -> None:
     return None
 
 
-def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress] = None,
+def compose_modules(task: Task, synthesis: dict, progress: Optional[Progress] = None,
                     **as_built_effort: int) -> Composition:
     """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict.
 
     as_built_effort : ``starts`` / ``grid_trials`` of :func:`engine.modules.as_built.build_as_built`."""
+    spec = task.spec
     progress = progress or _noop
     if synthesis.get("status") != "succeeded" or not synthesis.get("dh"):
         raise ValueError("synthesis: composition needs a succeeded synthesis result with a dh table")
-    cat = load_catalog(spec.catalog)
+    cat = task.catalog
     dh = dh_from_rows(synthesis["dh"])
     progress(0.1, "snapping the DH table to the catalog and re-solving")
-    ab = build_as_built(spec, dh, np.asarray(synthesis["joint_values"], dtype=float), cat,
+    ab = build_as_built(task, dh, np.asarray(synthesis["joint_values"], dtype=float),
                         progress=lambda f, msg: progress(0.1 + 0.6 * f, msg), **as_built_effort)
     progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
-    combos = rank(ab.mapping, cat, ab.theta, base_matrix(spec), spec.link_width, spec.payload_kg)
+    combos = rank(ab.mapping, cat, ab.theta, task.base, spec.link_width, spec.payload_kg)
     best = next((c for c in combos if c.feasible), None)
     if best is None:
         reason = (f"no H/L sequence keeps every joint within its nominal torque; the lowest peak "
@@ -98,7 +99,7 @@ def compose_modules(spec: TaskSpec, synthesis: dict, progress: Optional[Progress
         reason = (f"{best.variants}: lightest feasible ({best.mass_kg:.3f} kg, peak torque ratio "
                   f"{best.peak_torque_ratio:.3f}) of {len(combos)} sequences")
     progress(0.85, "clearance of the joint modules")
-    comp = with_clearance(spec, Composition(cat, ab, combos, best.variants if best else None,
+    comp = with_clearance(task, Composition(cat, ab, combos, best.variants if best else None,
                                             reason + _as_built_note(ab)))
     progress(1.0, comp.reason)
     return comp
@@ -109,10 +110,11 @@ def _as_built_note(ab: AsBuilt) -> str:
         ab.evaluation["violations"])
 
 
-def with_clearance(spec: TaskSpec, comp: Composition) -> Composition:
+def with_clearance(task: Task, comp: Composition) -> Composition:
     """``comp`` with the clearance of its exported modules, and a warning in its reason
     when they come closer to an obstacle than the safety margin."""
-    comp.collision_clearance = collision_clearance(spec, comp)
+    spec = task.spec
+    comp.collision_clearance = collision_clearance(task, comp)
     if comp.collision_clearance is not None and comp.collision_clearance < spec.safety_margin:
         comp.reason += (f"; warning: the URDF collision geometry (joint-module cylinders included) comes "
                         f"within {comp.collision_clearance:.4f} m of an obstacle (< safety margin "
@@ -127,26 +129,27 @@ def least_energy(combinations: list[dict]) -> Optional[dict]:
     return min(feasible, key=lambda c: (c["energy_j"], c["mass_kg"]), default=None)
 
 
-def reselect(spec: TaskSpec, comp: Composition, variants: str, why: str) -> Composition:
+def reselect(task: Task, comp: Composition, variants: str, why: str) -> Composition:
     """A copy of ``comp`` with ``variants`` selected (and exported), ``why`` as its reason
     and its module clearance re-checked."""
-    return with_clearance(spec, replace(comp, selected=variants, reason=why + _as_built_note(comp.as_built),
+    return with_clearance(task, replace(comp, selected=variants, reason=why + _as_built_note(comp.as_built),
                                         criterion="energy"))
 
 
-def collision_clearance(spec: TaskSpec, comp: Composition) -> Optional[float]:
+def collision_clearance(task: Task, comp: Composition) -> Optional[float]:
     """Least signed distance [m] from any URDF collision element (joint-module cylinders
     and link boxes of the exported composition) to any obstacle, over the TSL joint values.
 
     The synthesis guarantees clearance for the link boxes only; this says whether the
     joint modules fit too.  None without obstacles.
     """
+    spec = task.spec
     if not spec.obstacles:
         return None
     m = comp.as_built.mapping
     bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
-    poses = body_poses(m.dh, comp.as_built.theta, base_matrix(spec))
-    obstacles = build_scene(spec).fcl_objects
+    poses = body_poses(m.dh, comp.as_built.theta, task.base)
+    obstacles = task.scene.fcl_objects
     best = np.inf
     for P in poses:
         for T_body, body in zip(P, bodies):
@@ -162,56 +165,60 @@ def robot_name(spec: TaskSpec) -> str:
     return f"modsynth_{slug}"
 
 
-def export_artifacts(spec: TaskSpec, comp: Composition, progress: Optional[Progress] = None,
+def export_artifacts(task: Task, comp: Composition, progress: Optional[Progress] = None,
                      pairs: Optional[dict] = None) -> dict[str, str]:
     """``robot.urdf``, ``robot.srdf`` (MoveIt: group, TSL states, allowed collisions,
     :mod:`engine.export.srdf`), ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`.
 
     pairs : :func:`disabled_pairs` of ``comp`` when the caller has them already."""
+    spec = task.spec
     progress = progress or _noop
     m, v = comp.as_built.mapping, comp.exported
     bodies = build_bodies(m, v, comp.catalog, spec.link_width, spec.payload_kg)
-    urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, base_matrix(spec),
+    urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, task.base,
                     tuple(spec.bounds.theta))
     progress(0.4, "URDF written; allowed-collision pairs for the SRDF")
-    srdf = export_srdf(spec, comp, comp.as_built.theta, pairs if pairs is not None else disabled_pairs(spec, comp))
+    srdf = export_srdf(task, comp, comp.as_built.theta, pairs if pairs is not None else disabled_pairs(task, comp))
     progress(0.8, "SRDF written; building the bill of materials")
     bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
     progress(1.0, "robot.urdf, robot.srdf, bom.json, bom.csv")
     return {"robot.urdf": urdf, "robot.srdf": srdf, "bom.json": bom_json, "bom.csv": bom_csv}
 
 
-def disabled_pairs(spec: TaskSpec, comp: Composition) -> dict[tuple[str, str], str]:
+def disabled_pairs(task: Task, comp: Composition) -> dict[tuple[str, str], str]:
     """The link pairs the SRDF of :attr:`Composition.exported` excludes from self-collision
     checks, with their reasons (:func:`engine.export.srdf.collision_pairs`, seeded by
     ``spec.seed``, over the ``bounds.theta`` range)."""
+    spec = task.spec
     m = comp.as_built.mapping
     bodies = build_bodies(m, comp.exported, comp.catalog, spec.link_width, spec.payload_kg)
     lo, hi = np.full(m.n, spec.bounds.theta[0]), np.full(m.n, spec.bounds.theta[1])
-    return collision_pairs(bodies, m.dh, base_matrix(spec), lo, hi, seed=spec.seed)
+    return collision_pairs(bodies, m.dh, task.base, lo, hi, seed=spec.seed)
 
 
-def export_srdf(spec: TaskSpec, comp: Composition, tsl_joint_values, pairs: dict) -> str:
+def export_srdf(task: Task, comp: Composition, tsl_joint_values, pairs: dict) -> str:
     """``robot.srdf`` of :attr:`Composition.exported` (:mod:`engine.export.srdf`) with
     group states at ``tsl_joint_values`` (N, n) [rad] and the :func:`disabled_pairs`."""
+    spec = task.spec
     n = comp.as_built.mapping.n
     return srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(n)], np.asarray(tsl_joint_values), pairs)
 
 
-def compose(spec: TaskSpec, synthesis: dict, progress_modules: Optional[Progress] = None,
+def compose(task: Task, synthesis: dict, progress_modules: Optional[Progress] = None,
             progress_urdf: Optional[Progress] = None) -> tuple[dict, dict[str, str]]:
     """Both stages: (``as_built`` + ``modules`` result fields, artifacts)."""
-    comp = compose_modules(spec, synthesis, progress_modules)
-    return comp.result_fields(), export_artifacts(spec, comp, progress_urdf)
+    comp = compose_modules(task, synthesis, progress_modules)
+    return comp.result_fields(), export_artifacts(task, comp, progress_urdf)
 
 
-def add_path_energies(spec: TaskSpec, comp: Composition, modules: dict, paths_json: str) -> None:
+def add_path_energies(task: Task, comp: Composition, modules: dict, paths_json: str) -> None:
     """Add ``energy_j`` (:func:`engine.modules.combinations.path_energy` along the planned
     segments) to every combination of the ``modules`` block of result.json."""
+    spec = task.spec
     segs = [np.array([p["q"] for p in s["points"]]) for s in json.loads(paths_json)["segments"]
             if s.get("points")]
     for c in modules["combinations"]:
-        c["energy_j"] = path_energy(comp.as_built.mapping, c["variants"], comp.catalog, base_matrix(spec),
+        c["energy_j"] = path_energy(comp.as_built.mapping, c["variants"], comp.catalog, task.base,
                                     spec.link_width, spec.payload_kg, segs)
     modules["energy"] = ("energy_j: work against gravity along the planned path, quasi-static "
                          "(sum of |tau dq|, no regeneration), per sequence; it makes the selection when "

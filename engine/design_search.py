@@ -26,17 +26,14 @@ from typing import Callable, Optional
 import numpy as np
 
 from engine import composition
-from engine.modules.catalog import load_catalog
 from engine.modules.combinations import evaluate
 from engine.modules.grid_pull import grid_starts
 from engine.modules.mapping import map_dh
 from engine.motion import stage as motion
-from engine.spec import TaskSpec
-from engine.synthesis.collision import Scene
 from engine.synthesis.kinematics import dh_from_rows
 from engine.synthesis.objective import pack
 from engine.synthesis.search import SynthesisResult, evaluate_design, solve_inner
-from engine.task import base_matrix
+from engine.task import Task
 
 Progress = Callable[[float, str], None]
 CHECKS = ("reach", "clearance", "torque", "motion")
@@ -94,7 +91,7 @@ class Candidate:
         return f"{k}: {self.checks[k]['reason']}" if k else ""
 
 
-def check_design(spec: TaskSpec, syn: dict, deadline: float, progress: Progress,
+def check_design(task: Task, syn: dict, deadline: float, progress: Progress,
                  thorough: bool = False) -> Candidate:
     """Build the continuous design ``syn`` (a succeeded synthesis result dict) from the
     catalog, plan it and run the four checks.  Planning runs only for a design that
@@ -103,8 +100,9 @@ def check_design(spec: TaskSpec, syn: dict, deadline: float, progress: Progress,
     spends less (:data:`AS_BUILT_STARTS`, :data:`GRID_TRIALS`) and planning stops at the
     first failed segment; ``thorough`` gives one design the whole as-built search and
     plans every segment."""
+    spec = task.spec
     effort = {} if thorough else {"starts": AS_BUILT_STARTS, "grid_trials": GRID_TRIALS, "last_resort": False}
-    comp = composition.compose_modules(spec, syn, progress=scaled(progress, 0.0, 0.4), **effort)
+    comp = composition.compose_modules(task, syn, progress=scaled(progress, 0.0, 0.4), **effort)
     result = dict(syn)
     result.update(comp.result_fields())
     cand = Candidate(syn["dof"], result, comp)
@@ -127,13 +125,13 @@ def check_design(spec: TaskSpec, syn: dict, deadline: float, progress: Progress,
         return cand
     segments = max(1, len(spec.task_locations) - 1)
     budget = min(spec.planning.time_budget_s, max(0.2, left / segments))
-    out = export_and_plan(spec, result, comp, scaled(progress, 0.4, 0.5), scaled(progress, 0.5, 1.0),
+    out = export_and_plan(task, result, comp, scaled(progress, 0.4, 0.5), scaled(progress, 0.5, 1.0),
                           time_budget_s=budget, stop_on_failure=not thorough)
     cand.artifacts = out
     return cand
 
 
-def export_and_plan(spec: TaskSpec, result: dict, comp, urdf_progress: Progress, plan_progress: Progress,
+def export_and_plan(task: Task, result: dict, comp, urdf_progress: Progress, plan_progress: Progress,
                     time_budget_s: Optional[float] = None, stop_on_failure: bool = False) -> dict[str, str]:
     """Export ``comp``'s sequence and plan it: result.json's ``as_built``/``modules``/
     ``planning``/``checks`` fields (updated in ``result``) and the artifacts (returned).
@@ -143,37 +141,39 @@ def export_and_plan(spec: TaskSpec, result: dict, comp, urdf_progress: Progress,
     a TSL's joint values, the SRDF's ``tsl_k`` states are rewritten with the planned
     ones, and the checks are made at the planned values.
     """
+    spec = task.spec
     result.update(comp.result_fields())
-    pairs = composition.disabled_pairs(spec, comp)  # one sampling for the SRDF and the planner
-    artifacts = composition.export_artifacts(spec, comp, progress=urdf_progress, pairs=pairs)
+    pairs = composition.disabled_pairs(task, comp)  # one sampling for the SRDF and the planner
+    artifacts = composition.export_artifacts(task, comp, progress=urdf_progress, pairs=pairs)
     built, m = result["as_built"], comp.as_built.mapping
     attachments = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    self_pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog, pairs)
+    self_pairs = motion.module_self_pairs(task, m, comp.exported, comp.catalog, pairs)
     result["planning"], artifacts["paths.json"] = motion.run_stage(
-        spec, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
+        task, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
         attachments=attachments, self_pairs=self_pairs, progress=plan_progress,
-        time_budget_s=time_budget_s, stop_on_failure=stop_on_failure, dynamics=motion.arm_dynamics(spec, comp))
+        time_budget_s=time_budget_s, stop_on_failure=stop_on_failure, dynamics=motion.arm_dynamics(task, comp))
     planned = result["planning"]["joint_values"]
     if planned != built["joint_values"]:
-        artifacts["robot.srdf"] = composition.export_srdf(spec, comp, planned, pairs)
-    composition.add_path_energies(spec, comp, result["modules"], artifacts["paths.json"])
-    result["checks"] = final_checks(spec, result, comp, motion.make_validator(
-        spec, m.dh, attachments, self_pairs))
+        artifacts["robot.srdf"] = composition.export_srdf(task, comp, planned, pairs)
+    composition.add_path_energies(task, comp, result["modules"], artifacts["paths.json"])
+    result["checks"] = final_checks(task, result, comp, motion.make_validator(
+        task, m.dh, attachments, self_pairs))
     return artifacts
 
 
-def final_checks(spec: TaskSpec, result: dict, comp, validator) -> dict:
+def final_checks(task: Task, result: dict, comp, validator) -> dict:
     """The four checks at the planned TSL joint values of an exported, planned design.
 
     validator : the :class:`engine.motion.validity.StateValidator` of the exported arm's whole
     geometry (modules and the SRDF's enabled pairs)."""
+    spec = task.spec
     m = comp.as_built.mapping
     Q = np.asarray(result["planning"]["joint_values"], dtype=float)
-    ev = evaluate_design(spec, m.dh, Q)
+    ev = evaluate_design(task, m.dh, Q)
     clear = list(ev["clearance_violations"])
     clear += [f"TSL {k}: {validator.clearance(q).describe(validator.margin)}"
               for k, q in enumerate(Q) if not validator.is_valid(q)]
-    held = evaluate(m, comp.exported, comp.catalog, Q, base_matrix(spec), spec.link_width, spec.payload_kg)
+    held = evaluate(m, comp.exported, comp.catalog, Q, task.base, spec.link_width, spec.payload_kg)
     torque = (f"{comp.exported}: peak torque ratio {held.peak_torque_ratio:.3f} at the planned TSL joint values"
               + ("" if comp.selected else "; no sequence is within the nominal torques"))
     failed = [f"segment {s['from']}->{s['to']}: {s['reason']}" for s in result["planning"]["segments"] if not s["ok"]]
@@ -217,10 +217,11 @@ class DofOutcome:
                 "reason": None if self.feasible else self.reason}
 
 
-def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: Progress) -> DofOutcome:
+def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOutcome:
     """Search DoF n for a design that does the job (module doc)."""
+    spec = task.spec
     t0 = time.monotonic()
-    cat = load_catalog(spec.catalog)
+    cat = task.catalog
     seen: set[bytes] = set()
     out = DofOutcome(n, [])
     frac = [0.0]
@@ -237,7 +238,7 @@ def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: 
         seen.add(key)
         k = len(out.candidates) + 1
         f0 = frac[0]
-        c = check_design(spec, syn, deadline, lambda f, msg: progress(f0, f"dof {n}, design {k}: {msg}"))
+        c = check_design(task, syn, deadline, lambda f, msg: progress(f0, f"dof {n}, design {k}: {msg}"))
         out.candidates.append(c)
         progress(f0, f"dof {n}, design {k}: " + ("does the job" if c.ok else c.failed()))
         if c.ok:
@@ -246,7 +247,7 @@ def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: 
 
     # first the cheap grid designs (pose-only starts pulled to the grid), then the
     # continuous multi-start, whose designs the as-built step pulls and rounds
-    for table, theta, ev in grid_starts(spec, n, scene, cat, deadline, GRID_STARTS):
+    for table, theta, ev in grid_starts(task, n, deadline, GRID_STARTS):
         progress(0.0, f"dof {n}: a design on the grid from a pose-only start")
         if on_feasible(pack(table, theta), ev, "a design pulled to the grid") is not False:
             break
@@ -255,7 +256,7 @@ def search_dof(spec: TaskSpec, n: int, scene: Scene, deadline: float, progress: 
         return out
     att = None
     if len(out.candidates) < MAX_DESIGNS:
-        att = solve_inner(spec, n, scene, deadline, synth_progress, on_feasible=on_feasible)
+        att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible)
         out.starts = att.starts
         out.objective = att.evaluation["objective"] if att.evaluation else None
     out.seconds = time.monotonic() - t0

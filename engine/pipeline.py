@@ -17,8 +17,8 @@ from threadpoolctl import threadpool_limits
 from engine import composition
 from engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
 from engine.spec import TaskSpec
-from engine.synthesis.collision import build_scene
 from engine.synthesis.search import synthesize
+from engine.task import Task, prepare_task
 
 # progress(stage, fraction in [0, 1] of that stage, message)
 ProgressFn = Callable[[str, float, str], None]
@@ -42,10 +42,12 @@ class DesignOutput:
     result : the ``result.json`` document (status "succeeded" | "infeasible").
     artifacts : file name -> text content (``robot.urdf``, ``robot.srdf``, ``bom.json``, ``bom.csv``,
         ``paths.json``), only for the stages that ran.
+    task : the prepared task the stages ran on (for the CLI's views; not serialized).
     """
 
     result: dict
     artifacts: dict[str, str] = field(default_factory=dict)
+    task: Optional[Task] = None
 
 
 def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
@@ -71,7 +73,8 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     holds for the reported arm as built; otherwise "infeasible", the reason naming the
     check that failed at each DoF tried and the candidates left untried, with the best
     attempt's fields and artifacts.  ``time_limit_s`` bounds both phases and the energy
-    re-plan (skipped, and said so, when no time is left).
+    re-plan (skipped, and said so, when no time is left).  The spec is prepared once
+    (:func:`engine.task.prepare_task`, its scene built) and every stage takes that task.
     """
     def report(stage: str) -> Callable[[float, str], None]:
         def f(frac: float, msg: str) -> None:
@@ -83,15 +86,15 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
 
     t0 = time.monotonic()
     deadline = t0 + spec.time_limit_s
+    task = prepare_task(spec)
     search = report("search")
-    syn = synthesize(spec, progress=scaled(search, 0.0, SYNTHESIS_SHARE)).to_dict()
+    syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE)).to_dict()
     if syn["status"] != "succeeded":
         syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
                          "torque": not_proven("no design"), "motion": not_proven("no design")}
         syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
         report("planning")(1.0, "infeasible")
-        return DesignOutput(syn)
-    scene = build_scene(spec)
+        return DesignOutput(syn, task=task)
     ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
     outcomes: dict[int, DofOutcome] = {}
     for i, n in enumerate(ladder):
@@ -99,7 +102,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
             break
         within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * i / len(ladder),
                         SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * (i + 1) / len(ladder))
-        outcomes[n] = search_dof(spec, n, scene, deadline, within)
+        outcomes[n] = search_dof(task, n, deadline, within)
         if outcomes[n].feasible:
             break
     search(1.0, "search done")
@@ -114,20 +117,22 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
             f"{spec.dof_candidates})" + (f"; not tried within the time limit of {spec.time_limit_s} s: "
                                          f"{untried}, so minimality is not proven" if untried else "")))
     else:
-        out = _best_attempt(spec, syn, outcomes, untried)
+        out = _best_attempt(task, syn, outcomes, untried)
     out.result.update(search=syn["search"], seconds=time.monotonic() - t0, untried_dof=untried,
                       buildable_search=[o.trace() for o in outcomes.values()])
     if won is not None and spec.selection == "energy":
-        _select_by_energy(spec, out.result, won.comp, out, report("planning"), deadline)
+        _select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     report("planning")(1.0, out.result["status"])
+    out.task = task
     return out
 
 
-def _best_attempt(spec: TaskSpec, syn: dict, outcomes: dict[int, DofOutcome],
+def _best_attempt(task: Task, syn: dict, outcomes: dict[int, DofOutcome],
                   untried: list[int]) -> DesignOutput:
     """The infeasible result: the attempt that passed the most checks (the smaller DoF on
     ties), with its artifacts (exported here when its planning did not run); the
     continuous design of the synthesis when no design was checked."""
+    spec = task.spec
     tried = [c for o in outcomes.values() for c in o.candidates]
     why = "; ".join(f"dof {n}: {o.reason}" for n, o in outcomes.items())
     reason = (f"no DoF in {[n for n in spec.dof_candidates if n >= syn['dof']]} gives an arm that does the "
@@ -142,12 +147,12 @@ def _best_attempt(spec: TaskSpec, syn: dict, outcomes: dict[int, DofOutcome],
         return DesignOutput(syn)
     best = max(tried, key=lambda c: (c.score, -c.dof))
     if not best.artifacts:
-        best.artifacts = composition.export_artifacts(spec, best.comp)
+        best.artifacts = composition.export_artifacts(task, best.comp)
     best.result.update(status="infeasible", reason=reason)
     return DesignOutput(best.result, best.artifacts)
 
 
-def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
+def _select_by_energy(task: Task, result: dict, comp, out: DesignOutput,
                       progress: Callable[[float, str], None], deadline: float = float("inf")) -> None:
     """``spec.selection == "energy"``: select the torque-feasible sequence with the least
     work against gravity along the path planned for the mass-ranked one.  When that is
@@ -157,6 +162,7 @@ def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
     selection by energy without a torque-feasible sequence or without a complete first
     plan (the energies would cover part of the motion); ``modules.energy_selection``
     says which happened."""
+    spec = task.spec
     mods = result["modules"]
     energies = {c["variants"]: c["energy_j"] for c in mods["combinations"]}
     record = {"first_planned_for": comp.selected, "energies_j": energies, "selected": comp.selected,
@@ -173,7 +179,7 @@ def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
     why = (f"{pick['variants']}: least energy along the planned path ({pick['energy_j']:.3f} J, "
            f"{pick['mass_kg']:.3f} kg) of the torque-feasible sequences; energies along the path "
            f"planned for {first} (the lightest)")
-    new = composition.reselect(spec, comp, pick["variants"], why)
+    new = composition.reselect(task, comp, pick["variants"], why)
     if pick["variants"] == first:
         mods.update(reason=new.reason, ranking=composition.RANKING["energy"])
     elif time.monotonic() >= deadline:
@@ -183,7 +189,7 @@ def _select_by_energy(spec: TaskSpec, result: dict, comp, out: DesignOutput,
     else:
         progress(0.0, f"re-planning for {pick['variants']} (least energy)")
         kept = copy.deepcopy(result), dict(out.artifacts)
-        out.artifacts = export_and_plan(spec, result, new, scaled(progress, 0.0, 0.5), scaled(progress, 0.5, 1.0))
+        out.artifacts = export_and_plan(task, result, new, scaled(progress, 0.0, 0.5), scaled(progress, 0.5, 1.0))
         failed = [f"{k}: {c['reason']}" for k, c in result["checks"].items() if not c["ok"]]
         if failed:  # keep the sequence that does the job
             result.clear()

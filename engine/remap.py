@@ -23,6 +23,7 @@ from typing import Callable, Optional
 from engine.spec import TaskSpec
 from engine import composition, pipeline
 from engine.design_search import check_design
+from engine.task import prepare_task
 
 STAGES = ("modules", "urdf", "planning")
 #: the fields of the design's synthesis that the revision keeps
@@ -46,13 +47,14 @@ def remap(spec: TaskSpec, design_result: dict, revision_of: Optional[str] = None
         raise ValueError("result: the design has no DH table to re-map (its synthesis did not succeed)")
     synthesis = {k: design_result[k] for k in SYNTHESIS_FIELDS if k in design_result}
     deadline = time.monotonic() + spec.time_limit_s
+    task = prepare_task(spec)
     stage = _stage(progress, "modules")
-    cand = check_design(spec, {**synthesis, "status": "succeeded"}, deadline, stage, thorough=True)
+    cand = check_design(task, {**synthesis, "status": "succeeded"}, deadline, stage, thorough=True)
     result = {**cand.result, "status": "succeeded", "reason": ""}
     out = pipeline.DesignOutput(result=result, artifacts=cand.artifacts or
-                                composition.export_artifacts(spec, cand.comp, progress=_stage(progress, "urdf")))
+                                composition.export_artifacts(task, cand.comp, progress=_stage(progress, "urdf")))
     if cand.ok and spec.selection == "energy":
-        pipeline._select_by_energy(spec, result, cand.comp, out, _stage(progress, "planning"), deadline)
+        pipeline._select_by_energy(task, result, cand.comp, out, _stage(progress, "planning"), deadline)
     name = cand.comp.catalog.name or "the custom catalog"
     failed = cand.failed_check()
     if failed:

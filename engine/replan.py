@@ -33,7 +33,6 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from engine.modules.catalog import load_catalog
 from engine.spec import TaskSpec
 from engine import composition
 from engine.motion import stage as motion
@@ -42,7 +41,7 @@ from engine.motion.ik import Chain, solve_ik
 from engine.synthesis.kinematics import dh_from_rows, is_full_turn
 from engine.modules.mapping import map_dh
 from engine.motion.planning import MAX_STEP, densify, plan
-from engine.task import base_matrix, tsl_targets
+from engine.task import Task, prepare_task
 from engine.tolerance import Tolerances
 from engine.motion.timing import velocity_limits
 from engine.motion.validity import StateValidator
@@ -60,16 +59,17 @@ def _noop(frac: float, msg: str) -> None:
     return None
 
 
-def stored_arm(spec: TaskSpec, result: dict) -> composition.Composition:
+def stored_arm(task: Task, result: dict) -> composition.Composition:
     """The composition of a stored design's as-built arm (its exported sequence selected).
 
     result : the design's ``result.json`` (``as_built`` and ``modules`` present).  The
     as-built DH table is re-mapped to the spec's catalog, which reproduces its units; a
     table that is not on that catalog's grid raises ValueError.
     """
+    spec = task.spec
     if not result.get("as_built") or not result.get("modules"):
         raise ValueError("result: the design has no as-built arm (its synthesis did not succeed)")
-    cat = load_catalog(spec.catalog)
+    cat = task.catalog
     built = result["as_built"]
     dh = dh_from_rows(built["dh"])
     mapping = map_dh(dh, cat, spec.bounds)
@@ -213,19 +213,20 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
     """
     t0 = time.perf_counter()
     report = progress or (lambda stage, frac, msg: None)
-    comp = stored_arm(spec, result)
+    task = prepare_task(spec)
+    comp = stored_arm(task, result)
     m, variants, cat = comp.as_built.mapping, comp.exported, comp.catalog
     report("ik", 0.0, "rebuilding the arm's collision geometry")
-    pairs = composition.disabled_pairs(spec, comp)
+    pairs = composition.disabled_pairs(task, comp)
     attachments = motion.module_attachments(m, variants, cat, spec.link_width)
-    self_pairs = motion.module_self_pairs(spec, m, variants, cat, pairs)
-    validator = motion.make_validator(spec, m.dh, attachments, self_pairs)
-    lim = motion.joint_limits_of(spec, m.n)
-    chain = Chain.from_dh(m.dh, lim, base_matrix(spec))
-    tg = tsl_targets(spec)
+    self_pairs = motion.module_self_pairs(task, m, variants, cat, pairs)
+    validator = motion.make_validator(task, m.dh, attachments, self_pairs)
+    lim = motion.joint_limits_of(task, m.n)
+    chain = Chain.from_dh(m.dh, lim, task.base)
+    tg = task.targets
     rng = np.random.default_rng(spec.seed)
     seeds = [np.asarray(q, dtype=float) for q in comp.as_built.theta]
-    arm_reach, origin = reach(m.dh), base_matrix(spec)[:3, 3]
+    arm_reach, origin = reach(m.dh), task.base[:3, 3]
     targets, branches = [], []
     N = len(tg.position)
     for k, p in enumerate(tg.position):
@@ -249,7 +250,7 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
                            {kind: act.no_load_speed_rpm for kind, act in cat.actuators.items()})
     names = [f"joint_{i + 1}" for i in range(m.n)]
     cont = is_full_turn(lim[:, 0], lim[:, 1])
-    dynamics = motion.arm_dynamics(spec, comp)
+    dynamics = motion.arm_dynamics(task, comp)
     segs = []
     for k in range(N - 1):
         report("planning", k / max(N - 1, 1), f"planning segment {k} -> {k + 1}")

@@ -1,15 +1,19 @@
-"""The task of a spec as arrays: the base pose and the TSL targets with their tolerances.
+"""The prepared task: a spec turned once into what every stage reads.
 
-One conversion for every stage (the synthesis objective, the as-built re-solve and the
-planning stage's TSL check, the module composition).
+:func:`prepare_task` makes a :class:`Task` of a validated spec: the base pose, the TSL
+targets and tolerances as arrays, the DH bounds, the obstacle scene with its FCL objects
+and the module catalog.  The pipeline prepares one per design and hands it to every stage
+(synthesis, as-built modules, export, planning), so none of them rebuilds the scene.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from engine.modules.catalog import Catalog, load_catalog
 from engine.spec import TaskSpec
+from engine.synthesis.collision import Scene, build_scene
 from engine.synthesis.kinematics import pose_matrix
 from engine.tolerance import Tolerances, tolerances_of
 
@@ -48,3 +52,36 @@ def tsl_targets(spec: TaskSpec) -> Targets:
     tol = tolerances_of(spec)
     return Targets(position=tol.position, rotation=tol.rotation, has_orientation=tol.o_kind != 0,
                    tol_p=tol.reach_radius, tol_o=tol.angle, tol=tol)
+
+
+@dataclass(frozen=True)
+class Task:
+    """A spec prepared for the stages (treat every array as read-only).
+
+    spec : the validated spec (its scalar settings: ``link_width``, ``safety_margin``,
+    ``seed``, ``planning``, ...).  base : (4, 4) world pose of the arm's base [m].
+    targets : the N TSLs (positions (N, 3) [m], rotations (N, 3, 3), tolerances).
+    bounds : (4, 2) [lo, hi] of the DH columns a [m], alpha [rad], d [m] and of the joint
+    values theta [rad].  scene : the obstacles with their FCL objects.  catalog : the
+    module catalog (the default one, or ``spec.catalog`` merged over it).
+    """
+
+    spec: TaskSpec
+    base: np.ndarray
+    targets: Targets
+    bounds: np.ndarray
+    scene: Scene
+    catalog: Catalog
+
+    def with_starts(self, max_starts: int) -> "Task":
+        """The same task with ``spec.max_starts`` replaced (the multi-start count changes
+        no prepared array, so the scene and targets are shared)."""
+        return replace(self, spec=self.spec.model_copy(update={"max_starts": max_starts}))
+
+
+def prepare_task(spec: TaskSpec) -> Task:
+    """The :class:`Task` of ``spec``: its scene built and its catalog loaded, once."""
+    b = spec.bounds
+    return Task(spec=spec, base=base_matrix(spec), targets=tsl_targets(spec),
+                bounds=np.array([b.a, b.alpha, b.d, b.theta], dtype=float), scene=build_scene(spec),
+                catalog=load_catalog(spec.catalog))

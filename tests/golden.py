@@ -76,7 +76,7 @@ def snapshot(spec_path: Path) -> dict[str, str]:
     for name, text in res.artifacts.items():
         files[name] = _json_text(json.loads(text)) if name.endswith(".json") else text
     with tempfile.TemporaryDirectory() as tmp:
-        for name in write_design_views(Path(tmp), spec, res.result, res.artifacts):
+        for name in write_design_views(Path(tmp), spec, res.result, res.artifacts, res.task):
             path = Path(tmp) / name
             if name == "viewer.html":
                 files["viewer.json"] = _json_text(json.loads(_viewer_data(path.read_text())))

@@ -7,6 +7,7 @@ from engine.modules.catalog import load_catalog
 from engine.composition import compose_modules
 
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, dh_chain, paper_spec
+from engine.task import prepare_task
 
 CAT = load_catalog()
 # a 2-DoF arm the engine synthesized for the paper case (input data): it reaches the three
@@ -19,7 +20,7 @@ SYN2_THETA = np.array([[-1.7217675693926797, -2.780493316708104], [-1.6822639639
 
 def test_table2_as_built_resolves_joint_values():
     spec = paper_spec()
-    ab = build_as_built(spec, TABLE2_DH, TABLE2_THETA, CAT)
+    ab = build_as_built(prepare_task(spec), TABLE2_DH, TABLE2_THETA)
     assert ab.feasible and [a["step"] for a in ab.attempts] == ["snapped"]
     np.testing.assert_allclose(np.degrees(ab.mapping.dh[:, 1]), [60.0, 60.0, 0.0], atol=1e-12)
     for q, tsl, err in zip(ab.theta, spec.task_locations, ab.evaluation["tsl_errors"]):
@@ -31,7 +32,7 @@ def test_table2_as_built_resolves_joint_values():
 
 def test_snapping_that_breaks_the_design_is_reported_and_searched_again():
     spec = paper_spec(position_tolerance=0.004, max_starts=2)
-    ab = build_as_built(spec, SYN2, SYN2_THETA, CAT)
+    ab = build_as_built(prepare_task(spec), SYN2, SYN2_THETA)
     steps = [a["step"] for a in ab.attempts]
     assert steps[0] == "snapped" and not ab.attempts[0]["feasible"]
     assert steps[1:3] == ["pulled to the grid", "pulled to the grid (sparse first)"]
@@ -55,5 +56,5 @@ def test_snapping_that_breaks_the_design_is_reported_and_searched_again():
         assert ab.evaluation["objective"] == pytest.approx(best["objective"])
         syn = {"status": "succeeded", "dh": [dict(zip("a alpha d".split(), r)) for r in SYN2.tolist()],
                "joint_values": SYN2_THETA.tolist()}
-        comp = compose_modules(spec, syn)
+        comp = compose_modules(prepare_task(spec), syn)
         assert "does not meet the task" in comp.reason and comp.result_fields()["as_built"]["feasible"] is False

@@ -10,12 +10,13 @@ from engine.modules.catalog import load_catalog
 from engine.composition import compose
 
 from tests.modules_helpers import paper_spec, table2_synthesis
+from engine.task import prepare_task
 
 
 @pytest.fixture(scope="module")
 def docs():
     spec = paper_spec(payload_kg=0.0)
-    fields, files = compose(spec, table2_synthesis())
+    fields, files = compose(prepare_task(spec), table2_synthesis())
     return spec, fields, json.loads(files["bom.json"]), files["bom.csv"], files["robot.urdf"]
 
 
@@ -68,7 +69,7 @@ def test_assembly_notes(docs):
 
 def test_no_feasible_sequence_says_so_and_still_exports_the_least_loaded():
     spec = paper_spec(payload_kg=40.0)
-    fields, files = compose(spec, table2_synthesis())
+    fields, files = compose(prepare_task(spec), table2_synthesis())
     mods = fields["modules"]
     assert mods["selected"] is None and not any(c["feasible"] for c in mods["combinations"])
     assert "no H/L sequence keeps every joint within its nominal torque" in mods["reason"]

@@ -13,6 +13,7 @@ from engine.modules.mass_model import body_poses, build_bodies
 from engine.modules.mapping import map_dh
 
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, paper_spec, table2_synthesis
+from engine.task import prepare_task
 
 CAT = load_catalog()
 
@@ -56,7 +57,7 @@ def test_gravity_torque_is_the_gradient_of_the_potential():
 @pytest.fixture(scope="module")
 def table2_as_built():
     spec = paper_spec(payload_kg=0.0)
-    return spec, build_as_built(spec, TABLE2_DH, TABLE2_THETA, CAT)
+    return spec, build_as_built(prepare_task(spec), TABLE2_DH, TABLE2_THETA)
 
 
 def _rank(spec, ab, cat):
@@ -105,7 +106,7 @@ def test_no_feasible_sequence_is_reported(table2_as_built):
 def test_spec_catalog_reaches_the_stage(table2_as_built):
     spec, _ = table2_as_built
     weak = {"name": "weak light", "actuators": {"L": {"nominal_torque_nm": 0.2}}}
-    comp = compose_modules(spec.model_copy(update={"catalog": weak}), table2_synthesis())
+    comp = compose_modules(prepare_task(spec.model_copy(update={"catalog": weak})), table2_synthesis())
     assert comp.catalog.name == "weak light" and comp.selected == "HHH"  # joint 3 alone needs > 0.3 N m
     fields = comp.result_fields()["modules"]
     assert fields["catalog"] == "weak light" and fields["selected"] == "HHH"

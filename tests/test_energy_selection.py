@@ -13,6 +13,7 @@ from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.test_planning import check_paths
 from engine.design_search import export_and_plan
 from engine import composition, pipeline
+from engine.task import prepare_task
 
 
 def _rad_s(units: str) -> list[float]:
@@ -36,14 +37,14 @@ def test_a_different_energy_choice_is_re_exported_and_re_planned():
     selection must move to a lighter-working one and everything downstream follow it."""
     spec = paper_spec(selection="energy")
     syn = table2_synthesis()
-    comp = composition.compose_modules(spec, syn)
+    comp = composition.compose_modules(prepare_task(spec), syn)
     assert comp.as_built.feasible and "HHH" in [c.variants for c in comp.combinations if c.feasible]
-    heavy = composition.reselect(spec, comp, "HHH", "test setup: HHH planned first")
+    heavy = composition.reselect(prepare_task(spec), comp, "HHH", "test setup: HHH planned first")
     result = dict(syn)
     out = pipeline.DesignOutput(result=result)
-    out.artifacts = export_and_plan(spec, result, heavy, lambda f, m: None, lambda f, m: None)
+    out.artifacts = export_and_plan(prepare_task(spec), result, heavy, lambda f, m: None, lambda f, m: None)
     first_energy = {c["variants"]: c["energy_j"] for c in result["modules"]["combinations"]}
-    pipeline._select_by_energy(spec, result, heavy, out, lambda f, m: None)
+    pipeline._select_by_energy(prepare_task(spec), result, heavy, out, lambda f, m: None)
 
     mods, sel = result["modules"], result["modules"]["energy_selection"]
     expect = min((c for c in mods["combinations"] if c["feasible"]),
@@ -67,11 +68,11 @@ def test_a_different_energy_choice_is_re_exported_and_re_planned():
 def _heavy_first(spec):
     """The Table 2 arm planned with HHH selected (the test's starting point)."""
     syn = table2_synthesis()
-    comp = composition.compose_modules(spec, syn)
-    heavy = composition.reselect(spec, comp, "HHH", "test setup: HHH planned first")
+    comp = composition.compose_modules(prepare_task(spec), syn)
+    heavy = composition.reselect(prepare_task(spec), comp, "HHH", "test setup: HHH planned first")
     result = dict(syn)
     out = pipeline.DesignOutput(result=result)
-    out.artifacts = export_and_plan(spec, result, heavy, lambda f, m: None, lambda f, m: None)
+    out.artifacts = export_and_plan(prepare_task(spec), result, heavy, lambda f, m: None, lambda f, m: None)
     assert result["planning"]["ok"]
     return heavy, result, out
 
@@ -82,7 +83,7 @@ def test_a_failed_re_plan_keeps_the_first_sequence():
     before = (json.dumps(result["planning"]), out.artifacts["robot.urdf"], out.artifacts["paths.json"])
     # the re-plan gets no time at all: segment 1 -> 2 needs a detour, so it cannot plan
     starved = paper_spec(selection="energy", planning={"time_budget_s": 1e-4})
-    pipeline._select_by_energy(starved, result, heavy, out, lambda f, m: None)
+    pipeline._select_by_energy(prepare_task(starved), result, heavy, out, lambda f, m: None)
     sel = result["modules"]["energy_selection"]
     assert sel["replanned"] and sel["selected"] == "HHH" == result["modules"]["selected"]
     assert "re-plan failed" in sel["reason"] and sel["energies_j"]
@@ -93,15 +94,15 @@ def test_no_energy_selection_on_an_incomplete_first_plan_or_without_feasible_seq
     spec = paper_spec(selection="energy")
     heavy, result, out = _heavy_first(spec)
     result["planning"]["ok"] = False  # as if a segment had failed
-    pipeline._select_by_energy(spec, result, heavy, out, lambda f, m: None)
+    pipeline._select_by_energy(prepare_task(spec), result, heavy, out, lambda f, m: None)
     sel = result["modules"]["energy_selection"]
     assert sel["selected"] == "HHH" and not sel["replanned"] and "incomplete" in sel["reason"]
     heavy = paper_spec(selection="energy", payload_kg=6.0)
-    comp = composition.compose_modules(heavy, table2_synthesis())
+    comp = composition.compose_modules(prepare_task(heavy), table2_synthesis())
     result = dict(table2_synthesis())
     out = pipeline.DesignOutput(result=result)
-    out.artifacts = export_and_plan(heavy, result, comp, lambda f, m: None, lambda f, m: None)
-    pipeline._select_by_energy(heavy, result, comp, out, lambda f, m: None)
+    out.artifacts = export_and_plan(prepare_task(heavy), result, comp, lambda f, m: None, lambda f, m: None)
+    pipeline._select_by_energy(prepare_task(heavy), result, comp, out, lambda f, m: None)
     mods = result["modules"]
     assert not any(c["feasible"] for c in mods["combinations"]) and mods["selected"] is None
     assert not result["checks"]["torque"]["ok"]  # such a design never succeeds (the search moves on)

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.modules.catalog import load_catalog
 from tests.witness import FAMILIES, witness_task
-from engine.synthesis.collision import build_scene
+from engine.task import prepare_task
 from engine.modules.grid_pull import pull_to_grid
 from engine.modules.mapping import map_dh
 from engine.synthesis.objective import make_problem, pack, unpack
@@ -22,9 +21,10 @@ from engine.synthesis.search import _Solver, evaluate_design, refine_design
 def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():
     n, N, position_only, boxes = FAMILIES["4dof_4poses"]
     spec, dh, q = witness_task(n, N, 0, position_only, boxes)
-    scene, cat = build_scene(spec), load_catalog(spec.catalog)
+    task = prepare_task(spec)
+    cat = task.catalog
     assert np.allclose(map_dh(dh, cat, spec.bounds).dh, dh)  # the reference is on the grid
-    prob = make_problem(spec, n, scene)
+    prob = make_problem(task, n)
     free = prob.lo < prob.hi
     rng = np.random.default_rng(0)
     recovered = 0
@@ -37,10 +37,10 @@ def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():
         assert solver.pose_ok(z)  # a continuous design that meets the task, off the grid
         d1, th1 = unpack(solver.full(z), n, N)
         assert not np.allclose(map_dh(d1, cat, spec.bounds).dh, d1)
-        d2, th2 = pull_to_grid(spec, d1, th1, cat, scene)
+        d2, th2 = pull_to_grid(task, d1, th1)
         table = map_dh(d2, cat, spec.bounds).dh
         if np.allclose(table, dh):
             recovered += 1
-            ev = refine_design(spec.model_copy(update={"max_starts": 1}), table, th2, np.ones(dh.shape, bool), scene)
-            assert evaluate_design(spec, table, np.asarray(ev["joint_values"]), scene)["feasible"]
+            ev = refine_design(task.with_starts(1), table, th2, np.ones(dh.shape, bool))
+            assert evaluate_design(task, table, np.asarray(ev["joint_values"]))["feasible"]
     assert recovered >= 3, f"the witness table came back from {recovered} of 5 perturbations"

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from tests.modules_helpers import ROOT, paper_spec, table2_synthesis
 from engine import composition
+from engine.task import prepare_task
 
 
 def modsynth(*args: str) -> subprocess.CompletedProcess:
@@ -21,9 +22,9 @@ def modsynth(*args: str) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def urdf(tmp_path_factory):
     spec = paper_spec()
-    comp = composition.compose_modules(spec, table2_synthesis())
+    comp = composition.compose_modules(prepare_task(spec), table2_synthesis())
     path = tmp_path_factory.mktemp("ik") / "robot.urdf"
-    path.write_text(composition.export_artifacts(spec, comp)["robot.urdf"])
+    path.write_text(composition.export_artifacts(prepare_task(spec), comp)["robot.urdf"])
     return path
 
 

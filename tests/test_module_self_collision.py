@@ -8,12 +8,13 @@ import pinocchio as pin
 from tests.modules_helpers import paper_spec, pin_q, table2_synthesis
 from engine import composition
 from engine.motion import stage as motion
+from engine.task import prepare_task
 
 
 def _arm(tmp_path, **changes):
     spec = paper_spec(**changes)
-    comp = composition.compose_modules(spec, table2_synthesis())
-    files = composition.export_artifacts(spec, comp)
+    comp = composition.compose_modules(prepare_task(spec), table2_synthesis())
+    files = composition.export_artifacts(prepare_task(spec), comp)
     (tmp_path / "r.urdf").write_text(files["robot.urdf"])
     model = pin.buildModelFromUrdf(str(tmp_path / "r.urdf"))
     geom = pin.buildGeomFromUrdf(model, str(tmp_path / "r.urdf"), pin.GeometryType.COLLISION)
@@ -21,15 +22,15 @@ def _arm(tmp_path, **changes):
     pin.removeCollisionPairsFromXML(model, geom, files["robot.srdf"], False)
     m = comp.as_built.mapping
     atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog, composition.disabled_pairs(spec, comp))
+    pairs = motion.module_self_pairs(prepare_task(spec), m, comp.exported, comp.catalog, composition.disabled_pairs(prepare_task(spec), comp))
     return spec, comp, model, geom, atts, pairs
 
 
 def test_module_contacts_agree_with_pinocchio(tmp_path):
     spec, comp, model, geom, atts, pairs = _arm(tmp_path, obstacles=[])  # self collision only
     dh = comp.as_built.mapping.dh
-    plain = motion.make_validator(spec, dh, atts)
-    checked = motion.make_validator(spec, dh, atts, pairs)
+    plain = motion.make_validator(prepare_task(spec), dh, atts)
+    checked = motion.make_validator(prepare_task(spec), dh, atts, pairs)
     data, gdata = model.createData(), pin.GeometryData(geom)
     rng = np.random.default_rng(3)
     caught = 0
@@ -49,7 +50,7 @@ def test_module_contacts_agree_with_pinocchio(tmp_path):
 
 def test_planned_paths_have_no_module_contact(tmp_path):
     spec, comp, model, geom, atts, pairs = _arm(tmp_path)
-    planning, text = motion.run_stage(spec, comp.as_built.mapping.dh, comp.as_built.theta, units=comp.exported,
+    planning, text = motion.run_stage(prepare_task(spec), comp.as_built.mapping.dh, comp.as_built.theta, units=comp.exported,
                                       attachments=atts, self_pairs=pairs)
     assert planning["ok"] and "self collision of" in planning["checked_geometry"]
     data, gdata = model.createData(), pin.GeometryData(geom)

@@ -23,6 +23,7 @@ from engine.spec import TaskSpec
 from service.store import Store
 from tests.service_harness import ROOT, TINY_SPEC, db_url, pg_url  # noqa: F401  (fixtures)
 from worker.cli import build_parser
+from engine.task import prepare_task
 
 MEDIUM = {"name": "medium", "task_locations": [{"position": [0.3, 0.0, 0.3]}, {"position": [0.1, 0.3, 0.4]}],
           "dof_candidates": [1, 2], "max_starts": 300}
@@ -220,7 +221,7 @@ def test_bom_numbers_are_rounded_to_mm_and_gram_and_csv_says_yes_or_no() -> None
     from tests.modules_helpers import paper_spec, table2_synthesis
     from engine.composition import compose
 
-    _, files = compose(paper_spec(), table2_synthesis())
+    _, files = compose(prepare_task(paper_spec()), table2_synthesis())
     rows = list(csv.DictReader(io.StringIO(files["bom.csv"])))
     assert {r["mass_assumed"] for r in rows} == {"yes", "no"}
     for r in rows:

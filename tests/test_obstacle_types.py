@@ -19,6 +19,7 @@ from worker.cli_input import InputError
 from engine.synthesis.collision import build_scene, exact_clearances, segment_mesh_distances
 from engine.synthesis.kinematics import forward_kinematics
 from engine.synthesis.link_model import segments
+from engine.task import prepare_task
 
 BASE = {"task_locations": [{"position": [0.3, 0.0, 0.3]}]}
 SPHERE = {"type": "sphere", "radius": 0.1, "position": [0.5, 0.2, 0.3]}
@@ -75,7 +76,7 @@ def test_compiled_check_agrees_with_fcl_on_primitives() -> None:
         {"type": "box", "size": [0.1, 0.1, 0.1],
                                                                           "position": [0.0, 0.4, 0.3]}]})
     dh = np.array([[0.0, 1.2, 0.25], [0.3, -0.7, 0.0], [0.25, 0.0, 0.05]])
-    v = make_validator(spec, dh)
+    v = make_validator(prepare_task(spec), dh)
     assert v.compiled is not None
     rng = np.random.default_rng(3)
     agree = decided = hits = 0

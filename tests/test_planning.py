@@ -19,6 +19,7 @@ from tests.planning_reference import base_pose, clearances, obstacle_objects
 from engine.motion.stage import make_validator, plan_task, resolve_joint_values
 from engine.motion.planning import PLANNERS, densify, plan
 from engine.motion.timing import velocity_limits
+from engine.task import prepare_task
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -34,7 +35,7 @@ def paper():
 @pytest.fixture(scope="module")
 def table2(paper):
     """Table 2's arm; TSL 2's joint values re-solved by IK (the paper's are 3 cm off)."""
-    Q, notes = resolve_joint_values(paper, TABLE2_DH, TABLE2_Q)
+    Q, notes = resolve_joint_values(prepare_task(paper), TABLE2_DH, TABLE2_Q)
     assert notes[0] == notes[2] == "kept" and notes[1].startswith("re-solved by IK (position error 0.0307 m")
     return Q
 
@@ -82,7 +83,7 @@ def check_urdf_collisions(spec: TaskSpec, urdf_path: Path, doc: dict) -> None:
 
 def test_paper_case_table2_arm_plans_every_segment(paper, table2):
     vmax = velocity_limits("HLL")  # the paper's H1-L4-L4
-    planning, text = plan_task(paper, TABLE2_DH, table2, vmax, time_budget_s=3.0)
+    planning, text = plan_task(prepare_task(paper), TABLE2_DH, table2, vmax, time_budget_s=3.0)
     assert planning["ok"], planning
     assert all(s["ok"] and s["duration_s"] > 0 for s in planning["segments"])
     doc = json.loads(text)
@@ -113,7 +114,7 @@ def test_cli_paper_case_writes_paths_json(paper, tmp_path):
 
 
 def test_goal_in_collision_gives_a_reason_within_budget(paper, table2):
-    v = make_validator(paper, TABLE2_DH)
+    v = make_validator(prepare_task(paper), TABLE2_DH)
     goal = table2[1].copy()
     goal[0] += 0.3  # swings the forearm into a cube
     assert not v.is_valid(goal)
@@ -125,10 +126,10 @@ def test_goal_in_collision_gives_a_reason_within_budget(paper, table2):
 
 
 def test_start_equals_goal_is_one_point(paper, table2):
-    v = make_validator(paper, TABLE2_DH)
+    v = make_validator(prepare_task(paper), TABLE2_DH)
     res = plan(v, table2[2], table2[2], LIMITS, time_budget_s=1.0)
     assert res.ok and res.path.shape == (1, 3) and res.length_rad == 0.0
-    planning, text = plan_task(paper, TABLE2_DH, table2[[2, 2]], velocity_limits("HLL"))
+    planning, text = plan_task(prepare_task(paper), TABLE2_DH, table2[[2, 2]], velocity_limits("HLL"))
     seg = json.loads(text)["segments"][0]
     assert planning["ok"] and [{k: p[k] for k in ("t", "q")} for p in seg["points"]] == [
         {"t": 0.0, "q": table2[2].tolist()}]
@@ -137,7 +138,7 @@ def test_start_equals_goal_is_one_point(paper, table2):
 @pytest.mark.parametrize("name", ["RRTConnect", "RRTstar", "PRM", "BITstar", "KPIECE1"])
 def test_planners_by_name(paper, table2, name):
     assert name in PLANNERS
-    v = make_validator(paper, TABLE2_DH)
+    v = make_validator(prepare_task(paper), TABLE2_DH)
     res = plan(v, table2[0], table2[1], LIMITS, planner=name, time_budget_s=1.5)
     assert res.ok, res.reason
     assert res.planner == name
@@ -146,7 +147,7 @@ def test_planners_by_name(paper, table2, name):
 
 
 def test_detour_around_the_cubes(paper, table2):
-    v = make_validator(paper, TABLE2_DH)
+    v = make_validator(prepare_task(paper), TABLE2_DH)
     assert not v.check_many(densify(table2[[1, 2]])).all()  # the straight line collides
     res = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0)
     assert res.ok and len(res.path) > 2
@@ -154,7 +155,7 @@ def test_detour_around_the_cubes(paper, table2):
 
 
 def test_unknown_planner_and_bad_limits(paper, table2):
-    v = make_validator(paper, TABLE2_DH)
+    v = make_validator(prepare_task(paper), TABLE2_DH)
     with pytest.raises(ValueError, match="planner"):
         plan(v, table2[0], table2[1], LIMITS, planner="AStar")
     with pytest.raises(ValueError, match="limits"):
@@ -164,7 +165,7 @@ def test_unknown_planner_and_bad_limits(paper, table2):
 
 
 def test_seeded_query_repeats(paper, table2):
-    v = make_validator(paper, TABLE2_DH)
+    v = make_validator(prepare_task(paper), TABLE2_DH)
     a = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0, seed=11)
     b = plan(v, table2[1], table2[2], LIMITS, time_budget_s=3.0, seed=11)
     assert a.ok and b.ok
@@ -177,7 +178,7 @@ def test_motion_validator_checks_the_dense_states(paper, table2):
 
     from engine.motion.planning import DenseMotionValidator
 
-    v = make_validator(paper, TABLE2_DH)
+    v = make_validator(prepare_task(paper), TABLE2_DH)
     si = ob.SpaceInformation(ob.RealVectorStateSpace(3))
     mv = DenseMotionValidator(si, v, 3, math.radians(1.0))
     space = si.getStateSpace()
@@ -201,7 +202,7 @@ def _one_link_blocked_at_zero():
 
 def test_continuous_joint_turns_past_the_limit_only_when_needed():
     spec, dh = _one_link_blocked_at_zero()
-    v = make_validator(spec, dh)
+    v = make_validator(prepare_task(spec), dh)
     lim = np.array([[-np.pi, np.pi]])
     qs, qg = np.array([-2.5]), np.array([2.5])
     res = plan(v, qs, qg, lim, time_budget_s=1.0)
@@ -212,7 +213,7 @@ def test_continuous_joint_turns_past_the_limit_only_when_needed():
     assert np.all(np.abs(densify(res.path)[:, 0]) > 0.5)  # it went round the back
     res = plan(v, np.array([-2.5]), np.array([-1.0]), lim, time_budget_s=1.0, continuous=np.array([True]))
     assert res.ok and res.wrapped == []  # a path within the limits is preferred
-    planning, text = plan_task(spec, dh, np.array([[-2.5], [2.5]]), np.array([1.0]), time_budget_s=1.0)
+    planning, text = plan_task(prepare_task(spec), dh, np.array([[-2.5], [2.5]]), np.array([1.0]), time_budget_s=1.0)
     assert planning["ok"] and planning["segments"][0]["wrapped_joints"] == ["joint_1"]
     check_paths(spec, dh, np.array([[-2.5], [2.5]]), [1.0], json.loads(text))
 
@@ -226,7 +227,7 @@ def test_spec_planning_options_reach_the_stage(paper, table2):
     for acc in (2.0, 0.2):
         spec = paper.model_copy(update={"planning": paper.planning.model_copy(
             update={"planner": "RRTConnect", "acceleration_limit": acc, "time_budget_s": 3.0})})
-        planning, text = run_stage(spec, TABLE2_DH, table2, units="HLL")
+        planning, text = run_stage(prepare_task(spec), TABLE2_DH, table2, units="HLL")
         assert planning["ok"] and planning["planner"] == "RRTConnect"
         durations[acc] = sum(s["duration_s"] for s in planning["segments"])
         for seg in json.loads(text)["segments"]:

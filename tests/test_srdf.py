@@ -9,12 +9,13 @@ from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.srdf_reference import check_srdf
 from engine.design_search import export_and_plan
 from engine import composition, pipeline
+from engine.task import prepare_task
 
 
 def test_table2_srdf_loads_in_pinocchio_and_its_pairs_are_right(tmp_path):
     spec = paper_spec()
-    comp = composition.compose_modules(spec, table2_synthesis())
-    files = composition.export_artifacts(spec, comp)
+    comp = composition.compose_modules(prepare_task(spec), table2_synthesis())
+    files = composition.export_artifacts(prepare_task(spec), comp)
     claimed = check_srdf(files["robot.srdf"], files["robot.urdf"], comp.as_built.theta,
                          tuple(spec.bounds.theta), spec.seed, tmp_path)
     robot = yourdfpy.URDF.load(io.StringIO(files["robot.urdf"]))
@@ -25,9 +26,9 @@ def test_table2_srdf_loads_in_pinocchio_and_its_pairs_are_right(tmp_path):
 
 def test_srdf_is_deterministic():
     spec = paper_spec()
-    comp = composition.compose_modules(spec, table2_synthesis())
-    a = composition.export_artifacts(spec, comp)["robot.srdf"]
-    assert a == composition.export_artifacts(spec, comp)["robot.srdf"]
+    comp = composition.compose_modules(prepare_task(spec), table2_synthesis())
+    a = composition.export_artifacts(prepare_task(spec), comp)["robot.srdf"]
+    assert a == composition.export_artifacts(prepare_task(spec), comp)["robot.srdf"]
     assert a.count("<group_state ") == len(np.atleast_2d(comp.as_built.theta))
 
 
@@ -35,11 +36,11 @@ def test_srdf_states_follow_the_planned_tsl_joint_values(tmp_path):
     """When the planning stage re-solves a TSL (here: as-built joint values nudged off
     their TSL), the SRDF's tsl_k states are the values the paths start and end at."""
     spec = paper_spec()
-    comp = composition.compose_modules(spec, table2_synthesis())
+    comp = composition.compose_modules(prepare_task(spec), table2_synthesis())
     comp.as_built.theta[1, 0] += 0.15  # TSL 1 now misses by centimetres
     result = dict(table2_synthesis())
     out = pipeline.DesignOutput(result=result)
-    out.artifacts = export_and_plan(spec, result, comp, lambda f, m: None, lambda f, m: None)
+    out.artifacts = export_and_plan(prepare_task(spec), result, comp, lambda f, m: None, lambda f, m: None)
     planned = np.array(result["planning"]["joint_values"])
     assert result["planning"]["tsl_notes"][1].startswith("re-solved by IK")
     assert not np.allclose(planned[1], comp.as_built.theta[1])

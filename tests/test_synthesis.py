@@ -9,6 +9,7 @@ from engine.spec import TaskSpec
 from tests.independent import assert_feasible
 from tests.known_arm import known_arm_task
 from engine.synthesis.search import binary_search_order, synthesize
+from engine.task import prepare_task
 
 PAPER = json.load(open("examples/paper_case.json"))
 
@@ -30,7 +31,7 @@ def test_binary_search_returns_smallest_feasible_and_starts_at_5():
 
 @pytest.fixture(scope="module")
 def paper_result():
-    return synthesize(TaskSpec.model_validate(PAPER)).to_dict()
+    return synthesize(prepare_task(TaskSpec.model_validate(PAPER))).to_dict()
 
 
 def test_paper_case_succeeds_with_at_most_3_dof(paper_result):
@@ -62,7 +63,7 @@ def test_known_arm_tasks_give_their_dof(n, N, seed):
     spec, dh_true, q_true = known_arm_task(n, N, seed)
     d = spec.model_dump()
     assert_feasible(d, dh_true, q_true)  # the generator's own arm does the task
-    r = synthesize(spec).to_dict()
+    r = synthesize(prepare_task(spec)).to_dict()
     assert r["status"] == "succeeded", r["reason"]
     assert r["dof"] == n, r["search"]
     assert any(s["dof"] == n - 1 and not s["feasible"] for s in r["search"])
@@ -72,7 +73,7 @@ def test_known_arm_tasks_give_their_dof(n, N, seed):
 def test_unreachable_task_is_infeasible_with_reason():
     d = {"task_locations": [{"position": [10.0, 0.0, 0.0]}], "seed": 3}
     t0 = time.monotonic()
-    r = synthesize(TaskSpec.model_validate(d)).to_dict()
+    r = synthesize(prepare_task(TaskSpec.model_validate(d))).to_dict()
     assert time.monotonic() - t0 < 120
     assert r["status"] == "infeasible"
     assert "TSL 0 is 10.000 m from the base" in r["reason"]
@@ -81,8 +82,8 @@ def test_unreachable_task_is_infeasible_with_reason():
 
 def test_same_spec_and_seed_same_result():
     d = dict(PAPER, dof_candidates=[2, 3])
-    a = synthesize(TaskSpec.model_validate(d)).to_dict()
-    b = synthesize(TaskSpec.model_validate(d)).to_dict()
+    a = synthesize(prepare_task(TaskSpec.model_validate(d))).to_dict()
+    b = synthesize(prepare_task(TaskSpec.model_validate(d))).to_dict()
     for r in (a, b):
         r.pop("seconds")
         for s in r["search"]:

@@ -18,15 +18,16 @@ from engine.modules.mass_model import build_bodies
 from engine.motion.stage import plan_task
 from engine.task import base_matrix
 from engine.motion.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
+from engine.task import prepare_task
 
 
 @pytest.fixture(scope="module")
 def arm():
     spec = paper_spec(payload_kg=0.5)
-    comp = composition.compose_modules(spec, table2_synthesis())
+    comp = composition.compose_modules(prepare_task(spec), table2_synthesis())
     m, variants, cat = comp.as_built.mapping, comp.exported, comp.catalog
     dyn = ArmDynamics.of_composition(m, variants, cat, base_matrix(spec), spec.link_width, spec.payload_kg)
-    urdf = composition.export_artifacts(spec, comp)["robot.urdf"]
+    urdf = composition.export_artifacts(prepare_task(spec), comp)["robot.urdf"]
     return spec, comp, dyn, urdf
 
 
@@ -150,7 +151,7 @@ def test_planning_keeps_to_states_the_actuators_hold(arm):
     line = Q[0] + np.linspace(0.0, 1.0, 101)[:, None] * (Q[1] - Q[0])
     static = np.array([_urdf_rnea(urdf, g, names, q, 0 * q, 0 * q) for q in line])
     assert np.all(np.abs(static[[0, -1]]) <= limits) and np.any(np.abs(static) > limits)
-    planning, text = plan_task(spec, comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
+    planning, text = plan_task(prepare_task(spec), comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
                                time_budget_s=3.0, dynamics=_limited(comp, spec, limits))
     assert planning["ok"], planning
     seg = json.loads(text)["segments"][0]
@@ -165,7 +166,7 @@ def test_planning_keeps_to_states_the_actuators_hold(arm):
 def test_a_tsl_the_actuators_cannot_hold_fails_the_motion(arm):
     spec, comp, dyn, urdf = arm
     Q = np.array(comp.as_built.theta)[[0, 1]]  # TSL 1 needs 2.97 N m at joint 2 at rest
-    planning, _ = plan_task(spec, comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
+    planning, _ = plan_task(prepare_task(spec), comp.as_built.mapping.dh, Q, velocity_limits(comp.exported),
                             time_budget_s=1.0, dynamics=_limited(comp, spec, [12.0, 2.9, 3.6]))
     assert not planning["ok"]
     assert "joint 2 needs 1.025x its nominal torque" in planning["segments"][0]["reason"]

@@ -25,7 +25,7 @@ from tests.job_reference import Arm, recheck_job, tsl_misses
 from tests.known_arm import rpy
 from tests.service_harness import TINY_SPEC
 from tests.witness import witness_task
-from engine.synthesis.collision import build_scene
+from engine.task import prepare_task
 from engine.motion.ik import Chain, solve_ik
 from engine.synthesis.objective import Evaluator, make_problem, pack
 from engine.pipeline import run_design
@@ -100,7 +100,7 @@ def _mixed_spec() -> TaskSpec:
 
 def test_residual_jacobian_matches_finite_differences():
     spec = _mixed_spec()
-    prob = make_problem(spec, 3, build_scene(spec))
+    prob = make_problem(prepare_task(spec), 3)
     ev = Evaluator(prob)
     x = np.random.default_rng(1).uniform(prob.lo, prob.hi)
     r, J = ev.pose(x)
@@ -114,7 +114,7 @@ def test_default_tolerances_keep_the_residual_of_before():
     spec = TaskSpec.model_validate({**PAPER, "task_locations": [
         {"position": [0.3, 0.0, 0.5], "orientation_rpy": [0.1, 0.2, 0.3], "orientation_tolerance": 0.03},
         {"position": [0.3, 0.0, 0.3], "position_tolerance": 0.02}]})
-    prob = make_problem(spec, 3, build_scene(spec))
+    prob = make_problem(prepare_task(spec), 3)
     ev = Evaluator(prob)
     x = np.random.default_rng(2).uniform(prob.lo, prob.hi)
     res = ev.residual(x)

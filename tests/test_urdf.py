@@ -11,6 +11,7 @@ import yourdfpy
 from engine.composition import compose
 
 from tests.modules_helpers import dh_chain, paper_spec, pin_q, table2_synthesis
+from engine.task import prepare_task
 
 
 def ensure_check_urdf() -> str:
@@ -27,7 +28,7 @@ def ensure_check_urdf() -> str:
 def table2(tmp_path_factory):
     """Table 2 on the paper task with a tilted, offset base and a payload."""
     spec = paper_spec(payload_kg=0.3, base_pose={"position": [0.05, -0.02, 0.01], "rpy": [0.02, -0.03, 0.4]})
-    fields, files = compose(spec, table2_synthesis())
+    fields, files = compose(prepare_task(spec), table2_synthesis())
     path = tmp_path_factory.mktemp("urdf") / "robot.urdf"
     path.write_text(files["robot.urdf"])
     return spec, fields, files, path
@@ -121,7 +122,7 @@ def test_check_urdf_accepts(table2):
 
 def test_limited_range_gives_revolute_joints(tmp_path):
     spec = paper_spec(bounds={"theta": [-2.5, 2.0]})
-    _, files = compose(spec, table2_synthesis())
+    _, files = compose(prepare_task(spec), table2_synthesis())
     root = ET.fromstring(files["robot.urdf"])
     for j in root.findall("joint[@type='revolute']"):
         lim = j.find("limit")

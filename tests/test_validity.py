@@ -14,6 +14,7 @@ from tests.planning_reference import base_pose, clearances, dh_frames, obstacle_
 from engine.synthesis.collision import build_scene
 from engine.motion.stage import make_validator
 from engine.motion.validity import Attachment, StateValidator
+from engine.task import prepare_task
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -97,7 +98,7 @@ def test_rotated_base_and_longer_arm_match_reference(paper):
     raw["base_pose"] = {"position": [0.05, -0.1, 0.02], "rpy": [0.2, -0.1, 0.4]}
     spec = TaskSpec.model_validate(raw)
     dh = np.array([[0.05, 0.9, 0.2], [0.2, -1.2, 0.05], [0.0, 1.4, 0.15], [0.15, 0.3, 0.0], [0.1, 0.0, 0.05]])
-    v = make_validator(spec, dh)
+    v = make_validator(prepare_task(spec), dh)
     Q = np.random.default_rng(5).uniform(-np.pi, np.pi, (150, 5))
     base = base_pose(spec)
     obstacles = obstacle_objects(spec)

@@ -20,6 +20,7 @@ from engine.composition import compose_modules, disabled_pairs
 from engine.motion.stage import module_attachments, module_self_pairs
 from engine.task import base_matrix
 from engine.motion.validity import StateValidator
+from engine.task import prepare_task
 
 pytestmark = pytest.mark.skipif(not validity_pin.available(), reason="pinocchio/coal not installed")
 
@@ -52,10 +53,10 @@ def test_link_boxes_agree_on_10000_random_states():
 
 def test_as_built_modules_and_srdf_pairs_agree_on_10000_random_states():
     spec = paper_spec()
-    comp = compose_modules(spec, table2_synthesis())
+    comp = compose_modules(prepare_task(spec), table2_synthesis())
     m = comp.as_built.mapping
     atts = module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    pairs = module_self_pairs(spec, m, comp.exported, comp.catalog, disabled_pairs(spec, comp))
+    pairs = module_self_pairs(prepare_task(spec), m, comp.exported, comp.catalog, disabled_pairs(prepare_task(spec), comp))
     assert atts and pairs
     fast, ref = _pair(spec, m.dh, atts, pairs)
     Q = np.random.default_rng(12).uniform(-np.pi, np.pi, (10_000, 3))

@@ -17,6 +17,7 @@ import numpy as np
 
 from engine.spec import TaskSpec
 from tests.known_arm import chain, rpy
+from engine.task import prepare_task
 
 STEP = 0.025  # [m] length grid
 PLACEMENT_MARGIN = 0.03  # [m] extra clearance of the added boxes from the witness motion
@@ -49,7 +50,7 @@ def _composition(spec: TaskSpec, dh: np.ndarray, q: np.ndarray):
     from engine import composition
     from engine.synthesis.kinematics import dh_to_rows
     syn = {"status": "succeeded", "dof": len(dh), "dh": dh_to_rows(dh), "joint_values": q.tolist()}
-    return composition.compose_modules(spec, syn)
+    return composition.compose_modules(prepare_task(spec), syn)
 
 
 def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
@@ -58,7 +59,7 @@ def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
     from engine.motion import stage as motion
     m = comp.as_built.mapping
     atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    pairs = motion.module_self_pairs(spec, m, comp.exported, comp.catalog, composition.disabled_pairs(spec, comp))
+    pairs = motion.module_self_pairs(prepare_task(spec), m, comp.exported, comp.catalog, composition.disabled_pairs(prepare_task(spec), comp))
     return atts, pairs
 
 
@@ -67,7 +68,7 @@ def _motion_ok(spec: TaskSpec, dh: np.ndarray, geometry: tuple[list, list], q: n
     consecutive ones is valid with the as-built arm's whole geometry."""
     from engine.motion import stage as motion
     from engine.motion.planning import densify
-    return bool(motion.make_validator(spec, dh, *geometry).check_many(densify(q)).all())
+    return bool(motion.make_validator(prepare_task(spec), dh, *geometry).check_many(densify(q)).all())
 
 
 def witness_task(n: int, N: int, seed: int, position_only: bool = False, n_boxes: int = 4,

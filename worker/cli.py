@@ -101,7 +101,7 @@ def cmd_design(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         if not args.quiet:
             _stderr_progress("views", 0.0, "writing viewer.html and plots/")
-        views = write_design_views(staging, spec, res.result, res.artifacts)
+        views = write_design_views(staging, spec, res.result, res.artifacts, res.task)
         for name in [*files, *views]:
             (out / name).parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / name, out / name)

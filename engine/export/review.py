@@ -17,7 +17,7 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from engine.modules.catalog import Catalog, load_catalog
+from engine.modules.catalog import Catalog
 from engine.spec import TaskSpec
 from engine.synthesis.collision import fcl_signed, link_box
 from engine.modules.combinations import gravity_torques
@@ -26,7 +26,7 @@ from engine.synthesis.link_model import segments
 from engine.modules.mass_model import build_bodies
 from engine.modules.mapping import Mapping as ModuleMapping, map_dh
 from engine.motion.stage import make_validator, module_attachments
-from engine.task import base_matrix
+from engine.task import Task, prepare_task
 from engine.motion.validity import StateValidator
 
 MAX_CLEARANCE_SAMPLES = 200  # exact clearances along the path: at most this many, then refined
@@ -135,30 +135,32 @@ def timeline(paths: Optional[dict], result: dict) -> Optional[Timeline]:
     return Timeline(list(names), np.arange(len(q), dtype=float), q, np.full(len(q), -1), segs, False)
 
 
-def as_built_arm(spec: TaskSpec, result: dict) -> Optional[Arm]:
+def as_built_arm(task: Task, result: dict) -> Optional[Arm]:
     """The exported arm of ``result`` (its as-built DH table mapped to the catalog again,
     which is idempotent on a snapped table), or None when the design has none."""
     built, mods = result.get("as_built") or {}, result.get("modules") or {}
     if not built.get("dh") or not mods.get("exported"):
         return None
-    cat = load_catalog(spec.catalog)
+    spec, cat = task.spec, task.catalog
     dh = dh_from_rows(built["dh"])
     mapping = map_dh(dh, cat, spec.bounds)
     variants = mods["exported"]
     attachments = module_attachments(mapping, variants, cat, spec.link_width)
-    return Arm(dh, base_matrix(spec), mapping, variants, cat, make_validator(spec, dh, attachments))
+    return Arm(dh, task.base, mapping, variants, cat, make_validator(task, dh, attachments))
 
 
-def review_design(spec: dict | TaskSpec, result: Optional[dict], artifacts: Mapping[str, str]) -> Review:
+def review_design(spec: dict | TaskSpec, result: Optional[dict], artifacts: Mapping[str, str],
+                  task: Optional[Task] = None) -> Review:
     """Evaluate a stored design.  spec : the task spec (dict or model); result :
     result.json (None for a job that ended without one); artifacts : file name -> text
-    (``paths.json`` is used when present)."""
+    (``paths.json`` is used when present); task : the design's prepared task when the
+    caller has it (the CLI, right after the pipeline), else it is prepared here."""
     spec = spec if isinstance(spec, TaskSpec) else TaskSpec.model_validate(spec)
     if not result:
         return Review(spec, result, None, None)
     paths = json.loads(artifacts["paths.json"]) if artifacts.get("paths.json") else None
     tl = timeline(paths, result)
-    arm = as_built_arm(spec, result)
+    arm = as_built_arm(task or prepare_task(spec), result)
     rv = Review(spec, result, tl, arm)
     if tl is None or arm is None or tl.q.shape[1] != len(arm.dh):
         return rv

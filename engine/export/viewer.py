@@ -152,10 +152,11 @@ def viewer_html(rv: Review, urdf: Optional[str], script_base: Optional[str] = No
     return re.sub(r"\{\{(TITLE|SCRIPTS|DATA)\}\}", lambda m: parts[m.group(1)], page)
 
 
-def write_design_views(out: Path, spec, result: dict, artifacts: dict[str, str]) -> list[str]:
+def write_design_views(out: Path, spec, result: dict, artifacts: dict[str, str], task=None) -> list[str]:
     """Write ``out/viewer.html`` (one self-contained file) and ``out/plots/NAME.png`` for
-    every plot the design has; return the written paths relative to ``out``."""
-    rv = review_design(spec, result, artifacts)
+    every plot the design has; return the written paths relative to ``out``.  task : the
+    design's prepared :class:`engine.task.Task`, if the caller has it."""
+    rv = review_design(spec, result, artifacts, task)
     (out / "viewer.html").write_text(viewer_html(rv, artifacts.get("robot.urdf")))
     written = ["viewer.html"]
     names = plots.available(rv)

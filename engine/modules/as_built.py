@@ -35,11 +35,11 @@ import numpy as np
 
 from engine.spec import TaskSpec
 from engine.modules.catalog import Catalog
-from engine.synthesis.collision import Scene, build_scene
 from engine.modules.grid_pull import pull_to_grid
 from engine.synthesis.kinematics import dh_to_rows
 from engine.modules.mapping import Mapping, map_dh, snap_length
 from engine.synthesis.search import refine_design
+from engine.task import Task
 
 MAX_GRID_TRIALS = 16
 AS_BUILT_STARTS = 4  # multi-starts of each re-solve (the first start is the given design)
@@ -69,9 +69,9 @@ class AsBuilt:
         return d
 
 
-def _solve_theta(spec: TaskSpec, mapping: Mapping, theta: np.ndarray, scene: Scene) -> tuple[np.ndarray, dict]:
+def _solve_theta(task: Task, mapping: Mapping, theta: np.ndarray) -> tuple[np.ndarray, dict]:
     """Re-solve only the joint values of the as-built arm (every DH entry held)."""
-    ev = refine_design(spec, mapping.dh, theta, np.ones(mapping.dh.shape, bool), scene)
+    ev = refine_design(task, mapping.dh, theta, np.ones(mapping.dh.shape, bool))
     return np.asarray(ev["joint_values"], dtype=float), ev
 
 
@@ -79,10 +79,9 @@ def _merit(ev: dict) -> tuple:
     return (not ev["feasible"], len(ev["violations"]), ev["objective"])
 
 
-def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
-                   scene: Scene | None = None, progress=None, starts: int = AS_BUILT_STARTS,
+def build_as_built(task: Task, dh: np.ndarray, theta: np.ndarray, progress=None, starts: int = AS_BUILT_STARTS,
                    grid_trials: int = MAX_GRID_TRIALS, last_resort: bool = True) -> AsBuilt:
-    """Snap ``dh`` (n, 3) to ``cat``, re-solve from ``theta`` (N, n) [rad] and re-check.
+    """Snap ``dh`` (n, 3) to the task's catalog, re-solve from ``theta`` (N, n) [rad] and re-check.
 
     progress : optional ``f(fraction, message)``, called after every attempt.
     starts : multi-starts of the step-1 and step-3 re-solves; grid_trials : at most this
@@ -95,18 +94,19 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
             progress(min(1.0, len(attempts) / (grid_trials + 2)),
                      f"as-built attempt {len(attempts)} ({a['step']}): {'feasible' if a['feasible'] else 'not feasible'}")
 
-    scene = scene if scene is not None else build_scene(spec)
-    spec = spec.model_copy(update={"max_starts": min(spec.max_starts, starts)})
+    cat = task.catalog
+    task = task.with_starts(min(task.spec.max_starts, starts))
+    spec = task.spec
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     attempts: list[dict] = []
     best: list[AsBuilt] = []
     solved: list[np.ndarray] = []  # the re-solved joint values of every attempt
 
-    def attempt(step: str, table: np.ndarray, th: np.ndarray, solve_spec: TaskSpec) -> bool:
+    def attempt(step: str, table: np.ndarray, th: np.ndarray, solve_task: Task) -> bool:
         """Map ``table`` to the catalog, re-solve its joint values from ``th``, record it."""
         m = map_dh(table, cat, spec.bounds)
-        th, ev = _solve_theta(solve_spec, m, th, scene)
+        th, ev = _solve_theta(solve_task, m, th)
         attempts.append(_record(step, m, ev))
         solved.append(th)
         report(attempts)
@@ -114,14 +114,14 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
             best[:] = [AsBuilt(m, th, ev, attempts)]
         return bool(ev["feasible"])
 
-    if attempt("snapped", dh, theta, spec):
+    if attempt("snapped", dh, theta, task):
         return best[0]
-    one_start = spec.model_copy(update={"max_starts": 1})
+    one_start = task.with_starts(1)
     for sparse_first in (False, True):
         if attempt("pulled to the grid" + (" (sparse first)" if sparse_first else ""),
-                   *pull_to_grid(spec, dh, theta, cat, scene, sparse_first), one_start):
+                   *pull_to_grid(task, dh, theta, sparse_first), one_start):
             return best[0]
-    dh0, th0 = _round_all(one_start, dh, theta, cat, scene,
+    dh0, th0 = _round_all(one_start, dh, theta,
                           tick=lambda k, m: progress and progress(len(attempts) / (grid_trials + 2),
                                                                   f"as-built rounding {k}/{m}"))
     if dh0 is not None and attempt("twists and lengths rounded one at a time", dh0, th0, one_start):
@@ -130,14 +130,13 @@ def build_as_built(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catal
     fixed = np.zeros(dh.shape, bool)
     fixed[:, 1] = True
     fixed[:, [0, 2]] = snapped[:, [0, 2]] == 0.0
-    ref = refine_design(spec, snapped, solved[0], fixed, scene)
+    ref = refine_design(task, snapped, solved[0], fixed)
     for cand in _grid_candidates(np.asarray(ref["dh"]), ~fixed, cat, spec)[:grid_trials]:
         if attempt("lengths re-optimized", cand, np.asarray(ref["joint_values"]), one_start):
             return best[0]
     if last_resort:
-        dh3, th3 = _sequential_rounding(one_start, np.asarray(ref["dh"]), np.asarray(ref["joint_values"]), fixed,
-                                        cat, scene)
-        attempt("lengths rounded one at a time", dh3, th3, spec)
+        dh3, th3 = _sequential_rounding(one_start, np.asarray(ref["dh"]), np.asarray(ref["joint_values"]), fixed)
+        attempt("lengths rounded one at a time", dh3, th3, task)
     return best[0]
 
 
@@ -175,24 +174,24 @@ def _nearest_lengths(value: float, col: int, cat: Catalog, spec: TaskSpec) -> np
     return grid[np.argsort(np.abs(grid - value))]
 
 
-def _sequential_rounding(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixed: np.ndarray,
-                         cat: Catalog, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+def _sequential_rounding(task: Task, dh: np.ndarray, theta: np.ndarray,
+                         fixed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Snap the free lengths one at a time, re-optimizing the others and the joint values
     after each: the length nearest its grid first, so the continuous rest absorbs each
     rounding.  Returns (dh (n, 3) on the grid, theta (N, n))."""
+    spec, cat = task.spec, task.catalog
     dh, theta, fixed = np.array(dh, dtype=float), np.asarray(theta, dtype=float), fixed.copy()
     while cells := _length_cells(~fixed):
         snaps = [(abs(g - dh[i, c]), i, c, g) for i, c in cells
                  for g in _nearest_lengths(dh[i, c], c, cat, spec)[:1]]
         _, i, c, g = min(snaps)
         dh[i, c], fixed[i, c] = g, True
-        ev = refine_design(spec, dh, theta, fixed, scene)
+        ev = refine_design(task, dh, theta, fixed)
         dh, theta = np.asarray(ev["dh"], dtype=float), np.asarray(ev["joint_values"], dtype=float)
     return dh, theta
 
 
-def _round_all(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
-               scene: Scene, tick=lambda k, m: None) -> tuple[np.ndarray | None, np.ndarray]:
+def _round_all(task: Task, dh: np.ndarray, theta: np.ndarray, tick=lambda k, m: None) -> tuple[np.ndarray | None, np.ndarray]:
     """Snap the DH entries to the catalog one at a time, re-optimizing the free rest.
 
     The entry nearest its grid (in grid steps) first: a twist to the port grid where its
@@ -205,6 +204,7 @@ def _round_all(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
     Returns (dh (n, 3) on the grid, theta (N, n)) of a design that meets the task.
     ``tick(k, total)`` is called before each re-solve (progress, and so cancellation).
     """
+    spec, cat = task.spec, task.catalog
     dh, theta = np.array(dh, dtype=float), np.asarray(theta, dtype=float)
     fixed = np.zeros(dh.shape, bool)
     while not fixed.all():
@@ -216,7 +216,7 @@ def _round_all(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
         for _, g in (near, far):
             trial = dh.copy()
             trial[i, c] = g
-            ev = refine_design(spec, trial, theta, fixed, scene)
+            ev = refine_design(task, trial, theta, fixed)
             if ev["feasible"]:
                 break
         else:

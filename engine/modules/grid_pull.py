@@ -20,15 +20,16 @@ values re-solved; nothing here decides feasibility.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from scipy.optimize import least_squares
 
 from engine.modules.catalog import Catalog
-from engine.spec import TaskSpec
-from engine.synthesis.collision import Scene
 from engine.modules.mapping import map_dh
 from engine.synthesis.objective import make_problem, pack, unpack
 from engine.synthesis.search import _Solver, refine_design
+from engine.task import Task
 
 SPARSITY_WEIGHTS = (0.3, 1.0, 3.0, 0.0)  # the last stage (0) polishes the pose alone
 GRID_WEIGHTS = (0.3, 1.0, 3.0, 10.0, 30.0)
@@ -49,8 +50,8 @@ def _units(snapped: np.ndarray, cat: Catalog) -> np.ndarray:
     return units
 
 
-def pull_to_grid(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog,
-                 scene: Scene, sparse_first: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def pull_to_grid(task: Task, dh: np.ndarray, theta: np.ndarray,
+                 sparse_first: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Move the design (dh (n, 3) [m, rad, m], theta (N, n) [rad]) toward the catalog
     grid (after a sparsity stage when ``sparse_first``) while keeping its pose residuals
     small (module doc).  The sparsity stage finds arms with zero lengths that the design
@@ -59,8 +60,9 @@ def pull_to_grid(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog
 
     Returns (dh (n, 3), theta (N, n)), continuous, near the grid; the caller snaps them.
     """
+    spec, cat = task.spec, task.catalog
     n = dh.shape[0]
-    prob = make_problem(spec, n, scene)
+    prob = make_problem(task, n)
     N = prob.N
     x0 = pack(dh, theta)
     free = prob.lo < prob.hi
@@ -99,7 +101,7 @@ def pull_to_grid(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, cat: Catalog
     return unpack(solver.full(z), n, N)
 
 
-def grid_starts(spec: TaskSpec, n: int, scene: Scene, cat: Catalog, deadline: float, starts: int):
+def grid_starts(task: Task, n: int, deadline: float, starts: int):
     """Buildable designs found cheaply: from each of ``starts`` seeded random starts, one
     Gauss-Newton solve of the pose (no clearance phases), then, where the pose is within
     tolerance, both pulls to the grid, each snapped to the catalog and its joint values
@@ -111,13 +113,12 @@ def grid_starts(spec: TaskSpec, n: int, scene: Scene, cat: Catalog, deadline: fl
     costs the multi-start its clearance phases (SLSQP) before it can be pulled; here a
     pose-only solve is enough to start from, so many more designs are pulled per second.
     """
-    import time
-
-    prob = make_problem(spec, n, scene)
+    spec, cat = task.spec, task.catalog
+    prob = make_problem(task, n)
     free = prob.lo < prob.hi
     solver = _Solver(prob, free, np.where(free, 0.0, prob.lo))
     rng = np.random.default_rng([spec.seed, n, 1])
-    one = spec.model_copy(update={"max_starts": 1})
+    one = task.with_starts(1)
     for _ in range(starts):
         if time.monotonic() > deadline:
             return
@@ -126,9 +127,9 @@ def grid_starts(spec: TaskSpec, n: int, scene: Scene, cat: Catalog, deadline: fl
             continue
         dh, theta = unpack(solver.full(z), n, prob.N)
         for sparse_first in (False, True):
-            table, th = pull_to_grid(spec, dh, theta, cat, scene, sparse_first)
+            table, th = pull_to_grid(task, dh, theta, sparse_first)
             m = map_dh(table, cat, spec.bounds)
-            ev = refine_design(one, m.dh, th, np.ones(m.dh.shape, bool), scene)  # joint values only
+            ev = refine_design(one, m.dh, th, np.ones(m.dh.shape, bool))  # joint values only
             if ev["feasible"]:
                 yield m.dh, np.asarray(ev["joint_values"], dtype=float), ev
                 break

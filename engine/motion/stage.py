@@ -15,16 +15,13 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from engine.modules.catalog import load_catalog
-from engine.spec import TaskSpec
-from engine.synthesis.collision import build_scene
 from engine.motion.dynamics import ArmDynamics, HeldValidator
 from engine.motion.ik import Chain, solve_ik
 from engine.synthesis.kinematics import is_full_turn
 from engine.modules.mass_model import build_bodies, drawn_parts
 from engine.motion.planning import DEFAULT_PLANNER, PlanResult, plan
 from engine.motion.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
-from engine.task import base_matrix, tsl_targets
+from engine.task import Task
 from engine.tolerance import Tolerances
 from engine.export.srdf import checked_body_pairs
 from engine.motion.validity import Attachment, StateValidator
@@ -33,31 +30,34 @@ from engine.motion.validity import Attachment, StateValidator
 PLAN_SHARE = 0.85  # planned states need at most this share of the nominal torques at rest
 
 
-def make_validator(spec: TaskSpec, dh: np.ndarray, attachments: Sequence[Attachment] = (),
+def make_validator(task: Task, dh: np.ndarray, attachments: Sequence[Attachment] = (),
                    self_pairs: Sequence[tuple[int, int]] = ()) -> StateValidator:
     """The FCL validator of arm ``dh`` (n, 3) in the spec's scene with its safety margin
     (attachments, self_pairs: see :class:`engine.motion.validity.StateValidator`)."""
-    scene = build_scene(spec)
-    return StateValidator(dh, base_matrix(spec), spec.link_width, scene, spec.safety_margin, scene.names,
+    spec = task.spec
+    scene = task.scene
+    return StateValidator(dh, task.base, spec.link_width, scene, spec.safety_margin, scene.names,
                           attachments, self_pairs)
 
 
-def module_self_pairs(spec: TaskSpec, mapping, variants: Optional[str], catalog,
+def module_self_pairs(task: Task, mapping, variants: Optional[str], catalog,
                       disabled: dict[tuple[str, str], str]) -> list[tuple[int, int]]:
     """The body pairs the composition's SRDF leaves enabled, for the validator's module
     self-collision check.  disabled : the SRDF's pairs
     (:func:`engine.composition.disabled_pairs`)."""
+    spec = task.spec
     if variants is None:
         return []
     return checked_body_pairs(build_bodies(mapping, variants, catalog, spec.link_width, spec.payload_kg), disabled)
 
 
-def arm_dynamics(spec: TaskSpec, comp) -> Optional[ArmDynamics]:
+def arm_dynamics(task: Task, comp) -> Optional[ArmDynamics]:
     """The :class:`engine.motion.dynamics.ArmDynamics` of a composition's exported sequence
     (nominal-torque limits of the planning stage), or None without a composition."""
+    spec = task.spec
     if comp is None or comp.exported is None:
         return None
-    return ArmDynamics.of_composition(comp.as_built.mapping, comp.exported, comp.catalog, base_matrix(spec),
+    return ArmDynamics.of_composition(comp.as_built.mapping, comp.exported, comp.catalog, task.base,
                                       spec.link_width, spec.payload_kg)
 
 
@@ -81,8 +81,9 @@ def module_attachments(mapping, variants: Optional[str], catalog, link_width: fl
     return out
 
 
-def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None) -> np.ndarray:
+def joint_limits_of(task: Task, n: int, limits: Optional[np.ndarray] = None) -> np.ndarray:
     """Joint limits (n, 2) [rad]: ``limits`` if given, else the spec's theta bounds."""
+    spec = task.spec
     if limits is None:
         return np.tile(np.asarray(spec.bounds.theta, dtype=float), (n, 1))
     lim = np.asarray(limits, dtype=float)
@@ -91,7 +92,7 @@ def joint_limits_of(spec: TaskSpec, n: int, limits: Optional[np.ndarray] = None)
     return lim
 
 
-def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray,
+def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
                          joint_limits: Optional[np.ndarray] = None, time_budget_s: float = 2.0,
                          seed: int = 0, attachments: Sequence[Attachment] = (),
                          self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[np.ndarray, list[str]]:
@@ -103,10 +104,10 @@ def resolve_joint_values(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarra
     """
     Q = np.array(joint_values, dtype=float)
     dh = np.asarray(dh, dtype=float)
-    lim = joint_limits_of(spec, len(dh), joint_limits)
-    chain = Chain.from_dh(dh, lim, base_matrix(spec))
-    validator = make_validator(spec, dh, attachments, self_pairs)
-    tg = tsl_targets(spec)
+    lim = joint_limits_of(task, len(dh), joint_limits)
+    chain = Chain.from_dh(dh, lim, task.base)
+    validator = make_validator(task, dh, attachments, self_pairs)
+    tg = task.targets
     rng = np.random.default_rng(seed)
     notes = []
     for k in range(len(tg.position)):
@@ -193,7 +194,7 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, d
     return seg
 
 
-def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
+def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
               joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
               planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
               joint_names: Optional[Sequence[str]] = None, seed: int = 0,
@@ -219,6 +220,7 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     failed one are not planned (their reason says so).  Returns (the ``planning`` dict of
     result.json, the paths.json text).
     """
+    spec = task.spec
     dh = np.asarray(dh, dtype=float)
     Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
     n = len(dh)
@@ -230,8 +232,8 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
     names = list(joint_names) if joint_names is not None else [f"joint_{i + 1}" for i in range(n)]
     if len(names) != n:
         raise ValueError(f"joint_names must have {n} names, got {len(names)}")
-    lim = joint_limits_of(spec, n, joint_limits)
-    validator = make_validator(spec, dh, attachments, self_pairs)
+    lim = joint_limits_of(task, n, joint_limits)
+    validator = make_validator(task, dh, attachments, self_pairs)
     if dynamics is not None:  # plan only through states the actuators hold at rest
         validator = HeldValidator(validator, dynamics)
     cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
@@ -259,7 +261,7 @@ def plan_task(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, velocity
 
 
 
-def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,
+def run_stage(task: Task, dh: np.ndarray, joint_values: np.ndarray, units: Optional[str] = None,
               progress=None, planner: Optional[str] = None, time_budget_s: Optional[float] = None,
               joint_limits: Optional[np.ndarray] = None,
               joint_names: Optional[Sequence[str]] = None,
@@ -277,20 +279,21 @@ def run_stage(spec: TaskSpec, dh: np.ndarray, joint_values: np.ndarray, units: O
     Returns (planning dict, paths.json text);
     the planning dict also carries the ``joint_values`` used and a note per TSL.
     """
+    spec = task.spec
     dh = np.asarray(dh, dtype=float)
     n = len(dh)
     planner = planner or spec.planning.planner
     time_budget_s = time_budget_s or spec.planning.time_budget_s
-    cat = load_catalog(spec.catalog)
+    cat = task.catalog
     rpm = {kind: act.no_load_speed_rpm for kind, act in cat.actuators.items()}
     vmax = velocity_limits(units if units is not None else "H" * n, rpm)
     if progress:
         progress(0.0, "checking TSL joint values")
-    Q, notes = resolve_joint_values(spec, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments,
+    Q, notes = resolve_joint_values(task, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments,
                                     self_pairs=self_pairs)
     if progress:
         progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
-    planning, paths = plan_task(spec, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
+    planning, paths = plan_task(task, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
                                 joint_names=joint_names, seed=spec.seed, attachments=attachments,
                                 self_pairs=self_pairs, dynamics=dynamics, stop_on_failure=stop_on_failure,
                                 acceleration_limit=spec.planning.acceleration_limit)

@@ -25,8 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.spec import TaskSpec
-from engine.task import base_matrix, tsl_targets
+from engine.task import Task
 from engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
 from engine.synthesis.kinematics import cross, elementary_screws, forward_kinematics, point_velocities
 from engine.synthesis.link_model import active_pair_mask, candidate_pairs, segments
@@ -64,20 +63,18 @@ class Problem:
         return (3 + self.N) * self.n
 
 
-def make_problem(spec: TaskSpec, n: int, scene: Scene) -> Problem:
-    """The inner problem of ``spec`` for an n-joint arm."""
-    tg = tsl_targets(spec)
-    b = spec.bounds
+def make_problem(task: Task, n: int) -> Problem:
+    """The inner problem of ``task`` for an n-joint arm (its targets, bounds and scene as
+    prepared; nothing is rebuilt)."""
+    spec, tg, b = task.spec, task.targets, task.bounds
     N = len(tg.position)
-    lo = np.concatenate([np.full(n, b.a[0]), np.full(n, b.alpha[0]), np.full(n, b.d[0]),
-                         np.full(n * N, b.theta[0])])
-    hi = np.concatenate([np.full(n, b.a[1]), np.full(n, b.alpha[1]), np.full(n, b.d[1]),
-                         np.full(n * N, b.theta[1])])
+    lo = np.concatenate([np.full(n, b[0, 0]), np.full(n, b[1, 0]), np.full(n, b[2, 0]), np.full(n * N, b[3, 0])])
+    hi = np.concatenate([np.full(n, b[0, 1]), np.full(n, b[1, 1]), np.full(n, b[2, 1]), np.full(n * N, b[3, 1])])
     return Problem(
-        n=n, N=N, base=base_matrix(spec), p_target=tg.position, R_target=tg.rotation,
+        n=n, N=N, base=task.base, p_target=tg.position, R_target=tg.rotation,
         has_ori=tg.has_orientation, tol_p=tg.tol.scale_p, tol_o=tg.tol_o, tol=tg.tol, lo=lo, hi=hi,
         width=spec.link_width, radius=spec.link_width / np.sqrt(2.0),
-        delta=spec.safety_margin, scene=scene,
+        delta=spec.safety_margin, scene=task.scene,
     )
 
 

@@ -30,10 +30,11 @@ from scipy.optimize import least_squares, minimize
 from threadpoolctl import threadpool_limits
 
 from engine.spec import TaskSpec
-from engine.synthesis.collision import Scene, build_scene, exact_clearances
+from engine.synthesis.collision import exact_clearances
 from engine.synthesis.kinematics import dh_to_rows, forward_kinematics, is_full_turn
 from engine.synthesis.link_model import segments
 from engine.synthesis.objective import Evaluator, Problem, make_problem, pack, unpack
+from engine.task import Task
 
 Progress = Callable[[float, str], None]
 HINGE_MARGIN = 0.002  # [m] extra clearance aimed at by phase A
@@ -52,8 +53,7 @@ class Attempt:
     starts: int = 0
 
 
-def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
-                    scene: Optional[Scene] = None) -> dict:
+def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray) -> dict:
     """Exact check of a design: tolerances and box clearances (python-fcl).
 
     dh : (n, 3) columns a [m], alpha [rad], d [m]; theta : (N, n) [rad].
@@ -63,10 +63,10 @@ def evaluate_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray,
     (m, None when nothing is checked), ``feasible`` and ``violations`` (text): the
     ``reach_violations`` (tolerances), then the ``clearance_violations`` (link boxes).
     """
-    scene = scene if scene is not None else build_scene(spec)
+    spec, scene = task.spec, task.scene
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
-    prob = make_problem(spec, dh.shape[0], scene)
+    prob = make_problem(task, dh.shape[0])
     ep, eo = Evaluator(prob).tsl_errors(pack(dh, theta))
     frames = forward_kinematics(dh, theta, prob.base)
     obst, selfc = exact_clearances(segments(dh, frames), spec.link_width, scene)
@@ -176,7 +176,7 @@ class _Solver:
         return bool(np.all(g >= 0.0))
 
 
-def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
+def solve_inner(task: Task, n: int, deadline: float,
                 progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
                 free: Optional[np.ndarray] = None,
                 on_feasible: Optional[Callable[[np.ndarray, dict], Optional[bool]]] = None) -> Attempt:
@@ -190,7 +190,8 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
     counts the starts run.
     """
     t0 = time.monotonic()
-    prob = make_problem(spec, n, scene)
+    spec = task.spec
+    prob = make_problem(task, n)
     reach = _reach_violation(spec, prob)
     if reach:
         return Attempt(n, False, None, None, reach, time.monotonic() - t0)
@@ -220,7 +221,7 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
         if m < best_merit:
             best_z, best_merit = z, m
         if solver.pose_ok(z):  # only then can the exact check pass
-            ev = evaluate_design(spec, *unpack(solver.full(z), n, prob.N), scene)
+            ev = evaluate_design(task, *unpack(solver.full(z), n, prob.N))
             verdict = True if not ev["feasible"] or on_feasible is None else on_feasible(solver.full(z), ev)
             if ev["feasible"] and verdict:
                 best_z, feasible_ev = z, ev
@@ -235,7 +236,7 @@ def solve_inner(spec: TaskSpec, n: int, scene: Scene, deadline: float,
         return Attempt(n, False, None, None, "time limit reached before the first start",
                        time.monotonic() - t0)
     x = solver.full(best_z)
-    ev = feasible_ev or evaluate_design(spec, *unpack(x, n, prob.N), scene)
+    ev = feasible_ev or evaluate_design(task, *unpack(x, n, prob.N))
     best = Attempt(n, ev["feasible"] and (feasible_ev is not None or on_feasible is None), x, ev,
                    "; ".join(ev["violations"]) or "no feasible design was accepted", 0.0, ran)
     best.seconds = time.monotonic() - t0
@@ -318,21 +319,21 @@ def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) 
     return best
 
 
-def synthesize(spec: TaskSpec, progress: Optional[Progress] = None) -> SynthesisResult:
-    """Find the arm with the fewest joints among ``spec.dof_candidates`` that does the task.
+def synthesize(task: Task, progress: Optional[Progress] = None) -> SynthesisResult:
+    """Find the arm with the fewest joints among ``task.spec.dof_candidates`` that does the task.
 
     BLAS runs single-threaded here: the matrices are small (tens of columns) and with
     several worker processes on few cores, threaded OpenBLAS spins and makes one SVD
     ~100x slower.
     """
     with threadpool_limits(limits=1):
-        return _synthesize(spec, progress)
+        return _synthesize(task, progress)
 
 
-def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult:
+def _synthesize(task: Task, progress: Optional[Progress]) -> SynthesisResult:
+    spec = task.spec
     t0 = time.monotonic()
     deadline = t0 + spec.time_limit_s
-    scene = build_scene(spec)
     cands = spec.dof_candidates
     steps = max(1, int(np.ceil(np.log2(len(cands) + 1))))
     attempts: dict[int, Attempt] = {}
@@ -345,7 +346,7 @@ def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult
                 progress(min(1.0, (done + frac) / steps), msg)
 
         sub(0.0, f"trying dof {n}")
-        attempts[n] = solve_inner(spec, n, scene, deadline, sub)
+        attempts[n] = solve_inner(task, n, deadline, sub)
         return attempts[n].feasible
 
     best = binary_search_order(cands, feasible)
@@ -370,8 +371,7 @@ def _synthesize(spec: TaskSpec, progress: Optional[Progress]) -> SynthesisResult
     return SynthesisResult("infeasible", reason, None, None, None, trace, secs, untried)
 
 
-def refine_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixed: np.ndarray,
-                  scene: Optional[Scene] = None) -> dict:
+def refine_design(task: Task, dh: np.ndarray, theta: np.ndarray, fixed: np.ndarray) -> dict:
     """Re-optimize a design with some DH parameters held at given values.
 
     dh : (n, 3) [a, alpha, d]; theta : (N, n) start joint values [rad];
@@ -379,15 +379,15 @@ def refine_design(spec: TaskSpec, dh: np.ndarray, theta: np.ndarray, fixed: np.n
     first start; further starts perturb nothing held.  Returns :func:`evaluate_design`'s
     dict plus ``dh`` and ``joint_values`` of the best design found.
     """
-    scene = scene if scene is not None else build_scene(spec)
+    spec = task.spec
     dh = np.asarray(dh, dtype=float)
     n = dh.shape[0]
     x0 = pack(dh, theta)
     free = np.concatenate([~np.asarray(fixed, bool).T.ravel(), np.ones(len(x0) - 3 * n, bool)])
-    att = solve_inner(spec, n, scene, time.monotonic() + spec.time_limit_s, x_start=x0, free=free)
+    att = solve_inner(task, n, time.monotonic() + spec.time_limit_s, x_start=x0, free=free)
     x = att.x if att.x is not None else x0
     dh2, th2 = unpack(x, n, len(spec.task_locations))
-    out = evaluate_design(spec, dh2, th2, scene)
+    out = evaluate_design(task, dh2, th2)
     out["dh"] = dh2.tolist()
     out["joint_values"] = th2.tolist()
     return out
