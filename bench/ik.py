@@ -34,7 +34,8 @@ import yourdfpy  # noqa: E402
 from trac_ik import TracIK  # noqa: E402
 
 from engine.modules.catalog import load_catalog  # noqa: E402
-from engine.motion.ik import STRATEGIES, Chain, solve_ik  # noqa: E402
+from engine.motion.chain import Chain  # noqa: E402
+from engine.motion.ik import STRATEGIES, solve_ik  # noqa: E402
 from engine.modules.mass_model import build_bodies  # noqa: E402
 from engine.modules.mapping import map_dh  # noqa: E402
 from engine.export.urdf import urdf_xml  # noqa: E402

@@ -30,7 +30,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from engine.spec import TaskSpec  # noqa: E402
-from engine.motion.ik import Chain, solve_ik  # noqa: E402
+from engine.motion.chain import Chain  # noqa: E402
+from engine.motion.ik import solve_ik  # noqa: E402
 from engine.synthesis.kinematics import rpy_from_matrix  # noqa: E402
 from engine.tolerance import tolerances_of  # noqa: E402
 

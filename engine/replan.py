@@ -37,7 +37,8 @@ from engine.spec import TaskSpec
 from engine import composition
 from engine.motion import stage as motion
 from engine.modules.as_built import AsBuilt
-from engine.motion.ik import Chain, solve_ik
+from engine.motion.chain import Chain
+from engine.motion.ik import solve_ik
 from engine.synthesis.kinematics import dh_from_rows, is_full_turn
 from engine.modules.mapping import map_dh
 from engine.motion.planning import MAX_STEP, densify, plan

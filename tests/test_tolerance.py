@@ -26,7 +26,8 @@ from tests.known_arm import rpy
 from tests.service_harness import TINY_SPEC
 from tests.witness import witness_task
 from engine.task import prepare_task
-from engine.motion.ik import Chain, solve_ik
+from engine.motion.chain import Chain
+from engine.motion.ik import solve_ik
 from engine.synthesis.objective import Evaluator, make_problem, pack
 from engine.pipeline import run_design
 from engine.tolerance import tolerances_of

@@ -93,7 +93,8 @@ def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
 
 
 def cmd_ik(args: argparse.Namespace) -> int:
-    from engine.motion.ik import Chain, solve_ik
+    from engine.motion.chain import Chain
+    from engine.motion.ik import solve_ik
     from engine.tolerance import tolerances_for
 
     for name in ("budget", "position_tolerance", "orientation_tolerance"):

@@ -2,7 +2,7 @@
 
 Full-pose targets go to TRAC-IK itself (``pytracik``, the compiled library: KDL's
 Newton with random restarts racing an SQP, first answer wins) on a URDF written from the
-chain (:func:`tracik_urdf`), with joints whose limits span a whole turn passed as
+chain (:func:`engine.motion.tracik.tracik_urdf`), with joints whose limits span a whole turn passed as
 continuous and the answer wrapped back into the limits.  Position-only targets (and
 explicit ``strategies``) use TRAC-IK's recipe in numpy/scipy: two solvers, restarts from
 random seeds inside the joint limits, a wall-time budget, and the first answer within
@@ -16,15 +16,10 @@ tolerance wins.  ``bench/ik.py`` measures both against TRAC-IK's own Python wrap
   and, if outside the tolerance norms (TRAC-IK bounds each twist component), polished
   by a few Newton steps.
 
-The chain is ``T_tool = base . prod_i (F_i . Rot(axis_i, q_i)) . F_tool``; it is built
-from a DH table (:meth:`Chain.from_dh`, same convention as :mod:`engine.synthesis.kinematics`)
-or from the revolute joints of a URDF (:meth:`Chain.from_urdf`).  Lengths in m,
-angles in rad.
+The chain is :class:`engine.motion.chain.Chain`.  Lengths in m, angles in rad.
 """
 from __future__ import annotations
 
-import io
-import math
 import time
 from dataclasses import dataclass
 from typing import Optional, Sequence
@@ -32,158 +27,12 @@ from typing import Optional, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from engine.synthesis.kinematics import cross, dh_transform, is_full_turn, log_so3, rpy_from_matrix
+from engine.motion.chain import Chain
+from engine.motion.tracik import tracik_available, tracik_run
+from engine.synthesis.kinematics import cross, log_so3
 
 STRATEGIES = ("dls", "sqp")  # the own solvers
 TRACIK = "tracik"
-
-
-@dataclass(frozen=True)
-class Chain:
-    """A serial chain of revolute joints.
-
-    fixed : (n + 1, 4, 4) fixed transforms; ``fixed[i]`` precedes joint i and
-        ``fixed[n]`` is the tool offset after the last joint.
-    axes : (n, 3) unit joint axes in the joint frames.
-    lower, upper : (n,) joint limits [rad].
-    base : (4, 4) base pose.
-    joint_names : n names.
-    """
-
-    fixed: np.ndarray
-    axes: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    base: np.ndarray
-    joint_names: tuple
-
-    def __post_init__(self) -> None:
-        # constants of the inner loop: Rodrigues' K and K^2 per axis, axes before the joint
-        ax = np.asarray(self.axes, dtype=float)
-        K = np.zeros((len(ax), 3, 3))
-        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -ax[:, 2], ax[:, 1], -ax[:, 0]
-        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = ax[:, 2], -ax[:, 1], ax[:, 0]
-        object.__setattr__(self, "_K", K)
-        object.__setattr__(self, "_K2", K @ K)
-        object.__setattr__(self, "_eye4", np.eye(4))
-        object.__setattr__(self, "_axes_prev", np.einsum("nij,nj->ni", self.fixed[:-1, :3, :3], ax))
-        object.__setattr__(self, "_tracik", {})  # TRAC-IK solvers by (timeout, epsilon)
-
-    @property
-    def n(self) -> int:
-        return len(self.axes)
-
-    @classmethod
-    def from_dh(cls, dh: np.ndarray, limits: Optional[np.ndarray] = None,
-                base: Optional[np.ndarray] = None) -> "Chain":
-        """Chain of a DH table ``dh`` (n, 3) with columns (a [m], alpha [rad], d [m]).
-
-        limits : (n, 2) [rad], default [-pi, pi] for every joint.  base : (4, 4).
-        """
-        dh = np.asarray(dh, dtype=float)
-        if dh.ndim != 2 or dh.shape[1] != 3:
-            raise ValueError(f"dh must have shape (n, 3), got {dh.shape}")
-        n = len(dh)
-        lim = _limits(limits, n)
-        fixed = np.empty((n + 1, 4, 4))
-        fixed[0] = np.eye(4)
-        fixed[1:] = dh_transform(dh[:, 0], dh[:, 1], dh[:, 2], np.zeros(n))
-        axes = np.tile([0.0, 0.0, 1.0], (n, 1))
-        names = tuple(f"joint_{i + 1}" for i in range(n))
-        return cls(fixed, axes, lim[:, 0], lim[:, 1], _base(base), names)
-
-    @classmethod
-    def from_urdf(cls, urdf: str, base_link: str, tip_link: str) -> "Chain":
-        """Chain from ``base_link`` to ``tip_link`` of a URDF (file path or XML text).
-
-        Fixed joints fold into the fixed transforms; revolute and continuous joints
-        become chain joints (continuous ones get limits [-pi, pi]).  Prismatic and other
-        joint types raise ValueError.
-        """
-        import yourdfpy
-
-        src = io.StringIO(urdf) if urdf.lstrip().startswith("<") else urdf
-        robot = yourdfpy.URDF.load(src, build_scene_graph=False, load_meshes=False)
-        by_child = {j.child: j for j in robot.robot.joints}
-        joints = []
-        link = tip_link
-        while link != base_link:
-            if link not in by_child:
-                raise ValueError(f"no joint chain from {base_link!r} to {tip_link!r} (stuck at {link!r})")
-            joints.append(by_child[link])
-            link = by_child[link].parent
-        return cls._from_joints(joints[::-1])
-
-    @classmethod
-    def _from_joints(cls, joints: Sequence) -> "Chain":
-        fixed, axes, lo, hi, names = [], [], [], [], []
-        acc = np.eye(4)
-        for j in joints:
-            origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=float)
-            acc = acc @ origin
-            if j.type == "fixed":
-                continue
-            if j.type not in ("revolute", "continuous"):
-                raise ValueError(f"joint {j.name!r}: type {j.type!r} is not supported (revolute only)")
-            axis = np.asarray(j.axis if j.axis is not None else [1.0, 0.0, 0.0], dtype=float)
-            fixed.append(acc)
-            axes.append(axis / np.linalg.norm(axis))
-            has_lim = j.type == "revolute" and j.limit is not None and j.limit.lower is not None
-            lo.append(float(j.limit.lower) if has_lim else -np.pi)
-            hi.append(float(j.limit.upper) if has_lim else np.pi)
-            names.append(j.name)
-            acc = np.eye(4)
-        fixed.append(acc)
-        return cls(np.array(fixed), np.array(axes).reshape(-1, 3), np.array(lo), np.array(hi),
-                   np.eye(4), tuple(names))
-
-    def fk(self, q: np.ndarray) -> np.ndarray:
-        """Tool pose (4, 4) at joint values q (n,) [rad]."""
-        return self.fk_jacobian(np.asarray(q, dtype=float)[None])[0][0]
-
-    def fk_jacobian(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tool poses (B, 4, 4) and world-frame geometric Jacobians (B, 6, n) at Q (B, n).
-
-        Rows of J are (v [m/rad], w).  Vectorized over the batch: the IK runs many
-        restarts at once.
-        """
-        Q = np.asarray(Q, dtype=float)
-        B, n = Q.shape
-        R = np.broadcast_to(self._eye4, (B, n, 4, 4)).copy()
-        R[:, :, :3, :3] += np.sin(Q)[..., None, None] * self._K + (1.0 - np.cos(Q))[..., None, None] * self._K2
-        M = self.fixed[:-1] @ R  # (B, n, 4, 4)
-        prev = np.empty((B, n, 4, 4))
-        T = np.broadcast_to(self.base, (B, 4, 4))
-        for i in range(n):
-            prev[:, i] = T
-            T = T @ M[:, i]
-        T = T @ self.fixed[-1]
-        # joint i's axis and origin: frame prev[i] . fixed[i] (its rotation keeps the axis)
-        z = (prev[..., :3, :3] @ self._axes_prev[..., None])[..., 0]  # (B, n, 3)
-        o = (prev[..., :3, :] @ self.fixed[:-1, :, 3, None])[..., 0]
-        r = T[:, None, :3, 3] - o
-        J = np.empty((B, 6, n))
-        J[:, :3] = np.swapaxes(cross(z, r), 1, 2)
-        J[:, 3:] = np.swapaxes(z, 1, 2)
-        return T, J
-
-
-def _limits(limits: Optional[np.ndarray], n: int) -> np.ndarray:
-    if limits is None:
-        return np.tile([-np.pi, np.pi], (n, 1))
-    lim = np.asarray(limits, dtype=float)
-    if lim.shape != (n, 2) or np.any(lim[:, 0] > lim[:, 1]):
-        raise ValueError(f"limits must have shape ({n}, 2) with lo <= hi, got {lim.shape}")
-    return lim
-
-
-def _base(base: Optional[np.ndarray]) -> np.ndarray:
-    if base is None:
-        return np.eye(4)
-    b = np.asarray(base, dtype=float)
-    if b.shape != (4, 4):
-        raise ValueError(f"base must have shape (4, 4), got {b.shape}")
-    return b
 
 
 @dataclass
@@ -301,124 +150,6 @@ def _sqp(prob: _Problem, Q0: np.ndarray, ok, deadline: float, rng: np.random.Gen
     return np.clip(res.x, prob.chain.lower, prob.chain.upper)
 
 
-def tracik_urdf(chain: Chain) -> str:
-    """URDF text of ``chain`` from link ``base`` to link ``tip`` (TRAC-IK's input).
-
-    Joint i sits at ``fixed[i]`` with its axis; joints whose limits span a whole turn
-    are ``continuous`` (TRAC-IK then leaves them unbounded: no limit to get stuck at),
-    the others ``revolute`` with their limits; ``fixed[n]`` is a fixed joint to ``tip``.
-    The chain's base pose is not in the file (targets are moved into the base frame).
-    """
-    def origin(T):
-        xyz = " ".join(repr(float(v)) for v in T[:3, 3])
-        rpy = " ".join(repr(float(v)) for v in rpy_from_matrix(T[:3, :3]))
-        return f'<origin xyz="{xyz}" rpy="{rpy}"/>'
-
-    links = ["base"] + [f"l{i + 1}" for i in range(chain.n)] + ["tip"]
-    out = ['<?xml version="1.0"?>', '<robot name="chain">'] + [f'<link name="{n}"/>' for n in links]
-    for i in range(chain.n):
-        axis = " ".join(repr(float(v)) for v in chain.axes[i])
-        full = bool(is_full_turn(chain.lower[i], chain.upper[i]))
-        lo, hi = float(chain.lower[i]), float(chain.upper[i])
-        lim = "" if full else f'<limit lower="{lo!r}" upper="{hi!r}" effort="1" velocity="1"/>'
-        out.append(f'<joint name="j{i + 1}" type="{"continuous" if full else "revolute"}">'
-                   f'<parent link="{links[i]}"/><child link="{links[i + 1]}"/>{origin(chain.fixed[i])}'
-                   f'<axis xyz="{axis}"/>{lim}</joint>')
-    out.append(f'<joint name="tool" type="fixed"><parent link="{links[-2]}"/><child link="tip"/>'
-               f'{origin(chain.fixed[-1])}</joint>')
-    return "\n".join(out + ["</robot>"])
-
-
-def tracik_available() -> bool:
-    """Whether TRAC-IK (the ``pytracik`` wheel) can be imported on this platform."""
-    try:
-        import pytracik  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _tracik_solver(chain: Chain, timeout: float, epsilon: float):
-    """The chain's TRAC-IK solver for one timeout [s] and epsilon, built once (Speed mode)."""
-    import pytracik
-
-    key = (round(timeout, 4), epsilon)
-    cache = chain._tracik
-    if key not in cache:
-        if len(cache) >= 8:
-            cache.pop(next(iter(cache)))
-        cache[key] = pytracik.TRAC_IK("base", "tip", tracik_urdf(chain), max(key[0], 1e-4), epsilon,
-                                      pytracik.SolveType.Speed)
-    return cache[key]
-
-
-def _quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix R (3, 3), Shepperd's method."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
-    tr = m00 + m11 + m22
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        return (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s
-    if m00 > m11 and m00 > m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        return 0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s
-    if m11 > m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        return (m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s
-    s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-    return (m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s
-
-
-def _wrap_into(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """q (n,) with every joint whose range spans a whole turn moved by whole turns into it."""
-    return np.where(is_full_turn(lo, hi), lo + np.mod(q - lo, 2.0 * np.pi), q)
-
-
-def _tracik_run(prob: _Problem, q_seed: np.ndarray, ok, deadline: float, tolerances: tuple[float, float]):
-    """One TRAC-IK call with the time left before ``deadline``: (q (n,), position error [m],
-    orientation error [rad]) within tolerance, or None.
-
-    TRAC-IK's epsilon bounds each twist component: min(tolerances) / sqrt(3), so that
-    its answers meet the tolerances as norms; each answer is checked with TRAC-IK's FK
-    (the same chain) against the norms and, if outside, polished by Newton steps
-    (:func:`_polish`)."""
-    import pytracik
-
-    chain = prob.chain
-    left = deadline - time.perf_counter()
-    if left <= 0:
-        return None
-    solver = _tracik_solver(chain, left, min(tolerances) / math.sqrt(3.0))
-    Rb, ob = chain.base[:3, :3], chain.base[:3, 3]
-    p = Rb.T @ (prob.p - ob)
-    x, y, z, w = _quaternion(Rb.T @ prob.R)
-    seed = np.clip(q_seed, chain.lower, chain.upper)
-    r = pytracik.ik(solver, seed, float(p[0]), float(p[1]), float(p[2]), x, y, z, w)
-    if r[0] < 0:
-        return None
-    q = _wrap_into(np.asarray(r[1:], dtype=float), chain.lower, chain.upper)
-    T = pytracik.fk(solver, q)
-    ep = float(np.linalg.norm(T[:3, 3] - p))
-    cos = 0.5 * (float(np.einsum("ij,ij->", T[:3, :3], Rb.T @ prob.R)) - 1.0)
-    eo = math.acos(min(1.0, max(-1.0, cos)))
-    if ok(ep, eo):
-        return q, ep, eo
-    q = _polish(prob, q, ok)
-    ep, eo = prob.pose_errors(q)
-    return (q, ep, eo) if ok(ep, eo) else None
-
-
-def _polish(prob: _Problem, q: np.ndarray, ok, steps: int = 4) -> np.ndarray:
-    """Up to ``steps`` Newton (least-squares) steps from q (n,), clamped to the limits."""
-    lo, hi = prob.chain.lower, prob.chain.upper
-    for _ in range(steps):
-        E, J, ep, eo = prob.errors(q[None])
-        if ok(ep, eo)[0]:
-            break
-        q = np.clip(q + np.linalg.lstsq(J[0], E[0], rcond=None)[0], lo, hi)
-    return q
-
-
 BOX_INSIDE = 0.5  # the own IK aims at the inner half of each position interval
 
 
@@ -518,7 +249,7 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
         name = strategies[attempt % len(strategies)]
         q0 = _seeds(chain, name, attempt, strategies, q_seed, best[1], batch, rng)
         attempt += 1
-        hit = _tracik_run(prob, q0[0], ok, deadline, (position_tolerance, orientation_tolerance)) \
+        hit = tracik_run(prob, q0[0], ok, deadline, (position_tolerance, orientation_tolerance)) \
             if name == TRACIK else None
         if hit is not None:  # TRAC-IK's answer, its errors by TRAC-IK's FK of the same chain
             q, ep, eo = hit

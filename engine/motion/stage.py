@@ -16,7 +16,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from engine.motion.dynamics import ArmDynamics, HeldValidator
-from engine.motion.ik import Chain, solve_ik
+from engine.motion.chain import Chain
+from engine.motion.ik import solve_ik
 from engine.synthesis.kinematics import is_full_turn
 from engine.modules.mass_model import build_bodies, drawn_parts
 from engine.motion.planning import DEFAULT_PLANNER, PlanResult, plan
