@@ -30,7 +30,8 @@ from service.job_requests import MappingRequest, PlanRequest, RequestError, mapp
 from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, PlanAccepted,
                              PlanView, Readiness, design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
-from service.store import Store, StoredSpec
+from service.records import StoredSpec
+from service.store import Store
 from service.validation import Validator, stored_spec
 from service.views import PagesRenderer, docs as offline_docs, views
 

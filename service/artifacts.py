@@ -13,7 +13,8 @@ from fastapi import APIRouter, Response
 from service.deps import StoreDep, design_or_404
 from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
 from service.schemas import BomDoc, PathsDoc, ResultDoc
-from service.store import Design, Store
+from service.records import Design
+from service.store import Store
 
 artifacts = APIRouter(tags=["artifacts"])
 

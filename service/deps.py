@@ -8,7 +8,8 @@ from fastapi import Depends, Request
 from service.auth import caller
 from service.errors import NotFound
 from service.settings import Settings
-from service.store import Design, Store
+from service.records import Design
+from service.store import Store
 
 
 def get_store(request: Request) -> Store:

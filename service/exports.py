@@ -14,7 +14,8 @@ from fastapi import APIRouter, Depends, Response
 
 from service.artifacts import attachment, download_doc, not_ready
 from service.deps import StoreDep, design_or_404
-from service.store import Design, Store
+from service.records import Design
+from service.store import Store
 from service.views import engine_part
 
 exports = APIRouter(tags=["artifacts"])

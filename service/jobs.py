@@ -2,7 +2,7 @@
 
 Plain objects only; :mod:`service.store` builds them with :meth:`Job.from_row`.
 Times are POSIX seconds (float) from the queue's clock: the database server's on
-PostgreSQL, the host's on SQLite (:meth:`service.store.Store._now`).
+PostgreSQL, the host's on SQLite (:meth:`service.queue.JobQueue._now`).
 """
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ from typing import Any, Literal, Optional
 from pydantic import BaseModel, ConfigDict, Field
 
 from service.jobs import Job, JobStatus
-from service.store import Design, DesignSummary, Plan, spec_summary
+from service.records import Design, DesignSummary, Plan, spec_summary
 
 PLOT_NAMES = ("joints", "torques", "clearance", "search")  # the plots of engine.export.plots (tests/test_viewer.py)
 

@@ -20,7 +20,7 @@ from typing import Any, Optional, Union
 from pydantic import ValidationError
 
 from engine.spec import TaskSpec
-from service.store import StoredSpec, spec_hash, spec_summary
+from service.records import StoredSpec, spec_hash, spec_summary
 
 INLINE_BYTES = 256 * 1024
 

@@ -20,7 +20,8 @@ from fastapi.responses import HTMLResponse
 from service.auth import caller
 from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
 from service.schemas import PLOT_NAMES
-from service.store import Design, Store
+from service.records import Design
+from service.store import Store
 
 STATIC = Path(__file__).resolve().parent / "static" / "docs"
 DOC_FILES = {"swagger-ui-bundle.js": "text/javascript", "swagger-ui.css": "text/css",

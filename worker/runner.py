@@ -32,7 +32,7 @@ from typing import Callable, Optional
 
 from service.jobs import Job
 from service.retry import Action, HandedBack
-from service.store import make_engine
+from service.tables import make_engine
 from service.settings import Settings
 from service.store import Store
 from worker.attempt import AttemptStopped, run_attempt
