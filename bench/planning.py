@@ -38,7 +38,7 @@ import fcl  # noqa: E402
 from engine.spec import TaskSpec  # noqa: E402
 from engine.composition import compose_modules, disabled_pairs  # noqa: E402
 from engine.synthesis.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
-from engine.motion.stage import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
+from engine.motion.task_motion import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
                            resolve_joint_values)
 from engine.synthesis.collision import build_scene  # noqa: E402
 from engine.motion.planning import plan  # noqa: E402

@@ -14,6 +14,7 @@ RUN apt-get update \
 
 WORKDIR /app
 COPY pyproject.toml README.md ./
+COPY engine ./engine
 COPY service ./service
 COPY worker ./worker
 RUN pip install . && useradd --system --create-home modsynth && mkdir -p /data && chown modsynth /data

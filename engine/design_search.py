@@ -29,7 +29,7 @@ from engine import composition
 from engine.modules.combinations import evaluate
 from engine.modules.grid_pull import grid_starts
 from engine.modules.mapping import map_dh
-from engine.motion import stage as motion
+from engine.motion import task_motion as motion
 from engine.synthesis.kinematics import dh_from_rows
 from engine.synthesis.objective import pack
 from engine.synthesis.search import SynthesisResult, evaluate_design, solve_inner

@@ -42,24 +42,27 @@ class DesignOutput:
     result : the ``result.json`` document (status "succeeded" | "infeasible").
     artifacts : file name -> text content (``robot.urdf``, ``robot.srdf``, ``bom.json``, ``bom.csv``,
         ``paths.json``), only for the stages that ran.
-    task : the prepared task the stages ran on (for the CLI's views; not serialized).
     """
 
     result: dict
     artifacts: dict[str, str] = field(default_factory=dict)
-    task: Optional[Task] = None
 
 
 def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
-               should_cancel: Optional[CancelFn] = None) -> DesignOutput:
+               should_cancel: Optional[CancelFn] = None, task: Optional[Task] = None) -> DesignOutput:
     """Run every stage on ``spec`` with single-threaded BLAS (see
-    :func:`engine.synthesis.search.synthesize`): the stages' matrices are small."""
+    :func:`engine.synthesis.search.synthesize`): the stages' matrices are small.
+
+    task : ``spec`` prepared (:func:`engine.task.prepare_task`) when the caller needs it
+    afterwards too (the CLI draws the views from it); else it is prepared here.  It stays
+    with the caller: its FCL objects do not pickle, and a worker's attempt returns the
+    output across a process boundary."""
     with threadpool_limits(limits=1):
-        return _run_design(spec, progress, should_cancel)
+        return _run_design(spec, progress, should_cancel, task)
 
 
 def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
-                should_cancel: Optional[CancelFn]) -> DesignOutput:
+                should_cancel: Optional[CancelFn], task: Optional[Task]) -> DesignOutput:
     """The paper's binary search for the smallest DoF with a continuous design, then the
     whole-job search upward from it, then the selection by energy when asked.
 
@@ -86,7 +89,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
 
     t0 = time.monotonic()
     deadline = t0 + spec.time_limit_s
-    task = prepare_task(spec)
+    task = task if task is not None else prepare_task(spec)
     search = report("search")
     syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE)).to_dict()
     if syn["status"] != "succeeded":
@@ -94,7 +97,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
                          "torque": not_proven("no design"), "motion": not_proven("no design")}
         syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
         report("planning")(1.0, "infeasible")
-        return DesignOutput(syn, task=task)
+        return DesignOutput(syn)
     ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
     outcomes: dict[int, DofOutcome] = {}
     for i, n in enumerate(ladder):
@@ -123,7 +126,6 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     if won is not None and spec.selection == "energy":
         _select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     report("planning")(1.0, out.result["status"])
-    out.task = task
     return out
 
 

@@ -3,7 +3,7 @@
 The arm is the stored design's as-built arm, unchanged: its DH table, its exported H/L
 sequence (joint-module cylinders, tool flange, the SRDF's enabled self-collision pairs,
 the actuators' speeds), rebuilt from ``result.json`` with the stage functions of
-:mod:`engine.composition` and :mod:`engine.motion.stage`.  For the new TSLs of the spec
+:mod:`engine.composition` and :mod:`engine.motion.task_motion`.  For the new TSLs of the spec
 (:func:`service.job_requests.plan_spec`):
 
 1. **IK branches** (stage ``ik``): per TSL, distinct collision-free IK solutions
@@ -35,7 +35,7 @@ import numpy as np
 
 from engine.spec import TaskSpec
 from engine import composition
-from engine.motion import stage as motion
+from engine.motion import task_motion as motion
 from engine.modules.as_built import AsBuilt
 from engine.motion.chain import Chain
 from engine.motion.ik import solve_ik

@@ -50,6 +50,11 @@ def _angles(values: Optional[list[float]]) -> Optional[list[float]]:
     return None if values is None else _finite(values, "angle [rad]", MAX_ANGLE_RAD)
 
 
+def _coordinates(values: list[float]) -> list[float]:
+    """A position [m] (3,), finite and within +-``MAX_COORD_M`` (shared by poses and TSLs)."""
+    return _finite(values, "coordinate [m]")
+
+
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
@@ -63,15 +68,8 @@ class Pose(_Model):
     position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
 
-    @field_validator("position")
-    @classmethod
-    def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "coordinate [m]")
-
-    @field_validator("rpy")
-    @classmethod
-    def _check_rpy(cls, v: list[float]) -> list[float]:
-        return _angles(v)
+    _check_finite = field_validator("position")(_coordinates)
+    _check_rpy = field_validator("rpy")(_angles)
 
 
 Interval = Annotated[list[float], Field(min_length=2, max_length=2)]
@@ -95,10 +93,7 @@ class PositionIntervals(_Model):
             raise ValueError(f"must be an interval [lo, hi] with lo < hi, got {v}")
         return v
 
-    @field_validator("frame_rpy")
-    @classmethod
-    def _check_rpy(cls, v: Optional[list[float]]) -> Optional[list[float]]:
-        return _angles(v)
+    _check_rpy = field_validator("frame_rpy")(_angles)
 
     @model_validator(mode="after")
     def _check_some_axis(self) -> "PositionIntervals":
@@ -150,15 +145,8 @@ class TaskLocation(_Model):
                 raise ValueError("tool_axis: needs a direction or the TSL's orientation_rpy")
         return self
 
-    @field_validator("position")
-    @classmethod
-    def _check_finite(cls, v: list[float]) -> list[float]:
-        return _finite(v, "coordinate [m]")
-
-    @field_validator("orientation_rpy")
-    @classmethod
-    def _check_rpy(cls, v: Optional[list[float]]) -> Optional[list[float]]:
-        return _angles(v)
+    _check_finite = field_validator("position")(_coordinates)
+    _check_rpy = field_validator("orientation_rpy")(_angles)
 
     @field_validator("position_tolerance", "orientation_tolerance")
     @classmethod

@@ -68,15 +68,17 @@ def snapshot(spec_path: Path) -> dict[str, str]:
     artifacts verbatim, PNG plots as ``sha256 HEX``)."""
     from worker.cli import load_spec
     from engine.pipeline import run_design
+    from engine.task import prepare_task
     from engine.export.viewer import write_design_views
 
     spec = load_spec(str(spec_path))
-    res = run_design(spec)
+    task = prepare_task(spec)
+    res = run_design(spec, task=task)
     files = {"result.json": _json_text(res.result)}
     for name, text in res.artifacts.items():
         files[name] = _json_text(json.loads(text)) if name.endswith(".json") else text
     with tempfile.TemporaryDirectory() as tmp:
-        for name in write_design_views(Path(tmp), spec, res.result, res.artifacts, res.task):
+        for name in write_design_views(Path(tmp), spec, res.result, res.artifacts, task):
             path = Path(tmp) / name
             if name == "viewer.html":
                 files["viewer.json"] = _json_text(json.loads(_viewer_data(path.read_text())))

@@ -6,6 +6,8 @@ back through others.
 - No engine file names ``service``, ``worker``, ``fastapi``, ``sqlalchemy``, ``starlette`` or
   ``uvicorn`` in any import, at module level or inside a function (read with ``ast``, so
   an import that a test run would not reach counts too).
+- The service takes only the task and catalog models from the engine (it validates requests
+  with them; the stages reach the API injected by ``modsynth serve``), and never ``worker``.
 - The module graph of ``engine``, ``service`` and ``worker`` is acyclic.  Every import
   counts: module level, function-local and ``TYPE_CHECKING`` ones, since a local import
   is how a cycle hides.
@@ -22,6 +24,8 @@ PACKAGES = ("engine", "service", "worker")
 FORBIDDEN = ("service", "worker", "fastapi", "sqlalchemy", "starlette", "uvicorn")
 #: the worker's adapters that hand engine parts to the service (modsynth serve): as pure as the engine
 PURE_WORKER = ("worker.exports", "worker.pages", "worker.task_imports", "worker.outcome")
+#: what the service may import of the engine: the task and catalog models
+ENGINE_MODELS = ("engine.spec", "engine.limits", "engine.modules.catalog")
 
 
 def modules() -> dict[str, Path]:
@@ -103,3 +107,12 @@ def test_importing_the_engine_loads_no_web_or_database_layer() -> None:
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "", f"the engine pulled in: {out.stdout.strip()}"
+
+
+def test_the_service_imports_only_the_engine_models_and_no_worker() -> None:
+    mods = modules()
+    bad = {m: sorted(n for n in imported_names(p) if n in mods and n.split(".")[0] in ("engine", "worker")
+                     and n not in ENGINE_MODELS and not n.startswith(tuple(f"{e}." for e in ENGINE_MODELS)))
+           for m, p in mods.items() if m.split(".")[0] == "service"}
+    assert {m: v for m, v in bad.items() if v} == {}
+    assert any(n in ENGINE_MODELS for p in (ROOT / "service").glob("*.py") for n in imported_names(p))

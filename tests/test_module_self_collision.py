@@ -7,7 +7,7 @@ import pinocchio as pin
 
 from tests.modules_helpers import paper_spec, pin_q, table2_synthesis
 from engine import composition
-from engine.motion import stage as motion
+from engine.motion import task_motion as motion
 from engine.task import prepare_task
 
 

@@ -67,7 +67,7 @@ def test_exact_box_clearance_to_the_primitives_matches_sampling() -> None:
 
 def test_compiled_check_agrees_with_fcl_on_primitives() -> None:
     from engine.motion import validity_pin
-    from engine.motion.stage import make_validator
+    from engine.motion.task_motion import make_validator
 
     if not validity_pin.available():
         pytest.skip("pinocchio/coal not installed")

@@ -16,7 +16,7 @@ import yourdfpy
 from engine.spec import TaskSpec
 from tests.independent import signed_distance
 from tests.planning_reference import base_pose, clearances, obstacle_objects
-from engine.motion.stage import make_validator, plan_task, resolve_joint_values
+from engine.motion.task_motion import make_validator, plan_task, resolve_joint_values
 from engine.motion.planning import PLANNERS, densify, plan
 from engine.motion.timing import velocity_limits
 from engine.task import prepare_task
@@ -221,7 +221,7 @@ def test_continuous_joint_turns_past_the_limit_only_when_needed():
 def test_spec_planning_options_reach_the_stage(paper, table2):
     """spec.planning picks the planner and the acceleration limit: a 10x lower limit
     makes the same (seeded) motion slower, and every accel between points stays within it."""
-    from engine.motion.stage import run_stage
+    from engine.motion.task_motion import run_stage
 
     durations = {}
     for acc in (2.0, 0.2):

@@ -2,6 +2,7 @@
 no stage rebuilds the scene (its FCL objects) or the targets and tolerances."""
 from __future__ import annotations
 
+import pickle
 import sys
 from pathlib import Path
 
@@ -36,13 +37,15 @@ def _count_calls(monkeypatch: pytest.MonkeyPatch, module, name: str) -> list[int
 def test_the_scene_and_the_targets_are_built_once_per_design(monkeypatch: pytest.MonkeyPatch,
                                                              tmp_path: Path) -> None:
     """The paper case through every stage (synthesis, as-built, export, planning, then the
-    CLI's viewer and plots): one scene, one tolerance model."""
+    CLI's viewer and plots, as ``modsynth design`` runs them): one scene, one tolerance model."""
     scenes = _count_calls(monkeypatch, collision, "build_scene")
     tolerances = _count_calls(monkeypatch, tolerance, "tolerances_of")
     spec = load_spec(str(ROOT / "examples" / "paper_case.json"))
-    res = run_design(spec)
+    task = prepare_task(spec)
+    res = run_design(spec, task=task)
     assert res.result["status"] == "succeeded" and "paths.json" in res.artifacts  # every stage ran
-    write_design_views(tmp_path, spec, res.result, res.artifacts, res.task)
+    assert pickle.loads(pickle.dumps(res)).result == res.result  # a worker's attempt pipes it back
+    write_design_views(tmp_path, spec, res.result, res.artifacts, task)
     assert (tmp_path / "viewer.html").exists()
     assert scenes[0] == 1, f"build_scene ran {scenes[0]} times for one design"
     assert tolerances[0] == 1, f"tolerances_of ran {tolerances[0]} times for one design"

@@ -15,7 +15,7 @@ from engine import composition
 from engine.modules.combinations import gravity_torques
 from engine.motion.dynamics import ArmDynamics
 from engine.modules.mass_model import build_bodies
-from engine.motion.stage import plan_task
+from engine.motion.task_motion import plan_task
 from engine.task import base_matrix
 from engine.motion.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
 from engine.task import prepare_task

@@ -12,7 +12,7 @@ from engine.spec import TaskSpec
 from tests.independent import signed_distance
 from tests.planning_reference import base_pose, clearances, dh_frames, obstacle_objects
 from engine.synthesis.collision import build_scene
-from engine.motion.stage import make_validator
+from engine.motion.task_motion import make_validator
 from engine.motion.validity import Attachment, StateValidator
 from engine.task import prepare_task
 

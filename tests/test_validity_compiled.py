@@ -17,7 +17,7 @@ from tests.modules_helpers import ROOT, TABLE2_DH, paper_spec, table2_synthesis
 from engine.motion import validity_pin
 from engine.synthesis.collision import build_scene
 from engine.composition import compose_modules, disabled_pairs
-from engine.motion.stage import module_attachments, module_self_pairs
+from engine.motion.task_motion import module_attachments, module_self_pairs
 from engine.task import base_matrix
 from engine.motion.validity import StateValidator
 from engine.task import prepare_task

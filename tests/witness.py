@@ -56,7 +56,7 @@ def _composition(spec: TaskSpec, dh: np.ndarray, q: np.ndarray):
 def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
     """(module attachments, SRDF-enabled body pairs) of the composition's exported arm."""
     from engine import composition
-    from engine.motion import stage as motion
+    from engine.motion import task_motion as motion
     m = comp.as_built.mapping
     atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
     pairs = motion.module_self_pairs(prepare_task(spec), m, comp.exported, comp.catalog, composition.disabled_pairs(prepare_task(spec), comp))
@@ -66,7 +66,7 @@ def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
 def _motion_ok(spec: TaskSpec, dh: np.ndarray, geometry: tuple[list, list], q: np.ndarray) -> bool:
     """Every TSL configuration and every 1-deg state of the straight lines between
     consecutive ones is valid with the as-built arm's whole geometry."""
-    from engine.motion import stage as motion
+    from engine.motion import task_motion as motion
     from engine.motion.planning import densify
     return bool(motion.make_validator(prepare_task(spec), dh, *geometry).check_many(densify(q)).all())
 

@@ -87,13 +87,15 @@ def _staging_dir(out: Path) -> Path:
 def cmd_design(args: argparse.Namespace) -> int:
     from worker.outcome import summary
     from engine.pipeline import run_design
+    from engine.task import prepare_task
     from engine.export.viewer import write_design_views
 
     spec = load_spec(args.spec)
     out = Path(args.out)
     staging = _staging_dir(out)
     try:
-        res = run_design(spec, progress=None if args.quiet else _stderr_progress)
+        task = prepare_task(spec)  # the pipeline's, and the views'
+        res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task)
         files = {"result.json": json.dumps(res.result, indent=2), **res.artifacts,
                  "spec.json": spec.model_dump_json(indent=2)}  # for `modsynth plan/remap OUTDIR`
         for name, text in files.items():
@@ -101,7 +103,7 @@ def cmd_design(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         if not args.quiet:
             _stderr_progress("views", 0.0, "writing viewer.html and plots/")
-        views = write_design_views(staging, spec, res.result, res.artifacts, res.task)
+        views = write_design_views(staging, spec, res.result, res.artifacts, task)
         for name in [*files, *views]:
             (out / name).parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / name, out / name)

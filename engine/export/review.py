@@ -25,7 +25,7 @@ from engine.synthesis.kinematics import dh_from_rows, forward_kinematics
 from engine.synthesis.link_model import segments
 from engine.modules.mass_model import build_bodies
 from engine.modules.mapping import Mapping as ModuleMapping, map_dh
-from engine.motion.stage import make_validator, module_attachments
+from engine.motion.task_motion import make_validator, module_attachments
 from engine.task import Task, prepare_task
 from engine.motion.validity import StateValidator
 

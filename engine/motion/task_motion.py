@@ -1,4 +1,5 @@
-"""The planning stage: timed, collision-free motion between consecutive TSLs.
+"""The motion of the task (the pipeline's planning stage): timed, collision-free motion between
+consecutive TSLs.
 
 :func:`plan_task` takes the designed arm (DH table), its joint values at the TSLs and
 per-joint velocity limits and returns the ``planning`` block of ``result.json`` and the
