@@ -19,8 +19,8 @@ from typing import Any, Optional, Union
 
 from pydantic import ValidationError
 
-from service.spec import TaskSpec
-from service.store import StoredSpec, spec_hash, spec_summary
+from engine.spec import TaskSpec
+from service.records import StoredSpec, spec_hash, spec_summary
 
 INLINE_BYTES = 256 * 1024
 

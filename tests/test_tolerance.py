@@ -1,5 +1,5 @@
 """Richer TSL tolerances: per-axis position intervals in a tolerance frame and a tool axis
-within an angle of a direction with the roll free (worker/tolerance.py).
+within an angle of a direction with the roll free (engine/tolerance.py).
 
 The headline: a task whose tool poses come from a buildable 2-DoF arm, each with a
 random extra roll about the tool axis, needs 3 joints as full poses but 2 with the roll
@@ -19,17 +19,18 @@ from pydantic import ValidationError
 
 from service.app import create_app
 from service.settings import Settings
-from service.spec import TaskSpec, format_validation_error
+from engine.spec import TaskSpec, format_validation_error
 from tests.independent import _rpy
 from tests.job_reference import Arm, recheck_job, tsl_misses
 from tests.known_arm import rpy
 from tests.service_harness import TINY_SPEC
 from tests.witness import witness_task
-from worker.collision import build_scene
-from worker.ik import Chain, solve_ik
-from worker.objective import Evaluator, make_problem, pack
-from worker.pipeline import run_design
-from worker.tolerance import tolerances_of
+from engine.task import prepare_task
+from engine.motion.chain import Chain
+from engine.motion.ik import solve_ik
+from engine.synthesis.objective import Evaluator, make_problem, pack
+from engine.pipeline import run_design
+from engine.tolerance import tolerances_of
 
 PAPER = json.load(open("examples/paper_case.json"))
 INTERVALS = {"x": [-0.01, 0.01], "y": [-0.005, 0.01], "z": [-0.008, 0.008]}
@@ -100,7 +101,7 @@ def _mixed_spec() -> TaskSpec:
 
 def test_residual_jacobian_matches_finite_differences():
     spec = _mixed_spec()
-    prob = make_problem(spec, 3, build_scene(spec))
+    prob = make_problem(prepare_task(spec), 3)
     ev = Evaluator(prob)
     x = np.random.default_rng(1).uniform(prob.lo, prob.hi)
     r, J = ev.pose(x)
@@ -114,7 +115,7 @@ def test_default_tolerances_keep_the_residual_of_before():
     spec = TaskSpec.model_validate({**PAPER, "task_locations": [
         {"position": [0.3, 0.0, 0.5], "orientation_rpy": [0.1, 0.2, 0.3], "orientation_tolerance": 0.03},
         {"position": [0.3, 0.0, 0.3], "position_tolerance": 0.02}]})
-    prob = make_problem(spec, 3, build_scene(spec))
+    prob = make_problem(prepare_task(spec), 3)
     ev = Evaluator(prob)
     x = np.random.default_rng(2).uniform(prob.lo, prob.hi)
     res = ev.residual(x)
@@ -126,7 +127,7 @@ def test_default_tolerances_keep_the_residual_of_before():
 
 
 def test_checks_agree_with_the_independent_reading_of_the_spec():
-    """worker.tolerance's verdict equals tests/job_reference.tsl_misses on random poses
+    """engine.tolerance's verdict equals tests/job_reference.tsl_misses on random poses
     near each TSL (about half of them inside)."""
     spec = _mixed_spec()
     raw = spec.model_dump(mode="json")

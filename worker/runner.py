@@ -32,13 +32,13 @@ from typing import Callable, Optional
 
 from service.jobs import Job
 from service.retry import Action, HandedBack
-from service.store import make_engine
+from service.tables import make_engine
 from service.settings import Settings
 from service.store import Store
 from worker.attempt import AttemptStopped, run_attempt
 from worker.kinds import STAGES, run_kind
 from worker.outcome import summary
-from worker.pipeline import Cancelled, DesignOutput
+from engine.pipeline import Cancelled, DesignOutput
 
 log = logging.getLogger("modsynth.worker")
 

@@ -1,0 +1,87 @@
+"""The prepared task: a spec turned once into what every stage reads.
+
+:func:`prepare_task` makes a :class:`Task` of a validated spec: the base pose, the TSL
+targets and tolerances as arrays, the DH bounds, the obstacle scene with its FCL objects
+and the module catalog.  The pipeline prepares one per design and hands it to every stage
+(synthesis, as-built modules, export, planning), so none of them rebuilds the scene.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from engine.modules.catalog import Catalog, load_catalog
+from engine.spec import TaskSpec
+from engine.synthesis.collision import Scene, build_scene
+from engine.synthesis.kinematics import pose_matrix
+from engine.tolerance import Tolerances, tolerances_of
+
+
+def base_matrix(spec: TaskSpec) -> np.ndarray:
+    """World pose (4, 4) of the arm's base frame (``spec.base_pose``, URDF rpy) [m]."""
+    return pose_matrix(spec.base_pose.position, spec.base_pose.rpy)
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The N TSLs of a spec.
+
+    position : (N, 3) [m]; rotation : (N, 3, 3), identity where ``has_orientation`` is
+    False (position-only TSLs); has_orientation : (N,) bool (a geodesic or tool-axis
+    tolerance); tol : the tolerance model (every check goes through it); tol_p : (N,) [m]
+    how far the position region reaches from the TSL (the sphere's radius; inf for a free
+    interval axis); tol_o : (N,) [rad] the orientation angle (the spec's defaults where a
+    TSL gives none).
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    has_orientation: np.ndarray
+    tol_p: np.ndarray
+    tol_o: np.ndarray
+    tol: Tolerances
+
+    def rotation_or_none(self, k: int) -> np.ndarray | None:
+        """Target rotation (3, 3) of TSL k, or None when it is position-only."""
+        return self.rotation[k] if self.has_orientation[k] else None
+
+
+def tsl_targets(spec: TaskSpec) -> Targets:
+    """The targets of ``spec.task_locations`` in spec order."""
+    tol = tolerances_of(spec)
+    return Targets(position=tol.position, rotation=tol.rotation, has_orientation=tol.o_kind != 0,
+                   tol_p=tol.reach_radius, tol_o=tol.angle, tol=tol)
+
+
+@dataclass(frozen=True)
+class Task:
+    """A spec prepared for the stages (treat every array as read-only).
+
+    spec : the validated spec (its scalar settings: ``link_width``, ``safety_margin``,
+    ``seed``, ``planning``, ...).  base : (4, 4) world pose of the arm's base [m].
+    targets : the N TSLs (positions (N, 3) [m], rotations (N, 3, 3), tolerances).
+    bounds : (4, 2) [lo, hi] of the DH columns a [m], alpha [rad], d [m] and of the joint
+    values theta [rad].  scene : the obstacles with their FCL objects.  catalog : the
+    module catalog (the default one, or ``spec.catalog`` merged over it).
+    """
+
+    spec: TaskSpec
+    base: np.ndarray
+    targets: Targets
+    bounds: np.ndarray
+    scene: Scene
+    catalog: Catalog
+
+    def with_starts(self, max_starts: int) -> "Task":
+        """The same task with ``spec.max_starts`` replaced (the multi-start count changes
+        no prepared array, so the scene and targets are shared)."""
+        return replace(self, spec=self.spec.model_copy(update={"max_starts": max_starts}))
+
+
+def prepare_task(spec: TaskSpec) -> Task:
+    """The :class:`Task` of ``spec``: its scene built and its catalog loaded, once."""
+    b = spec.bounds
+    return Task(spec=spec, base=base_matrix(spec), targets=tsl_targets(spec),
+                bounds=np.array([b.a, b.alpha, b.d, b.theta], dtype=float), scene=build_scene(spec),
+                catalog=load_catalog(spec.catalog))
