@@ -109,8 +109,8 @@ def test_a_catalog_at_the_limit_keeps_a_short_time_limit() -> None:
     (4.8 s in all); the solvers now check it at every evaluation."""
     import time
 
-    from service.spec import TaskSpec
-    from worker.pipeline import run_design
+    from engine.spec import TaskSpec
+    from engine.pipeline import run_design
 
     cat = _catalog("links.parallel.lengths_m.value", [0.01 * (i + 1) for i in range(32)])
     cat["links"]["perpendicular"]["lengths_m"]["value"] = [0.01 * (i + 1) for i in range(32)]
