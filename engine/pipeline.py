@@ -124,7 +124,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     out.result.update(search=syn["search"], seconds=time.monotonic() - t0, untried_dof=untried,
                       buildable_search=[o.trace() for o in outcomes.values()])
     if won is not None and spec.selection == "energy":
-        _select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
+        select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     report("planning")(1.0, out.result["status"])
     return out
 
@@ -156,7 +156,7 @@ def _best_attempt(task: Task, syn: dict, outcomes: dict[int, DofOutcome],
     return DesignOutput(best.result, best.artifacts)
 
 
-def _select_by_energy(task: Task, result: dict, comp, out: DesignOutput,
+def select_by_energy(task: Task, result: dict, comp, out: DesignOutput,
                       progress: Callable[[float, str], None], deadline: float = float("inf")) -> None:
     """``spec.selection == "energy"``: select the torque-feasible sequence with the least
     work against gravity along the path planned for the mass-ranked one.  When that is

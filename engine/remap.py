@@ -54,7 +54,7 @@ def remap(spec: TaskSpec, design_result: dict, revision_of: Optional[str] = None
     out = pipeline.DesignOutput(result=result, artifacts=cand.artifacts or
                                 composition.export_artifacts(task, cand.comp, progress=_stage(progress, "urdf")))
     if cand.ok and spec.selection == "energy":
-        pipeline._select_by_energy(task, result, cand.comp, out, _stage(progress, "planning"), deadline)
+        pipeline.select_by_energy(task, result, cand.comp, out, _stage(progress, "planning"), deadline)
     name = cand.comp.catalog.name or "the custom catalog"
     failed = cand.failed_check()
     if failed:

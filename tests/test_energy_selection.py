@@ -44,7 +44,7 @@ def test_a_different_energy_choice_is_re_exported_and_re_planned():
     out = pipeline.DesignOutput(result=result)
     out.artifacts = export_and_plan(prepare_task(spec), result, heavy, lambda f, m: None, lambda f, m: None)
     first_energy = {c["variants"]: c["energy_j"] for c in result["modules"]["combinations"]}
-    pipeline._select_by_energy(prepare_task(spec), result, heavy, out, lambda f, m: None)
+    pipeline.select_by_energy(prepare_task(spec), result, heavy, out, lambda f, m: None)
 
     mods, sel = result["modules"], result["modules"]["energy_selection"]
     expect = min((c for c in mods["combinations"] if c["feasible"]),
@@ -83,7 +83,7 @@ def test_a_failed_re_plan_keeps_the_first_sequence():
     before = (json.dumps(result["planning"]), out.artifacts["robot.urdf"], out.artifacts["paths.json"])
     # the re-plan gets no time at all: segment 1 -> 2 needs a detour, so it cannot plan
     starved = paper_spec(selection="energy", planning={"time_budget_s": 1e-4})
-    pipeline._select_by_energy(prepare_task(starved), result, heavy, out, lambda f, m: None)
+    pipeline.select_by_energy(prepare_task(starved), result, heavy, out, lambda f, m: None)
     sel = result["modules"]["energy_selection"]
     assert sel["replanned"] and sel["selected"] == "HHH" == result["modules"]["selected"]
     assert "re-plan failed" in sel["reason"] and sel["energies_j"]
@@ -94,7 +94,7 @@ def test_no_energy_selection_on_an_incomplete_first_plan_or_without_feasible_seq
     spec = paper_spec(selection="energy")
     heavy, result, out = _heavy_first(spec)
     result["planning"]["ok"] = False  # as if a segment had failed
-    pipeline._select_by_energy(prepare_task(spec), result, heavy, out, lambda f, m: None)
+    pipeline.select_by_energy(prepare_task(spec), result, heavy, out, lambda f, m: None)
     sel = result["modules"]["energy_selection"]
     assert sel["selected"] == "HHH" and not sel["replanned"] and "incomplete" in sel["reason"]
     heavy = paper_spec(selection="energy", payload_kg=6.0)
@@ -102,7 +102,7 @@ def test_no_energy_selection_on_an_incomplete_first_plan_or_without_feasible_seq
     result = dict(table2_synthesis())
     out = pipeline.DesignOutput(result=result)
     out.artifacts = export_and_plan(prepare_task(heavy), result, comp, lambda f, m: None, lambda f, m: None)
-    pipeline._select_by_energy(prepare_task(heavy), result, comp, out, lambda f, m: None)
+    pipeline.select_by_energy(prepare_task(heavy), result, comp, out, lambda f, m: None)
     mods = result["modules"]
     assert not any(c["feasible"] for c in mods["combinations"]) and mods["selected"] is None
     assert not result["checks"]["torque"]["ok"]  # such a design never succeeds (the search moves on)

@@ -15,7 +15,8 @@ from engine.task import prepare_task
 from engine.modules.grid_pull import pull_to_grid
 from engine.modules.mapping import map_dh
 from engine.synthesis.objective import make_problem, pack, unpack
-from engine.synthesis.search import _Solver, evaluate_design, refine_design
+from engine.synthesis.search import evaluate_design, refine_design
+from engine.synthesis.solver import Solver
 
 
 def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():
@@ -32,7 +33,7 @@ def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():
         d = dh.copy()
         d[:, [0, 2]] = np.clip(d[:, [0, 2]] + rng.normal(0, 0.01, (n, 2)), 0.0, 0.5)
         d[:, 1] = np.clip(d[:, 1] + rng.normal(0, 0.03, n), -np.pi / 2, np.pi / 2)
-        solver = _Solver(prob, free, pack(d, q))
+        solver = Solver(prob, free, pack(d, q))
         z = solver.phase_a(pack(d, q)[free], hinge=False)
         assert solver.pose_ok(z)  # a continuous design that meets the task, off the grid
         d1, th1 = unpack(solver.full(z), n, N)

@@ -28,7 +28,8 @@ from scipy.optimize import least_squares
 from engine.modules.catalog import Catalog
 from engine.modules.mapping import map_dh
 from engine.synthesis.objective import make_problem, pack, unpack
-from engine.synthesis.search import _Solver, refine_design
+from engine.synthesis.search import refine_design
+from engine.synthesis.solver import Solver
 from engine.task import Task
 
 SPARSITY_WEIGHTS = (0.3, 1.0, 3.0, 0.0)  # the last stage (0) polishes the pose alone
@@ -66,7 +67,7 @@ def pull_to_grid(task: Task, dh: np.ndarray, theta: np.ndarray,
     N = prob.N
     x0 = pack(dh, theta)
     free = prob.lo < prob.hi
-    solver = _Solver(prob, free, x0)
+    solver = Solver(prob, free, x0)
     lengths = np.r_[0:n, 2 * n:3 * n]  # a then d entries of the full vector
     rows = np.arange(3 * n)
 
@@ -116,7 +117,7 @@ def grid_starts(task: Task, n: int, deadline: float, starts: int):
     spec, cat = task.spec, task.catalog
     prob = make_problem(task, n)
     free = prob.lo < prob.hi
-    solver = _Solver(prob, free, np.where(free, 0.0, prob.lo))
+    solver = Solver(prob, free, np.where(free, 0.0, prob.lo))
     rng = np.random.default_rng([spec.seed, n, 1])
     one = task.with_starts(1)
     for _ in range(starts):
