@@ -17,6 +17,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from tests.service_harness import DESIGN_RUN_S
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -61,7 +62,7 @@ def paper_cli(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     out = tmp_path_factory.mktemp("paper-cli") / "out"
     res = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples" / "paper_case.json"),
                           "--out", str(out)], cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=DESIGN_RUN_S)
     return SimpleNamespace(out=out, returncode=res.returncode, stderr=res.stderr)
 
 

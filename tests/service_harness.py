@@ -33,6 +33,11 @@ PAPER_SPEC = json.loads((ROOT / "examples" / "paper_case.json").read_text())
 FAST_QUEUE_ENV = {"MODSYNTH_LEASE_S": "3", "MODSYNTH_HEARTBEAT_S": "0.3", "MODSYNTH_POLL_S": "0.1",
                   "MODSYNTH_GRACE_S": "30"}
 
+#: how long a test waits for a design job or a design run to end.  Only a hang reaches it:
+#: the same job took 2.5x as long on this machine on a slow day, so it is generous
+JOB_WAIT_S = 900
+DESIGN_RUN_S = 900
+
 T = TypeVar("T")
 
 

@@ -4,11 +4,12 @@ import subprocess
 import sys
 
 import pytest
+from tests.service_harness import DESIGN_RUN_S
 
 
 def run(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "worker.cli", *args], capture_output=True, text=True,
-                          timeout=300, cwd=cwd)
+                          timeout=DESIGN_RUN_S, cwd=cwd)
 
 
 def test_design_paper_case_exit_0(paper_cli):

@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from engine.spec import TaskSpec
 from tests.job_reference import Arm, recheck_job
-from tests.service_harness import cluster_factory, wait_for  # noqa: F401
+from tests.service_harness import cluster_factory, wait_for, JOB_WAIT_S  # noqa: F401
 from worker.cli import main
 from engine.importers.cobra import convert_task
 from engine.tolerance import tolerances_of
@@ -335,7 +335,7 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
                     headers={"Content-Type": "application/vnd.cobra.task+json"})
     assert r.status_code == 202, r.text
     acc = r.json()
-    job = c.wait_status(acc["job_id"], {"succeeded", "failed", "cancelled"}, timeout=240)
+    job = c.wait_status(acc["job_id"], {"succeeded", "failed", "cancelled"}, timeout=JOB_WAIT_S)
     assert job["status"] == "succeeded", c.logs()
     get = lambda p: c.http.get(f"/designs/{acc['id']}/{p}")  # noqa: E731
     spec, result = get("spec").json(), get("result").json()

@@ -15,7 +15,7 @@ import yourdfpy
 from engine.spec import TaskSpec
 from tests.modules_helpers import dh_chain, pin_q
 from tests.planning_reference import base_pose, clearances, obstacle_objects
-from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url  # noqa: F401
+from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, JOB_WAIT_S  # noqa: F401
 
 DONE = {"succeeded", "infeasible", "failed", "cancelled"}
 HEAVY_ONLY = {"name": "heavy only", "actuators": {"L": None}}
@@ -86,7 +86,7 @@ def check_plan_paths(paths: dict, plan: dict, targets: list[dict], dh: np.ndarra
 
 
 def wait_done(c, job_id: str) -> dict:
-    return c.wait_status(job_id, DONE, 240)
+    return c.wait_status(job_id, DONE, JOB_WAIT_S)
 
 
 def check_heavy_revision(c, rev: dict, parent_id: str, spec: TaskSpec, tmp: Path) -> None:

@@ -16,7 +16,7 @@ import yourdfpy
 from engine.spec import TaskSpec
 from tests.planning_reference import base_pose, clearances, obstacle_objects
 from tests.srdf_reference import check_srdf
-from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
+from tests.service_harness import JOB_WAIT_S, PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
 from tests.modules_helpers import dh_chain
 from tests.test_urdf import ensure_check_urdf
 
@@ -146,7 +146,7 @@ def run_paper_case(c) -> dict:
     assert r.status_code == 202 and r.headers["location"] == f"/designs/{r.json()['id']}", r.headers
     accepted = r.json()
     assert accepted["status"] == "queued"
-    seen = watch_job(c, accepted["job_id"], 150)
+    seen = watch_job(c, accepted["job_id"], JOB_WAIT_S)
     job = seen[-1]
     assert job["status"] == "succeeded", (job, c.logs())
     assert job["attempts"] == 1 and job["progress"] == 1.0 and job["error"] is None

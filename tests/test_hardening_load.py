@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from tests.service_harness import cluster_factory  # noqa: F401
+from tests.service_harness import cluster_factory, DESIGN_RUN_S  # noqa: F401
 
 
 def _p99(samples: list[float]) -> float:
@@ -64,7 +64,7 @@ def test_healthz_stays_fast_while_six_big_specs_upload(cluster_factory, tmp_path
     prober = threading.Thread(target=probe, args=(latencies, done))
     prober.start()
     out = subprocess.run([sys.executable, "-c", uploader, c.base, str(tmp_path / "big.json")],
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=DESIGN_RUN_S)
     done.set()
     prober.join()
     assert out.stdout.strip() == str([202] * 6), out.stderr

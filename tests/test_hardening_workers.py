@@ -20,7 +20,7 @@ from service.retry import (Action, AttemptCrashed, AttemptOutOfMemory, AttemptTi
                            decide)
 from service.store import Store
 from tests.service_harness import (PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pid_alive,  # noqa: F401
-                                   wait_for)
+                                   wait_for, JOB_WAIT_S)
 from worker.attempt import AttemptStopped, run_attempt
 from worker.runner import CLAIM_BACKOFF_CAP_S, Worker, claim_backoff
 from worker.serve import Supervisor
@@ -199,7 +199,7 @@ def test_an_engine_crash_under_serve_leaves_both_workers_alive(cluster_factory, 
     assert "deterministic" in done["error"] and done["attempts"] == 2
     assert all(pid_alive(w) for w in workers) and sorted(_workers_of(c.api.pid)) == sorted(workers)
     after = c.submit(PAPER_SPEC)
-    assert c.wait_status(after["job_id"], DONE, 240)["status"] == "succeeded", c.logs()
+    assert c.wait_status(after["job_id"], DONE, JOB_WAIT_S)["status"] == "succeeded", c.logs()
 
 
 def test_serve_replaces_workers_killed_by_sigkill(cluster_factory, tmp_path: Path) -> None:  # noqa: F811

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from tests.service_harness import DESIGN_RUN_S
 
 ROOT = Path(__file__).resolve().parent.parent
 #: a 2-TSL task among a box and a mesh: designs in about 3 s
@@ -90,7 +91,7 @@ def run_design(out: Path, moveit: Path) -> subprocess.CompletedProcess:
     spec = out.parent / "spec.json"
     spec.write_text(json.dumps(SPEC))
     return subprocess.run([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(out), "--moveit",
-                           str(moveit), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                           str(moveit), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
 
 
 @pytest.fixture(scope="module")

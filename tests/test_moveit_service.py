@@ -10,7 +10,7 @@ from pathlib import Path
 
 import yaml
 
-from tests.service_harness import cluster_factory  # noqa: F401
+from tests.service_harness import cluster_factory, JOB_WAIT_S  # noqa: F401
 from tests.test_moveit_export import ROBOT, SPEC
 from engine.export.moveit import package_files
 from engine.export.trajectories import trajectories_csv, trajectories_json
@@ -23,7 +23,7 @@ def test_moveit_zip_and_trajectories_from_the_api(cluster_factory, tmp_path: Pat
     assert d["status"] == "queued"
     r = c.http.get(f"/designs/{d['id']}/moveit.zip")  # before the job ends: 404 saying why
     assert r.status_code == 200 or (r.status_code == 404 and r.json()["code"] == "artifact_not_available"), r.text
-    assert c.wait_status(d["job_id"], {"succeeded", "infeasible", "failed"}, 120)["status"] == "succeeded", c.logs()
+    assert c.wait_status(d["job_id"], {"succeeded", "infeasible", "failed"}, JOB_WAIT_S)["status"] == "succeeded", c.logs()
     spec = c.http.get(f"/designs/{d['id']}/spec").json()  # as stored: defaults filled in
     urdf = c.http.get(f"/designs/{d['id']}/urdf").text
     srdf = c.http.get(f"/designs/{d['id']}/srdf").text

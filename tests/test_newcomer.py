@@ -21,7 +21,7 @@ from service.app import create_app
 from service.settings import Settings
 from engine.spec import TaskSpec
 from service.store import Store
-from tests.service_harness import ROOT, TINY_SPEC, db_url, pg_url  # noqa: F401  (fixtures)
+from tests.service_harness import ROOT, TINY_SPEC, db_url, pg_url, DESIGN_RUN_S  # noqa: F401  (fixtures)
 from worker.cli import build_parser
 from engine.task import prepare_task
 
@@ -31,7 +31,7 @@ MEDIUM = {"name": "medium", "task_locations": [{"position": [0.3, 0.0, 0.3]}, {"
 
 def modsynth(*args: str, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "worker.cli", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300, **kw)
+                          text=True, timeout=DESIGN_RUN_S, **kw)
 
 
 # ---- 1. IK tolerances default to the spec's; per-target overrides ---------------------

@@ -20,6 +20,7 @@ from engine.motion.task_motion import make_validator, plan_task, resolve_joint_v
 from engine.motion.planning import PLANNERS, densify, plan
 from engine.motion.timing import velocity_limits
 from engine.task import prepare_task
+from tests.service_harness import DESIGN_RUN_S
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -94,7 +95,7 @@ def test_paper_case_table2_arm_plans_every_segment(paper, table2):
 def test_cli_paper_case_writes_paths_json(paper, tmp_path):
     """The whole pipeline (synthesis -> planning) through the CLI, re-checked independently."""
     proc = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples/paper_case.json"),
-                           "--out", str(tmp_path), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                           "--out", str(tmp_path), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
     assert proc.returncode == 0, proc.stderr
     result = json.loads((tmp_path / "result.json").read_text())
     planning = result["planning"]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from engine.spec import TaskSpec
 from service.store import Store
-from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, wait_for  # noqa: F401
+from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, wait_for, JOB_WAIT_S  # noqa: F401
 from tests.test_e2e_revisions import HEAVY_ONLY, _dh, fk_targets
 from tests.test_queue_processes import DONE, kinds, running_with_progress, worker_pid
 
@@ -19,7 +19,7 @@ N_TARGETS = 10  # a planning job of several seconds on the paper arm: IK per TSL
 
 def paper_design(c) -> dict:
     accepted = c.submit(PAPER_SPEC)
-    assert c.wait_status(accepted["job_id"], DONE, 240)["status"] == "succeeded", c.logs()
+    assert c.wait_status(accepted["job_id"], DONE, JOB_WAIT_S)["status"] == "succeeded", c.logs()
     return c.http.get(f"/designs/{accepted['id']}").json()
 
 
@@ -93,7 +93,7 @@ def test_kill_9_mid_job_the_new_kinds_are_rerun(cluster_factory, pg_url: str) ->
         running = each_once_running(c, [mapping, plan], kill)
         assert len(victims) == 2
         c.start_worker(), c.start_worker()
-        done = [c.wait_status(j["id"], DONE, 240) for j in running]
+        done = [c.wait_status(j["id"], DONE, JOB_WAIT_S) for j in running]
         assert [(d["kind"], d["status"], d["attempts"]) for d in done] == \
             [("mapping", "succeeded", 2), ("planning", "succeeded", 2)], (done, c.logs())
         for d in done:
@@ -123,7 +123,7 @@ def test_sigterm_past_grace_hands_new_kinds_back_and_a_worker_retries_them(clust
     assert all(b["status"] == "queued" and b["attempts"] == 0 and "handed back on shutdown" in b["error"]
                for b in back), back  # a hand-back spends no attempt (issue 11 item 5)
     c.start_worker(), c.start_worker()
-    done = [c.wait_status(j["id"], DONE, 240) for j in running]
+    done = [c.wait_status(j["id"], DONE, JOB_WAIT_S) for j in running]
     assert [(d["status"], d["attempts"], d["error"]) for d in done] == [("succeeded", 1, None)] * 2, (done, c.logs())
     try:
         assert all(kinds(store, d["id"])["requeued"] == 1 for d in done)

@@ -12,7 +12,7 @@ import numpy as np
 
 from service.store import Store
 from tests.service_harness import (MEDIUM_SPEC, PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
-                             wait_for)
+                             wait_for, JOB_WAIT_S)
 
 #: unreachable first TSL: every multi-start fails fast (~20 ms each here, progress after each),
 #: so this runs for ~max_starts / 50 s (400 starts: ~7 s) and ends infeasible
@@ -44,7 +44,7 @@ def test_two_workers_twenty_jobs_each_succeed_exactly_once(cluster_factory, db_u
     w = [c.start_worker(), c.start_worker()]
     ids = [c.submit({**TINY_SPEC, "seed": i})["job_id"] for i in range(20)]
     for i in ids:
-        assert c.wait_status(i, DONE, 120)["status"] == "succeeded", c.logs()
+        assert c.wait_status(i, DONE, JOB_WAIT_S)["status"] == "succeeded", c.logs()
     store = Store.open(db_url)
     try:
         for i in ids:
@@ -68,7 +68,7 @@ def test_kill_9_mid_job_another_worker_reruns_it(cluster_factory, pg_url: str) -
     try:
         victim = worker_pid(job, store)
         os.kill(victim, signal.SIGKILL)
-        done = c.wait_status(job["id"], DONE, 150)
+        done = c.wait_status(job["id"], DONE, JOB_WAIT_S)
         assert done["status"] == "succeeded" and done["attempts"] == 2, (done, c.logs())
         ev = store.job_events(job["id"])
         requeue = [e for e in ev if e["kind"] == "requeued"]
@@ -93,7 +93,7 @@ def test_stale_worker_late_write_is_rejected(cluster_factory, tmp_path: Path) ->
         os.kill(frozen, signal.SIGCONT)  # wakes up believing it still holds attempt 1
         stale = wait_for(lambda: [k for k in kinds(store, job["id"]) if k.startswith("stale_")], 30,
                          "the resumed worker's write to be rejected")
-        done = c.wait_status(job["id"], DONE, 150)
+        done = c.wait_status(job["id"], DONE, JOB_WAIT_S)
         assert done["status"] == "succeeded" and done["attempts"] == 2, c.logs()
         finished = [e for e in store.job_events(job["id"]) if e["kind"] == "finished"]
         assert [e["attempt"] for e in finished] == [2], stale
@@ -179,7 +179,7 @@ def test_restarting_the_api_while_jobs_run_loses_nothing(cluster_factory, tmp_pa
     replay = c.submit(specs[0], key="k0")  # a client retrying its POST gets the same design
     assert replay["id"] == accepted[0]["id"]
     for a in accepted:
-        assert c.wait_status(a["job_id"], DONE, 120)["status"] == "succeeded", c.logs()
+        assert c.wait_status(a["job_id"], DONE, JOB_WAIT_S)["status"] == "succeeded", c.logs()
     page = c.http.get("/designs?limit=100").json()
     assert page["total"] == 6 and {d["id"] for d in page["items"]} == {a["id"] for a in accepted}
 
@@ -195,7 +195,7 @@ def test_restarting_the_embedded_serve_hands_jobs_back_and_loses_nothing(cluster
     assert c.job_offline(url, accepted[0]["job_id"]).status.value == "queued"
     c.start_api(workers=2)
     for a in accepted:
-        assert c.wait_status(a["job_id"], DONE, 120)["status"] == "succeeded", c.logs()
+        assert c.wait_status(a["job_id"], DONE, JOB_WAIT_S)["status"] == "succeeded", c.logs()
     store = Store.open(url)
     try:
         ev = [kinds(store, a["job_id"]) for a in accepted]

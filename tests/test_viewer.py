@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from tests.browser import Chromium, Page, chromium_path, differs_from_background, image
-from tests.service_harness import PAPER_SPEC, ROOT, Cluster
+from tests.service_harness import PAPER_SPEC, ROOT, Cluster, JOB_WAIT_S, DESIGN_RUN_S
 
 COBRA_SPEC = json.loads((ROOT / "examples" / "cobra_PTP_3.json").read_text())
 #: a quick 2-DoF design whose motion cannot be planned within a 1 us budget
@@ -59,10 +59,10 @@ def runs(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureReques
         assert paper.returncode == 0, f"CLI paper: {paper.stderr}"
         cli = {"paper": paper.out, **cli}
         for name, p in procs.items():
-            out, _ = p.communicate(timeout=300)
+            out, _ = p.communicate(timeout=DESIGN_RUN_S)
             assert p.returncode == 0, f"CLI {name}: {out}"
         for name, acc in ids.items():
-            job = cluster.wait_status(acc["job_id"], {"succeeded", "infeasible", "failed", "cancelled"}, 300)
+            job = cluster.wait_status(acc["job_id"], {"succeeded", "infeasible", "failed", "cancelled"}, JOB_WAIT_S)
             # a design whose motion cannot be planned does not do the job: infeasible, its files kept
             assert job["status"] == ("infeasible" if name == "unplanned" else "succeeded"), (name, job, cluster.logs())
         yield SimpleNamespace(cluster=cluster, ids={k: v["id"] for k, v in ids.items()}, cli=cli, tmp=tmp)
