@@ -9,7 +9,13 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 WORKERS ?= 2
 
-.PHONY: setup setup-runtime test run bench openapi clean viewer-assets
+# the same floating-point paths on every x86-64 machine with AVX2 (the golden snapshots,
+# tests/golden.py, hold on one platform): OpenBLAS's Haswell kernels and numpy's SIMD level
+# X86_V3, not the AVX-512 ones of a larger CPU
+TEST_ENV := $(shell grep -qw avx2 /proc/cpuinfo 2>/dev/null && [ "$$(uname -m)" = x86_64 ] && \
+	echo 'OPENBLAS_CORETYPE=Haswell NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR"')
+
+.PHONY: setup setup-runtime test run bench openapi clean viewer-assets golden
 
 setup: $(TEST_STAMP)
 
@@ -35,7 +41,11 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 # test); --dist loadgroup keeps each file (or the files that share a run, tests/conftest.py) on one worker,
 # --no-loadscope-reorder keeps conftest.py's order (slowest files first, so both workers end together)
 test: setup
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
+	$(TEST_ENV) $(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
+
+# rewrite the golden snapshots (tests/golden.py) on this platform; only when outputs change on purpose
+golden: setup
+	$(TEST_ENV) $(BIN)/python -m tests.golden --update
 
 run: setup-runtime
 	MODSYNTH_DATA_DIR=$${MODSYNTH_DATA_DIR:-./data} $(BIN)/modsynth serve --host $(HOST) --port $(PORT) --workers $(WORKERS)

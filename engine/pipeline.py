@@ -116,9 +116,9 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
         out = DesignOutput(won.result, won.artifacts)
         out.result.update(status="succeeded", reason=(
             f"{won.dof} DoF: the smallest DoF whose as-built arm does the job (reach, clearance, torque, "
-            f"motion); no continuous design exists below {syn['dof']} (binary search over "
-            f"{spec.dof_candidates})" + (f"; not tried within the time limit of {spec.time_limit_s} s: "
-                                         f"{untried}, so minimality is not proven" if untried else "")))
+            f"motion); {_below(spec.dof_candidates, syn)} (binary search over {spec.dof_candidates})"
+            + (f"; not tried within the time limit of {spec.time_limit_s} s: "
+               f"{untried}, so minimality is not proven" if untried else "")))
     else:
         out = _best_attempt(task, syn, outcomes, untried)
     out.result.update(search=syn["search"], seconds=time.monotonic() - t0, untried_dof=untried,
@@ -127,6 +127,17 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
         select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     report("planning")(1.0, out.result["status"])
     return out
+
+
+def _below(candidates: list[int], syn: dict) -> str:
+    """What the continuous binary search decided below its DoF: only the candidates it
+    tried (the time limit may have cut it before the smaller ones)."""
+    cut = set(syn.get("untried_dof", []))
+    below = [n for n in candidates if n < syn["dof"]]
+    if not cut & set(below):
+        return f"no continuous design exists below {syn['dof']}"
+    decided = [n for n in below if n not in cut]
+    return f"no continuous design exists at {decided}" if decided else "no smaller DoF was decided"
 
 
 def _best_attempt(task: Task, syn: dict, outcomes: dict[int, DofOutcome],

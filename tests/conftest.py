@@ -5,7 +5,8 @@ run is made once per session here instead of once per file.  Every consumer only
 the run's directory; one that writes into it (``plan``/``remap``/``export``) copies it first.
 
 Grouping: each file is one xdist group (module-scoped fixtures stay computed once), and the
-files that share a session run form one group, so the run is made once, not once per worker.
+files that share a session run form one group, so the run is made once, not once per worker;
+a test of another file that uses a shared run joins that run's group.
 The slowest files are collected first, so the two workers finish at about the same time.
 """
 from __future__ import annotations
@@ -37,11 +38,13 @@ FIRST = ("test_viewer.py", "test_readme.py", "test_e2e_service.py", "test_e2e_re
          "test_queue_processes.py", "test_moveit_service.py", "test_cobra.py", "test_golden.py")
 
 
-def _group(path: Path) -> str:
+def _group(path: Path, fixtures: tuple[str, ...] = ()) -> str:
+    """A file's group: its shared run's (whole files: they may have module fixtures), else
+    the shared run a test of another file uses, else the file's own."""
     for group, files in SHARED_GROUPS.items():
         if path.name in files:
             return group
-    return path.name
+    return next((g for g in SHARED_GROUPS if g in fixtures), path.name)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -50,9 +53,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     order = {}
     for name in FIRST:
         order.setdefault(_group(Path(name)), len(order))
+    groups = {item: _group(item.path, tuple(getattr(item, "fixturenames", ()))) for item in items}
     for item in items:
-        item.add_marker(pytest.mark.xdist_group(_group(item.path)))
-    items.sort(key=lambda it: order.get(_group(it.path), len(order)))
+        item.add_marker(pytest.mark.xdist_group(groups[item]))
+    items.sort(key=lambda it: order.get(groups[it], len(order)))
 
 
 @pytest.fixture(scope="session")

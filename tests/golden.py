@@ -2,12 +2,15 @@
 and of CoBRA PTP_3, for showing that a restructure changes no output.
 
 ``python -m tests.golden`` compares the current output with ``tests/data/golden/`` (exit 1
-and the differing files on a mismatch); ``python -m tests.golden --update`` rewrites the
-snapshots (do it only when behaviour changes on purpose, and say why in the commit).
+and the differing files on a mismatch); ``make golden`` (``python -m tests.golden --update``
+in the Makefile's TEST_ENV) rewrites the snapshots and their ``platform.json`` (do it only
+when behaviour changes on purpose, or on a new platform with unchanged code, and say why in
+the commit).
 ``tests/test_golden.py`` runs the comparison in the suite.
 
 A snapshot is made in-process as ``modsynth design`` makes it: :func:`run_design`, then the
-views of :func:`write_design_views`.  What is normalized, and why (everything else, every
+views of :func:`write_design_views` (the suite reads the paper case from its one real
+``modsynth design`` run instead, :func:`outputs_of`).  What is normalized, and why (everything else, every
 float included, must match to the byte):
 
 - ``seconds`` (wall-clock durations of the design, the synthesis starts, the IK calls),
@@ -41,6 +44,25 @@ CASES = {"paper_case": ROOT / "examples" / "paper_case.json", "cobra_PTP_3": ROO
 TIMING_KEYS = frozenset({"seconds", "planning_seconds", "states_checked"})
 #: plots that draw wall-clock durations
 TIMING_PLOTS = frozenset({"search.png"})
+PLATFORM_FILE = GOLDEN / "platform.json"
+
+
+def platform() -> dict:
+    """What the floating-point results depend on besides the code: the package versions,
+    the BLAS kernels and numpy's SIMD paths.  The multi-start optimization amplifies a
+    last-bit difference into another design, so a snapshot holds on its platform only
+    (``make test`` pins the BLAS core type and numpy's SIMD level, the Makefile's TEST_ENV)."""
+    import platform as pf
+
+    import numpy as np
+    import scipy
+    from numpy._core._multiarray_umath import __cpu_features__
+    from threadpoolctl import threadpool_info
+
+    return {"machine": pf.machine(), "numpy": np.__version__, "scipy": scipy.__version__,
+            "blas": sorted(f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}"
+                           for i in threadpool_info() if i.get("user_api") == "blas"),
+            "simd": sorted(k for k, on in __cpu_features__.items() if on and k.startswith("X86_V"))}
 
 
 def _strip_timing(doc, parent: str = ""):
@@ -63,9 +85,27 @@ def _viewer_data(page: str) -> str:
     return re.search(r'id="modsynth-data">(.*?)</script>', page, re.S).group(1)
 
 
+def outputs_of(folder: Path) -> dict[str, str]:
+    """The normalized outputs in a ``modsynth design --out`` folder: file name -> text
+    (JSON normalized, other artifacts verbatim, PNG plots as their SHA-256 hex; the input
+    ``spec.json`` left out)."""
+    files = {}
+    for path in sorted(folder.iterdir()):
+        if path.name == "viewer.html":
+            files["viewer.json"] = _json_text(json.loads(_viewer_data(path.read_text())))
+        elif path.name == "plots":
+            for plot in sorted(path.iterdir()):
+                if plot.name not in TIMING_PLOTS:
+                    files[f"plots__{plot.name}.sha256"] = hashlib.sha256(plot.read_bytes()).hexdigest() + "\n"
+        elif path.name != "spec.json":
+            text = path.read_text()
+            files[path.name] = _json_text(json.loads(text)) if path.suffix == ".json" else text
+    return files
+
+
 def snapshot(spec_path: Path) -> dict[str, str]:
-    """The normalized outputs of one design: file name -> text (JSON normalized, other
-    artifacts verbatim, PNG plots as ``sha256 HEX``)."""
+    """The normalized outputs of one design (:func:`outputs_of`), made in-process as
+    ``modsynth design`` makes them."""
     from worker.cli import load_spec
     from engine.pipeline import run_design
     from engine.task import prepare_task
@@ -74,17 +114,11 @@ def snapshot(spec_path: Path) -> dict[str, str]:
     spec = load_spec(str(spec_path))
     task = prepare_task(spec)
     res = run_design(spec, task=task)
-    files = {"result.json": _json_text(res.result)}
-    for name, text in res.artifacts.items():
-        files[name] = _json_text(json.loads(text)) if name.endswith(".json") else text
     with tempfile.TemporaryDirectory() as tmp:
-        for name in write_design_views(Path(tmp), spec, res.result, res.artifacts, task):
-            path = Path(tmp) / name
-            if name == "viewer.html":
-                files["viewer.json"] = _json_text(json.loads(_viewer_data(path.read_text())))
-            elif Path(name).name not in TIMING_PLOTS:
-                files[name.replace("/", "__") + ".sha256"] = hashlib.sha256(path.read_bytes()).hexdigest() + "\n"
-    return files
+        for name, text in {"result.json": json.dumps(res.result), **res.artifacts}.items():
+            (Path(tmp) / name).write_text(text)
+        write_design_views(Path(tmp), spec, res.result, res.artifacts, task)
+        return outputs_of(Path(tmp))
 
 
 def compare(case: str, got: dict[str, str]) -> list[str]:
@@ -113,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         files = snapshot(CASES[case])
         if args.update:
             write(case, files)
+            PLATFORM_FILE.write_text(json.dumps(platform(), indent=1) + "\n")
             print(f"{case}: wrote {len(files)} files to {GOLDEN / case}")
             continue
         diff = compare(case, files)

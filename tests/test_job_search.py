@@ -9,7 +9,7 @@ from engine.spec import TaskSpec
 from tests.job_reference import recheck_job
 from tests.witness import FAMILIES, witness_task
 from engine.design_search import CHECKS
-from engine.pipeline import run_design
+from engine.pipeline import _below, run_design
 
 PAPER = json.load(open("examples/paper_case.json"))
 
@@ -18,17 +18,22 @@ def _all_ok(result: dict) -> bool:
     return set(result["checks"]) == set(CHECKS) and all(c["ok"] for c in result["checks"].values())
 
 
-@pytest.fixture(scope="module")
-def paper():
-    return run_design(TaskSpec.model_validate(PAPER))
-
-
-def test_paper_case_does_the_whole_job(paper, tmp_path):
-    r = paper.result
+def test_paper_case_does_the_whole_job(paper_cli, tmp_path):
+    # the session's one real `modsynth design examples/paper_case.json` (tests/conftest.py)
+    r = json.loads((paper_cli.out / "result.json").read_text())
     assert r["status"] == "succeeded", r["reason"]
     assert r["dof"] <= 3 and _all_ok(r), r["checks"]
     assert r["buildable_search"][-1] == {**r["buildable_search"][-1], "dof": r["dof"], "feasible": True}
-    recheck_job(PAPER, r, paper.artifacts, tmp_path)
+    files = {name: (paper_cli.out / name).read_text() for name in ("robot.urdf", "robot.srdf", "paths.json")}
+    recheck_job(PAPER, r, files, tmp_path)
+
+
+def test_a_succeeded_reason_claims_only_the_smaller_dofs_decided():
+    """When the time limit cut the continuous binary search, "no continuous design below n"
+    would claim the DoFs it never tried."""
+    assert _below([2, 3, 4, 5], {"dof": 4, "untried_dof": []}) == "no continuous design exists below 4"
+    assert _below([2, 3, 4, 5], {"dof": 4, "untried_dof": [2, 5]}) == "no continuous design exists at [3]"
+    assert _below([2, 3, 4], {"dof": 4, "untried_dof": [2, 3]}) == "no smaller DoF was decided"
 
 
 @pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1)])

@@ -31,74 +31,74 @@
   </joint>
   <link name="link_1">
     <inertial>
-      <origin xyz="0.11633064516129034 0 0.34359879032258067" rpy="0 0 0"/>
-      <mass value="0.9919999999999999"/>
-      <inertia ixx="0.019464745318548388" ixy="0" ixz="-0.009393699596774196" iyy="0.027903714366935485" iyz="-7.866794259852826e-21" izz="0.009043829048387098"/>
+      <origin xyz="0.09836639439906651 0 0.20988914819136523" rpy="0 0 0"/>
+      <mass value="0.8569999999999999"/>
+      <inertia ixx="0.005715207469078179" ixy="0" ixz="-0.003381344807467911" iyy="0.00953096846290354" iyz="-5.563109036925191e-05" izz="0.004191909243825361"/>
     </inertial>
     <visual name="link_1_parallel_link_0">
-      <origin xyz="0 0 0.2125" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.425"/></geometry>
+      <origin xyz="0 0 0.125" rpy="0 0 0"/>
+      <geometry><box size="0.04 0.04 0.25"/></geometry>
       <material name="link"><color rgba="0.8 0.8 0.82 1"/></material>
     </visual>
     <collision name="link_1_parallel_link_0">
-      <origin xyz="0 0 0.2125" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.425"/></geometry>
+      <origin xyz="0 0 0.125" rpy="0 0 0"/>
+      <geometry><box size="0.04 0.04 0.25"/></geometry>
     </collision>
     <visual name="link_1_perpendicular_link_1">
-      <origin xyz="0.1 0 0.425" rpy="-1.5707963267948966 0 0"/>
-      <geometry><box size="0.2 0.04 0.04"/></geometry>
+      <origin xyz="0.075 0 0.25" rpy="-0.5235987755982988 0 0"/>
+      <geometry><box size="0.15 0.04 0.04"/></geometry>
       <material name="link"><color rgba="0.8 0.8 0.82 1"/></material>
     </visual>
     <collision name="link_1_perpendicular_link_1">
-      <origin xyz="0.1 0 0.425" rpy="-1.5707963267948966 0 0"/>
-      <geometry><box size="0.2 0.04 0.04"/></geometry>
+      <origin xyz="0.075 0 0.25" rpy="-0.5235987755982988 0 0"/>
+      <geometry><box size="0.15 0.04 0.04"/></geometry>
     </collision>
     <visual name="link_1_actuator_2">
-      <origin xyz="0.2 0 0.425" rpy="-1.5707963267948966 0 0"/>
+      <origin xyz="0.15 0 0.25" rpy="-0.5235987755982988 0 0"/>
       <geometry><cylinder radius="0.029" length="0.075"/></geometry>
       <material name="L"><color rgba="0.35 0.55 0.8 1"/></material>
     </visual>
     <collision name="link_1_actuator_2">
-      <origin xyz="0.2 0 0.425" rpy="-1.5707963267948966 0 0"/>
+      <origin xyz="0.15 0 0.25" rpy="-0.5235987755982988 0 0"/>
       <geometry><cylinder radius="0.029" length="0.075"/></geometry>
     </collision>
   </link>
   <joint name="joint_2" type="continuous">
     <parent link="link_1"/>
     <child link="link_2"/>
-    <origin xyz="0.2 0 0.425" rpy="-1.5707963267948966 0 0"/>
+    <origin xyz="0.15 0 0.25" rpy="-0.5235987755982988 0 0"/>
     <axis xyz="0 0 1"/>
     <limit effort="6.8" velocity="2.1258110289290935"/>
   </joint>
   <link name="link_2">
     <inertial>
-      <origin xyz="0.04525862068965517 0 0.19482758620689655" rpy="0 0 0"/>
-      <mass value="0.43500000000000005"/>
-      <inertia ixx="0.0057942504022988495" ixy="0" ixz="-0.002070581896551724" iyy="0.00783301297413793" iyz="3.519239599077217e-20" izz="0.0021616850718390803"/>
+      <origin xyz="0.1603448275862069 0 0.06034482758620689" rpy="0 0 0"/>
+      <mass value="0.435"/>
+      <inertia ixx="0.00043358660919540226" ixy="0" ixz="-0.0010221982758620689" iyy="0.010133201551724138" iyz="-1.6241872348519628e-19" izz="0.009822537442528735"/>
     </inertial>
     <visual name="link_2_parallel_link_0">
-      <origin xyz="0 0 0.15" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.3"/></geometry>
+      <origin xyz="0 0 0.0375" rpy="0 0 0"/>
+      <geometry><box size="0.04 0.04 0.075"/></geometry>
       <material name="link"><color rgba="0.8 0.8 0.82 1"/></material>
     </visual>
     <collision name="link_2_parallel_link_0">
-      <origin xyz="0 0 0.15" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.3"/></geometry>
+      <origin xyz="0 0 0.0375" rpy="0 0 0"/>
+      <geometry><box size="0.04 0.04 0.075"/></geometry>
     </collision>
     <visual name="link_2_perpendicular_link_1">
-      <origin xyz="0.1125 0 0.3" rpy="1.0471975511965976 0 0"/>
-      <geometry><box size="0.225 0.04 0.04"/></geometry>
+      <origin xyz="0.225 0 0.075" rpy="0.5235987755982988 0 0"/>
+      <geometry><box size="0.45 0.04 0.04"/></geometry>
       <material name="link"><color rgba="0.8 0.8 0.82 1"/></material>
     </visual>
     <collision name="link_2_perpendicular_link_1">
-      <origin xyz="0.1125 0 0.3" rpy="1.0471975511965976 0 0"/>
-      <geometry><box size="0.225 0.04 0.04"/></geometry>
+      <origin xyz="0.225 0 0.075" rpy="0.5235987755982988 0 0"/>
+      <geometry><box size="0.45 0.04 0.04"/></geometry>
     </collision>
   </link>
   <joint name="tool_joint" type="fixed">
     <parent link="link_2"/>
     <child link="tool"/>
-    <origin xyz="0.225 0 0.3" rpy="1.0471975511965976 0 0"/>
+    <origin xyz="0.45 0 0.075" rpy="0.5235987755982988 0 0"/>
   </joint>
   <link name="tool">
     <inertial>
