@@ -30,7 +30,8 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 
 #: files that use one session run: one xdist group each
 SHARED_GROUPS = {
-    "paper_cli": ("test_cli.py", "test_composition_cli.py", "test_revise_cli.py", "test_viewer.py"),
+    "paper_cli": ("test_cli.py", "test_composition_cli.py", "test_revise_cli.py", "test_viewer.py",
+                  "test_determinism.py"),
     "moveit_cli": ("test_moveit_export.py", "test_moveit_scene.py", "test_trajectory_export.py"),
 }
 #: the slowest files first (measured with --durations), longest groups first

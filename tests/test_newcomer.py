@@ -37,7 +37,7 @@ def modsynth(*args: str, **kw) -> subprocess.CompletedProcess:
 # ---- 1. IK tolerances default to the spec's; per-target overrides ---------------------
 
 
-def test_ik_tolerances_default_to_the_task_spec_and_targets_override_them(tmp_path: Path) -> None:
+def test_ik_tolerances_default_to_the_task_spec_and_targets_override_them(tmp_path: Path, paper_cli) -> None:
     args = build_parser().parse_args(["ik", "robot.urdf", "--position", "0.3", "0", "0.3"])
     spec = TaskSpec.model_validate(TINY_SPEC)
     assert (args.position_tolerance, args.orientation_tolerance) == (spec.position_tolerance,
@@ -46,8 +46,8 @@ def test_ik_tolerances_default_to_the_task_spec_and_targets_override_them(tmp_pa
     paper = json.loads((ROOT / "examples" / "paper_case.json").read_text())
     assert [t["position"] for t in shipped] == [t["position"] for t in paper["task_locations"]]
     # a design's URDF: its TSLs are met within the spec's tolerance, so ik meets them by default
-    out = tmp_path / "out"
-    assert modsynth("design", str(ROOT / "examples" / "paper_case.json"), "--out", str(out), "--quiet").returncode == 0
+    out = paper_cli.out  # the session's one `modsynth design examples/paper_case.json` (read only)
+    assert paper_cli.returncode == 0, paper_cli.stderr[-2000:]
     res = modsynth("ik", str(out / "robot.urdf"), "--targets", str(ROOT / "examples" / "targets.json"))
     assert res.returncode == 0, res.stdout + res.stderr
     assert all(s["ok"] and s["position_error"] <= 0.02 for s in json.loads(res.stdout)["solutions"])

@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,7 +18,6 @@ from engine.motion.task_motion import make_validator, plan_task, resolve_joint_v
 from engine.motion.planning import PLANNERS, densify, plan
 from engine.motion.timing import velocity_limits
 from engine.task import prepare_task
-from tests.service_harness import DESIGN_RUN_S
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -92,15 +89,15 @@ def test_paper_case_table2_arm_plans_every_segment(paper, table2):
     check_paths(paper, TABLE2_DH, table2, vmax, doc)
 
 
-def test_cli_paper_case_writes_paths_json(paper, tmp_path):
-    """The whole pipeline (synthesis -> planning) through the CLI, re-checked independently."""
-    proc = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples/paper_case.json"),
-                           "--out", str(tmp_path), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
-    assert proc.returncode == 0, proc.stderr
-    result = json.loads((tmp_path / "result.json").read_text())
+def test_cli_paper_case_writes_paths_json(paper, paper_cli):
+    """The whole pipeline (synthesis -> planning) through the CLI, re-checked independently
+    (the session's one real `modsynth design examples/paper_case.json`, tests/conftest.py)."""
+    assert paper_cli.returncode == 0, paper_cli.stderr[-2000:]
+    out = paper_cli.out  # read only
+    result = json.loads((out / "result.json").read_text())
     planning = result["planning"]
     assert planning["ok"] and len(planning["segments"]) == len(paper.task_locations) - 1
-    doc = json.loads((tmp_path / "paths.json").read_text())
+    doc = json.loads((out / "paths.json").read_text())
     built = result["as_built"]  # the planned arm is the as-built one, timed with its units
     dh = np.array([[r["a"], r["alpha"], r["d"]] for r in built["dh"]])
     rpm = {"H": 12.2, "L": 20.3}
@@ -109,7 +106,7 @@ def test_cli_paper_case_writes_paths_json(paper, tmp_path):
     assert built["feasible"]
     np.testing.assert_allclose(planning["joint_values"], built["joint_values"], atol=1e-12)  # kept as built
     check_paths(paper, dh, np.array(built["joint_values"]), vmax, doc)
-    check_urdf_collisions(paper, tmp_path / "robot.urdf", doc)
+    check_urdf_collisions(paper, out / "robot.urdf", doc)
     for s, summary in zip(doc["segments"], planning["segments"]):
         assert summary["duration_s"] == pytest.approx(s["points"][-1]["t"])
 
