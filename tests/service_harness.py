@@ -28,6 +28,12 @@ TINY_SPEC = {"name": "tiny", "task_locations": [{"position": [0.3, 0.0, 0.3]}],
 MEDIUM_SPEC = {"name": "medium", "task_locations": [{"position": [0.3, 0.0, 0.3]}, {"position": [0.1, 0.3, 0.4]}],
                "dof_candidates": [1, 2], "max_starts": 300}
 PAPER_SPEC = json.loads((ROOT / "examples" / "paper_case.json").read_text())
+#: a design of a few seconds (2 DoF, three positions, one cube) for tests that need any
+#: succeeded design to revise, not the paper case's search
+SMALL_SPEC = {"name": "small", "task_locations": [{"position": [0.3, 0.0, 0.4]}, {"position": [0.2, 0.25, 0.35]},
+                                                  {"position": [0.1, 0.3, 0.5]}],
+              "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.45, 0.3, 0.1]}],
+              "dof_candidates": [2, 3, 4]}
 
 #: queue timings for the process tests: short leases so a lost worker is noticed fast
 FAST_QUEUE_ENV = {"MODSYNTH_LEASE_S": "3", "MODSYNTH_HEARTBEAT_S": "0.3", "MODSYNTH_POLL_S": "0.1",

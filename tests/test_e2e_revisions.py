@@ -15,7 +15,7 @@ import yourdfpy
 from engine.spec import TaskSpec
 from tests.modules_helpers import dh_chain, pin_q
 from tests.planning_reference import base_pose, clearances, obstacle_objects
-from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, JOB_WAIT_S  # noqa: F401
+from tests.service_harness import SMALL_SPEC, cluster_factory, pg_url, JOB_WAIT_S  # noqa: F401
 
 DONE = {"succeeded", "infeasible", "failed", "cancelled"}
 HEAVY_ONLY = {"name": "heavy only", "actuators": {"L": None}}
@@ -127,8 +127,9 @@ def check_heavy_revision(c, rev: dict, parent_id: str, spec: TaskSpec, tmp: Path
 
 
 def run_revisions(c) -> None:
-    spec = TaskSpec.model_validate(PAPER_SPEC)
-    accepted = c.submit(PAPER_SPEC)
+    """Plans and mappings of a succeeded design (a small one: what is checked is the revisions)."""
+    spec = TaskSpec.model_validate(SMALL_SPEC)
+    accepted = c.submit(SMALL_SPEC)
     assert wait_done(c, accepted["job_id"])["status"] == "succeeded", c.logs()
     design = c.http.get(f"/designs/{accepted['id']}").json()
     dh = _dh(design["result"]["as_built"]["dh"])

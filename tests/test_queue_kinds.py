@@ -10,21 +10,21 @@ from pathlib import Path
 
 from engine.spec import TaskSpec
 from service.store import Store
-from tests.service_harness import PAPER_SPEC, cluster_factory, pg_url, wait_for, JOB_WAIT_S  # noqa: F401
+from tests.service_harness import SMALL_SPEC, cluster_factory, pg_url, wait_for, JOB_WAIT_S  # noqa: F401
 from tests.test_e2e_revisions import HEAVY_ONLY, _dh, fk_targets
 from tests.test_queue_processes import DONE, kinds, running_with_progress, worker_pid
 
-N_TARGETS = 10  # a planning job of several seconds on the paper arm: IK per TSL, 9 segments
+N_TARGETS = 10  # a planning job of several seconds: IK per TSL, 9 segments
 
 
-def paper_design(c) -> dict:
-    accepted = c.submit(PAPER_SPEC)
+def small_design(c) -> dict:
+    accepted = c.submit(SMALL_SPEC)
     assert c.wait_status(accepted["job_id"], DONE, JOB_WAIT_S)["status"] == "succeeded", c.logs()
     return c.http.get(f"/designs/{accepted['id']}").json()
 
 
 def submit_plan(c, design: dict) -> dict:
-    targets, _ = fk_targets(_dh(design["result"]["as_built"]["dh"]), TaskSpec.model_validate(PAPER_SPEC), N_TARGETS)
+    targets, _ = fk_targets(_dh(design["result"]["as_built"]["dh"]), TaskSpec.model_validate(SMALL_SPEC), N_TARGETS)
     r = c.http.post(f"/designs/{design['id']}/plans", json={"task_locations": targets})
     assert r.status_code == 202, r.text
     return r.json()
@@ -49,7 +49,7 @@ def test_cancel_running_and_queued_jobs_of_the_new_kinds(cluster_factory, tmp_pa
     c = cluster_factory(f"sqlite:///{tmp_path / 'cancel.db'}")
     c.start_api()
     c.start_worker(), c.start_worker()
-    design = paper_design(c)
+    design = small_design(c)
     mapping, plan = submit_mapping(c, design), submit_plan(c, design)
     queued = submit_mapping(c, design)  # both workers are busy: this one waits
     t0 = {}
@@ -81,7 +81,7 @@ def test_kill_9_mid_job_the_new_kinds_are_rerun(cluster_factory, pg_url: str) ->
     c = cluster_factory(pg_url)
     c.start_api()
     c.start_worker(), c.start_worker()
-    design = paper_design(c)
+    design = small_design(c)
     mapping, plan = submit_mapping(c, design), submit_plan(c, design)
     store = Store.open(pg_url)
     try:
@@ -113,7 +113,7 @@ def test_sigterm_past_grace_hands_new_kinds_back_and_a_worker_retries_them(clust
     c = cluster_factory(url, MODSYNTH_GRACE_S="0.2")
     c.start_api()
     workers = [c.start_worker(), c.start_worker()]
-    design = paper_design(c)
+    design = small_design(c)
     mapping, plan = submit_mapping(c, design), submit_plan(c, design)
     store = Store.open(url)
     by_pid = {w.pid: w for w in workers}
