@@ -28,6 +28,7 @@ import numpy as np
 from engine import composition
 from engine.modules.combinations import evaluate
 from engine.modules.grid_pull import grid_starts
+from engine.modules.tuple_search import tuple_designs
 from engine.modules.mapping import map_dh
 from engine.motion import task_motion as motion
 from engine.synthesis.kinematics import dh_from_rows
@@ -245,8 +246,16 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
             return True
         return None if len(out.candidates) >= MAX_DESIGNS or time.monotonic() > deadline else False
 
-    # first the cheap grid designs (pose-only starts pulled to the grid), then the
-    # continuous multi-start, whose designs the as-built step pulls and rounds
+    # first the catalog twist tuples (full poses, n = 3 or 4), then the cheap grid designs
+    # (pose-only starts pulled to the grid), then the continuous multi-start, whose designs
+    # the as-built step pulls and rounds
+    for table, theta, ev in tuple_designs(task, n, deadline, progress=lambda msg: progress(0.0, f"dof {n}: {msg}")):
+        progress(0.0, f"dof {n}: a design from the catalog's twist tuples")
+        if on_feasible(pack(table, theta), ev, "a design from the catalog's twist tuples") is not False:
+            break
+    if out.feasible or len(out.candidates) >= MAX_DESIGNS:
+        out.seconds = time.monotonic() - t0
+        return _finish(out, spec, deadline) if not out.feasible else out
     for table, theta, ev in grid_starts(task, n, deadline, GRID_STARTS):
         progress(0.0, f"dof {n}: a design on the grid from a pose-only start")
         if on_feasible(pack(table, theta), ev, "a design pulled to the grid") is not False:
@@ -260,13 +269,16 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
         out.starts = att.starts
         out.objective = att.evaluation["objective"] if att.evaluation else None
     out.seconds = time.monotonic() - t0
-    if not out.feasible:
-        if out.candidates:
-            best = max(out.candidates, key=lambda c: c.score)
-            out.reason = (f"{len(out.candidates)} design(s) checked as built, none does the job; "
-                          f"best: {best.failed()}")
-        else:
-            out.reason = f"reach: {att.reason}"
-        if time.monotonic() > deadline:
-            out.reason += f" (time limit of {spec.time_limit_s} s reached)"
+    return out if out.feasible else _finish(out, spec, deadline, att)
+
+
+def _finish(out: DofOutcome, spec, deadline: float, att=None) -> DofOutcome:
+    """``out``'s reason when no design was accepted."""
+    if out.candidates:
+        best = max(out.candidates, key=lambda c: c.score)
+        out.reason = f"{len(out.candidates)} design(s) checked as built, none does the job; best: {best.failed()}"
+    else:
+        out.reason = f"reach: {att.reason}" if att is not None else "reach: no design found"
+    if time.monotonic() > deadline:
+        out.reason += f" (time limit of {spec.time_limit_s} s reached)"
     return out

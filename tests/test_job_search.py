@@ -36,7 +36,7 @@ def test_a_succeeded_reason_claims_only_the_smaller_dofs_decided():
     assert _below([2, 3, 4], {"dof": 4, "untried_dof": [2, 3]}) == "no smaller DoF was decided"
 
 
-@pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1)])
+@pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1), ("4dof_5poses", 1)])
 def test_witness_task_gets_at_most_its_dof_and_does_the_job(family, seed, tmp_path):
     n, N, position_only, boxes = FAMILIES[family]
     spec, dh, q = witness_task(n, N, seed, position_only, boxes)
