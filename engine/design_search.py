@@ -9,9 +9,11 @@ The four checks of a design that does the job (``result.json``'s ``checks``):
   motion     every consecutive TSL pair is joined by a planned, densely re-checked path
              (same geometry as clearance), timed within the actuator limits.
 
-For one DoF n, :func:`search_dof` runs the continuous multi-start
-(:func:`engine.synthesis.search.solve_inner`) and hands every continuous-feasible design to
-:func:`check_design`: snap to the catalog and re-solve (:mod:`engine.modules.as_built`), rank
+For one DoF n, :func:`search_dof` fits the catalog's twist tuples
+(:func:`engine.modules.tuple_search.tuple_designs`, full poses, n = 3 or 4), pulls pose-only
+starts to the grid (:func:`engine.modules.grid_pull.grid_starts`), then runs the continuous
+multi-start (:func:`engine.synthesis.search.solve_inner`), and hands every design that meets
+the task to :func:`check_design`: snap to the catalog and re-solve (:mod:`engine.modules.as_built`), rank
 H/L, export, plan (TSL joint values re-solved by collision-aware IK where the modules
 collide) and check.  The first design that passes all four makes n feasible; a design
 whose snapped DH table was checked already is skipped; at most ``MAX_DESIGNS`` designs
