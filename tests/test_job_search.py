@@ -36,8 +36,12 @@ def test_a_succeeded_reason_claims_only_the_smaller_dofs_decided():
     assert _below([2, 3, 4], {"dof": 4, "untried_dof": [2, 3]}) == "no smaller DoF was decided"
 
 
-@pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1), ("4dof_5poses", 1)])
+@pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1), ("4dof_5poses", 1),
+                                         ("4dof_5poses", 9)])
 def test_witness_task_gets_at_most_its_dof_and_does_the_job(family, seed, tmp_path):
+    # 4dof_5poses seed 9: its last segment is timed by the last resort (rest at every
+    # waypoint), whose TOPP-RA samples once fell between the validated 1-deg states, the
+    # tool flange 0.15 mm inside the margin (the re-check below caught it)
     n, N, position_only, boxes = FAMILIES[family]
     spec, dh, q = witness_task(n, N, seed, position_only, boxes)
     out = run_design(spec)

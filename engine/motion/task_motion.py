@@ -189,6 +189,10 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, d
     if tp.peak_torque_ratio is not None and tp.peak_torque_ratio > 1.0 + 1e-6:
         seg["reason"] = (f"the timed path needs {tp.peak_torque_ratio:.3f}x the nominal torque "
                          f"({tp.method}): not within the actuator limits")
+    bad = -1 if recheck is None else recheck.first_invalid(tp.q)
+    if bad >= 0:  # what is exported is what was checked: every timed sample keeps the margin
+        seg["reason"] = (f"timed sample {bad} ({tp.method}) violates the geometry: "
+                         f"{recheck.clearance(tp.q[bad]).describe(recheck.margin)}")
     seg["points"] = [{"t": float(ti), "q": qi.tolist(), "qd": vi.tolist(), "qdd": ai.tolist()}
                      for ti, qi, vi, ai in zip(tp.t, tp.q, tp.qd, tp.qdd)]
     seg["duration_s"], seg["timing"], seg["waypoints"] = tp.duration, tp.summary(), res.path.tolist()
