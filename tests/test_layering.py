@@ -116,3 +116,10 @@ def test_the_service_imports_only_the_engine_models_and_no_worker() -> None:
            for m, p in mods.items() if m.split(".")[0] == "service"}
     assert {m: v for m, v in bad.items() if v} == {}
     assert any(n in ENGINE_MODELS for p in (ROOT / "service").glob("*.py") for n in imported_names(p))
+
+
+def test_every_module_stays_under_400_lines() -> None:
+    """Modules stay small (the house rule of the engine's restructure)."""
+    long = {str(p.relative_to(ROOT)): n for pkg in ("engine", "service", "worker") for p in (ROOT / pkg).rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 400}
+    assert not long, long

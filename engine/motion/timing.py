@@ -346,16 +346,14 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
                 best = (timed, method + (f" (shortcut {k})" if 0 < k < own else " (an earlier path)" if k else ""), poly)
     if best is not None:
         return _result(best[0], best[1], best[2], vmax, amax, float(t_old[-1]))
-    # last resort: the shortcut polyline (valid at every max_step state), rest at every
-    # waypoint; a piece TOPP-RA cannot time, or whose samples fall between the validated
-    # states where the margin is not kept, gets a trapezoid (its samples are those states),
-    # stretched to the torques
+    # last resort: the shortcut polyline, rest at every waypoint; a piece TOPP-RA cannot
+    # time, or whose samples leave the margin between the validated max_step states, gets
+    # the trapezoid (its samples are those states), stretched to the torques
     pieces = []
     for k in range(len(wp) - 1):
         piece = _timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid)
-        if piece is None or (recheck is not None and recheck.first_invalid(piece[1]) >= 0):
-            piece = _trapezoid(wp[k], wp[k + 1], vmax, amax, dynamics, max_step)
-        pieces.append(piece)
+        ok = piece is not None and (recheck is None or recheck.first_invalid(piece[1]) < 0)
+        pieces.append(piece if ok else _trapezoid(wp[k], wp[k + 1], vmax, amax, dynamics, max_step))
     return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
 
 
