@@ -249,24 +249,20 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
         return None if len(out.candidates) >= MAX_DESIGNS or time.monotonic() > deadline else False
 
     # first the catalog twist tuples (full poses, n = 3 or 4), then the cheap grid designs
-    # (pose-only starts pulled to the grid), then the continuous multi-start, whose designs
-    # the as-built step pulls and rounds
-    for table, theta, ev in tuple_designs(task, n, deadline, progress=lambda msg: progress(0.0, f"dof {n}: {msg}")):
-        progress(0.0, f"dof {n}: a design from the catalog's twist tuples")
-        if on_feasible(pack(table, theta), ev, "a design from the catalog's twist tuples") is not False:
-            break
-    if out.feasible or len(out.candidates) >= MAX_DESIGNS:
-        out.seconds = time.monotonic() - t0
-        return _finish(out, spec, deadline) if not out.feasible else out
-    for table, theta, ev in grid_starts(task, n, deadline, GRID_STARTS):
-        progress(0.0, f"dof {n}: a design on the grid from a pose-only start")
-        if on_feasible(pack(table, theta), ev, "a design pulled to the grid") is not False:
-            break
-    if out.feasible:
-        out.seconds = time.monotonic() - t0
-        return out
+    # (pose-only starts pulled to the grid; both generators are lazy), then the continuous
+    # multi-start, whose designs the as-built step pulls and rounds
+    cheap = ((tuple_designs(task, n, deadline, progress=lambda msg: progress(0.0, f"dof {n}: {msg}")),
+              "a design from the catalog's twist tuples"),
+             (grid_starts(task, n, deadline, GRID_STARTS), "a design pulled to the grid"))
     att = None
-    if len(out.candidates) < MAX_DESIGNS:
+    for designs, what in cheap:
+        for table, theta, ev in designs:
+            progress(0.0, f"dof {n}: {what}")
+            if on_feasible(pack(table, theta), ev, what) is not False:
+                break
+        if out.feasible or len(out.candidates) >= MAX_DESIGNS:
+            break
+    else:
         att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible)
         out.starts = att.starts
         out.objective = att.evaluation["objective"] if att.evaluation else None

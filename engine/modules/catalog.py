@@ -122,6 +122,14 @@ class TwistUnit(_Model):
                              f"{self.port_holes} * {self.port_step_deg}")
         return self
 
+    def grid(self, port: bool) -> np.ndarray:
+        """Every twist [rad] the unit sets: through the port (a != 0), its holes' angles;
+        through the slot (a = 0), the slot steps from the Ip1 or Ip2 zero +- the slot limit."""
+        if port:
+            return np.radians(self.port_step_deg) * np.arange(-self.port_holes // 2 + 1, self.port_holes // 2 + 1)
+        m = int(np.floor(90.0 / self.slot_step_deg + self.slot_limit_deg / self.slot_step_deg + 1e-9))
+        return np.radians(self.slot_step_deg) * np.arange(-m, m + 1)
+
 
 class LinkKind(_Model):
     description: Optional[str] = None
@@ -151,6 +159,10 @@ class Links(_Model):
         """Sorted lengths [m] (> 0) that up to ``max_in_series`` modules of ``kind`` make."""
         return np.array(sorted(_combinations(tuple(getattr(self, kind).lengths_m.value),
                                              int(self.max_in_series.value))))
+
+    def step(self, kind: str) -> float:
+        """The finest step [m] of the ``kind`` lengths offered, 0 included."""
+        return float(np.min(np.diff(np.concatenate([[0.0], self.realizable(kind)]))))
 
     def decompose(self, kind: str, length: float) -> list[float]:
         """The modules [m] that make ``|length|``: fewest, longest first; ValueError if none."""

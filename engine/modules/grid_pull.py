@@ -41,12 +41,9 @@ NFEV = 40  # Gauss-Newton evaluations per continuation stage
 def _units(snapped: np.ndarray, cat: Catalog) -> np.ndarray:
     """(n, 3) grid step of every DH entry of a snapped table: the smallest step of the
     offered lengths (a, d), the port or slot step of the twists (by a != 0)."""
-    def step(kind: str) -> float:
-        return float(np.min(np.diff(np.concatenate([[0.0], cat.links.realizable(kind)]))))
-
     tu = cat.twist_unit
     units = np.empty(snapped.shape)
-    units[:, 0], units[:, 2] = step("perpendicular"), step("parallel")
+    units[:, 0], units[:, 2] = cat.links.step("perpendicular"), cat.links.step("parallel")
     units[:, 1] = np.radians(np.where(snapped[:, 0] != 0.0, tu.port_step_deg, tu.slot_step_deg))
     return units
 

@@ -108,15 +108,7 @@ def snap_length(x: float, lengths: Sequence[float], bounds: tuple[float, float] 
 def snap_twist(alpha: float, a_nonzero: bool, catalog: Catalog, row: int = 0,
                bounds: tuple[float, float] = (-np.pi, np.pi)) -> TwistSetting:
     """Snap ``alpha`` [rad] to the slot (a = 0) or port (a != 0) grid; see module doc."""
-    tu = catalog.twist_unit
-    if a_nonzero:
-        step = np.radians(tu.port_step_deg)
-        grid = step * np.arange(-tu.port_holes // 2 + 1, tu.port_holes // 2 + 1)
-    else:
-        step = np.radians(tu.slot_step_deg)
-        m = int(np.floor(90.0 / tu.slot_step_deg + tu.slot_limit_deg / tu.slot_step_deg + 1e-9))
-        grid = step * np.arange(-m, m + 1)  # Ip1 or Ip2 zero +- slot limit
-    ang = _nearest(float(alpha), grid, *bounds)
+    ang = _nearest(float(alpha), catalog.twist_unit.grid(port=a_nonzero), *bounds)
     return _setting(row, float(alpha), ang, a_nonzero, catalog)
 
 

@@ -53,9 +53,7 @@ def twist_tuples(task, n: int) -> tuple[np.ndarray, np.ndarray]:
     cat, b = task.catalog, task.bounds
     tu = cat.twist_unit
     lo, hi = b[1]
-    port = np.radians(tu.port_step_deg) * np.arange(-tu.port_holes // 2 + 1, tu.port_holes // 2 + 1)
-    m = int(np.floor(90.0 / tu.slot_step_deg + tu.slot_limit_deg / tu.slot_step_deg + 1e-9))
-    slot = np.radians(tu.slot_step_deg) * np.arange(-m, m + 1)
+    port, slot = tu.grid(port=True), tu.grid(port=False)
     port = port[(port >= lo - 1e-9) & (port <= hi + 1e-9)]
     off = np.array([s for s in slot if np.min(np.abs(port - s)) > 1e-9 and lo - 1e-9 <= s <= hi + 1e-9])
     a_can_be_zero, a_can_be_nonzero = b[0, 0] <= 0.0 <= b[0, 1], b[0, 1] > 0
@@ -181,7 +179,7 @@ def polish(fit: Fitter, alpha: np.ndarray, afree: np.ndarray, theta: np.ndarray,
     B = len(alpha)
     th, L, cost = vc.lm(fr, alpha, afree, theta, iters=25)
     links = task.catalog.links
-    step = min(float(np.min(np.diff(np.r_[0.0, links.realizable(k)]))) for k in ("parallel", "perpendicular"))
+    step = min(links.step("parallel"), links.step("perpendicular"))
     cands, owner = [], []
     for b in range(B):
         base = _snap_lengths(L[b], task, n)
