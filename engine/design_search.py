@@ -33,6 +33,7 @@ from engine.modules.grid_pull import grid_starts
 from engine.modules.tuple_search import tuple_designs
 from engine.modules.mapping import map_dh
 from engine.motion import task_motion as motion
+from engine.motion.planning import WALL_SLACK
 from engine.synthesis.kinematics import dh_from_rows
 from engine.synthesis.objective import pack
 from engine.synthesis.search import SynthesisResult, evaluate_design, solve_inner
@@ -127,7 +128,8 @@ def check_design(task: Task, syn: dict, deadline: float, progress: Progress,
                             "torque": check(True, comp.reason), "motion": not_proven("time limit reached")}
         return cand
     segments = max(1, len(spec.task_locations) - 1)
-    budget = min(spec.planning.time_budget_s, max(0.2, left / segments))
+    # the planner's budget is work; its wall-clock backstop (WALL_SLACK x) keeps to the time left
+    budget = min(spec.planning.time_budget_s, max(0.2, left / segments / WALL_SLACK))
     out = export_and_plan(task, result, comp, scaled(progress, 0.4, 0.5), scaled(progress, 0.5, 1.0),
                           time_budget_s=budget, stop_on_failure=not thorough)
     cand.artifacts = out

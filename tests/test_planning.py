@@ -216,6 +216,59 @@ def test_continuous_joint_turns_past_the_limit_only_when_needed():
     check_paths(spec, dh, np.array([[-2.5], [2.5]]), [1.0], json.loads(text))
 
 
+class _Slower:
+    """A validator that answers as ``inner`` but spends ``extra`` [s] more on every state:
+    the same query on a machine (or under a load) that checks states more slowly."""
+
+    def __init__(self, inner, extra: float):
+        self.inner, self.extra, self.margin = inner, extra, inner.margin
+
+    @property
+    def checks(self) -> int:
+        return self.inner.checks
+
+    def _wait(self, k: int = 1) -> None:
+        end = time.perf_counter() + k * self.extra
+        while time.perf_counter() < end:
+            pass
+
+    def is_valid(self, q) -> bool:
+        self._wait()
+        return self.inner.is_valid(q)
+
+    def first_invalid(self, Q) -> int:
+        before = self.inner.checks
+        bad = self.inner.first_invalid(Q)
+        self._wait(self.inner.checks - before)  # the states it did check
+        return bad
+
+    def clearance(self, q):
+        return self.inner.clearance(q)
+
+
+def test_a_planning_budget_is_work_so_a_slower_machine_plans_the_same_path():
+    """The budget buys state checks, not seconds: with every state check made ~2x slower,
+    a query whose first attempt (within the limits) spends its share without a path and
+    whose second (full turns) finds one ends with the same path, the same checks and the
+    same status; a query with no path ends with the same number of checks."""
+    spec, dh = _one_link_blocked_at_zero()
+    v = make_validator(prepare_task(spec), dh)
+    lim = np.array([[-np.pi, np.pi]])
+    qs, qg = np.array([-2.5]), np.array([2.5])
+    t0 = time.perf_counter()
+    fast = plan(v, qs, qg, lim, time_budget_s=0.5, seed=3, continuous=np.array([True]))
+    t_fast = time.perf_counter() - t0
+    per_state = t_fast / max(fast.states_checked, 1)
+    slow = plan(_Slower(v, per_state), qs, qg, lim, time_budget_s=0.5, seed=3, continuous=np.array([True]))
+    assert fast.ok and slow.ok and fast.wrapped == slow.wrapped == [0]
+    assert slow.planning_seconds > 1.3 * fast.planning_seconds  # it was slower ...
+    np.testing.assert_array_equal(fast.path, slow.path)  # ... and did the same work
+    assert (fast.states_checked, fast.status) == (slow.states_checked, slow.status)
+    none = [plan(w, qs, qg, lim, time_budget_s=0.2, seed=3) for w in (v, _Slower(v, per_state))]
+    assert not none[0].ok and not none[1].ok and "state checks" in none[0].reason
+    assert none[0].states_checked == none[1].states_checked
+
+
 def test_spec_planning_options_reach_the_stage(paper, table2):
     """spec.planning picks the planner and the acceleration limit: a 10x lower limit
     makes the same (seeded) motion slower, and every accel between points stays within it."""

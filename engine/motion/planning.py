@@ -7,6 +7,15 @@ checked as one batch -- the same states the timed path is made of.  The simplifi
 path is re-checked densely the same way before it is accepted.  Start and goal validity
 are checked first, so a query whose goal is in collision ends at once with a reason
 naming the obstacle.  Failure is a result, never an exception.
+
+A query's budget is work, not wall time: ``time_budget_s`` buys
+``time_budget_s * STATES_PER_S`` state checks (the planner's and the simplifier's, counted
+as they are asked for), so a given query and seed plan the same path on a quiet or a
+loaded machine.  :data:`STATES_PER_S` is this project's nominal rate (the compiled
+check of :mod:`engine.motion.validity_pin` runs 45,000-57,000 states a second on one
+core of the development machine).  The wall clock is the backstop: a query stops at
+``WALL_SLACK * time_budget_s`` seconds whatever it has done (a scene whose states are
+slow to check, a machine far slower than nominal).
 """
 from __future__ import annotations
 
@@ -28,8 +37,10 @@ from engine.motion.validity import StateValidator
 
 DEFAULT_PLANNER = "RRTConnect"
 MAX_STEP = math.radians(1.0)  # [rad] dense check: largest joint step between checked states
-SOLVE_SHARE = 0.8  # share of the time budget for the planner; the rest simplifies
+SOLVE_SHARE = 0.8  # share of the budget for the planner; the rest simplifies
 WRAP_FIRST_SHARE = 0.4  # with continuous joints: share of the budget for planning within the limits
+STATES_PER_S = 50_000  # state checks a second of planning budget buys (module doc)
+WALL_SLACK = 4.0  # a query stops at this many times its budget in wall-clock seconds
 PLANNERS = {name: getattr(og, name) for name in PLANNER_NAMES if hasattr(og, name)}
 
 ou.setLogLevel(ou.LOG_WARN)
@@ -89,6 +100,19 @@ def _check_query(validator: StateValidator, q: np.ndarray, lower, upper, what: s
     return None
 
 
+@dataclass
+class Work:
+    """The work of one query: ``states`` checked so far by the planner and the simplifier,
+    and the wall-clock backstop ``wall`` (a ``time.perf_counter()`` value)."""
+
+    wall: float
+    states: int = 0
+
+    def spent(self, until: float) -> bool:
+        """Whether the states reached ``until`` or the wall clock its backstop."""
+        return self.states >= until or time.perf_counter() >= self.wall
+
+
 class DenseMotionValidator(ob.MotionValidator):
     """OMPL motion check by the same dense states as the final re-check and the timed path.
 
@@ -98,17 +122,23 @@ class DenseMotionValidator(ob.MotionValidator):
     midpoints first.
     """
 
-    def __init__(self, si, validator: StateValidator, n: int, max_step: float):
+    def __init__(self, si, validator: StateValidator, n: int, max_step: float, work: Optional[Work] = None):
         super().__init__(si)
         self.validator, self.n, self.max_step = validator, n, max_step
+        self.work = Work(math.inf) if work is None else work
 
     def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
         a = np.array([s1[j] for j in range(self.n)])
         b = np.array([s2[j] for j in range(self.n)])
+        self.work.states += 1
         if not self.validator.is_valid(b):
             return False
         dense = densify(np.stack([a, b]), self.max_step)[1:-1]
-        return len(dense) == 0 or self.validator.first_invalid(dense[_bisection_order(len(dense))]) < 0
+        if len(dense) == 0:
+            return True
+        bad = self.validator.first_invalid(dense[_bisection_order(len(dense))])
+        self.work.states += len(dense) if bad < 0 else bad + 1
+        return bad < 0
 
 
 @lru_cache(maxsize=4096)
@@ -124,7 +154,7 @@ def _bisection_order(k: int) -> np.ndarray:
     return np.array(order, dtype=int)
 
 
-def _setup(validator: StateValidator, lower, upper, planner: str, max_step: float):
+def _setup(validator: StateValidator, lower, upper, planner: str, max_step: float, work: Work):
     n = len(lower)
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
@@ -133,14 +163,19 @@ def _setup(validator: StateValidator, lower, upper, planner: str, max_step: floa
         bounds.setHigh(j, float(upper[j]))
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
-    si.setStateValidityChecker(lambda s: validator.is_valid([s[j] for j in range(n)]))
+
+    def valid(s) -> bool:
+        work.states += 1
+        return validator.is_valid([s[j] for j in range(n)])
+
+    si.setStateValidityChecker(valid)
     si.setStateValidityCheckingResolution(min(1.0, max_step / max(space.getMaximumExtent(), 1e-12)))
-    mv = DenseMotionValidator(si, validator, n, max_step)
+    mv = DenseMotionValidator(si, validator, n, max_step, work)
     si.setMotionValidator(mv)
     si.setup()
     ss = og.SimpleSetup(si)
     ss.setPlanner(PLANNERS[planner](si))
-    ss._keep = mv  # the Python validator must outlive the planning
+    ss._keep = (mv, valid)  # the Python validators must outlive the planning
     return space, ss
 
 
@@ -151,19 +186,19 @@ def _state(space, q: np.ndarray):
     return s
 
 
-def _simplify(si, path, deadline: float, steps: int = 4, patience: int = 6) -> None:
+def _simplify(si, path, work: Work, until: float, steps: int = 4, patience: int = 6) -> None:
     """Shorten ``path`` in place with OMPL's PathSimplifier in small bounded rounds.
 
     OMPL's own ``simplify`` finishes its current pass past the time limit (each pass
     checks many motions at 1 deg); here each round tries ``steps`` vertex reductions
-    and partial shortcuts, and stops at ``deadline`` or after ``patience`` rounds
-    without a change.
+    and partial shortcuts, and stops when ``work`` reaches ``until`` states (or its wall
+    backstop) or after ``patience`` rounds without a change.
     """
     ps = og.PathSimplifier(si)
     idle = 0
-    while idle < patience and time.perf_counter() < deadline:
+    while idle < patience and not work.spent(until):
         changed = ps.reduceVertices(path, steps)
-        if time.perf_counter() < deadline:
+        if not work.spent(until):
             changed = ps.partialShortcutPath(path, steps) or changed
         idle = 0 if changed else idle + 1
 
@@ -181,26 +216,29 @@ def seed_ompl(seed: int) -> None:
 
 
 def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper, planner: str,
-           deadline: float, max_step: float):
-    """One OMPL query to any of ``goals``; returns (path (K, n) or None, OMPL status name).
+           work: Work, until: float, max_step: float):
+    """One OMPL query to any of ``goals`` until ``work`` reaches ``until`` states (the
+    planner :data:`SOLVE_SHARE` of what is left, the simplifier the rest); returns
+    (path (K, n) or None, OMPL status name).
 
-    No time left before ``deadline``: no query ("Timeout"), so a budget is a budget."""
-    left = SOLVE_SHARE * (deadline - time.perf_counter())
-    if left <= 0:
+    No work left: no query ("Timeout"), so a budget is a budget."""
+    left = SOLVE_SHARE * (until - work.states)
+    if work.spent(until) or left <= 0:
         return None, "Timeout"
-    space, ss = _setup(validator, lower, upper, planner, max_step)
+    space, ss = _setup(validator, lower, upper, planner, max_step, work)
     ss.setStartState(_state(space, qs))
     goal = ob.GoalStates(ss.getSpaceInformation())
     for g in goals:
         goal.addState(_state(space, g))
     ss.setGoal(goal)
-    # the planner gets most of the time, simplification the rest (0 would mean "no limit")
-    status = ss.solve(max(SOLVE_SHARE * (deadline - time.perf_counter()), 1e-6))
+    # the planner gets most of the work, simplification the rest
+    stop = work.states + left
+    status = ss.solve(ob.PlannerTerminationCondition(lambda: work.spent(stop)))
     name = status.asString() if hasattr(status, "asString") else str(status)
     if not ss.haveExactSolutionPath():
         return None, name
     gp = ss.getSolutionPath()
-    _simplify(ss.getSpaceInformation(), gp, deadline)
+    _simplify(ss.getSpaceInformation(), gp, work, until)
     n = len(lower)
     path = np.array([[gp.getState(i)[j] for j in range(n)] for i in range(gp.getStateCount())])
     end = min(goals, key=lambda g: float(np.abs(path[-1] - g).max()))
@@ -245,7 +283,8 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
 
     q_start, q_goal : (n,) [rad].  limits : (n, 2) [rad] joint limits.
     planner : one of :data:`PLANNERS`.  time_budget_s [s] bounds the whole query
-    (planning, simplification and the dense re-check).  max_step [rad] is the largest
+    (planning and simplification) by work: ``time_budget_s * STATES_PER_S`` state checks,
+    with a wall-clock backstop of ``WALL_SLACK * time_budget_s`` (module doc).  max_step [rad] is the largest
     joint step between checked states.  seed : re-seed OMPL before each attempt (see
     :func:`seed_ompl`); a planner that ends on its first exact solution then repeats its
     path, however long a failed first attempt ran.
@@ -271,16 +310,17 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
             return result(False, reason, [], "INVALID_" + what.upper())
     if np.allclose(qs, qg, rtol=0.0, atol=1e-12):
         return result(True, None, qs[None], "EXACT_SOLUTION")
-    deadline = t0 + time_budget_s
-    attempts = [(lower, upper, [qg], deadline)]
+    work = Work(t0 + WALL_SLACK * time_budget_s)
+    states = time_budget_s * STATES_PER_S
+    attempts = [(lower, upper, [qg], states)]
     if cont.any():  # within the limits first, with part of the budget
-        attempts = [(lower, upper, [qg], t0 + WRAP_FIRST_SHARE * time_budget_s),
-                    (*_wrapped_goals(qs, qg, cont, lower, upper), deadline)]
+        attempts = [(lower, upper, [qg], WRAP_FIRST_SHARE * states),
+                    (*_wrapped_goals(qs, qg, cont, lower, upper), states)]
     name = ""
     for k, (lo, hi, goals, until) in enumerate(attempts):
         if seed is not None:  # each attempt from its own seed: a time-limited attempt that fails
             seed_ompl(seed + 7919 * k)  # must not leave the next one a load-dependent RNG state
-        path, name = _solve(validator, qs, goals, lo, hi, planner, until, max_step)
+        path, name = _solve(validator, qs, goals, lo, hi, planner, work, until, max_step)
         if path is None:
             continue
         if validator.first_invalid(densify(path, max_step)) >= 0:
@@ -289,5 +329,5 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
         wrapped = [int(j) for j in np.flatnonzero(np.abs(path[-1] - qg) > 1e-9)]
         return result(True, None, path, name, wrapped)
     turns = " (also with full turns of the continuous joints)" if cont.any() else ""
-    return result(False, f"{planner} found no path within the {time_budget_s:g} s budget{turns} ({name})",
-                  [], name)
+    return result(False, f"{planner} found no path within the {time_budget_s:g} s budget "
+                  f"({states:.0f} state checks){turns} ({name})", [], name)
