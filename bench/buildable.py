@@ -43,7 +43,11 @@ def run_one(family: str, seed: int) -> dict:
             recheck = "ok"
         except AssertionError as e:
             recheck = f"FAILED {str(e)[:60]}"
+    won = [d["source"] for b in r.get("buildable_search", []) if b["feasible"] for d in b["designs"]
+           if d["failed"] is None]
     return {"family": family, "seed": seed, "witness": n, "dof": r["dof"], "status": r["status"],
+            "source": won[0] if won else "-",
+            "designs": sum(b["designs_checked"] for b in r.get("buildable_search", [])),
             "checks": checks, "planned": f"{sum(s['ok'] for s in segs)}/{max(len(segs), N - 1)}",
             "seconds": secs, "recheck": recheck, "reason": r["reason"]}
 
@@ -57,13 +61,14 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     print(f"{'family':24s} {'seed':>4s} {'witness':>7s} {'dof':>4s} {'status':>10s} {'checks':>6s} "
-          f"{'planned':>7s} {'s':>6s}  recheck", flush=True)
+          f"{'planned':>7s} {'s':>6s} {'designs':>7s} {'source':>13s}  recheck", flush=True)
     for family in args.families.split(","):
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             row = run_one(family, seed)
             rows.append(row)
             print(f"{family:24s} {seed:4d} {row['witness']:7d} {str(row['dof']):>4s} {row['status']:>10s} "
-                  f"{row['checks']:>6s} {row['planned']:>7s} {row['seconds']:6.1f}  {row['recheck']}", flush=True)
+                  f"{row['checks']:>6s} {row['planned']:>7s} {row['seconds']:6.1f} {row['designs']:7d} {row['source']:>13s}  "
+                  f"{row['recheck']}", flush=True)
             if row["status"] != "succeeded":
                 print(f"    reason: {row['reason'][:300]}", flush=True)
     print("\nfamily                   dof<=witness  succeeded  rechecked  max s  mean s")

@@ -16,8 +16,9 @@ multi-start (:func:`engine.synthesis.search.solve_inner`), and hands every desig
 the task to :func:`check_design`: snap to the catalog and re-solve (:mod:`engine.modules.as_built`), rank
 H/L, export, plan (TSL joint values re-solved by collision-aware IK where the modules
 collide) and check.  The first design that passes all four makes n feasible; a design
-whose snapped DH table was checked already is skipped; at most ``MAX_DESIGNS`` designs
-are checked per DoF.  Nothing here raises for an infeasible design: the checks say why.
+whose snapped DH table was checked already is skipped; per DoF at most ``MAX_DESIGNS``
+designs are planned and at most ``MAX_CHECKED`` checked in all (a design rejected before
+planning, e.g. at a TSL where its module housings touch, costs little).  Nothing here raises for an infeasible design: the checks say why.
 """
 from __future__ import annotations
 
@@ -41,7 +42,10 @@ from engine.task import Task
 
 Progress = Callable[[float, str], None]
 CHECKS = ("reach", "clearance", "torque", "motion")
-MAX_DESIGNS = 8  # continuous designs checked for buildability per DoF
+MAX_DESIGNS = 8  # designs planned per DoF (a count: the same spec and seed check the same designs)
+SOURCES = {"a design from the catalog's twist tuples": "twist tuples",  # the trace's name of each
+           "a design pulled to the grid": "grid pull", "a continuous design": "multi-start"}
+MAX_CHECKED = 32  # designs checked per DoF, those rejected before planning included
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
 GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step 4)
 GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF before the multi-start (a count,
@@ -69,6 +73,7 @@ class Candidate:
     result: dict
     comp: object = None  # engine.composition.Composition, None without a continuous design
     artifacts: dict = field(default_factory=dict)
+    source: str = ""  # where the design came from: twist tuples, grid pull or the multi-start
 
     @property
     def checks(self) -> dict:
@@ -77,6 +82,12 @@ class Candidate:
     @property
     def ok(self) -> bool:
         return all(self.checks[k]["ok"] for k in CHECKS)
+
+    @property
+    def planned(self) -> bool:
+        """Whether some segment of this design went to the planner."""
+        segs = self.result.get("planning", {}).get("segments", [])
+        return any(not (s.get("reason") or "").startswith("not planned") for s in segs)
 
     @property
     def score(self) -> int:
@@ -210,6 +221,12 @@ class DofOutcome:
     def feasible(self) -> bool:
         return self.accepted is not None
 
+    @property
+    def spent(self) -> bool:
+        """Whether the design counts are used up (:data:`MAX_DESIGNS`, :data:`MAX_CHECKED`)."""
+        return (sum(c.planned for c in self.candidates) >= MAX_DESIGNS
+                or len(self.candidates) >= MAX_CHECKED)
+
     def trace(self) -> dict:
         """The entry of result.json's ``search`` for this DoF."""
         best = max(self.candidates, key=lambda c: c.score, default=None)
@@ -217,7 +234,8 @@ class DofOutcome:
         return {"dof": self.dof, "feasible": self.feasible, "objective": self.objective,
                 "seconds": round(self.seconds, 4), "starts": self.starts,
                 "designs_checked": len(self.candidates),
-                "designs": [{"checks_passed": c.score, "failed": c.failed() or None} for c in self.candidates],
+                "designs": [{"source": c.source, "checks_passed": c.score, "failed": c.failed() or None}
+                            for c in self.candidates],
                 "failed_check": failed if self.candidates else ("reach" if not self.feasible else None),
                 "reason": None if self.feasible else self.reason}
 
@@ -244,11 +262,12 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
         k = len(out.candidates) + 1
         f0 = frac[0]
         c = check_design(task, syn, deadline, lambda f, msg: progress(f0, f"dof {n}, design {k}: {msg}"))
+        c.source = SOURCES[what]
         out.candidates.append(c)
         progress(f0, f"dof {n}, design {k}: " + ("does the job" if c.ok else c.failed()))
         if c.ok:
             return True
-        return None if len(out.candidates) >= MAX_DESIGNS or time.monotonic() > deadline else False
+        return None if out.spent or time.monotonic() > deadline else False
 
     # first the catalog twist tuples (full poses, n = 3 or 4), then the cheap grid designs
     # (pose-only starts pulled to the grid; both generators are lazy), then the continuous
@@ -262,7 +281,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
             progress(0.0, f"dof {n}: {what}")
             if on_feasible(pack(table, theta), ev, what) is not False:
                 break
-        if out.feasible or len(out.candidates) >= MAX_DESIGNS:
+        if out.feasible or out.spent:
             break
     else:
         att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible)

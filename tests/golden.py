@@ -56,6 +56,7 @@ def platform() -> dict:
 
     import numpy as np
     import scipy
+    import scipy.linalg  # noqa: F401 (loads scipy's own BLAS: threadpool_info lists the loaded ones only)
     from numpy._core._multiarray_umath import __cpu_features__
     from threadpoolctl import threadpool_info
 

@@ -36,6 +36,23 @@ def test_a_succeeded_reason_claims_only_the_smaller_dofs_decided():
     assert _below([2, 3, 4], {"dof": 4, "untried_dof": [2, 3]}) == "no smaller DoF was decided"
 
 
+def test_designs_rejected_before_planning_do_not_use_up_the_planned_count():
+    """Per DoF at most MAX_DESIGNS designs are planned and MAX_CHECKED checked: a design
+    rejected at its TSLs (no segment planned) counts toward the second only."""
+    from engine.design_search import MAX_CHECKED, MAX_DESIGNS, Candidate, DofOutcome
+
+    def cand(reason):
+        return Candidate(4, {"planning": {"segments": [{"reason": reason}]}})
+
+    cheap = DofOutcome(4, [cand("not planned: TSL 0 is not a valid state (clear)")] * (MAX_CHECKED - 1))
+    assert not any(c.planned for c in cheap.candidates) and not cheap.spent
+    cheap.candidates.append(cand("not planned: TSL 2 is not a valid state (clear)"))
+    assert cheap.spent
+    planned = DofOutcome(4, [cand("RRTConnect found no path")] * (MAX_DESIGNS - 1) + [cand(None)])
+    assert all(c.planned for c in planned.candidates) and planned.spent
+    assert not DofOutcome(4, [cand("RRTConnect found no path")] * (MAX_DESIGNS - 1)).spent
+
+
 @pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1), ("4dof_5poses", 1),
                                          ("4dof_5poses", 9)])
 def test_witness_task_gets_at_most_its_dof_and_does_the_job(family, seed, tmp_path):

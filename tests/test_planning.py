@@ -269,6 +269,25 @@ def test_a_planning_budget_is_work_so_a_slower_machine_plans_the_same_path():
     assert none[0].states_checked == none[1].states_checked
 
 
+def test_the_search_mode_stops_at_the_first_tsl_in_collision():
+    """stop_on_failure (the design search): once a TSL has no collision-free IK solution the
+    later TSLs are not re-solved, and no segment goes to the planner (each says why)."""
+    spec, dh = _one_link_blocked_at_zero()
+    spec = spec.model_copy(update={"task_locations": [spec.task_locations[0]] * 3})
+    task = prepare_task(spec)
+    Q0 = np.zeros((3, 1))  # the link lies in the cube at every TSL
+    Q, notes = resolve_joint_values(task, dh, Q0, time_budget_s=0.2, stop_on_failure=True)
+    assert notes[0].startswith("kept although") and notes[1:] == ["not checked: an earlier TSL has no "
+                                                                  "collision-free IK solution"] * 2
+    planning, text = plan_task(task, dh, Q, np.array([1.0]), time_budget_s=1.0, stop_on_failure=True)
+    segs = json.loads(text)["segments"]
+    assert not planning["ok"] and all(s["reason"].startswith("not planned: TSL 0 is not a valid state (link")
+                                      for s in segs), segs
+    assert all("states_checked" not in s for s in segs)  # nothing was planned
+    _, notes = resolve_joint_values(task, dh, Q0, time_budget_s=0.2)  # the default re-solves every TSL
+    assert all(note.startswith("kept although") for note in notes)
+
+
 def test_spec_planning_options_reach_the_stage(paper, table2):
     """spec.planning picks the planner and the acceleration limit: a 10x lower limit
     makes the same (seeded) motion slower, and every accel between points stays within it."""

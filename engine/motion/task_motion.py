@@ -30,6 +30,8 @@ from engine.motion.validity import Attachment, StateValidator
 
 
 PLAN_SHARE = 0.85  # planned states need at most this share of the nominal torques at rest
+IK_BUDGET_S = 2.0  # [s] per TSL: the IK re-solve of joint values that miss or collide
+SEARCH_IK_BUDGET_S = 0.5  # [s] per TSL in the design search (run_stage's stop_on_failure)
 
 
 def make_validator(task: Task, dh: np.ndarray, attachments: Sequence[Attachment] = (),
@@ -95,14 +97,17 @@ def joint_limits_of(task: Task, n: int, limits: Optional[np.ndarray] = None) -> 
 
 
 def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
-                         joint_limits: Optional[np.ndarray] = None, time_budget_s: float = 2.0,
+                         joint_limits: Optional[np.ndarray] = None, time_budget_s: float = IK_BUDGET_S,
                          seed: int = 0, attachments: Sequence[Attachment] = (),
-                         self_pairs: Sequence[tuple[int, int]] = ()) -> tuple[np.ndarray, list[str]]:
+                         self_pairs: Sequence[tuple[int, int]] = (),
+                         stop_on_failure: bool = False) -> tuple[np.ndarray, list[str]]:
     """TSL joint values (N, n) [rad] that reach every TSL within tolerance and clear by delta.
 
     Rows that already do are kept; the others are re-solved by IK (seeded with the given
     row, then random restarts) until a collision-free solution is found or the per-TSL
-    ``time_budget_s`` [s] runs out.  Returns (joint values, one note per TSL).
+    ``time_budget_s`` [s] runs out.  stop_on_failure : after the first TSL with no such
+    solution the later TSLs are not re-solved (kept, and noted so): the design fails at
+    that TSL whatever they give.  Returns (joint values, one note per TSL).
     """
     Q = np.array(joint_values, dtype=float)
     dh = np.asarray(dh, dtype=float)
@@ -111,8 +116,11 @@ def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
     validator = make_validator(task, dh, attachments, self_pairs)
     tg = task.targets
     rng = np.random.default_rng(seed)
-    notes = []
+    notes: list[str] = []
     for k in range(len(tg.position)):
+        if stop_on_failure and any(note.startswith("kept although") for note in notes):
+            notes.append("not checked: an earlier TSL has no collision-free IK solution")
+            continue
         problem = _miss(chain.fk(Q[k]), tg.tol.at(k))
         if problem is None and not validator.is_valid(Q[k]):
             problem = validator.clearance(Q[k]).describe(validator.margin)
@@ -223,7 +231,8 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
     nominal torques hold at rest, the timing keeps within them, and a segment whose
     timed torques exceed them fails.  Each segment is timed by :func:`engine.motion.timing.time_optimal` (smoothed, TOPP-RA, rest
     to rest at the TSLs, re-checked at 1 deg).  stop_on_failure : segments after a
-    failed one are not planned (their reason says so).  Returns (the ``planning`` dict of
+    failed one are not planned (their reason says so), and none is when a TSL's joint
+    values collide.  Returns (the ``planning`` dict of
     result.json, the paths.json text).
     """
     spec = task.spec
@@ -244,10 +253,13 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
         validator = HeldValidator(validator, dynamics)
     cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
     segs: list[dict] = []
+    # stop_on_failure: an invalid TSL state fails the motion whatever is planned, so none is
+    bad = next((k for k, q in enumerate(Q) if not validator.is_valid(q)), None) if stop_on_failure else None
     for k in range(len(Q) - 1):
-        if stop_on_failure and segs and "reason" in segs[-1]:
-            segs.append({"from": k, "to": k + 1, "joint_names": names, "points": [],
-                         "reason": f"not planned: segment {k - 1}->{k} failed"})
+        if bad is not None or (stop_on_failure and segs and "reason" in segs[-1]):
+            why = (f"TSL {bad} is not a valid state ({validator.clearance(Q[bad]).describe(validator.margin)})"
+                   if bad is not None else f"segment {k - 1}->{k} failed")
+            segs.append({"from": k, "to": k + 1, "joint_names": names, "points": [], "reason": f"not planned: {why}"})
             continue
         held = _held_share(validator, Q[k], Q[k + 1])
         res = plan(held, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k, continuous=cont)
@@ -282,6 +294,9 @@ def run_stage(task: Task, dh: np.ndarray, joint_values: np.ndarray, units: Optio
     default).
     planner, time_budget_s : default to ``spec.planning`` (as does the acceleration limit).
     progress : ``f(fraction, message)`` or None.  dynamics : see :func:`plan_task`.
+    stop_on_failure : the design search's cheap mode: the TSL re-solve gets
+    :data:`SEARCH_IK_BUDGET_S` per TSL and stops at the first TSL it cannot re-solve,
+    and planning stops at the first failed segment (:func:`plan_task`).
     Returns (planning dict, paths.json text);
     the planning dict also carries the ``joint_values`` used and a note per TSL.
     """
@@ -296,7 +311,8 @@ def run_stage(task: Task, dh: np.ndarray, joint_values: np.ndarray, units: Optio
     if progress:
         progress(0.0, "checking TSL joint values")
     Q, notes = resolve_joint_values(task, dh, joint_values, joint_limits, seed=spec.seed, attachments=attachments,
-                                    self_pairs=self_pairs)
+                                    self_pairs=self_pairs, stop_on_failure=stop_on_failure,
+                                    time_budget_s=SEARCH_IK_BUDGET_S if stop_on_failure else IK_BUDGET_S)
     if progress:
         progress(0.1, f"planning {len(Q) - 1} segments with {planner}")
     planning, paths = plan_task(task, dh, Q, vmax, joint_limits, planner=planner, time_budget_s=time_budget_s,
