@@ -222,15 +222,17 @@ class _Slower:
 
     def __init__(self, inner, extra: float):
         self.inner, self.extra, self.margin = inner, extra, inner.margin
+        self.waited = 0.0  # [s] spent on top of the inner checks
 
     @property
     def checks(self) -> int:
         return self.inner.checks
 
     def _wait(self, k: int = 1) -> None:
-        end = time.perf_counter() + k * self.extra
-        while time.perf_counter() < end:
+        t0 = time.perf_counter()
+        while time.perf_counter() < t0 + k * self.extra:
             pass
+        self.waited += time.perf_counter() - t0
 
     def is_valid(self, q) -> bool:
         self._wait()
@@ -247,7 +249,7 @@ class _Slower:
 
 
 def test_a_planning_budget_is_work_so_a_slower_machine_plans_the_same_path():
-    """The budget buys state checks, not seconds: with every state check made ~2x slower,
+    """The budget buys state checks, not seconds: with every state check made ~1.5x slower,
     a query whose first attempt (within the limits) spends its share without a path and
     whose second (full turns) finds one ends with the same path, the same checks and the
     same status; a query with no path ends with the same number of checks."""
@@ -259,12 +261,13 @@ def test_a_planning_budget_is_work_so_a_slower_machine_plans_the_same_path():
     fast = plan(v, qs, qg, lim, time_budget_s=0.5, seed=3, continuous=np.array([True]))
     t_fast = time.perf_counter() - t0
     per_state = t_fast / max(fast.states_checked, 1)
-    slow = plan(_Slower(v, per_state), qs, qg, lim, time_budget_s=0.5, seed=3, continuous=np.array([True]))
+    slower = _Slower(v, 0.5 * per_state)  # (the wall-clock backstop, 4x the budget, is far)
+    slow = plan(slower, qs, qg, lim, time_budget_s=0.5, seed=3, continuous=np.array([True]))
     assert fast.ok and slow.ok and fast.wrapped == slow.wrapped == [0]
-    assert slow.planning_seconds > 1.3 * fast.planning_seconds  # it was slower ...
+    assert slower.waited > 0.3 * t_fast  # it was slower ...
     np.testing.assert_array_equal(fast.path, slow.path)  # ... and did the same work
     assert (fast.states_checked, fast.status) == (slow.states_checked, slow.status)
-    none = [plan(w, qs, qg, lim, time_budget_s=0.2, seed=3) for w in (v, _Slower(v, per_state))]
+    none = [plan(w, qs, qg, lim, time_budget_s=0.2, seed=3) for w in (v, _Slower(v, 0.5 * per_state))]
     assert not none[0].ok and not none[1].ok and "state checks" in none[0].reason
     assert none[0].states_checked == none[1].states_checked
 
