@@ -17,8 +17,10 @@ the task to :func:`check_design`: snap to the catalog and re-solve (:mod:`engine
 H/L, export, plan (TSL joint values re-solved by collision-aware IK where the modules
 collide) and check.  The first design that passes all four makes n feasible; a design
 whose snapped DH table was checked already is skipped; per DoF at most ``MAX_DESIGNS``
-designs are planned and at most ``MAX_CHECKED`` checked in all (a design rejected before
-planning, e.g. at a TSL where its module housings touch, costs little).  Nothing here raises for an infeasible design: the checks say why.
+designs are planned, at most ``MAX_DESIGNS`` designs of the multi-start are checked (each
+costs its SLSQP phases), and at most ``MAX_CHECKED`` designs are checked in all (a design
+of the twist tuples or the grid pull rejected before planning, e.g. at a TSL where its
+module housings touch, costs little).  Nothing here raises for an infeasible design: the checks say why.
 """
 from __future__ import annotations
 
@@ -43,8 +45,9 @@ from engine.task import Task
 Progress = Callable[[float, str], None]
 CHECKS = ("reach", "clearance", "torque", "motion")
 MAX_DESIGNS = 8  # designs planned per DoF (a count: the same spec and seed check the same designs)
+MULTI_START = "multi-start"
 SOURCES = {"a design from the catalog's twist tuples": "twist tuples",  # the trace's name of each
-           "a design pulled to the grid": "grid pull", "a continuous design": "multi-start"}
+           "a design pulled to the grid": "grid pull", "a continuous design": MULTI_START}
 MAX_CHECKED = 32  # designs checked per DoF, those rejected before planning included
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
 GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step 4)
@@ -223,8 +226,9 @@ class DofOutcome:
 
     @property
     def spent(self) -> bool:
-        """Whether the design counts are used up (:data:`MAX_DESIGNS`, :data:`MAX_CHECKED`)."""
+        """Whether the design counts are used up (module doc)."""
         return (sum(c.planned for c in self.candidates) >= MAX_DESIGNS
+                or sum(c.source == MULTI_START for c in self.candidates) >= MAX_DESIGNS
                 or len(self.candidates) >= MAX_CHECKED)
 
     def trace(self) -> dict:

@@ -37,12 +37,13 @@ def test_a_succeeded_reason_claims_only_the_smaller_dofs_decided():
 
 
 def test_designs_rejected_before_planning_do_not_use_up_the_planned_count():
-    """Per DoF at most MAX_DESIGNS designs are planned and MAX_CHECKED checked: a design
-    rejected at its TSLs (no segment planned) counts toward the second only."""
+    """Per DoF at most MAX_DESIGNS designs are planned, MAX_DESIGNS of the multi-start
+    checked and MAX_CHECKED checked in all: a design of the cheap sources rejected at its
+    TSLs (no segment planned) counts toward the last only."""
     from engine.design_search import MAX_CHECKED, MAX_DESIGNS, Candidate, DofOutcome
 
-    def cand(reason):
-        return Candidate(4, {"planning": {"segments": [{"reason": reason}]}})
+    def cand(reason, source="twist tuples"):
+        return Candidate(4, {"planning": {"segments": [{"reason": reason}]}}, source=source)
 
     cheap = DofOutcome(4, [cand("not planned: TSL 0 is not a valid state (clear)")] * (MAX_CHECKED - 1))
     assert not any(c.planned for c in cheap.candidates) and not cheap.spent
@@ -51,6 +52,9 @@ def test_designs_rejected_before_planning_do_not_use_up_the_planned_count():
     planned = DofOutcome(4, [cand("RRTConnect found no path")] * (MAX_DESIGNS - 1) + [cand(None)])
     assert all(c.planned for c in planned.candidates) and planned.spent
     assert not DofOutcome(4, [cand("RRTConnect found no path")] * (MAX_DESIGNS - 1)).spent
+    # each design of the multi-start costs its SLSQP phases: at most MAX_DESIGNS of them
+    multi = [cand("not planned: TSL 0 is not a valid state (clear)", "multi-start")] * MAX_DESIGNS
+    assert DofOutcome(4, multi).spent and not DofOutcome(4, multi[1:]).spent
 
 
 @pytest.mark.parametrize("family,seed", [("2dof_4positions", 0), ("3dof_3poses", 1), ("4dof_5poses", 1),

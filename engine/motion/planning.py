@@ -103,10 +103,23 @@ def _check_query(validator: StateValidator, q: np.ndarray, lower, upper, what: s
 @dataclass
 class Work:
     """The work of one query: ``states`` checked so far by the planner and the simplifier,
-    and the wall-clock backstop ``wall`` (a ``time.perf_counter()`` value)."""
+    and the wall-clock backstop ``wall`` (a ``time.perf_counter()`` value).
+
+    While the planner runs, :meth:`add` ends it through ``ptc`` (OMPL's own timed
+    termination condition, told to terminate) once ``stop`` states are reached: the
+    condition is never a Python callable, which a planner's second thread (PRM's) would
+    call without the interpreter lock and deadlock."""
 
     wall: float
     states: int = 0
+    stop: float = math.inf
+    ptc: object = None
+
+    def add(self, k: int) -> None:
+        """Count ``k`` more states checked."""
+        self.states += k
+        if self.ptc is not None and self.states >= self.stop:
+            self.ptc.terminate()
 
     def spent(self, until: float) -> bool:
         """Whether the states reached ``until`` or the wall clock its backstop."""
@@ -130,14 +143,14 @@ class DenseMotionValidator(ob.MotionValidator):
     def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
         a = np.array([s1[j] for j in range(self.n)])
         b = np.array([s2[j] for j in range(self.n)])
-        self.work.states += 1
+        self.work.add(1)
         if not self.validator.is_valid(b):
             return False
         dense = densify(np.stack([a, b]), self.max_step)[1:-1]
         if len(dense) == 0:
             return True
         bad = self.validator.first_invalid(dense[_bisection_order(len(dense))])
-        self.work.states += len(dense) if bad < 0 else bad + 1
+        self.work.add(len(dense) if bad < 0 else bad + 1)
         return bad < 0
 
 
@@ -165,7 +178,7 @@ def _setup(validator: StateValidator, lower, upper, planner: str, max_step: floa
     si = ob.SpaceInformation(space)
 
     def valid(s) -> bool:
-        work.states += 1
+        work.add(1)
         return validator.is_valid([s[j] for j in range(n)])
 
     si.setStateValidityChecker(valid)
@@ -232,8 +245,12 @@ def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper,
         goal.addState(_state(space, g))
     ss.setGoal(goal)
     # the planner gets most of the work, simplification the rest
-    stop = work.states + left
-    status = ss.solve(ob.PlannerTerminationCondition(lambda: work.spent(stop)))
+    work.stop = work.states + left
+    work.ptc = ob.timedPlannerTerminationCondition(max(work.wall - time.perf_counter(), 1e-6))
+    try:
+        status = ss.solve(work.ptc)
+    finally:
+        work.ptc, work.stop = None, math.inf
     name = status.asString() if hasattr(status, "asString") else str(status)
     if not ss.haveExactSolutionPath():
         return None, name
