@@ -12,7 +12,7 @@ A query's budget is work, not wall time: ``time_budget_s`` buys
 ``time_budget_s * STATES_PER_S`` state checks (the planner's and the simplifier's, counted
 as they are asked for), so a given query and seed plan the same path on a quiet or a
 loaded machine.  :data:`STATES_PER_S` is this project's nominal rate (the compiled
-check of :mod:`engine.motion.validity_pin` runs 45,000-57,000 states a second on one
+check of :mod:`engine.motion.validity_pin` runs 25,000-55,000 states a second on one
 core of the development machine).  The wall clock is the backstop: a query stops at
 ``WALL_SLACK * time_budget_s`` seconds whatever it has done (a scene whose states are
 slow to check, a machine far slower than nominal).
