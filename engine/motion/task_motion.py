@@ -117,8 +117,9 @@ def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
     tg = task.targets
     rng = np.random.default_rng(seed)
     notes: list[str] = []
+    failed = False  # some TSL had no collision-free IK solution
     for k in range(len(tg.position)):
-        if stop_on_failure and any(note.startswith("kept although") for note in notes):
+        if stop_on_failure and failed:
             notes.append("not checked: an earlier TSL has no collision-free IK solution")
             continue
         problem = _miss(chain.fk(Q[k]), tg.tol.at(k))
@@ -130,6 +131,7 @@ def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
         q = _valid_ik(chain, validator, tg.tol.at(k), Q[k], time_budget_s, rng)
         if q is None:
             notes.append(f"kept although {problem}: no collision-free IK solution within {time_budget_s:g} s")
+            failed = True
             continue
         notes.append(f"re-solved by IK ({problem})")
         Q[k] = q
