@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import subprocess
 import sys
@@ -233,7 +234,10 @@ def test_viewer_draws_the_arm_and_plays_the_path(runs, page: Page, name: str, wh
     second, s2 = page.screenshot(), page.evaluate("modsynthViewer.state()")
     assert s1["playing"] and s2["playing"]
     assert s2["scrubber"] != s1["scrubber"] and s2["t"] != s1["t"]
-    assert page.evaluate("Number(document.getElementById('scrub').value)") == s2["scrubber"]
+    # the page's scrubber shows the playback time (per mille of the duration), both read in
+    # one state() call: two evaluations would let the animation run in between
+    for st in (s1, s2):
+        assert st["scrubber"] == math.floor(1000 * st["t"] / st["duration"] + 0.5), st
     changed = (np.abs(image(first).astype(int) - image(second).astype(int)).max(axis=-1) > 0).mean()
     assert changed > 0.001, f"playback: only {changed:.5f} of the pixels changed in 1 s"
     assert page.errors() == []
