@@ -27,6 +27,7 @@ from engine.modules.catalog import Catalog
 from engine.modules.combinations import Combination, path_energy, rank
 from engine.synthesis.kinematics import dh_from_rows
 from engine.synthesis.collision import fcl_signed, shape_geometry
+from engine.timings import stage
 from engine.task import Task
 from engine.modules.mass_model import body_poses, build_bodies, drawn_parts
 from engine.export.srdf import collision_pairs, srdf_xml
@@ -76,9 +77,15 @@ def _noop(frac: float, msg: str) -> None:
 
 def compose_modules(task: Task, synthesis: dict, progress: Optional[Progress] = None,
                     **as_built_effort: int) -> Composition:
-    """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict.
+    """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict (timed as the
+    stages ``as_built`` and ``composition``, :mod:`engine.timings`).
 
     as_built_effort : ``starts`` / ``grid_trials`` of :func:`engine.modules.as_built.build_as_built`."""
+    with stage("composition"):
+        return _compose(task, synthesis, progress, as_built_effort)
+
+
+def _compose(task: Task, synthesis: dict, progress: Optional[Progress], as_built_effort: dict) -> Composition:
     spec = task.spec
     progress = progress or _noop
     if synthesis.get("status") != "succeeded" or not synthesis.get("dh"):
@@ -86,8 +93,9 @@ def compose_modules(task: Task, synthesis: dict, progress: Optional[Progress] = 
     cat = task.catalog
     dh = dh_from_rows(synthesis["dh"])
     progress(0.1, "snapping the DH table to the catalog and re-solving")
-    ab = build_as_built(task, dh, np.asarray(synthesis["joint_values"], dtype=float),
-                        progress=lambda f, msg: progress(0.1 + 0.6 * f, msg), **as_built_effort)
+    with stage("as_built"):
+        ab = build_as_built(task, dh, np.asarray(synthesis["joint_values"], dtype=float),
+                            progress=lambda f, msg: progress(0.1 + 0.6 * f, msg), **as_built_effort)
     progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
     combos = rank(ab.mapping, cat, ab.theta, task.base, spec.link_width, spec.payload_kg)
     best = next((c for c in combos if c.feasible), None)
@@ -168,9 +176,15 @@ def robot_name(spec: TaskSpec) -> str:
 def export_artifacts(task: Task, comp: Composition, progress: Optional[Progress] = None,
                      pairs: Optional[dict] = None) -> dict[str, str]:
     """``robot.urdf``, ``robot.srdf`` (MoveIt: group, TSL states, allowed collisions,
-    :mod:`engine.export.srdf`), ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`.
+    :mod:`engine.export.srdf`), ``bom.json``, ``bom.csv`` of :attr:`Composition.exported`
+    (timed as the stage ``export``).
 
     pairs : :func:`disabled_pairs` of ``comp`` when the caller has them already."""
+    with stage("export"):
+        return _export(task, comp, progress, pairs)
+
+
+def _export(task: Task, comp: Composition, progress: Optional[Progress], pairs: Optional[dict]) -> dict[str, str]:
     spec = task.spec
     progress = progress or _noop
     m, v = comp.as_built.mapping, comp.exported

@@ -25,12 +25,16 @@ module housings touch, costs little).  Nothing here raises for an infeasible des
 from __future__ import annotations
 
 import time
+from collections import deque
+from concurrent.futures import Executor, Future, wait
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
-from engine import composition
+from engine import composition, timings
+from engine import parallel
+from engine.parallel import InlineExecutor
 from engine.modules.combinations import evaluate
 from engine.modules.grid_pull import grid_starts
 from engine.modules.tuple_search import tuple_designs
@@ -41,6 +45,7 @@ from engine.synthesis.kinematics import dh_from_rows
 from engine.synthesis.objective import pack
 from engine.synthesis.search import SynthesisResult, evaluate_design, solve_inner
 from engine.task import Task
+from engine.timings import stage, timed_iter
 
 Progress = Callable[[float, str], None]
 CHECKS = ("reach", "clearance", "torque", "motion")
@@ -162,21 +167,24 @@ def export_and_plan(task: Task, result: dict, comp, urdf_progress: Progress, pla
     """
     spec = task.spec
     result.update(comp.result_fields())
-    pairs = composition.disabled_pairs(task, comp)  # one sampling for the SRDF and the planner
+    with stage("export"):
+        pairs = composition.disabled_pairs(task, comp)  # one sampling for the SRDF and the planner
     artifacts = composition.export_artifacts(task, comp, progress=urdf_progress, pairs=pairs)
     built, m = result["as_built"], comp.as_built.mapping
     attachments = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
     self_pairs = motion.module_self_pairs(task, m, comp.exported, comp.catalog, pairs)
-    result["planning"], artifacts["paths.json"] = motion.run_stage(
-        task, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
-        attachments=attachments, self_pairs=self_pairs, progress=plan_progress,
-        time_budget_s=time_budget_s, stop_on_failure=stop_on_failure, dynamics=motion.arm_dynamics(task, comp))
+    with stage("planning"):
+        result["planning"], artifacts["paths.json"] = motion.run_stage(
+            task, dh_from_rows(built["dh"]), built["joint_values"], units=comp.selected,
+            attachments=attachments, self_pairs=self_pairs, progress=plan_progress,
+            time_budget_s=time_budget_s, stop_on_failure=stop_on_failure, dynamics=motion.arm_dynamics(task, comp))
     planned = result["planning"]["joint_values"]
-    if planned != built["joint_values"]:
-        artifacts["robot.srdf"] = composition.export_srdf(task, comp, planned, pairs)
-    composition.add_path_energies(task, comp, result["modules"], artifacts["paths.json"])
-    result["checks"] = final_checks(task, result, comp, motion.make_validator(
-        task, m.dh, attachments, self_pairs))
+    with stage("checks"):
+        if planned != built["joint_values"]:
+            artifacts["robot.srdf"] = composition.export_srdf(task, comp, planned, pairs)
+        composition.add_path_energies(task, comp, result["modules"], artifacts["paths.json"])
+        result["checks"] = final_checks(task, result, comp, motion.make_validator(
+            task, m.dh, attachments, self_pairs))
     return artifacts
 
 
@@ -244,55 +252,134 @@ class DofOutcome:
                 "reason": None if self.feasible else self.reason}
 
 
-def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOutcome:
-    """Search DoF n for a design that does the job (module doc)."""
+def search_dof(task: Task, n: int, deadline: float, progress: Progress,
+               executor: Optional[Executor] = None, out: Optional[DofOutcome] = None) -> DofOutcome:
+    """Search DoF n for a design that does the job (module doc).
+
+    executor : where the designs are checked (:mod:`engine.parallel`; None: inline).  The
+    designs are generated here, in order, and checked up to one per worker at once while
+    the next ones are generated; the checks are taken in the order of generation, so the
+    designs checked and the one accepted are the same on any number of workers."""
     spec = task.spec
     t0 = time.monotonic()
     cat = task.catalog
     seen: set[bytes] = set()
     out = DofOutcome(n, [])
+    checks = _Checks(task, n, deadline, progress, out, executor or InlineExecutor())
     frac = [0.0]
 
     def synth_progress(f: float, msg: str) -> None:
         frac[0] = f
         progress(f, msg)
 
-    def on_feasible(x: np.ndarray, ev: dict, what: str = "a continuous design") -> Optional[bool]:
+    def on_feasible(x: np.ndarray, ev: dict, start: int = -1, what: str = "a continuous design") -> Optional[bool]:
         syn = SynthesisResult("succeeded", f"{what} at dof {n}", n, x, ev).to_dict()
         key = np.round(map_dh(dh_from_rows(syn["dh"]), cat, spec.bounds).dh, 9).tobytes()
         if key in seen:
             return False
         seen.add(key)
-        k = len(out.candidates) + 1
-        f0 = frac[0]
-        c = check_design(task, syn, deadline, lambda f, msg: progress(f0, f"dof {n}, design {k}: {msg}"))
-        c.source = SOURCES[what]
-        out.candidates.append(c)
-        progress(f0, f"dof {n}, design {k}: " + ("does the job" if c.ok else c.failed()))
-        if c.ok:
-            return True
-        return None if out.spent or time.monotonic() > deadline else False
+        return checks.submit(syn, SOURCES[what], start, frac[0])
 
     # first the catalog twist tuples (full poses, n = 3 or 4), then the cheap grid designs
     # (pose-only starts pulled to the grid; both generators are lazy), then the continuous
     # multi-start, whose designs the as-built step pulls and rounds
-    cheap = ((tuple_designs(task, n, deadline, progress=lambda msg: progress(0.0, f"dof {n}: {msg}")),
-              "a design from the catalog's twist tuples"),
-             (grid_starts(task, n, deadline, GRID_STARTS), "a design pulled to the grid"))
+    cheap = ((timed_iter("twist_tuples", tuple_designs(task, n, deadline, progress=lambda msg: progress(
+                 0.0, f"dof {n}: {msg}"))), "a design from the catalog's twist tuples"),
+             (timed_iter("grid_pull", grid_starts(task, n, deadline, GRID_STARTS, checks.executor)),
+              "a design pulled to the grid"))
     att = None
     for designs, what in cheap:
         for table, theta, ev in designs:
             progress(0.0, f"dof {n}: {what}")
-            if on_feasible(pack(table, theta), ev, what) is not False:
+            if on_feasible(pack(table, theta), ev, what=what) is not False:
                 break
+        checks.drain()
         if out.feasible or out.spent:
             break
     else:
-        att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible)
-        out.starts = att.starts
-        out.objective = att.evaluation["objective"] if att.evaluation else None
+        with stage("multi_start"):
+            att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible)
+        checks.drain()
+        out.starts = checks.last_start + 1 if checks.stopped else att.starts
+        out.objective = (out.accepted.result["objective"] if out.feasible else
+                         att.evaluation["objective"] if att.evaluation else None)
     out.seconds = time.monotonic() - t0
     return out if out.feasible else _finish(out, spec, deadline, att)
+
+
+def _check_item(syn: dict, deadline: float, own_clock: bool) -> tuple[Candidate, dict]:
+    """A work item: :func:`check_design` of ``syn`` on the inherited task, with its stage
+    seconds when it runs in a worker process (``own_clock``)."""
+    task = parallel.inherited("task")
+    if not own_clock:
+        return check_design(task, syn, deadline, lambda f, msg: None), {}
+    with timings.clock() as c:
+        cand = check_design(task, syn, deadline, lambda f, msg: None)
+    return cand, c.seconds
+
+
+class _Checks:
+    """The designs of one DoF checked on an executor, taken in submission order.
+
+    ``submit`` returns what the design generators need to know, as of the checks taken so
+    far: True when a design does the job, None when the counts are spent or the deadline
+    passed (the rest are cancelled), False to go on."""
+
+    def __init__(self, task: Task, n: int, deadline: float, progress: Progress, out: DofOutcome,
+                 executor: Executor) -> None:
+        self.task, self.n, self.deadline, self.progress, self.out = task, n, deadline, progress, out
+        self.executor, self.inline = executor, parallel.is_inline(executor)
+        self.window = parallel.width(executor)
+        self.pending: deque = deque()  # (future, source, start, progress fraction, number)
+        self.submitted, self.last_start, self.stopped = 0, -1, False
+
+    def submit(self, syn: dict, source: str, start: int, frac: float) -> Optional[bool]:
+        if self.stopped:
+            return None if not self.out.feasible else True
+        self.submitted += 1
+        k = self.submitted
+        if self.inline:  # in this process: its progress (and so cancellation) inside the check
+            c = check_design(self.task, syn, self.deadline,
+                             lambda f, msg: self.progress(frac, f"dof {self.n}, design {k}: {msg}"))
+            fut: Future = Future()
+            fut.set_result((c, {}))
+        else:
+            fut = self.executor.submit(_check_item, syn, self.deadline, True)
+        self.pending.append((fut, source, start, frac, k))
+        return self.settle(block=len(self.pending) >= self.window)
+
+    def drain(self) -> Optional[bool]:
+        verdict: Optional[bool] = False
+        while self.pending and verdict is False:
+            verdict = self.settle(block=True)
+        return verdict
+
+    def settle(self, block: bool) -> Optional[bool]:
+        """Take the finished checks at the head of the queue (waiting for the head when
+        ``block``) and apply them in order (module doc)."""
+        out = self.out
+        while self.pending and (block or self.pending[0][0].done()):
+            fut, source, start, frac, k = self.pending.popleft()
+            with stage("check_wait"):
+                while not fut.done():
+                    wait([fut], timeout=0.5)
+                    self.progress(frac, f"dof {self.n}: checking design {k}")
+            c, seconds = fut.result()
+            cur = timings.current()
+            if cur is not None:
+                cur.add_workers(seconds)
+            c.source = source
+            out.candidates.append(c)
+            self.last_start = start
+            self.progress(frac, f"dof {self.n}, design {k}: " + ("does the job" if c.ok else c.failed()))
+            if c.ok or out.spent or time.monotonic() > self.deadline:
+                self.stopped = True
+                for f, *_ in self.pending:
+                    f.cancel()
+                self.pending.clear()
+                return True if c.ok else None
+            block = False
+        return False
 
 
 def _finish(out: DofOutcome, spec, deadline: float, att=None) -> DofOutcome:

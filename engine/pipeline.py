@@ -14,7 +14,9 @@ from typing import Callable, Optional
 
 from threadpoolctl import threadpool_limits
 
-from engine import composition
+from engine import composition, timelimit, timings
+from engine.parallel import executor_for
+from engine.precheck import refusal
 from engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
 from engine.spec import TaskSpec
 from engine.synthesis.search import synthesize
@@ -49,20 +51,69 @@ class DesignOutput:
 
 
 def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
-               should_cancel: Optional[CancelFn] = None, task: Optional[Task] = None) -> DesignOutput:
+               should_cancel: Optional[CancelFn] = None, task: Optional[Task] = None,
+               started: Optional[float] = None) -> DesignOutput:
     """Run every stage on ``spec`` with single-threaded BLAS (see
     :func:`engine.synthesis.search.synthesize`): the stages' matrices are small.
 
     task : ``spec`` prepared (:func:`engine.task.prepare_task`) when the caller needs it
     afterwards too (the CLI draws the views from it); else it is prepared here.  It stays
     with the caller: its FCL objects do not pickle, and a worker's attempt returns the
-    output across a process boundary."""
-    with threadpool_limits(limits=1):
-        return _run_design(spec, progress, should_cancel, task)
+    output across a process boundary.  started : when the job started (time.monotonic(),
+    e.g. the CLI's process start; default now): ``time_limit_s`` counts from there, and
+    a hard deadline (:mod:`engine.timelimit`) ends the run past it wherever it is."""
+    t0 = time.monotonic() if started is None else started
+    state = _Progress()
+    with threadpool_limits(limits=1), timings.clock() as clock:
+        try:
+            with timelimit.hard_deadline(timelimit.hard_deadline_of(t0, spec.time_limit_s)):
+                out = _run_design(spec, progress, should_cancel, task, t0, state)
+        except timelimit.TimeLimitExceeded:
+            out = _timed_out(spec, state, t0)
+        out.result["stage_seconds"] = clock.rounded(clock.seconds)
+        out.result["worker_stage_seconds"] = clock.rounded(clock.workers)
+        return out
 
 
-def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
-                should_cancel: Optional[CancelFn], task: Optional[Task]) -> DesignOutput:
+@dataclass
+class _Progress:
+    """How far a run got (what :func:`_timed_out` reports at the hard deadline)."""
+
+    syn: Optional[dict] = None
+    ladder: list = field(default_factory=list)
+    outcomes: dict = field(default_factory=dict)
+
+
+def _timed_out(spec: TaskSpec, state: _Progress, t0: float) -> DesignOutput:
+    """The infeasible result of a run stopped at its hard deadline: the DoFs decided, the
+    best design checked so far (without artifacts: there is no time to export it)."""
+    limit = f"the time limit of {spec.time_limit_s} s was reached"
+    syn, outcomes = state.syn, state.outcomes
+    if syn is None or syn["status"] != "succeeded":
+        result = {"status": "infeasible", "dof": None, "dh": None, "joint_values": None, "objective": None,
+                  "tsl_errors": None, "min_obstacle_clearance": None, "min_self_clearance": None, "search": [],
+                  "untried_dof": list(spec.dof_candidates),
+                  "reason": f"{limit} during the continuous synthesis: no DoF was decided; not tried: "
+                            f"{list(spec.dof_candidates)}"}
+    else:
+        tried = [c for o in outcomes.values() for c in o.candidates]
+        best = max(tried, key=lambda c: (c.score, -c.dof)) if tried else None
+        result = dict(best.result) if best is not None else dict(syn)
+        untried = [n for n in state.ladder if n not in outcomes or not outcomes[n].candidates]
+        why = "; ".join(f"dof {n}: {o.reason or (str(len(o.candidates)) + ' design(s) checked')}"
+                        for n, o in outcomes.items() if o.candidates)
+        result.update(status="infeasible", search=syn["search"], untried_dof=untried, reason=(
+            f"{limit} during the buildable search (the continuous synthesis found dof {syn['dof']})"
+            + (f"; {why}" if why else "") + f"; not decided: {untried}"))
+    result["checks"] = result.get("checks") or {k: not_proven(limit) for k in ("reach", "clearance", "torque",
+                                                                             "motion")}
+    result.update(seconds=time.monotonic() - t0, buildable_search=[o.trace() for o in outcomes.values()],
+                  timed_out=True)
+    return DesignOutput(result)
+
+
+def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: Optional[CancelFn],
+                task: Optional[Task], t0: float, state: _Progress) -> DesignOutput:
     """The paper's binary search for the smallest DoF with a continuous design, then the
     whole-job search upward from it, then the selection by energy when asked.
 
@@ -87,27 +138,35 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
                 progress(stage, frac, msg)
         return f
 
-    t0 = time.monotonic()
     deadline = t0 + spec.time_limit_s
-    task = task if task is not None else prepare_task(spec)
+    with timings.stage("prepare"):
+        task = task if task is not None else prepare_task(spec)
     search = report("search")
-    syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE)).to_dict()
+    with timings.stage("precheck"):
+        refused = refusal(task)
+    if refused is not None:
+        return _refused(refused, time.monotonic() - t0, report("planning"))
+    with timings.stage("synthesis"):
+        syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE), deadline=deadline).to_dict()
+    state.syn = syn
     if syn["status"] != "succeeded":
         syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
                          "torque": not_proven("no design"), "motion": not_proven("no design")}
         syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
         report("planning")(1.0, "infeasible")
         return DesignOutput(syn)
-    ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
-    outcomes: dict[int, DofOutcome] = {}
-    for i, n in enumerate(ladder):
-        if time.monotonic() >= deadline:
-            break
-        within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * i / len(ladder),
-                        SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * (i + 1) / len(ladder))
-        outcomes[n] = search_dof(task, n, deadline, within)
-        if outcomes[n].feasible:
-            break
+    ladder = state.ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
+    outcomes: dict[int, DofOutcome] = state.outcomes
+    with executor_for({"task": task}) as executor:
+        for i, n in enumerate(ladder):
+            if time.monotonic() >= deadline:
+                break
+            within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * i / len(ladder),
+                            SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * (i + 1) / len(ladder))
+            outcomes[n] = DofOutcome(n, [])  # filled as designs are checked (the hard deadline reads it)
+            outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n])
+            if outcomes[n].feasible:
+                break
     search(1.0, "search done")
     untried = list(syn.get("untried_dof", [])) + [n for n in ladder if n not in outcomes and
                                                    not any(o.feasible for o in outcomes.values())]
@@ -124,9 +183,24 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     out.result.update(search=syn["search"], seconds=time.monotonic() - t0, untried_dof=untried,
                       buildable_search=[o.trace() for o in outcomes.values()])
     if won is not None and spec.selection == "energy":
-        select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
+        with timings.stage("energy_selection"):
+            select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     report("planning")(1.0, out.result["status"])
     return out
+
+
+def _refused(refused, seconds: float, done: Callable[[float, str], None]) -> DesignOutput:
+    """The infeasible result of a task that a bound refuses before any search
+    (:mod:`engine.precheck`): the failing check says why, the others are not proven."""
+    checks = {k: not_proven(f"the task was refused before any search: {refused.check} fails")
+              for k in ("reach", "clearance", "torque", "motion")}
+    checks[refused.check] = check(False, refused.reason)
+    result = {"status": "infeasible", "reason": f"refused before any search: {refused.reason}", "dof": None,
+              "dh": None, "joint_values": None, "objective": None, "tsl_errors": None,
+              "min_obstacle_clearance": None, "min_self_clearance": None, "search": [], "seconds": seconds,
+              "untried_dof": [], "buildable_search": [], "checks": checks, "refused": refused.check}
+    done(1.0, "infeasible")
+    return DesignOutput(result)
 
 
 def _below(candidates: list[int], syn: dict) -> str:

@@ -22,6 +22,7 @@ float included, must match to the byte):
   the second attempt is re-seeded (``engine.motion.planning.plan``), so its path repeats.  Two runs
   on unchanged main differed in exactly these fields (CoBRA PTP_3's first segment).  No
   other field depends on the clock: neither case comes near its ``time_limit_s``.
+- ``stage_seconds`` and ``worker_stage_seconds`` (the wall time per stage, :mod:`engine.timings`).
 - the ``search`` plot, which draws those seconds; it is left out.  The other plots
   (``joints``, ``torques``, ``clearance``) are compared by the SHA-256 of their PNG.
 - ``viewer.html`` is compared as its inlined data (the JSON the page draws, with the same
@@ -41,7 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = ROOT / "tests" / "data" / "golden"
 CASES = {"paper_case": ROOT / "examples" / "paper_case.json", "cobra_PTP_3": ROOT / "examples" / "cobra_PTP_3.json"}
 #: keys whose values are wall-clock durations [s] or depend on them (see the module docstring)
-TIMING_KEYS = frozenset({"seconds", "planning_seconds", "states_checked"})
+TIMING_KEYS = frozenset({"seconds", "planning_seconds", "states_checked", "stage_seconds", "worker_stage_seconds"})
 #: plots that draw wall-clock durations
 TIMING_PLOTS = frozenset({"search.png"})
 PLATFORM_FILE = GOLDEN / "platform.json"

@@ -26,7 +26,7 @@ from tests.modules_helpers import paper_spec
 from worker.cli import load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
-TIMINGS = {"seconds", "planning_seconds", "states_checked"}  # wall clock, and work done within a budget
+TIMINGS = {"seconds", "planning_seconds", "states_checked", "stage_seconds", "worker_stage_seconds"}  # wall clock, and work done within a budget
 
 
 def _strip(x):

@@ -14,7 +14,11 @@ Run `modsynth COMMAND --help` for a command's options, outputs and exit codes.
 """
 from __future__ import annotations
 
-import argparse
+import time
+
+STARTED = time.monotonic()  # the job's start: time_limit_s counts from here (engine.pipeline.run_design)
+
+import argparse  # noqa: E402
 import json
 import os
 import shutil
@@ -95,7 +99,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     staging = _staging_dir(out)
     try:
         task = prepare_task(spec)  # the pipeline's, and the views'
-        res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task)
+        res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task, started=STARTED)
         files = {"result.json": json.dumps(res.result, indent=2), **res.artifacts,
                  "spec.json": spec.model_dump_json(indent=2)}  # for `modsynth plan/remap OUTDIR`
         for name, text in files.items():

@@ -25,6 +25,7 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
+from engine import parallel
 from engine.modules.catalog import Catalog
 from engine.modules.mapping import map_dh
 from engine.synthesis.objective import make_problem, pack, unpack
@@ -99,7 +100,7 @@ def pull_to_grid(task: Task, dh: np.ndarray, theta: np.ndarray,
     return unpack(solver.full(z), n, N)
 
 
-def grid_starts(task: Task, n: int, deadline: float, starts: int):
+def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None):
     """Buildable designs found cheaply: from each of ``starts`` seeded random starts, one
     Gauss-Newton solve of the pose (no clearance phases), then, where the pose is within
     tolerance, both pulls to the grid, each snapped to the catalog and its joint values
@@ -110,24 +111,45 @@ def grid_starts(task: Task, n: int, deadline: float, starts: int):
     until ``deadline`` (time.monotonic()) or the starts run out.  A continuous design
     costs the multi-start its clearance phases (SLSQP) before it can be pulled; here a
     pose-only solve is enough to start from, so many more designs are pulled per second.
+    The starts run on ``executor`` (:func:`engine.parallel.ordered_map`; None: inline), each
+    a work item on the inherited task, yielded in start order.
     """
+    prob = make_problem(task, n)
+    free = prob.lo < prob.hi
+    rng = np.random.default_rng([task.spec.seed, n, 1])
+    z0s = ((n, rng.uniform(prob.lo[free], prob.hi[free]), deadline) for _ in range(starts))
+    if executor is None:
+        with parallel.executor_for({"task": task}, 1) as inline:
+            yield from _found(parallel.ordered_map(inline, _grid_start, z0s))
+    else:
+        yield from _found(parallel.ordered_map(executor, _grid_start, z0s))
+
+
+def _found(results):
+    for r in results:
+        if r is not None:
+            yield r
+
+
+def _grid_start(n: int, z0: np.ndarray, deadline: float):
+    """One start of :func:`grid_starts` (a work item on the inherited task): the design
+    it yields, or None."""
+    task = parallel.inherited("task")
+    if time.monotonic() > deadline:
+        return None
     spec, cat = task.spec, task.catalog
     prob = make_problem(task, n)
     free = prob.lo < prob.hi
     solver = Solver(prob, free, np.where(free, 0.0, prob.lo))
-    rng = np.random.default_rng([spec.seed, n, 1])
+    z = solver.phase_a(z0, hinge=False)
+    if not solver.pose_ok(z):
+        return None
+    dh, theta = unpack(solver.full(z), n, prob.N)
     one = task.with_starts(1)
-    for _ in range(starts):
-        if time.monotonic() > deadline:
-            return
-        z = solver.phase_a(rng.uniform(prob.lo[free], prob.hi[free]), hinge=False)
-        if not solver.pose_ok(z):
-            continue
-        dh, theta = unpack(solver.full(z), n, prob.N)
-        for sparse_first in (False, True):
-            table, th = pull_to_grid(task, dh, theta, sparse_first)
-            m = map_dh(table, cat, spec.bounds)
-            ev = refine_design(one, m.dh, th, np.ones(m.dh.shape, bool))  # joint values only
-            if ev["feasible"]:
-                yield m.dh, np.asarray(ev["joint_values"], dtype=float), ev
-                break
+    for sparse_first in (False, True):
+        table, th = pull_to_grid(task, dh, theta, sparse_first)
+        m = map_dh(table, cat, spec.bounds)
+        ev = refine_design(one, m.dh, th, np.ones(m.dh.shape, bool))  # joint values only
+        if ev["feasible"]:
+            return m.dh, np.asarray(ev["joint_values"], dtype=float), ev
+    return None

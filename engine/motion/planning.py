@@ -33,6 +33,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from engine.spec import PLANNERS as PLANNER_NAMES
+from engine.timelimit import shielded
 from engine.motion.validity import StateValidator
 
 DEFAULT_PLANNER = "RRTConnect"
@@ -248,14 +249,16 @@ def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper,
     work.stop = work.states + left
     work.ptc = ob.timedPlannerTerminationCondition(max(work.wall - time.perf_counter(), 1e-6))
     try:
-        status = ss.solve(work.ptc)
+        with shielded():  # OMPL calls the validity checker: no exception may unwind it
+            status = ss.solve(work.ptc)
     finally:
         work.ptc, work.stop = None, math.inf
     name = status.asString() if hasattr(status, "asString") else str(status)
     if not ss.haveExactSolutionPath():
         return None, name
     gp = ss.getSolutionPath()
-    _simplify(ss.getSpaceInformation(), gp, work, until)
+    with shielded():
+        _simplify(ss.getSpaceInformation(), gp, work, until)
     n = len(lower)
     path = np.array([[gp.getState(i)[j] for j in range(n)] for i in range(gp.getStateCount())])
     end = min(goals, key=lambda g: float(np.abs(path[-1] - g).max()))

@@ -28,7 +28,7 @@ from typing import Callable, Optional
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from engine.spec import TaskSpec
+from engine.precheck import reach_refusal
 from engine.synthesis.collision import exact_clearances
 from engine.synthesis.kinematics import dh_to_rows, forward_kinematics
 from engine.synthesis.link_model import segments
@@ -102,12 +102,12 @@ def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray) -> dict:
 def solve_inner(task: Task, n: int, deadline: float,
                 progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
                 free: Optional[np.ndarray] = None,
-                on_feasible: Optional[Callable[[np.ndarray, dict], Optional[bool]]] = None) -> Attempt:
+                on_feasible: Optional[Callable[[np.ndarray, dict, int], Optional[bool]]] = None) -> Attempt:
     """Multi-start solve for an n-joint arm; stops at the first accepted feasible design.
 
     x_start : optional full design vector (3n + nN,) used as the first start; it also
     provides the values of entries that ``free`` (bool, same shape) holds fixed.
-    on_feasible : called with (x, evaluation) of every continuous-feasible start; True
+    on_feasible : called with (x, evaluation, start index) of every continuous-feasible start; True
     accepts it (the search stops), False rejects it and the starts go on, None rejects
     it and stops.  Without it the first feasible design is accepted.  ``Attempt.starts``
     counts the starts run.
@@ -115,7 +115,7 @@ def solve_inner(task: Task, n: int, deadline: float,
     t0 = time.monotonic()
     spec = task.spec
     prob = make_problem(task, n)
-    reach = _reach_violation(spec, prob)
+    reach = reach_refusal(task, n)
     if reach:
         return Attempt(n, False, None, None, reach, time.monotonic() - t0)
     free = np.asarray(prob.lo < prob.hi) if free is None else (free & (prob.lo < prob.hi))
@@ -145,7 +145,7 @@ def solve_inner(task: Task, n: int, deadline: float,
             best_z, best_merit = z, m
         if solver.pose_ok(z):  # only then can the exact check pass
             ev = evaluate_design(task, *unpack(solver.full(z), n, prob.N))
-            verdict = True if not ev["feasible"] or on_feasible is None else on_feasible(solver.full(z), ev)
+            verdict = True if not ev["feasible"] or on_feasible is None else on_feasible(solver.full(z), ev, k)
             if ev["feasible"] and verdict:
                 best_z, feasible_ev = z, ev
             elif ev["feasible"] and verdict is None:
@@ -183,18 +183,6 @@ def _throttled(progress: Optional[Progress], n: int, starts: int, every_s: float
 
     tick.start = 0  # type: ignore[attr-defined]
     return tick
-
-
-def _reach_violation(spec: TaskSpec, prob: Problem) -> str:
-    """A reason when some TSL is farther from the base than any arm within bounds reaches."""
-    b = spec.bounds
-    reach = prob.n * (max(abs(b.a[0]), abs(b.a[1])) + max(abs(b.d[0]), abs(b.d[1])))
-    dist = np.linalg.norm(prob.p_target - prob.base[:3, 3], axis=1)
-    j = int(np.argmax(dist - prob.tol.reach_radius))
-    if dist[j] - prob.tol.reach_radius[j] > reach:
-        return (f"TSL {j} is {dist[j]:.3f} m from the base, but a {prob.n}-DoF arm within the "
-                f"bounds reaches at most {reach:.3f} m")
-    return ""
 
 
 @dataclass
@@ -244,7 +232,8 @@ def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) 
     return best
 
 
-def synthesize(task: Task, progress: Optional[Progress] = None) -> SynthesisResult:
+def synthesize(task: Task, progress: Optional[Progress] = None,
+               deadline: Optional[float] = None) -> SynthesisResult:
     """Find the arm with the fewest joints among ``task.spec.dof_candidates`` that does the task.
 
     BLAS runs single-threaded here: the matrices are small (tens of columns) and with
@@ -252,13 +241,14 @@ def synthesize(task: Task, progress: Optional[Progress] = None) -> SynthesisResu
     ~100x slower.
     """
     with threadpool_limits(limits=1):
-        return _synthesize(task, progress)
+        return _synthesize(task, progress, deadline)
 
 
-def _synthesize(task: Task, progress: Optional[Progress]) -> SynthesisResult:
+def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[float]) -> SynthesisResult:
+    """deadline : time.monotonic() (default: ``time_limit_s`` from now)."""
     spec = task.spec
     t0 = time.monotonic()
-    deadline = t0 + spec.time_limit_s
+    deadline = t0 + spec.time_limit_s if deadline is None else deadline
     cands = spec.dof_candidates
     steps = max(1, int(np.ceil(np.log2(len(cands) + 1))))
     attempts: dict[int, Attempt] = {}

@@ -1,0 +1,122 @@
+"""One seam for parallel work: an executor with the ``concurrent.futures`` interface.
+
+The design search hands its expensive, independent work items (a design's as-built
+check and planning) to an :class:`concurrent.futures.Executor` and reduces the results in
+the order of submission, never of completion, so a spec and seed give the same design
+on 1 core or 16 (:mod:`engine.design_search`).  The default is a pool of forked
+processes sized to the usable cores (``MODSYNTH_PROCESSES`` overrides it; 1 runs every
+item inline, in this process).  Any other executor with ``submit`` (a Dask
+``distributed.Client``, a Ray-backed one) can stand behind the same seam, given work
+items that carry what they need.
+
+Work items are module-level functions of picklable arguments.  The prepared Task holds
+FCL objects, which do not pickle: a forked worker inherits it instead, from the state
+given to :func:`executor_for` (read with :func:`inherited`).
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from contextlib import contextmanager
+from collections import deque
+from typing import Any, Callable, Iterable, Iterator, Optional
+
+_STATE: dict[str, Any] = {}  # what forked workers inherit (set before the pool forks)
+
+
+def usable_cores() -> int:
+    """The processes a pool gets: ``MODSYNTH_PROCESSES`` when set, else the cores this
+    process may run on."""
+    env = os.environ.get("MODSYNTH_PROCESSES", "").strip()
+    if env:
+        return max(1, int(env))
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+class InlineExecutor(Executor):
+    """Runs each item when it is submitted, in this process (the 1-core executor)."""
+
+    inline = True
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        f: Future = Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except BaseException as e:  # the caller's result() raises it, as a pool's would
+            f.set_exception(e)
+        return f
+
+
+def _die_with_parent() -> None:
+    """A pool worker's initializer: Linux's PR_SET_PDEATHSIG, so that a worker whose
+    parent is killed (kill -9 of an attempt) does not live on as an orphan."""
+    try:
+        import ctypes
+        import signal
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # not Linux: the pool's own pipes end the worker
+        pass
+
+
+def inherited(key: str) -> Any:
+    """A value of the state the current pool's workers inherited (or, inline, were given)."""
+    return _STATE[key]
+
+
+def is_inline(executor: Executor) -> bool:
+    return bool(getattr(executor, "inline", False))
+
+
+def width(executor: Executor) -> int:
+    """How many items ``executor`` runs at once (1 inline)."""
+    return 1 if is_inline(executor) else max(1, int(getattr(executor, "_max_workers", 1)))
+
+
+def ordered_map(executor: Executor, fn: Callable, args: Iterable[tuple]) -> Iterator[Any]:
+    """``fn(*a)`` for each ``a`` of ``args``, yielded in the order of ``args``, with up to
+    :func:`width` items in flight ahead of the consumer (``args`` is drawn lazily, one
+    item per submission, so a seeded generator of starts draws the same values on any
+    width).  Closing the iterator cancels the items not yet started."""
+    pending: deque = deque()
+    w = width(executor)
+    try:
+        for a in args:
+            pending.append(executor.submit(fn, *a))
+            if len(pending) >= w:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+    finally:
+        for f in pending:
+            f.cancel()
+
+
+@contextmanager
+def executor_for(state: dict[str, Any], processes: Optional[int] = None) -> Iterator[Executor]:
+    """An executor whose work items can read ``state`` via :func:`inherited`: a pool of
+    ``processes`` forked workers (default :func:`usable_cores`), or the inline executor
+    for 1 (or where fork is not available).  On exit the workers are terminated, so no
+    speculative item outlives the search that no longer needs it."""
+    n = usable_cores() if processes is None else max(1, processes)
+    saved = dict(_STATE)
+    _STATE.clear()
+    _STATE.update(state)
+    try:
+        if n <= 1 or "fork" not in mp.get_all_start_methods():
+            yield InlineExecutor()
+            return
+        pool = ProcessPoolExecutor(n, mp_context=mp.get_context("fork"), initializer=_die_with_parent)
+        try:
+            yield pool
+        finally:
+            procs = list(getattr(pool, "_processes", {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                if p.is_alive():
+                    p.terminate()
+            for p in procs:
+                p.join(5)
+    finally:
+        _STATE.clear()
+        _STATE.update(saved)

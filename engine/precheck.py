@@ -1,0 +1,107 @@
+"""Say no quickly: bounds that refuse a task before any search, with the cause.
+
+Each check is a *proof* that no arm within the spec can do the job, never a guess, so a
+task that can be done is never refused (``tests/test_precheck.py`` runs them on the
+bench's witness tasks):
+
+* **a TSL inside an obstacle, or within delta of one.**  The tool point lies on the arm's
+  checked geometry (the tool flange sits at the tool frame), so it must clear every
+  obstacle by delta.  When every point of the TSL's position region (its tolerance ball,
+  or the ball around its interval box) is nearer than delta to an obstacle (signed
+  distance of the TSL + the region's radius < delta), no tool point within tolerance
+  clears it.
+* **a TSL beyond the longest arm.**  Each DH step moves the frame origin by d along the
+  previous z axis and then by a along the new x axis, which is perpendicular to it, so an
+  n-joint chain spans at most n sqrt(max a^2 + max d^2) from its base (the tool is the
+  last frame's origin), whatever its twists and joint values; at the largest candidate
+  DoF no arm within ``bounds`` reaches a TSL farther than that (plus its region's radius).
+* **the base inside an obstacle.**  The first joint module is mounted at the base frame's
+  origin; an origin strictly inside an obstacle (signed distance < 0) collides whatever
+  the arm.  A base on a surface (distance 0) is not refused.
+
+Signed distances are exact for box, sphere and cylinder obstacles; a mesh obstacle is
+not used by these bounds (a triangle soup has no inside), which only makes them weaker.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from engine.task import Task
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """Why a task cannot be done: ``check`` (the result check that fails: reach or
+    clearance) and ``reason`` (names the TSL, the obstacle and the figures)."""
+
+    check: str
+    reason: str
+
+
+def signed_distance(p: np.ndarray, shape: tuple, pose: np.ndarray) -> Optional[float]:
+    """Signed distance [m] of the world point p (3,) to an obstacle (negative inside);
+    None for a mesh.  shape : :func:`engine.synthesis.collision.obstacle_shape`; pose (4, 4)."""
+    q = pose[:3, :3].T @ (np.asarray(p, float) - pose[:3, 3])
+    kind, dims = shape
+    if kind == "box":
+        d = np.abs(q) - 0.5 * np.asarray(dims, float)
+        return float(np.linalg.norm(np.maximum(d, 0.0)) + min(float(d.max()), 0.0))
+    if kind == "sphere":
+        return float(np.linalg.norm(q) - dims[0])
+    if kind == "cylinder":
+        r, length = dims
+        d = np.array([np.hypot(q[0], q[1]) - r, abs(q[2]) - 0.5 * length])
+        return float(np.linalg.norm(np.maximum(d, 0.0)) + min(float(d.max()), 0.0))
+    return None
+
+
+def max_reach(task: Task, n: int) -> float:
+    """[m] the farthest an n-joint arm within ``bounds`` reaches from its base."""
+    b = task.spec.bounds
+    return n * float(np.hypot(max(abs(b.a[0]), abs(b.a[1])), max(abs(b.d[0]), abs(b.d[1]))))
+
+
+def reach_refusal(task: Task, n: int) -> str:
+    """A reason when some TSL is farther from the base than an n-joint arm reaches, else ''."""
+    reach = max_reach(task, n)
+    tg = task.targets
+    dist = np.linalg.norm(tg.position - task.base[:3, 3], axis=1)
+    j = int(np.argmax(dist - tg.tol_p))
+    if dist[j] - tg.tol_p[j] > reach:
+        return (f"TSL {j} is {dist[j]:.3f} m from the base, but a {n}-DoF arm within the "
+                f"bounds reaches at most {reach:.3f} m")
+    return ""
+
+
+def refusal(task: Task) -> Optional[Refusal]:
+    """The first bound (module doc) that proves the task cannot be done, else None."""
+    spec, scene = task.spec, task.scene
+    delta = spec.safety_margin
+    base = task.base[:3, 3]
+    for k, (shape, pose) in enumerate(zip(scene.shapes, scene.poses)):
+        d = signed_distance(base, shape, pose)
+        if d is not None and d < 0.0:
+            return Refusal("clearance", f"the base (at {np.round(base, 4).tolist()} m) is inside "
+                                        f"{scene.names[k]}: {-d:.4f} m deep")
+    tg = task.targets
+    for j, p in enumerate(tg.position):
+        if not np.isfinite(tg.tol_p[j]):
+            continue
+        for k, (shape, pose) in enumerate(zip(scene.shapes, scene.poses)):
+            d = signed_distance(p, shape, pose)
+            if d is not None and d + tg.tol_p[j] < delta:
+                where = f"inside {scene.names[k]} ({-d:.4f} m deep)" if d < 0 else \
+                    f"{d:.4f} m from {scene.names[k]}"
+                return Refusal("clearance", (
+                    f"TSL {j} (at {np.round(p, 4).tolist()} m) is {where}: every tool position within its "
+                    f"tolerance ({tg.tol_p[j]:.4f} m) is nearer than delta ({delta} m) to {scene.names[k]}, "
+                    f"and the tool flange must clear it by delta"))
+    n = max(spec.dof_candidates)
+    why = reach_refusal(task, n)
+    if why:
+        return Refusal("reach", f"{why} (the largest DoF candidate; bounds a {list(spec.bounds.a)} m, "
+                                f"d {list(spec.bounds.d)} m)")
+    return None
