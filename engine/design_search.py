@@ -298,7 +298,8 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
             break
     else:
         with stage("multi_start"):
-            att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible)
+            att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible,
+                              executor=None if checks.inline else checks.executor)
         checks.drain()
         out.starts = checks.last_start + 1 if checks.stopped else att.starts
         out.objective = (out.accepted.result["objective"] if out.feasible else

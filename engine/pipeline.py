@@ -52,7 +52,7 @@ class DesignOutput:
 
 def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
                should_cancel: Optional[CancelFn] = None, task: Optional[Task] = None,
-               started: Optional[float] = None) -> DesignOutput:
+               started: Optional[float] = None, reserve_s: float = 0.0) -> DesignOutput:
     """Run every stage on ``spec`` with single-threaded BLAS (see
     :func:`engine.synthesis.search.synthesize`): the stages' matrices are small.
 
@@ -61,13 +61,16 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
     with the caller: its FCL objects do not pickle, and a worker's attempt returns the
     output across a process boundary.  started : when the job started (time.monotonic(),
     e.g. the CLI's process start; default now): ``time_limit_s`` counts from there, and
-    a hard deadline (:mod:`engine.timelimit`) ends the run past it wherever it is."""
+    a hard deadline (:mod:`engine.timelimit`) ends the run past it wherever it is.
+    reserve_s : seconds of the limit kept for the caller's work after the run (the CLI's
+    viewer and plots): the stages' deadline is that much earlier."""
     t0 = time.monotonic() if started is None else started
+    limit = max(0.0, spec.time_limit_s - reserve_s)
     state = _Progress()
     with threadpool_limits(limits=1), timings.clock() as clock:
         try:
-            with timelimit.hard_deadline(timelimit.hard_deadline_of(t0, spec.time_limit_s)):
-                out = _run_design(spec, progress, should_cancel, task, t0, state)
+            with timelimit.hard_deadline(timelimit.hard_deadline_of(t0, limit)):
+                out = _run_design(spec, progress, should_cancel, task, t0, t0 + limit, state)
         except timelimit.TimeLimitExceeded:
             out = _timed_out(spec, state, t0)
         out.result["stage_seconds"] = clock.rounded(clock.seconds)
@@ -113,7 +116,7 @@ def _timed_out(spec: TaskSpec, state: _Progress, t0: float) -> DesignOutput:
 
 
 def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: Optional[CancelFn],
-                task: Optional[Task], t0: float, state: _Progress) -> DesignOutput:
+                task: Optional[Task], t0: float, deadline: float, state: _Progress) -> DesignOutput:
     """The paper's binary search for the smallest DoF with a continuous design, then the
     whole-job search upward from it, then the selection by energy when asked.
 
@@ -138,7 +141,6 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
                 progress(stage, frac, msg)
         return f
 
-    deadline = t0 + spec.time_limit_s
     with timings.stage("prepare"):
         task = task if task is not None else prepare_task(spec)
     search = report("search")

@@ -63,10 +63,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 @pytest.fixture(scope="session")
 def paper_cli(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     """``modsynth design examples/paper_case.json --out OUT`` in a real process, progress
-    on stderr (not ``--quiet``): ``out`` (read only), ``returncode``, ``stderr``."""
+    on stderr (not ``--quiet``), its designs checked on 2 worker processes (test_determinism
+    compares it with an inline run): ``out`` (read only), ``returncode``, ``stderr``."""
     out = tmp_path_factory.mktemp("paper-cli") / "out"
     res = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples" / "paper_case.json"),
-                          "--out", str(out)], cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                          "--out", str(out)], cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT), MODSYNTH_PROCESSES="2"),  # 2 worker processes
                          capture_output=True, text=True, timeout=DESIGN_RUN_S)
     return SimpleNamespace(out=out, returncode=res.returncode, stderr=res.stderr)
 

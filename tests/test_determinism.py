@@ -2,7 +2,9 @@
 them, checked two ways:
 
 - the same spec and seed give the same design end to end: result.json and every artifact,
-  wall-clock timings aside, equal those of the session's CLI run (another process);
+  wall-clock timings aside, equal those of the session's CLI run (another process, on a
+  loaded machine: the suite runs beside it); this run checks its designs inline
+  (``MODSYNTH_PROCESSES=1``), the CLI run on a pool of 2 worker processes;
 - one prepared task per design: the spec becomes an :class:`engine.task.Task` once, and no
   stage rebuilds the scene (its FCL objects) or the targets and tolerances.
 """
@@ -56,6 +58,7 @@ def counted_run(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     """The paper case in this process (pipeline, then the CLI's viewer and plots), counting
     the calls of ``build_scene`` and ``tolerances_of``."""
     with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MODSYNTH_PROCESSES", "1")  # the CLI run has 2 (tests/conftest.py)
         scenes = _count_calls(mp, collision, "build_scene")
         tolerances = _count_calls(mp, tolerance, "tolerances_of")
         spec = load_spec(str(ROOT / "examples" / "paper_case.json"))

@@ -40,6 +40,7 @@ from worker.revise_command import add_revision_commands
 from worker.serve import add_service_commands
 
 EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
+VIEWS_RESERVE_S = 1.5  # [s] of time_limit_s kept for writing viewer.html and the plots (at most 5 %)
 OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json")
 
 DESIGN_EPILOG = f"""\
@@ -99,7 +100,8 @@ def cmd_design(args: argparse.Namespace) -> int:
     staging = _staging_dir(out)
     try:
         task = prepare_task(spec)  # the pipeline's, and the views'
-        res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task, started=STARTED)
+        res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task, started=STARTED,
+                         reserve_s=min(VIEWS_RESERVE_S, 0.05 * spec.time_limit_s))
         files = {"result.json": json.dumps(res.result, indent=2), **res.artifacts,
                  "spec.json": spec.model_dump_json(indent=2)}  # for `modsynth plan/remap OUTDIR`
         for name, text in files.items():

@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable, Iterator, Optional
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from engine import parallel
 from engine.precheck import reach_refusal
 from engine.synthesis.collision import exact_clearances
 from engine.synthesis.kinematics import dh_to_rows, forward_kinematics
@@ -102,7 +103,8 @@ def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray) -> dict:
 def solve_inner(task: Task, n: int, deadline: float,
                 progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
                 free: Optional[np.ndarray] = None,
-                on_feasible: Optional[Callable[[np.ndarray, dict, int], Optional[bool]]] = None) -> Attempt:
+                on_feasible: Optional[Callable[[np.ndarray, dict, int], Optional[bool]]] = None,
+                executor=None) -> Attempt:
     """Multi-start solve for an n-joint arm; stops at the first accepted feasible design.
 
     x_start : optional full design vector (3n + nN,) used as the first start; it also
@@ -110,7 +112,9 @@ def solve_inner(task: Task, n: int, deadline: float,
     on_feasible : called with (x, evaluation, start index) of every continuous-feasible start; True
     accepts it (the search stops), False rejects it and the starts go on, None rejects
     it and stops.  Without it the first feasible design is accepted.  ``Attempt.starts``
-    counts the starts run.
+    counts the starts run.  executor : the starts run as work items there, ahead of the
+    caller (:func:`engine.parallel.ordered_map`, on the inherited task), and are taken in
+    start order, so the result does not depend on it; None runs them here, one by one.
     """
     t0 = time.monotonic()
     spec = task.spec
@@ -123,28 +127,24 @@ def solve_inner(task: Task, n: int, deadline: float,
     x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
     solver = Solver(prob, free, x_fixed, deadline)
     solver.tick = _throttled(progress, n, spec.max_starts)
+
+    def starts():
+        for k in range(spec.max_starts):
+            if time.monotonic() > deadline:
+                return
+            z0 = np.asarray(x_start, float)[free] if k == 0 and x_start is not None else \
+                rng.uniform(prob.lo[free], prob.hi[free])
+            # inline: this solver (its tick reports progress); a worker builds its own
+            yield (solver, k, z0, task) if executor is None else ((n, free, x_fixed, deadline), k, z0, None)
+
+    runs = map(lambda item: _run_start(*item), starts()) if executor is None else \
+        parallel.ordered_map(executor, _run_start, starts())
     best_z, best_merit, feasible_ev, ran = None, np.inf, None, 0
-    for k in range(spec.max_starts):
-        if time.monotonic() > deadline:
-            break
+    for k, (z, m, ev) in enumerate(runs):
         ran = k + 1
-        solver.tick.start = k  # type: ignore[attr-defined]
-        if k == 0 and x_start is not None:
-            z0 = np.asarray(x_start, float)[free]
-        else:
-            z0 = rng.uniform(prob.lo[free], prob.hi[free])
-        z = solver.phase_a(z0, hinge=False)
-        # the constrained phases only pay off where the pose itself is reachable: from a
-        # pose-only local minimum above tolerance they cannot do better
-        if solver.pose_ok(z) and not solver.clear(z):
-            z = solver.phase_a(z, hinge=True)
-            if not (solver.pose_ok(z) and solver.clear(z)):
-                z = solver.phase_b(z)
-        m = solver.merit(z)
         if m < best_merit:
             best_z, best_merit = z, m
-        if solver.pose_ok(z):  # only then can the exact check pass
-            ev = evaluate_design(task, *unpack(solver.full(z), n, prob.N))
+        if ev is not None:  # the pose within tolerance: the exact check was made
             verdict = True if not ev["feasible"] or on_feasible is None else on_feasible(solver.full(z), ev, k)
             if ev["feasible"] and verdict:
                 best_z, feasible_ev = z, ev
@@ -155,6 +155,8 @@ def solve_inner(task: Task, n: int, deadline: float,
                      + (" feasible" if feasible_ev else ""))
         if feasible_ev:
             break
+    if isinstance(runs, Iterator) and hasattr(runs, "close"):
+        runs.close()  # cancel the starts run ahead
     if best_z is None:
         return Attempt(n, False, None, None, "time limit reached before the first start",
                        time.monotonic() - t0, cut=True)
@@ -168,6 +170,28 @@ def solve_inner(task: Task, n: int, deadline: float,
         best.reason = (f"no feasible design in {best.starts} starts"
                        + (" (cut by the time limit)" if best.cut else "") + f"; best: {best.reason}")
     return best
+
+
+def _run_start(solver, k: int, z0: np.ndarray, task: Optional[Task]) -> tuple[np.ndarray, float, Optional[dict]]:
+    """One start of :func:`solve_inner` from z0 (the free entries): (z, merit, the exact
+    evaluation where the pose is within tolerance, else None).  ``solver`` is the caller's
+    :class:`Solver`, or (n, free, x_fixed, deadline) to build one on the inherited task
+    (a work item in a worker process; ``task`` None)."""
+    if isinstance(solver, tuple):
+        n, free, x_fixed, deadline = solver
+        task = parallel.inherited("task")
+        solver = Solver(make_problem(task, n), free, x_fixed, deadline)
+    solver.tick.start = k  # type: ignore[attr-defined]
+    z = solver.phase_a(z0, hinge=False)
+    # the constrained phases only pay off where the pose itself is reachable: from a
+    # pose-only local minimum above tolerance they cannot do better
+    if solver.pose_ok(z) and not solver.clear(z):
+        z = solver.phase_a(z, hinge=True)
+        if not (solver.pose_ok(z) and solver.clear(z)):
+            z = solver.phase_b(z)
+    m = solver.merit(z)
+    ev = evaluate_design(task, *unpack(solver.full(z), solver.prob.n, solver.prob.N)) if solver.pose_ok(z) else None
+    return z, m, ev
 
 
 def _throttled(progress: Optional[Progress], n: int, starts: int, every_s: float = 1.0):
