@@ -19,6 +19,22 @@ bench's witness tasks):
   origin; an origin strictly inside an obstacle (signed distance < 0) collides whatever
   the arm.  A base on a surface (distance 0) is not refused.
 
+* **a TSL the catalog cannot hold.**  Joint 1's axis is the base frame's z axis z0, fixed by
+  the base pose.  Gravity acts on a mass at p about that axis with the lever
+  u . (p - o0), u = e_z x z0 (|u| the sine of the axis's tilt from vertical: an upright
+  base carries no gravity torque at joint 1, and then this bound is 0).  With the tool
+  at a TSL of lever L, joint k's module (k >= 2) sits at the DH origin o_(k-1), within
+  span (n - k + 1) of the tool (span = sqrt(max a^2 + max d^2)), so its lever is at
+  least L - |u| span (n - k + 1).  The mass model (:mod:`engine.modules.mass_model`, which
+  the torque check uses) puts every module's mass at its joint's DH origin, every link's
+  on the chain's segments and the payload at the tool (the flange within its thickness
+  of it).  Where every module's bound is >= 0, every moving mass has a non-negative lever
+  (a segment's lever is linear between its ends; joint 1's output casing is on the
+  axis), so the torque joint 1 holds is at least
+  g (payload + flange) (L - |u| t) + g sum_k m_min (L - |u| span (n - k + 1)), m_min the
+  lightest joint module, t the flange's thickness.  When that exceeds the strongest
+  actuator's nominal torque for every DoF candidate that reaches the TSL, no arm holds it.
+
 Signed distances are exact for box, sphere and cylinder obstacles; a mesh obstacle is
 not used by these bounds (a triangle soup has no inside), which only makes them weaker.
 """
@@ -76,6 +92,40 @@ def reach_refusal(task: Task, n: int) -> str:
     return ""
 
 
+def torque_refusal(task: Task) -> str:
+    """A reason when joint 1 cannot hold the arm at some TSL (module doc), else ''."""
+    spec, cat = task.spec, task.catalog
+    z0, o0 = task.base[:3, 2], task.base[:3, 3]
+    u = np.cross([0.0, 0.0, 1.0], z0)
+    tilt = float(np.linalg.norm(u))
+    if tilt < 1e-9:
+        return ""
+    b = spec.bounds
+    span = float(np.hypot(max(abs(b.a[0]), abs(b.a[1])), max(abs(b.d[0]), abs(b.d[1]))))
+    g = cat.gravity_m_s2.value
+    m_min = min(cat.joint_module_mass(v) for v in cat.actuators)
+    tip, thick = spec.payload_kg + cat.tool_flange.mass_kg.value, cat.tool_flange.thickness_m.value
+    nominal = max(a.nominal_torque_nm for a in cat.actuators.values())
+    tg = task.targets
+    for j, p in enumerate(tg.position):
+        dist = float(np.linalg.norm(p - o0))
+        lever = abs(float(u @ (p - o0))) - tilt * tg.tol_p[j]
+        bounds = []
+        for n in spec.dof_candidates:
+            if n * span < dist - tg.tol_p[j]:
+                continue  # this DoF does not reach the TSL (the reach bound)
+            levers = [lever - tilt * span * (n - k + 1) for k in range(2, n + 1)]
+            if not np.isfinite(lever) or min(levers, default=lever) < 0.0:
+                bounds = []
+                break  # some part may lie behind the axis: no bound
+            bounds.append(g * (tip * (lever - tilt * thick) + m_min * sum(levers)))
+        if bounds and min(bounds) > nominal:
+            return (f"TSL {j} is {lever:.3f} m out from joint 1's axis (the base's z axis, {np.degrees(np.arcsin(min(tilt, 1.0))):.1f} deg "
+                    f"from vertical): any arm within the bounds that reaches it holds at least {min(bounds):.1f} N m "
+                    f"of gravity torque at joint 1, more than the strongest actuator's nominal {nominal:.1f} N m")
+    return ""
+
+
 def refusal(task: Task) -> Optional[Refusal]:
     """The first bound (module doc) that proves the task cannot be done, else None."""
     spec, scene = task.spec, task.scene
@@ -104,4 +154,5 @@ def refusal(task: Task) -> Optional[Refusal]:
     if why:
         return Refusal("reach", f"{why} (the largest DoF candidate; bounds a {list(spec.bounds.a)} m, "
                                 f"d {list(spec.bounds.d)} m)")
-    return None
+    why = torque_refusal(task)
+    return Refusal("torque", why) if why else None

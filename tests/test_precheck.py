@@ -97,3 +97,41 @@ def test_no_bound_refuses_a_witness_task(family):
     n, N, position_only, boxes = FAMILIES[family]
     spec, _, _ = witness_task(n, N, 0, position_only, boxes)
     assert refusal(prepare_task(spec)) is None
+
+
+def _tilted_paper(tsl2: list[float]) -> TaskSpec:
+    """The paper case with the base turned 90 deg about x (joint 1's axis horizontal, along
+    -y) and TSL 2 moved (bench/whole_job_tasks.py's too_heavy task is this at 5 m)."""
+    return _paper(base_pose={"position": [0.0, 0.0, 0.0], "rpy": [np.pi / 2, 0.0, 0.0]},
+                  task_locations=lambda t: t[:2] + [{"position": tsl2}])
+
+
+def test_a_tsl_whose_arm_joint_1_cannot_hold_is_refused_naming_the_torques():
+    r = _refused_fast(_tilted_paper([5.0, 0.0, 0.0]))
+    assert r["refused"] == "torque" and "TSL 2" in r["reason"] and "joint 1" in r["reason"]
+    assert "nominal 12.0 N m" in r["reason"]
+
+
+def test_the_torque_bound_is_below_the_torque_of_the_arm_it_is_tight_for():
+    # with d held at 0, the bound's levers are those of the arm stretched along the base's x
+    # axis (a = 0.5 m, twists 0, joints 0): joint k's module at 0.5 (k - 1) m, the tool at
+    # 4 m; pinocchio's gravity torque of that arm (its links and casings too) is at least the bound
+    from engine.modules.mapping import map_dh
+    from engine.modules.mass_model import build_bodies
+    from engine.motion.dynamics import ArmDynamics
+    from engine.precheck import torque_refusal
+    base = _tilted_paper([0.3, 0.0, 0.5])
+    task = prepare_task(base)
+    m = map_dh(np.array([[0.5, 0.0, 0.0]] * 8), task.catalog, base.bounds)
+    bodies = build_bodies(m, "L" * 8, task.catalog, base.link_width, base.payload_kg)
+    g1 = ArmDynamics(m.dh, task.base, bodies, task.catalog.gravity_m_s2.value, np.ones(8)).gravity_ratio(np.zeros(8))[0]
+    tip = (task.base @ chain(m.dh, np.zeros(8))[-1])[:3, 3]
+    far = _tilted_paper(tip.tolist()).model_copy(update={"dof_candidates": [8]})
+    far.bounds.d = [0.0, 0.0]
+    why = torque_refusal(prepare_task(far))
+    bound = float(why.split("at least ")[1].split(" N m")[0])
+    assert 0.5 * g1 < bound <= g1, (bound, g1)
+
+
+def test_a_tilted_base_near_its_tsls_is_not_refused():
+    assert refusal(prepare_task(_tilted_paper([0.1, 0.5, 0.5]))) is None
