@@ -27,7 +27,8 @@ from worker.serve import Supervisor
 
 DONE = {"succeeded", "infeasible", "failed", "cancelled"}
 #: runs ~8 s (every start of the unreachable first TSL fails, progress after each): time to signal it
-LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.5, 0.0, 0.3]}, {"position": [0.3, 0.0, 0.3]}],
+# (1.40 m: within the reach bound of 2 joints, 1.41 m, so no precheck refuses it)
+LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.4, 0.0, 0.1]}, {"position": [0.3, 0.0, 0.3]}],
              "dof_candidates": [2], "max_starts": 400}
 
 

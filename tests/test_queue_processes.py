@@ -16,7 +16,8 @@ from tests.service_harness import (MEDIUM_SPEC, PAPER_SPEC, TINY_SPEC, cluster_f
 
 #: unreachable first TSL: every multi-start fails fast (~20 ms each here, progress after each),
 #: so this runs for ~max_starts / 50 s (400 starts: ~7 s) and ends infeasible
-LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.5, 0.0, 0.3]}, {"position": [0.3, 0.0, 0.3]}],
+# (1.40 m: within the reach bound of 2 joints, 1.41 m, so no precheck refuses it)
+LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.4, 0.0, 0.1]}, {"position": [0.3, 0.0, 0.3]}],
              "dof_candidates": [2], "max_starts": 400}
 DONE = {"succeeded", "infeasible", "failed", "cancelled"}
 
