@@ -20,7 +20,7 @@ from engine.spec import TaskSpec
 from service import __version__, imports
 from service.artifacts import artifacts, download_doc
 from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
-from service.deps import SettingsDep, StoreDep, design_or_404
+from service.deps import SettingsDep, StoreDep, design_or_404, owned_path_objects
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
                             RequestTimeout, Unavailable, install_handlers, invalid_request, responses)
 from service.exports import exports
@@ -30,10 +30,10 @@ from service.job_requests import MappingRequest, PlanRequest, RequestError, mapp
 from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, PlanAccepted,
                              PlanView, Readiness, design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
-from service.records import StoredSpec
+from service.records import QuotaReached, StoredSpec
 from service.store import Store
 from service.validation import Validator, stored_spec
-from service.views import PagesRenderer, docs as offline_docs, views
+from service.views import PagesRenderer, assets, docs as offline_docs, views
 
 log = logging.getLogger("modsynth.api")
 
@@ -94,17 +94,20 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     app.state.rate_limit = RateLimit(settings.rate_per_min) if settings.rate_per_min else None
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     install_handlers(app)
-    guarded = {"dependencies": [Depends(authenticate)], "responses": responses(Unauthorized, TooManyRequests)}
+    app.add_exception_handler(QuotaReached, lambda _r, e: TooManyRequests(str(e), 3600).response())
+    # every guarded route: the caller's key, then the one ownership check of the objects its path names
+    guarded = {"dependencies": [Depends(authenticate), Depends(owned_path_objects)],
+               "responses": responses(Unauthorized, TooManyRequests)}
     for router in (designs, artifacts, exports, views, jobs, revisions):
         app.include_router(router, **guarded)
-    for router in (ops, offline_docs):
+    for router in (ops, offline_docs, assets):  # no key: liveness, the docs, the viewer's scripts
         app.include_router(router)
     return app
 
 
 def _job_or_404(store: Store, job_id: str) -> Job:
-    j = store.get_job(job_id)
-    if j is None or not caller().may_see(store.owner_of(j.design_id)[1]):
+    j = store.get_job(job_id)  # its owner was checked by owned_path_objects
+    if j is None:
         raise NotFound(f"no job with id {job_id!r}")
     return j
 
@@ -148,12 +151,8 @@ async def submit_design(request: Request, store: StoreDep, settings: SettingsDep
 
 def _submit(spec: StoredSpec, store: Store, settings: Settings, response: Response,
             idempotency_key: Optional[str]) -> Accepted:
-    who = caller().name
-    if who is not None and settings.quota_designs and store.count_designs(who) >= settings.quota_designs:
-        raise TooManyRequests(f"the quota of {settings.quota_designs} designs of this key is reached; "
-                              "DELETE some (or wait for the retention to purge them)", 3600)
-    d, created = store.create_design(spec, settings.max_attempts, idempotency_key, owner=who,
-                                     key_ttl_s=settings.idempotency_ttl_s or None)
+    d, created = store.create_design(spec, settings.max_attempts, idempotency_key, owner=caller().name,
+                                     key_ttl_s=settings.idempotency_ttl_s or None, quota=settings.quota_designs)
     if not created:
         if d.spec_hash != spec.hash:
             raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different spec")
@@ -307,7 +306,8 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
         plan_spec(d.spec, body)
     except RequestError as e:
         raise _request_error(e)
-    p = store.create_plan(design_id, body.model_dump(mode="json"), settings.max_attempts)
+    p = store.create_plan(design_id, body.model_dump(mode="json"), settings.max_attempts, owner=caller().name,
+                          quota=settings.quota_designs)
     return PlanAccepted(id=p.id, job_id=p.job.id, design_id=design_id, status=p.job.status,
                         links=plan_links(p.id, p.job.id, design_id))
 
@@ -316,7 +316,7 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
 def get_plan(plan_id: str, store: StoreDep) -> PlanView:
     """The plan: its job, and once done which TSLs were reached and which segments planned."""
     p = store.get_plan(plan_id)
-    if p is None or not caller().may_see(store.owner_of(p.design_id)[1]):
+    if p is None:
         raise NotFound(f"no plan with id {plan_id!r}")
     return plan_view(p)
 
@@ -325,7 +325,7 @@ def get_plan(plan_id: str, store: StoreDep) -> PlanView:
 def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
     """The plan's timed joint-space paths (``paths.json``, shaped like a design's)."""
     p = store.get_plan(plan_id)
-    if p is None or not caller().may_see(store.owner_of(p.design_id)[1]):
+    if p is None:
         raise ArtifactNotReady(f"no plan with id {plan_id!r}")
     content = store.get_plan_paths(plan_id)
     if content is None:
@@ -350,6 +350,6 @@ def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settin
     except RequestError as e:
         raise _request_error(e)
     rev, _ = store.create_design(spec.model_dump(mode="json"), settings.max_attempts, revision_of=design_id,
-                                 owner=caller().name)
+                                 owner=caller().name, quota=settings.quota_designs)
     return Accepted(id=rev.id, job_id=rev.job.id, status=rev.job.status, links=links(rev.id, rev.job.id),
                     revision_of=design_id)

@@ -1,4 +1,5 @@
-"""The request dependencies of the routes: the store, the settings, a visible design or 404."""
+"""The request dependencies of the routes: the store, the settings, the one ownership check
+(:func:`owned_path_objects`), and a design or 404."""
 from __future__ import annotations
 
 from typing import Annotated
@@ -10,6 +11,9 @@ from service.errors import NotFound
 from service.settings import Settings
 from service.records import Design
 from service.store import Store
+
+#: the path parameters that name a stored object, and what the 404 calls it
+OBJECT_PARAMS = {"design_id": "design", "job_id": "job", "plan_id": "plan"}
 
 
 def get_store(request: Request) -> Store:
@@ -24,8 +28,25 @@ StoreDep = Annotated[Store, Depends(get_store)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
+def owned_path_objects(request: Request) -> None:
+    """The one ownership check, a dependency of every guarded router (after
+    :func:`service.auth.authenticate`): each object a route's path names (``design_id``,
+    ``job_id``, ``plan_id``) must belong to the caller, else 404 as an unknown id.  A route
+    cannot forget it: it runs before the route, from the path alone.  No query when
+    authentication is off or the key is an admin's."""
+    who = caller()
+    if who.scope is None:
+        return
+    store: Store = request.app.state.store
+    for param, what in OBJECT_PARAMS.items():
+        value = request.path_params.get(param)
+        if value is not None and store.owner_of(value, what) != (True, who.name):
+            raise NotFound(f"no {what} with id {value!r}")
+
+
 def design_or_404(store: Store, design_id: str, with_spec: bool = False) -> Design:
+    """The design (its owner was checked by :func:`owned_path_objects`), or 404."""
     d = store.get_design(design_id, with_spec=with_spec)
-    if d is None or not caller().may_see(d.owner):  # another key's design is as unknown
+    if d is None:
         raise NotFound(f"no design with id {design_id!r}")
     return d

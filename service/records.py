@@ -27,6 +27,15 @@ class Design:
     owner: Optional[str] = None  # the name of the API key that made it
 
 
+class QuotaReached(Exception):
+    """The owner already keeps ``quota`` designs and plans (``MODSYNTH_QUOTA_DESIGNS``)."""
+
+    def __init__(self, quota: int):
+        super().__init__(f"the quota of {quota} designs of this key is reached (plans count too); "
+                         "DELETE some (or wait for the retention to purge them)")
+        self.quota = quota
+
+
 @dataclass(frozen=True)
 class StoredSpec:
     """A validated spec ready to store: its canonical JSON ``text`` (so the API process

@@ -34,7 +34,7 @@ class Settings(BaseSettings):
     api_keys: Optional[str] = Field(default=None, description="name=key,...: API keys; unset: no authentication")
     admin_keys: Optional[str] = Field(default=None, description="name=key,...: keys that see every design")
     rate_per_min: int = Field(default=120, ge=0, description="writes (POST, DELETE) a minute per key; 0: no limit")
-    quota_designs: int = Field(default=0, ge=0, description="designs a key may keep; 0: no quota")
+    quota_designs: int = Field(default=0, ge=0, description="designs and plans a key may keep; 0: no quota")
     retention_days: float = Field(default=0, ge=0, description="serve purges ended designs older than this; 0: keep")
     idempotency_ttl_s: float = Field(default=86400.0, ge=0, description="an Idempotency-Key older than this [s] "
                                      "has expired (a new request); 0: keys never expire")

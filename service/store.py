@@ -23,7 +23,7 @@ from sqlalchemy.exc import IntegrityError
 from service.jobs import Job, JobStatus
 from service.presence import DatabaseUnavailable, Presence, presence_metadata
 from service.queue import JobQueue
-from service.records import Design, DesignSummary, Plan, StoredSpec, spec_hash, spec_summary
+from service.records import Design, DesignSummary, Plan, QuotaReached, StoredSpec, spec_hash, spec_summary
 from service.tables import (JOB_BY_ID, SCHEMA_LOCK_KEY, add_missing_columns, artifacts, designs, events, jobs,
                             make_engine, metadata, plans)
 
@@ -81,7 +81,7 @@ class Store(JobQueue, Presence):
     def create_design(self, spec: dict | StoredSpec, max_attempts: int,
                       idempotency_key: Optional[str] = None,
                       revision_of: Optional[str] = None, owner: Optional[str] = None,
-                      key_ttl_s: Optional[float] = None) -> tuple[Design, bool]:
+                      key_ttl_s: Optional[float] = None, quota: Optional[int] = None) -> tuple[Design, bool]:
         """Store a design and queue its job; with a known key, return that design instead.
 
         Returns ``(design, created)``.  The caller compares ``design.spec_hash`` to detect
@@ -89,6 +89,7 @@ class Store(JobQueue, Presence):
         that one, made by a job of kind ``mapping`` (else ``design``).  ``owner``: the API
         key's name; idempotency keys are scoped to it.  ``key_ttl_s``: a key older than
         this [s] has expired: it is released from its design and means a new request.
+        ``quota``: :class:`QuotaReached` if ``owner`` already keeps that many designs and plans.
         """
         if idempotency_key is not None and owner is not None:
             idempotency_key = f"{owner}\x1f{idempotency_key}"  # one namespace per owner
@@ -104,6 +105,7 @@ class Store(JobQueue, Presence):
         design_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
         try:
             with self._writing() as c:
+                self._admit(c, owner, quota)
                 now = self._now(c)
                 stored = spec if isinstance(spec, StoredSpec) else StoredSpec(
                     json.dumps(spec), spec_hash(spec), spec_summary(spec), spec.get("name"))
@@ -130,10 +132,13 @@ class Store(JobQueue, Presence):
             max_attempts=max_attempts, created_at=now, not_before=now, cancel_requested=False, kind=kind))
         self._event(c, job_id, 0, "submitted", None, kind, now)
 
-    def create_plan(self, design_id: str, request: dict, max_attempts: int) -> Plan:
-        """Store a re-plan request for ``design_id``'s arm and queue its ``planning`` job."""
+    def create_plan(self, design_id: str, request: dict, max_attempts: int, owner: Optional[str] = None,
+                    quota: Optional[int] = None) -> Plan:
+        """Store a re-plan request for ``design_id``'s arm and queue its ``planning`` job
+        (``owner``, ``quota``: as :meth:`create_design`)."""
         plan_id, job_id = uuid.uuid4().hex, uuid.uuid4().hex
         with self._writing() as c:
+            self._admit(c, owner, quota)
             now = self._now(c)
             c.execute(insert(plans).values(id=plan_id, design_id=design_id, job_id=job_id, request=request,
                                            created_at=now))
@@ -204,15 +209,37 @@ class Store(JobQueue, Presence):
         return [DesignSummary(id=r["id"], name=r["name"], created_at=r["created_at"], job_id=r["job_id"],
                               status=JobStatus(r["status"])) for r in rows], total
 
-    def owner_of(self, design_id: str) -> tuple[bool, Optional[str]]:
-        """(the design exists, its owner)."""
+    def owner_of(self, object_id: str, kind: str = "design") -> tuple[bool, Optional[str]]:
+        """(the object exists, the owner of its design); ``kind``: design, job or plan."""
+        table = {"design": designs, "job": jobs, "plan": plans}[kind]
+        query = (select(designs.c.owner).where(designs.c.id == object_id) if kind == "design" else
+                 select(designs.c.owner).select_from(table.join(designs, designs.c.id == table.c.design_id))
+                 .where(table.c.id == object_id))
         with self.engine.connect() as c:
-            row = c.execute(select(designs.c.owner).where(designs.c.id == design_id)).first()
+            row = c.execute(query).first()
         return (row is not None, row[0] if row else None)
 
     def count_designs(self, owner: str) -> int:
+        """The designs and plans ``owner`` keeps (what the quota counts)."""
         with self.engine.connect() as c:
-            return c.execute(select(func.count()).select_from(designs).where(designs.c.owner == owner)).scalar_one()
+            return self._kept(c, owner)
+
+    @staticmethod
+    def _kept(c: Connection, owner: str) -> int:
+        n = c.execute(select(func.count()).select_from(designs).where(designs.c.owner == owner)).scalar_one()
+        return n + c.execute(select(func.count()).select_from(plans.join(designs, designs.c.id == plans.c.design_id))
+                             .where(designs.c.owner == owner)).scalar_one()
+
+    def _admit(self, c: Connection, owner: Optional[str], quota: Optional[int]) -> None:
+        """In the write transaction that stores a new design or plan: QuotaReached when
+        ``owner`` already keeps ``quota`` of them (on PostgreSQL under a lock per owner, so
+        concurrent requests cannot both pass)."""
+        if owner is None or not quota:
+            return
+        if c.dialect.name == "postgresql":
+            c.execute(text("SELECT pg_advisory_xact_lock(hashtext(:o))"), {"o": f"quota:{owner}"})
+        if self._kept(c, owner) >= quota:
+            raise QuotaReached(quota)
 
     def delete_design(self, design_id: str) -> Optional[JobStatus]:
         """Delete a design whose jobs all ended, with its artifacts, plans, jobs and events.

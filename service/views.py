@@ -17,7 +17,7 @@ from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse
 
-from service.auth import caller
+from service.deps import design_or_404
 from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
 from service.schemas import PLOT_NAMES
 from service.records import Design
@@ -30,6 +30,7 @@ PlotName = Literal[PLOT_NAMES]
 
 views = APIRouter(tags=["views"])
 docs = APIRouter(include_in_schema=False)
+assets = APIRouter(include_in_schema=False)  # the viewer's scripts: no data, served without a key
 
 
 class PagesRenderer(Protocol):
@@ -70,13 +71,6 @@ StoreDep = Annotated[Store, Depends(_store)]
 PagesDep = Annotated[PagesRenderer, Depends(_pages)]
 
 
-def _design(store: Store, design_id: str) -> Design:
-    d = store.get_design(design_id)
-    if d is None or not caller().may_see(d.owner):  # another key's design is as unknown
-        raise NotFound(f"no design with id {design_id!r}")
-    return d
-
-
 def _stored(store: Store, d: Design) -> tuple[dict, Optional[dict], dict[str, str], Optional[Hashable]]:
     """(spec, result, the artifacts the pages use, cache key: None until the job ends)."""
     arts = {n: store.get_artifact(d.id, n) for n in ("robot.urdf", "paths.json") if n in d.artifacts}
@@ -97,7 +91,7 @@ def get_viewer(design_id: str, store: StoreDep, pages: PagesDep,
     arm, the obstacles, each TSL's frame and tolerance sphere, the planned motion with
     play/pause and a scrubber, the tool trace and the point of least clearance.  A design
     without a planned path shows its TSL poses; one without an arm its task."""
-    d = _design(store, design_id)
+    d = design_or_404(store, design_id, with_spec=True)
     spec, result, arts, key = _stored(store, d)
     return HTMLResponse(pages.viewer_html(spec, result, arts, d.job.status.value, "/viewer-assets/", key))
 
@@ -123,7 +117,7 @@ def get_plot(design_id: str, name: PlotName, store: StoreDep, pages: PagesDep) -
     return Response(pages.plot_png(spec, result, arts, name, key), media_type="image/png")
 
 
-@views.get("/viewer-assets/{name}", include_in_schema=False)
+@assets.get("/viewer-assets/{name}")
 def get_viewer_asset(name: str, pages: PagesDep) -> Response:
     try:
         content, media_type = pages.asset(name)
