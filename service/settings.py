@@ -20,6 +20,9 @@ class Settings(BaseSettings):
     database_url: Optional[str] = None
     max_body_bytes: int = Field(default=8 * 1024 * 1024, gt=0, description="413 above this")
     body_timeout_s: float = Field(default=30.0, gt=0, description="408 if a body takes longer to arrive [s]")
+    header_timeout_s: float = Field(default=10.0, gt=0, description="serve closes a connection whose request "
+                                    "head has not all arrived within this [s]")
+    max_connections: int = Field(default=1024, ge=16, description="serve's bound on open connections")
     max_attempts: int = Field(default=3, ge=1)
     lease_s: float = Field(default=30.0, gt=0, description="a job whose lease is older is re-queued")
     heartbeat_s: float = Field(default=2.0, gt=0, description="lease renewal and cancel check period")

@@ -131,13 +131,12 @@ def _stop_workers(procs: list[subprocess.Popen], grace_s: float) -> None:
 def cmd_serve(args: argparse.Namespace) -> int:
     import logging
 
-    import uvicorn
-
     from service.app import create_app
     from service.store import Store
     from worker.exports import DesignExports
     from worker.task_imports import TaskImports
     from worker.pages import DesignPages
+    from worker.server import run_server
 
     settings = Settings()
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
@@ -157,8 +156,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     supervisor = Supervisor(args.workers, reaper.reap_expired, purge=purge)
     supervisor.start()
     try:
-        uvicorn.run(create_app(settings, pages=DesignPages(), exporter=DesignExports(),
-                               importer=TaskImports()), host=args.host, port=args.port, log_level=args.log_level)
+        run_server(create_app(settings, pages=DesignPages(), exporter=DesignExports(), importer=TaskImports()),
+                   args.host, args.port, args.log_level, settings.header_timeout_s, settings.max_connections)
     finally:
         supervisor.stop(settings.grace_s)
         reaper.close()
