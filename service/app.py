@@ -22,17 +22,17 @@ from service.artifacts import artifacts, download_doc
 from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
 from service.deps import SettingsDep, StoreDep, design_or_404, owned_path_objects
 from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
-                            RequestTimeout, Unavailable, install_handlers, invalid_request, responses)
+                            RequestTimeout, Unavailable, install_handlers, responses)
 from service.exports import exports
 from service.guards import BodyLimit
 from service.jobs import Job, JobStatus
-from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
+from service.job_requests import MappingRequest, PlanRequest
 from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, PlanAccepted,
                              PlanView, Readiness, design_item, design_view, job_view, links, plan_links, plan_view)
 from service.settings import Settings
 from service.records import QuotaReached, StoredSpec
 from service.store import Store
-from service.validation import Validator, stored_spec
+from service.validation import Validator, check_mapping, check_plan, check_spec
 from service.views import PagesRenderer, assets, docs as offline_docs, views
 
 log = logging.getLogger("modsynth.api")
@@ -102,7 +102,27 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
         app.include_router(router, **guarded)
     for router in (ops, offline_docs, assets):  # no key: liveness, the docs, the viewer's scripts
         app.include_router(router)
+    _document_bodies(app, PlanRequest, MappingRequest)
     return app
+
+
+def _document_bodies(app: FastAPI, *models: type) -> None:
+    """Put the schemas of the bodies that routes parse themselves (off the loop, see
+    :func:`_body`) into the OpenAPI document's components, as FastAPI does for declared ones."""
+    from pydantic.json_schema import models_json_schema
+
+    make = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            doc = make()
+            _, defs = models_json_schema([(m, "validation") for m in models], ref_template="#/components/schemas/{model}")
+            schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+            for name, schema in sorted(defs.get("$defs", {}).items()):
+                schemas.setdefault(name, schema)
+            doc["components"]["schemas"] = dict(sorted(schemas.items()))
+        return app.openapi_schema
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def _job_or_404(store: Store, job_id: str) -> Job:
@@ -143,9 +163,7 @@ async def submit_design(request: Request, store: StoreDep, settings: SettingsDep
                         idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a task spec (202, ``Location``: the design), or replay an
     Idempotency-Key (200).  The body is parsed and validated off the event loop."""
-    checked = await run_in_threadpool(request.app.state.validator.check, await request.body())
-    if isinstance(checked, list):
-        raise invalid_request(checked)
+    checked = await run_in_threadpool(request.app.state.validator.run, check_spec, await request.body())
     return await run_in_threadpool(_submit, checked, store, settings, response, idempotency_key)
 
 
@@ -168,8 +186,8 @@ async def submit_cobra(request: Request, store: StoreDep, settings: SettingsDep,
                        idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a CoBRA task (converted as `modsynth import-cobra` does; the
     mesh files it names as multipart file parts).  Unsupported elements are a 422 naming them."""
-    body = await imports.cobra_spec(request)
-    return await run_in_threadpool(_submit, stored_spec(body), store, settings, response, idempotency_key)
+    checked = await imports.import_body(request, imports.cobra_body)
+    return await run_in_threadpool(_submit, checked, store, settings, response, idempotency_key)
 
 
 @designs.post("/designs/files", status_code=202, response_model=Accepted, openapi_extra=imports.FILES_BODY,
@@ -179,8 +197,8 @@ async def submit_with_files(request: Request, store: StoreDep, settings: Setting
                             idempotency_key: Annotated[Optional[str], Header(max_length=200)] = None) -> Accepted:
     """Queue a design job for a task spec whose mesh obstacles are uploaded files (STL, OBJ,
     PLY; multipart part ``spec`` plus one file part per mesh, matched by file name)."""
-    body = await imports.files_spec(request)
-    return await run_in_threadpool(_submit, stored_spec(body), store, settings, response, idempotency_key)
+    checked = await imports.import_body(request, imports.files_body)
+    return await run_in_threadpool(_submit, checked, store, settings, response, idempotency_key)
 
 
 @designs.get("/designs", response_model=DesignPage, responses=responses(InvalidRequest))
@@ -288,26 +306,24 @@ def readyz(store: StoreDep, settings: SettingsDep) -> Readiness:
 # ---- plans and mappings: jobs on a stored design -------------------------------------
 
 
-def _request_error(e: RequestError) -> InvalidRequest:
-    return InvalidRequest(f"the request does not fit the design: {e}", [FieldError(field=f, message=m)
-                                                                         for f, m in e.fields])
+def _body(model: type) -> dict[str, Any]:
+    """The OpenAPI request body of a route that parses its JSON body itself (off the loop)."""
+    return {"requestBody": {"required": True, "content": {"application/json": {
+        "schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}}}
 
 
 @revisions.post("/designs/{design_id}/plans", status_code=202, response_model=PlanAccepted,
-                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest))
-def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: SettingsDep) -> PlanAccepted:
+                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest), openapi_extra=_body(PlanRequest))
+async def submit_plan(design_id: str, request: Request, store: StoreDep, settings: SettingsDep) -> PlanAccepted:
     """Queue a ``planning`` job: the design's as-built arm, unchanged, through new task locations
     (among the design's obstacles, or the request's): collision-aware IK per TSL, branches that
     connect, every segment planned, timed and re-checked densely."""
-    d = design_or_404(store, design_id, with_spec=True)
+    d = await run_in_threadpool(design_or_404, store, design_id, True)
     if not (d.result or {}).get("as_built"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no as-built arm to plan for")
-    try:
-        plan_spec(d.spec, body)
-    except RequestError as e:
-        raise _request_error(e)
-    p = store.create_plan(design_id, body.model_dump(mode="json"), settings.max_attempts, owner=caller().name,
-                          quota=settings.quota_designs)
+    text = await run_in_threadpool(request.app.state.validator.run, check_plan, await request.body(), d.spec)
+    p = await run_in_threadpool(store.create_plan, design_id, text, settings.max_attempts, caller().name,
+                                settings.quota_designs)
     return PlanAccepted(id=p.id, job_id=p.job.id, design_id=design_id, status=p.job.status,
                         links=plan_links(p.id, p.job.id, design_id))
 
@@ -337,19 +353,18 @@ def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
 
 
 @revisions.post("/designs/{design_id}/mappings", status_code=202, response_model=Accepted,
-                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest))
-def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settings: SettingsDep) -> Accepted:
+                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest),
+                openapi_extra=_body(MappingRequest))
+async def submit_mapping(design_id: str, request: Request, store: StoreDep, settings: SettingsDep) -> Accepted:
     """Queue a ``mapping`` job: the design's DH table mapped to another catalog's modules, the
     as-built arm re-checked on the design's task, H/L selected, URDF/SRDF/BOM exported, as a
     new design (``revision_of`` this one); its result's ``checks`` say which check fails."""
-    d = design_or_404(store, design_id, with_spec=True)
+    d = await run_in_threadpool(design_or_404, store, design_id, True)
     if not (d.result or {}).get("dh"):
         raise Conflict(f"design {design_id} is {d.job.status.value} and has no DH design to re-map")
-    try:
-        spec = mapping_spec(d.spec, d.result["dof"], body)
-    except RequestError as e:
-        raise _request_error(e)
-    rev, _ = store.create_design(spec.model_dump(mode="json"), settings.max_attempts, revision_of=design_id,
-                                 owner=caller().name, quota=settings.quota_designs)
+    spec = await run_in_threadpool(request.app.state.validator.run, check_mapping, await request.body(), d.spec,
+                                   d.result["dof"])
+    rev, _ = await run_in_threadpool(lambda: store.create_design(
+        spec, settings.max_attempts, revision_of=design_id, owner=caller().name, quota=settings.quota_designs))
     return Accepted(id=rev.id, job_id=rev.job.id, status=rev.job.status, links=links(rev.id, rev.job.id),
                     revision_of=design_id)

@@ -12,20 +12,26 @@
 
 The converters are the engine's (:class:`worker.task_imports.TaskImports`), which
 ``modsynth serve`` gives ``create_app`` as ``importer``: the service imports no engine
-stage.  Every problem is a 422 naming the element or field.
+stage.  The whole body (multipart parsing, conversion, validation) is handled in the
+validation process (:class:`service.validation.Validator`), never on the event loop.  Every
+problem is a 422 naming the element or field.
 """
 from __future__ import annotations
 
+import asyncio
 import json
-from typing import Any, Callable
+from typing import Any, AsyncIterator, Callable
 
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
-from starlette.datastructures import UploadFile
+from starlette.datastructures import Headers, UploadFile
+from starlette.formparsers import MultiPartParser
 from fastapi import Request
 
 from service.errors import FieldError, InvalidRequest
 from engine.spec import TaskSpec, error_field
+from service.records import StoredSpec
+from service.validation import stored_spec
 from service.views import engine_part
 
 _importer = engine_part("importer", "this server imports no task files: it was created without an importer "
@@ -64,21 +70,30 @@ def _json(text: Any, what: str) -> Any:
         raise _invalid(f"{what}: not valid JSON: {e}")
 
 
-async def _form(request: Request, first: str) -> tuple[Any, dict[str, Any], dict[str, bytes]]:
-    """(the JSON of part ``first``, the other text parts as JSON, the file parts by file name)."""
+def _form(content_type: str, raw: bytes, first: str) -> tuple[Any, dict[str, Any], dict[str, bytes]]:
+    """(the JSON of part ``first``, the other text parts as JSON, the file parts by file name)
+    of a multipart body (Starlette's parser, run to the end here: no event loop is involved)."""
+    async def stream() -> AsyncIterator[bytes]:
+        yield raw
+
+    async def parse() -> list[tuple[str, Any]]:
+        form = await MultiPartParser(Headers({"content-type": content_type}), stream(), max_files=1000,
+                                     max_fields=100).parse()
+        return [(k, (v.filename, await v.read()) if isinstance(v, UploadFile) else v) for k, v in form.multi_items()]
+
     try:
-        form = await request.form(max_files=1000, max_fields=100)
+        items = asyncio.run(parse())
     except Exception as e:  # malformed multipart bodies raise several types
         raise _invalid(f"(body): not a valid multipart/form-data body: {e}")
     texts: dict[str, Any] = {}
     files: dict[str, bytes] = {}
-    for key, value in form.multi_items():
-        if isinstance(value, UploadFile):
-            data = await value.read()
+    for key, value in items:
+        if isinstance(value, tuple):
+            filename, data = value
             if key in (first, "options"):
                 texts[key] = data.decode("utf-8", "replace")
             else:
-                files[value.filename or key] = data
+                files[filename or key] = data
         else:
             texts[key] = value
     if first not in texts:
@@ -89,9 +104,9 @@ async def _form(request: Request, first: str) -> tuple[Any, dict[str, Any], dict
     return _json(texts[first], first), {k: _json(v, k) for k, v in texts.items() if k != first}, files
 
 
-def _validated(raw: Any) -> dict:
+def _validated(raw: Any) -> StoredSpec:
     try:
-        return TaskSpec.model_validate(raw).model_dump(mode="json")
+        return stored_spec(TaskSpec.model_validate(raw).model_dump(mode="json"))
     except ValidationError as e:
         fields = [FieldError(field=f, message=m) for f, m in (error_field(x["loc"], x["msg"]) for x in e.errors())]
         raise InvalidRequest("invalid request: " + "; ".join(f"{f.field}: {f.message}" for f in fields), fields)
@@ -104,29 +119,38 @@ def _convert(fn: Callable[[], dict], errors: tuple) -> dict:
         raise _invalid(str(e))
 
 
-async def cobra_spec(request: Request) -> dict:
-    """The validated task spec (JSON dict) of a ``POST /designs/cobra`` request."""
-    importer = _importer(request)
-    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+def _kind(content_type: str) -> str:
+    return content_type.split(";")[0].strip().lower()
+
+
+def cobra_body(raw: bytes, content_type: str, importer: Any) -> StoredSpec:
+    """A ``POST /designs/cobra`` body: the spec it converts to, validated (run by
+    :class:`service.validation.Validator`, off the event loop)."""
+    kind = _kind(content_type)
     if kind == "multipart/form-data":
-        task, extra, files = await _form(request, "task")
+        task, extra, files = _form(content_type, raw, "task")
     elif kind in (COBRA_MEDIA_TYPE, "application/json"):
-        task, extra, files = _json(await request.body(), "(body)"), {}, {}
+        task, extra, files = _json(raw, "(body)"), {}, {}
     else:
         raise _invalid(f"(body): content type {kind or 'none'!r} is not accepted: send {COBRA_MEDIA_TYPE}, "
                        "application/json or multipart/form-data")
-    raw = await run_in_threadpool(_convert, lambda: importer.cobra(task, files, extra.get("options")),
-                                  importer.errors)
-    return _validated(raw)
+    return _validated(_convert(lambda: importer.cobra(task, files, extra.get("options")), importer.errors))
 
 
-async def files_spec(request: Request) -> dict:
-    """The validated task spec (JSON dict, meshes inlined) of a ``POST /designs/files`` request."""
-    importer = _importer(request)
-    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+def files_body(raw: bytes, content_type: str, importer: Any) -> StoredSpec:
+    """A ``POST /designs/files`` body: the spec with its meshes inlined, validated."""
+    kind = _kind(content_type)
     if kind != "multipart/form-data":
         raise _invalid(f"(body): content type {kind or 'none'!r} is not accepted: send multipart/form-data")
-    spec, extra, files = await _form(request, "spec")
+    spec, extra, files = _form(content_type, raw, "spec")
     if extra:
         raise _invalid(f"{sorted(extra)[0]}: unknown multipart part")
-    return _validated(await run_in_threadpool(_convert, lambda: importer.with_files(spec, files), importer.errors))
+    return _validated(_convert(lambda: importer.with_files(spec, files), importer.errors))
+
+
+async def import_body(request: Request, parse: Callable[[bytes, str, Any], StoredSpec]) -> StoredSpec:
+    """Run ``parse`` (:func:`cobra_body` or :func:`files_body`) on the request's body in the
+    validation process (or a thread, for a small body)."""
+    importer = _importer(request)
+    return await run_in_threadpool(request.app.state.validator.run, parse, await request.body(),
+                                   request.headers.get("content-type", ""), importer)

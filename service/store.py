@@ -28,6 +28,12 @@ from service.tables import (JOB_BY_ID, SCHEMA_LOCK_KEY, add_missing_columns, art
                             make_engine, metadata, plans)
 
 
+def _json_text(c: Connection, text_value: str):
+    """A JSON column's value from its JSON text, stored as is (never parsed in this process)."""
+    return (type_coerce(text_value, Text) if c.dialect.name == "sqlite"
+            else cast(type_coerce(text_value, Text), JSON))
+
+
 class Store(JobQueue, Presence):
     """Designs, jobs and artifacts over one engine.  Create with :meth:`open`."""
 
@@ -109,10 +115,8 @@ class Store(JobQueue, Presence):
                 now = self._now(c)
                 stored = spec if isinstance(spec, StoredSpec) else StoredSpec(
                     json.dumps(spec), spec_hash(spec), spec_summary(spec), spec.get("name"))
-                text_value = (type_coerce(stored.text, Text) if c.dialect.name == "sqlite"  # stored as is
-                              else cast(type_coerce(stored.text, Text), JSON))
                 c.execute(insert(designs).values(
-                    id=design_id, name=stored.name, spec=text_value, spec_hash=stored.hash, summary=stored.summary,
+                    id=design_id, name=stored.name, spec=_json_text(c, stored.text), spec_hash=stored.hash, summary=stored.summary,
                     idempotency_key=idempotency_key, job_id=job_id, created_at=now, revision_of=revision_of,
                     owner=owner))
                 self._queue(c, job_id, design_id, max_attempts, "mapping" if revision_of else "design", now)
@@ -132,7 +136,7 @@ class Store(JobQueue, Presence):
             max_attempts=max_attempts, created_at=now, not_before=now, cancel_requested=False, kind=kind))
         self._event(c, job_id, 0, "submitted", None, kind, now)
 
-    def create_plan(self, design_id: str, request: dict, max_attempts: int, owner: Optional[str] = None,
+    def create_plan(self, design_id: str, request: dict | str, max_attempts: int, owner: Optional[str] = None,
                     quota: Optional[int] = None) -> Plan:
         """Store a re-plan request for ``design_id``'s arm and queue its ``planning`` job
         (``owner``, ``quota``: as :meth:`create_design`)."""
@@ -140,7 +144,8 @@ class Store(JobQueue, Presence):
         with self._writing() as c:
             self._admit(c, owner, quota)
             now = self._now(c)
-            c.execute(insert(plans).values(id=plan_id, design_id=design_id, job_id=job_id, request=request,
+            value = _json_text(c, request) if isinstance(request, str) else request  # text: stored as is
+            c.execute(insert(plans).values(id=plan_id, design_id=design_id, job_id=job_id, request=value,
                                            created_at=now))
             self._queue(c, job_id, design_id, max_attempts, "planning", now)
         plan = self.get_plan(plan_id)

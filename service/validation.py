@@ -1,11 +1,15 @@
-"""Validation of a large ``POST /designs`` body in a separate process.
+"""Request bodies are parsed and validated off the event loop: :class:`Validator`.
 
-Parsing and validating an 8 MB mesh holds the interpreter lock for seconds, so a thread
-of the API process would still stall every other request; a process of its own does
-not.  The child answers with the spec's canonical JSON text, its hash and its summary
-(what the store writes), or the validation errors as plain dicts; the API process never
-parses the body itself.  Bodies under ``INLINE_BYTES`` are validated in a thread (a
-round trip to the child costs more than they do).
+Parsing and validating an 8 MB mesh holds the interpreter lock for seconds (pydantic's
+validation is one call that never releases it), so a thread of the API process would still
+stall every other request; a process of its own does not.  Every route that takes a large
+body hands it here as bytes with a parser (a module-level function: ``check_spec``,
+``check_plan``, ``check_mapping`` and :mod:`service.imports`' ``cobra_body`` and
+``files_body``), which runs in the validation process and answers with what the store
+writes (a :class:`~service.records.StoredSpec`, or a plan's JSON text), or an
+:class:`Invalid` that the API raises as the 422; the API process never parses the body
+itself.  Bodies under ``INLINE_BYTES`` are parsed in the calling thread (a round trip to the
+child costs more than they do).
 """
 from __future__ import annotations
 
@@ -15,25 +19,31 @@ import os
 import threading
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, Optional, Union
+from typing import Any, Callable, NamedTuple, Optional
 
 from pydantic import ValidationError
 
 from engine.spec import TaskSpec
+from service.errors import FieldError, InvalidRequest, invalid_request
+from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
 from service.records import StoredSpec, spec_hash, spec_summary
 
-INLINE_BYTES = 256 * 1024
-
-Checked = Union[StoredSpec, list[dict[str, Any]]]
+INLINE_BYTES = 64 * 1024
 
 
-def check_spec(raw: bytes) -> Checked:
-    """The body validated and stored-ready, or its pydantic errors (loc, msg, type)."""
+class Invalid(NamedTuple):
+    """A 422 as plain data (it crosses the process boundary): message, (field, message) pairs."""
+
+    message: str
+    fields: list[tuple[str, str]]
+
+
+def _parsed(parse: Callable[..., Any], raw: bytes, *args: Any) -> Any:
+    """``parse(raw, *args)``, with an InvalidRequest it raises returned as :class:`Invalid`."""
     try:
-        spec = TaskSpec.model_validate_json(raw or b"null")
-    except ValidationError as e:
-        return [{"loc": list(err["loc"]), "msg": err["msg"], "type": err["type"]} for err in e.errors()]
-    return stored_spec(spec.model_dump(mode="json"))
+        return parse(raw, *args)
+    except InvalidRequest as e:
+        return Invalid(e.message, [(f.field, f.message) for f in e.fields])
 
 
 def stored_spec(body: dict) -> StoredSpec:
@@ -41,13 +51,53 @@ def stored_spec(body: dict) -> StoredSpec:
     return StoredSpec(text=json.dumps(body), hash=spec_hash(body), summary=spec_summary(body), name=body.get("name"))
 
 
+def _model(model: Any, raw: bytes) -> Any:
+    try:
+        return model.model_validate_json(raw or b"null")
+    except ValidationError as e:
+        raise invalid_request(e.errors()) from None
+
+
+def check_spec(raw: bytes) -> StoredSpec:
+    """A ``POST /designs`` body: the spec validated and stored-ready."""
+    return stored_spec(_model(TaskSpec, raw).model_dump(mode="json"))
+
+
+def _not_fitting(e: RequestError) -> InvalidRequest:
+    return InvalidRequest(f"the request does not fit the design: {e}",
+                          [FieldError(field=f, message=m) for f, m in e.fields])
+
+
+def check_plan(raw: bytes, design_spec: dict) -> str:
+    """A ``POST /designs/{id}/plans`` body: the request's JSON text, once it fits the design."""
+    body = _model(PlanRequest, raw)
+    try:
+        plan_spec(design_spec, body)
+    except RequestError as e:
+        raise _not_fitting(e) from None
+    return json.dumps(body.model_dump(mode="json"))
+
+
+def check_mapping(raw: bytes, design_spec: dict, dof: int) -> StoredSpec:
+    """A ``POST /designs/{id}/mappings`` body: the revision's spec, stored-ready."""
+    try:
+        spec = mapping_spec(design_spec, dof, _model(MappingRequest, raw))
+    except RequestError as e:
+        raise _not_fitting(e) from None
+    return stored_spec(spec.model_dump(mode="json"))
+
+
 def _lower_priority() -> None:
-    """In the child: yield the CPU to the API's event loop (as the workers do)."""
+    """In the child: yield the CPU to the API's event loop (as the workers do), and end when
+    the API process ends, however it ends (:func:`service.lifetime.die_with_parent`)."""
+    from service.lifetime import die_with_parent
+
     os.nice(10)
+    die_with_parent()
 
 
 class Validator:
-    """One validation process, started on first use and replaced if it dies."""
+    """One validation process (niced), started on first use and replaced if it dies."""
 
     def __init__(self, processes: int = 1):
         self.processes = processes
@@ -61,16 +111,21 @@ class Validator:
                                                  initializer=_lower_priority)
             return self._pool
 
-    def check(self, raw: bytes) -> Checked:
-        """Blocking (call it from a thread): validate ``raw`` where it cannot stall the API."""
+    def run(self, parse: Callable[..., Any], raw: bytes, *args: Any) -> Any:
+        """Blocking (call it from a thread): ``parse(raw, *args)`` where it cannot stall the
+        API; its answer, or the InvalidRequest (422) it found."""
         if len(raw) < INLINE_BYTES:
-            return check_spec(raw)
-        try:
-            return self._executor().submit(check_spec, raw).result()
-        except BrokenProcessPool:  # the child died (killed, or out of memory): one more try in a new one
-            with self._lock:
-                self._pool = None
-            return self._executor().submit(check_spec, raw).result()
+            out = _parsed(parse, raw, *args)
+        else:
+            try:
+                out = self._executor().submit(_parsed, parse, raw, *args).result()
+            except BrokenProcessPool:  # the child died (killed, or out of memory): one more try in a new one
+                with self._lock:
+                    self._pool = None
+                out = self._executor().submit(_parsed, parse, raw, *args).result()
+        if isinstance(out, Invalid):
+            raise InvalidRequest(out.message, [FieldError(field=f, message=m) for f, m in out.fields])
+        return out
 
     def close(self) -> None:
         with self._lock:
