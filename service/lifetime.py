@@ -19,9 +19,10 @@ PR_SET_PDEATHSIG = 1
 WATCH_S = 0.5
 
 
-def die_with_parent(sig: Optional[int] = None, watch_s: float = WATCH_S) -> None:
+def die_with_parent(sig: Optional[int] = None, watch_s: Optional[float] = WATCH_S) -> None:
     """In the child: ``sig`` (e.g. SIGTERM, SIGKILL) when the parent's forking thread ends
-    (Linux; None: no such signal), and SIGKILL within ``watch_s`` once the parent is gone."""
+    (Linux; None: no such signal), and SIGKILL within ``watch_s`` once the parent is gone
+    (None: no watchdog, e.g. between fork and exec, where no thread may start)."""
     parent = os.getppid()
     if sig is not None and sys.platform.startswith("linux"):
         import ctypes
@@ -29,7 +30,8 @@ def die_with_parent(sig: Optional[int] = None, watch_s: float = WATCH_S) -> None
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(sig))
     if os.getppid() != parent:  # the parent died before the signal was set up
         os.kill(os.getpid(), sig or signal.SIGKILL)
-    threading.Thread(target=_watch, args=(parent, watch_s), name="die-with-parent", daemon=True).start()
+    if watch_s is not None:
+        threading.Thread(target=_watch, args=(parent, watch_s), name="die-with-parent", daemon=True).start()
 
 
 def _watch(parent: int, every_s: float) -> None:

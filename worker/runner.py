@@ -129,6 +129,7 @@ class Worker:
         self.store, self.settings = store, settings
         self.id = worker_id or f"{socket.gethostname()}:{os.getpid()}"
         self.stop_deadline: Optional[float] = None  # monotonic time; set by SIGTERM
+        self.parent = os.getppid()  # a SIGTERM once it is gone (serve died): no grace
         self._wake = threading.Event()
 
     def install_signals(self) -> None:
@@ -139,8 +140,10 @@ class Worker:
     def request_stop(self, *_args: object) -> None:
         """SIGTERM/SIGINT: claim nothing more; a running job has ``grace_s`` to finish."""
         if self.stop_deadline is None:
-            self.stop_deadline = time.monotonic() + self.settings.grace_s
-            log.info("worker %s stopping (grace %.1f s)", self.id, self.settings.grace_s)
+            orphaned = os.getppid() != self.parent  # serve died (its death signal): hand the job back now
+            grace = 0.0 if orphaned else self.settings.grace_s
+            self.stop_deadline = time.monotonic() + grace
+            log.info("worker %s stopping (grace %.1f s%s)", self.id, grace, "; its parent is gone" * orphaned)
         self._wake.set()
 
     def run(self) -> None:

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
+from service.lifetime import die_with_parent
 from service.settings import Settings
 
 DEFAULT_OPENAPI = "openapi/openapi.json"
@@ -32,11 +33,10 @@ def cmd_worker(_args: argparse.Namespace) -> int:
 
 
 def _die_with_parent() -> None:
-    """In the child (Linux): SIGTERM it when ``serve`` dies, even by SIGKILL."""
-    import ctypes
-
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    """In the child, between fork and exec (Linux): SIGTERM it when ``serve`` dies, even by
+    SIGKILL (the threads that spawn workers, main and supervisor, live as long as ``serve``);
+    the worker then hands its job back at once (:meth:`worker.runner.Worker.request_stop`)."""
+    die_with_parent(signal.SIGTERM, watch_s=None)
 
 
 def _spawn_worker() -> subprocess.Popen:
