@@ -20,6 +20,9 @@ class Settings(BaseSettings):
     database_url: Optional[str] = None
     max_body_bytes: int = Field(default=8 * 1024 * 1024, gt=0, description="413 above this")
     body_timeout_s: float = Field(default=30.0, gt=0, description="408 if a body takes longer to arrive [s]")
+    header_timeout_s: float = Field(default=10.0, gt=0, description="serve closes a connection whose request "
+                                    "head has not all arrived within this [s]")
+    max_connections: int = Field(default=1024, ge=16, description="serve's bound on open connections")
     max_attempts: int = Field(default=3, ge=1)
     lease_s: float = Field(default=30.0, gt=0, description="a job whose lease is older is re-queued")
     heartbeat_s: float = Field(default=2.0, gt=0, description="lease renewal and cancel check period")
@@ -34,7 +37,7 @@ class Settings(BaseSettings):
     api_keys: Optional[str] = Field(default=None, description="name=key,...: API keys; unset: no authentication")
     admin_keys: Optional[str] = Field(default=None, description="name=key,...: keys that see every design")
     rate_per_min: int = Field(default=120, ge=0, description="writes (POST, DELETE) a minute per key; 0: no limit")
-    quota_designs: int = Field(default=0, ge=0, description="designs a key may keep; 0: no quota")
+    quota_designs: int = Field(default=0, ge=0, description="designs and plans a key may keep; 0: no quota")
     retention_days: float = Field(default=0, ge=0, description="serve purges ended designs older than this; 0: keep")
     idempotency_ttl_s: float = Field(default=86400.0, ge=0, description="an Idempotency-Key older than this [s] "
                                      "has expired (a new request); 0: keys never expire")

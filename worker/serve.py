@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
+from service.lifetime import die_with_parent
 from service.settings import Settings
 
 DEFAULT_OPENAPI = "openapi/openapi.json"
@@ -32,11 +33,10 @@ def cmd_worker(_args: argparse.Namespace) -> int:
 
 
 def _die_with_parent() -> None:
-    """In the child (Linux): SIGTERM it when ``serve`` dies, even by SIGKILL."""
-    import ctypes
-
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    """In the child, between fork and exec (Linux): SIGTERM it when ``serve`` dies, even by
+    SIGKILL (the threads that spawn workers, main and supervisor, live as long as ``serve``);
+    the worker then hands its job back at once (:meth:`worker.runner.Worker.request_stop`)."""
+    die_with_parent(signal.SIGTERM, watch_s=None)
 
 
 def _spawn_worker() -> subprocess.Popen:
@@ -131,13 +131,12 @@ def _stop_workers(procs: list[subprocess.Popen], grace_s: float) -> None:
 def cmd_serve(args: argparse.Namespace) -> int:
     import logging
 
-    import uvicorn
-
     from service.app import create_app
     from service.store import Store
     from worker.exports import DesignExports
     from worker.task_imports import TaskImports
     from worker.pages import DesignPages
+    from worker.server import run_server
 
     settings = Settings()
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
@@ -162,8 +161,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     supervisor = Supervisor(args.workers, reaper.reap_expired, purge=purge)
     supervisor.start()
     try:
-        uvicorn.run(create_app(settings, pages=DesignPages(), exporter=DesignExports(),
-                               importer=TaskImports()), host=args.host, port=args.port, log_level=args.log_level)
+        run_server(create_app(settings, pages=DesignPages(), exporter=DesignExports(), importer=TaskImports()),
+                   args.host, args.port, args.log_level, settings.header_timeout_s, settings.max_connections)
     finally:
         supervisor.stop(settings.grace_s)
         reaper.close()
