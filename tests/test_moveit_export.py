@@ -230,7 +230,7 @@ def test_kinematics_is_kdl_with_trac_ik_documented(design) -> None:
     assert arm["kinematics_solver"] == "kdl_kinematics_plugin/KDLKinematicsPlugin"  # ships with moveit_kinematics
     assert arm["position_only_ik"] is True  # a 2-DoF arm reaches positions only
     assert "trac_ik_kinematics_plugin/TRAC_IKKinematicsPlugin" in text  # the option, in a comment
-    assert "TRAC_IKKinematicsPlugin" in (ROOT / "README.md").read_text()
+    assert "TRAC_IKKinematicsPlugin" in (ROOT / "docs" / "ros.md").read_text()
     ompl = _yaml(pkg, "config/ompl_planning.yaml")
     assert ompl["arm"]["default_planner_config"] in ompl["planner_configs"]
     assert ompl["planner_configs"]["RRTConnect"]["type"] == "geometric::RRTConnect"  # the spec's default planner

@@ -1,5 +1,6 @@
-"""The README's commands do what it says: every ```sh block, in order, in a temporary copy
-of the repository, with a real ``make run`` server on a free port.
+"""The README's commands do what it says: every ```sh block of README.md, then of docs/*.md (in
+file-name order), in order, in a temporary copy of the repository, with a real ``make run``
+server on a free port.
 
 What is run, exactly (the README says the same):
 
@@ -37,6 +38,11 @@ import pytest
 from tests.service_harness import ROOT, free_port, wait_for
 
 README = ROOT / "README.md"
+
+
+def documents() -> list[Path]:
+    """The README, then every page of docs/ in file-name order: the order their commands run in."""
+    return [README, *sorted((ROOT / "docs").glob("*.md"))]
 
 
 def sh_blocks(text: str) -> list[list[str]]:
@@ -115,7 +121,8 @@ def check_output(cmd: str, out: str, err: str, clone: Path, readme: str) -> None
         summary = err.strip().splitlines()[-1]
         assert re.fullmatch(r"succeeded: dof \d+, units [HL]\d(-[HL]\d)* -> out/result\.json", summary), summary
         assert summary in readme, f"the README shows another outcome than {summary!r}"
-        for name in ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json"):
+        for name in ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json",
+                     "viewer.html"):  # the quick start says to open out/viewer.html
             assert (clone / "out" / name).is_file(), name
     elif cmd.startswith(".venv/bin/modsynth ik"):
         doc = json.loads(out)
@@ -169,9 +176,26 @@ def stop(pid_file: Path) -> None:
                 pass  # it ended meanwhile
 
 
+def test_the_readme_fits_a_screen_and_links_every_page() -> None:
+    """Issue 25, item 1: what it does, the screenshot above a quick start of <= 15 lines, then the
+    contents; <= 250 lines; every page of docs/ linked, and every relative link resolves."""
+    text = README.read_text()
+    assert len(text.splitlines()) <= 250, len(text.splitlines())
+    shot, quick, contents = (text.index(s) for s in ("](docs/viewer-cobra-ptp3.png)", "## Quick start", "## Contents"))
+    assert shot < quick < contents
+    block = re.search(r"## Quick start\n\n```sh\n(.*?)^```", text, flags=re.S | re.M).group(1)
+    assert len(block.splitlines()) <= 15 and "make run" in block and "modsynth design" in block, block
+    assert "curl -s -X POST" in block and "until curl" in block and "viewer.html" in block
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        assert f"](docs/{page.name}" in text, f"README does not link {page.name}"
+    for doc in documents():
+        for target in re.findall(r"\]\(([^)#:]+)(?:#[^)]*)?\)", doc.read_text()):
+            assert (doc.parent / target).exists(), f"{doc.name} links {target}, which does not exist"
+
+
 @pytest.mark.timeout(600)
 def test_every_readme_command_runs_as_printed(tmp_path: Path) -> None:
-    readme = README.read_text()
+    readme = "\n".join(doc.read_text() for doc in documents())
     commands = [c for block in sh_blocks(readme) for c in block]
     assert "make run" in " ".join(commands) and any(c.startswith(".venv/bin/modsynth design") for c in commands)
     clone = tmp_path / "clone"
