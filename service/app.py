@@ -131,7 +131,8 @@ def _spec_examples() -> dict[str, dict[str, Any]]:
     }
 
 
-@designs.post("/designs", status_code=202, response_model=Accepted,
+@designs.post("/designs", operation_id="submitDesign",
+              summary="Submit a task spec for design", status_code=202, response_model=Accepted,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
                          **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest)},
               openapi_extra={"requestBody": {"required": True, "content": {"application/json": {
@@ -162,7 +163,8 @@ def _submit(spec: StoredSpec, store: Store, settings: Settings, response: Respon
     return Accepted(id=d.id, job_id=d.job.id, status=d.job.status, links=links(d.id, d.job.id))
 
 
-@designs.post("/designs/cobra", status_code=202, response_model=Accepted, openapi_extra=imports.COBRA_BODY,
+@designs.post("/designs/cobra", operation_id="submitCobraTask",
+              summary="Submit a CoBRA task for design", status_code=202, response_model=Accepted, openapi_extra=imports.COBRA_BODY,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
                          **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest, ArtifactNotReady)})
 async def submit_cobra(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
@@ -173,7 +175,8 @@ async def submit_cobra(request: Request, store: StoreDep, settings: SettingsDep,
     return await run_in_threadpool(_submit, stored_spec(body), store, settings, response, idempotency_key)
 
 
-@designs.post("/designs/files", status_code=202, response_model=Accepted, openapi_extra=imports.FILES_BODY,
+@designs.post("/designs/files", operation_id="submitDesignWithMeshFiles",
+              summary="Submit a task spec with uploaded mesh files", status_code=202, response_model=Accepted, openapi_extra=imports.FILES_BODY,
               responses={200: {"model": Accepted, "description": "replay of an Idempotency-Key"},
                          **responses(Conflict, BodyTooLarge, RequestTimeout, InvalidRequest, ArtifactNotReady)})
 async def submit_with_files(request: Request, store: StoreDep, settings: SettingsDep, response: Response,
@@ -184,7 +187,8 @@ async def submit_with_files(request: Request, store: StoreDep, settings: Setting
     return await run_in_threadpool(_submit, stored_spec(body), store, settings, response, idempotency_key)
 
 
-@designs.get("/designs", response_model=DesignPage, responses=responses(InvalidRequest))
+@designs.get("/designs", operation_id="listDesigns",
+             summary="List designs, newest first", response_model=DesignPage, responses=responses(InvalidRequest))
 def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 20,
                  offset: Annotated[int, Query(ge=0, le=2**31)] = 0,
                  status: Annotated[Optional[JobStatus], Query(description="only designs whose job has this status")] = None,
@@ -200,7 +204,8 @@ def list_designs(store: StoreDep, limit: Annotated[int, Query(ge=1, le=100)] = 2
     return DesignPage(items=items, total=total, limit=limit, offset=offset, next=nxt)
 
 
-@designs.get("/designs/{design_id}", response_model=DesignView, response_model_exclude_unset=True,
+@designs.get("/designs/{design_id}", operation_id="getDesign",
+             summary="Get a design and its result", response_model=DesignView, response_model_exclude_unset=True,
              responses=responses(NotFound, InvalidRequest))
 def get_design(design_id: str, store: StoreDep) -> DesignView:
     """The spec summary, the job, and the result once done."""
@@ -208,7 +213,8 @@ def get_design(design_id: str, store: StoreDep) -> DesignView:
     return design_view(d if d.summary is not None else design_or_404(store, design_id, with_spec=True))
 
 
-@designs.get("/designs/{design_id}/spec", response_class=Response,
+@designs.get("/designs/{design_id}/spec", operation_id="getDesignSpec",
+             summary="Get a design's validated task spec", response_class=Response,
              responses={200: {"model": TaskSpec, "description": "the spec as submitted (defaults filled in)"},
                         **responses(NotFound, InvalidRequest)})
 def get_spec(design_id: str, store: StoreDep) -> Response:
@@ -218,7 +224,8 @@ def get_spec(design_id: str, store: StoreDep) -> Response:
     return Response(json.dumps(spec, indent=2), media_type="application/json")
 
 
-@designs.delete("/designs/{design_id}", status_code=204, response_class=Response,
+@designs.delete("/designs/{design_id}", operation_id="deleteDesign",
+                summary="Delete an ended design", status_code=204, response_class=Response,
                 responses=responses(NotFound, Conflict, InvalidRequest))
 def delete_design(design_id: str, store: StoreDep) -> Response:
     """Delete a design whose jobs ended, with its files, plans and job history (204)."""
@@ -232,7 +239,8 @@ def delete_design(design_id: str, store: StoreDep) -> Response:
 # ---- jobs ---------------------------------------------------------------------------
 
 
-@jobs.get("/jobs/{job_id}", response_model=JobView, responses=responses(NotFound, InvalidRequest))
+@jobs.get("/jobs/{job_id}", operation_id="getJob",
+          summary="Get a job's status and progress", response_model=JobView, responses=responses(NotFound, InvalidRequest))
 def get_job(job_id: str, store: StoreDep) -> JobView:
     """Kind, status, stage and progress of a job (design, planning or mapping)."""
     job = _job_or_404(store, job_id)
@@ -240,7 +248,8 @@ def get_job(job_id: str, store: StoreDep) -> JobView:
     return job_view(job, plan.id if plan else None)
 
 
-@jobs.post("/jobs/{job_id}/cancel", response_model=JobView,
+@jobs.post("/jobs/{job_id}/cancel", operation_id="cancelJob",
+           summary="Cancel a job", response_model=JobView,
            responses=responses(NotFound, Conflict, InvalidRequest))
 def cancel_job(job_id: str, store: StoreDep) -> JobView:
     """Cancel a queued job now, or ask a running job's worker to stop (within seconds)."""
@@ -258,21 +267,24 @@ def cancel_job(job_id: str, store: StoreDep) -> JobView:
 # ---- catalog and liveness -----------------------------------------------------------
 
 
-@ops.get("/modules", response_model=dict[str, Any], tags=["catalog"])
+@ops.get("/modules", operation_id="getModuleCatalog",
+         summary="Get the default module catalog", response_model=dict[str, Any], tags=["catalog"])
 def get_modules() -> dict[str, Any]:
     """The default module catalog (a spec's ``catalog`` is deep-merged over it)."""
     return default_catalog_dict()
 
 
 @ops.head("/healthz", include_in_schema=False)
-@ops.get("/healthz", response_model=Health, tags=["ops"])
+@ops.get("/healthz", operation_id="getHealth",
+         summary="Liveness check", response_model=Health, tags=["ops"])
 def healthz() -> Health:
     """Liveness: answers while the API process serves (touches no database)."""
     return Health(status="ok")
 
 
 @ops.head("/readyz", include_in_schema=False)
-@ops.get("/readyz", response_model=Readiness, tags=["ops"], responses=responses(Unavailable))
+@ops.get("/readyz", operation_id="getReadiness",
+         summary="Readiness check", response_model=Readiness, tags=["ops"], responses=responses(Unavailable))
 def readyz(store: StoreDep, settings: SettingsDep) -> Readiness:
     """Readiness: the database can be read and written and is the file opened at start, a
     worker heartbeat is fresh (within ``lease_s``), and the disk has headroom; else 503
@@ -294,7 +306,8 @@ def _request_error(e: RequestError) -> InvalidRequest:
                                                                          for f, m in e.fields])
 
 
-@revisions.post("/designs/{design_id}/plans", status_code=202, response_model=PlanAccepted,
+@revisions.post("/designs/{design_id}/plans", operation_id="submitPlan",
+                summary="Re-plan a design's arm through new targets", status_code=202, response_model=PlanAccepted,
                 responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest))
 def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: SettingsDep) -> PlanAccepted:
     """Queue a ``planning`` job: the design's as-built arm, unchanged, through new task locations
@@ -312,7 +325,8 @@ def submit_plan(design_id: str, body: PlanRequest, store: StoreDep, settings: Se
                         links=plan_links(p.id, p.job.id, design_id))
 
 
-@revisions.get("/plans/{plan_id}", response_model=PlanView, responses=responses(NotFound, InvalidRequest))
+@revisions.get("/plans/{plan_id}", operation_id="getPlan",
+               summary="Get a plan and its result", response_model=PlanView, responses=responses(NotFound, InvalidRequest))
 def get_plan(plan_id: str, store: StoreDep) -> PlanView:
     """The plan: its job, and once done which TSLs were reached and which segments planned."""
     p = store.get_plan(plan_id)
@@ -321,7 +335,8 @@ def get_plan(plan_id: str, store: StoreDep) -> PlanView:
     return plan_view(p)
 
 
-@revisions.get("/plans/{plan_id}/paths", response_class=Response, responses=download_doc("application/json"))
+@revisions.get("/plans/{plan_id}/paths", operation_id="getPlanPaths",
+               summary="Download a plan's paths.json", response_class=Response, responses=download_doc("application/json"))
 def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
     """The plan's timed joint-space paths (``paths.json``, shaped like a design's)."""
     p = store.get_plan(plan_id)
@@ -336,7 +351,8 @@ def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
                     headers={"Content-Disposition": f'attachment; filename="{plan_id}-paths.json"'})
 
 
-@revisions.post("/designs/{design_id}/mappings", status_code=202, response_model=Accepted,
+@revisions.post("/designs/{design_id}/mappings", operation_id="submitMapping",
+                summary="Re-map a design to another catalog", status_code=202, response_model=Accepted,
                 responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest))
 def submit_mapping(design_id: str, body: MappingRequest, store: StoreDep, settings: SettingsDep) -> Accepted:
     """Queue a ``mapping`` job: the design's DH table mapped to another catalog's modules, the

@@ -54,21 +54,24 @@ def download_doc(*media_types: str, model: Optional[type] = None) -> dict[int | 
     return {200: doc, **responses(NotFound, ArtifactNotReady, InvalidRequest)}
 
 
-@artifacts.get("/designs/{design_id}/urdf", response_class=Response,
+@artifacts.get("/designs/{design_id}/urdf", operation_id="getUrdf",
+               summary="Download the URDF", response_class=Response,
                responses=download_doc("application/xml"))
 def get_urdf(design_id: str, store: StoreDep) -> Response:
     """The arm as URDF (``robot.urdf``)."""
     return _download(store, design_id, "robot.urdf", "application/xml")
 
 
-@artifacts.get("/designs/{design_id}/srdf", response_class=Response,
+@artifacts.get("/designs/{design_id}/srdf", operation_id="getSrdf",
+               summary="Download the SRDF", response_class=Response,
                responses=download_doc("application/xml"))
 def get_srdf(design_id: str, store: StoreDep) -> Response:
     """The MoveIt SRDF (``robot.srdf``): group ``arm``, a state per TSL, allowed collisions."""
     return _download(store, design_id, "robot.srdf", "application/xml")
 
 
-@artifacts.get("/designs/{design_id}/bom", response_class=Response,
+@artifacts.get("/designs/{design_id}/bom", operation_id="getBom",
+               summary="Download the bill of materials (JSON or CSV)", response_class=Response,
                responses=download_doc("application/json", "text/csv", model=BomDoc))
 def get_bom(design_id: str, store: StoreDep, format: Literal["json", "csv"] = "json") -> Response:
     """The bill of materials (``bom.json`` or ``bom.csv``; lengths to the mm, masses to the
@@ -78,14 +81,16 @@ def get_bom(design_id: str, store: StoreDep, format: Literal["json", "csv"] = "j
     return _download(store, design_id, "bom.json", "application/json")
 
 
-@artifacts.get("/designs/{design_id}/paths", response_class=Response,
+@artifacts.get("/designs/{design_id}/paths", operation_id="getPaths",
+               summary="Download the planned paths (paths.json)", response_class=Response,
                responses=download_doc("application/json", model=PathsDoc))
 def get_paths(design_id: str, store: StoreDep) -> Response:
     """The planned joint-space paths between the task locations (``paths.json``)."""
     return _download(store, design_id, "paths.json", "application/json")
 
 
-@artifacts.get("/designs/{design_id}/result", response_class=Response,
+@artifacts.get("/designs/{design_id}/result", operation_id="getResult",
+               summary="Download result.json", response_class=Response,
                responses=download_doc("application/json", model=ResultDoc))
 def get_result(design_id: str, store: StoreDep) -> Response:
     """``result.json`` once the job is done (succeeded or infeasible)."""
@@ -95,7 +100,8 @@ def get_result(design_id: str, store: StoreDep) -> Response:
     return attachment(d, "result.json", json.dumps(d.result, indent=2), "application/json")
 
 
-@artifacts.get("/designs/{design_id}/artifacts.zip", response_class=Response,
+@artifacts.get("/designs/{design_id}/artifacts.zip", operation_id="getArtifactsZip",
+               summary="Download every file of a design as a ZIP", response_class=Response,
                responses=download_doc("application/zip"))
 def get_archive(design_id: str, store: StoreDep) -> Response:
     """Every file of a done design in one ZIP: ``result.json`` and the artifacts (the same

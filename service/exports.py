@@ -41,7 +41,8 @@ def _artifacts(store: Store, d: Design, *names: str) -> list[str]:
     return texts  # type: ignore[return-value]
 
 
-@exports.get("/designs/{design_id}/moveit.zip", response_class=Response,
+@exports.get("/designs/{design_id}/moveit.zip", operation_id="getMoveitPackage",
+             summary="Download the MoveIt 2 config package", response_class=Response,
                responses=download_doc("application/zip"))
 def get_moveit(design_id: str, store: StoreDep, exporter: ExporterDep) -> Response:
     """A MoveIt 2 configuration package of the arm (the Setup Assistant's layout; files
@@ -53,7 +54,8 @@ def get_moveit(design_id: str, store: StoreDep, exporter: ExporterDep) -> Respon
                        "application/zip")
 
 
-@exports.get("/designs/{design_id}/trajectories", response_class=Response,
+@exports.get("/designs/{design_id}/trajectories", operation_id="getTrajectories",
+             summary="Download the trajectories (JSON or CSV)", response_class=Response,
                responses=download_doc("application/json", "text/csv"))
 def get_trajectories(design_id: str, store: StoreDep, exporter: ExporterDep,
                      format: Literal["json", "csv"] = "json") -> Response:

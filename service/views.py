@@ -88,7 +88,8 @@ _viewer_doc = {200: {"content": {"text/html": {"schema": {"type": "string"}}},
                      "description": "the viewer page"}, **responses(NotFound, InvalidRequest)}
 
 
-@views.get("/designs/{design_id}/viewer", response_class=Response, responses=_viewer_doc)
+@views.get("/designs/{design_id}/viewer", operation_id="getViewer",
+           summary="Open the 3-D viewer of a design", response_class=Response, responses=_viewer_doc)
 def get_viewer(design_id: str, store: StoreDep, pages: PagesDep,
                still: Annotated[Optional[str], Query(description="present (any value): the page does not "
                                                                  "start playing the path on load")] = None
@@ -102,7 +103,8 @@ def get_viewer(design_id: str, store: StoreDep, pages: PagesDep,
     return HTMLResponse(pages.viewer_html(spec, result, arts, d.job.status.value, "/viewer-assets/", key))
 
 
-@views.get("/designs/{design_id}/plots/{name}.png", response_class=Response,
+@views.get("/designs/{design_id}/plots/{name}.png", operation_id="getPlot",
+           summary="Get a plot of a design (PNG)", response_class=Response,
            responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}},
                             "description": "a 1200 x 800 PNG"},
                       **responses(ArtifactNotReady, InvalidRequest)})

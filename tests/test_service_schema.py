@@ -24,6 +24,23 @@ def test_committed_openapi_matches_the_app() -> None:
         "openapi/openapi.json is stale: run `modsynth openapi` (or `make openapi`)")
 
 
+def test_every_operation_has_a_hand_written_operation_id_and_summary() -> None:
+    """Issue 25, item 9: generated clients call operations by ``operationId``; FastAPI's generated
+    ones (``get_urdf_designs__design_id__urdf_get``, summary "Get Urdf") are replaced by names
+    written per route: camelCase, unique, and a summary that is not the function name title-cased."""
+    import re
+    from fastapi.routing import APIRoute
+    app = create_app(Settings())
+    titled = {r.name.replace("_", " ").title() for r in app.routes if isinstance(r, APIRoute)}
+    doc = json.loads(openapi_text())
+    ids = [op["operationId"] for ops in doc["paths"].values() for op in ops.values()]
+    assert len(ids) == len(set(ids)) and len(ids) >= 26, ids
+    for path, ops in doc["paths"].items():
+        for method, op in ops.items():
+            assert re.fullmatch(r"[a-z]+(?:[A-Z][a-z0-9]*)*", op["operationId"]), (method, path, op["operationId"])
+            assert op.get("summary") and op["summary"] not in titled, (method, path, op.get("summary"))
+
+
 def test_every_error_response_uses_the_one_error_shape() -> None:
     doc = json.loads(openapi_text())
     for path, ops in doc["paths"].items():
