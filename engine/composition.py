@@ -201,7 +201,8 @@ def export_srdf(task: Task, comp: Composition, tsl_joint_values, pairs: dict) ->
     group states at ``tsl_joint_values`` (N, n) [rad] and the :func:`disabled_pairs`."""
     spec = task.spec
     n = comp.as_built.mapping.n
-    return srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(n)], np.asarray(tsl_joint_values), pairs)
+    return srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(n)], np.asarray(tsl_joint_values), pairs,
+                    payload=spec.payload_kg > 0)
 
 
 def compose(task: Task, synthesis: dict, progress_modules: Optional[Progress] = None,

@@ -18,6 +18,7 @@ from engine import composition
 from engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
 from engine.spec import TaskSpec
 from engine.synthesis.search import synthesize
+from engine.export.names import spec_artifacts
 from engine.task import Task, prepare_task
 
 # progress(stage, fraction in [0, 1] of that stage, message)
@@ -58,7 +59,9 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
     with the caller: its FCL objects do not pickle, and a worker's attempt returns the
     output across a process boundary."""
     with threadpool_limits(limits=1):
-        return _run_design(spec, progress, should_cancel, task)
+        out = _run_design(spec, progress, should_cancel, task)
+    out.artifacts = spec_artifacts(spec, out.artifacts)  # the spec's name_prefix (engine/export/names.py)
+    return out
 
 
 def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],

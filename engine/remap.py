@@ -23,6 +23,7 @@ from typing import Callable, Optional
 from engine.spec import TaskSpec
 from engine import composition, pipeline
 from engine.design_search import check_design
+from engine.export.names import spec_artifacts
 from engine.task import prepare_task
 
 STAGES = ("modules", "urdf", "planning")
@@ -66,4 +67,5 @@ def remap(spec: TaskSpec, design_result: dict, revision_of: Optional[str] = None
                             f"the job (reach, clearance, torque and motion checked)")
     result["revision"] = {"of": revision_of, "kind": "mapping", "catalog": cand.comp.catalog.name}
     _stage(progress, "planning")(1.0, result["status"])
+    out.artifacts = spec_artifacts(spec, out.artifacts)
     return out

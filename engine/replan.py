@@ -37,6 +37,7 @@ from engine.spec import TaskSpec
 from engine import composition
 from engine.motion import task_motion as motion
 from engine.modules.as_built import AsBuilt
+from engine.export.names import prefix_paths, resolve_prefix
 from engine.motion.chain import Chain
 from engine.motion.ik import solve_ik
 from engine.synthesis.kinematics import dh_from_rows, is_full_turn
@@ -272,7 +273,7 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
         t["joint_values"] = None if c is None else branches[t["index"]][c].tolist()
     report("planning", 1.0, "planned")
     return _document(spec, targets, segs, vmax, attachments, self_pairs, time.perf_counter() - t0), \
-        json.dumps({"segments": segs}, indent=1)
+        prefix_paths(json.dumps({"segments": segs}, indent=1), resolve_prefix(spec.name_prefix, spec.name))
 
 
 def _document(spec: TaskSpec, targets: list[dict], segs: list[dict], vmax, attachments, self_pairs,

@@ -285,6 +285,11 @@ class TaskSpec(_Model):
     time_limit_s: float = Field(default=600.0, ge=0.01, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
     planning: PlanningOptions = Field(default_factory=PlanningOptions)
+    name_prefix: Optional[str] = Field(
+        default=None, max_length=64, pattern=r"^(auto|[A-Za-z_][A-Za-z0-9_]*)$",
+        description="a prefix of every joint and link name in robot.urdf, robot.srdf, paths.json and the MoveIt "
+        "package, so that two arms can share a ROS scene; 'auto': the design's name as a ROS name plus '_'; "
+        "null: no prefix")
     selection: Literal["mass", "energy"] = Field(
         default="mass", description="how the H/L sequence is chosen among those within the nominal torques: "
         "'mass' = least total mass, then least peak torque ratio; 'energy' = least work against gravity "

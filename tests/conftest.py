@@ -73,10 +73,12 @@ def paper_cli(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
 
 @pytest.fixture(scope="session")
 def moveit_cli(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
-    """``modsynth design SPEC --out OUT --moveit PKG --quiet`` of tests/test_moveit_export.py's
-    SPEC in a real process: ``out`` and ``pkg`` (read only), ``returncode``, ``stderr``."""
-    from tests.test_moveit_export import run_design
+    """``modsynth design SPEC --out OUT --moveit DIR --prefix --quiet`` of tests/test_moveit_export.py's
+    SPEC in a real process: ``out`` and ``pkg`` (``DIR/<robot>_moveit_config``; read only),
+    ``returncode``, ``stderr``.  Its names carry the prefix ``moveit_export_`` (from the name)."""
+    from tests.test_moveit_export import ROBOT, run_design
 
     tmp = tmp_path_factory.mktemp("moveit-cli")
     res = run_design(tmp / "out", tmp / "pkg")
-    return SimpleNamespace(out=tmp / "out", pkg=tmp / "pkg", returncode=res.returncode, stderr=res.stderr)
+    return SimpleNamespace(out=tmp / "out", pkg=tmp / "pkg" / f"{ROBOT}_moveit_config", returncode=res.returncode,
+                           stderr=res.stderr)

@@ -28,6 +28,7 @@ SPEC = {"name": "moveit export", "task_locations": [{"position": [0.3, 0.0, 0.3]
                        "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], "position": [0.5, -0.4, 0.1],
                        "rpy": [0.0, 0.0, 1.0]}]}
 ROBOT = "modsynth_moveit_export"
+PREFIX = "moveit_export_"  # --prefix alone: the design's name as a ROS name, then "_"
 
 # Where each file and its top-level keys come from: moveit/moveit2 at commit
 # 8fcb5d2327767af3c764b1348a69a9b74c5efd18 (paths in that repository).  SA = moveit_setup_assistant.
@@ -91,7 +92,7 @@ def run_design(out: Path, moveit: Path) -> subprocess.CompletedProcess:
     spec = out.parent / "spec.json"
     spec.write_text(json.dumps(SPEC))
     return subprocess.run([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(out), "--moveit",
-                           str(moveit), "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
+                           str(moveit), "--prefix", "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
 
 
 @pytest.fixture(scope="module")
@@ -243,9 +244,10 @@ def test_export_command_writes_the_same_package(design, tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(out), "--out", str(tmp_path / "t"),
                         "--moveit", str(tmp_path / "pkg")], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+    assert [p.name for p in (tmp_path / "pkg").iterdir()] == [pkg.name]  # DIR/<robot>_moveit_config, as the zip
     for p in pkg.rglob("*"):
         if p.is_file() and p.name != ".setup_assistant":  # that one holds the time of writing
-            assert (tmp_path / "pkg" / p.relative_to(pkg)).read_text() == p.read_text(), p
+            assert (tmp_path / "pkg" / pkg.name / p.relative_to(pkg)).read_text() == p.read_text(), p
     missing = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "paths.json" in missing.stderr
@@ -257,3 +259,129 @@ def test_the_exporters_load_no_web_or_database_layer() -> None:
             "print(','.join(sorted(k for k in sys.modules if k.split('.')[0] in ('fastapi', 'sqlalchemy', 'starlette'))))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "", out.stdout + out.stderr
+
+
+# ---- issue 25, item 7: virtual joint, end effector, prefixed names, the scene in demo.launch ----
+
+
+def _root_link(urdf: ET.Element) -> str:
+    children = {j.find("child").get("link") for j in urdf.findall("joint")}
+    [root] = [e.get("name") for e in urdf.findall("link") if e.get("name") not in children]
+    return root
+
+
+def test_srdf_mounts_the_root_on_world_and_names_the_end_effector(design) -> None:
+    """The rules MoveIt applies when it loads them: srdfdom (src/model.cpp, loadVirtualJoints,
+    loadEndEffectors: the child link and the parent link exist, the group exists, the type is
+    fixed / floating / planar) and moveit_core's RobotModel::constructJointModel, which uses a
+    virtual joint only when its child link is the URDF's root link ("Skipping virtual joint ...
+    does not match the URDF frame") and then takes its parent frame as the model frame."""
+    _, pkg = design
+    urdf = ET.parse(pkg / f"config/{ROBOT}.urdf").getroot()
+    srdf = ET.parse(pkg / f"config/{ROBOT}.srdf").getroot()
+    links = {e.get("name") for e in urdf.findall("link")}
+    [vj] = srdf.findall("virtual_joint")
+    assert vj.get("type") == "fixed" and vj.get("parent_frame") == "world"
+    assert vj.get("child_link") == _root_link(urdf) == f"{PREFIX}world"
+    mount = next(j for j in urdf.findall("joint") if j.find("parent").get("link") == vj.get("child_link"))
+    assert mount.find("child").get("link") == f"{PREFIX}base_link"  # world -> (fixed, base pose) -> base
+    groups = {g.get("name"): g for g in srdf.findall("group")}
+    [eef] = srdf.findall("end_effector")
+    assert eef.get("group") in groups and eef.get("parent_group") in groups and eef.get("parent_link") in links
+    chain = groups[eef.get("parent_group")].find("chain")
+    arm_links = set()
+    link = chain.get("tip_link")
+    parent = {j.find("child").get("link"): j.find("parent").get("link") for j in urdf.findall("joint")}
+    while link != chain.get("base_link"):
+        arm_links.add(link)
+        link = parent[link]
+    assert eef.get("parent_link") in arm_links | {chain.get("base_link")}  # RobotModel: in its parent group
+    assert {e.get("name") for e in groups[eef.get("group")].findall("link")} <= links
+    # the element order of the Setup Assistant's srdf (SA/moveit_setup_framework/src/srdf_config.cpp)
+    order = [c.tag for c in srdf]
+    assert order.index("end_effector") > max(i for i, t in enumerate(order) if t in ("group", "group_state"))
+    assert order.index("virtual_joint") < order.index("disable_collisions")
+
+
+def test_every_link_and_joint_name_carries_the_prefix(design) -> None:
+    """--prefix alone: the design's name ("moveit export") as a ROS name; every file that names a
+    joint or link agrees (URDF, SRDF, paths.json, trajectories, the viewer's data, the package)."""
+    out, pkg = design
+    urdf = ET.parse(out / "robot.urdf").getroot()
+    names = [e.get("name") for kind in ("link", "joint") for e in urdf.iter(kind)]
+    assert names and all(n.startswith(PREFIX) for n in names), names
+    assert len(set(names)) == len(names)
+    srdf = ET.parse(out / "robot.srdf").getroot()
+    srdf_names = [e.get(a) for e in srdf.iter() for a in ("link1", "link2", "base_link", "tip_link", "child_link",
+                                                          "parent_link") if e.get(a)]
+    srdf_names += [j.get("name") for s in srdf.iter("group_state") for j in s.iter("joint")]
+    assert srdf_names and all(n.startswith(PREFIX) for n in srdf_names), srdf_names
+    actuated = [j.get("name") for j in urdf.findall("joint") if j.get("type") != "fixed"]
+    assert actuated == [f"{PREFIX}joint_{i + 1}" for i in range(len(actuated))]
+    for s in json.loads((out / "paths.json").read_text())["segments"]:
+        assert s["joint_names"] == actuated
+    assert json.loads((out / "spec.json").read_text())["name_prefix"] == "auto"
+    viewer = (out / "viewer.html").read_text()
+    assert json.dumps(actuated)[1:-1] in viewer.replace(", ", ",").replace(",", ", ")
+    assert (pkg / f"config/{ROBOT}.urdf").read_text().count(f'<joint name="{PREFIX}joint_') == 2 * len(actuated)
+
+
+def test_a_bad_prefix_is_refused_naming_the_field(tmp_path: Path) -> None:
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(SPEC))
+    r = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(tmp_path / "o"),
+                        "--prefix", "2-arms"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "name_prefix" in r.stderr and not (tmp_path / "o").exists(), r.stderr
+    from engine.export.names import check_unique, prefix_artifacts, resolve_prefix
+    assert resolve_prefix("auto", "Paper case: 3 TSLs") == "paper_case_3_tsls_"
+    assert resolve_prefix("auto", "3 arms") == "arm_3_arms_" and resolve_prefix(None, "x") == ""
+    twice = '<robot name="r"><link name="world"/><link name="a"/><link name="a"/></robot>'
+    with pytest.raises(ValueError, match=r"name_prefix: the link names \['a'\] are not unique"):
+        check_unique(twice)
+    assert prefix_artifacts({"bom.csv": "x"}, "p_") == {"bom.csv": "x"}
+
+
+def test_demo_launch_publishes_the_scene(design) -> None:
+    """demo.launch.py adds MoveIt's moveit_publish_scene_from_text (moveit_ros_planning,
+    planning_components_tools/src/publish_scene_from_text.cpp: ``--scene FILE`` publishes the
+    file as a PlanningScene diff; it reads the model from its robot_description parameters)
+    with the package's installed config/<robot>.scene."""
+    _, pkg = design
+    tree = ast.parse((pkg / "launch/demo.launch.py").read_text())
+    calls = [c for c in ast.walk(tree) if isinstance(c, ast.Call)]
+    [node] = [c for c in calls if isinstance(c.func, ast.Name) and c.func.id == "Node"]
+    kw = {k.arg: k.value for k in node.keywords}
+    assert ast.literal_eval(kw["package"]) == "moveit_ros_planning"
+    assert ast.literal_eval(kw["executable"]) == "moveit_publish_scene_from_text"
+    args = kw["arguments"]
+    assert ast.literal_eval(args.elts[0]) == "--scene" and isinstance(args.elts[1], ast.Name)
+    params = {ast.unparse(p) for p in kw["parameters"].elts}
+    assert params == {"config.robot_description", "config.robot_description_semantic"}
+    [join] = [c for c in calls if ast.unparse(c.func) == "os.path.join"]
+    share = join.args[0]
+    assert ast.unparse(share.func) == "get_package_share_directory" and ast.literal_eval(share.args[0]) == pkg.name
+    rel = Path(*(ast.literal_eval(a) for a in join.args[1:]))
+    assert (pkg / rel).is_file() and rel.suffix == ".scene"
+    assert "install(DIRECTORY launch config DESTINATION share/${PROJECT_NAME})" in (pkg / "CMakeLists.txt").read_text()
+    assert any(ast.unparse(c.func).endswith("add_action") for c in calls)  # added to moveit's demo launch
+
+
+def test_plan_and_ik_read_the_prefixed_arm(design, tmp_path: Path) -> None:
+    """`modsynth plan` of the prefixed design writes prefixed joint names too, and `modsynth ik`
+    finds the prefixed root and tool links by default."""
+    out, _ = design
+    shutil.copytree(out, tmp_path / "out")
+    targets = tmp_path / "targets.json"
+    targets.write_text(json.dumps(SPEC["task_locations"]))
+    r = subprocess.run([sys.executable, "-m", "worker.cli", "plan", str(tmp_path / "out"), "--targets", str(targets),
+                        "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
+    assert r.returncode == 0, r.stderr
+    urdf = ET.parse(out / "robot.urdf").getroot()
+    actuated = [j.get("name") for j in urdf.findall("joint") if j.get("type") != "fixed"]
+    for s in json.loads((tmp_path / "out" / "plan" / "paths.json").read_text())["segments"]:
+        assert s["joint_names"] == actuated
+    ik = subprocess.run([sys.executable, "-m", "worker.cli", "ik", str(out / "robot.urdf"), "--position",
+                         *map(str, SPEC["task_locations"][0]["position"])], cwd=ROOT, capture_output=True, text=True,
+                        timeout=120)
+    assert ik.returncode == 0, ik.stderr
+    assert json.loads(ik.stdout)["joint_names"] == actuated

@@ -67,6 +67,16 @@ def load_spec(path: str) -> TaskSpec:
         raise InputError(f"{path}: invalid task spec:\n{format_validation_error(e)}")
 
 
+def with_prefix(spec: TaskSpec, prefix: Optional[str]) -> TaskSpec:
+    """``spec`` with ``name_prefix`` = ``prefix`` (``--prefix``) when given, validated."""
+    if prefix is None:
+        return spec
+    try:
+        return TaskSpec.model_validate({**spec.model_dump(mode="json"), "name_prefix": prefix})
+    except ValidationError as e:
+        raise InputError(f"--prefix {prefix!r}: {format_validation_error(e)}")
+
+
 def _stderr_progress(stage: str, frac: float, msg: str) -> None:
     print(f"[{stage:9s} {100 * frac:5.1f}%] {msg}", file=sys.stderr, flush=True)
 
@@ -90,7 +100,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     from engine.task import prepare_task
     from engine.export.viewer import write_design_views
 
-    spec = load_spec(args.spec)
+    spec = with_prefix(load_spec(args.spec), args.prefix)
     out = Path(args.out)
     staging = _staging_dir(out)
     try:
@@ -113,7 +123,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     if args.moveit and "robot.urdf" in res.artifacts:
         pkg = write_package(Path(args.moveit), spec.model_dump(mode="json"),
                             res.artifacts["robot.urdf"], res.artifacts["robot.srdf"])
-        print(f"MoveIt package {pkg} -> {args.moveit}", file=sys.stderr)
+        print(f"MoveIt package {pkg.name} -> {pkg}", file=sys.stderr)
     elif args.moveit:
         print(f"no MoveIt package: the design has no URDF ({res.result['status']})", file=sys.stderr)
     return EXIT_OK if res.result["status"] == "succeeded" else EXIT_INFEASIBLE
@@ -131,8 +141,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("spec", metavar="SPEC", help="task spec JSON file (the body of POST /designs)")
     d.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     d.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    d.add_argument("--moveit", metavar="PKGDIR", help="also write a MoveIt 2 config package of the arm into "
-                                                      "PKGDIR (see `modsynth export --help`)")
+    d.add_argument("--moveit", metavar="DIR", help="also write a MoveIt 2 config package of the arm into "
+                                                   "DIR/<robot>_moveit_config/ (see `modsynth export --help`)")
+    d.add_argument("--prefix", nargs="?", const="auto", metavar="PREFIX",
+                   help="put PREFIX before every joint and link name (URDF, SRDF, paths, MoveIt package), so "
+                        "that two arms can share a ROS scene; --prefix alone: the design's name plus '_' "
+                        "(the spec's name_prefix; overrides it)")
     d.set_defaults(func=cmd_design)
     add_ik_command(sub)
     add_export_command(sub)

@@ -1,13 +1,14 @@
 """Exports of a finished design for ROS 2 / MoveIt 2, for the CLI and the API.
 
-    modsynth export OUTDIR [--out DIR] [--moveit PKGDIR]
-    modsynth design SPEC --out OUTDIR --moveit PKGDIR
+    modsynth export OUTDIR [--out DIR] [--moveit DIR]
+    modsynth design SPEC --out OUTDIR --moveit DIR
 
 ``export`` reads a result directory (``modsynth design --out``, or ``modsynth plan``'s
 ``--out``): it writes ``trajectories.json`` and ``trajectories.csv``
 (:mod:`engine.export.trajectories`) from its ``paths.json`` into ``--out`` (default
 OUTDIR), and with ``--moveit`` the MoveIt 2 package (:mod:`engine.export.moveit`) from
-its ``spec.json``, ``robot.urdf`` and ``robot.srdf`` into PKGDIR.  :class:`DesignExports`
+its ``spec.json``, ``robot.urdf`` and ``robot.srdf`` into ``DIR/<robot>_moveit_config/``
+(the folder the API's ``moveit.zip`` holds).  :class:`DesignExports`
 is what ``modsynth serve`` hands to the API for ``/designs/{id}/moveit.zip`` and
 ``/designs/{id}/trajectories`` (the service does not import the engine).
 """
@@ -34,16 +35,17 @@ class DesignExports:
         return trajectories_csv(paths_json) if fmt == "csv" else trajectories_json(paths_json)
 
 
-def write_package(out: Path, spec: Mapping[str, Any], urdf: str, srdf: str) -> str:
-    """Write the MoveIt package's files into ``out`` (created); returns the package name."""
+def write_package(out: Path, spec: Mapping[str, Any], urdf: str, srdf: str) -> Path:
+    """Write the MoveIt package's files into ``out/<package name>/`` (created), as the zip
+    holds them; returns that folder."""
     pkg, files = package_files(spec, urdf, srdf)
     try:
         for path, text in files.items():
-            (out / path).parent.mkdir(parents=True, exist_ok=True)
-            (out / path).write_text(text)
+            (out / pkg / path).parent.mkdir(parents=True, exist_ok=True)
+            (out / pkg / path).write_text(text)
     except OSError as e:
         raise InputError(f"--moveit {out}: cannot write the package: {e}")
-    return pkg
+    return out / pkg
 
 
 def _text(path: Path) -> str:
@@ -72,7 +74,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     if args.moveit:
         spec = read_json(str(src / "spec.json"), "spec")
         pkg = write_package(Path(args.moveit), spec, _text(src / "robot.urdf"), _text(src / "robot.srdf"))
-        print(f"wrote MoveIt package {pkg} -> {args.moveit}", file=sys.stderr)
+        print(f"wrote MoveIt package {pkg.name} -> {pkg}", file=sys.stderr)
     return 0
 
 
@@ -82,8 +84,9 @@ Export a result directory (of `modsynth design --out DIR` or `modsynth plan --ou
                       document (joint_names; points with positions, velocities,
                       accelerations, time_from_start)
   trajectories.csv    the same points, one row each
-from its paths.json, into --out (default: OUTDIR); with --moveit PKGDIR, also a MoveIt 2
-config package (the Setup Assistant's layout) from its spec.json, robot.urdf, robot.srdf.
+from its paths.json, into --out (default: OUTDIR); with --moveit DIR, also a MoveIt 2
+config package (the Setup Assistant's layout) from its spec.json, robot.urdf, robot.srdf,
+in DIR/<robot>_moveit_config/ (as in the API's moveit.zip).
 Exit codes: 0 written, 2 bad input (a missing or unreadable file, named)."""
 
 
@@ -94,6 +97,7 @@ def add_export_command(sub: argparse._SubParsersAction) -> None:
                        description=EXPORT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     e.add_argument("outdir", help="a result directory (of `modsynth design --out` or `modsynth plan`)")
     e.add_argument("--out", help="where trajectories.json and trajectories.csv go (default OUTDIR)")
-    e.add_argument("--moveit", metavar="PKGDIR", help="also write the MoveIt 2 config package into PKGDIR "
-                                                      "(needs OUTDIR's spec.json, robot.urdf, robot.srdf)")
+    e.add_argument("--moveit", metavar="DIR", help="also write the MoveIt 2 config package into "
+                                                   "DIR/<robot>_moveit_config/ (needs OUTDIR's spec.json, "
+                                                   "robot.urdf, robot.srdf)")
     e.set_defaults(func=cmd_export)

@@ -3,8 +3,8 @@
     modsynth ik robot.urdf --position X Y Z [--rpy R P Y]
     modsynth ik robot.urdf --targets targets.json
 
-Targets are in the frame of --base-link (default world, the frame of the task spec)
-and reach --tip-link (default tool); targets.json is a list shaped like the spec's
+Targets are in the frame of --base-link (default the URDF's root, world or <prefix>world:
+the frame of the task spec) and reach --tip-link (default tool, or <prefix>tool); targets.json is a list shaped like the spec's
 task_locations ({position, orientation_rpy (null: position only), position_tolerance,
 orientation_tolerance, position_intervals, tool_axis}).  The tolerances default to the
 task spec's (0.01 m, 0.0175 rad); a target's own tolerances override them, as in
@@ -24,7 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from pydantic import TypeAdapter, ValidationError
@@ -62,8 +64,9 @@ def add_ik_command(sub) -> None:
     goal.add_argument("--targets", help="JSON file: a list of targets shaped like task_locations")
     p.add_argument("--rpy", nargs=3, type=float, metavar=("R", "P", "Y"),
                    help="target orientation, URDF rpy [rad] (with --position; omit for position only)")
-    p.add_argument("--base-link", default="world", help="frame of the targets (default world)")
-    p.add_argument("--tip-link", default="tool", help="the link that must reach them (default tool)")
+    p.add_argument("--base-link", help="frame of the targets (default the URDF's root link: world, or "
+                                       "<prefix>world for a design with a name prefix)")
+    p.add_argument("--tip-link", help="the link that must reach them (default tool, or <prefix>tool)")
     p.add_argument("--seed-q", nargs="+", type=float, help="first seed [rad] per joint (default mid-limits)")
     p.add_argument("--budget", type=float, default=0.05, help="time budget per target [s] (default 0.05)")
     p.add_argument("--position-tolerance", type=float, default=POSITION_TOLERANCE,
@@ -92,6 +95,19 @@ def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
     return targets
 
 
+def default_links(urdf: str, base: Optional[str], tip: Optional[str]) -> tuple[str, str]:
+    """(base, tip) with the defaults filled in: the URDF's root link, and its link ``tool`` or
+    the one ``<prefix>tool`` (a design's names may carry a prefix, engine/export/names.py)."""
+    root = ET.fromstring(urdf)
+    links = [e.get("name") for e in root.iter("link")]
+    if base is None:
+        children = {j.find("child").get("link") for j in root.iter("joint") if j.find("child") is not None}
+        base = next((n for n in links if n not in children), "world")
+    if tip is None:
+        tip = "tool" if "tool" in links else next((n for n in links if n.endswith("tool")), "tool")
+    return base, tip
+
+
 def cmd_ik(args: argparse.Namespace) -> int:
     from engine.motion.chain import Chain
     from engine.motion.ik import solve_ik
@@ -106,6 +122,7 @@ def cmd_ik(args: argparse.Namespace) -> int:
     if not Path(args.urdf).is_file():
         raise InputError(f"urdf file not found: {args.urdf}")
     try:
+        args.base_link, args.tip_link = default_links(Path(args.urdf).read_text(), args.base_link, args.tip_link)
         chain = Chain.from_urdf(args.urdf, args.base_link, args.tip_link)
     except (ValueError, KeyError) as e:
         raise InputError(f"{args.urdf}: {e}")

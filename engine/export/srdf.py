@@ -1,8 +1,12 @@
 """SRDF of a modular composition, for MoveIt: the planning group, one named state per TSL
 and the allowed-collision pairs of the URDF's collision geometry.
 
-- group ``arm``: the chain ``base_link`` -> ``tool``;
+- group ``arm``: the chain ``base_link`` -> ``tool``; group ``tool``: the links ``tool``
+  (and ``payload``), the end effector ``tool`` (parent link ``tool``, parent group ``arm``);
 - group states ``tsl_0`` .. ``tsl_{N-1}``: the as-built joint values at the TSLs;
+- the virtual joint ``virtual_joint``: fixed, from the frame ``world`` to the URDF's root link
+  (MoveIt attaches it only to the root; the URDF's root is ``world``, or ``<prefix>world``
+  with a name prefix, :mod:`engine.export.names`; the base pose is the URDF's ``base_mount``);
 - ``disable_collisions``, in the manner of MoveIt's Setup Assistant: "Adjacent" for a
   link and its nearest ancestor with geometry (their modules bolt together, so they
   touch), and, from
@@ -78,14 +82,19 @@ def collision_pairs(bodies: list[Body], dh: np.ndarray, base: np.ndarray, lower:
 
 
 def srdf_xml(robot_name: str, joint_names: list[str], tsl_joint_values: np.ndarray,
-             pairs: dict[tuple[str, str], str]) -> str:
-    """The SRDF text.  tsl_joint_values : (N, n) [rad]; pairs : :func:`collision_pairs`."""
+             pairs: dict[tuple[str, str], str], payload: bool = False) -> str:
+    """The SRDF text.  tsl_joint_values : (N, n) [rad]; pairs : :func:`collision_pairs`;
+    payload : the URDF has a ``payload`` link (it joins the end-effector group)."""
     lines = ['<?xml version="1.0"?>', f"<robot name={quoteattr(robot_name)}>",
-             '  <group name="arm">', '    <chain base_link="base_link" tip_link="tool"/>', "  </group>"]
+             '  <group name="arm">', '    <chain base_link="base_link" tip_link="tool"/>', "  </group>",
+             '  <group name="tool">', '    <link name="tool"/>', *(['    <link name="payload"/>'] if payload else []),
+             "  </group>"]
     for k, q in enumerate(np.atleast_2d(tsl_joint_values)):
         lines.append(f'  <group_state name="tsl_{k}" group="arm">')
         lines += [f'    <joint name={quoteattr(j)} value="{float(v)!r}"/>' for j, v in zip(joint_names, q)]
         lines.append("  </group_state>")
+    lines += ['  <end_effector name="tool" parent_link="tool" group="tool" parent_group="arm"/>',
+              '  <virtual_joint name="virtual_joint" type="fixed" parent_frame="world" child_link="world"/>']
     lines += [f"  <disable_collisions link1={quoteattr(a)} link2={quoteattr(b)} reason={quoteattr(r)}/>"
               for (a, b), r in pairs.items()]
     lines.append("</robot>")
