@@ -8,7 +8,7 @@ import re
 import zipfile
 from typing import Any, Literal, Optional
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 
 from service.deps import StoreDep, design_or_404
 from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
@@ -103,15 +103,19 @@ def get_result(design_id: str, store: StoreDep) -> Response:
 @artifacts.get("/designs/{design_id}/artifacts.zip", operation_id="getArtifactsZip",
                summary="Download every file of a design as a ZIP", response_class=Response,
                responses=download_doc("application/zip"))
-def get_archive(design_id: str, store: StoreDep) -> Response:
-    """Every file of a done design in one ZIP: ``result.json`` and the artifacts (the same
-    files as ``modsynth design --out``)."""
-    d = design_or_404(store, design_id)
+def get_archive(design_id: str, store: StoreDep, request: Request) -> Response:
+    """Every file of a done design in one ZIP, the same files as ``modsynth design --out``
+    writes: ``result.json``, the artifacts, ``spec.json``, ``viewer.html`` (one file) and
+    ``plots/*.png`` (the last two drawn by the server's page renderer, when it has one)."""
+    d = design_or_404(store, design_id, with_spec=True)
     if d.result is None:
         raise not_ready(d, "result.json")
+    arts = {name: store.get_artifact(design_id, name) or "" for name in d.artifacts}
+    pages = getattr(request.app.state, "pages", None)
+    files = (pages.files(d.spec, d.result, arts, (d.id, d.job.finished_at)) if pages is not None else
+             {"result.json": json.dumps(d.result, indent=2), **arts, "spec.json": json.dumps(d.spec, indent=2)})
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("result.json", json.dumps(d.result, indent=2))
-        for name in d.artifacts:
-            z.writestr(name, store.get_artifact(design_id, name) or "")
+        for name, content in files.items():
+            z.writestr(name, content)
     return attachment(d, "artifacts.zip", buf.getvalue(), "application/zip")

@@ -19,10 +19,16 @@ class Links(BaseModel):
     urdf: str
     srdf: str
     bom: str
+    bom_csv: str
     paths: str
     spec: str
     result: str
-    artifacts_zip: str
+    artifacts_zip: str = Field(description="every file `modsynth design --out` writes, in one ZIP")
+    moveit_zip: str = Field(description="the MoveIt 2 config package")
+    trajectories: str = Field(description="the paths as JointTrajectory documents (JSON)")
+    trajectories_csv: str
+    plans: str = Field(description="POST new targets here to re-plan the arm (a planning job)")
+    mappings: str = Field(description="POST a catalog here to re-map the design (a mapping job)")
     viewer: str = Field(description="the 3D viewer page (HTML)")
     plots: dict[str, str] = Field(description="PNG plots by name: joints, torques, clearance, search")
 
@@ -331,8 +337,12 @@ def timestamp(t: Optional[float]) -> Optional[datetime]:
 def links(design_id: str, job_id: str) -> Links:
     base = f"/designs/{design_id}"
     return Links(design=base, job=f"/jobs/{job_id}", cancel=f"/jobs/{job_id}/cancel",
-                 urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json", paths=f"{base}/paths",
+                 urdf=f"{base}/urdf", srdf=f"{base}/srdf", bom=f"{base}/bom?format=json",
+                 bom_csv=f"{base}/bom?format=csv", paths=f"{base}/paths",
                  spec=f"{base}/spec", result=f"{base}/result", artifacts_zip=f"{base}/artifacts.zip",
+                 moveit_zip=f"{base}/moveit.zip", trajectories=f"{base}/trajectories?format=json",
+                 trajectories_csv=f"{base}/trajectories?format=csv", plans=f"{base}/plans",
+                 mappings=f"{base}/mappings",
                  viewer=f"{base}/viewer", plots={n: f"{base}/plots/{n}.png" for n in PLOT_NAMES})
 
 

@@ -44,6 +44,9 @@ class PagesRenderer(Protocol):
     def plot_png(self, spec: dict, result: Optional[dict], artifacts: Mapping[str, str], name: str,
                  cache_key: Optional[Hashable] = None) -> bytes: ...
 
+    def files(self, spec: dict, result: dict, artifacts: Mapping[str, str],
+              cache_key: Optional[Hashable] = None) -> dict[str, str | bytes]: ...
+
     def asset(self, name: str) -> tuple[bytes, str]: ...
 
 

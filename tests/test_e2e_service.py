@@ -186,7 +186,11 @@ def check_downloads(c, accepted: dict, design: dict, files: dict) -> None:
     r = c.http.get(links["artifacts_zip"])
     assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
     with zipfile.ZipFile(io.BytesIO(r.content)) as z:
-        assert sorted(z.namelist()) == sorted(["result.json", *files])
+        names = set(z.namelist())  # what `modsynth design --out` writes (tests/test_readme.py compares the two)
+        assert {"result.json", "spec.json", "viewer.html", *files} <= names
+        assert {n for n in names - {"result.json", "spec.json", "viewer.html", *files}} == \
+            {f"plots/{n}.png" for n in ("joints", "torques", "clearance", "search")}
+        assert json.loads(z.read("spec.json")) == spec
         assert json.loads(z.read("result.json")) == design["result"]
         assert all(z.read(name).decode() == text for name, text in files.items())
     job_id = accepted["job_id"]

@@ -132,6 +132,7 @@ def check_output(cmd: str, out: str, err: str, clone: Path, readme: str) -> None
         assert (clone / "out" / "plan" / "plan.json").is_file() and (clone / "out" / "plan" / "paths.json").is_file()
     elif cmd.startswith(".venv/bin/modsynth remap"):
         assert json.loads((clone / "out" / "remap" / "result.json").read_text())["status"] == "succeeded"
+        assert (clone / "out" / "remap" / "viewer.html").is_file() and (clone / "out" / "remap" / "plots").is_dir()
     elif cmd.startswith("curl -s -OJ") or cmd.startswith("ls ") or re.search(r"-o \w+\.json$", cmd) \
             or cmd.startswith(("until ", "API=", "DESIGN=", "JOB=", "PLAN=", "PJOB=", "REV=", "RJOB=")):
         pass  # files and variables: checked by the commands that use them
@@ -224,8 +225,11 @@ def test_every_readme_command_runs_as_printed(tmp_path: Path) -> None:
                                             "paths.json", "artifacts.zip", "moveit.zip", "trajectories.json",
                                             "trajectories.csv")}, names  # what the README says `ls downloads` shows
         with zipfile.ZipFile(clone / "downloads" / f"{stem}artifacts.zip") as z:
-            assert sorted(z.namelist()) == sorted(["result.json", "robot.urdf", "robot.srdf", "bom.json",
-                                                   "bom.csv", "paths.json"])
+            # what `modsynth design --out out/` wrote for the same spec (less the plan/ and remap/ written into it later)
+            written = {str(p.relative_to(clone / "out")) for p in (clone / "out").rglob("*") if p.is_file()}
+            written = {n for n in written if not n.startswith(("plan/", "remap/"))}
+            assert set(z.namelist()) == written and "viewer.html" in written and "spec.json" in written, \
+                set(z.namelist()) ^ written
         assert httpx.get(f"{api}/docs").status_code == 200  # where the README says /docs is
     finally:
         stop(clone / ".readme" / "serve.pid")

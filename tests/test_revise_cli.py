@@ -67,7 +67,11 @@ def test_remap_to_heavy_only_and_to_a_catalog_that_cannot_build_the_arm(design: 
     out = design / "remap"
     result = json.loads((out / "result.json").read_text())
     assert result["status"] == "succeeded" and set(result["modules"]["selected"]) == {"H"}
-    assert {"robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json", "spec.json"} <= {p.name for p in out.iterdir()}
+    assert {"robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json", "spec.json",
+            "viewer.html", "plots"} <= {p.name for p in out.iterdir()}  # what design --out writes (issue 25, item 5)
+    assert {"joints.png", "torques.png", "clearance.png"} <= {p.name for p in (out / "plots").iterdir()}
+    units = "-".join(result["modules"]["units"])
+    assert f"-DoF arm {units}" in (out / "viewer.html").read_text()  # the revision's arm (all H), not the design's
     assert json.loads((out / "spec.json").read_text())["catalog"] == HEAVY_ONLY
     (tmp_path / "long.json").write_text(json.dumps(LONG_LINKS))
     res = modsynth("remap", str(design), "--catalog", str(tmp_path / "long.json"), "--out", str(tmp_path / "r"))

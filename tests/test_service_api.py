@@ -40,6 +40,24 @@ def test_submit_answers_202_queued_with_links(client: TestClient) -> None:
     assert design["result"] is None and design["artifacts"] == []
 
 
+def test_the_links_reach_every_route_of_a_design(client: TestClient) -> None:
+    """Issue 25, item 5: the POST's links name every download of a design, its views, the
+    MoveIt package, the trajectories and where to post plans and mappings (each format too)."""
+    body = client.post("/designs", json=TINY_SPEC).json()
+    links = body["links"]
+    flat = {links[k] for k in links if k != "plots"} | set(links["plots"].values())
+    paths = {u.split("?")[0] for u in flat}
+    doc = client.app.openapi()
+    plots = doc["paths"]["/designs/{design_id}/plots/{name}.png"]["get"]["parameters"]
+    names = next(p["schema"]["enum"] for p in plots if p["name"] == "name")
+    for route in doc["paths"]:
+        if route.startswith("/designs/{design_id}"):
+            for filled in ([route.replace("{name}", n) for n in names] if "{name}" in route else [route]):
+                assert filled.replace("{design_id}", body["id"]) in paths, filled
+    for route, param in (("bom", "format"), ("trajectories", "format")):
+        assert {f"/designs/{body['id']}/{route}?format={f}" for f in ("json", "csv")} <= flat
+
+
 def test_idempotency_key_replays_the_same_design(client: TestClient) -> None:
     h = {"Idempotency-Key": "abc"}
     first = client.post("/designs", json=TINY_SPEC, headers=h)

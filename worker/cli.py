@@ -15,7 +15,6 @@ Run `modsynth COMMAND --help` for a command's options, outputs and exit codes.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -98,7 +97,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     from worker.outcome import summary
     from engine.pipeline import run_design
     from engine.task import prepare_task
-    from engine.export.viewer import write_design_views
+    from engine.export.viewer import design_files, write_files
 
     spec = with_prefix(load_spec(args.spec), args.prefix)
     out = Path(args.out)
@@ -106,15 +105,11 @@ def cmd_design(args: argparse.Namespace) -> int:
     try:
         task = prepare_task(spec)  # the pipeline's, and the views'
         res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task)
-        files = {"result.json": json.dumps(res.result, indent=2), **res.artifacts,
-                 "spec.json": spec.model_dump_json(indent=2)}  # for `modsynth plan/remap OUTDIR`
-        for name, text in files.items():
-            (staging / name).write_text(text)
-        out.mkdir(parents=True, exist_ok=True)
         if not args.quiet:
             _stderr_progress("views", 0.0, "writing viewer.html and plots/")
-        views = write_design_views(staging, spec, res.result, res.artifacts, task)
-        for name in [*files, *views]:
+        written = write_files(staging, design_files(spec, res.result, res.artifacts, task))
+        out.mkdir(parents=True, exist_ok=True)
+        for name in written:
             (out / name).parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / name, out / name)
     finally:

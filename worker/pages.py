@@ -47,7 +47,7 @@ class DesignPages:
     plot_names = plots.NAMES
 
     def __init__(self, reviews: int = 8, pngs: int = 32):
-        self._reviews, self._pngs = _Lru(reviews), _Lru(pngs)
+        self._reviews, self._pngs, self._files = _Lru(reviews), _Lru(pngs), _Lru(2)
 
     def _review(self, spec: dict, result: Optional[dict], artifacts: Mapping[str, str],
                 cache_key: Optional[Hashable]) -> Review:
@@ -69,6 +69,12 @@ class DesignPages:
         """Plot ``name`` as PNG bytes (ValueError when the design has none)."""
         rv = self._review(spec, result, artifacts, cache_key)
         return self._pngs.get(None if cache_key is None else (cache_key, name), lambda: plots.render(rv, name))
+
+    def files(self, spec: dict, result: dict, artifacts: Mapping[str, str],
+              cache_key: Optional[Hashable] = None) -> dict[str, str | bytes]:
+        """Every file ``modsynth design --out`` writes for the design, by path
+        (:func:`engine.export.viewer.design_files`): what ``artifacts.zip`` holds."""
+        return self._files.get(cache_key, lambda: viewer.design_files(spec, result, artifacts))
 
     def asset(self, name: str) -> tuple[bytes, str]:
         """(bytes, media type) of a viewer script; KeyError for any other name."""

@@ -10,7 +10,8 @@ OUTDIR is what ``modsynth design --out`` wrote: ``result.json`` and ``spec.json`
 ``plan.json`` and ``paths.json`` to ``--out`` (default ``OUTDIR/plan``).  ``remap`` maps the
 design to another catalog (:func:`engine.remap.remap`): FILE is the catalog (merged over the
 default, ``null`` removes a key); it writes a design revision (``result.json``, ``spec.json``,
-``robot.urdf``, ``robot.srdf``, ``bom.json``, ``bom.csv``, ``paths.json``) to ``--out``
+``robot.urdf``, ``robot.srdf``, ``bom.json``, ``bom.csv``, ``paths.json``, ``viewer.html``,
+``plots/``: what ``modsynth design --out`` writes) to ``--out``
 (default ``OUTDIR/remap``).  Progress on stderr.  Exit codes: 0 done (every TSL reached and
 segment planned / the catalog meets the task), 1 not (the reason is in the JSON and on
 stderr), 2 invalid input.
@@ -95,6 +96,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_remap(args: argparse.Namespace) -> int:
+    from engine.export.viewer import design_files, write_files
     from engine.remap import remap
 
     spec_raw, result = _design(args)
@@ -104,10 +106,7 @@ def cmd_remap(args: argparse.Namespace) -> int:
     spec = _fits(lambda: mapping_spec(spec_raw, result["dof"], request), args.catalog)
     out = _out_dir(args, "remap")
     res = remap(spec, result, revision_of=str(Path(args.outdir).resolve()), progress=_progress(args.quiet))
-    (out / "result.json").write_text(json.dumps(res.result, indent=2))
-    (out / "spec.json").write_text(spec.model_dump_json(indent=2))
-    for name, text in res.artifacts.items():
-        (out / name).write_text(text)
+    write_files(out, design_files(spec, res.result, res.artifacts))  # as `modsynth design --out`, views too
     return _finish(res.result["status"], res.result["reason"], out / "result.json")
 
 

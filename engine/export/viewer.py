@@ -15,7 +15,7 @@ import html
 import json
 import re
 from pathlib import Path
-from typing import Optional
+from typing import Mapping, Optional
 
 import numpy as np
 
@@ -152,17 +152,37 @@ def viewer_html(rv: Review, urdf: Optional[str], script_base: Optional[str] = No
     return re.sub(r"\{\{(TITLE|SCRIPTS|DATA)\}\}", lambda m: parts[m.group(1)], page)
 
 
-def write_design_views(out: Path, spec, result: dict, artifacts: dict[str, str], task=None) -> list[str]:
-    """Write ``out/viewer.html`` (one self-contained file) and ``out/plots/NAME.png`` for
-    every plot the design has; return the written paths relative to ``out``.  task : the
-    design's prepared :class:`engine.task.Task`, if the caller has it."""
+def design_views(spec, result: dict, artifacts: Mapping[str, str], task=None) -> dict[str, str | bytes]:
+    """``viewer.html`` (one self-contained file) and ``plots/NAME.png`` for every plot the
+    design has, by path.  task : the design's prepared :class:`engine.task.Task`, if the
+    caller has it."""
     rv = review_design(spec, result, artifacts, task)
-    (out / "viewer.html").write_text(viewer_html(rv, artifacts.get("robot.urdf")))
-    written = ["viewer.html"]
-    names = plots.available(rv)
-    if names:
-        (out / "plots").mkdir(exist_ok=True)
-    for name in names:
-        (out / "plots" / f"{name}.png").write_bytes(plots.render(rv, name))
-        written.append(f"plots/{name}.png")
-    return written
+    files: dict[str, str | bytes] = {"viewer.html": viewer_html(rv, artifacts.get("robot.urdf"))}
+    files.update({f"plots/{name}.png": plots.render(rv, name) for name in plots.available(rv)})
+    return files
+
+
+def design_files(spec, result: dict, artifacts: Mapping[str, str], task=None) -> dict[str, str | bytes]:
+    """Every file of a design by path, as ``modsynth design --out`` writes them and
+    ``artifacts.zip`` holds them: ``result.json``, the artifacts, ``spec.json`` (the validated
+    spec, for ``modsynth plan/remap OUTDIR``) and :func:`design_views`.  spec : a
+    :class:`engine.spec.TaskSpec` or its JSON dict."""
+    spec_json = spec.model_dump_json(indent=2) if hasattr(spec, "model_dump_json") else json.dumps(spec, indent=2)
+    return {"result.json": json.dumps(result, indent=2), **artifacts, "spec.json": spec_json,
+            **design_views(spec, result, artifacts, task)}
+
+
+def write_files(out: Path, files: Mapping[str, str | bytes]) -> list[str]:
+    """Write ``files`` (path -> text or bytes) under ``out``; return their paths."""
+    for name, content in files.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(content, bytes):
+            (out / name).write_bytes(content)
+        else:
+            (out / name).write_text(content)
+    return list(files)
+
+
+def write_design_views(out: Path, spec, result: dict, artifacts: dict[str, str], task=None) -> list[str]:
+    """Write :func:`design_views` under ``out``; return the written paths relative to ``out``."""
+    return write_files(out, design_views(spec, result, artifacts, task))
