@@ -1,5 +1,6 @@
 """The modsynth CLI as a real subprocess: exit codes, result.json, progress on stderr."""
 import json
+import re
 import subprocess
 import sys
 
@@ -54,3 +55,52 @@ def test_design_unparseable_and_missing_exit_2(tmp_path):
     (tmp_path / "afile").write_text("x")
     p = run("design", "examples/paper_case.json", "--out", str(tmp_path / "afile"))  # a file as --out
     assert p.returncode == 2 and "--out" in p.stderr and "Traceback" not in p.stderr
+
+
+# ---- issue 25, item 6: complete help, the degrees warning (SIGTERM: tests/test_newcomer.py) ------------------------
+
+
+def test_top_level_help_lists_every_command():
+    from worker.cli import build_parser
+
+    p = run("--help")
+    assert p.returncode == 0
+    block = p.stdout.split("Commands:")[1].split("\n\n")[0]
+    listed = set(re.findall(r"^  (\S+)", block, flags=re.M))  # continuation lines are indented further
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert listed == set(sub.choices), listed ^ set(sub.choices)
+    assert {"plan", "remap"} <= listed
+
+
+def test_design_help_lists_every_output(paper_cli):
+    """Every file the paper case's `design --out` wrote (the session's one run) is named in
+    `design --help`."""
+    p = run("design", "--help")
+    assert p.returncode == 0
+    written = [str(f.relative_to(paper_cli.out)) for f in paper_cli.out.rglob("*") if f.is_file()]
+    text = " ".join(p.stdout.split())
+    for name in written:
+        if name.startswith("plots/"):
+            assert name[len("plots/"):-len(".png")] in text.split("plots/{")[1].split("}")[0].split(","), name
+        else:
+            assert name in text, name
+    assert "--prefix" in text and "--moveit" in text
+
+
+def test_angles_that_look_like_degrees_warn_and_run(tmp_path):
+    from engine.spec import TaskSpec, degrees_warning
+
+    spec = tmp_path / "deg.json"
+    spec.write_text(json.dumps({"task_locations": [{"position": [10.0, 0, 0], "orientation_rpy": [0, 0, 10]}]}))
+    p = run("design", str(spec), "--out", str(tmp_path / "out"))
+    assert p.returncode == 1 and (tmp_path / "out" / "result.json").is_file()  # a warning, not an error
+    assert "warning: every angle of the spec is a whole number and task_locations.0.orientation_rpy has 10" \
+        in p.stderr
+    tsl = {"position": [0.3, 0, 0.3]}
+    for rpy, warns in (([0, 0, 3], False), ([0, 0, 1.5708], False), ([0, 0, 4], True), ([0, 0, 0], False)):
+        s = TaskSpec.model_validate({"task_locations": [{**tsl, "orientation_rpy": rpy}]})
+        assert (degrees_warning(s) is not None) == warns, rpy
+    mixed = TaskSpec.model_validate({"task_locations": [{**tsl, "orientation_rpy": [0, 0, 5]}],
+                                     "obstacles": [{"type": "box", "size": [0.1] * 3, "position": [1, 1, 0],
+                                                    "rpy": [0, 0, 0.3]}]})
+    assert degrees_warning(mixed) is None  # one angle in radians: not every angle looks like degrees

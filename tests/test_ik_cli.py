@@ -1,6 +1,7 @@
 """``modsynth ik`` on a generated URDF: new targets (FK of random joint values by
 yourdfpy) solved by a real subprocess, the answers re-checked by yourdfpy FK."""
 import json
+import re
 import subprocess
 import sys
 
@@ -65,6 +66,10 @@ def test_unreachable_target_exits_1_with_its_best_iterate(urdf):
     assert res.returncode == 1
     sol = json.loads(res.stdout)["solutions"][0]
     assert not sol["ok"] and sol["position_error"] > 2.0 and "budget" in sol["message"]
+    # as `modsynth plan` says it (engine.replan.unreachable_reason), with the chain's reach bound
+    assert re.search(r"beyond the arm's reach: 3\.\d{3} m from the base origin, the arm reaches at most 0\.\d{3} m",
+                     sol["message"]), sol["message"]
+    assert "beyond the arm's reach" in res.stderr
 
 
 @pytest.mark.parametrize("args, says", [

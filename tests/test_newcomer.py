@@ -137,7 +137,9 @@ def test_infeasible_summary_gives_the_reason_not_dof_none(tmp_path: Path) -> Non
     assert "dof=None" not in res.stderr and res.stderr.startswith("infeasible: ") and "10.000 m" in res.stderr
 
 
-def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig, rc_expected, said", [(signal.SIGINT, 130, "interrupted"),
+                                                   (signal.SIGTERM, 143, "terminated")])  # issue 25, item 6
+def test_ctrl_c_and_sigterm_exit_with_one_line_and_write_nothing(tmp_path: Path, sig, rc_expected, said) -> None:
     spec = tmp_path / "medium.json"
     spec.write_text(json.dumps(MEDIUM))
     out = tmp_path / "out"
@@ -146,14 +148,15 @@ def test_ctrl_c_exits_130_with_one_line_and_writes_nothing(tmp_path: Path) -> No
     try:
         first = proc.stderr.readline()  # a progress line: the run is under way
         assert first.startswith("[search"), first
-        proc.send_signal(signal.SIGINT)
+        assert [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]  # the staging folder exists
+        proc.send_signal(sig)
         rest = proc.stderr.read()
         rc = proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
     lines = [ln for ln in rest.splitlines() if not ln.startswith("[")]
-    assert rc == 130 and lines == ["interrupted: modsynth design stopped, nothing written"], rest[-2000:]
+    assert rc == rc_expected and lines == [f"{said}: modsynth design stopped, nothing written"], rest[-2000:]
     assert not out.exists() and list(tmp_path.iterdir()) == [spec]  # no half-written or staging directory
 
 

@@ -1,9 +1,11 @@
 """modsynth: design a modular robot arm for a task, and serve the design API.
 
 Commands:
-  design   SPEC.json --out DIR   design an arm; writes result.json, robot.urdf, robot.srdf,
-                                 bom.json, bom.csv and paths.json into DIR
+  design   SPEC.json --out DIR   design an arm; writes result.json, the URDF, SRDF, BOM,
+                                 paths, spec.json, viewer.html and plots/ into DIR
   ik       URDF --position/--targets   joint values for new targets of a designed arm
+  plan     OUTDIR --targets FILE   re-plan a designed arm (a result directory) for new targets
+  remap    OUTDIR --catalog FILE   map a designed arm to another module catalog (a revision)
   export   OUTDIR   trajectories (JointTrajectory JSON, CSV) and, with --moveit, a MoveIt 2 package
   import-cobra TASK.json --out SPEC.json   convert a CoBRA task file to a task spec
   serve    the HTTP API and its workers (what `make run` starts)
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -34,22 +37,31 @@ from engine.importers.mesh_files import MeshFileError, file_reader, inline_mesh_
 from worker.revise_command import add_revision_commands
 from worker.serve import add_service_commands
 
-EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
-OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json")
+EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json", "spec.json",
+           "viewer.html")
+PLOTS = ("joints", "torques", "clearance", "search")  # engine.export.plots.NAMES
 
 DESIGN_EPILOG = f"""\
 outputs (in DIR, written only when the run ends; an earlier DIR's files of the same
 names are replaced):
-  {", ".join(OUTPUTS)}
-  result.json is always written; the other files once a design met the task.
+  {", ".join(OUTPUTS)},
+  plots/{{{",".join(PLOTS)}}}.png
+  result.json (the design, or why none does the task), spec.json (the validated spec, for
+  `modsynth plan/remap DIR`), viewer.html (a 3-D page of the design, one file: open it in a
+  browser) and the plots it has are always written; robot.urdf, robot.srdf, bom.json,
+  bom.csv and paths.json once a design was built; with --moveit, the MoveIt 2 package in
+  <the --moveit folder>/<robot>_moveit_config/.
 progress:
   one line per report on stderr, e.g. "[search     42.0%] dof 3: start 5/64"; then a
-  summary line ("succeeded: dof 2, units L3-L4 -> DIR/result.json").
+  summary line ("succeeded: dof 2, units L3-L4 -> DIR/result.json").  A warning when every
+  angle of the spec is a whole number and one is past pi: degrees? (angles are radians)
 exit codes:
   0  a design that does the task (status succeeded)
   1  no design does the task (status infeasible; result.json says why)
   2  invalid input (the message names the field, e.g. bounds.d)
-  130 interrupted (Ctrl-C): nothing is written, DIR is left as it was
+  130 interrupted (Ctrl-C), 143 terminated (SIGTERM): nothing is written, DIR is left as it
+     was, and no staging folder stays behind
 """
 
 
@@ -98,8 +110,12 @@ def cmd_design(args: argparse.Namespace) -> int:
     from engine.pipeline import run_design
     from engine.task import prepare_task
     from engine.export.viewer import design_files, write_files
+    from engine.spec import degrees_warning
 
     spec = with_prefix(load_spec(args.spec), args.prefix)
+    warning = degrees_warning(spec)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
     out = Path(args.out)
     staging = _staging_dir(out)
     try:
@@ -151,9 +167,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that the staging folder is removed on the way out."""
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # argparse exits 2 on bad usage
+    if args.command == "design":  # serve and worker have their own SIGTERM handling
+        signal.signal(signal.SIGTERM, _terminate)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
@@ -163,6 +189,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"interrupted: modsynth {args.command} stopped, nothing written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated:
+        print(f"terminated: modsynth {args.command} stopped, nothing written", file=sys.stderr)
+        return EXIT_TERMINATED
 
 
 if __name__ == "__main__":

@@ -108,6 +108,20 @@ def default_links(urdf: str, base: Optional[str], tip: Optional[str]) -> tuple[s
     return base, tip
 
 
+def reach_note(chain, position, pos_tol: float) -> str:
+    """Why a target was missed, in ``modsynth plan``'s words where the arm cannot reach it:
+    the target's distance from the first joint's origin against the sum of the chain's
+    joint-to-joint offsets (an upper bound of the reach, :func:`engine.replan.reach`)."""
+    from engine.replan import unreachable_reason
+
+    origin = (chain.base @ chain.fixed[0])[:3, 3]
+    arm_reach = float(np.linalg.norm(chain.fixed[1:, :3, 3], axis=1).sum())
+    distance = float(np.linalg.norm(np.asarray(position, dtype=float) - origin))
+    if distance > arm_reach + pos_tol:
+        return unreachable_reason(distance, arm_reach, {}, pos_tol, None, 0.0)
+    return f"within the arm's reach ({distance:.3f} m of at most {arm_reach:.3f} m): no solution within the tolerances"
+
+
 def cmd_ik(args: argparse.Namespace) -> int:
     from engine.motion.chain import Chain
     from engine.motion.ik import solve_ik
@@ -142,9 +156,13 @@ def cmd_ik(args: argparse.Namespace) -> int:
         res = solve_ik(chain, tol.position[k], seed_q=seed, tolerance=tol.at(k), aim=1.0,
                        time_budget_s=args.budget, rng=rng)
         ep, eo = tol.at(k).errors(chain.fk(res.q)[None])
+        message = res.message
+        if not res.success:
+            tol_k = targets[k].position_tolerance or args.position_tolerance
+            message = f"{message}; {reach_note(chain, targets[k].position, tol_k)}"
         solutions.append({"ok": res.success, "q": res.q.tolist(), "position_error": float(ep[0]),
-                          "orientation_error": float(eo[0]), "message": res.message,
+                          "orientation_error": float(eo[0]), "message": message,
                           "seconds": res.seconds})
-        print(f"[ik] target {k + 1}/{len(targets)}: {res.message}", file=sys.stderr, flush=True)
+        print(f"[ik] target {k + 1}/{len(targets)}: {message}", file=sys.stderr, flush=True)
     print(json.dumps({"joint_names": list(chain.joint_names), "solutions": solutions}, indent=2))
     return 0 if all(s["ok"] for s in solutions) else 1
