@@ -17,6 +17,8 @@ COPY pyproject.toml README.md ./
 COPY engine ./engine
 COPY service ./service
 COPY worker ./worker
+# the example task specs, for `docker run modsynth design examples/paper_case.json --out /data/out`
+COPY examples ./examples
 RUN pip install . && useradd --system --create-home modsynth && mkdir -p /data && chown modsynth /data
 
 USER modsynth

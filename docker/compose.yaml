@@ -1,6 +1,9 @@
 # The multi-process deployment: the API, 2 workers and PostgreSQL (the queue is the
 # jobs table; workers claim with FOR UPDATE SKIP LOCKED).
+#   cp docker/.env.example docker/.env   # then set POSTGRES_PASSWORD there (or export it)
 #   docker compose -f docker/compose.yaml -p modsynth up --build
+# The PostgreSQL credentials come from the environment or docker/.env (compose reads the .env
+# beside this file); none is written here, and `up` stops with a message when the password is unset.
 
 x-modsynth: &modsynth
   build:
@@ -8,7 +11,8 @@ x-modsynth: &modsynth
     dockerfile: docker/Dockerfile
   image: modsynth:latest
   environment:
-    MODSYNTH_DATABASE_URL: postgresql+psycopg://modsynth:modsynth@db:5432/modsynth
+    # the password goes into a URL: use URL-safe characters (or percent-encode them)
+    MODSYNTH_DATABASE_URL: "postgresql+psycopg://${POSTGRES_USER:-modsynth}:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD in docker/.env or the environment}@db:5432/${POSTGRES_DB:-modsynth}"
     MODSYNTH_GRACE_S: "20"
   restart: unless-stopped
 
@@ -16,13 +20,13 @@ services:
   db:
     image: postgres:16
     environment:
-      POSTGRES_USER: modsynth
-      POSTGRES_PASSWORD: modsynth
-      POSTGRES_DB: modsynth
+      POSTGRES_USER: ${POSTGRES_USER:-modsynth}
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD in docker/.env or the environment}
+      POSTGRES_DB: ${POSTGRES_DB:-modsynth}
     volumes:
       - pgdata:/var/lib/postgresql/data
     healthcheck:
-      test: ["CMD-SHELL", "pg_isready -U modsynth -d modsynth"]
+      test: ["CMD-SHELL", "pg_isready -U \"$$POSTGRES_USER\" -d \"$$POSTGRES_DB\""]
       interval: 2s
       timeout: 3s
       retries: 30
