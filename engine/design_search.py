@@ -30,7 +30,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from engine import composition
+from engine import composition, margins
 from engine.modules.combinations import evaluate
 from engine.modules.grid_pull import grid_starts
 from engine.modules.tuple_search import tuple_designs
@@ -77,6 +77,7 @@ class Candidate:
     comp: object = None  # engine.composition.Composition, None without a continuous design
     artifacts: dict = field(default_factory=dict)
     source: str = ""  # where the design came from: twist tuples, grid pull or the multi-start
+    margins_ok: bool = True  # it has the spec's margins (engine/margins.py), or none were asked
 
     @property
     def checks(self) -> dict:
@@ -218,7 +219,14 @@ class DofOutcome:
 
     @property
     def accepted(self) -> Optional[Candidate]:
-        return next((c for c in self.candidates if c.ok), None)
+        """The first design that does the job with the margins, else the first that does it."""
+        ok = [c for c in self.candidates if c.ok]
+        return next((c for c in ok if c.margins_ok), ok[0] if ok else None)
+
+    @property
+    def settled(self) -> bool:
+        """Whether a design does the job with the margins (the search of this DoF may stop)."""
+        return any(c.ok and c.margins_ok for c in self.candidates)
 
     @property
     def feasible(self) -> bool:
@@ -267,9 +275,11 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
         f0 = frac[0]
         c = check_design(task, syn, deadline, lambda f, msg: progress(f0, f"dof {n}, design {k}: {msg}"))
         c.source = SOURCES[what]
+        c.margins_ok = margins.judge(task, c)
         out.candidates.append(c)
-        progress(f0, f"dof {n}, design {k}: " + ("does the job" if c.ok else c.failed()))
-        if c.ok:
+        progress(f0, f"dof {n}, design {k}: " + (c.failed() if not c.ok else "does the job" if c.margins_ok
+                                                 else "does the job without the margins; searching on"))
+        if c.ok and c.margins_ok:
             return True
         return None if out.spent or time.monotonic() > deadline else False
 
@@ -285,7 +295,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
             progress(0.0, f"dof {n}: {what}")
             if on_feasible(pack(table, theta), ev, what) is not False:
                 break
-        if out.feasible or out.spent:
+        if out.settled or out.spent:
             break
     else:
         att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible)

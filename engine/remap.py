@@ -21,7 +21,7 @@ import time
 from typing import Callable, Optional
 
 from engine.spec import TaskSpec
-from engine import composition, pipeline
+from engine import composition, margins, pipeline
 from engine.design_search import check_design
 from engine.export.names import spec_artifacts
 from engine.task import prepare_task
@@ -51,6 +51,7 @@ def remap(spec: TaskSpec, design_result: dict, revision_of: Optional[str] = None
     task = prepare_task(spec)
     stage = _stage(progress, "modules")
     cand = check_design(task, {**synthesis, "status": "succeeded"}, deadline, stage, thorough=True)
+    margins.judge(task, cand)  # strict margins fail its checks; preferred ones are reported below
     result = {**cand.result, "status": "succeeded", "reason": ""}
     out = pipeline.DesignOutput(result=result, artifacts=cand.artifacts or
                                 composition.export_artifacts(task, cand.comp, progress=_stage(progress, "urdf")))
@@ -67,5 +68,6 @@ def remap(spec: TaskSpec, design_result: dict, revision_of: Optional[str] = None
                             f"the job (reach, clearance, torque and motion checked)")
     result["revision"] = {"of": revision_of, "kind": "mapping", "catalog": cand.comp.catalog.name}
     _stage(progress, "planning")(1.0, result["status"])
+    result["margins"] = margins.report(task, result)
     out.artifacts = spec_artifacts(spec, out.artifacts)
     return out

@@ -265,6 +265,25 @@ class PlanningOptions(_Model):
     acceleration_limit: float = Field(default=2.0, gt=0, le=1000, description="per joint [rad/s^2]")
 
 
+class Margins(_Model):
+    """Room asked beyond the limits: clearance >= safety_margin + ``clearance_m`` and every TSL
+    error <= ``tolerance_fraction`` of its tolerance.  Preferred (the search goes on past a
+    design that does the job without them, within its design counts) unless ``strict``, which
+    makes them part of the clearance and reach checks."""
+
+    clearance_m: float = Field(default=0.0, ge=0, le=1.0, description="extra clearance beyond safety_margin [m]")
+    tolerance_fraction: float = Field(default=1.0, gt=0, le=1.0,
+                                      description="largest TSL error as a fraction of its tolerance")
+    strict: bool = Field(default=False, description="require the margins (else prefer them)")
+
+    @field_validator("clearance_m", "tolerance_fraction")
+    @classmethod
+    def _check_finite(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError(f"must be finite, got {v}")
+        return v
+
+
 class TaskSpec(_Model):
     """A design request.  See the README for every field."""
 
@@ -285,6 +304,8 @@ class TaskSpec(_Model):
     time_limit_s: float = Field(default=600.0, ge=0.01, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
     planning: PlanningOptions = Field(default_factory=PlanningOptions)
+    margins: Optional[Margins] = Field(default=None, description="clearance and tolerance margins to prefer "
+                                       "(or, with strict, require) beyond safety_margin and the tolerances")
     name_prefix: Optional[str] = Field(
         default=None, max_length=64, pattern=r"^(auto|[A-Za-z_][A-Za-z0-9_]*)$",
         description="a prefix of every joint and link name in robot.urdf, robot.srdf, paths.json and the MoveIt "
