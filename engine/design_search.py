@@ -25,15 +25,14 @@ module housings touch, costs little).  Nothing here raises for an infeasible des
 from __future__ import annotations
 
 import time
-from collections import deque
-from concurrent.futures import Executor, Future, wait
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
-from engine import composition, timings
-from engine import parallel
+from engine import composition
+from engine.check_queue import CheckQueue
 from engine.parallel import InlineExecutor
 from engine.modules.combinations import evaluate
 from engine.modules.grid_pull import grid_starts
@@ -82,6 +81,7 @@ class Candidate:
     comp: object = None  # engine.composition.Composition, None without a continuous design
     artifacts: dict = field(default_factory=dict)
     source: str = ""  # where the design came from: twist tuples, grid pull or the multi-start
+    margins_ok: bool = True  # it has the spec's margins (engine/margins.py), or none were asked
 
     @property
     def checks(self) -> dict:
@@ -226,7 +226,14 @@ class DofOutcome:
 
     @property
     def accepted(self) -> Optional[Candidate]:
-        return next((c for c in self.candidates if c.ok), None)
+        """The first design that does the job with the margins, else the first that does it."""
+        ok = [c for c in self.candidates if c.ok]
+        return next((c for c in ok if c.margins_ok), ok[0] if ok else None)
+
+    @property
+    def settled(self) -> bool:
+        """Whether a design does the job with the margins (the search of this DoF may stop)."""
+        return any(c.ok and c.margins_ok for c in self.candidates)
 
     @property
     def feasible(self) -> bool:
@@ -265,7 +272,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     cat = task.catalog
     seen: set[bytes] = set()
     out = DofOutcome(n, [])
-    checks = _Checks(task, n, deadline, progress, out, executor or InlineExecutor())
+    checks = CheckQueue(task, n, deadline, progress, out, executor or InlineExecutor(), check_design)
     frac = [0.0]
 
     def synth_progress(f: float, msg: str) -> None:
@@ -294,7 +301,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
             if on_feasible(pack(table, theta), ev, what=what) is not False:
                 break
         checks.drain()
-        if out.feasible or out.spent:
+        if out.settled or out.spent:
             break
     else:
         with stage("multi_start"):
@@ -306,81 +313,6 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
                          att.evaluation["objective"] if att.evaluation else None)
     out.seconds = time.monotonic() - t0
     return out if out.feasible else _finish(out, spec, deadline, att)
-
-
-def _check_item(syn: dict, deadline: float, own_clock: bool) -> tuple[Candidate, dict]:
-    """A work item: :func:`check_design` of ``syn`` on the inherited task, with its stage
-    seconds when it runs in a worker process (``own_clock``)."""
-    task = parallel.inherited("task")
-    if not own_clock:
-        return check_design(task, syn, deadline, lambda f, msg: None), {}
-    with timings.clock() as c:
-        cand = check_design(task, syn, deadline, lambda f, msg: None)
-    return cand, c.seconds
-
-
-class _Checks:
-    """The designs of one DoF checked on an executor, taken in submission order.
-
-    ``submit`` returns what the design generators need to know, as of the checks taken so
-    far: True when a design does the job, None when the counts are spent or the deadline
-    passed (the rest are cancelled), False to go on."""
-
-    def __init__(self, task: Task, n: int, deadline: float, progress: Progress, out: DofOutcome,
-                 executor: Executor) -> None:
-        self.task, self.n, self.deadline, self.progress, self.out = task, n, deadline, progress, out
-        self.executor, self.inline = executor, parallel.is_inline(executor)
-        self.window = parallel.width(executor)
-        self.pending: deque = deque()  # (future, source, start, progress fraction, number)
-        self.submitted, self.last_start, self.stopped = 0, -1, False
-
-    def submit(self, syn: dict, source: str, start: int, frac: float) -> Optional[bool]:
-        if self.stopped:
-            return None if not self.out.feasible else True
-        self.submitted += 1
-        k = self.submitted
-        if self.inline:  # in this process: its progress (and so cancellation) inside the check
-            c = check_design(self.task, syn, self.deadline,
-                             lambda f, msg: self.progress(frac, f"dof {self.n}, design {k}: {msg}"))
-            fut: Future = Future()
-            fut.set_result((c, {}))
-        else:
-            fut = self.executor.submit(_check_item, syn, self.deadline, True)
-        self.pending.append((fut, source, start, frac, k))
-        return self.settle(block=len(self.pending) >= self.window)
-
-    def drain(self) -> Optional[bool]:
-        verdict: Optional[bool] = False
-        while self.pending and verdict is False:
-            verdict = self.settle(block=True)
-        return verdict
-
-    def settle(self, block: bool) -> Optional[bool]:
-        """Take the finished checks at the head of the queue (waiting for the head when
-        ``block``) and apply them in order (module doc)."""
-        out = self.out
-        while self.pending and (block or self.pending[0][0].done()):
-            fut, source, start, frac, k = self.pending.popleft()
-            with stage("check_wait"):
-                while not fut.done():
-                    wait([fut], timeout=0.5)
-                    self.progress(frac, f"dof {self.n}: checking design {k}")
-            c, seconds = fut.result()
-            cur = timings.current()
-            if cur is not None:
-                cur.add_workers(seconds)
-            c.source = source
-            out.candidates.append(c)
-            self.last_start = start
-            self.progress(frac, f"dof {self.n}, design {k}: " + ("does the job" if c.ok else c.failed()))
-            if c.ok or out.spent or time.monotonic() > self.deadline:
-                self.stopped = True
-                for f, *_ in self.pending:
-                    f.cancel()
-                self.pending.clear()
-                return True if c.ok else None
-            block = False
-        return False
 
 
 def _finish(out: DofOutcome, spec, deadline: float, att=None) -> DofOutcome:

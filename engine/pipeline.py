@@ -14,12 +14,13 @@ from typing import Callable, Optional
 
 from threadpoolctl import threadpool_limits
 
-from engine import composition, timelimit, timings
+from engine import composition, margins, timelimit, timings
 from engine.parallel import executor_for
 from engine.precheck import refusal
 from engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
 from engine.spec import TaskSpec
 from engine.synthesis.search import synthesize
+from engine.export.names import spec_artifacts
 from engine.task import Task, prepare_task
 
 # progress(stage, fraction in [0, 1] of that stage, message)
@@ -75,7 +76,8 @@ def run_design(spec: TaskSpec, progress: Optional[ProgressFn] = None,
             out = _timed_out(spec, state, t0)
         out.result["stage_seconds"] = clock.rounded(clock.seconds)
         out.result["worker_stage_seconds"] = clock.rounded(clock.workers)
-        return out
+    out.artifacts = spec_artifacts(spec, out.artifacts)  # the spec's name_prefix (engine/export/names.py)
+    return out
 
 
 @dataclass
@@ -187,6 +189,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
     if won is not None and spec.selection == "energy":
         with timings.stage("energy_selection"):
             select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
+    out.result["margins"] = margins.report(task, out.result)  # engine/margins.py
     report("planning")(1.0, out.result["status"])
     return out
 

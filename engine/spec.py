@@ -265,6 +265,25 @@ class PlanningOptions(_Model):
     acceleration_limit: float = Field(default=2.0, gt=0, le=1000, description="per joint [rad/s^2]")
 
 
+class Margins(_Model):
+    """Room asked beyond the limits: clearance >= safety_margin + ``clearance_m`` and every TSL
+    error <= ``tolerance_fraction`` of its tolerance.  Preferred (the search goes on past a
+    design that does the job without them, within its design counts) unless ``strict``, which
+    makes them part of the clearance and reach checks."""
+
+    clearance_m: float = Field(default=0.0, ge=0, le=1.0, description="extra clearance beyond safety_margin [m]")
+    tolerance_fraction: float = Field(default=1.0, gt=0, le=1.0,
+                                      description="largest TSL error as a fraction of its tolerance")
+    strict: bool = Field(default=False, description="require the margins (else prefer them)")
+
+    @field_validator("clearance_m", "tolerance_fraction")
+    @classmethod
+    def _check_finite(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError(f"must be finite, got {v}")
+        return v
+
+
 class TaskSpec(_Model):
     """A design request.  See the README for every field."""
 
@@ -285,6 +304,13 @@ class TaskSpec(_Model):
     time_limit_s: float = Field(default=600.0, ge=0.01, le=86400.0, description="wall-time budget of the synthesis")
     catalog: Optional[dict] = Field(default=None, description="a custom module catalog (see GET /modules)")
     planning: PlanningOptions = Field(default_factory=PlanningOptions)
+    margins: Optional[Margins] = Field(default=None, description="clearance and tolerance margins to prefer "
+                                       "(or, with strict, require) beyond safety_margin and the tolerances")
+    name_prefix: Optional[str] = Field(
+        default=None, max_length=64, pattern=r"^(auto|[A-Za-z_][A-Za-z0-9_]*)$",
+        description="a prefix of every joint and link name in robot.urdf, robot.srdf, paths.json and the MoveIt "
+        "package, so that two arms can share a ROS scene; 'auto': the design's name as a ROS name plus '_'; "
+        "null: no prefix")
     selection: Literal["mass", "energy"] = Field(
         default="mass", description="how the H/L sequence is chosen among those within the nominal torques: "
         "'mass' = least total mass, then least peak torque ratio; 'energy' = least work against gravity "
@@ -345,3 +371,24 @@ class TaskSpec(_Model):
         pt = [t.position_tolerance or self.position_tolerance for t in self.task_locations]
         ot = [t.orientation_tolerance or self.orientation_tolerance for t in self.task_locations]
         return pt, ot
+
+
+def degrees_warning(spec: TaskSpec) -> Optional[str]:
+    """A warning when every angle the spec gives (rpy of the base, the TSLs, their tolerance
+    frames and the obstacles) looks like degrees: each a whole number, and one past pi.  Angles
+    are radians; degrees past 4 pi are refused by the range checks, smaller ones would pass
+    unnoticed.  None when the angles look like radians (or there are none but zeros)."""
+    given = [("base_pose.rpy", spec.base_pose.rpy)]
+    for k, t in enumerate(spec.task_locations):
+        given.append((f"task_locations.{k}.orientation_rpy", t.orientation_rpy or []))
+        if t.position_intervals is not None:
+            given.append((f"task_locations.{k}.position_intervals.frame_rpy", t.position_intervals.frame_rpy or []))
+    given += [(f"obstacles.{k}.rpy", getattr(o, "rpy", None) or []) for k, o in enumerate(spec.obstacles)]
+    angles = [(abs(v), field) for field, values in given for v in values if v != 0]
+    if not angles or any(abs(v - round(v)) > 1e-9 for v, _ in angles):
+        return None
+    largest, field = max(angles)
+    if largest <= math.pi:
+        return None
+    return (f"every angle of the spec is a whole number and {field} has {largest:g}: degrees? Angles are radians "
+            f"(URDF rpy), e.g. 90 degrees = {math.pi / 2:.4f}")

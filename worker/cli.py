@@ -1,9 +1,11 @@
 """modsynth: design a modular robot arm for a task, and serve the design API.
 
 Commands:
-  design   SPEC.json --out DIR   design an arm; writes result.json, robot.urdf, robot.srdf,
-                                 bom.json, bom.csv and paths.json into DIR
+  design   SPEC.json --out DIR   design an arm; writes result.json, the URDF, SRDF, BOM,
+                                 paths, spec.json, viewer.html and plots/ into DIR
   ik       URDF --position/--targets   joint values for new targets of a designed arm
+  plan     OUTDIR --targets FILE   re-plan a designed arm (a result directory) for new targets
+  remap    OUTDIR --catalog FILE   map a designed arm to another module catalog (a revision)
   export   OUTDIR   trajectories (JointTrajectory JSON, CSV) and, with --moveit, a MoveIt 2 package
   import-cobra TASK.json --out SPEC.json   convert a CoBRA task file to a task spec
   serve    the HTTP API and its workers (what `make run` starts)
@@ -19,9 +21,9 @@ import time
 STARTED = time.monotonic()  # the job's start: time_limit_s counts from here (engine.pipeline.run_design)
 
 import argparse  # noqa: E402
-import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -39,23 +41,32 @@ from engine.importers.mesh_files import MeshFileError, file_reader, inline_mesh_
 from worker.revise_command import add_revision_commands
 from worker.serve import add_service_commands
 
-EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 VIEWS_RESERVE_S = 1.5  # [s] of time_limit_s kept for writing viewer.html and the plots (at most 5 %)
-OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json")
+OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json", "spec.json",
+           "viewer.html")
+PLOTS = ("joints", "torques", "clearance", "search")  # engine.export.plots.NAMES
 
 DESIGN_EPILOG = f"""\
 outputs (in DIR, written only when the run ends; an earlier DIR's files of the same
 names are replaced):
-  {", ".join(OUTPUTS)}
-  result.json is always written; the other files once a design met the task.
+  {", ".join(OUTPUTS)},
+  plots/{{{",".join(PLOTS)}}}.png
+  result.json (the design, or why none does the task), spec.json (the validated spec, for
+  `modsynth plan/remap DIR`), viewer.html (a 3-D page of the design, one file: open it in a
+  browser) and the plots it has are always written; robot.urdf, robot.srdf, bom.json,
+  bom.csv and paths.json once a design was built; with --moveit, the MoveIt 2 package in
+  <the --moveit folder>/<robot>_moveit_config/.
 progress:
   one line per report on stderr, e.g. "[search     42.0%] dof 3: start 5/64"; then a
-  summary line ("succeeded: dof 2, units L3-L4 -> DIR/result.json").
+  summary line ("succeeded: dof 2, units L3-L4 -> DIR/result.json").  A warning when every
+  angle of the spec is a whole number and one is past pi: degrees? (angles are radians)
 exit codes:
   0  a design that does the task (status succeeded)
   1  no design does the task (status infeasible; result.json says why)
   2  invalid input (the message names the field, e.g. bounds.d)
-  130 interrupted (Ctrl-C): nothing is written, DIR is left as it was
+  130 interrupted (Ctrl-C), 143 terminated (SIGTERM): nothing is written, DIR is left as it
+     was, and no staging folder stays behind
 """
 
 
@@ -70,6 +81,16 @@ def load_spec(path: str) -> TaskSpec:
         return TaskSpec.model_validate(raw)
     except ValidationError as e:
         raise InputError(f"{path}: invalid task spec:\n{format_validation_error(e)}")
+
+
+def with_prefix(spec: TaskSpec, prefix: Optional[str]) -> TaskSpec:
+    """``spec`` with ``name_prefix`` = ``prefix`` (``--prefix``) when given, validated."""
+    if prefix is None:
+        return spec
+    try:
+        return TaskSpec.model_validate({**spec.model_dump(mode="json"), "name_prefix": prefix})
+    except ValidationError as e:
+        raise InputError(f"--prefix {prefix!r}: {format_validation_error(e)}")
 
 
 def _stderr_progress(stage: str, frac: float, msg: str) -> None:
@@ -93,24 +114,24 @@ def cmd_design(args: argparse.Namespace) -> int:
     from worker.outcome import summary
     from engine.pipeline import run_design
     from engine.task import prepare_task
-    from engine.export.viewer import write_design_views
+    from engine.export.viewer import design_files, write_files
+    from engine.spec import degrees_warning
 
-    spec = load_spec(args.spec)
+    spec = with_prefix(load_spec(args.spec), args.prefix)
+    warning = degrees_warning(spec)
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
     out = Path(args.out)
     staging = _staging_dir(out)
     try:
         task = prepare_task(spec)  # the pipeline's, and the views'
         res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task, started=STARTED,
                          reserve_s=min(VIEWS_RESERVE_S, 0.05 * spec.time_limit_s))
-        files = {"result.json": json.dumps(res.result, indent=2), **res.artifacts,
-                 "spec.json": spec.model_dump_json(indent=2)}  # for `modsynth plan/remap OUTDIR`
-        for name, text in files.items():
-            (staging / name).write_text(text)
-        out.mkdir(parents=True, exist_ok=True)
         if not args.quiet:
             _stderr_progress("views", 0.0, "writing viewer.html and plots/")
-        views = write_design_views(staging, spec, res.result, res.artifacts, task)
-        for name in [*files, *views]:
+        written = write_files(staging, design_files(spec, res.result, res.artifacts, task))
+        out.mkdir(parents=True, exist_ok=True)
+        for name in written:
             (out / name).parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / name, out / name)
     finally:
@@ -119,7 +140,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     if args.moveit and "robot.urdf" in res.artifacts:
         pkg = write_package(Path(args.moveit), spec.model_dump(mode="json"),
                             res.artifacts["robot.urdf"], res.artifacts["robot.srdf"])
-        print(f"MoveIt package {pkg} -> {args.moveit}", file=sys.stderr)
+        print(f"MoveIt package {pkg.name} -> {pkg}", file=sys.stderr)
     elif args.moveit:
         print(f"no MoveIt package: the design has no URDF ({res.result['status']})", file=sys.stderr)
     return EXIT_OK if res.result["status"] == "succeeded" else EXIT_INFEASIBLE
@@ -137,8 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("spec", metavar="SPEC", help="task spec JSON file (the body of POST /designs)")
     d.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     d.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    d.add_argument("--moveit", metavar="PKGDIR", help="also write a MoveIt 2 config package of the arm into "
-                                                      "PKGDIR (see `modsynth export --help`)")
+    d.add_argument("--moveit", metavar="DIR", help="also write a MoveIt 2 config package of the arm into "
+                                                   "DIR/<robot>_moveit_config/ (see `modsynth export --help`)")
+    d.add_argument("--prefix", nargs="?", const="auto", metavar="PREFIX",
+                   help="put PREFIX before every joint and link name (URDF, SRDF, paths, MoveIt package), so "
+                        "that two arms can share a ROS scene; --prefix alone: the design's name plus '_' "
+                        "(the spec's name_prefix; overrides it)")
     d.set_defaults(func=cmd_design)
     add_ik_command(sub)
     add_export_command(sub)
@@ -148,9 +173,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that the staging folder is removed on the way out."""
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # argparse exits 2 on bad usage
+    if args.command == "design":  # serve and worker have their own SIGTERM handling
+        signal.signal(signal.SIGTERM, _terminate)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
@@ -160,6 +195,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"interrupted: modsynth {args.command} stopped, nothing written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated:
+        print(f"terminated: modsynth {args.command} stopped, nothing written", file=sys.stderr)
+        return EXIT_TERMINATED
 
 
 if __name__ == "__main__":

@@ -3,8 +3,8 @@
     modsynth ik robot.urdf --position X Y Z [--rpy R P Y]
     modsynth ik robot.urdf --targets targets.json
 
-Targets are in the frame of --base-link (default world, the frame of the task spec)
-and reach --tip-link (default tool); targets.json is a list shaped like the spec's
+Targets are in the frame of --base-link (default the URDF's root, world or <prefix>world:
+the frame of the task spec) and reach --tip-link (default tool, or <prefix>tool); targets.json is a list shaped like the spec's
 task_locations ({position, orientation_rpy (null: position only), position_tolerance,
 orientation_tolerance, position_intervals, tool_axis}).  The tolerances default to the
 task spec's (0.01 m, 0.0175 rad); a target's own tolerances override them, as in
@@ -24,7 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from pydantic import TypeAdapter, ValidationError
@@ -62,8 +64,9 @@ def add_ik_command(sub) -> None:
     goal.add_argument("--targets", help="JSON file: a list of targets shaped like task_locations")
     p.add_argument("--rpy", nargs=3, type=float, metavar=("R", "P", "Y"),
                    help="target orientation, URDF rpy [rad] (with --position; omit for position only)")
-    p.add_argument("--base-link", default="world", help="frame of the targets (default world)")
-    p.add_argument("--tip-link", default="tool", help="the link that must reach them (default tool)")
+    p.add_argument("--base-link", help="frame of the targets (default the URDF's root link: world, or "
+                                       "<prefix>world for a design with a name prefix)")
+    p.add_argument("--tip-link", help="the link that must reach them (default tool, or <prefix>tool)")
     p.add_argument("--seed-q", nargs="+", type=float, help="first seed [rad] per joint (default mid-limits)")
     p.add_argument("--budget", type=float, default=0.05, help="time budget per target [s] (default 0.05)")
     p.add_argument("--position-tolerance", type=float, default=POSITION_TOLERANCE,
@@ -92,6 +95,33 @@ def read_targets(args: argparse.Namespace) -> list[TaskLocation]:
     return targets
 
 
+def default_links(urdf: str, base: Optional[str], tip: Optional[str]) -> tuple[str, str]:
+    """(base, tip) with the defaults filled in: the URDF's root link, and its link ``tool`` or
+    the one ``<prefix>tool`` (a design's names may carry a prefix, engine/export/names.py)."""
+    root = ET.fromstring(urdf)
+    links = [e.get("name") for e in root.iter("link")]
+    if base is None:
+        children = {j.find("child").get("link") for j in root.iter("joint") if j.find("child") is not None}
+        base = next((n for n in links if n not in children), "world")
+    if tip is None:
+        tip = "tool" if "tool" in links else next((n for n in links if n.endswith("tool")), "tool")
+    return base, tip
+
+
+def reach_note(chain, position, pos_tol: float) -> str:
+    """Why a target was missed, in ``modsynth plan``'s words where the arm cannot reach it:
+    the target's distance from the first joint's origin against the sum of the chain's
+    joint-to-joint offsets (an upper bound of the reach, :func:`engine.replan.reach`)."""
+    from engine.replan import unreachable_reason
+
+    origin = (chain.base @ chain.fixed[0])[:3, 3]
+    arm_reach = float(np.linalg.norm(chain.fixed[1:, :3, 3], axis=1).sum())
+    distance = float(np.linalg.norm(np.asarray(position, dtype=float) - origin))
+    if distance > arm_reach + pos_tol:
+        return unreachable_reason(distance, arm_reach, {}, pos_tol, None, 0.0)
+    return f"within the arm's reach ({distance:.3f} m of at most {arm_reach:.3f} m): no solution within the tolerances"
+
+
 def cmd_ik(args: argparse.Namespace) -> int:
     from engine.motion.chain import Chain
     from engine.motion.ik import solve_ik
@@ -106,6 +136,7 @@ def cmd_ik(args: argparse.Namespace) -> int:
     if not Path(args.urdf).is_file():
         raise InputError(f"urdf file not found: {args.urdf}")
     try:
+        args.base_link, args.tip_link = default_links(Path(args.urdf).read_text(), args.base_link, args.tip_link)
         chain = Chain.from_urdf(args.urdf, args.base_link, args.tip_link)
     except (ValueError, KeyError) as e:
         raise InputError(f"{args.urdf}: {e}")
@@ -125,9 +156,13 @@ def cmd_ik(args: argparse.Namespace) -> int:
         res = solve_ik(chain, tol.position[k], seed_q=seed, tolerance=tol.at(k), aim=1.0,
                        time_budget_s=args.budget, rng=rng)
         ep, eo = tol.at(k).errors(chain.fk(res.q)[None])
+        message = res.message
+        if not res.success:
+            tol_k = targets[k].position_tolerance or args.position_tolerance
+            message = f"{message}; {reach_note(chain, targets[k].position, tol_k)}"
         solutions.append({"ok": res.success, "q": res.q.tolist(), "position_error": float(ep[0]),
-                          "orientation_error": float(eo[0]), "message": res.message,
+                          "orientation_error": float(eo[0]), "message": message,
                           "seconds": res.seconds})
-        print(f"[ik] target {k + 1}/{len(targets)}: {res.message}", file=sys.stderr, flush=True)
+        print(f"[ik] target {k + 1}/{len(targets)}: {message}", file=sys.stderr, flush=True)
     print(json.dumps({"joint_names": list(chain.joint_names), "solutions": solutions}, indent=2))
     return 0 if all(s["ok"] for s in solutions) else 1
