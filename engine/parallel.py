@@ -4,8 +4,8 @@ The design search hands its expensive, independent work items (a design's as-bui
 check and planning) to an :class:`concurrent.futures.Executor` and reduces the results in
 the order of submission, never of completion, so a spec and seed give the same design
 on 1 core or 16 (:mod:`engine.design_search`).  The default is a pool of forked
-processes sized to the usable cores (``MODSYNTH_PROCESSES`` overrides it; 1 runs every
-item inline, in this process).  Any other executor with ``submit`` (a Dask
+processes sized to the cores that are free (:func:`usable_cores`; ``MODSYNTH_PROCESSES``
+overrides it; 1 runs every item inline, in this process).  Any other executor with ``submit`` (a Dask
 ``distributed.Client``, a Ray-backed one) can stand behind the same seam, given work
 items that carry what they need.
 
@@ -27,11 +27,19 @@ _STATE: dict[str, Any] = {}  # what forked workers inherit (set before the pool 
 
 def usable_cores() -> int:
     """The processes a pool gets: ``MODSYNTH_PROCESSES`` when set, else the cores this
-    process may run on."""
+    process may run on less the other processes running right now (``/proc/loadavg``'s
+    runnable count; at least 1): on a busy machine the items run inline, where work run
+    ahead would only slow the others.  The designs do not depend on it."""
     env = os.environ.get("MODSYNTH_PROCESSES", "").strip()
     if env:
         return max(1, int(env))
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        with open("/proc/loadavg") as f:
+            running = int(f.read().split()[3].split("/")[0])  # runnable now, this process included
+    except (OSError, ValueError, IndexError):
+        return cores
+    return max(1, min(cores, cores - (running - 1)))
 
 
 class InlineExecutor(Executor):

@@ -153,11 +153,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
     reaper = Store.open(settings.url())
     days = settings.retention_days
     purge = (lambda: reaper.purge_before(time.time() - days * 86400)) if days else None
-    # each job's design search checks designs on a pool of worker processes
-    # (engine.parallel): share the cores among the queue workers, so N busy workers do
-    # not run N pools of all the cores each (the design does not depend on it)
-    from engine.parallel import usable_cores
-    os.environ.setdefault("MODSYNTH_PROCESSES", str(max(1, usable_cores() // max(1, args.workers))))
     supervisor = Supervisor(args.workers, reaper.reap_expired, purge=purge)
     supervisor.start()
     try:
