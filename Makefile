@@ -57,6 +57,8 @@ bench: setup
 	$(BIN)/python bench/planning.py
 	$(BIN)/python bench/timing.py
 	$(BIN)/python bench/api.py
+	$(BIN)/python bench/whole_job.py
+	$(BIN)/python bench/time_limit.py
 
 openapi: setup
 	$(BIN)/modsynth openapi --out openapi/openapi.json
