@@ -95,7 +95,7 @@ def main() -> int:
     env = {**os.environ, "MODSYNTH_DATA_DIR": str(tmp), "MODSYNTH_WORKER_NICE": str(args.worker_nice),
            "PYTHONPATH": str(ROOT)}
     env.pop("MODSYNTH_DATABASE_URL", None)
-    server = subprocess.Popen([sys.executable, "-m", "worker.cli", "serve", "--port", str(port),
+    server = subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", "serve", "--port", str(port),
                                "--workers", "2", "--log-level", "warning"], cwd=ROOT, env=env)
     try:
         http = httpx.Client(base_url=base, timeout=10)

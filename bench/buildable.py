@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from tests.job_reference import recheck_job  # noqa: E402
 from tests.witness import FAMILIES, witness_task  # noqa: E402
-from engine.pipeline import run_design  # noqa: E402
+from modsynth.engine.pipeline import run_design  # noqa: E402
 
 
 def run_one(family: str, seed: int) -> dict:

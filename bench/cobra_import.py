@@ -32,7 +32,7 @@ def main() -> None:
             stl = DATA / json.loads(task.read_text())["obstacles"][0]["collision"][0]["parameters"]["file"]
             # a fresh process: what a user's `modsynth import-cobra` costs, interpreter and imports included
             t = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "worker.cli", "import-cobra", str(task), "--out",
+            subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "import-cobra", str(task), "--out",
                             f"{tmp}/{name}.json"], cwd=ROOT, check=True, capture_output=True)
             cli = time.perf_counter() - t
             code = ("import time, json; t = time.perf_counter(); from engine.importers.cobra import convert_task; "

@@ -33,12 +33,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import yourdfpy  # noqa: E402
 from trac_ik import TracIK  # noqa: E402
 
-from engine.modules.catalog import load_catalog  # noqa: E402
-from engine.motion.chain import Chain  # noqa: E402
-from engine.motion.ik import STRATEGIES, solve_ik  # noqa: E402
-from engine.modules.mass_model import build_bodies  # noqa: E402
-from engine.modules.mapping import map_dh  # noqa: E402
-from engine.export.urdf import urdf_xml  # noqa: E402
+from modsynth.engine.modules.catalog import load_catalog  # noqa: E402
+from modsynth.engine.motion.chain import Chain  # noqa: E402
+from modsynth.engine.motion.ik import STRATEGIES, solve_ik  # noqa: E402
+from modsynth.engine.modules.mass_model import build_bodies  # noqa: E402
+from modsynth.engine.modules.mapping import map_dh  # noqa: E402
+from modsynth.engine.export.urdf import urdf_xml  # noqa: E402
 
 DESIGNS = {
     "6-DoF": np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],

@@ -29,11 +29,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from engine.spec import TaskSpec  # noqa: E402
-from engine.motion.chain import Chain  # noqa: E402
-from engine.motion.ik import solve_ik  # noqa: E402
-from engine.synthesis.kinematics import rpy_from_matrix  # noqa: E402
-from engine.tolerance import tolerances_of  # noqa: E402
+from modsynth.engine.spec import TaskSpec  # noqa: E402
+from modsynth.engine.motion.chain import Chain  # noqa: E402
+from modsynth.engine.motion.ik import solve_ik  # noqa: E402
+from modsynth.engine.synthesis.kinematics import rpy_from_matrix  # noqa: E402
+from modsynth.engine.tolerance import tolerances_of  # noqa: E402
 
 DH6 = np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],
                 [0.0, -np.pi / 2, 0.3], [0.0, np.pi / 2, 0.0], [0.0, 0.0, 0.1]])

@@ -16,8 +16,8 @@ import time
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from tests.known_arm import known_arm_task  # noqa: E402
-from engine.synthesis.search import synthesize  # noqa: E402
-from engine.task import prepare_task
+from modsynth.engine.synthesis.search import synthesize  # noqa: E402
+from modsynth.engine.task import prepare_task
 
 
 def main() -> None:

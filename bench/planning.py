@@ -35,16 +35,16 @@ sys.path.insert(0, str(ROOT))
 
 import fcl  # noqa: E402
 
-from engine.spec import TaskSpec  # noqa: E402
-from engine.composition import compose_modules, disabled_pairs  # noqa: E402
-from engine.synthesis.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
-from engine.motion.task_motion import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
+from modsynth.engine.spec import TaskSpec  # noqa: E402
+from modsynth.engine.composition import compose_modules, disabled_pairs  # noqa: E402
+from modsynth.engine.synthesis.kinematics import dh_from_rows, dh_to_rows  # noqa: E402
+from modsynth.engine.motion.task_motion import (joint_limits_of, make_validator, module_attachments, module_self_pairs,  # noqa: E402
                            resolve_joint_values)
-from engine.synthesis.collision import build_scene  # noqa: E402
-from engine.motion.planning import plan  # noqa: E402
-from engine.task import base_matrix  # noqa: E402
-from engine.motion.validity import StateValidator  # noqa: E402
-from engine.task import prepare_task
+from modsynth.engine.synthesis.collision import build_scene  # noqa: E402
+from modsynth.engine.motion.planning import plan  # noqa: E402
+from modsynth.engine.task import base_matrix  # noqa: E402
+from modsynth.engine.motion.validity import StateValidator  # noqa: E402
+from modsynth.engine.task import prepare_task
 
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
 TABLE2_Q = np.array([[2.6063, 2.1362, 1.7242], [2.336, 2.8469, 2.0784], [1.4483, 0.2030, 0.6573]])

@@ -31,14 +31,14 @@ from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from engine.spec import TaskSpec  # noqa: E402
+from modsynth.engine.spec import TaskSpec  # noqa: E402
 from tests.known_arm import known_arm_task  # noqa: E402
-from engine.synthesis.collision import link_box  # noqa: E402
-from engine.synthesis.kinematics import forward_kinematics, rotation_geodesic  # noqa: E402
-from engine.synthesis.link_model import segments, self_pairs  # noqa: E402
-from engine.synthesis.objective import make_problem, unpack  # noqa: E402
-from engine.synthesis.search import binary_search_order, evaluate_design, synthesize  # noqa: E402
-from engine.task import prepare_task
+from modsynth.engine.synthesis.collision import link_box  # noqa: E402
+from modsynth.engine.synthesis.kinematics import forward_kinematics, rotation_geodesic  # noqa: E402
+from modsynth.engine.synthesis.link_model import segments, self_pairs  # noqa: E402
+from modsynth.engine.synthesis.objective import make_problem, unpack  # noqa: E402
+from modsynth.engine.synthesis.search import binary_search_order, evaluate_design, synthesize  # noqa: E402
+from modsynth.engine.task import prepare_task
 
 
 def _fcl_dist(o1, o2) -> float:

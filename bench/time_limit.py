@@ -34,7 +34,7 @@ def main() -> None:
             spec.write_text(crowded_spec(args.limit).model_dump_json())
             load = os.getloadavg()[0]
             t0 = time.monotonic()
-            subprocess.run([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(Path(tmp) / "out"),
+            subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "design", str(spec), "--out", str(Path(tmp) / "out"),
                             "--quiet"], cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True)
             wall = time.monotonic() - t0
             r = json.loads((Path(tmp) / "out" / "result.json").read_text())

@@ -44,12 +44,12 @@ sys.path.insert(0, str(ROOT))
 
 import pinocchio as pin  # noqa: E402
 
-from engine.spec import TaskSpec  # noqa: E402
+from modsynth.engine.spec import TaskSpec  # noqa: E402
 from tests.job_reference import CATALOG, Arm, recheck_job  # noqa: E402
 from tests.modules_helpers import pin_q  # noqa: E402
 from tests.witness import FAMILIES, witness_task as _witness  # noqa: E402
-from engine.pipeline import run_design  # noqa: E402
-from engine.motion.timing import time_parameterize  # noqa: E402
+from modsynth.engine.pipeline import run_design  # noqa: E402
+from modsynth.engine.motion.timing import time_parameterize  # noqa: E402
 
 TASKS = ["examples/paper_case.json", "examples/cobra_PTP_2.json", "examples/cobra_PTP_3.json"]
 RATIO = 1.25  # acceptance: duration <= RATIO x the velocity-and-acceleration bound

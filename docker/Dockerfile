@@ -14,6 +14,7 @@ RUN apt-get update \
 
 WORKDIR /app
 COPY pyproject.toml README.md ./
+COPY modsynth ./modsynth
 COPY engine ./engine
 COPY service ./service
 COPY worker ./worker

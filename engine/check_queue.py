@@ -13,9 +13,9 @@ from collections import deque
 from concurrent.futures import Executor, Future, wait
 from typing import Callable, Optional
 
-from engine import margins, parallel, timings
-from engine.task import Task
-from engine.timings import stage
+from modsynth.engine import margins, parallel, timings
+from modsynth.engine.task import Task
+from modsynth.engine.timings import stage
 
 Progress = Callable[[float, str], None]
 

@@ -20,18 +20,18 @@ from typing import Callable, Optional
 import fcl
 import numpy as np
 
-from engine.spec import TaskSpec
-from engine.modules.as_built import AsBuilt, build_as_built
-from engine.export.bom import bom_documents
-from engine.modules.catalog import Catalog
-from engine.modules.combinations import Combination, path_energy, rank
-from engine.synthesis.kinematics import dh_from_rows
-from engine.synthesis.collision import fcl_signed, shape_geometry
-from engine.timings import stage
-from engine.task import Task
-from engine.modules.mass_model import body_poses, build_bodies, drawn_parts
-from engine.export.srdf import collision_pairs, srdf_xml
-from engine.export.urdf import urdf_xml
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.modules.as_built import AsBuilt, build_as_built
+from modsynth.engine.export.bom import bom_documents
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.modules.combinations import Combination, path_energy, rank
+from modsynth.engine.synthesis.kinematics import dh_from_rows
+from modsynth.engine.synthesis.collision import fcl_signed, shape_geometry
+from modsynth.engine.timings import stage
+from modsynth.engine.task import Task
+from modsynth.engine.modules.mass_model import body_poses, build_bodies, drawn_parts
+from modsynth.engine.export.srdf import collision_pairs, srdf_xml
+from modsynth.engine.export.urdf import urdf_xml
 
 Progress = Callable[[float, str], None]
 #: how ``modules.combinations`` is ordered and the selection made, per ``spec.selection``

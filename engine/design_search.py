@@ -31,20 +31,20 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from engine import composition
-from engine.check_queue import CheckQueue
-from engine.parallel import InlineExecutor
-from engine.modules.combinations import evaluate
-from engine.modules.grid_pull import grid_starts
-from engine.modules.tuple_search import tuple_designs
-from engine.modules.mapping import map_dh
-from engine.motion import task_motion as motion
-from engine.motion.planning import WALL_SLACK
-from engine.synthesis.kinematics import dh_from_rows
-from engine.synthesis.objective import pack
-from engine.synthesis.search import SynthesisResult, evaluate_design, solve_inner
-from engine.task import Task
-from engine.timings import stage, timed_iter
+from modsynth.engine import composition
+from modsynth.engine.check_queue import CheckQueue
+from modsynth.engine.parallel import InlineExecutor
+from modsynth.engine.modules.combinations import evaluate
+from modsynth.engine.modules.grid_pull import grid_starts
+from modsynth.engine.modules.tuple_search import tuple_designs
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.motion import task_motion as motion
+from modsynth.engine.motion.planning import WALL_SLACK
+from modsynth.engine.synthesis.kinematics import dh_from_rows
+from modsynth.engine.synthesis.objective import pack
+from modsynth.engine.synthesis.search import SynthesisResult, evaluate_design, solve_inner
+from modsynth.engine.task import Task
+from modsynth.engine.timings import stage, timed_iter
 
 Progress = Callable[[float, str], None]
 CHECKS = ("reach", "clearance", "torque", "motion")

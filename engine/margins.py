@@ -21,9 +21,9 @@ from typing import Optional
 
 import numpy as np
 
-from engine.synthesis.kinematics import dh_from_rows, forward_kinematics
-from engine.synthesis.search import evaluate_design
-from engine.task import Task
+from modsynth.engine.synthesis.kinematics import dh_from_rows, forward_kinematics
+from modsynth.engine.synthesis.search import evaluate_design
+from modsynth.engine.task import Task
 
 
 def achieved(task: Task, result: dict) -> Optional[dict]:

@@ -14,14 +14,14 @@ from typing import Callable, Optional
 
 from threadpoolctl import threadpool_limits
 
-from engine import composition, margins, timelimit, timings
-from engine.parallel import executor_for
-from engine.precheck import refusal
-from engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
-from engine.spec import TaskSpec
-from engine.synthesis.search import synthesize
-from engine.export.names import spec_artifacts
-from engine.task import Task, prepare_task
+from modsynth.engine import composition, margins, timelimit, timings
+from modsynth.engine.parallel import executor_for
+from modsynth.engine.precheck import refusal
+from modsynth.engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.synthesis.search import synthesize
+from modsynth.engine.export.names import spec_artifacts
+from modsynth.engine.task import Task, prepare_task
 
 # progress(stage, fraction in [0, 1] of that stage, message)
 ProgressFn = Callable[[str, float, str], None]

@@ -45,7 +45,7 @@ from typing import Optional
 
 import numpy as np
 
-from engine.task import Task
+from modsynth.engine.task import Task
 
 
 @dataclass(frozen=True)

@@ -20,11 +20,11 @@ from __future__ import annotations
 import time
 from typing import Callable, Optional
 
-from engine.spec import TaskSpec
-from engine import composition, margins, pipeline
-from engine.design_search import check_design
-from engine.export.names import spec_artifacts
-from engine.task import prepare_task
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine import composition, margins, pipeline
+from modsynth.engine.design_search import check_design
+from modsynth.engine.export.names import spec_artifacts
+from modsynth.engine.task import prepare_task
 
 STAGES = ("modules", "urdf", "planning")
 #: the fields of the design's synthesis that the revision keeps

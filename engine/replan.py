@@ -33,20 +33,20 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from engine.spec import TaskSpec
-from engine import composition
-from engine.motion import task_motion as motion
-from engine.modules.as_built import AsBuilt
-from engine.export.names import prefix_paths, resolve_prefix
-from engine.motion.chain import Chain
-from engine.motion.ik import solve_ik
-from engine.synthesis.kinematics import dh_from_rows, is_full_turn
-from engine.modules.mapping import map_dh
-from engine.motion.planning import MAX_STEP, densify, plan
-from engine.task import Task, prepare_task
-from engine.tolerance import Tolerances
-from engine.motion.timing import velocity_limits
-from engine.motion.validity import StateValidator
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine import composition
+from modsynth.engine.motion import task_motion as motion
+from modsynth.engine.modules.as_built import AsBuilt
+from modsynth.engine.export.names import prefix_paths, resolve_prefix
+from modsynth.engine.motion.chain import Chain
+from modsynth.engine.motion.ik import solve_ik
+from modsynth.engine.synthesis.kinematics import dh_from_rows, is_full_turn
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.motion.planning import MAX_STEP, densify, plan
+from modsynth.engine.task import Task, prepare_task
+from modsynth.engine.tolerance import Tolerances
+from modsynth.engine.motion.timing import velocity_limits
+from modsynth.engine.motion.validity import StateValidator
 
 Progress = Callable[[float, str], None]
 STAGES = ("ik", "planning")

@@ -17,10 +17,10 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from engine.limits import (  # noqa: F401 (the limits and error formatting are re-exported: the spec's API)
+from modsynth.engine.limits import (  # noqa: F401 (the limits and error formatting are re-exported: the spec's API)
     MAX_ANGLE_RAD, MAX_COORD_M, MAX_DOF, MAX_MESH_FACES, MAX_MESH_VERTICES, MAX_NAME_LENGTH, MAX_NESTING,
     MAX_OBSTACLES, MAX_TASK_LOCATIONS, MAX_TSL_OBSTACLE_PAIRS, MIN_TOLERANCE, error_field, format_validation_error)
-from engine.modules.catalog import load_catalog
+from modsynth.engine.modules.catalog import load_catalog
 
 
 def _depth(node: object) -> int:

@@ -11,11 +11,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from engine.modules.catalog import Catalog, load_catalog
-from engine.spec import TaskSpec
-from engine.synthesis.collision import Scene, build_scene
-from engine.synthesis.kinematics import pose_matrix
-from engine.tolerance import Tolerances, tolerances_of
+from modsynth.engine.modules.catalog import Catalog, load_catalog
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.synthesis.collision import Scene, build_scene
+from modsynth.engine.synthesis.kinematics import pose_matrix
+from modsynth.engine.tolerance import Tolerances, tolerances_of
 
 
 def base_matrix(spec: TaskSpec) -> np.ndarray:

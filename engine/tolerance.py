@@ -30,8 +30,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from engine.spec import TaskLocation, TaskSpec
-from engine.synthesis.kinematics import log_so3, matrix_from_rpy
+from modsynth.engine.spec import TaskLocation, TaskSpec
+from modsynth.engine.synthesis.kinematics import log_so3, matrix_from_rpy
 
 SPHERE, BOX = 0, 1
 NONE, GEODESIC, AXIS = 0, 1, 2

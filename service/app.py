@@ -15,25 +15,25 @@ from urllib.parse import urlencode
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from engine.modules.catalog import default_catalog_dict
-from engine.spec import TaskSpec
-from service import __version__, imports
-from service.artifacts import artifacts, download_doc
-from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
-from service.deps import SettingsDep, StoreDep, design_or_404, owned_path_objects
-from service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
+from modsynth.engine.modules.catalog import default_catalog_dict
+from modsynth.engine.spec import TaskSpec
+from modsynth.service import __version__, imports
+from modsynth.service.artifacts import artifacts, download_doc
+from modsynth.service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
+from modsynth.service.deps import SettingsDep, StoreDep, design_or_404, owned_path_objects
+from modsynth.service.errors import (ArtifactNotReady, BodyTooLarge, Conflict, FieldError, InvalidRequest, NotFound,
                             RequestTimeout, Unavailable, install_handlers, responses)
-from service.exports import exports
-from service.guards import BodyLimit
-from service.jobs import Job, JobStatus
-from service.job_requests import MappingRequest, PlanRequest
-from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, PlanAccepted,
+from modsynth.service.exports import exports
+from modsynth.service.guards import BodyLimit
+from modsynth.service.jobs import Job, JobStatus
+from modsynth.service.job_requests import MappingRequest, PlanRequest
+from modsynth.service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, PlanAccepted,
                              PlanView, Readiness, design_item, design_view, job_view, links, plan_links, plan_view)
-from service.settings import Settings
-from service.records import QuotaReached, StoredSpec
-from service.store import Store
-from service.validation import Validator, check_mapping, check_plan, check_spec
-from service.views import PagesRenderer, assets, docs as offline_docs, views
+from modsynth.service.settings import Settings
+from modsynth.service.records import QuotaReached, StoredSpec
+from modsynth.service.store import Store
+from modsynth.service.validation import Validator, check_mapping, check_plan, check_spec
+from modsynth.service.views import PagesRenderer, assets, docs as offline_docs, views
 
 log = logging.getLogger("modsynth.api")
 

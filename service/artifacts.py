@@ -10,11 +10,11 @@ from typing import Any, Literal, Optional
 
 from fastapi import APIRouter, Request, Response
 
-from service.deps import StoreDep, design_or_404
-from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
-from service.schemas import BomDoc, PathsDoc, ResultDoc
-from service.records import Design
-from service.store import Store
+from modsynth.service.deps import StoreDep, design_or_404
+from modsynth.service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
+from modsynth.service.schemas import BomDoc, PathsDoc, ResultDoc
+from modsynth.service.records import Design
+from modsynth.service.store import Store
 
 artifacts = APIRouter(tags=["artifacts"])
 

@@ -20,7 +20,7 @@ from typing import Annotated, Optional
 from fastapi import Depends, Request
 from fastapi.security import APIKeyHeader
 
-from service.errors import ServiceError
+from modsynth.service.errors import ServiceError
 
 API_KEY_HEADER = APIKeyHeader(name="X-API-Key", auto_error=False,
                               description="an API key of MODSYNTH_API_KEYS (only when keys are configured)")

@@ -6,11 +6,11 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
-from service.auth import caller
-from service.errors import NotFound
-from service.settings import Settings
-from service.records import Design
-from service.store import Store
+from modsynth.service.auth import caller
+from modsynth.service.errors import NotFound
+from modsynth.service.settings import Settings
+from modsynth.service.records import Design
+from modsynth.service.store import Store
 
 #: the path parameters that name a stored object, and what the 404 calls it
 OBJECT_PARAMS = {"design_id": "design", "job_id": "job", "plan_id": "plan"}

@@ -16,8 +16,8 @@ from pydantic import BaseModel, Field
 from sqlalchemy.exc import DBAPIError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service.presence import DatabaseUnavailable
-from engine.spec import error_field
+from modsynth.service.presence import DatabaseUnavailable
+from modsynth.engine.spec import error_field
 
 log = logging.getLogger("modsynth.api")
 #: seconds a client should wait before retrying a 503

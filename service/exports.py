@@ -12,11 +12,11 @@ from typing import Annotated, Literal, Optional, Protocol
 
 from fastapi import APIRouter, Depends, Response
 
-from service.artifacts import attachment, download_doc, not_ready
-from service.deps import StoreDep, design_or_404
-from service.records import Design
-from service.store import Store
-from service.views import engine_part
+from modsynth.service.artifacts import attachment, download_doc, not_ready
+from modsynth.service.deps import StoreDep, design_or_404
+from modsynth.service.records import Design
+from modsynth.service.store import Store
+from modsynth.service.views import engine_part
 
 exports = APIRouter(tags=["artifacts"])
 

@@ -10,7 +10,7 @@ from urllib.parse import unquote
 import anyio
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.errors import BodyTooLarge, FieldError, InvalidRequest, RequestTimeout
+from modsynth.service.errors import BodyTooLarge, FieldError, InvalidRequest, RequestTimeout
 
 
 def nul_field(raw: bytes) -> Optional[str]:

@@ -28,11 +28,11 @@ from starlette.datastructures import Headers, UploadFile
 from starlette.formparsers import MultiPartParser
 from fastapi import Request
 
-from service.errors import FieldError, InvalidRequest
-from engine.spec import TaskSpec, error_field
-from service.records import StoredSpec
-from service.validation import stored_spec
-from service.views import engine_part
+from modsynth.service.errors import FieldError, InvalidRequest
+from modsynth.engine.spec import TaskSpec, error_field
+from modsynth.service.records import StoredSpec
+from modsynth.service.validation import stored_spec
+from modsynth.service.views import engine_part
 
 _importer = engine_part("importer", "this server imports no task files: it was created without an importer "
                                     "(`modsynth serve` provides one)")

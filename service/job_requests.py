@@ -17,8 +17,8 @@ from typing import Optional
 
 from pydantic import Field, ValidationError
 
-from engine.modules.catalog import load_catalog
-from engine.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, Obstacle, TaskLocation, TaskSpec, _Model, error_field
+from modsynth.engine.modules.catalog import load_catalog
+from modsynth.engine.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, Obstacle, TaskLocation, TaskSpec, _Model, error_field
 
 
 class PlanRequest(_Model):

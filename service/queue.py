@@ -15,10 +15,10 @@ from typing import Any, Optional
 
 from sqlalchemy import Connection, case, insert, select, text, update
 
-from service.jobs import Job, JobStatus
-from service.records import Beat
-from service.retry import Action, Decision, LeaseExpired, decide
-from service.tables import artifacts, designs, events, jobs, plans
+from modsynth.service.jobs import Job, JobStatus
+from modsynth.service.records import Beat
+from modsynth.service.retry import Action, Decision, LeaseExpired, decide
+from modsynth.service.tables import artifacts, designs, events, jobs, plans
 
 
 def host_clock() -> float:

@@ -7,7 +7,7 @@ import json
 from dataclasses import dataclass
 from typing import Optional
 
-from service.jobs import Job, JobStatus
+from modsynth.service.jobs import Job, JobStatus
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from sqlalchemy.exc import OperationalError
 
-from service.jobs import Job
+from modsynth.service.jobs import Job
 
 #: failures of the machine or the database, not of the design: worth another attempt
 TRANSIENT = (OperationalError, OSError, MemoryError, TimeoutError)

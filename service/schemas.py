@@ -6,8 +6,8 @@ from typing import Any, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from service.jobs import Job, JobStatus
-from service.records import Design, DesignSummary, Plan, spec_summary
+from modsynth.service.jobs import Job, JobStatus
+from modsynth.service.records import Design, DesignSummary, Plan, spec_summary
 
 PLOT_NAMES = ("joints", "torques", "clearance", "search")  # the plots of engine.export.plots (tests/test_viewer.py)
 

@@ -20,11 +20,11 @@ from sqlalchemy import JSON, Connection, Engine, Text, cast, func, insert, selec
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import IntegrityError
 
-from service.jobs import Job, JobStatus
-from service.presence import DatabaseUnavailable, Presence, presence_metadata
-from service.queue import JobQueue
-from service.records import Design, DesignSummary, Plan, QuotaReached, StoredSpec, spec_hash, spec_summary
-from service.tables import (JOB_BY_ID, SCHEMA_LOCK_KEY, add_missing_columns, artifacts, designs, events, jobs,
+from modsynth.service.jobs import Job, JobStatus
+from modsynth.service.presence import DatabaseUnavailable, Presence, presence_metadata
+from modsynth.service.queue import JobQueue
+from modsynth.service.records import Design, DesignSummary, Plan, QuotaReached, StoredSpec, spec_hash, spec_summary
+from modsynth.service.tables import (JOB_BY_ID, SCHEMA_LOCK_KEY, add_missing_columns, artifacts, designs, events, jobs,
                             make_engine, metadata, plans)
 
 

@@ -23,10 +23,10 @@ from typing import Any, Callable, NamedTuple, Optional
 
 from pydantic import ValidationError
 
-from engine.spec import TaskSpec
-from service.errors import FieldError, InvalidRequest, invalid_request
-from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
-from service.records import StoredSpec, spec_hash, spec_summary
+from modsynth.engine.spec import TaskSpec
+from modsynth.service.errors import FieldError, InvalidRequest, invalid_request
+from modsynth.service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
+from modsynth.service.records import StoredSpec, spec_hash, spec_summary
 
 INLINE_BYTES = 64 * 1024
 
@@ -90,7 +90,7 @@ def check_mapping(raw: bytes, design_spec: dict, dof: int) -> StoredSpec:
 def _lower_priority() -> None:
     """In the child: yield the CPU to the API's event loop (as the workers do), and end when
     the API process ends, however it ends (:func:`service.lifetime.die_with_parent`)."""
-    from service.lifetime import die_with_parent
+    from modsynth.service.lifetime import die_with_parent
 
     os.nice(10)
     die_with_parent()

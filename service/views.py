@@ -17,11 +17,11 @@ from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse
 
-from service.deps import design_or_404
-from service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
-from service.schemas import PLOT_NAMES
-from service.records import Design
-from service.store import Store
+from modsynth.service.deps import design_or_404
+from modsynth.service.errors import ArtifactNotReady, InvalidRequest, NotFound, responses
+from modsynth.service.schemas import PLOT_NAMES
+from modsynth.service.records import Design
+from modsynth.service.store import Store
 
 STATIC = Path(__file__).resolve().parent / "static" / "docs"
 DOC_FILES = {"swagger-ui-bundle.js": "text/javascript", "swagger-ui.css": "text/css",

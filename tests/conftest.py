@@ -66,7 +66,7 @@ def paper_cli(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     on stderr (not ``--quiet``), its designs checked on 2 worker processes (test_determinism
     compares it with an inline run): ``out`` (read only), ``returncode``, ``stderr``."""
     out = tmp_path_factory.mktemp("paper-cli") / "out"
-    res = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(ROOT / "examples" / "paper_case.json"),
+    res = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "design", str(ROOT / "examples" / "paper_case.json"),
                           "--out", str(out)], cwd=ROOT,
                          env=dict(os.environ, PYTHONPATH=str(ROOT), MODSYNTH_PROCESSES="2"),  # 2 worker processes
                          capture_output=True, text=True, timeout=DESIGN_RUN_S)

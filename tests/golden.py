@@ -108,10 +108,10 @@ def outputs_of(folder: Path) -> dict[str, str]:
 def snapshot(spec_path: Path) -> dict[str, str]:
     """The normalized outputs of one design (:func:`outputs_of`), made in-process as
     ``modsynth design`` makes them."""
-    from worker.cli import load_spec
-    from engine.pipeline import run_design
-    from engine.task import prepare_task
-    from engine.export.viewer import write_design_views
+    from modsynth.worker.cli import load_spec
+    from modsynth.engine.pipeline import run_design
+    from modsynth.engine.task import prepare_task
+    from modsynth.engine.export.viewer import write_design_views
 
     spec = load_spec(str(spec_path))
     task = prepare_task(spec)

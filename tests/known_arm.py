@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 
 
 def _dh_T(a, alpha, d, th):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 

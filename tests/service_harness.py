@@ -129,7 +129,7 @@ class Cluster:
 
     def _spawn(self, args: list[str], log: str) -> subprocess.Popen:
         out = open(self.tmp / log, "ab")
-        return subprocess.Popen([sys.executable, "-m", "worker.cli", *args], cwd=ROOT,
+        return subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", *args], cwd=ROOT,
                                 env=self.env, stdout=out, stderr=subprocess.STDOUT)
 
     def start_api(self, workers: int = 0) -> None:
@@ -171,7 +171,7 @@ class Cluster:
     @staticmethod
     def job_offline(url: str, job_id: str):
         """The job read from the database directly (while the API is down)."""
-        from service.store import Store
+        from modsynth.service.store import Store
 
         store = Store.open(url)
         try:

@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 
-from engine.modules.as_built import MAX_GRID_TRIALS, build_as_built
-from engine.modules.catalog import load_catalog
-from engine.composition import compose_modules
+from modsynth.engine.modules.as_built import MAX_GRID_TRIALS, build_as_built
+from modsynth.engine.modules.catalog import load_catalog
+from modsynth.engine.composition import compose_modules
 
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, dh_chain, paper_spec
-from engine.task import prepare_task
+from modsynth.engine.task import prepare_task
 
 CAT = load_catalog()
 # a 2-DoF arm the engine synthesized for the paper case (input data): it reaches the three

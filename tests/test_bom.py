@@ -6,11 +6,11 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from engine.modules.catalog import load_catalog
-from engine.composition import compose
+from modsynth.engine.modules.catalog import load_catalog
+from modsynth.engine.composition import compose
 
 from tests.modules_helpers import paper_spec, table2_synthesis
-from engine.task import prepare_task
+from modsynth.engine.task import prepare_task
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from engine.modules.catalog import default_catalog_dict, load_catalog
+from modsynth.engine.modules.catalog import default_catalog_dict, load_catalog
 
 TABLE1 = {"H": ("KA-75+", 0.57, 12.2, 12.0, 30.5, 3), "L": ("KA-58", 0.357, 20.3, 3.6, 6.8, 3)}
 # the only numbers the paper gives besides Table 1 (section 3)

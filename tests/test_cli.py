@@ -9,7 +9,7 @@ from tests.service_harness import DESIGN_RUN_S
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "worker.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "modsynth.worker.cli", *args], capture_output=True, text=True,
                           timeout=DESIGN_RUN_S, cwd=cwd)
 
 
@@ -61,7 +61,7 @@ def test_design_unparseable_and_missing_exit_2(tmp_path):
 
 
 def test_top_level_help_lists_every_command():
-    from worker.cli import build_parser
+    from modsynth.worker.cli import build_parser
 
     p = run("--help")
     assert p.returncode == 0
@@ -88,7 +88,7 @@ def test_design_help_lists_every_output(paper_cli):
 
 
 def test_angles_that_look_like_degrees_warn_and_run(tmp_path):
-    from engine.spec import TaskSpec, degrees_warning
+    from modsynth.engine.spec import TaskSpec, degrees_warning
 
     spec = tmp_path / "deg.json"
     spec.write_text(json.dumps({"task_locations": [{"position": [10.0, 0, 0], "orientation_rpy": [0, 0, 10]}]}))

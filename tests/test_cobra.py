@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.job_reference import Arm, recheck_job
 from tests.service_harness import cluster_factory, wait_for, JOB_WAIT_S  # noqa: F401
-from worker.cli import main
-from engine.importers.cobra import convert_task
-from engine.tolerance import tolerances_of
+from modsynth.worker.cli import main
+from modsynth.engine.importers.cobra import convert_task
+from modsynth.engine.tolerance import tolerances_of
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "cobra"

@@ -2,8 +2,8 @@
 as a triangle mesh, distances from dense samples along each segment to the exact box."""
 import numpy as np
 
-from engine.spec import TaskSpec
-from engine.synthesis.collision import build_scene, segment_mesh_distances
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.synthesis.collision import build_scene, segment_mesh_distances
 
 CUBE_V = [[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)]
 CUBE_F = [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],

@@ -4,16 +4,16 @@ import itertools
 import numpy as np
 import pytest
 
-from engine.modules.as_built import build_as_built
-from engine.modules.catalog import load_catalog
-from engine.modules.combinations import evaluate, gravity_torques, rank, sequences
-from engine.composition import compose_modules
-from engine.synthesis.kinematics import pose_matrix
-from engine.modules.mass_model import body_poses, build_bodies
-from engine.modules.mapping import map_dh
+from modsynth.engine.modules.as_built import build_as_built
+from modsynth.engine.modules.catalog import load_catalog
+from modsynth.engine.modules.combinations import evaluate, gravity_torques, rank, sequences
+from modsynth.engine.composition import compose_modules
+from modsynth.engine.synthesis.kinematics import pose_matrix
+from modsynth.engine.modules.mass_model import body_poses, build_bodies
+from modsynth.engine.modules.mapping import map_dh
 
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA, paper_spec, table2_synthesis
-from engine.task import prepare_task
+from modsynth.engine.task import prepare_task
 
 CAT = load_catalog()
 

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from engine.modules.catalog import load_catalog
+from modsynth.engine.modules.catalog import load_catalog
 
 from tests.modules_helpers import dh_chain, paper_spec, pin_q
 

@@ -18,14 +18,14 @@ from types import SimpleNamespace
 
 import pytest
 
-from engine import tolerance
-from engine.export.viewer import write_design_views
-from engine.pipeline import run_design
-from engine.synthesis import collision
-from engine.synthesis.search import synthesize
-from engine.task import prepare_task
+from modsynth.engine import tolerance
+from modsynth.engine.export.viewer import write_design_views
+from modsynth.engine.pipeline import run_design
+from modsynth.engine.synthesis import collision
+from modsynth.engine.synthesis.search import synthesize
+from modsynth.engine.task import prepare_task
 from tests.modules_helpers import paper_spec
-from worker.cli import load_spec
+from modsynth.worker.cli import load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMINGS = {"seconds", "planning_seconds", "states_checked", "stage_seconds", "worker_stage_seconds"}  # wall clock, and work done within a budget

@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import yourdfpy
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.modules_helpers import dh_chain, pin_q
 from tests.planning_reference import base_pose, clearances, obstacle_objects
 from tests.service_harness import SMALL_SPEC, cluster_factory, pg_url, JOB_WAIT_S  # noqa: F401

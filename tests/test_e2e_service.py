@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import yourdfpy
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.planning_reference import base_pose, clearances, obstacle_objects
 from tests.srdf_reference import check_srdf
 from tests.service_harness import JOB_WAIT_S, PAPER_SPEC, cluster_factory, pg_url, pid_alive, wait_for  # noqa: F401
@@ -109,7 +109,7 @@ def stop_serve(c, worker_id: str) -> None:
     wait_for(lambda: not pid_alive(pid), 30, f"worker {pid} to exit with serve")
 
 
-from engine.pipeline import STAGES  # noqa: E402
+from modsynth.engine.pipeline import STAGES  # noqa: E402
 
 
 def watch_job(c, job_id: str, timeout: float) -> list[dict]:
@@ -206,7 +206,7 @@ def test_paper_case_end_to_end_on_sqlite(cluster_factory, tmp_path: Path) -> Non
     c = cluster_factory(f"sqlite:///{tmp_path / 'e2e.db'}")
     c.start_api(workers=2)
     design = run_paper_case(c)
-    from service.store import Store
+    from modsynth.service.store import Store
 
     store = Store.open(f"sqlite:///{tmp_path / 'e2e.db'}")
     try:

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import yourdfpy
 
-from engine.modules.catalog import load_catalog
+from modsynth.engine.modules.catalog import load_catalog
 from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.test_planning import check_paths
-from engine.design_search import export_and_plan
-from engine import composition, pipeline
-from engine.task import prepare_task
+from modsynth.engine.design_search import export_and_plan
+from modsynth.engine import composition, pipeline
+from modsynth.engine.task import prepare_task
 
 
 def _rad_s(units: str) -> list[float]:

@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from tests.witness import FAMILIES, witness_task
-from engine.task import prepare_task
-from engine.modules.grid_pull import pull_to_grid
-from engine.modules.mapping import map_dh
-from engine.synthesis.objective import make_problem, pack, unpack
-from engine.synthesis.search import evaluate_design, refine_design
-from engine.synthesis.solver import Solver
+from modsynth.engine.task import prepare_task
+from modsynth.engine.modules.grid_pull import pull_to_grid
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.synthesis.objective import make_problem, pack, unpack
+from modsynth.engine.synthesis.search import evaluate_design, refine_design
+from modsynth.engine.synthesis.solver import Solver
 
 
 def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():

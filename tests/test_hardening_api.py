@@ -11,8 +11,8 @@ from pathlib import Path
 
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.settings import Settings
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
 from tests.service_harness import ROOT, TINY_SPEC, cluster_factory, db_url, pg_url, wait_for  # noqa: F401
 
 
@@ -103,7 +103,7 @@ def test_an_unwritable_data_dir_is_named(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("")
     env = {"MODSYNTH_DATA_DIR": str(blocker / "data"), "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, "-m", "worker.cli", "serve", "--workers", "0"], cwd=ROOT, env=env,
+    out = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "serve", "--workers", "0"], cwd=ROOT, env=env,
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "MODSYNTH_DATA_DIR" in out.stderr and "Traceback" not in out.stderr, out.stderr
 

@@ -13,9 +13,9 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings as hsettings
 from schemathesis.checks import positive_data_acceptance
 
-from service.app import create_app
-from service.settings import Settings
-from service.store import Store
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
+from modsynth.service.store import Store
 from tests.service_harness import TINY_SPEC, db_url  # noqa: F401
 
 KEYS = "alice=alice-key-0001,bob=bob-key-00002"

@@ -16,9 +16,9 @@ import pytest
 from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from service.app import create_app
-from service.settings import Settings
-from worker.attempt import run_attempt
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
+from modsynth.worker.attempt import run_attempt
 
 EXAMPLES = int(os.environ.get("MODSYNTH_FUZZ_EXAMPLES", "500"))
 
@@ -66,8 +66,8 @@ def client(tmp_path_factory: pytest.TempPathFactory):
 def _run_all(specs: list[dict]):
     """The engine on each stored spec (in the attempt child): (status, reason) each."""
     def engine(_progress):
-        from engine.spec import TaskSpec
-        from engine.pipeline import run_design
+        from modsynth.engine.spec import TaskSpec
+        from modsynth.engine.pipeline import run_design
 
         out = []
         for spec in specs:

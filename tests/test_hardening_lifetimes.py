@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service.retry import AttemptCrashed, AttemptOutOfMemory
-from service.settings import Settings
-from service.store import Store
+from modsynth.service.retry import AttemptCrashed, AttemptOutOfMemory
+from modsynth.service.settings import Settings
+from modsynth.service.store import Store
 from tests.service_harness import SMALL_SPEC, cluster_factory, pid_alive, wait_for  # noqa: F401
-from worker.attempt import run_attempt
-from worker.runner import Worker
+from modsynth.worker.attempt import run_attempt
+from modsynth.worker.runner import Worker
 
 #: an unreachable first TSL: many fast failing starts, so the job runs for a while
 LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.5, 0.0, 0.3]}, {"position": [0.3, 0.0, 0.3]}],
@@ -50,7 +50,7 @@ def _vm_size_mb() -> int:
 def test_a_design_out_of_memory_fails_at_once_naming_the_limit(tmp_path: Path) -> None:
     """The real engine on a real design, in an attempt whose limit is 20 MiB above what the
     worker already maps: the job fails on its first attempt (of 3) and says so with the limit."""
-    import engine.pipeline  # noqa: F401 - loaded in the worker before the fork, as in `modsynth worker`
+    import modsynth.engine.pipeline  # noqa: F401 - loaded in the worker before the fork, as in `modsynth worker`
 
     url = f"sqlite:///{tmp_path / 'oom.db'}"
     store = Store.open(url)

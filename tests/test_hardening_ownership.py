@@ -16,14 +16,14 @@ from typing import Iterator
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.settings import Settings
-from service.store import Store
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
+from modsynth.service.store import Store
 from tests.service_harness import ROOT, TINY_SPEC
-from worker.exports import DesignExports
-from worker.pages import DesignPages
-from worker.runner import Worker
-from worker.task_imports import TaskImports
+from modsynth.worker.exports import DesignExports
+from modsynth.worker.pages import DesignPages
+from modsynth.worker.runner import Worker
+from modsynth.worker.task_imports import TaskImports
 
 KEYS = "alice=alice-key-0001,bob=bob-key-00002"
 A, B = {"X-API-Key": "alice-key-0001"}, {"X-API-Key": "bob-key-00002"}

@@ -7,9 +7,9 @@ import copy
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from engine.modules.catalog import default_catalog_dict
-from service.settings import Settings
+from modsynth.service.app import create_app
+from modsynth.engine.modules.catalog import default_catalog_dict
+from modsynth.service.settings import Settings
 from tests.service_harness import PAPER_SPEC, TINY_SPEC
 
 MESH = {"type": "mesh", "vertices": [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], "faces": [[0, 1, 2]],
@@ -109,8 +109,8 @@ def test_a_catalog_at_the_limit_keeps_a_short_time_limit() -> None:
     (4.8 s in all); the solvers now check it at every evaluation."""
     import time
 
-    from engine.spec import TaskSpec
-    from engine.pipeline import run_design
+    from modsynth.engine.spec import TaskSpec
+    from modsynth.engine.pipeline import run_design
 
     cat = _catalog("links.parallel.lengths_m.value", [0.01 * (i + 1) for i in range(32)])
     cat["links"]["perpendicular"]["lengths_m"]["value"] = [0.01 * (i + 1) for i in range(32)]

@@ -17,7 +17,7 @@ from pathlib import Path
 import httpx
 
 from tests.service_harness import ROOT, free_port, wait_for
-from worker.server import PollsAtDebug, RepeatLimit
+from modsynth.worker.server import PollsAtDebug, RepeatLimit
 
 #: opens N connections, sends a request line and one header on each (never the blank line),
 #: holds them, then counts the ones the server closed
@@ -52,7 +52,7 @@ print("closed", closed, flush=True)
 
 def _serve(tmp: Path, **env: str) -> tuple[subprocess.Popen, str, Path]:
     port, log = free_port(), tmp / "serve.log"
-    proc = subprocess.Popen([sys.executable, "-m", "worker.cli", "serve", "--port", str(port), "--workers", "0"],
+    proc = subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", "serve", "--port", str(port), "--workers", "0"],
                             cwd=ROOT, stdout=open(log, "ab"), stderr=subprocess.STDOUT,
                             env={**os.environ, "MODSYNTH_DATA_DIR": str(tmp), "PYTHONPATH": str(ROOT), **env})
     base = f"http://127.0.0.1:{port}"

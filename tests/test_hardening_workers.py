@@ -16,14 +16,14 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine
 
-from service.retry import (Action, AttemptCrashed, AttemptOutOfMemory, AttemptTimedOut, HandedBack, LeaseExpired,
+from modsynth.service.retry import (Action, AttemptCrashed, AttemptOutOfMemory, AttemptTimedOut, HandedBack, LeaseExpired,
                            decide)
-from service.store import Store
+from modsynth.service.store import Store
 from tests.service_harness import (PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pid_alive,  # noqa: F401
                                    wait_for, JOB_WAIT_S)
-from worker.attempt import AttemptStopped, run_attempt
-from worker.runner import CLAIM_BACKOFF_CAP_S, Worker, claim_backoff
-from worker.serve import Supervisor
+from modsynth.worker.attempt import AttemptStopped, run_attempt
+from modsynth.worker.runner import CLAIM_BACKOFF_CAP_S, Worker, claim_backoff
+from modsynth.worker.serve import Supervisor
 
 DONE = {"succeeded", "infeasible", "failed", "cancelled"}
 #: runs ~8 s (every start of the unreachable first TSL fails, progress after each): time to signal it
@@ -77,7 +77,7 @@ def test_a_job_past_its_time_limit_and_grace_fails_and_the_worker_goes_on(db_url
     """Issue 11 item 4's backstop, through a real worker, store and forked attempt: with a
     grace of 0.01 s past a 0.05 s ``time_limit_s`` the attempt is killed mid-run, the job
     fails at once (not retried) naming the limit, and the worker takes the next job."""
-    from service.settings import Settings
+    from modsynth.service.settings import Settings
 
     store = Store.open(db_url)
     try:
@@ -147,7 +147,7 @@ def test_expired_leases_are_reaped_with_no_worker_alive(db_url: str) -> None:  #
 
 
 def test_failed_claims_back_off(caplog: pytest.LogCaptureFixture) -> None:
-    from service.settings import Settings
+    from modsynth.service.settings import Settings
 
     assert [claim_backoff(n, 0.1) for n in (0, 1, 2, 3)] == [0.1, 0.2, 0.4, 0.8]
     assert claim_backoff(50, 0.1) == CLAIM_BACKOFF_CAP_S
@@ -175,7 +175,7 @@ def _children(pid: int) -> list[int]:
 
 
 def _workers_of(api_pid: int) -> list[int]:
-    return [p for p in _children(api_pid) if "worker.cli" in Path(f"/proc/{p}/cmdline").read_text()]
+    return [p for p in _children(api_pid) if "modsynth.worker.cli" in Path(f"/proc/{p}/cmdline").read_text()]
 
 
 def test_an_engine_crash_under_serve_leaves_both_workers_alive(cluster_factory, tmp_path: Path) -> None:  # noqa: F811

@@ -8,9 +8,9 @@ import pytest
 import yourdfpy
 
 from tests.planning_reference import dh_frames
-from engine.motion.chain import Chain
-from engine.motion.ik import solve_ik
-from engine.motion.tracik import tracik_available, tracik_urdf
+from modsynth.engine.motion.chain import Chain
+from modsynth.engine.motion.ik import solve_ik
+from modsynth.engine.motion.tracik import tracik_available, tracik_urdf
 
 DH6 = np.array([[0.0, np.pi / 2, 0.3], [0.35, 0.0, 0.0], [0.05, np.pi / 2, 0.0],
                 [0.0, -np.pi / 2, 0.3], [0.0, np.pi / 2, 0.0], [0.0, 0.0, 0.1]])

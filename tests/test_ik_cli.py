@@ -11,12 +11,12 @@ import yourdfpy
 from scipy.spatial.transform import Rotation
 
 from tests.modules_helpers import ROOT, paper_spec, table2_synthesis
-from engine import composition
-from engine.task import prepare_task
+from modsynth.engine import composition
+from modsynth.engine.task import prepare_task
 
 
 def modsynth(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "worker.cli", *args], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "modsynth.worker.cli", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=120)
 
 

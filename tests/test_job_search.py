@@ -5,11 +5,11 @@ import json
 
 import pytest
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.job_reference import recheck_job
 from tests.witness import FAMILIES, witness_task
-from engine.design_search import CHECKS
-from engine.pipeline import _below, run_design
+from modsynth.engine.design_search import CHECKS
+from modsynth.engine.pipeline import _below, run_design
 
 PAPER = json.load(open("examples/paper_case.json"))
 
@@ -40,7 +40,7 @@ def test_designs_rejected_before_planning_do_not_use_up_the_planned_count():
     """Per DoF at most MAX_DESIGNS designs are planned, MAX_DESIGNS of the multi-start
     checked and MAX_CHECKED checked in all: a design of the cheap sources rejected at its
     TSLs (no segment planned) counts toward the last only."""
-    from engine.design_search import MAX_CHECKED, MAX_DESIGNS, Candidate, DofOutcome
+    from modsynth.engine.design_search import MAX_CHECKED, MAX_DESIGNS, Candidate, DofOutcome
 
     def cand(reason, source="twist tuples"):
         return Candidate(4, {"planning": {"segments": [{"reason": reason}]}}, source=source)

@@ -2,7 +2,7 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from engine.synthesis.kinematics import (dh_transform, forward_kinematics, log_so3, matrix_from_rpy,
+from modsynth.engine.synthesis.kinematics import (dh_transform, forward_kinematics, log_so3, matrix_from_rpy,
                                pose_matrix, rotation_geodesic, rpy_from_matrix)
 
 TABLE2_DH = np.array([[0, 1.0367, 0.25], [0.3, 1.0624, 0], [0.3, 0, 0]])

@@ -38,16 +38,23 @@ def modules() -> dict[str, Path]:
     return out
 
 
+def _local(name: str) -> str:
+    """The repository's name of an installed module name: ``modsynth.engine.spec`` is
+    ``engine.spec`` (the packages install under ``modsynth``, pyproject.toml's package-dir)."""
+    return name[len("modsynth."):] if name.startswith("modsynth.") else name
+
+
 def imported_names(path: Path) -> set[str]:
     """Every absolute module name an ``import`` or ``from ... import`` of ``path`` names,
-    anywhere in the file (``from a.b import c`` names ``a.b`` and ``a.b.c``)."""
+    anywhere in the file (``from a.b import c`` names ``a.b`` and ``a.b.c``), without the
+    ``modsynth.`` prefix (:func:`_local`)."""
     names = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
+            names.update(_local(a.name) for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module)
-            names.update(f"{node.module}.{a.name}" for a in node.names)
+            names.add(_local(node.module))
+            names.update(f"{_local(node.module)}.{a.name}" for a in node.names)
     return names
 
 
@@ -101,9 +108,9 @@ def test_engine_files_import_no_service_worker_web_or_database_module() -> None:
 
 def test_importing_the_engine_loads_no_web_or_database_layer() -> None:
     names = sorted(m for m in modules() if m.split(".")[0] == "engine" or m in PURE_WORKER)
-    code = ("import sys\n" + "".join(f"import {m}\n" for m in names)
+    code = ("import sys\n" + "".join(f"import modsynth.{m}\n" for m in names)
             + f"bad = sorted(k for k in sys.modules if k.split('.')[0] in {FORBIDDEN[2:]!r}"
-            + " or k.split('.')[0] == 'service')\nprint(','.join(bad))\n")
+            + " or k.split('.')[0] == 'service' or k.startswith('modsynth.service'))\nprint(','.join(bad))\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "", f"the engine pulled in: {out.stdout.strip()}"

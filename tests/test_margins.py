@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.independent import check_design
 from tests.service_harness import DESIGN_RUN_S
 
@@ -31,7 +31,7 @@ def _spec() -> dict:
 
 
 def modsynth(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "worker.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "modsynth.worker.cli", *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=DESIGN_RUN_S)
 
 

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from engine.spec import Bounds
-from engine.modules.catalog import load_catalog
-from engine.modules.mapping import map_dh, snap_length, snap_twist
+from modsynth.engine.spec import Bounds
+from modsynth.engine.modules.catalog import load_catalog
+from modsynth.engine.modules.mapping import map_dh, snap_length, snap_twist
 
 from tests.modules_helpers import TABLE2_DH
 

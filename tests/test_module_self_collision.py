@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 
 from tests.modules_helpers import paper_spec, pin_q, table2_synthesis
-from engine import composition
-from engine.motion import task_motion as motion
-from engine.task import prepare_task
+from modsynth.engine import composition
+from modsynth.engine.motion import task_motion as motion
+from modsynth.engine.task import prepare_task
 
 
 def _arm(tmp_path, **changes):

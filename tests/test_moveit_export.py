@@ -91,7 +91,7 @@ def run_design(out: Path, moveit: Path) -> subprocess.CompletedProcess:
     """``modsynth design SPEC --out out --moveit moveit`` in a real process."""
     spec = out.parent / "spec.json"
     spec.write_text(json.dumps(SPEC))
-    return subprocess.run([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(out), "--moveit",
+    return subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "design", str(spec), "--out", str(out), "--moveit",
                            str(moveit), "--prefix", "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
 
 
@@ -241,14 +241,14 @@ def test_kinematics_is_kdl_with_trac_ik_documented(design) -> None:
 
 def test_export_command_writes_the_same_package(design, tmp_path: Path) -> None:
     out, pkg = design
-    r = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(out), "--out", str(tmp_path / "t"),
+    r = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "export", str(out), "--out", str(tmp_path / "t"),
                         "--moveit", str(tmp_path / "pkg")], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert [p.name for p in (tmp_path / "pkg").iterdir()] == [pkg.name]  # DIR/<robot>_moveit_config, as the zip
     for p in pkg.rglob("*"):
         if p.is_file() and p.name != ".setup_assistant":  # that one holds the time of writing
             assert (tmp_path / "pkg" / pkg.name / p.relative_to(pkg)).read_text() == p.read_text(), p
-    missing = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(tmp_path / "nothing")], cwd=ROOT,
+    missing = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "export", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "paths.json" in missing.stderr
 
@@ -329,10 +329,10 @@ def test_every_link_and_joint_name_carries_the_prefix(design) -> None:
 def test_a_bad_prefix_is_refused_naming_the_field(tmp_path: Path) -> None:
     spec = tmp_path / "spec.json"
     spec.write_text(json.dumps(SPEC))
-    r = subprocess.run([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(tmp_path / "o"),
+    r = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "design", str(spec), "--out", str(tmp_path / "o"),
                         "--prefix", "2-arms"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "name_prefix" in r.stderr and not (tmp_path / "o").exists(), r.stderr
-    from engine.export.names import check_unique, prefix_artifacts, resolve_prefix
+    from modsynth.engine.export.names import check_unique, prefix_artifacts, resolve_prefix
     assert resolve_prefix("auto", "Paper case: 3 TSLs") == "paper_case_3_tsls_"
     assert resolve_prefix("auto", "3 arms") == "arm_3_arms_" and resolve_prefix(None, "x") == ""
     twice = '<robot name="r"><link name="world"/><link name="a"/><link name="a"/></robot>'
@@ -373,14 +373,14 @@ def test_plan_and_ik_read_the_prefixed_arm(design, tmp_path: Path) -> None:
     shutil.copytree(out, tmp_path / "out")
     targets = tmp_path / "targets.json"
     targets.write_text(json.dumps(SPEC["task_locations"]))
-    r = subprocess.run([sys.executable, "-m", "worker.cli", "plan", str(tmp_path / "out"), "--targets", str(targets),
+    r = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "plan", str(tmp_path / "out"), "--targets", str(targets),
                         "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=DESIGN_RUN_S)
     assert r.returncode == 0, r.stderr
     urdf = ET.parse(out / "robot.urdf").getroot()
     actuated = [j.get("name") for j in urdf.findall("joint") if j.get("type") != "fixed"]
     for s in json.loads((tmp_path / "out" / "plan" / "paths.json").read_text())["segments"]:
         assert s["joint_names"] == actuated
-    ik = subprocess.run([sys.executable, "-m", "worker.cli", "ik", str(out / "robot.urdf"), "--position",
+    ik = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "ik", str(out / "robot.urdf"), "--position",
                          *map(str, SPEC["task_locations"][0]["position"])], cwd=ROOT, capture_output=True, text=True,
                         timeout=120)
     assert ik.returncode == 0, ik.stderr

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tests.test_moveit_export import SPEC
-from engine.export.moveit_scene import scene_text
+from modsynth.engine.export.moveit_scene import scene_text
 
 
 class _Stream:

@@ -12,8 +12,8 @@ import yaml
 
 from tests.service_harness import cluster_factory, JOB_WAIT_S  # noqa: F401
 from tests.test_moveit_export import ROBOT, SPEC
-from engine.export.moveit import package_files
-from engine.export.trajectories import trajectories_csv, trajectories_json
+from modsynth.engine.export.moveit import package_files
+from modsynth.engine.export.trajectories import trajectories_csv, trajectories_json
 
 
 def test_moveit_zip_and_trajectories_from_the_api(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
@@ -52,8 +52,8 @@ def test_moveit_zip_and_trajectories_from_the_api(cluster_factory, tmp_path: Pat
 def test_a_server_without_the_exporter_says_so(tmp_path: Path) -> None:
     from fastapi.testclient import TestClient
 
-    from service.app import create_app
-    from service.settings import Settings
+    from modsynth.service.app import create_app
+    from modsynth.service.settings import Settings
 
     with TestClient(create_app(Settings(data_dir=tmp_path))) as client:
         d = client.post("/designs", json=SPEC).json()

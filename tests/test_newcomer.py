@@ -17,20 +17,20 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.settings import Settings
-from engine.spec import TaskSpec
-from service.store import Store
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
+from modsynth.engine.spec import TaskSpec
+from modsynth.service.store import Store
 from tests.service_harness import ROOT, TINY_SPEC, db_url, pg_url, DESIGN_RUN_S  # noqa: F401  (fixtures)
-from worker.cli import build_parser
-from engine.task import prepare_task
+from modsynth.worker.cli import build_parser
+from modsynth.engine.task import prepare_task
 
 MEDIUM = {"name": "medium", "task_locations": [{"position": [0.3, 0.0, 0.3]}, {"position": [0.1, 0.3, 0.4]}],
           "dof_candidates": [1, 2], "max_starts": 300}
 
 
 def modsynth(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "worker.cli", *args], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "modsynth.worker.cli", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=DESIGN_RUN_S, **kw)
 
 
@@ -62,7 +62,7 @@ def test_ik_tolerances_default_to_the_task_spec_and_targets_override_them(tmp_pa
 
 
 def test_stored_progress_never_goes_back_and_the_end_is_final(db_url: str) -> None:  # noqa: F811
-    from worker.runner import Lease
+    from modsynth.worker.runner import Lease
 
     store = Store.open(db_url)
     try:
@@ -107,7 +107,7 @@ def test_an_older_database_gains_the_new_columns(tmp_path: Path) -> None:
 
 
 def test_version_and_help_text_for_every_command_and_option() -> None:
-    from service import __version__
+    from modsynth.service import __version__
 
     res = modsynth("--version")
     assert res.returncode == 0 and res.stdout.strip() == f"modsynth {__version__}"
@@ -143,7 +143,7 @@ def test_ctrl_c_and_sigterm_exit_with_one_line_and_write_nothing(tmp_path: Path,
     spec = tmp_path / "medium.json"
     spec.write_text(json.dumps(MEDIUM))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "worker.cli", "design", str(spec), "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", "design", str(spec), "--out", str(out)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         first = proc.stderr.readline()  # a progress line: the run is under way
@@ -222,7 +222,7 @@ def test_spec_as_submitted_location_and_not_found(client: TestClient) -> None:
 
 def test_bom_numbers_are_rounded_to_mm_and_gram_and_csv_says_yes_or_no() -> None:
     from tests.modules_helpers import paper_spec, table2_synthesis
-    from engine.composition import compose
+    from modsynth.engine.composition import compose
 
     _, files = compose(prepare_task(paper_spec()), table2_synthesis())
     rows = list(csv.DictReader(io.StringIO(files["bom.csv"])))
@@ -255,7 +255,7 @@ def test_openapi_types_result_bom_and_paths_and_has_request_examples() -> None:
     assert {"dof", "dh", "as_built", "modules", "planning"} <= set(schemas["ResultDoc"]["properties"])
     assert "wrapped" in schemas["PathSegment"]["description"]  # how joint values are wrapped
     for name in ("ResultDoc", "BomDoc", "PathsDoc"):  # response examples, valid by their own schema
-        from service import schemas as models
+        from modsynth.service import schemas as models
 
         assert schemas[name]["examples"] and all(getattr(models, name).model_validate(e)
                                                  for e in schemas[name]["examples"])
@@ -265,7 +265,7 @@ def test_openapi_types_result_bom_and_paths_and_has_request_examples() -> None:
 
 
 def test_a_real_result_and_paths_validate_against_their_schemas(tmp_path: Path) -> None:
-    from service.schemas import BomDoc, PathsDoc, ResultDoc
+    from modsynth.service.schemas import BomDoc, PathsDoc, ResultDoc
 
     out = tmp_path / "out"
     spec = tmp_path / "tiny.json"

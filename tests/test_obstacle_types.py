@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from engine.spec import TaskSpec, format_validation_error
-from worker.cli import load_spec
-from worker.cli_input import InputError
-from engine.synthesis.collision import build_scene, exact_clearances, segment_mesh_distances
-from engine.synthesis.kinematics import forward_kinematics
-from engine.synthesis.link_model import segments
-from engine.task import prepare_task
+from modsynth.engine.spec import TaskSpec, format_validation_error
+from modsynth.worker.cli import load_spec
+from modsynth.worker.cli_input import InputError
+from modsynth.engine.synthesis.collision import build_scene, exact_clearances, segment_mesh_distances
+from modsynth.engine.synthesis.kinematics import forward_kinematics
+from modsynth.engine.synthesis.link_model import segments
+from modsynth.engine.task import prepare_task
 
 BASE = {"task_locations": [{"position": [0.3, 0.0, 0.3]}]}
 SPHERE = {"type": "sphere", "radius": 0.1, "position": [0.5, 0.2, 0.3]}
@@ -66,8 +66,8 @@ def test_exact_box_clearance_to_the_primitives_matches_sampling() -> None:
 
 
 def test_compiled_check_agrees_with_fcl_on_primitives() -> None:
-    from engine.motion import validity_pin
-    from engine.motion.task_motion import make_validator
+    from modsynth.engine.motion import validity_pin
+    from modsynth.engine.motion.task_motion import make_validator
 
     if not validity_pin.available():
         pytest.skip("pinocchio/coal not installed")
@@ -102,7 +102,7 @@ def test_primitive_sizes_are_checked_naming_the_field() -> None:
 def test_viewer_draws_the_primitives_on_their_surfaces() -> None:
     from types import SimpleNamespace
 
-    from engine.export.viewer import _obstacles
+    from modsynth.engine.export.viewer import _obstacles
 
     spec = TaskSpec.model_validate({**BASE, "obstacles": [SPHERE, CYL]})
     sph, cyl = _obstacles(SimpleNamespace(spec=spec))
@@ -166,7 +166,7 @@ def test_a_design_among_a_sphere_and_a_cylinder_passes_the_independent_recheck(t
     beyond a TSL): the design succeeds and tests/job_reference.py's re-check
     (pinocchio FK of the URDF, python-fcl Sphere/Cylinder built from the spec) agrees."""
     from tests.job_reference import recheck_job
-    from engine.pipeline import run_design
+    from modsynth.engine.pipeline import run_design
 
     raw = {"task_locations": [{"position": [0.35, 0.1, 0.3]}, {"position": [0.1, 0.35, 0.3]}],
            "obstacles": [{"type": "sphere", "name": "ball", "radius": 0.06, "position": [0.1, 0.455, 0.3]},
@@ -188,15 +188,15 @@ def test_mesh_files_uploaded_to_the_api(tmp_path: Path, monkeypatch) -> None:
     stored spec; a missing upload and a mesh over the limits are 422s naming the field."""
     from fastapi.testclient import TestClient
 
-    from service.app import create_app
-    from service.settings import Settings
-    import engine.importers.mesh_files as mesh_files
+    from modsynth.service.app import create_app
+    from modsynth.service.settings import Settings
+    import modsynth.engine.importers.mesh_files as mesh_files
 
     _write_stl(tmp_path / "cube.stl")
     stl = (tmp_path / "cube.stl").read_bytes()
     spec = {**BASE, "obstacles": [{"type": "mesh", "name": "cube", "file": "cube.stl", "scale": 0.1,
                                    "position": [1.0, 1.0, 0.0]}]}
-    from worker.task_imports import TaskImports
+    from modsynth.worker.task_imports import TaskImports
 
     with TestClient(create_app(Settings(data_dir=tmp_path / "data"), importer=TaskImports())) as c:
         r = c.post("/designs/files", files={"spec": (None, json.dumps(spec)), "m": ("cube.stl", stl, "model/stl")})
@@ -219,7 +219,7 @@ def test_shallow_capsule_sphere_penetration_does_not_abort() -> None:
     clearance capsule, seen in a synthesis) 0.65 mm inside a sphere; the clearance is the
     collide query's depth, and agrees with the closed form segment-to-center distance."""
     import fcl
-    from engine.synthesis.collision import fcl_signed
+    from modsynth.engine.synthesis.collision import fcl_signed
 
     R = np.array([[-0.0, 0.99603444338850377626, -0.088968463984456166993],
                   [0.66793950647341326921, 0.066211716199673559258, 0.74126434173643274139],

@@ -11,7 +11,10 @@ to keep the suite fast).  The test-only packages are the dependency closure of t
 installed metadata (``make test`` installed both); none may be in the report.  Then the
 wheel is built (``pip wheel --no-deps``, with build isolation as pip does on a fresh
 machine), its log must hold no setuptools warning about the packages configuration, and
-the wheel must carry the catalog (``engine/data/catalog.json``).
+the wheel must carry the catalog (``modsynth/engine/data/catalog.json``) and no top-level
+package but ``modsynth``; installed into the fresh venv, ``import modsynth;
+modsynth.design("examples/paper_case.json")`` designs the paper case there, and
+``import engine`` (or ``service``, ``worker``) fails.
 """
 from __future__ import annotations
 
@@ -66,7 +69,7 @@ def _make_run_install() -> list[str]:
     return shlex.split(installs[0])
 
 
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(900)
 def test_make_run_installs_no_test_only_package(tmp_path: Path) -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     runtime = closure(project["dependencies"])
@@ -94,4 +97,37 @@ def test_make_run_installs_no_test_only_package(tmp_path: Path) -> None:
     for warning in ("absent from the", "Package would be ignored", "SetuptoolsDeprecationWarning"):
         assert warning not in build_log, build_log[max(0, build_log.find(warning) - 2000):][:4000]
     wheel = next((tmp_path / "wheel").glob("modsynth-*.whl"))
-    assert "engine/data/catalog.json" in zipfile.ZipFile(wheel).namelist()
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "modsynth/engine/data/catalog.json" in names
+    # one top-level package: installed beside other packages named engine/service/worker, no clash
+    assert {n.split("/")[0] for n in names} == {"modsynth", wheel.name.split("-")[0] + "-" +
+                                                 wheel.name.split("-")[1] + ".dist-info"}, sorted(names)[:20]
+    _the_wheel_designs_and_has_no_other_top_level_package(venv, wheel, tmp_path)
+
+
+def _the_wheel_designs_and_has_no_other_top_level_package(venv: Path, wheel: Path, tmp_path: Path) -> None:
+    """Install the wheel (no dependencies) into the fresh venv, give that venv this
+    interpreter's third-party packages (a plain path entry: their .pth files, this
+    checkout's editable install among them, are not run), and run the Python API there,
+    outside the checkout: ``modsynth.design`` on the paper case; ``import engine`` fails."""
+    import site
+    py = str(venv / "bin" / "python")
+    subprocess.run([py, "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)], check=True, timeout=300)
+    purelib = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    (Path(purelib) / "zz_project_deps.pth").write_text("\n".join(site.getsitepackages()) + "\n")
+    away = tmp_path / "elsewhere"
+    away.mkdir()
+    code = ("import json, modsynth\n"
+            f"d = modsynth.design({str(ROOT / 'examples' / 'paper_case.json')!r})\n"
+            "print(json.dumps({'file': modsynth.__file__, 'status': d.status, 'dof': d.dof, 'units': d.units, "
+            "'urdf': (d.urdf or '')[:40]}))\n")
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    out = subprocess.run([py, "-c", code], cwd=away, capture_output=True, text=True, timeout=600, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    assert doc["file"].startswith(purelib), doc  # the wheel's package, not this checkout
+    assert doc["status"] == "succeeded" and doc["dof"] == 2 and doc["urdf"].startswith("<?xml"), doc
+    for other in ("engine", "service", "worker"):
+        gone = subprocess.run([py, "-c", f"import {other}"], cwd=away, capture_output=True, text=True, env=env)
+        assert gone.returncode != 0 and "ModuleNotFoundError" in gone.stderr, (other, gone.stderr)

@@ -5,10 +5,10 @@ import json
 
 import pytest
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.independent import assert_feasible
 from tests.job_reference import recheck_job
-from engine.pipeline import STAGES, run_design
+from modsynth.engine.pipeline import STAGES, run_design
 
 
 @pytest.fixture(scope="module")

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.independent import signed_distance
 from tests.planning_reference import base_pose, clearances, obstacle_objects
-from engine.motion.task_motion import make_validator, plan_task, resolve_joint_values
-from engine.motion.planning import PLANNERS, densify, plan
-from engine.motion.timing import velocity_limits
-from engine.task import prepare_task
+from modsynth.engine.motion.task_motion import make_validator, plan_task, resolve_joint_values
+from modsynth.engine.motion.planning import PLANNERS, densify, plan
+from modsynth.engine.motion.timing import velocity_limits
+from modsynth.engine.task import prepare_task
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])
@@ -174,7 +174,7 @@ def test_motion_validator_checks_the_dense_states(paper, table2):
     """OMPL's motion check = every densified state valid (reference FK + FCL)."""
     from ompl import base as ob
 
-    from engine.motion.planning import DenseMotionValidator
+    from modsynth.engine.motion.planning import DenseMotionValidator
 
     v = make_validator(prepare_task(paper), TABLE2_DH)
     si = ob.SpaceInformation(ob.RealVectorStateSpace(3))
@@ -294,7 +294,7 @@ def test_the_search_mode_stops_at_the_first_tsl_in_collision():
 def test_spec_planning_options_reach_the_stage(paper, table2):
     """spec.planning picks the planner and the acceleration limit: a 10x lower limit
     makes the same (seeded) motion slower, and every accel between points stays within it."""
-    from engine.motion.task_motion import run_stage
+    from modsynth.engine.motion.task_motion import run_stage
 
     durations = {}
     for acc in (2.0, 0.2):

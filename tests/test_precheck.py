@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.pipeline import run_design
-from engine.precheck import max_reach, refusal, signed_distance
-from engine.spec import TaskSpec
-from engine.task import prepare_task
+from modsynth.engine.pipeline import run_design
+from modsynth.engine.precheck import max_reach, refusal, signed_distance
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.task import prepare_task
 from tests.known_arm import chain
 from tests.witness import FAMILIES, witness_task
 
@@ -116,10 +116,10 @@ def test_the_torque_bound_is_below_the_torque_of_the_arm_it_is_tight_for():
     # with d held at 0, the bound's levers are those of the arm stretched along the base's x
     # axis (a = 0.5 m, twists 0, joints 0): joint k's module at 0.5 (k - 1) m, the tool at
     # 4 m; pinocchio's gravity torque of that arm (its links and casings too) is at least the bound
-    from engine.modules.mapping import map_dh
-    from engine.modules.mass_model import build_bodies
-    from engine.motion.dynamics import ArmDynamics
-    from engine.precheck import torque_refusal
+    from modsynth.engine.modules.mapping import map_dh
+    from modsynth.engine.modules.mass_model import build_bodies
+    from modsynth.engine.motion.dynamics import ArmDynamics
+    from modsynth.engine.precheck import torque_refusal
     base = _tilted_paper([0.3, 0.0, 0.5])
     task = prepare_task(base)
     m = map_dh(np.array([[0.5, 0.0, 0.0]] * 8), task.catalog, base.bounds)

@@ -8,8 +8,8 @@ import signal
 import time
 from pathlib import Path
 
-from engine.spec import TaskSpec
-from service.store import Store
+from modsynth.engine.spec import TaskSpec
+from modsynth.service.store import Store
 from tests.service_harness import SMALL_SPEC, cluster_factory, pg_url, wait_for, JOB_WAIT_S  # noqa: F401
 from tests.test_e2e_revisions import HEAVY_ONLY, _dh, fk_targets
 from tests.test_queue_processes import DONE, kinds, running_with_progress, worker_pid

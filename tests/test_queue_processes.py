@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from service.store import Store
+from modsynth.service.store import Store
 from tests.service_harness import (MEDIUM_SPEC, PAPER_SPEC, TINY_SPEC, cluster_factory, db_url, pg_url,  # noqa: F401
                              wait_for, JOB_WAIT_S)
 

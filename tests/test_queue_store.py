@@ -7,9 +7,9 @@ from collections import Counter
 
 import pytest
 
-from service.jobs import JobStatus
-from service.retry import HandedBack
-from service.store import Store
+from modsynth.service.jobs import JobStatus
+from modsynth.service.retry import HandedBack
+from modsynth.service.store import Store
 from tests.service_harness import TINY_SPEC, db_url, pg_url  # noqa: F401  (fixtures)
 
 RESULT = {"status": "succeeded", "dof": 2}
@@ -140,10 +140,10 @@ def test_leases_run_on_the_database_clock_on_postgresql(pg_url: str, monkeypatch
     try:
         d, _ = store.create_design(TINY_SPEC, 3)
         real = time.time
-        monkeypatch.setattr("service.queue.host_clock", lambda: real() - 3600.0)  # this host is behind
+        monkeypatch.setattr("modsynth.service.queue.host_clock", lambda: real() - 3600.0)  # this host is behind
         held = store.claim("behind", 30)
         assert store.heartbeat(held, "synthesis", 0.5, 30).held
-        monkeypatch.setattr("service.queue.host_clock", lambda: real() + 3600.0)  # another host, ahead
+        monkeypatch.setattr("modsynth.service.queue.host_clock", lambda: real() + 3600.0)  # another host, ahead
         assert store.claim("ahead", 30) is None  # the lease holds: nothing to reap or claim
         assert store.get_job(d.job.id).worker_id == "behind"
         lease_left = store.get_job(d.job.id).lease_expires_at - real()
@@ -158,7 +158,7 @@ def test_sqlite_leases_run_on_the_host_clock(tmp_path, monkeypatch) -> None:
     try:
         d, _ = store.create_design(TINY_SPEC, 3)
         later = time.time() + 3600.0  # this host's clock, stopped an hour ahead
-        monkeypatch.setattr("service.queue.host_clock", lambda: later)
+        monkeypatch.setattr("modsynth.service.queue.host_clock", lambda: later)
         held = store.claim("w", 30)
         assert held is not None and store.get_job(d.job.id).lease_expires_at == later + 30
     finally:

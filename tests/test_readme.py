@@ -7,7 +7,7 @@ What is run, exactly (the README says the same):
 - the files of the repository (``git ls-files``: tracked and untracked-but-not-ignored, as
   they are in the work tree) are copied to a temporary directory;
 - its ``.venv`` is this test's interpreter: ``.venv/bin/python`` links to it,
-  ``.venv/bin/modsynth`` runs ``python -m worker.cli`` with the copy on ``PYTHONPATH``,
+  ``.venv/bin/modsynth`` runs ``python -m modsynth.worker.cli`` with the copy on ``PYTHONPATH``,
   and the Makefile's install stamps are fresh, so ``make`` installs nothing;
 - ``make run`` starts in the background (its own process group) with ``PORT`` set to a
   free port, and the next command waits for ``/healthz``; ``API`` points at that port;
@@ -86,7 +86,7 @@ def fake_venv(clone: Path) -> None:
     (bin_dir / "python").symlink_to(sys.executable)
     tool = bin_dir / "modsynth"
     tool.write_text(f'#!/bin/sh\nPYTHONPATH={shlex.quote(str(clone))} exec {shlex.quote(sys.executable)} '
-                    f'-m worker.cli "$@"\n')
+                    f'-m modsynth.worker.cli "$@"\n')
     tool.chmod(0o755)
     time.sleep(0.01)
     for stamp in (".installed-runtime", ".installed-test"):

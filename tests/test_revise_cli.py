@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.modules_helpers import ROOT, dh_chain
 from tests.planning_reference import base_pose
 from tests.test_e2e_revisions import HEAVY_ONLY, LONG_LINKS, _dh, check_plan_paths, fk_targets
@@ -21,7 +21,7 @@ from tests.service_harness import DESIGN_RUN_S
 
 
 def modsynth(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "worker.cli", *args], cwd=ROOT, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "modsynth.worker.cli", *args], cwd=ROOT, capture_output=True, text=True,
                           env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=DESIGN_RUN_S)
 
 

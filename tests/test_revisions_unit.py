@@ -11,15 +11,15 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import text
 
-from service.app import create_app
-from engine.modules.catalog import deep_merge, load_catalog
-from service.settings import Settings
-from service.store import Store
+from modsynth.service.app import create_app
+from modsynth.engine.modules.catalog import deep_merge, load_catalog
+from modsynth.service.settings import Settings
+from modsynth.service.store import Store
 from tests.modules_helpers import TABLE2_DH, TABLE2_THETA
 from tests.service_harness import TINY_SPEC, db_url  # noqa: F401
-from engine.modules.combinations import rank
-from engine.modules.mapping import map_dh
-from engine.replan import choose_branches
+from modsynth.engine.modules.combinations import rank
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.replan import choose_branches
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.settings import Settings
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
 from tests.service_harness import TINY_SPEC
 
 

@@ -5,8 +5,8 @@ from dataclasses import replace
 
 import pytest
 
-from service.jobs import Job, JobStatus
-from service.retry import BACKOFF_CAP_S, Action, HandedBack, LeaseExpired, decide
+from modsynth.service.jobs import Job, JobStatus
+from modsynth.service.retry import BACKOFF_CAP_S, Action, HandedBack, LeaseExpired, decide
 
 JOB = Job(id="j", design_id="d", status=JobStatus.running, stage="synthesis", progress=0.1,
           attempts=1, max_attempts=3, error=None, created_at=0.0, started_at=1.0, finished_at=None,

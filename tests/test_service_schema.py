@@ -11,9 +11,9 @@ from fastapi.testclient import TestClient
 from schemathesis.checks import ignored_auth, positive_data_acceptance
 from hypothesis import HealthCheck, given, settings
 
-from service.app import create_app
-from service.settings import Settings
-from worker.serve import DEFAULT_OPENAPI, openapi_text
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
+from modsynth.worker.serve import DEFAULT_OPENAPI, openapi_text
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -5,7 +5,7 @@ import math
 import pytest
 from pydantic import ValidationError
 
-from engine.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, TaskSpec, format_validation_error
+from modsynth.engine.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, TaskSpec, format_validation_error
 
 
 def base():
@@ -92,7 +92,7 @@ def test_selection_criterion():
 
 
 def test_mesh_size_limits_name_the_field():
-    from engine.spec import MAX_MESH_FACES, MAX_MESH_VERTICES
+    from modsynth.engine.spec import MAX_MESH_FACES, MAX_MESH_VERTICES
     tri = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]
     d = dict(base(), obstacles=[{"type": "mesh", "vertices": tri * (MAX_MESH_VERTICES // 3 + 1), "faces": [[0, 1, 2]]}])
     assert err(d).startswith("obstacles.0.mesh.vertices"), err(d)[:200]

@@ -7,9 +7,9 @@ import yourdfpy
 
 from tests.modules_helpers import paper_spec, table2_synthesis
 from tests.srdf_reference import check_srdf
-from engine.design_search import export_and_plan
-from engine import composition, pipeline
-from engine.task import prepare_task
+from modsynth.engine.design_search import export_and_plan
+from modsynth.engine import composition, pipeline
+from modsynth.engine.task import prepare_task
 
 
 def test_table2_srdf_loads_in_pinocchio_and_its_pairs_are_right(tmp_path):

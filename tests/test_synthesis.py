@@ -5,11 +5,11 @@ import time
 import numpy as np
 import pytest
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.independent import assert_feasible
 from tests.known_arm import known_arm_task
-from engine.synthesis.search import binary_search_order, synthesize
-from engine.task import prepare_task
+from modsynth.engine.synthesis.search import binary_search_order, synthesize
+from modsynth.engine.task import prepare_task
 
 PAPER = json.load(open("examples/paper_case.json"))
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.task import prepare_task
+from modsynth.engine.task import prepare_task
 from tests.modules_helpers import paper_spec
 
 ROOT = Path(__file__).resolve().parent.parent

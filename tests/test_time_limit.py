@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from engine.pipeline import run_design
-from engine.spec import TaskSpec
-from engine.timelimit import hard_deadline_of
+from modsynth.engine.pipeline import run_design
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.timelimit import hard_deadline_of
 
 
 def crowded_spec(time_limit_s: float, seed: int = 3) -> TaskSpec:

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from engine.motion.timing import time_parameterize, velocity_limits
+from modsynth.engine.motion.timing import time_parameterize, velocity_limits
 
 
 def test_no_load_speeds():

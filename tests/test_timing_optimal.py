@@ -11,14 +11,14 @@ import pinocchio as pin
 import pytest
 
 from tests.modules_helpers import paper_spec, table2_synthesis
-from engine import composition
-from engine.modules.combinations import gravity_torques
-from engine.motion.dynamics import ArmDynamics
-from engine.modules.mass_model import build_bodies
-from engine.motion.task_motion import plan_task
-from engine.task import base_matrix
-from engine.motion.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
-from engine.task import prepare_task
+from modsynth.engine import composition
+from modsynth.engine.modules.combinations import gravity_torques
+from modsynth.engine.motion.dynamics import ArmDynamics
+from modsynth.engine.modules.mass_model import build_bodies
+from modsynth.engine.motion.task_motion import plan_task
+from modsynth.engine.task import base_matrix
+from modsynth.engine.motion.timing import path_bounds, time_optimal, time_parameterize, velocity_limits
+from modsynth.engine.task import prepare_task
 
 
 @pytest.fixture(scope="module")
@@ -187,7 +187,7 @@ def test_an_earlier_path_is_a_candidate_and_reversal_keeps_the_torques(arm):
 
 
 def test_last_resort_trapezoid_is_rest_to_rest_within_the_limits(arm):
-    from engine.motion.timing import _trapezoid
+    from modsynth.engine.motion.timing import _trapezoid
 
     spec, comp, dyn, urdf = arm
     vmax = velocity_limits(comp.exported)

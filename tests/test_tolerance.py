@@ -17,20 +17,20 @@ import yourdfpy
 from fastapi.testclient import TestClient
 from pydantic import ValidationError
 
-from service.app import create_app
-from service.settings import Settings
-from engine.spec import TaskSpec, format_validation_error
+from modsynth.service.app import create_app
+from modsynth.service.settings import Settings
+from modsynth.engine.spec import TaskSpec, format_validation_error
 from tests.independent import _rpy
 from tests.job_reference import Arm, recheck_job, tsl_misses
 from tests.known_arm import rpy
 from tests.service_harness import TINY_SPEC
 from tests.witness import witness_task
-from engine.task import prepare_task
-from engine.motion.chain import Chain
-from engine.motion.ik import solve_ik
-from engine.synthesis.objective import Evaluator, make_problem, pack
-from engine.pipeline import run_design
-from engine.tolerance import tolerances_of
+from modsynth.engine.task import prepare_task
+from modsynth.engine.motion.chain import Chain
+from modsynth.engine.motion.ik import solve_ik
+from modsynth.engine.synthesis.objective import Evaluator, make_problem, pack
+from modsynth.engine.pipeline import run_design
+from modsynth.engine.tolerance import tolerances_of
 
 PAPER = json.load(open("examples/paper_case.json"))
 INTERVALS = {"x": [-0.01, 0.01], "y": [-0.005, 0.01], "z": [-0.008, 0.008]}
@@ -194,7 +194,7 @@ def test_ik_cli_free_roll_targets_on_the_designed_urdf(rolled, tmp_path):
     runs = {}
     for name, targets in (("free", free), ("full", full)):
         (tmp_path / f"{name}.json").write_text(json.dumps(targets))
-        runs[name] = subprocess.run([sys.executable, "-m", "worker.cli", "ik", str(urdf), "--targets",
+        runs[name] = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "ik", str(urdf), "--targets",
                                      str(tmp_path / f"{name}.json"), "--budget", "0.3"],
                                     capture_output=True, text=True, timeout=120)
     assert runs["full"].returncode == 1, runs["full"].stderr

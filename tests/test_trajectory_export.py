@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tests.test_moveit_export import ROOT, SPEC
-from engine.export.trajectories import duration_msg, trajectories, trajectories_csv
+from modsynth.engine.export.trajectories import duration_msg, trajectories, trajectories_csv
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,7 @@ def exported(moveit_cli, tmp_path_factory) -> tuple[dict, dict, str, dict]:
     # a copy of the session's one real run_design output (tests/conftest.py): export writes into it
     assert moveit_cli.returncode == 0, moveit_cli.stderr
     shutil.copytree(moveit_cli.out, tmp / "out")
-    e = subprocess.run([sys.executable, "-m", "worker.cli", "export", str(tmp / "out")], cwd=ROOT,
+    e = subprocess.run([sys.executable, "-m", "modsynth.worker.cli", "export", str(tmp / "out")], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert e.returncode == 0, e.stderr
     out = tmp / "out"

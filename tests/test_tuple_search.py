@@ -8,11 +8,11 @@ import time
 import numpy as np
 import pytest
 
-from engine.modules import orientation_curves as cv
-from engine.modules import projection as vc
-from engine.modules.mapping import map_dh
-from engine.modules.tuple_search import twist_tuples, tuple_designs
-from engine.task import prepare_task
+from modsynth.engine.modules import orientation_curves as cv
+from modsynth.engine.modules import projection as vc
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.modules.tuple_search import twist_tuples, tuple_designs
+from modsynth.engine.task import prepare_task
 from tests.job_reference import tsl_misses
 from tests.known_arm import chain
 from tests.witness import witness_task

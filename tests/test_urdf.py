@@ -8,10 +8,10 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from engine.composition import compose
+from modsynth.engine.composition import compose
 
 from tests.modules_helpers import dh_chain, paper_spec, pin_q, table2_synthesis
-from engine.task import prepare_task
+from modsynth.engine.task import prepare_task
 
 
 def ensure_check_urdf() -> str:

@@ -8,13 +8,13 @@ import fcl
 import numpy as np
 import pytest
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.independent import signed_distance
 from tests.planning_reference import base_pose, clearances, dh_frames, obstacle_objects
-from engine.synthesis.collision import build_scene
-from engine.motion.task_motion import make_validator
-from engine.motion.validity import Attachment, StateValidator
-from engine.task import prepare_task
+from modsynth.engine.synthesis.collision import build_scene
+from modsynth.engine.motion.task_motion import make_validator
+from modsynth.engine.motion.validity import Attachment, StateValidator
+from modsynth.engine.task import prepare_task
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE2_DH = np.array([[0.0, 1.0367, 0.25], [0.3, 1.0624, 0.0], [0.3, 0.0, 0.0]])

@@ -12,15 +12,15 @@ import json
 import numpy as np
 import pytest
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.modules_helpers import ROOT, TABLE2_DH, paper_spec, table2_synthesis
-from engine.motion import validity_pin
-from engine.synthesis.collision import build_scene
-from engine.composition import compose_modules, disabled_pairs
-from engine.motion.task_motion import module_attachments, module_self_pairs
-from engine.task import base_matrix
-from engine.motion.validity import StateValidator
-from engine.task import prepare_task
+from modsynth.engine.motion import validity_pin
+from modsynth.engine.synthesis.collision import build_scene
+from modsynth.engine.composition import compose_modules, disabled_pairs
+from modsynth.engine.motion.task_motion import module_attachments, module_self_pairs
+from modsynth.engine.task import base_matrix
+from modsynth.engine.motion.validity import StateValidator
+from modsynth.engine.task import prepare_task
 
 pytestmark = pytest.mark.skipif(not validity_pin.available(), reason="pinocchio/coal not installed")
 

@@ -50,7 +50,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureReques
         for name, spec in (("cobra", COBRA_SPEC),):
             (tmp / f"{name}.json").write_text(json.dumps(spec))
             cli[name] = tmp / f"cli-{name}"
-            procs[name] = subprocess.Popen([sys.executable, "-m", "worker.cli", "design", str(tmp / f"{name}.json"),
+            procs[name] = subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", "design", str(tmp / f"{name}.json"),
                                             "--out", str(cli[name]), "--quiet"], cwd=ROOT,
                                            env={**os.environ, "PYTHONPATH": str(ROOT)},
                                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -115,8 +115,8 @@ def test_cli_writes_plots_and_one_file_viewer(runs) -> None:
 
 def test_joint_angle_plot_is_the_paths_json_series(runs) -> None:
     """The plotted joint_1 series is paths.json's, segments back to back in time."""
-    from engine.export.review import review_design
-    from engine.export.plots import joints_figure
+    from modsynth.engine.export.review import review_design
+    from modsynth.engine.export.plots import joints_figure
 
     out = runs.cli["paper"]
     paths = json.loads((out / "paths.json").read_text())
@@ -147,7 +147,7 @@ def test_least_clearance_and_trace_against_brute_force_and_own_kinematics(runs) 
     evaluated clearances never exceed the link boxes' computed by tests/independent.py
     (the module cylinders can only come closer); the tool trace is the tool's FK."""
     from tests import independent as ind
-    from engine.export.review import review_design
+    from modsynth.engine.export.review import review_design
 
     out = runs.cli["paper"]
     result = json.loads((out / "result.json").read_text())
@@ -292,10 +292,10 @@ def test_the_service_names_the_engine_plots_and_needs_a_renderer(tmp_path: Path)
     service does not import the engine) says so instead of drawing."""
     from fastapi.testclient import TestClient
 
-    from service.app import create_app
-    from service.schemas import PLOT_NAMES
-    from service.settings import Settings
-    from engine.export.plots import NAMES
+    from modsynth.service.app import create_app
+    from modsynth.service.schemas import PLOT_NAMES
+    from modsynth.service.settings import Settings
+    from modsynth.engine.export.plots import NAMES
 
     assert PLOT_NAMES == NAMES
     with TestClient(create_app(Settings(data_dir=tmp_path))) as client:

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.known_arm import chain, rpy
-from engine.task import prepare_task
+from modsynth.engine.task import prepare_task
 
 STEP = 0.025  # [m] length grid
 PLACEMENT_MARGIN = 0.03  # [m] extra clearance of the added boxes from the witness motion
@@ -47,16 +47,16 @@ def _spec(dh, q, position_only: bool, boxes: list, seed: int, margin: float = 0.
 
 
 def _composition(spec: TaskSpec, dh: np.ndarray, q: np.ndarray):
-    from engine import composition
-    from engine.synthesis.kinematics import dh_to_rows
+    from modsynth.engine import composition
+    from modsynth.engine.synthesis.kinematics import dh_to_rows
     syn = {"status": "succeeded", "dof": len(dh), "dh": dh_to_rows(dh), "joint_values": q.tolist()}
     return composition.compose_modules(prepare_task(spec), syn)
 
 
 def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
     """(module attachments, SRDF-enabled body pairs) of the composition's exported arm."""
-    from engine import composition
-    from engine.motion import task_motion as motion
+    from modsynth.engine import composition
+    from modsynth.engine.motion import task_motion as motion
     m = comp.as_built.mapping
     atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
     pairs = motion.module_self_pairs(prepare_task(spec), m, comp.exported, comp.catalog, composition.disabled_pairs(prepare_task(spec), comp))
@@ -66,8 +66,8 @@ def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
 def _motion_ok(spec: TaskSpec, dh: np.ndarray, geometry: tuple[list, list], q: np.ndarray) -> bool:
     """Every TSL configuration and every 1-deg state of the straight lines between
     consecutive ones is valid with the as-built arm's whole geometry."""
-    from engine.motion import task_motion as motion
-    from engine.motion.planning import densify
+    from modsynth.engine.motion import task_motion as motion
+    from modsynth.engine.motion.planning import densify
     return bool(motion.make_validator(prepare_task(spec), dh, *geometry).check_many(densify(q)).all())
 
 

@@ -31,8 +31,8 @@ import time
 from multiprocessing.connection import wait
 from typing import Any, Callable, Optional
 
-from service.lifetime import die_with_parent
-from service.retry import TRANSIENT, AttemptCrashed, AttemptOutOfMemory, AttemptRaised, AttemptTimedOut
+from modsynth.service.lifetime import die_with_parent
+from modsynth.service.retry import TRANSIENT, AttemptCrashed, AttemptOutOfMemory, AttemptRaised, AttemptTimedOut
 
 log = logging.getLogger("modsynth.worker")
 

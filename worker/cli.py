@@ -31,15 +31,15 @@ from typing import Callable, Optional
 
 from pydantic import ValidationError
 
-from engine.spec import TaskSpec, format_validation_error
-from service import __version__
-from worker.cli_input import InputError, read_json
-from worker.exports import add_export_command, write_package
-from worker.cobra_command import add_cobra_command
-from worker.ik_command import add_ik_command
-from engine.importers.mesh_files import MeshFileError, file_reader, inline_mesh_files
-from worker.revise_command import add_revision_commands
-from worker.serve import add_service_commands
+from modsynth.engine.spec import TaskSpec, format_validation_error
+from modsynth.service import __version__
+from modsynth.worker.cli_input import InputError, read_json
+from modsynth.worker.exports import add_export_command, write_package
+from modsynth.worker.cobra_command import add_cobra_command
+from modsynth.worker.ik_command import add_ik_command
+from modsynth.engine.importers.mesh_files import MeshFileError, file_reader, inline_mesh_files
+from modsynth.worker.revise_command import add_revision_commands
+from modsynth.worker.serve import add_service_commands
 
 EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 VIEWS_RESERVE_S = 1.5  # [s] of time_limit_s kept for writing viewer.html and the plots (at most 5 %)
@@ -111,11 +111,11 @@ def _staging_dir(out: Path) -> Path:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from worker.outcome import summary
-    from engine.pipeline import run_design
-    from engine.task import prepare_task
-    from engine.export.viewer import design_files, write_files
-    from engine.spec import degrees_warning
+    from modsynth.worker.outcome import summary
+    from modsynth.engine.pipeline import run_design
+    from modsynth.engine.task import prepare_task
+    from modsynth.engine.export.viewer import design_files, write_files
+    from modsynth.engine.spec import degrees_warning
 
     spec = with_prefix(load_spec(args.spec), args.prefix)
     warning = degrees_warning(spec)

@@ -17,10 +17,10 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from engine.spec import TaskSpec, format_validation_error
-from worker.cli_input import InputError, read_json
-from engine.importers.cobra import CobraError, convert_task, with_options
-from engine.importers.mesh_files import MeshFileError, file_reader
+from modsynth.engine.spec import TaskSpec, format_validation_error
+from modsynth.worker.cli_input import InputError, read_json
+from modsynth.engine.importers.cobra import CobraError, convert_task, with_options
+from modsynth.engine.importers.mesh_files import MeshFileError, file_reader
 
 
 def cobra_reader(task_path: Path, assets: Path | None):

@@ -20,9 +20,9 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-from worker.cli_input import InputError, read_json
-from engine.export.moveit import package_files, package_zip
-from engine.export.trajectories import trajectories_csv, trajectories_json
+from modsynth.worker.cli_input import InputError, read_json
+from modsynth.engine.export.moveit import package_files, package_zip
+from modsynth.engine.export.trajectories import trajectories_csv, trajectories_json
 
 
 class DesignExports:

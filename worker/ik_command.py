@@ -31,8 +31,8 @@ from typing import Optional
 import numpy as np
 from pydantic import TypeAdapter, ValidationError
 
-from engine.spec import TaskLocation, TaskSpec, format_validation_error
-from worker.cli_input import InputError, read_json
+from modsynth.engine.spec import TaskLocation, TaskSpec, format_validation_error
+from modsynth.worker.cli_input import InputError, read_json
 
 _TARGETS = TypeAdapter(list[TaskLocation])
 #: the task spec's default tolerances: a target the design met is met here too
@@ -112,7 +112,7 @@ def reach_note(chain, position, pos_tol: float) -> str:
     """Why a target was missed, in ``modsynth plan``'s words where the arm cannot reach it:
     the target's distance from the first joint's origin against the sum of the chain's
     joint-to-joint offsets (an upper bound of the reach, :func:`engine.replan.reach`)."""
-    from engine.replan import unreachable_reason
+    from modsynth.engine.replan import unreachable_reason
 
     origin = (chain.base @ chain.fixed[0])[:3, 3]
     arm_reach = float(np.linalg.norm(chain.fixed[1:, :3, 3], axis=1).sum())
@@ -123,9 +123,9 @@ def reach_note(chain, position, pos_tol: float) -> str:
 
 
 def cmd_ik(args: argparse.Namespace) -> int:
-    from engine.motion.chain import Chain
-    from engine.motion.ik import solve_ik
-    from engine.tolerance import tolerances_for
+    from modsynth.engine.motion.chain import Chain
+    from modsynth.engine.motion.ik import solve_ik
+    from modsynth.engine.tolerance import tolerances_for
 
     for name in ("budget", "position_tolerance", "orientation_tolerance"):
         if not (getattr(args, name) > 0 and np.isfinite(getattr(args, name))):

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 from typing import Callable, Optional
 
-from service.jobs import Job
-from service.job_requests import PlanRequest, plan_spec
-from engine.spec import TaskSpec
-from service.store import Store
-from engine.pipeline import STAGES as DESIGN_STAGES
-from engine.pipeline import Cancelled, DesignOutput, run_design
+from modsynth.service.jobs import Job
+from modsynth.service.job_requests import PlanRequest, plan_spec
+from modsynth.engine.spec import TaskSpec
+from modsynth.service.store import Store
+from modsynth.engine.pipeline import STAGES as DESIGN_STAGES
+from modsynth.engine.pipeline import Cancelled, DesignOutput, run_design
 
 STAGES = {"design": DESIGN_STAGES, "mapping": ("modules", "urdf", "planning"), "planning": ("ik", "planning")}
 
@@ -51,12 +51,12 @@ def run_kind(store: Store, job: Job, progress: Callable[[str, float, str], None]
     report = _checked(progress, should_cancel)
     with threadpool_limits(limits=1):  # as the pipeline: the stages' matrices are small
         if job.kind == "mapping":
-            from engine.remap import remap
+            from modsynth.engine.remap import remap
 
             parent = _stored_design(store, design.revision_of if design else None, "design")
             return remap(TaskSpec.model_validate(design.spec), parent.result, parent.id, progress=report)
         if job.kind == "planning":
-            from engine.replan import replan
+            from modsynth.engine.replan import replan
 
             plan = store.get_plan(job.id, by_job=True)
             if plan is None:

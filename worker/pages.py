@@ -12,8 +12,8 @@ import threading
 from collections import OrderedDict
 from typing import Any, Callable, Hashable, Mapping, Optional
 
-from engine.export import plots, viewer
-from engine.export.review import Review, review_design
+from modsynth.engine.export import plots, viewer
+from modsynth.engine.export.review import Review, review_design
 
 
 class _Lru:

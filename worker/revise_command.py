@@ -25,9 +25,9 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
-from engine.spec import format_validation_error
-from worker.cli_input import InputError, read_json
+from modsynth.service.job_requests import MappingRequest, PlanRequest, RequestError, mapping_spec, plan_spec
+from modsynth.engine.spec import format_validation_error
+from modsynth.worker.cli_input import InputError, read_json
 
 
 def _progress(quiet: bool):
@@ -77,7 +77,7 @@ def _finish(status: str, reason: str, written: Path) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from engine.replan import replan
+    from modsynth.engine.replan import replan
 
     spec_raw, result = _design(args)
     raw = read_json(args.targets, "targets")
@@ -96,8 +96,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_remap(args: argparse.Namespace) -> int:
-    from engine.export.viewer import design_files, write_files
-    from engine.remap import remap
+    from modsynth.engine.export.viewer import design_files, write_files
+    from modsynth.engine.remap import remap
 
     spec_raw, result = _design(args)
     request = _validated(MappingRequest, {"catalog": read_json(args.catalog, "catalog")}, args.catalog)

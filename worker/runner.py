@@ -30,15 +30,15 @@ import threading
 import time
 from typing import Callable, Optional
 
-from service.jobs import Job
-from service.retry import Action, HandedBack
-from service.tables import make_engine
-from service.settings import Settings
-from service.store import Store
-from worker.attempt import AttemptStopped, run_attempt
-from worker.kinds import STAGES, run_kind
-from worker.outcome import summary
-from engine.pipeline import Cancelled, DesignOutput
+from modsynth.service.jobs import Job
+from modsynth.service.retry import Action, HandedBack
+from modsynth.service.tables import make_engine
+from modsynth.service.settings import Settings
+from modsynth.service.store import Store
+from modsynth.worker.attempt import AttemptStopped, run_attempt
+from modsynth.worker.kinds import STAGES, run_kind
+from modsynth.worker.outcome import summary
+from modsynth.engine.pipeline import Cancelled, DesignOutput
 
 log = logging.getLogger("modsynth.worker")
 

@@ -20,14 +20,14 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-from service.lifetime import die_with_parent
-from service.settings import Settings
+from modsynth.service.lifetime import die_with_parent
+from modsynth.service.settings import Settings
 
 DEFAULT_OPENAPI = "openapi/openapi.json"
 
 
 def cmd_worker(_args: argparse.Namespace) -> int:
-    from worker.runner import run_worker
+    from modsynth.worker.runner import run_worker
 
     return run_worker(Settings())
 
@@ -44,7 +44,7 @@ def _spawn_worker() -> subprocess.Popen:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     preexec = _die_with_parent if sys.platform.startswith("linux") else None
-    return subprocess.Popen([sys.executable, "-m", "worker.cli", "worker"], env=env, preexec_fn=preexec)
+    return subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", "worker"], env=env, preexec_fn=preexec)
 
 
 #: restart backoff of a worker that keeps dying: 1, 2, 4 ... s, capped; reset once it has
@@ -131,12 +131,12 @@ def _stop_workers(procs: list[subprocess.Popen], grace_s: float) -> None:
 def cmd_serve(args: argparse.Namespace) -> int:
     import logging
 
-    from service.app import create_app
-    from service.store import Store
-    from worker.exports import DesignExports
-    from worker.task_imports import TaskImports
-    from worker.pages import DesignPages
-    from worker.server import run_server
+    from modsynth.service.app import create_app
+    from modsynth.service.store import Store
+    from modsynth.worker.exports import DesignExports
+    from modsynth.worker.task_imports import TaskImports
+    from modsynth.worker.pages import DesignPages
+    from modsynth.worker.server import run_server
 
     settings = Settings()
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(message)s")
@@ -156,7 +156,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     # each job's design search checks designs on a pool of worker processes
     # (engine.parallel): share the cores among the queue workers, so N busy workers do
     # not run N pools of all the cores each (the design does not depend on it)
-    from engine.parallel import usable_cores
+    from modsynth.engine.parallel import usable_cores
     os.environ.setdefault("MODSYNTH_PROCESSES", str(max(1, usable_cores() // max(1, args.workers))))
     supervisor = Supervisor(args.workers, reaper.reap_expired, purge=purge)
     supervisor.start()
@@ -170,7 +170,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def openapi_document() -> dict:
-    from service.app import create_app
+    from modsynth.service.app import create_app
 
     return create_app(Settings()).openapi()
 

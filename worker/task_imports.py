@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any, Optional
 
-from engine.importers.cobra import CobraError, convert_task, with_options
-from engine.importers.mesh_files import MeshFileError, inline_mesh_files, upload_reader
+from modsynth.engine.importers.cobra import CobraError, convert_task, with_options
+from modsynth.engine.importers.mesh_files import MeshFileError, inline_mesh_files, upload_reader
 
 
 class TaskImports:

@@ -18,9 +18,9 @@ import json
 
 import numpy as np
 
-from engine.modules.catalog import Catalog
-from engine.modules.mass_model import Body, Part
-from engine.modules.mapping import Mapping, TwistSetting
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.modules.mass_model import Body, Part
+from modsynth.engine.modules.mapping import Mapping, TwistSetting
 
 CSV_COLUMNS = ("part", "kind", "variant", "length_m", "quantity", "unit_mass_kg",
                "total_mass_kg", "mass_assumed", "used_at")

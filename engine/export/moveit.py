@@ -38,7 +38,7 @@ from typing import Any, Mapping, Optional
 
 import yaml
 
-from engine.export.moveit_scene import scene_text
+from modsynth.engine.export.moveit_scene import scene_text
 
 GROUP, CONTROLLER = "arm", "arm_controller"
 LAUNCHES = ("demo", "move_group", "rsp", "moveit_rviz", "spawn_controllers", "static_virtual_joint_tfs",

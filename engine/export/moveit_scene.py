@@ -30,7 +30,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from engine.synthesis.kinematics import pose_matrix
+from modsynth.engine.synthesis.kinematics import pose_matrix
 
 
 def _num(x: float) -> str:

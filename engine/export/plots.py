@@ -24,7 +24,7 @@ import numpy as np
 if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn, not with the names
     from matplotlib.figure import Figure
 
-    from engine.export.review import Review
+    from modsynth.engine.export.review import Review
 
 WIDTH_PX, HEIGHT_PX, DPI = 1200, 800, 100
 NAMES = ("joints", "torques", "clearance", "search")

@@ -17,17 +17,17 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from engine.modules.catalog import Catalog
-from engine.spec import TaskSpec
-from engine.synthesis.collision import fcl_signed, link_box
-from engine.modules.combinations import gravity_torques
-from engine.synthesis.kinematics import dh_from_rows, forward_kinematics
-from engine.synthesis.link_model import segments
-from engine.modules.mass_model import build_bodies
-from engine.modules.mapping import Mapping as ModuleMapping, map_dh
-from engine.motion.task_motion import make_validator, module_attachments
-from engine.task import Task, prepare_task
-from engine.motion.validity import StateValidator
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.synthesis.collision import fcl_signed, link_box
+from modsynth.engine.modules.combinations import gravity_torques
+from modsynth.engine.synthesis.kinematics import dh_from_rows, forward_kinematics
+from modsynth.engine.synthesis.link_model import segments
+from modsynth.engine.modules.mass_model import build_bodies
+from modsynth.engine.modules.mapping import Mapping as ModuleMapping, map_dh
+from modsynth.engine.motion.task_motion import make_validator, module_attachments
+from modsynth.engine.task import Task, prepare_task
+from modsynth.engine.motion.validity import StateValidator
 
 MAX_CLEARANCE_SAMPLES = 200  # exact clearances along the path: at most this many, then refined
 

@@ -27,8 +27,8 @@ from xml.sax.saxutils import quoteattr
 import fcl
 import numpy as np
 
-from engine.synthesis.collision import shape_geometry
-from engine.modules.mass_model import Body, body_poses, drawn_parts
+from modsynth.engine.synthesis.collision import shape_geometry
+from modsynth.engine.modules.mass_model import Body, body_poses, drawn_parts
 
 
 def _objects(body: Body) -> list[tuple[fcl.CollisionObject, np.ndarray]]:

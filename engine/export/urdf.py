@@ -22,10 +22,10 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from engine.modules.catalog import Catalog
-from engine.synthesis.kinematics import is_full_turn, rpy_from_matrix
-from engine.motion.timing import rpm_to_rad_s
-from engine.modules.mass_model import Body, Part, drawn_parts, joint_origin
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.synthesis.kinematics import is_full_turn, rpy_from_matrix
+from modsynth.engine.motion.timing import rpm_to_rad_s
+from modsynth.engine.modules.mass_model import Body, Part, drawn_parts, joint_origin
 
 _COLORS = {"H": "0.25 0.25 0.28 1", "L": "0.35 0.55 0.8 1", "link": "0.8 0.8 0.82 1"}
 

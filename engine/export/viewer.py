@@ -19,9 +19,9 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from engine.synthesis.kinematics import pose_matrix
-from engine.export import plots
-from engine.export.review import Review, review_design, tsl_joint_values
+from modsynth.engine.synthesis.kinematics import pose_matrix
+from modsynth.engine.export import plots
+from modsynth.engine.export.review import Review, review_design, tsl_joint_values
 
 ASSETS = Path(__file__).resolve().parent / "viewer_assets"
 SCRIPTS = ("vendor.js", "viewer.js")

@@ -33,9 +33,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from engine.importers.cobra_tolerance import CobraError, goal_tolerance
-from engine.synthesis.kinematics import rpy_from_matrix
-from engine.importers.mesh_files import MeshFileError, mesh_arrays
+from modsynth.engine.importers.cobra_tolerance import CobraError, goal_tolerance
+from modsynth.engine.synthesis.kinematics import rpy_from_matrix
+from modsynth.engine.importers.mesh_files import MeshFileError, mesh_arrays
 
 MEDIA_TYPE = "application/vnd.cobra.task+json"
 GOALS = ("reach", "at", "returnTo", "pause")

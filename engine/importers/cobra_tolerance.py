@@ -29,7 +29,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from engine.synthesis.kinematics import rpy_from_matrix
+from modsynth.engine.synthesis.kinematics import rpy_from_matrix
 
 POSITION = ("r_sph", "x", "y", "z")
 ROTATION = ("Theta_R", "N_x", "N_y", "N_z")

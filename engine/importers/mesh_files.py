@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from engine.spec import MAX_MESH_FACES, MAX_MESH_VERTICES
+from modsynth.engine.spec import MAX_MESH_FACES, MAX_MESH_VERTICES
 
 MESH_TYPES = ("stl", "obj", "ply")
 

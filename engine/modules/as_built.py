@@ -33,13 +33,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.spec import TaskSpec
-from engine.modules.catalog import Catalog
-from engine.modules.grid_pull import pull_to_grid
-from engine.synthesis.kinematics import dh_to_rows
-from engine.modules.mapping import Mapping, map_dh, snap_length
-from engine.synthesis.search import refine_design
-from engine.task import Task
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.modules.grid_pull import pull_to_grid
+from modsynth.engine.synthesis.kinematics import dh_to_rows
+from modsynth.engine.modules.mapping import Mapping, map_dh, snap_length
+from modsynth.engine.synthesis.search import refine_design
+from modsynth.engine.task import Task
 
 MAX_GRID_TRIALS = 16
 AS_BUILT_STARTS = 4  # multi-starts of each re-solve (the first start is the given design)

@@ -37,7 +37,7 @@ from typing import Any, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from engine.limits import MAX_DOF, format_validation_error
+from modsynth.engine.limits import MAX_DOF, format_validation_error
 
 VARIANTS = ("H", "L")
 #: catalog size limits (checked at the door): the search enumerates sums of up to
@@ -251,7 +251,7 @@ def _collect_assumed(node: Any, path: str, out: list[str]) -> None:
 
 def default_catalog_dict() -> dict:
     """The shipped catalog as a plain dict (a fresh copy)."""
-    text = resources.files("engine").joinpath("data/catalog.json").read_text()
+    text = resources.files("modsynth.engine").joinpath("data/catalog.json").read_text()
     return json.loads(text)
 
 

@@ -24,9 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.modules.catalog import Catalog
-from engine.modules.mass_model import Body, body_poses, build_bodies, total_mass
-from engine.modules.mapping import Mapping
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.modules.mass_model import Body, body_poses, build_bodies, total_mass
+from modsynth.engine.modules.mapping import Mapping
 
 
 def sequences(n: int, max_heavy: int = 4, max_light: int = 4) -> list[str]:

@@ -25,13 +25,13 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
-from engine import parallel
-from engine.modules.catalog import Catalog
-from engine.modules.mapping import map_dh
-from engine.synthesis.objective import make_problem, pack, unpack
-from engine.synthesis.search import refine_design
-from engine.synthesis.solver import Solver
-from engine.task import Task
+from modsynth.engine import parallel
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.synthesis.objective import make_problem, pack, unpack
+from modsynth.engine.synthesis.search import refine_design
+from modsynth.engine.synthesis.solver import Solver
+from modsynth.engine.task import Task
 
 SPARSITY_WEIGHTS = (0.3, 1.0, 3.0, 0.0)  # the last stage (0) polishes the pose alone
 GRID_WEIGHTS = (0.3, 1.0, 3.0, 10.0, 30.0)

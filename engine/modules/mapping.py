@@ -35,7 +35,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from engine.modules.catalog import Catalog
+from modsynth.engine.modules.catalog import Catalog
 
 PIVOT_SWITCH = np.pi / 4  # [rad]: |alpha| above this pivots from Ip2's zero
 

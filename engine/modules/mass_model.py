@@ -27,9 +27,9 @@ from typing import Optional
 
 import numpy as np
 
-from engine.modules.catalog import Catalog
-from engine.synthesis.kinematics import dh_transform, forward_kinematics
-from engine.modules.mapping import Mapping
+from modsynth.engine.modules.catalog import Catalog
+from modsynth.engine.synthesis.kinematics import dh_transform, forward_kinematics
+from modsynth.engine.modules.mapping import Mapping
 
 
 @dataclass(frozen=True)

@@ -21,15 +21,15 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from engine.modules import orientation_curves as cv
-from engine.modules import projection as vc
-from engine.modules.mapping import map_dh
-from engine.synthesis.collision import exact_clearances
-from engine.synthesis.kinematics import forward_kinematics
-from engine.synthesis.link_model import segments
-from engine.synthesis.search import evaluate_design
-from engine.task import Task
-from engine.tolerance import GEODESIC
+from modsynth.engine.modules import orientation_curves as cv
+from modsynth.engine.modules import projection as vc
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.synthesis.collision import exact_clearances
+from modsynth.engine.synthesis.kinematics import forward_kinematics
+from modsynth.engine.synthesis.link_model import segments
+from modsynth.engine.synthesis.search import evaluate_design
+from modsynth.engine.task import Task
+from modsynth.engine.tolerance import GEODESIC
 
 K_SAMPLES = 36  # free-joint samples per TSL (10 deg)
 STARTS = 6  # L starts per tuple

@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from engine.synthesis.kinematics import cross, dh_transform
+from modsynth.engine.synthesis.kinematics import cross, dh_transform
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
-from engine.modules.mass_model import Body, build_bodies
-from engine.motion.validity_pin import dh_model, mount
+from modsynth.engine.modules.mass_model import Body, build_bodies
+from modsynth.engine.motion.validity_pin import dh_model, mount
 
 
 class ArmDynamics:

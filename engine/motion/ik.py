@@ -27,9 +27,9 @@ from typing import Optional, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from engine.motion.chain import Chain
-from engine.motion.tracik import tracik_available, tracik_run
-from engine.synthesis.kinematics import cross, log_so3
+from modsynth.engine.motion.chain import Chain
+from modsynth.engine.motion.tracik import tracik_available, tracik_run
+from modsynth.engine.synthesis.kinematics import cross, log_so3
 
 STRATEGIES = ("dls", "sqp")  # the own solvers
 TRACIK = "tracik"

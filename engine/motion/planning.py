@@ -32,9 +32,9 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from engine.spec import PLANNERS as PLANNER_NAMES
-from engine.timelimit import shielded
-from engine.motion.validity import StateValidator
+from modsynth.engine.spec import PLANNERS as PLANNER_NAMES
+from modsynth.engine.timelimit import shielded
+from modsynth.engine.motion.validity import StateValidator
 
 DEFAULT_PLANNER = "RRTConnect"
 MAX_STEP = math.radians(1.0)  # [rad] dense check: largest joint step between checked states

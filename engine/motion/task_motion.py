@@ -16,17 +16,17 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from engine.motion.dynamics import ArmDynamics, HeldValidator
-from engine.motion.chain import Chain
-from engine.motion.ik import solve_ik
-from engine.synthesis.kinematics import is_full_turn
-from engine.modules.mass_model import build_bodies, drawn_parts
-from engine.motion.planning import DEFAULT_PLANNER, PlanResult, plan
-from engine.motion.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
-from engine.task import Task
-from engine.tolerance import Tolerances
-from engine.export.srdf import checked_body_pairs
-from engine.motion.validity import Attachment, StateValidator
+from modsynth.engine.motion.dynamics import ArmDynamics, HeldValidator
+from modsynth.engine.motion.chain import Chain
+from modsynth.engine.motion.ik import solve_ik
+from modsynth.engine.synthesis.kinematics import is_full_turn
+from modsynth.engine.modules.mass_model import build_bodies, drawn_parts
+from modsynth.engine.motion.planning import DEFAULT_PLANNER, PlanResult, plan
+from modsynth.engine.motion.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
+from modsynth.engine.task import Task
+from modsynth.engine.tolerance import Tolerances
+from modsynth.engine.export.srdf import checked_body_pairs
+from modsynth.engine.motion.validity import Attachment, StateValidator
 
 
 PLAN_SHARE = 0.85  # planned states need at most this share of the nominal torques at rest

@@ -30,7 +30,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from engine.motion.planning import densify
+from modsynth.engine.motion.planning import densify
 
 NO_LOAD_RPM = {"H": 12.2, "L": 20.3}  # KA-75+ (Heavy), KA-58 (Light)
 DEFAULT_ACCELERATION = 2.0  # [rad/s^2] per joint unless configured

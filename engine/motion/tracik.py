@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from engine.motion.chain import Chain
-from engine.synthesis.kinematics import is_full_turn, rpy_from_matrix
+from modsynth.engine.motion.chain import Chain
+from modsynth.engine.synthesis.kinematics import is_full_turn, rpy_from_matrix
 
 
 def tracik_urdf(chain: Chain) -> str:

@@ -33,11 +33,11 @@ from typing import Optional, Sequence
 import fcl
 import numpy as np
 
-from engine.synthesis.collision import Scene, exact_clearances, fcl_signed, shape_geometry
-from engine.synthesis.kinematics import forward_kinematics
-from engine.synthesis.link_model import segments, self_pairs
-from engine.modules.mass_model import bodies_from_frames
-from engine.motion import validity_pin
+from modsynth.engine.synthesis.collision import Scene, exact_clearances, fcl_signed, shape_geometry
+from modsynth.engine.synthesis.kinematics import forward_kinematics
+from modsynth.engine.synthesis.link_model import segments, self_pairs
+from modsynth.engine.modules.mass_model import bodies_from_frames
+from modsynth.engine.motion import validity_pin
 
 
 @dataclass

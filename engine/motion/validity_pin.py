@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from engine.synthesis.kinematics import dh_transform
+from modsynth.engine.synthesis.kinematics import dh_transform
 
 VALID, INVALID, AMBIGUOUS = 1, 0, -1
 BAND = 1e-5  # [m] pairs closer than this to their margin go to the reference

@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 import fcl
 import numpy as np
 
-from engine.spec import BoxObstacle, TaskSpec
-from engine.synthesis.kinematics import pose_matrix
-from engine.synthesis.link_model import Segments, self_pairs
+from modsynth.engine.spec import BoxObstacle, TaskSpec
+from modsynth.engine.synthesis.kinematics import pose_matrix
+from modsynth.engine.synthesis.link_model import Segments, self_pairs
 
 _GOLD = (np.sqrt(5.0) - 1.0) / 2.0
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.synthesis.kinematics import cross
+from modsynth.engine.synthesis.kinematics import cross
 
 MIN_SEGMENT = 1e-4  # [m]: shorter segments are degenerate (no box)
 

@@ -25,11 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.task import Task
-from engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
-from engine.synthesis.kinematics import cross, elementary_screws, forward_kinematics, point_velocities
-from engine.synthesis.link_model import active_pair_mask, candidate_pairs, segments
-from engine.tolerance import Tolerances
+from modsynth.engine.task import Task
+from modsynth.engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
+from modsynth.engine.synthesis.kinematics import cross, elementary_screws, forward_kinematics, point_velocities
+from modsynth.engine.synthesis.link_model import active_pair_mask, candidate_pairs, segments
+from modsynth.engine.tolerance import Tolerances
 
 
 @dataclass(frozen=True)

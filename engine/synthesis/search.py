@@ -28,14 +28,14 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from engine import parallel
-from engine.precheck import reach_refusal
-from engine.synthesis.collision import exact_clearances
-from engine.synthesis.kinematics import dh_to_rows, forward_kinematics
-from engine.synthesis.link_model import segments
-from engine.synthesis.objective import Evaluator, Problem, make_problem, pack, unpack
-from engine.synthesis.solver import Solver
-from engine.task import Task
+from modsynth.engine import parallel
+from modsynth.engine.precheck import reach_refusal
+from modsynth.engine.synthesis.collision import exact_clearances
+from modsynth.engine.synthesis.kinematics import dh_to_rows, forward_kinematics
+from modsynth.engine.synthesis.link_model import segments
+from modsynth.engine.synthesis.objective import Evaluator, Problem, make_problem, pack, unpack
+from modsynth.engine.synthesis.solver import Solver
+from modsynth.engine.task import Task
 
 Progress = Callable[[float, str], None]
 

@@ -10,8 +10,8 @@ from typing import Callable, Optional
 import numpy as np
 from scipy.optimize import least_squares, minimize
 
-from engine.synthesis.kinematics import is_full_turn
-from engine.synthesis.objective import Evaluator, Problem
+from modsynth.engine.synthesis.kinematics import is_full_turn
+from modsynth.engine.synthesis.objective import Evaluator, Problem
 
 HINGE_MARGIN = 0.002  # [m] extra clearance aimed at by phase A
 
