@@ -4,7 +4,7 @@ Tasks (bench/whole_job_tasks.py): the paper case, CoBRA PTP_2 and PTP_3; three t
 to refuse (a TSL inside a box, one beyond any arm of the bounds, one whose reaching arms
 the catalog cannot hold); and the witness tasks of every family of tests/witness.py
 (bench/buildable.py's and the 5- and 6-joint ones).  Each task runs as
-``python -m worker.cli design SPEC --out DIR --quiet`` in its own process.
+``python -m modsynth.worker.cli design SPEC --out DIR --quiet`` in its own process.
 
 Per task, one row: the wall time, split by what result.json gives (``seconds`` of the
 engine, and "out s", the rest of the wall time: interpreter start, imports, the files
@@ -67,7 +67,8 @@ def run_cli(spec: dict, timeout: float, code_root: Path = ROOT) -> tuple[float, 
     work = Path(tempfile.mkdtemp(prefix="whole_job."))
     (work / "spec.json").write_text(json.dumps(spec))
     env = dict(os.environ, PYTHONPATH=str(code_root))
-    cmd = [sys.executable, "-m", "worker.cli", "design", str(work / "spec.json"), "--out", str(work / "out"), "--quiet"]
+    cli = "modsynth.worker.cli" if (code_root / "modsynth").is_dir() else "worker.cli"  # a tree before the rename
+    cmd = [sys.executable, "-m", cli, "design", str(work / "spec.json"), "--out", str(work / "out"), "--quiet"]
     try:
         return _run(cmd, work, env, timeout, code_root)
     finally:

@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from engine.spec import TaskSpec
+from modsynth.engine.spec import TaskSpec
 from tests.witness import ALL_FAMILIES
 
 ROOT = Path(__file__).resolve().parents[1]
