@@ -88,7 +88,10 @@ def compose_modules(task: Task, synthesis: dict, progress: Optional[Progress] = 
     progress(0.1, "snapping the DH table to the catalog and re-solving")
     ab = build_as_built(task, dh, np.asarray(synthesis["joint_values"], dtype=float),
                         progress=lambda f, msg: progress(0.1 + 0.6 * f, msg), **as_built_effort)
-    progress(0.7, f"as-built design {'feasible' if ab.feasible else 'INFEASIBLE'}; ranking H/L sequences")
+    misses = (ab.evaluation.get("reach_violations") or []) + (ab.evaluation.get("clearance_violations") or [])
+    progress(0.7, ("as-built design meets the task" if ab.feasible else
+                   f"as-built design misses the task ({misses[0] if misses else 'see its evaluation'})")
+             + "; ranking H/L sequences")
     combos = rank(ab.mapping, cat, ab.theta, task.base, spec.link_width, spec.payload_kg)
     best = next((c for c in combos if c.feasible), None)
     if best is None:

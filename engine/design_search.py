@@ -31,6 +31,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from engine import composition, margins
+from engine.candidates import rejected_line
 from engine.modules.combinations import evaluate
 from engine.modules.grid_pull import grid_starts
 from engine.modules.tuple_search import tuple_designs
@@ -277,8 +278,8 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress) -> DofOu
         c.source = SOURCES[what]
         c.margins_ok = margins.judge(task, c)
         out.candidates.append(c)
-        progress(f0, f"dof {n}, design {k}: " + (c.failed() if not c.ok else "does the job" if c.margins_ok
-                                                 else "does the job without the margins; searching on"))
+        progress(f0, f"dof {n}, " + (rejected_line(k, c) if not c.ok else f"design {k}: does the job"
+                                     if c.margins_ok else f"design {k}: does the job without the margins; searching on"))
         if c.ok and c.margins_ok:
             return True
         return None if out.spent or time.monotonic() > deadline else False

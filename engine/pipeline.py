@@ -14,7 +14,7 @@ from typing import Callable, Optional
 
 from threadpoolctl import threadpool_limits
 
-from engine import composition, margins
+from engine import candidates, composition, margins
 from engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
 from engine.spec import TaskSpec
 from engine.synthesis.search import synthesize
@@ -129,6 +129,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn],
     if won is not None and spec.selection == "energy":
         select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     out.result["margins"] = margins.report(task, out.result)  # engine/margins.py
+    out.result["candidates"] = candidates.table(outcomes, won)  # engine/candidates.py
     report("planning")(1.0, out.result["status"])
     return out
 

@@ -104,3 +104,27 @@ def test_angles_that_look_like_degrees_warn_and_run(tmp_path):
                                      "obstacles": [{"type": "box", "size": [0.1] * 3, "position": [1, 1, 0],
                                                     "rpy": [0, 0, 0.3]}]})
     assert degrees_warning(mixed) is None  # one angle in radians: not every angle looks like degrees
+
+
+def test_the_paper_case_lists_every_design_checked_side_by_side(paper_cli):
+    """Issue 25, item 3: result.json's candidates are the designs of buildable_search, in the
+    order checked, with units, mass, least clearance, cycle time, the checks and the failing one;
+    candidates.png draws them; the log names a rejected design's failed check."""
+    r = json.loads((paper_cli.out / "result.json").read_text())
+    rows = r["candidates"]
+    traced = [d for step in r["buildable_search"] for d in step["designs"]]
+    assert len(rows) == len(traced) >= 2 and [c["index"] for c in rows] == list(range(1, len(rows) + 1))
+    for c, d in zip(rows, traced):
+        assert c["source"] == d["source"] and sum(c["checks"].values()) == d["checks_passed"]
+        if c["failed"] is not None:
+            assert d["failed"] == f"{c['failed']['check']}: {c['failed']['reason']}"
+            assert not c["checks"][c["failed"]["check"]] and not c["accepted"]
+            assert f"design {c['index']} rejected: {c['failed']['check']}: " in paper_cli.stderr
+    [won] = [c for c in rows if c["accepted"]]
+    assert won["dof"] == r["dof"] and won["units"] == r["modules"]["units"] and all(won["checks"].values())
+    assert won["least_clearance_m"] == min(r["as_built"]["min_obstacle_clearance"], r["as_built"]["min_self_clearance"])
+    assert won["cycle_time_s"] == pytest.approx(sum(s["duration_s"] for s in r["planning"]["segments"]))
+    combo = next(x for x in r["modules"]["combinations"] if x["variants"] == r["modules"]["selected"])
+    assert won["mass_kg"] == combo["mass_kg"]
+    assert "INFEASIBLE" not in paper_cli.stderr
+    assert (paper_cli.out / "plots" / "candidates.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -189,7 +189,7 @@ def check_downloads(c, accepted: dict, design: dict, files: dict) -> None:
         names = set(z.namelist())  # what `modsynth design --out` writes (tests/test_readme.py compares the two)
         assert {"result.json", "spec.json", "viewer.html", *files} <= names
         assert {n for n in names - {"result.json", "spec.json", "viewer.html", *files}} == \
-            {f"plots/{n}.png" for n in ("joints", "torques", "clearance", "search")}
+            {f"plots/{n}.png" for n in ("joints", "torques", "clearance", "search", "candidates")}
         assert json.loads(z.read("spec.json")) == spec
         assert json.loads(z.read("result.json")) == design["result"]
         assert all(z.read(name).decode() == text for name, text in files.items())

@@ -106,7 +106,7 @@ def _png_ok(png: bytes) -> np.ndarray:
 
 def test_cli_writes_plots_and_one_file_viewer(runs) -> None:
     for name, out in runs.cli.items():
-        for plot in ("joints", "torques", "clearance", "search"):
+        for plot in ("joints", "torques", "clearance", "search", "candidates"):
             _png_ok((out / "plots" / f"{plot}.png").read_bytes())
         page = (out / "viewer.html").read_text()
         assert "<script src" not in page and 'src="http' not in page and "<link rel=\"stylesheet\"" not in page
@@ -176,7 +176,7 @@ def test_api_lists_and_serves_plots(runs) -> None:
     for name, design_id in runs.ids.items():
         links = http.get(f"/designs/{design_id}").json()["links"]
         assert links["viewer"] == f"/designs/{design_id}/viewer"
-        assert set(links["plots"]) == {"joints", "torques", "clearance", "search"}
+        assert set(links["plots"]) == {"joints", "torques", "clearance", "search", "candidates"}
         for plot, url in links["plots"].items():
             if name == "cobra" and plot != "clearance":
                 continue  # the CLI's PTP_3 plots are checked above; one from the API suffices
@@ -241,6 +241,23 @@ def test_viewer_draws_the_arm_and_plays_the_path(runs, page: Page, name: str, wh
     changed = (np.abs(image(first).astype(int) - image(second).astype(int)).max(axis=-1) > 0).mean()
     assert changed > 0.001, f"playback: only {changed:.5f} of the pixels changed in 1 s"
     assert page.errors() == []
+
+
+def test_viewer_lists_the_designs_checked(runs, page: Page) -> None:
+    """Issue 25, item 3: the page's table of the designs the search checked is result.json's
+    candidates, one row each in order, the reported one marked (the CLI's paper case)."""
+    result = json.loads((runs.cli["paper"] / "result.json").read_text())
+    _open(page, _viewer_url(runs, "paper", "file") + "?still", runs.cluster.base)
+    shown = page.evaluate("!document.getElementById('designs').hidden")
+    rows = page.evaluate("[...document.querySelectorAll('#candidates tbody tr')].map(tr => "
+                         "({cls: tr.className, cells: [...tr.cells].map(td => td.textContent)}))")
+    assert shown and len(rows) == len(result["candidates"]) >= 2
+    for row, c in zip(rows, result["candidates"]):
+        assert row["cells"][:4] == [str(c["index"]), str(c["dof"]), c["source"], "-".join(c["units"]) or "-"]
+        assert row["cells"][5] == f"{1e3 * c['least_clearance_m']:.2f}"
+        assert (row["cls"] == "reported") == c["accepted"]
+        assert row["cells"][7] == ("reported" if c["accepted"] else f"{c['failed']['check']} fails" if c["failed"]
+                                   else "does the job" if c["margins_ok"] else "lacks the margins")
 
 
 def runs_margin(name: str) -> float:

@@ -40,7 +40,7 @@ from worker.serve import add_service_commands
 EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json", "spec.json",
            "viewer.html")
-PLOTS = ("joints", "torques", "clearance", "search")  # engine.export.plots.NAMES
+PLOTS = ("joints", "torques", "clearance", "search", "candidates")  # engine.export.plots.NAMES
 
 DESIGN_EPILOG = f"""\
 outputs (in DIR, written only when the run ends; an earlier DIR's files of the same

@@ -9,7 +9,10 @@ Each plot is :data:`WIDTH_PX` x :data:`HEIGHT_PX` pixels and is drawn from a
   its actuator's nominal and maximum torque;
 * ``clearance``: the exact obstacle and self clearances along the path [mm] against the
   safety margin delta, the least obstacle clearance marked;
-* ``search``: the DoF search trace (DoF tried, feasible or not, objective, seconds).
+* ``search``: the DoF search trace (DoF tried, feasible or not, objective, seconds);
+* ``candidates``: every design the whole-job search checked (``result.json``'s
+  ``candidates``), side by side: its least clearance against delta, its cycle time, its
+  DoF, units and mass, and the check it failed.
 
 A design without a planned path plots its TSL poses (x axis: TSL index).
 :func:`available` says which plots a design has and why the others are missing.
@@ -27,7 +30,7 @@ if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn, not with the n
     from engine.export.review import Review
 
 WIDTH_PX, HEIGHT_PX, DPI = 1200, 800, 100
-NAMES = ("joints", "torques", "clearance", "search")
+NAMES = ("joints", "torques", "clearance", "search", "candidates")
 
 
 def _figure() -> Figure:
@@ -175,8 +178,47 @@ def search_figure(rv: Review) -> Figure:
     return fig
 
 
+def candidates_figure(rv: Review) -> Figure:
+    """The designs checked, in order: least clearance [mm] (bars: green the reported design,
+    blue another that does the job, red one that failed, its failed check below), delta
+    dashed, and the cycle time [s] of those planned through (markers)."""
+    rows = rv.result["candidates"]
+    fig = _figure()
+    ax = fig.subplots()
+    x = np.arange(len(rows))
+    clear = [1e3 * r["least_clearance_m"] if r["least_clearance_m"] is not None else 0.0 for r in rows]
+    colors = ["tab:green" if r["accepted"] else "tab:blue" if r["failed"] is None else "tab:red" for r in rows]
+    ax.bar(x, clear, color=colors)
+    ax.axhline(1e3 * rv.spec.safety_margin, color="k", ls="--", lw=1, label="delta")
+    labels = []
+    for r in rows:
+        what = ("reported" if r["accepted"] else f"{r['failed']['check']} fails" if r["failed"] is not None
+                else "does the job" if r["margins_ok"] else "lacks the margins")
+        mass = f"{r['mass_kg']:.2f} kg" if r["mass_kg"] is not None else "-"
+        labels.append(f"#{r['index']} dof {r['dof']}\n{'-'.join(r['units']) or '-'}\n{mass}\n{what}")
+    ax.set_xticks(x, labels, fontsize="small")
+    ax.set_ylabel("least clearance at the TSLs [mm] (bars)")
+    ax.set_xlabel("designs checked, in order (source: " + ", ".join(sorted({r["source"] for r in rows})) + ")")
+    ax2 = ax.twinx()
+    timed = [i for i, r in enumerate(rows) if r["cycle_time_s"] is not None]
+    if timed:
+        ax2.plot(timed, [rows[i]["cycle_time_s"] for i in timed], "kD", label="cycle time")
+        ax2.set_ylim(bottom=0.0)
+    ax2.set_ylabel("cycle time [s] (markers; planned designs)")
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color="tab:green", label="reported"), Patch(color="tab:blue", label="does the job"),
+                       Patch(color="tab:red", label="failed a check"), Line2D([], [], color="k", ls="--", label="delta"),
+                       Line2D([], [], color="k", marker="D", ls="", label="cycle time")], loc="upper left")
+    ax.set_title(f"{len(rows)} designs checked: {rv.result['status']}, dof {rv.result.get('dof')}")
+    ax.grid(axis="y", alpha=0.3)
+    return fig
+
+
 FIGURES: dict[str, Callable[[Review], Figure]] = {
-    "joints": joints_figure, "torques": torques_figure, "clearance": clearance_figure, "search": search_figure}
+    "joints": joints_figure, "torques": torques_figure, "clearance": clearance_figure, "search": search_figure,
+    "candidates": candidates_figure}
 
 
 def missing(rv: Review, name: str) -> Optional[str]:
@@ -185,6 +227,8 @@ def missing(rv: Review, name: str) -> Optional[str]:
         return "the design has no result (its job did not end with one)"
     if name == "search":
         return None if rv.result.get("search") else "result.json has no search trace"
+    if name == "candidates":
+        return None if rv.result.get("candidates") else "no design was checked as built"
     if rv.timeline is None or rv.arm is None:
         return "the design has no as-built arm (the synthesis found no design to build)"
     if name == "clearance" and rv.clearance_at is None:

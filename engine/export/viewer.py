@@ -126,6 +126,16 @@ def _summary(rv: Review, status: str) -> tuple[str, list[str]]:
     return line, notes
 
 
+def _candidates(rv: Review) -> list[dict]:
+    """The designs checked (result.json's ``candidates``), as the page's table shows them."""
+    rows = (rv.result or {}).get("candidates") or []
+    return [{"index": c["index"], "dof": c["dof"], "source": c["source"], "units": "-".join(c["units"]),
+             "mass_kg": c["mass_kg"], "least_clearance_mm": None if c["least_clearance_m"] is None
+             else round(1e3 * c["least_clearance_m"], 2), "cycle_time_s": c["cycle_time_s"],
+             "outcome": "reported" if c["accepted"] else c["failed"]["check"] + " fails" if c["failed"]
+             else "does the job" if c["margins_ok"] else "lacks the margins"} for c in rows]
+
+
 def viewer_data(rv: Review, urdf: Optional[str], status: Optional[str] = None) -> dict:
     """The JSON the page draws.  urdf : robot.urdf text (None: no arm); status : the
     job's status, shown when the design has no result."""
@@ -134,7 +144,8 @@ def viewer_data(rv: Review, urdf: Optional[str], status: Optional[str] = None) -
             "urdf": urdf if rv.arm is not None else None,
             "joint_names": rv.timeline.joint_names if rv.timeline is not None else [],
             "safety_margin": rv.spec.safety_margin, "obstacles": _obstacles(rv), "tsls": _tsls(rv),
-            "path": _path(rv), "least_clearance": _least(rv)}
+            "path": _path(rv), "least_clearance": _least(rv),
+            "candidates": _candidates(rv)}
 
 
 def viewer_html(rv: Review, urdf: Optional[str], script_base: Optional[str] = None,

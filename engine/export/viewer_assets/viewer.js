@@ -203,6 +203,17 @@
   }
   $("status").textContent = data.summary;
   if (data.notes.length) $("notes").textContent = data.notes.join("\n");
+  // the designs the search checked, side by side (result.json's candidates)
+  const rows = data.candidates || [];
+  const body = $("candidates").tBodies[0];
+  const num = (v, d) => (v === null || v === undefined ? "-" : Number(v).toFixed(d));
+  rows.forEach((c) => {
+    const tr = body.insertRow();
+    if (c.outcome === "reported") tr.className = "reported";
+    [c.index, c.dof, c.source, c.units || "-", num(c.mass_kg, 2), num(c.least_clearance_mm, 2),
+     num(c.cycle_time_s, 2), c.outcome].forEach((v) => { tr.insertCell().textContent = String(v); });
+  });
+  $("designs").hidden = rows.length === 0;
 
   // ---- camera, resize, loop -----------------------------------------------------------
   if (path) setTime(0);
