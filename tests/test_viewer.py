@@ -260,6 +260,45 @@ def test_viewer_lists_the_designs_checked(runs, page: Page) -> None:
                                    else "does the job" if c["margins_ok"] else "lacks the margins")
 
 
+def _obstacle_boxes(data: dict) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The world axis-aligned box (lo, hi) of each obstacle the page draws, from its data."""
+    out = []
+    for ob in data["obstacles"]:
+        T = np.asarray(ob["matrix"], dtype=float).reshape(4, 4)
+        if ob["type"] == "box":
+            half = np.asarray(ob["size"]) / 2
+            pts = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        else:
+            pts = np.asarray(ob["vertices"], dtype=float)
+        world = pts @ T[:3, :3].T + T[:3, 3]
+        out.append((world.min(axis=0), world.max(axis=0)))
+    return out
+
+
+@pytest.mark.parametrize("name", ["paper", "cobra"])
+def test_viewer_axes_labels_and_camera(runs, page: Page, name: str) -> None:
+    """Issue 25, item 10: world axes with their scale; labels that do not overlap; a camera that
+    starts outside every obstacle (checked against the obstacles' own world boxes)."""
+    state = _open(page, _viewer_url(runs, name, "api") + "?still", runs.cluster.base)
+    assert page.evaluate("!!modsynthViewer.scene.getObjectByName('world-axes')")
+    texts = [r["text"] for r in state["labels"]]
+    length = state["axisLength"]
+    assert f"x ({length:g} m)" in texts and {"y", "z"} <= set(texts), texts
+    assert f"{length:g} m long" in page.evaluate("document.getElementById('help').textContent")
+    rects = state["labels"]
+    assert len(rects) >= 4
+    for i, a in enumerate(rects):
+        for b in rects[i + 1:]:
+            apart = (a["x"] + a["w"] <= b["x"] or b["x"] + b["w"] <= a["x"] or
+                     a["y"] + a["h"] <= b["y"] or b["y"] + b["h"] <= a["y"])
+            assert apart, f"labels overlap: {a} and {b}"
+    eye = np.asarray(state["camera"])
+    data = page.evaluate("modsynthViewer.data")
+    for lo, hi in _obstacle_boxes(data):
+        assert not ((lo <= eye) & (eye <= hi)).all(), f"the camera {eye} starts inside an obstacle {lo}..{hi}"
+    assert page.errors() == []
+
+
 def runs_margin(name: str) -> float:
     return {"paper": PAPER_SPEC, "cobra": COBRA_SPEC}[name].get("safety_margin", 0.005)
 

@@ -100,7 +100,7 @@
     if (same) same.el.textContent += `, ${tsl.index}`;
     else label(`TSL ${tsl.index}`, at, "tsl").tsl = true;
   }
-  const grid = new THREE.GridHelper(4, 40, 0x8899aa, 0xc5ccd4);
+  const grid = new THREE.GridHelper(4, 40, 0x8899aa, 0xc5ccd4); // 0.1 m cells
   grid.rotation.x = Math.PI / 2; // three's grid lies in x-z; the world's floor is x-y
   scene.add(grid);
 
@@ -223,9 +223,35 @@
   if (bounds.isEmpty()) bounds.setFromCenterAndSize(new THREE.Vector3(), new THREE.Vector3(1, 1, 1));
   const center = bounds.getCenter(new THREE.Vector3());
   const radius = Math.max(bounds.getSize(new THREE.Vector3()).length() / 2, 0.2);
+
+  // world axes at the origin with a scale: a round length near the scene's size, its tips
+  // labelled, the grid's cell size in the help line
+  const axisLength = [0.05, 0.1, 0.2, 0.25, 0.5, 1, 2].find((s) => s >= radius * 0.4) || 2;
+  const axes = new THREE.AxesHelper(axisLength);
+  axes.name = "world-axes";
+  scene.add(axes);
+  const axisLabels = ["x", "y", "z"].map((n, i) => {
+    const tip = new THREE.Vector3().setComponent(i, axisLength * 1.08);
+    return label(i === 0 ? `x (${axisLength} m)` : n, tip, "axis");
+  });
+  $("help").textContent += ` · axes at the world origin, ${axisLength} m long · grid: 0.1 m cells`;
+
+  // the camera starts outside every obstacle (its world box): the first of a few directions
+  // around the scene from which it is, stepping back while none is
+  const obstacleBoxes = obstacleGroup.children.map((m) => new THREE.Box3().setFromObject(m));
+  const inside = (p) => obstacleBoxes.some((b) => b.containsPoint(p));
+  const directions = [[1.0, -1.3, 0.8], [-1.0, -1.3, 0.8], [1.0, 1.3, 0.8], [-1.0, 1.3, 0.8], [0.3, -0.4, 1.6],
+                      [1.6, 0.2, 0.6], [-1.6, 0.2, 0.6], [0.2, 1.6, 0.6]].map((d) => new THREE.Vector3(...d).normalize());
   function fit() {
-    const dist = radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * 1.1;
-    camera.position.copy(center).add(new THREE.Vector3(1.0, -1.3, 0.8).normalize().multiplyScalar(dist));
+    let dist = radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * 1.1;
+    let eye = null;
+    for (let step = 0; step < 12 && eye === null; step++, dist *= 1.25) {
+      const d = directions.find((v) => !inside(center.clone().addScaledVector(v, dist)));
+      if (d) eye = center.clone().addScaledVector(d, dist);
+    }
+    camera.position.copy(eye || center.clone().addScaledVector(directions[0], dist));
+    camera.far = Math.max(100, 4 * camera.position.distanceTo(center));
+    camera.updateProjectionMatrix();
     controls.target.copy(center);
     controls.update();
   }
@@ -239,13 +265,25 @@
   resize();
   fit();
   const proj = new THREE.Vector3();
+  // labels beside their points; the least-clearance one first, then in order, each moved
+  // down (or, past the bottom, up) in steps of its height until it overlaps none placed before
+  const placedRects = [];
   function placeLabels() {
     const w = canvas.clientWidth, h = canvas.clientHeight;
-    for (const { el, pos, above } of labels) {
+    placedRects.length = 0;
+    const order = labels.filter((l) => l.above).concat(labels.filter((l) => !l.above));
+    for (const { el, pos, above } of order) {
       proj.copy(pos).project(camera);
       const hidden = proj.z > 1 || Math.abs(proj.x) > 1.1 || Math.abs(proj.y) > 1.1;
       el.style.display = hidden ? "none" : "block";
-      el.style.transform = `translate(${((proj.x + 1) / 2) * w + 10}px, ${((1 - proj.y) / 2) * h + 6}px)` + (above ? " translate(0, -100%) translateY(-12px)" : ""); // beside the point
+      if (hidden) continue;
+      const bw = el.offsetWidth, bh = el.offsetHeight;
+      const x = ((proj.x + 1) / 2) * w + 10;
+      let y = ((1 - proj.y) / 2) * h + 6 - (above ? bh + 12 : 0); // beside the point
+      const hits = (yy) => placedRects.some((r) => x < r.x + r.w && r.x < x + bw && yy < r.y + r.h && r.y < yy + bh);
+      for (let k = 1; hits(y) && k < 40; k++) y += (k % 2 ? 1 : -1) * k * (bh + 2); // alternate below, above
+      placedRects.push({ x, y, w: bw, h: bh, text: el.textContent });
+      el.style.transform = `translate(${x}px, ${y}px)`;
     }
   }
   // frames are drawn on demand: while playing, or after a camera or pose change
@@ -301,6 +339,8 @@
     renderMs: () => { const t0 = performance.now(); renderer.render(scene, camera);
                       renderer.getContext().finish(); return performance.now() - t0; },
     state: () => ({ t: state.t, duration: T, playing: state.playing, mode: state.mode,
-                    scrubber: Number(scrub.value), robot: !!robot, frames: state.frames, software }),
+                    scrubber: Number(scrub.value), robot: !!robot, frames: state.frames, software,
+                    camera: camera.position.toArray(), target: controls.target.toArray(), axisLength,
+                    labels: placedRects.map((r) => ({ ...r })) }),
   };
 })();
