@@ -14,6 +14,7 @@ from concurrent.futures import Executor, Future, wait
 from typing import Callable, Optional
 
 from modsynth.engine import margins, parallel, timings
+from modsynth.engine.candidates import rejected_line
 from modsynth.engine.task import Task
 from modsynth.engine.timings import stage
 
@@ -86,9 +87,9 @@ class CheckQueue:
             c.margins_ok = margins.judge(self.task, c)
             out.candidates.append(c)
             self.last_start = start
-            self.progress(frac, f"dof {self.n}, design {k}: " + (
-                c.failed() if not c.ok else "does the job" if c.margins_ok
-                else "does the job without the margins; searching on"))
+            self.progress(frac, f"dof {self.n}, " + (
+                rejected_line(k, c) if not c.ok else f"design {k}: does the job" if c.margins_ok
+                else f"design {k}: does the job without the margins; searching on"))
             if out.settled or out.spent or time.monotonic() > self.deadline:
                 self.stopped = True
                 for f, *_ in self.pending:

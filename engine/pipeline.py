@@ -14,7 +14,7 @@ from typing import Callable, Optional
 
 from threadpoolctl import threadpool_limits
 
-from modsynth.engine import composition, margins, timelimit, timings
+from modsynth.engine import candidates, composition, margins, timelimit, timings
 from modsynth.engine.parallel import executor_for
 from modsynth.engine.precheck import refusal
 from modsynth.engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
@@ -190,6 +190,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
         with timings.stage("energy_selection"):
             select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     out.result["margins"] = margins.report(task, out.result)  # engine/margins.py
+    out.result["candidates"] = candidates.table(outcomes, won)  # engine/candidates.py
     report("planning")(1.0, out.result["status"])
     return out
 

@@ -45,7 +45,7 @@ EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1
 VIEWS_RESERVE_S = 1.5  # [s] of time_limit_s kept for writing viewer.html and the plots (at most 5 %)
 OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json", "spec.json",
            "viewer.html")
-PLOTS = ("joints", "torques", "clearance", "search")  # engine.export.plots.NAMES
+PLOTS = ("joints", "torques", "clearance", "search", "candidates")  # engine.export.plots.NAMES
 
 DESIGN_EPILOG = f"""\
 outputs (in DIR, written only when the run ends; an earlier DIR's files of the same
