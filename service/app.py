@@ -13,11 +13,12 @@ from typing import Annotated, Any, AsyncIterator, Optional
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
+from fastapi.responses import StreamingResponse
 from fastapi.concurrency import run_in_threadpool
 
 from engine.modules.catalog import default_catalog_dict
 from engine.spec import TaskSpec
-from service import __version__, imports
+from service import __version__, events, imports
 from service.artifacts import artifacts, download_doc
 from service.auth import TooManyRequests, Unauthorized, authenticate, caller, parse_keys, RateLimit
 from service.deps import SettingsDep, StoreDep, design_or_404, owned_path_objects
@@ -32,7 +33,7 @@ from service.schemas import (Accepted, DesignPage, DesignView, Health, JobView, 
 from service.settings import Settings
 from service.records import QuotaReached, StoredSpec
 from service.store import Store
-from service.validation import Validator, check_mapping, check_plan, check_spec
+from service.validation import Validator, check_mapping, check_plan, check_spec, document_bodies, json_body
 from service.views import PagesRenderer, assets, docs as offline_docs, views
 
 log = logging.getLogger("modsynth.api")
@@ -73,6 +74,7 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.store = Store.open(settings.url())
         app.state.validator = Validator()
+        app.state.feed = events.JobFeed(app.state.store)
         if not app.state.api_keys:
             log.warning("authentication is off (MODSYNTH_API_KEYS is unset): every client sees every design")
         yield
@@ -102,27 +104,9 @@ def create_app(settings: Optional[Settings] = None, pages: Optional[PagesRendere
         app.include_router(router, **guarded)
     for router in (ops, offline_docs, assets):  # no key: liveness, the docs, the viewer's scripts
         app.include_router(router)
-    _document_bodies(app, PlanRequest, MappingRequest)
+    document_bodies(app, PlanRequest, MappingRequest)
     return app
 
-
-def _document_bodies(app: FastAPI, *models: type) -> None:
-    """Put the schemas of the bodies that routes parse themselves (off the loop, see
-    :func:`_body`) into the OpenAPI document's components, as FastAPI does for declared ones."""
-    from pydantic.json_schema import models_json_schema
-
-    make = app.openapi
-
-    def openapi() -> dict[str, Any]:
-        if app.openapi_schema is None:
-            doc = make()
-            _, defs = models_json_schema([(m, "validation") for m in models], ref_template="#/components/schemas/{model}")
-            schemas = doc.setdefault("components", {}).setdefault("schemas", {})
-            for name, schema in sorted(defs.get("$defs", {}).items()):
-                schemas.setdefault(name, schema)
-            doc["components"]["schemas"] = dict(sorted(schemas.items()))
-        return app.openapi_schema
-    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def _job_or_404(store: Store, job_id: str) -> Job:
@@ -249,12 +233,39 @@ def delete_design(design_id: str, store: StoreDep) -> Response:
 # ---- jobs ---------------------------------------------------------------------------
 
 
-@jobs.get("/jobs/{job_id}", response_model=JobView, responses=responses(NotFound, InvalidRequest))
-def get_job(job_id: str, store: StoreDep) -> JobView:
-    """Kind, status, stage and progress of a job (design, planning or mapping)."""
+@jobs.get("/jobs/{job_id}", response_model=JobView,
+          responses={304: {"description": "not modified: the job is as the `If-None-Match` ETag says"},
+                     **responses(NotFound, InvalidRequest)})
+def get_job(job_id: str, store: StoreDep, if_none_match: Annotated[Optional[str], Header(
+        max_length=1000, description="an ETag of this job from an earlier answer: 304 while it is unchanged")] = None
+            ) -> Response:
+    """Kind, status, stage and progress of a job (design, planning or mapping), with an
+    ``ETag``: a poll that sends it as ``If-None-Match`` gets 304 and no body until the job
+    changes.  ``GET /jobs/{id}/events`` streams the changes instead."""
     job = _job_or_404(store, job_id)
     plan = store.get_plan(job.id, by_job=True) if job.kind == "planning" else None
-    return job_view(job, plan.id if plan else None)
+    body = job_view(job, plan.id if plan else None).model_dump_json().encode()
+    tag = events.etag(body)
+    if events.matches(if_none_match, tag):
+        return Response(status_code=304, headers={"ETag": tag})
+    return Response(body, media_type="application/json", headers={"ETag": tag, "Cache-Control": "no-cache"})
+
+
+@jobs.get("/jobs/{job_id}/events", response_class=Response, responses={200: {
+    "content": {"text/event-stream": {"schema": {"type": "string"}, "example": (
+        'event: job\ndata: {"id": "...", "status": "running", "stage": "search", "progress": 0.42, '
+        '"message": "dof 3: start 5/64", "eta_s": 12.5}\n\nevent: end\ndata: {"id": "...", '
+        '"status": "succeeded"}\n\n')}},
+    "description": "Server-Sent Events: `event: job` with `data` {id, status, stage, progress, message, eta_s} "
+                   "at once and on every change, a `: keep-alive` comment every 15 s, then `event: end` "
+                   "({id, status}) once the job has ended, and the stream closes"},
+    **responses(NotFound, InvalidRequest)})
+async def job_events(job_id: str, request: Request, store: StoreDep) -> Response:
+    """The job's progress as it happens (Server-Sent Events), ending when the job ends: the
+    same status, stage, progress, message and eta_s as ``GET /jobs/{id}``, without polling."""
+    job = await run_in_threadpool(_job_or_404, store, job_id)
+    return StreamingResponse(request.app.state.feed.follow(job), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
 
 
 @jobs.post("/jobs/{job_id}/cancel", response_model=JobView,
@@ -306,14 +317,8 @@ def readyz(store: StoreDep, settings: SettingsDep) -> Readiness:
 # ---- plans and mappings: jobs on a stored design -------------------------------------
 
 
-def _body(model: type) -> dict[str, Any]:
-    """The OpenAPI request body of a route that parses its JSON body itself (off the loop)."""
-    return {"requestBody": {"required": True, "content": {"application/json": {
-        "schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}}}
-
-
 @revisions.post("/designs/{design_id}/plans", status_code=202, response_model=PlanAccepted,
-                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest), openapi_extra=_body(PlanRequest))
+                responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest), openapi_extra=json_body(PlanRequest))
 async def submit_plan(design_id: str, request: Request, store: StoreDep, settings: SettingsDep) -> PlanAccepted:
     """Queue a ``planning`` job: the design's as-built arm, unchanged, through new task locations
     (among the design's obstacles, or the request's): collision-aware IK per TSL, branches that
@@ -354,7 +359,7 @@ def get_plan_paths(plan_id: str, store: StoreDep) -> Response:
 
 @revisions.post("/designs/{design_id}/mappings", status_code=202, response_model=Accepted,
                 responses=responses(NotFound, Conflict, BodyTooLarge, InvalidRequest),
-                openapi_extra=_body(MappingRequest))
+                openapi_extra=json_body(MappingRequest))
 async def submit_mapping(design_id: str, request: Request, store: StoreDep, settings: SettingsDep) -> Accepted:
     """Queue a ``mapping`` job: the design's DH table mapped to another catalog's modules, the
     as-built arm re-checked on the design's task, H/L selected, URDF/SRDF/BOM exported, as a

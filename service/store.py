@@ -283,6 +283,12 @@ class Store(JobQueue, Presence):
             row = c.execute(JOB_BY_ID, {"job_id": job_id}).mappings().first()
         return None if row is None else Job.from_row(row)
 
+    def get_jobs(self, job_ids: list[str]) -> dict[str, Job]:
+        """Several jobs in one query (the ones that exist), by id."""
+        with self.engine.connect() as c:
+            rows = c.execute(select(jobs).where(jobs.c.id.in_(job_ids))).mappings().all()
+        return {r["id"]: Job.from_row(r) for r in rows}
+
     def get_artifact(self, design_id: str, name: str) -> Optional[str]:
         with self.engine.connect() as c:
             return c.execute(select(artifacts.c.content).where(

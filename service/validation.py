@@ -132,3 +132,28 @@ class Validator:
             if self._pool is not None:
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = None
+
+
+def json_body(model: type) -> dict[str, Any]:
+    """The OpenAPI request body of a route that parses its JSON body itself (off the loop)."""
+    return {"requestBody": {"required": True, "content": {"application/json": {
+        "schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}}}
+
+
+def document_bodies(app: Any, *models: type) -> None:
+    """Put the schemas of the bodies that routes parse themselves (off the loop, see
+    :func:`json_body`) into the OpenAPI document's components, as FastAPI does for declared ones."""
+    from pydantic.json_schema import models_json_schema
+
+    make = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            doc = make()
+            _, defs = models_json_schema([(m, "validation") for m in models], ref_template="#/components/schemas/{model}")
+            schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+            for name, schema in sorted(defs.get("$defs", {}).items()):
+                schemas.setdefault(name, schema)
+            doc["components"]["schemas"] = dict(sorted(schemas.items()))
+        return app.openapi_schema
+    app.openapi = openapi  # type: ignore[method-assign]

@@ -128,6 +128,11 @@ def check_output(cmd: str, out: str, err: str, clone: Path, readme: str) -> None
     elif cmd.startswith("curl -s -OJ") or cmd.startswith("ls ") or re.search(r"-o \w+\.json$", cmd) \
             or cmd.startswith(("until ", "API=", "DESIGN=", "JOB=", "PLAN=", "PJOB=", "REV=", "RJOB=")):
         pass  # files and variables: checked by the commands that use them
+    elif cmd.startswith("curl -sN") and cmd.endswith('/events"'):  # the job followed to its end
+        kinds = re.findall(r"^event: (\w+)$", out, flags=re.M)
+        data = [json.loads(d) for d in re.findall(r"^data: (.*)$", out, flags=re.M)]
+        assert kinds[-1] == "end" and set(kinds[:-1]) == {"job"} and data[-1]["status"] == "succeeded", out[-2000:]
+        assert data[-2]["progress"] == 1.0 and data[-2]["message"].startswith("succeeded: dof "), data[-2]
     elif cmd.startswith("curl"):
         doc = json.loads(out)
         assert not (isinstance(doc, dict) and {"code", "message", "fields"} <= set(doc)), (cmd, doc)

@@ -14,6 +14,8 @@ and logs that cannot flood.
 - **Malformed HTTP** (an invalid byte in the target, a bad ``Content-Length``, ...) is answered
   400 in the API's error shape (``{"code": "bad_request", "message", "fields"}``) instead of
   uvicorn's text/plain.
+- **Shutdown** (SIGTERM) gives open requests ``SHUTDOWN_S``, then closes them: an event
+  stream (``GET /jobs/{id}/events``) lasts as long as its job and must not hold it up.
 - **Logs.**  :class:`RepeatLimit` passes at most ``burst`` records of one kind (logger and
   message template) a minute and then says how many it dropped; the access log of polls
   (``GET /jobs/...``, ``/healthz``, ``/readyz``) is at DEBUG.
@@ -34,6 +36,8 @@ from uvicorn.protocols.http.h11_impl import H11Protocol
 #: the paths whose GET access-log lines are DEBUG, not INFO (clients poll them)
 POLL_PREFIXES = ("/jobs/", "/healthz", "/readyz")
 HEAD_BYTES = 16 * 1024
+#: on SIGTERM, requests still open (event streams follow a job for as long as it runs) get this long [s]
+SHUTDOWN_S = 5.0
 #: how many of the oldest waiting connections an eviction looks at
 EVICT_SCAN = 256
 
@@ -183,6 +187,7 @@ def run_server(app: Any, host: str, port: int, log_level: str, header_timeout_s:
     limit = raise_fd_limit()
     config = uvicorn.Config(app, host=host, port=port, log_level=log_level,
                             http=protocol_class(header_timeout_s, min(max_connections, max(limit - 64, 16))),
-                            h11_max_incomplete_event_size=HEAD_BYTES, timeout_keep_alive=5)
+                            h11_max_incomplete_event_size=HEAD_BYTES, timeout_keep_alive=5,
+                            timeout_graceful_shutdown=SHUTDOWN_S)
     quiet_logs()
     uvicorn.Server(config).run()
