@@ -12,12 +12,15 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import json
+import logging
 from typing import AsyncIterator, Optional
 
 from fastapi.concurrency import run_in_threadpool
 
 from service.jobs import Job
 from service.store import Store
+
+log = logging.getLogger("modsynth.api")
 
 #: the fields an event carries (and what a change of makes a new event)
 EVENT_FIELDS = ("status", "stage", "progress", "message", "eta_s")
@@ -55,8 +58,8 @@ class JobFeed:
         while self.followers:
             try:
                 self.latest.update(await run_in_threadpool(self.store.get_jobs, list(self.followers)))
-            except Exception:  # noqa: BLE001 - the database is out of reach: the streams wait for the next read
-                pass
+            except Exception as e:  # noqa: BLE001 - the database is out of reach: the streams wait for the next read
+                log.warning("reading the followed jobs failed: %s", e)
             async with self.tick:
                 self.tick.notify_all()
             await asyncio.sleep(self.period_s)
