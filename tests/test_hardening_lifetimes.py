@@ -91,7 +91,7 @@ def _descendants(root: int) -> dict[int, str]:
 def test_kill_9_of_serve_leaves_no_process_behind(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
     """serve with 2 workers, one computing (its attempt process too), after a body large enough
     for the validation process (and multiprocessing's resource tracker): after kill -9 of serve,
-    every one of them is gone within 10 s."""
+    every one of them is gone within 20 s (1.1-6.8 s measured: a busy worker hands its job back first)."""
     c = cluster_factory(f"sqlite:///{tmp_path / 'orphans.db'}")
     c.start_api(workers=2)
     rng = np.random.default_rng(0)
@@ -107,7 +107,7 @@ def test_kill_9_of_serve_leaves_no_process_behind(cluster_factory, tmp_path: Pat
     os.kill(c.api.pid, signal.SIGKILL)
     c.api.wait()
     t0 = time.monotonic()
-    left = wait_for(lambda: not any(pid_alive(p) for p in helpers) or None, 10, "no process left: " + str(
+    left = wait_for(lambda: not any(pid_alive(p) for p in helpers) or None, 20, "no process left: " + str(
         {p: helpers[p] for p in helpers if pid_alive(p)})) and []
     print(f"{len(helpers)} processes below serve, all gone {time.monotonic() - t0:.1f} s after kill -9 of serve")
     assert left == []

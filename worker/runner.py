@@ -140,10 +140,8 @@ class Worker:
     def request_stop(self, *_args: object) -> None:
         """SIGTERM/SIGINT: claim nothing more; a running job has ``grace_s`` to finish."""
         if self.stop_deadline is None:
-            orphaned = os.getppid() != self.parent  # serve died (its death signal): hand the job back now
-            grace = 0.0 if orphaned else self.settings.grace_s
-            self.stop_deadline = time.monotonic() + grace
-            log.info("worker %s stopping (grace %.1f s%s)", self.id, grace, "; its parent is gone" * orphaned)
+            self.stop_deadline = time.monotonic() + self.settings.grace_s
+            log.info("worker %s stopping (grace %.1f s)", self.id, self.settings.grace_s)
         self._wake.set()
 
     def run(self) -> None:
@@ -181,7 +179,11 @@ class Worker:
             log.info("job %s ended: %s after %.1f s", job.id, status, time.monotonic() - lease.started)
 
     def _grace_over(self) -> bool:
-        return self.stop_deadline is not None and time.monotonic() > self.stop_deadline
+        """Stopping, and the grace period is over, or the parent is gone (serve died: its death
+        signal came; checked here, not in the handler, because a multi-threaded parent's signal
+        can come while its last threads still exit, before this process is re-parented)."""
+        return self.stop_deadline is not None and (time.monotonic() > self.stop_deadline or
+                                                   os.getppid() != self.parent)
 
     def _must_stop(self, lease: Lease) -> bool:
         return lease.lost or lease.cancel_requested or self._grace_over()
