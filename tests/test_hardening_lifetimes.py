@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import re
 import signal
 import time
 from pathlib import Path
@@ -16,11 +15,8 @@ import numpy as np
 import pytest
 
 from service.retry import AttemptCrashed, AttemptOutOfMemory
-from service.settings import Settings
-from service.store import Store
 from tests.service_harness import SMALL_SPEC, cluster_factory, pid_alive, wait_for  # noqa: F401
 from worker.attempt import run_attempt
-from worker.runner import Worker
 
 #: an unreachable first TSL: many fast failing starts, so the job runs for a while
 LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.5, 0.0, 0.3]}, {"position": [0.3, 0.0, 0.3]}],
@@ -42,29 +38,18 @@ def test_native_bad_alloc_is_out_of_memory_and_a_plain_abort_is_a_crash() -> Non
         run_attempt(lambda _p: os.abort(), lambda *a: None, lambda: False, memory_mb=300)
 
 
-def _vm_size_mb() -> int:
-    return int(re.search(r"VmSize:\s+(\d+)", Path("/proc/self/status").read_text()).group(1)) // 1024
-
-
 @pytest.mark.timeout(120)
-def test_a_design_out_of_memory_fails_at_once_naming_the_limit(tmp_path: Path) -> None:
-    """The real engine on a real design, in an attempt whose limit is 20 MiB above what the
-    worker already maps: the job fails on its first attempt (of 3) and says so with the limit."""
-    import engine.pipeline  # noqa: F401 - loaded in the worker before the fork, as in `modsynth worker`
-
-    url = f"sqlite:///{tmp_path / 'oom.db'}"
-    store = Store.open(url)
-    try:
-        d, _ = store.create_design(SMALL_SPEC, max_attempts=3)
-        limit = _vm_size_mb() + 20
-        worker = Worker(store, Settings(database_url=url, attempt_memory_mb=limit, lease_s=30, heartbeat_s=0.3))
-        worker.run_job(store.claim(worker.id, 30))
-        job = store.get_job(d.job.id)
-        assert job.status.value == "failed" and job.attempts == 1, job
-        assert f"memory limit of {limit} MiB (MODSYNTH_ATTEMPT_MEMORY_MB)" in job.error, job.error
-        assert "crashed" not in job.error
-    finally:
-        store.close()
+def test_a_design_out_of_memory_fails_at_once_naming_the_limit(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
+    """The real engine on a real design in a real ``modsynth worker`` whose attempts may map no
+    more than 100 MiB (less than the worker maps already: the attempt cannot grow): the job
+    fails on its first attempt (of 3) and says so with the limit, not as a crash."""
+    c = cluster_factory(f"sqlite:///{tmp_path / 'oom.db'}", MODSYNTH_ATTEMPT_MEMORY_MB="100")
+    c.start_api(workers=0)
+    c.start_worker()
+    job = c.wait_status(c.submit(SMALL_SPEC)["job_id"], {"succeeded", "infeasible", "failed"}, 90)
+    assert job["status"] == "failed" and job["attempts"] == 1, (job, c.logs())
+    assert "memory limit of 100 MiB (MODSYNTH_ATTEMPT_MEMORY_MB)" in job["error"], job["error"]
+    assert "crashed" not in job["error"]
 
 
 def _descendants(root: int) -> dict[int, str]:
