@@ -42,7 +42,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 #: unreachable first TSL: thousands of fast failing multi-starts, i.e. minutes of CPU
-BUSY_SPEC = {"name": "busy", "task_locations": [{"position": [1.5, 0.0, 0.3]}, {"position": [0.3, 0.0, 0.3]}],
+# the far TSL (1.40 m) is within 2 joints' reach bound (1.41 m), so no precheck refuses it before the search
+BUSY_SPEC = {"name": "busy", "task_locations": [{"position": [1.4, 0.0, 0.1]}, {"position": [0.3, 0.0, 0.3]}],
              "dof_candidates": [2], "max_starts": 1000}
 
 

@@ -19,7 +19,8 @@ from tests.service_harness import SMALL_SPEC, cluster_factory, pid_alive, wait_f
 from modsynth.worker.attempt import run_attempt
 
 #: an unreachable first TSL: many fast failing starts, so the job runs for a while
-LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.5, 0.0, 0.3]}, {"position": [0.3, 0.0, 0.3]}],
+# (1.40 m: within the reach bound of 2 joints, 1.41 m, so no precheck refuses it)
+LONG_SPEC = {"name": "long", "task_locations": [{"position": [1.4, 0.0, 0.1]}, {"position": [0.3, 0.0, 0.3]}],
              "dof_candidates": [2], "max_starts": 400}
 
 

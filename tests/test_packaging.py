@@ -107,15 +107,17 @@ def test_make_run_installs_no_test_only_package(tmp_path: Path) -> None:
 
 def _the_wheel_designs_and_has_no_other_top_level_package(venv: Path, wheel: Path, tmp_path: Path) -> None:
     """Install the wheel (no dependencies) into the fresh venv, give that venv this
-    interpreter's third-party packages (a plain path entry: their .pth files, this
-    checkout's editable install among them, are not run), and run the Python API there,
+    interpreter's third-party packages (plain path entries: every site-packages folder on
+    this interpreter's path, the ones their .pth files added too, such as pinocchio's
+    cmeel prefix; those .pth files, this checkout's editable install among them, are not
+    run there), and run the Python API there,
     outside the checkout: ``modsynth.design`` on the paper case; ``import engine`` fails."""
-    import site
     py = str(venv / "bin" / "python")
     subprocess.run([py, "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)], check=True, timeout=300)
     purelib = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                              capture_output=True, text=True, check=True).stdout.strip()
-    (Path(purelib) / "zz_project_deps.pth").write_text("\n".join(site.getsitepackages()) + "\n")
+    deps = [p for p in sys.path if "site-packages" in p and Path(p).is_dir()]
+    (Path(purelib) / "zz_project_deps.pth").write_text("\n".join(deps) + "\n")
     away = tmp_path / "elsewhere"
     away.mkdir()
     code = ("import json, modsynth\n"
