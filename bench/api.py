@@ -219,11 +219,8 @@ def main() -> int:
     env.pop("MODSYNTH_DATABASE_URL", None)
     if args.database_url:
         env["MODSYNTH_DATABASE_URL"] = args.database_url
-    from modsynth.service.lifetime import die_with_parent
-    # SIGTERM to the server when this bench dies (a test's timeout kills it): serve then stops its workers
     server = subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", "serve", "--port", str(port),
-                               "--workers", "2", "--log-level", "warning"], cwd=ROOT, env=env,
-                              preexec_fn=lambda: die_with_parent(signal.SIGTERM, None))
+                               "--workers", "2", "--log-level", "warning"], cwd=ROOT, env=env)
     try:
         http = httpx.Client(base_url=base, timeout=10)
         for _ in range(300):
