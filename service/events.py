@@ -51,7 +51,10 @@ class JobFeed:
         self.store, self.period_s = store, period_s
         self.followers: dict[str, int] = {}
         self.latest: dict[str, Job] = {}
-        self.tick = asyncio.Condition()
+        #: set (and replaced by a fresh one) after each read; an Event, not a Condition: a
+        #: stream cancelled while it waits holds no lock (``wait_for`` on ``Condition.wait``
+        #: can leave the lock released under a cancelled ``async with``: "Lock is not acquired")
+        self.tick = asyncio.Event()
         self._task: Optional[asyncio.Task] = None
 
     async def _poll(self) -> None:
@@ -60,8 +63,8 @@ class JobFeed:
                 self.latest.update(await run_in_threadpool(self.store.get_jobs, list(self.followers)))
             except Exception as e:  # noqa: BLE001 - the database is out of reach: the streams wait for the next read
                 log.warning("reading the followed jobs failed: %s", e)
-            async with self.tick:
-                self.tick.notify_all()
+            tick, self.tick = self.tick, asyncio.Event()
+            tick.set()
             await asyncio.sleep(self.period_s)
         self._task = None
 
@@ -69,7 +72,7 @@ class JobFeed:
         """The event stream of ``job`` (as read by the route), to its end."""
         self.followers[job.id] = self.followers.get(job.id, 0) + 1
         self.latest.setdefault(job.id, job)
-        if self._task is None:
+        if self._task is None or self._task.done():  # done: ended by a cancellation (shutdown)
             self._task = asyncio.create_task(self._poll())
         sent: Optional[dict] = None
         try:
@@ -82,11 +85,10 @@ class JobFeed:
                 if now.status.terminal:
                     yield f"event: end\ndata: {json.dumps({'id': job.id, 'status': now.status.value})}\n\n"
                     return
-                async with self.tick:
-                    try:
-                        await asyncio.wait_for(self.tick.wait(), keepalive_s)
-                    except asyncio.TimeoutError:
-                        yield ": keep-alive\n\n"
+                try:
+                    await asyncio.wait_for(self.tick.wait(), keepalive_s)
+                except asyncio.TimeoutError:
+                    yield ": keep-alive\n\n"
         finally:
             self.followers[job.id] -= 1
             if not self.followers[job.id]:
