@@ -57,11 +57,16 @@ class InlineExecutor(Executor):
 
 
 def _die_with_parent() -> None:
-    """A pool worker's initializer: Linux's PR_SET_PDEATHSIG, so that a worker whose
-    parent is killed (kill -9 of an attempt) does not live on as an orphan."""
+    """A pool worker's initializer: the default SIGTERM (the pool's shutdown terminates
+    workers; a handler inherited from the parent, such as the CLI's, would print a
+    traceback from each) and SIGINT ignored (Ctrl-C is the parent's to handle); and Linux's
+    PR_SET_PDEATHSIG, so that a worker whose parent is killed (kill -9 of an attempt) does
+    not live on as an orphan."""
+    import signal
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import ctypes
-        import signal
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG = 1
     except (OSError, AttributeError):  # not Linux: the pool's own pipes end the worker
         pass

@@ -19,6 +19,8 @@ def test_design_paper_case_exit_0(paper_cli):
     r = json.loads((paper_cli.out / "result.json").read_text())
     assert r["status"] == "succeeded" and r["dof"] <= 3
     assert "[search" in paper_cli.stderr and "%]" in paper_cli.stderr  # progress
+    # its 2 worker processes end quietly (they once printed the CLI's SIGTERM handler's traceback)
+    assert "Traceback" not in paper_cli.stderr and "Terminated" not in paper_cli.stderr, paper_cli.stderr[-2000:]
 
 
 def test_design_infeasible_exit_1_writes_reason(tmp_path):

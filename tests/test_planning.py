@@ -216,6 +216,21 @@ def test_continuous_joint_turns_past_the_limit_only_when_needed():
     check_paths(spec, dh, np.array([[-2.5], [2.5]]), [1.0], json.loads(text))
 
 
+def test_a_clear_straight_line_is_the_path_without_a_planner():
+    """Where the straight joint-space line is clear, it is the path: two waypoints, and the
+    states checked are just the line's dense states (start and goal included); where it is
+    blocked within the limits but clear a whole turn round, that turn is taken."""
+    spec, dh = _one_link_blocked_at_zero()
+    v = make_validator(prepare_task(spec), dh)
+    lim = np.array([[-np.pi, np.pi]])
+    res = plan(v, np.array([-2.5]), np.array([-1.0]), lim, time_budget_s=1.0)
+    assert res.ok and res.path.shape == (2, 1) and res.wrapped == []
+    assert res.states_checked == len(densify(res.path))
+    res = plan(v, np.array([-2.5]), np.array([2.5]), lim, time_budget_s=1.0, continuous=np.array([True]))
+    assert res.ok and res.path.shape == (2, 1) and res.wrapped == [0]
+    assert res.path[-1, 0] == pytest.approx(2.5 - 2 * np.pi, abs=1e-12)
+
+
 class _Slower:
     """A validator that answers as ``inner`` but spends ``extra`` [s] more on every state:
     the same query on a machine (or under a load) that checks states more slowly."""
@@ -248,25 +263,37 @@ class _Slower:
         return self.inner.clearance(q)
 
 
+def _two_links_blocked_when_straight():
+    """Two 0.3 m links turning about z; a cube where the stretched arm points along x: the
+    straight line from q = (-1, 0) to (1, 0) passes through it, a bent elbow goes round."""
+    spec = TaskSpec.model_validate({"task_locations": [{"position": [0.6, 0, 0]}], "safety_margin": 0.005,
+                                    "obstacles": [{"type": "box", "size": [0.1, 0.1, 0.1], "position": [0.62, 0, 0]}]})
+    return spec, np.array([[0.3, 0.0, 0.0], [0.3, 0.0, 0.0]])
+
+
 def test_a_planning_budget_is_work_so_a_slower_machine_plans_the_same_path():
     """The budget buys state checks, not seconds: with every state check made ~1.5x slower,
-    a query whose first attempt (within the limits) spends its share without a path and
-    whose second (full turns) finds one ends with the same path, the same checks and the
-    same status; a query with no path ends with the same number of checks."""
-    spec, dh = _one_link_blocked_at_zero()
+    a query that needs the planner (its straight line is blocked) ends with the same path,
+    the same checks and the same status; a query with no path ends with the same number of
+    checks."""
+    spec, dh = _two_links_blocked_when_straight()
     v = make_validator(prepare_task(spec), dh)
-    lim = np.array([[-np.pi, np.pi]])
-    qs, qg = np.array([-2.5]), np.array([2.5])
+    lim = np.array([[-np.pi, np.pi]] * 2)
+    qs, qg = np.array([-1.0, 0.0]), np.array([1.0, 0.0])
+    assert not v.is_valid(np.zeros(2))  # the straight line is blocked
     t0 = time.perf_counter()
-    fast = plan(v, qs, qg, lim, time_budget_s=0.5, seed=3, continuous=np.array([True]))
+    fast = plan(v, qs, qg, lim, time_budget_s=0.5, seed=3)
     t_fast = time.perf_counter() - t0
     per_state = t_fast / max(fast.states_checked, 1)
     slower = _Slower(v, 0.5 * per_state)  # (the wall-clock backstop, 4x the budget, is far)
-    slow = plan(slower, qs, qg, lim, time_budget_s=0.5, seed=3, continuous=np.array([True]))
-    assert fast.ok and slow.ok and fast.wrapped == slow.wrapped == [0]
+    slow = plan(slower, qs, qg, lim, time_budget_s=0.5, seed=3)
+    assert fast.ok and slow.ok and len(fast.path) > 2  # a planned path, not the line
     assert slower.waited > 0.3 * t_fast  # it was slower ...
     np.testing.assert_array_equal(fast.path, slow.path)  # ... and did the same work
     assert (fast.states_checked, fast.status) == (slow.states_checked, slow.status)
+    spec, dh = _one_link_blocked_at_zero()
+    v = make_validator(prepare_task(spec), dh)
+    qs, qg, lim = np.array([-2.5]), np.array([2.5]), np.array([[-np.pi, np.pi]])
     none = [plan(w, qs, qg, lim, time_budget_s=0.2, seed=3) for w in (v, _Slower(v, 0.5 * per_state))]
     assert not none[0].ok and not none[1].ok and "state checks" in none[0].reason
     assert none[0].states_checked == none[1].states_checked
