@@ -291,7 +291,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     # (pose-only starts pulled to the grid; both generators are lazy), then the continuous
     # multi-start, whose designs the as-built step pulls and rounds
     cheap = ((timed_iter("twist_tuples", tuple_designs(task, n, deadline, progress=lambda msg: progress(
-                 0.0, f"dof {n}: {msg}"))), "a design from the catalog's twist tuples"),
+                 0.0, f"dof {n}: {msg}"), executor=checks.executor)), "a design from the catalog's twist tuples"),
              (timed_iter("grid_pull", grid_starts(task, n, deadline, GRID_STARTS, checks.executor)),
               "a design pulled to the grid"))
     att = None

@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import itertools
 import time
+from contextlib import ExitStack
 from typing import Callable, Iterator
 
 import numpy as np
 
+from modsynth.engine import parallel
 from modsynth.engine.modules import orientation_curves as cv
 from modsynth.engine.modules import projection as vc
 from modsynth.engine.modules.mapping import map_dh
@@ -291,9 +293,25 @@ def _batch(fit: Fitter, fine: Fitter, al: np.ndarray, af: np.ndarray, key: int) 
     return [(float(err[k]), dh[k], th3[k]) for k in np.argsort(err) if err[k] <= 1.0], st
 
 
+_FITTERS: dict = {}  # n -> (task, coarse and fine Fitters, twist tuples) of the task last fitted here
+
+
+def _batch_item(n: int, start: int, stop: int, deadline: float) -> tuple[list, dict]:
+    """One batch of :func:`tuple_designs` as a work item on the inherited task
+    (:mod:`engine.parallel`): tuples ``start:stop`` of :func:`twist_tuples`."""
+    task = parallel.inherited("task")
+    if n not in _FITTERS or _FITTERS[n][0] is not task:
+        _FITTERS.clear()
+        _FITTERS[n] = (task, Fitter(task, n), Fitter(task, n, K2, S2), twist_tuples(task, n))
+    _, fit, fine, (alpha, afree) = _FITTERS[n]
+    if time.monotonic() > deadline:
+        return [], {"tuples": 0}
+    return _batch(fit, fine, alpha[start:stop], afree[start:stop], start)
+
+
 def tuple_designs(task: Task, n: int, deadline: float, stats: dict | None = None,
-                  max_tuples: int | None = None,
-                  progress: Callable[[str], None] | None = None) -> Iterator[tuple[np.ndarray, np.ndarray, dict]]:
+                  max_tuples: int | None = None, progress: Callable[[str], None] | None = None,
+                  executor=None) -> Iterator[tuple[np.ndarray, np.ndarray, dict]]:
     """Yield (dh (n, 3), theta (N, n), evaluation) of snapped catalog designs that meet the
     task (``evaluate_design`` feasible; the evaluation carries ``dh`` and ``joint_values``
     like ``refine_design``'s), until ``deadline`` (time.monotonic()) or the tuples run out.
@@ -303,18 +321,29 @@ def tuple_designs(task: Task, n: int, deadline: float, stats: dict | None = None
     machine load: at most ``max_tuples`` (default :data:`MAX_TUPLES`) tuples are visited,
     a count, and the deadline only cuts that short); a design that misses clearance at its
     joint values gets per-TSL alternative IK solutions (:func:`per_tsl_ik`).  ``progress``
-    gets a message after each batch (a job's cancel is checked there)."""
+    gets a message after each batch (a job's cancel is checked there).  The batches run on
+    ``executor`` (:func:`engine.parallel.ordered_map`, each a work item on the inherited
+    task; None: inline), taken in batch order, so the designs yielded do not depend on it."""
     if n not in (3, 4) or not np.all(task.targets.tol.o_kind == GEODESIC):
         return  # the orientation curves need n = 3 or 4 and a full orientation at every TSL
-    alpha, afree = twist_tuples(task, n)
-    fit, fine = Fitter(task, n), Fitter(task, n, K2, S2)
-    cat, spec = task.catalog, task.spec
-    seen: set[bytes] = set()
+    alpha, _ = twist_tuples(task, n)
+    fine = Fitter(task, n, K2, S2)
     st = stats if stats is not None else {}
     for k in ("tuples", "fine", "polished", "checked", "t_coarse", "t_fine", "t_polish", "t_check"):
         st[k] = 0
     limit = min(len(alpha), MAX_TUPLES if max_tuples is None else max_tuples)
-    results = (_batch(fit, fine, alpha[s:s + BATCH], afree[s:s + BATCH], s) for s in range(0, limit, BATCH))
+    items = ((n, s, min(s + BATCH, limit), deadline) for s in range(0, limit, BATCH))
+    with ExitStack() as stack:
+        if executor is None:
+            executor = stack.enter_context(parallel.executor_for({"task": task}, 1))
+        yield from _designs(task, fine, parallel.ordered_map(executor, _batch_item, items), st, limit,
+                            deadline, progress)
+
+
+def _designs(task: Task, fine: Fitter, results, st: dict, limit: int, deadline: float, progress):
+    """The designs of the batch ``results`` (in order) that meet the task (:func:`tuple_designs`)."""
+    cat, spec = task.catalog, task.spec
+    seen: set[bytes] = set()
     for cands, bst in results:
         for k, v in bst.items():
             st[k] += v

@@ -5,7 +5,7 @@ Two levels, both signed (negative = penetration depth) and in m:
 * Fast, differentiable, conservative (for the optimizer): each link box is replaced
   by the capsule that circumscribes it (radius ``link_width / sqrt(2)``, the box's
   half diagonal), so a capsule clearance never exceeds the box clearance.  Box
-  obstacles are handled in closed form (a 1-D convex search of the box's signed
+  obstacles are handled in closed form (the exact minimum of the box's signed
   distance along the segment, vectorized over every segment-box pair); mesh
   obstacles through python-fcl.  Each distance comes with the witness point on the
   segment (parameter t) and the unit normal, which give exact gradients.
@@ -23,9 +23,6 @@ import numpy as np
 from modsynth.engine.spec import BoxObstacle, TaskSpec
 from modsynth.engine.synthesis.kinematics import pose_matrix
 from modsynth.engine.synthesis.link_model import Segments, self_pairs
-
-_GOLD = (np.sqrt(5.0) - 1.0) / 2.0
-
 
 @dataclass
 class Scene:
@@ -117,15 +114,14 @@ def _box_normal(p: np.ndarray, half: np.ndarray) -> np.ndarray:
     return np.where(nrm > 1e-12, out / np.maximum(nrm, 1e-300), inside)
 
 
-def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: int = 26,
-                          cutoff: float = 0.1):
+def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, cutoff: float = 0.1):
     """Signed distance of segments to every box obstacle.
 
-    The box's signed distance is convex, so along a segment it is a convex function
-    of t in [0, 1]: a golden-section search finds its minimum (to 0.618^iters in t).
-    Pairs whose cheap lower bound (distance to the box center minus the box's half
-    diagonal) exceeds ``cutoff`` [m] report that lower bound instead: such a pair is far
-    from any constraint, and the bound is conservative.
+    The box's signed distance along a segment is a convex function of t in [0, 1],
+    piecewise quadratic outside the box and piecewise linear inside; its minimum is found
+    exactly by :func:`segment_box_min`.  Pairs whose cheap lower bound (distance to the box
+    center minus the box's half diagonal) exceeds ``cutoff`` [m] report that lower bound
+    instead: such a pair is far from any constraint, and the bound is conservative.
 
     p0, p1 : (K, 3) [m] segment endpoints.  Returns (dist (K, B) [m], t (K, B) in [0, 1],
     normal (K, B, 3) unit world vectors pointing from the box to the segment).
@@ -146,38 +142,54 @@ def segment_box_distances(p0: np.ndarray, p1: np.ndarray, scene: Scene, iters: i
     n_box = pc / np.maximum(rc, 1e-12)[..., None]
     near = dist < cutoff
     if near.any():
-        dn, tn, nn = _golden(a[near], u[near], half[near], iters)
-        dist[near], t[near], n_box[near] = dn, tn, nn
+        an, un, hn = a[near], u[near], half[near]
+        dn, tn = segment_box_min(an, un, hn)
+        dist[near], t[near], n_box[near] = dn, tn, _box_normal(an + tn[:, None] * un, hn)
     normal = np.einsum("bij,kbj->kbi", scene.box_R, n_box)
     return dist, t, normal
 
 
-def _golden(a: np.ndarray, u: np.ndarray, half: np.ndarray, iters: int):
-    """Minimize the box signed distance along segments a + t u, t in [0, 1].
+#: the sign pairs (s_i, s_j) and coordinate pairs (i, j) of the kinks inside a box
+_SIGNS = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=float)
+_PAIRS = np.array([[0, 1], [0, 2], [1, 2]])
 
-    a, u, half : (Q, 3) in box frames.  Returns (dist (Q,), t (Q,), box-frame normal (Q, 3)).
+
+def segment_box_min(a: np.ndarray, u: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The minimum over t in [0, 1] of the box signed distance at a + t u, exactly.
+
+    Outside the box the squared distance is sum_i max(|a_i + t u_i| - h_i, 0)^2, a convex
+    piecewise quadratic with knots where a coordinate crosses +-h_i: the minimum is a knot,
+    an end or the stationary point of a piece (clipped to it).  Inside, the signed distance
+    max_i(|a_i + t u_i| - h_i) is convex piecewise linear: its minimum is an end, a zero
+    crossing of a coordinate or a point where two terms are equal.  Every such candidate
+    is evaluated (one vectorized call) and the least taken; no iteration.
+
+    a, u, half : (Q, 3) in box frames [m].  Returns (dist (Q,) [m], t (Q,)).
     """
-    def f(t):
-        return _box_sdf(a + t[:, None] * u, half)
-
-    lo, hi = np.zeros(len(a)), np.ones(len(a))
-    m1, m2 = hi - _GOLD, lo + _GOLD
-    f1, f2 = f(m1), f(m2)
-    for _ in range(iters):
-        left = f1 < f2  # the minimum lies in [lo, m2]
-        hi = np.where(left, m2, hi)
-        lo = np.where(left, lo, m1)
-        new = np.where(left, hi - _GOLD * (hi - lo), lo + _GOLD * (hi - lo))
-        fn = f(new)
-        m1, m2 = np.where(left, new, m2), np.where(left, m1, new)
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-    # a flat stretch can hide a better end point: compare with the ends
-    cands = np.stack([0.5 * (lo + hi), np.zeros_like(lo), np.ones_like(lo)], -1)  # (Q, 3)
-    vals = _box_sdf(a[:, None, :] + cands[..., None] * u[:, None, :], half[:, None, :])
-    best = np.argmin(vals, axis=-1)[:, None]
-    t = np.take_along_axis(cands, best, -1)[:, 0]
-    dist = np.take_along_axis(vals, best, -1)[:, 0]
-    return dist, t, _box_normal(a + t[:, None] * u, half)
+    Q = len(a)
+    i, j = _PAIRS[:, 0], _PAIRS[:, 1]
+    si, sj = _SIGNS[:, 0][None, :, None], _SIGNS[:, 1][None, :, None]  # (1, 4, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        knots = np.concatenate([np.zeros((Q, 1)), np.ones((Q, 1)),
+                                (half - a) / u, (-half - a) / u, -a / u], axis=1)  # (Q, 11)
+        equal = ((half[:, None, i] - half[:, None, j] - si * a[:, None, i] + sj * a[:, None, j])
+                 / (si * u[:, None, i] - sj * u[:, None, j])).reshape(Q, -1)  # (Q, 12)
+    knots = np.where(np.isfinite(knots), np.clip(knots, 0.0, 1.0), 0.0)
+    knots.sort(axis=1)
+    lo, hi = knots[:, :-1], knots[:, 1:]
+    mid = 0.5 * (lo + hi)
+    p = a[:, None] + mid[..., None] * u[:, None]  # (Q, 10, 3): one point per piece
+    out = np.abs(p) > half[:, None]  # the coordinates outside the slab on that piece
+    uu = np.sum(out * u[:, None] ** 2, -1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ts = np.sum(out * u[:, None] * (np.sign(p) * half[:, None] - a[:, None]), -1) / uu
+    ts = np.where(uu > 1e-300, np.clip(ts, lo, hi), mid)
+    equal = np.where(np.isfinite(equal), np.clip(equal, 0.0, 1.0), 0.0)
+    cand = np.concatenate([knots, ts, equal], axis=1)
+    vals = _box_sdf(a[:, None] + cand[..., None] * u[:, None], half[:, None])
+    k = np.argmin(vals, axis=1)
+    rows = np.arange(Q)
+    return vals[rows, k], cand[rows, k]
 
 
 def segment_mesh_distances(p0: np.ndarray, p1: np.ndarray, radius: float, scene: Scene):
