@@ -5,12 +5,16 @@ catalog's twist tuples, the grid pull and the continuous multi-start, until one 
 job.  :func:`table` lists each of them in the order checked: its DoF, where it came from,
 the H/L units and mass of the sequence it was exported with, its least clearance (the
 as-built link boxes at its TSL joint values), its cycle time (the timed segments' total,
-where every segment was planned), the four checks and the first that failed, and whether
-it is the design reported.
+where every segment was planned), the four checks and the first that failed, whether
+it is the design reported, and its ``arm`` as checked (the as-built DH table, the exported
+H/L sequence and the TSL joint values of its checks), from which the viewer
+(:mod:`engine.export.viewer`) draws each candidate's own URDF.
 """
 from __future__ import annotations
 
 from typing import Optional
+
+from modsynth.engine.export.review import tsl_joint_values
 
 CHECKS = ("reach", "clearance", "torque", "motion")
 
@@ -34,6 +38,16 @@ def _cycle_time(planning: Optional[dict]) -> Optional[float]:
     return float(sum(s.get("duration_s") or 0.0 for s in segments))
 
 
+def arm_of(result: dict) -> Optional[dict]:
+    """The arm as checked: ``dh`` (result.json's ``as_built.dh`` rows), ``variants`` (the
+    exported H/L sequence) and ``joint_values`` (N, n) [rad] at the TSLs (the planned ones
+    where planning re-solved them, else the as-built ones); None without an as-built table."""
+    dh, variants = (result.get("as_built") or {}).get("dh"), (result.get("modules") or {}).get("exported")
+    if not dh or not variants:
+        return None
+    return {"dh": dh, "variants": variants, "joint_values": tsl_joint_values(result)}
+
+
 def entry(index: int, candidate, accepted: bool) -> dict:
     """One row: ``candidate`` a :class:`engine.design_search.Candidate`."""
     r = candidate.result
@@ -45,7 +59,7 @@ def entry(index: int, candidate, accepted: bool) -> dict:
             "least_clearance_m": _least_clearance(r), "cycle_time_s": _cycle_time(r.get("planning")),
             "checks": {k: bool(checks.get(k, {}).get("ok")) for k in CHECKS},
             "failed": None if failed is None else {"check": failed, "reason": checks[failed]["reason"]},
-            "margins_ok": bool(candidate.margins_ok), "accepted": accepted}
+            "margins_ok": bool(candidate.margins_ok), "accepted": accepted, "arm": arm_of(r)}
 
 
 def table(outcomes, accepted=None) -> list[dict]:

@@ -94,6 +94,16 @@ class Page:
                                      f"errors: {self.errors()}")
             self.pump(0.1)
 
+    def click(self, selector: str) -> None:
+        """A left click, as the mouse makes it, at the middle of the first element matching
+        ``selector`` (scrolled into view): whatever is on top there gets it."""
+        x, y = self.evaluate(f"(() => {{ const e = document.querySelector({json.dumps(selector)}); "
+                             "e.scrollIntoView({block: 'center'}); const b = e.getBoundingClientRect(); "
+                             "return [b.x + b.width / 2, b.y + b.height / 2]; })()")
+        self.send("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y)
+        for kind in ("mousePressed", "mouseReleased"):
+            self.send("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1)
+
     def screenshot(self) -> bytes:
         return base64.b64decode(self.send("Page.captureScreenshot", format="png")["data"])
 

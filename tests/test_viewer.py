@@ -255,9 +255,77 @@ def test_viewer_lists_the_designs_checked(runs, page: Page) -> None:
     for row, c in zip(rows, result["candidates"]):
         assert row["cells"][:4] == [str(c["index"]), str(c["dof"]), c["source"], "-".join(c["units"]) or "-"]
         assert row["cells"][5] == f"{1e3 * c['least_clearance_m']:.2f}"
-        assert (row["cls"] == "reported") == c["accepted"]
+        classes = row["cls"].split()
+        assert ("reported" in classes) == c["accepted"] and ("pick" in classes) == (c["arm"] is not None), classes
         assert row["cells"][7] == ("reported" if c["accepted"] else f"{c['failed']['check']} fails" if c["failed"]
                                    else "does the job" if c["margins_ok"] else "lacks the margins")
+
+
+def test_viewer_switches_between_the_designs_checked(paper_cli, page: Page, tmp_path: Path) -> None:
+    """Issue 25, item 3: a click on a checked design's row shows that design's own arm (the URDF
+    of its row in result.json's candidates, posed at its TSL joint values: the page's tool is
+    where tests/independent.py's kinematics of its DH table put it), first at the TSL where its
+    check fails, names that check and its reason, draws the obstacle it names in red and hides
+    the reported motion; a click on the reported row brings the reported arm and its motion
+    back (the CLI's paper case, file://).  The reported row's arm rebuilds robot.urdf exactly."""
+    from tests import independent as ind
+    from modsynth.engine.export.viewer import candidate_urdf
+    from modsynth.engine.spec import TaskSpec
+    from modsynth.engine.task import prepare_task
+
+    out = paper_cli.out
+    rows = json.loads((out / "result.json").read_text())["candidates"]
+    [won] = [c for c in rows if c["accepted"]]
+    others = [c for c in rows if not c["accepted"]]
+    assert others and all(c["arm"] for c in rows)
+    task = prepare_task(TaskSpec.model_validate_json((out / "spec.json").read_text()))
+    assert candidate_urdf(task, won["arm"]) == (out / "robot.urdf").read_text()
+    state = _open(page, (out / "viewer.html").as_uri() + "?still", "file://")
+    assert state["design"] == "reported" and state["mode"] == "path"
+    reported_shot, reported_tool = page.screenshot(), state["tool"]
+    page.click("#designs summary")  # open the table
+    base, width = ind.base_T(PAPER_SPEC), 470  # the panel covers the canvas left of x = 470 px
+    for c in others:
+        page.click(f"#candidates tbody tr:nth-child({c['index']})")
+        page.pump(0.5)
+        s = page.evaluate("modsynthViewer.state()")
+        assert s["design"] == str(c["index"]) and s["mode"] == "tsl" and not s["playing"], s
+        k, reason = s["tsl"], c["failed"]["reason"]
+        assert f"TSL {k}:" in reason or f"segment {k}->" in reason, (k, reason)  # where it fails
+        assert s["joints"] == [f"joint_{i + 1}" for i in range(len(c["arm"]["dh"]))]
+        dh = np.array([[r["a"], r["alpha"], r["d"]] for r in c["arm"]["dh"]])
+        tool = (base @ ind.chain(dh, c["arm"]["joint_values"][k])[-1])[:3, 3]
+        np.testing.assert_allclose(s["tool"], tool, atol=1e-6)
+        assert np.linalg.norm(np.subtract(s["tool"], reported_tool)) > 0.01
+        notes = page.evaluate("document.getElementById('notes').textContent")
+        assert f"fails {c['failed']['check']}: {c['failed']['reason']}" in notes, notes
+        assert not any(r["text"].startswith("least clearance") for r in s["labels"]), s["labels"]
+        assert page.evaluate("document.getElementById('play').disabled")
+        red = page.evaluate("modsynthViewer.data.obstacles.map(o => "
+                            "modsynthViewer.scene.getObjectByName(o.name).material.color.getHex() === 0xe04040)")
+        assert [i for i, r in enumerate(red) if r] == [i for i in range(len(PAPER_SPEC["obstacles"]))
+                                                       if f"obstacle {i} " in reason + " "]
+        assert page.evaluate("document.querySelector('#candidates tr.shown').cells[0].textContent") == str(c["index"])
+        shot = page.screenshot()
+        changed = (np.abs(image(shot)[:, width:].astype(int) - image(reported_shot)[:, width:].astype(int))
+                   .max(axis=-1) > 24).mean()
+        assert changed > 0.01, f"design {c['index']}: only {changed:.4f} of the canvas changed"
+        (tmp_path / f"design-{c['index']}.png").write_bytes(shot)
+        if os.environ.get("MODSYNTH_SCREENSHOT_DIR"):
+            Path(os.environ["MODSYNTH_SCREENSHOT_DIR"], f"viewer-paper-design-{c['index']}.png").write_bytes(shot)
+    page.click(f"#candidates tbody tr:nth-child({won['index']})")
+    page.pump(0.5)
+    s = page.evaluate("modsynthViewer.state()")
+    assert s["design"] == "reported" and s["mode"] == "path" and s["joints"] == state["joints"]
+    assert page.evaluate("document.getElementById('design').value") == "reported"
+    np.testing.assert_allclose(s["tool"], reported_tool, atol=1e-9)
+    assert not page.evaluate("document.getElementById('play').disabled")
+    assert not any(page.evaluate("modsynthViewer.data.obstacles.map(o => "
+                                 "modsynthViewer.scene.getObjectByName(o.name).material.color.getHex() === 0xe04040)"))
+    page.evaluate("modsynthViewer.play()")
+    page.pump(0.5)
+    assert page.evaluate("modsynthViewer.state()")["playing"]
+    assert page.errors() == []
 
 
 def _obstacle_boxes(data: dict) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -99,6 +99,7 @@ class Review:
     self_clearance: Optional[np.ndarray] = None  # (K,) [m]
     least: Optional[LeastClearance] = None
     tool_trace: Optional[np.ndarray] = None  # (M, 3) [m] tool origin in the world
+    task: Optional[Task] = None  # the prepared task (None without a result)
 
 
 def tsl_joint_values(result: dict) -> Optional[list]:
@@ -160,8 +161,9 @@ def review_design(spec: dict | TaskSpec, result: Optional[dict], artifacts: Mapp
         return Review(spec, result, None, None)
     paths = json.loads(artifacts["paths.json"]) if artifacts.get("paths.json") else None
     tl = timeline(paths, result)
-    arm = as_built_arm(task or prepare_task(spec), result)
-    rv = Review(spec, result, tl, arm)
+    task = task or prepare_task(spec)
+    arm = as_built_arm(task, result)
+    rv = Review(spec, result, tl, arm, task=task)
     if tl is None or arm is None or tl.q.shape[1] != len(arm.dh):
         return rv
     n = len(arm.dh)

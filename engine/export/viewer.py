@@ -4,7 +4,9 @@
 ``viewer.html``, the app ``viewer.js`` and ``vendor.js``, the bundle of the npm packages
 ``three`` and ``urdf-loader``; see that folder's README).  The data (URDF text,
 obstacles, TSL frames with their tolerances, the planned motion with the tool's trace,
-and the point of least clearance from :mod:`engine.export.review`) is inlined as JSON.
+the point of least clearance from :mod:`engine.export.review`, and the designs checked,
+result.json's ``candidates``, each other one with an arm with its own URDF and TSL joint
+values, :func:`candidate_urdf`) is inlined as JSON.
 With ``script_base=None`` the scripts are inlined too, so the page is one file that
 draws from ``file://`` (browsers refuse module scripts there); with a URL prefix it loads
 them from there (the service serves them under ``/viewer-assets/``).
@@ -19,8 +21,15 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from modsynth.engine.synthesis.kinematics import pose_matrix
+from modsynth.engine.candidates import arm_of
+from modsynth.engine.composition import robot_name
+from modsynth.engine.modules.mapping import map_dh
+from modsynth.engine.modules.mass_model import build_bodies
+from modsynth.engine.synthesis.kinematics import dh_from_rows, pose_matrix
+from modsynth.engine.task import Task
 from modsynth.engine.export import plots
+from modsynth.engine.export.names import resolve_prefix, spec_artifacts
+from modsynth.engine.export.urdf import urdf_xml
 from modsynth.engine.export.review import Review, review_design, tsl_joint_values
 
 ASSETS = Path(__file__).resolve().parent / "viewer_assets"
@@ -43,7 +52,7 @@ def _rows(T: np.ndarray) -> list[float]:
 def _obstacles(rv: Review) -> list[dict]:
     out = []
     for k, ob in enumerate(rv.spec.obstacles):
-        item = {"type": ob.type, "name": ob.name or f"obstacle {k}", "matrix": _rows(pose_matrix(ob.position, ob.rpy))}
+        item = {"type": ob.type, "name": _obstacle_name(k, ob), "matrix": _rows(pose_matrix(ob.position, ob.rpy))}
         if ob.type == "box":
             item["size"] = list(ob.size)
         elif ob.type == "mesh":
@@ -52,6 +61,11 @@ def _obstacles(rv: Review) -> list[dict]:
             item.update(_primitive_mesh(ob))
         out.append(item)
     return out
+
+
+def _obstacle_name(k: int, ob) -> str:
+    """Obstacle k's name as the checks' reasons give it (:mod:`engine.synthesis.collision`)."""
+    return ob.name or f"obstacle {k}"
 
 
 def _primitive_mesh(ob) -> dict:
@@ -126,14 +140,61 @@ def _summary(rv: Review, status: str) -> tuple[str, list[str]]:
     return line, notes
 
 
-def _candidates(rv: Review) -> list[dict]:
-    """The designs checked (result.json's ``candidates``), as the page's table shows them."""
+def _candidates(rv: Review, urdf: Optional[str]) -> list[dict]:
+    """The designs checked (result.json's ``candidates``), as the page's table shows them,
+    each with what the page needs to show its arm (:func:`_candidate_arm`)."""
     rows = (rv.result or {}).get("candidates") or []
     return [{"index": c["index"], "dof": c["dof"], "source": c["source"], "units": "-".join(c["units"]),
              "mass_kg": c["mass_kg"], "least_clearance_mm": None if c["least_clearance_m"] is None
              else round(1e3 * c["least_clearance_m"], 2), "cycle_time_s": c["cycle_time_s"],
              "outcome": "reported" if c["accepted"] else c["failed"]["check"] + " fails" if c["failed"]
-             else "does the job" if c["margins_ok"] else "lacks the margins"} for c in rows]
+             else "does the job" if c["margins_ok"] else "lacks the margins",
+             "reason": None if c["failed"] is None else f"{c['failed']['check']}: {c['failed']['reason']}",
+             **_failed_where(rv, c["failed"]), **_candidate_arm(rv, c, urdf)} for c in rows]
+
+
+def _failed_where(rv: Review, failed: Optional[dict]) -> dict:
+    """Where a candidate's failed check fails, from its reason: ``failed_tsl``, the first TSL
+    it names (``TSL 1: ...``, or a segment's start in ``segment 0->1: ...``), where the page
+    poses that candidate first (None without one), and ``failed_obstacles``, the indices of
+    the obstacles it names (the page draws them in red)."""
+    reason = (failed or {}).get("reason") or ""
+    m = re.search(r"\bTSL (\d+)|\bsegment (\d+)->", reason)
+    names = [_obstacle_name(k, ob) for k, ob in enumerate(rv.spec.obstacles)] if reason else []
+    return {"failed_tsl": None if m is None else int(m.group(1) or m.group(2)),
+            "failed_obstacles": [k for k, name in enumerate(names)
+                                 if re.search(rf"(?<!\w){re.escape(name)}(?!\w)", reason)]}
+
+
+def _candidate_arm(rv: Review, c: dict, urdf: Optional[str]) -> dict:
+    """``selectable``: whether the page can show candidate row ``c``'s arm (the row has one:
+    result.json's ``arm``, absent in results written before it); ``reported``: whether that is
+    the page's own arm (``urdf``, with its path and least clearance: the accepted design's, or
+    of an infeasible result the attempt it reports, whose arm is the result's own); else its
+    ``urdf``, built from its own DH table and H/L sequence as checked (names prefixed as the
+    design's files), its ``joint_names`` and its TSL joint values ``q`` (N, n) [rad]."""
+    arm = c.get("arm")
+    own = c["accepted"] or (arm is not None and arm == arm_of(rv.result))
+    if own and urdf is not None and rv.arm is not None:
+        return {"selectable": True, "reported": True}
+    if arm is None or rv.task is None:
+        return {"selectable": False, "reported": False}
+    prefix = resolve_prefix(rv.spec.name_prefix, rv.spec.name)
+    return {"selectable": True, "reported": False, "urdf": candidate_urdf(rv.task, arm),
+            "joint_names": [f"{prefix}joint_{i + 1}" for i in range(len(arm["dh"]))],
+            "q": None if arm["joint_values"] is None else np.round(arm["joint_values"], 9).tolist()}
+
+
+def candidate_urdf(task: Task, arm: dict) -> str:
+    """The ``robot.urdf`` of a candidate's ``arm`` (result.json's ``candidates``), as
+    :func:`engine.composition.export_artifacts` and :func:`engine.export.names.spec_artifacts`
+    write a design's: its DH table mapped to ``task``'s catalog again (idempotent on a snapped
+    table, as :func:`engine.export.review.as_built_arm` does) with the bodies of its sequence."""
+    spec, cat, variants = task.spec, task.catalog, arm["variants"]
+    m = map_dh(dh_from_rows(arm["dh"]), cat, spec.bounds)
+    bodies = build_bodies(m, variants, cat, spec.link_width, spec.payload_kg)
+    urdf = urdf_xml(robot_name(spec), m.dh, variants, bodies, cat, task.base, tuple(spec.bounds.theta))
+    return spec_artifacts(spec, {"robot.urdf": urdf})["robot.urdf"]
 
 
 def viewer_data(rv: Review, urdf: Optional[str], status: Optional[str] = None) -> dict:
@@ -145,7 +206,7 @@ def viewer_data(rv: Review, urdf: Optional[str], status: Optional[str] = None) -
             "joint_names": rv.timeline.joint_names if rv.timeline is not None else [],
             "safety_margin": rv.spec.safety_margin, "obstacles": _obstacles(rv), "tsls": _tsls(rv),
             "path": _path(rv), "least_clearance": _least(rv),
-            "candidates": _candidates(rv)}
+            "candidates": _candidates(rv, urdf)}
 
 
 def viewer_html(rv: Review, urdf: Optional[str], script_base: Optional[str] = None,

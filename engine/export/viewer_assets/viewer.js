@@ -3,7 +3,7 @@
 // (vendor.js) and the design's data in <script type="application/json" id="modsynth-data">
 // (written by engine/export/viewer.py).  World frame: z up, metres, as in the task spec.
 // window.modsynthViewer exposes the state for tests: ready, play(), pause(), setTime(t),
-// showTsl(k), state(), armPixelFraction().
+// showTsl(k), showDesign(index or "reported"), state(), armPixelFraction().
 (function () {
   "use strict";
   const { THREE, OrbitControls, URDFLoader } = window.MS3;
@@ -76,6 +76,7 @@
       new THREE.LineBasicMaterial({ color: 0x5a4a30, transparent: true, opacity: 0.5 }));
     mesh.add(edges);
     mesh.name = ob.name;
+    mesh.userData.color = mesh.material.color.getHex();
     obstacleGroup.add(mesh);
     mesh.updateMatrixWorld(true);
     scenery.expandByObject(mesh);
@@ -104,13 +105,13 @@
   grid.rotation.x = Math.PI / 2; // three's grid lies in x-z; the world's floor is x-y
   scene.add(grid);
 
-  // ---- the arm ----------------------------------------------------------------------
-  let robot = null;
-  if (data.urdf) {
-    robot = new URDFLoader().parse(data.urdf);
-    scene.add(robot);
-  }
-  const names = data.joint_names || [];
+  // ---- the arm: the reported design's, or a checked candidate's (showDesign) ------------
+  const reportedRobot = data.urdf ? new URDFLoader().parse(data.urdf) : null;
+  let robot = reportedRobot; // the arm shown, the only one in the scene
+  let names = data.joint_names || [];
+  let tslQ = data.tsls.map((tsl) => tsl.q); // the shown arm's joint values at each TSL
+  if (robot) scene.add(robot);
+  const reportedOnly = []; // what belongs to the reported design's motion: hidden for a candidate
   function pose(q) {
     dirty = true;
     if (!robot || !q) return;
@@ -123,7 +124,9 @@
   const T = path ? path.t[path.t.length - 1] : 0;
   if (path && path.trace.length > 1) {
     const g = new THREE.BufferGeometry().setFromPoints(path.trace.map((p) => new THREE.Vector3(...p)));
-    scene.add(new THREE.Line(g, new THREE.LineBasicMaterial({ color: 0xd0206a })));
+    const trace = new THREE.Line(g, new THREE.LineBasicMaterial({ color: 0xd0206a }));
+    scene.add(trace);
+    reportedOnly.push(trace);
     g.computeBoundingBox();
     bounds.union(g.boundingBox);
   }
@@ -132,7 +135,7 @@
     const a = new THREE.Vector3(...lc.on_arm), b = new THREE.Vector3(...lc.on_obstacle);
     // transparent (opacity 1) so that it is drawn after the translucent obstacles, on top
     const red = new THREE.MeshBasicMaterial({ color: 0xe02020, depthTest: false, transparent: true });
-    const mark = (m) => { m.renderOrder = 10; scene.add(m); return m; };
+    const mark = (m) => { m.renderOrder = 10; scene.add(m); reportedOnly.push(m); return m; };
     for (const p of [a, b]) mark(new THREE.Mesh(new THREE.SphereGeometry(0.012, 16, 12), red)).position.copy(p);
     const len = a.distanceTo(b);
     if (len > 1e-6) { // a rod from the arm's witness point to the obstacle's (GL lines are 1 px wide)
@@ -142,7 +145,8 @@
     }
     const where = lc.t === null ? `at TSL ${lc.tsl}` : `at t = ${lc.t.toFixed(2)} s`;
     label(`least clearance ${(1e3 * lc.value).toFixed(1)} mm (δ ${(1e3 * data.safety_margin).toFixed(1)} mm)\n` +
-          `${lc.what} ↔ ${lc.obstacle}, ${where}`, b.clone(), "least").above = true;
+          `${lc.what} ↔ ${lc.obstacle}, ${where}`, b.clone(), "least");
+    Object.assign(labels[labels.length - 1], { above: true, reportedOnly: true });
   }
 
   // ---- controls: pose selector, play/pause, scrubber ------------------------------------
@@ -150,7 +154,8 @@
   if (path) select.add(new Option("planned path (animated)", "path"));
   data.tsls.forEach((tsl) => select.add(new Option(`arm at TSL ${tsl.index}`, String(tsl.index))));
   if (lc && lc.t !== null) select.add(new Option("least clearance", "least"));
-  const state = { t: 0, playing: false, mode: path ? "path" : "tsl", tsl: 0, last: null, frames: 0 };
+  const state = { t: 0, playing: false, mode: path ? "path" : "tsl", tsl: 0, last: null, frames: 0,
+                  design: "reported" };
 
   function qAt(t) {
     const ts = path.t;
@@ -175,11 +180,11 @@
     pause();
     state.mode = "tsl";
     state.tsl = k;
-    pose(data.tsls[k].q);
-    clock.textContent = data.tsls[k].q ? `TSL ${k}` : `TSL ${k}: no joint values`;
+    pose(tslQ[k]);
+    clock.textContent = tslQ[k] ? `TSL ${k}` : `TSL ${k}: no joint values`;
   }
   function play() {
-    if (!path) return;
+    if (!path || state.design !== "reported") return;
     if (state.mode !== "path") { select.value = "path"; setTime(0); }
     if (state.t >= T) setTime(0);
     state.playing = true;
@@ -201,19 +206,77 @@
     playBtn.disabled = true;
     scrub.disabled = true;
   }
-  $("status").textContent = data.summary;
-  if (data.notes.length) $("notes").textContent = data.notes.join("\n");
-  // the designs the search checked, side by side (result.json's candidates)
+  // the designs the search checked, side by side (result.json's candidates); each one with an
+  // arm can be shown (its own URDF at its TSL joint values), the reported one with its motion
   const rows = data.candidates || [];
-  const body = $("candidates").tBodies[0];
+  const body = $("candidates").tBodies[0], designSelect = $("design");
   const num = (v, d) => (v === null || v === undefined ? "-" : Number(v).toFixed(d));
+  const reportedRow = rows.find((c) => c.reported);
+  const keyOf = (c) => (c.reported ? "reported" : String(c.index));
+  if (robot && !reportedRow) designSelect.add(new Option("the reported design", "reported"));
   rows.forEach((c) => {
     const tr = body.insertRow();
-    if (c.outcome === "reported") tr.className = "reported";
+    tr.className = [c.outcome === "reported" ? "reported" : "", c.selectable ? "pick" : "noarm"].join(" ").trim();
+    tr.dataset.key = keyOf(c);
+    tr.title = c.selectable ? "show this design's arm" : "no arm to show";
     [c.index, c.dof, c.source, c.units || "-", num(c.mass_kg, 2), num(c.least_clearance_mm, 2),
      num(c.cycle_time_s, 2), c.outcome].forEach((v) => { tr.insertCell().textContent = String(v); });
+    if (c.selectable) tr.onclick = () => showDesign(keyOf(c));
+    const opt = new Option(`#${c.index}: ${c.dof}-DoF ${c.units || "-"}, ${c.source}, ${c.outcome}`, keyOf(c));
+    opt.disabled = !c.selectable;
+    designSelect.add(opt);
   });
   $("designs").hidden = rows.length === 0;
+  $("design-row").hidden = rows.filter((c) => c.selectable).length < 2;
+  designSelect.value = "reported";
+  designSelect.onchange = () => showDesign(designSelect.value);
+
+  function describe(c) { // the status line and notes of a candidate that is not the reported design
+    const mm = c.least_clearance_mm === null ? "" :
+      `; least clearance ${c.least_clearance_mm.toFixed(2)} mm (δ ${(1e3 * data.safety_margin).toFixed(1)} mm)`;
+    const summary = `design ${c.index} of ${rows.length} checked, not reported: ${c.dof}-DoF arm ${c.units || ""} ` +
+                    `from the ${c.source}, ${num(c.mass_kg, 3)} kg${mm}`;
+    const at = c.failed_tsl === null ? "" : `, first at TSL ${c.failed_tsl}, where it fails`;
+    const notes = [c.reason ? `fails ${c.reason}` : c.outcome,
+                   `shown at its TSL joint values as checked${at} (only the reported design's motion is kept)`];
+    if (robot && reportedRow) notes.push(`design ${reportedRow.index} is the reported one`);
+    return { summary, notes };
+  }
+  function showDesign(key) {
+    key = String(key);
+    const c = key === "reported" ? null : rows.find((r) => String(r.index) === key);
+    if (key === "reported" ? !reportedRobot : !c || !c.selectable) return false;
+    pause();
+    if (robot) scene.remove(robot);
+    if (c) {
+      c.robot = c.robot || new URDFLoader().parse(c.urdf);
+      [robot, names, tslQ] = [c.robot, c.joint_names, c.q || []];
+    } else {
+      [robot, names, tslQ] = [reportedRobot, data.joint_names || [], data.tsls.map((tsl) => tsl.q)];
+    }
+    scene.add(robot);
+    state.design = key;
+    reportedOnly.forEach((o) => (o.visible = !c));
+    obstacleGroup.children.forEach((m, k) => // the obstacles the failing check names, in red
+      m.material.color.setHex(c && c.failed_obstacles.includes(k) ? 0xe04040 : m.userData.color));
+    for (const opt of select.options) opt.disabled = !!c && (opt.value === "path" || opt.value === "least");
+    playBtn.disabled = scrub.disabled = !!c || !path;
+    const text = c ? describe(c) : { summary: data.summary, notes: data.notes };
+    $("status").textContent = text.summary;
+    $("notes").textContent = text.notes.join("\n");
+    for (const tr of body.rows) tr.classList.toggle("shown", tr.dataset.key === key && rows.length > 1);
+    designSelect.value = key;
+    if (!c && path) { select.value = "path"; setTime(state.t); }
+    else {
+      const k = c && c.failed_tsl !== null && c.failed_tsl < tslQ.length ? c.failed_tsl : state.mode === "tsl" ? state.tsl : 0;
+      select.value = String(k);
+      showTsl(k);
+    }
+    return true;
+  }
+  $("status").textContent = data.summary;
+  if (data.notes.length) $("notes").textContent = data.notes.join("\n");
+  for (const tr of body.rows) tr.classList.toggle("shown", tr.dataset.key === "reported" && rows.length > 1);
 
   // ---- camera, resize, loop -----------------------------------------------------------
   if (path) setTime(0);
@@ -272,9 +335,10 @@
     const w = canvas.clientWidth, h = canvas.clientHeight;
     placedRects.length = 0;
     const order = labels.filter((l) => l.above).concat(labels.filter((l) => !l.above));
-    for (const { el, pos, above } of order) {
+    for (const { el, pos, above, reportedOnly: motionOnly } of order) {
       proj.copy(pos).project(camera);
-      const hidden = proj.z > 1 || Math.abs(proj.x) > 1.1 || Math.abs(proj.y) > 1.1;
+      const hidden = (motionOnly && state.design !== "reported") || proj.z > 1 || Math.abs(proj.x) > 1.1 ||
+                     Math.abs(proj.y) > 1.1;
       el.style.display = hidden ? "none" : "block";
       if (hidden) continue;
       const bw = el.offsetWidth, bh = el.offsetHeight;
@@ -331,15 +395,22 @@
     return lit / (w * h);
   }
 
+  // the shown arm's tool frame in the world (the URDF's link "tool", prefixed or not)
+  function toolPosition() {
+    const tool = robot && Object.values(robot.links).find((l) => /(^|_)tool$/.test(l.name));
+    return tool ? tool.getWorldPosition(new THREE.Vector3()).toArray() : null;
+  }
+
   if (path && !/[?&]still\b/.test(location.search)) play();
   else select.value = path ? "path" : "0";
   requestAnimationFrame(frame);
   window.modsynthViewer = {
-    ready: true, data, scene, play, pause, setTime, showTsl, armPixelFraction,
+    ready: true, data, scene, play, pause, setTime, showTsl, showDesign, armPixelFraction,
     renderMs: () => { const t0 = performance.now(); renderer.render(scene, camera);
                       renderer.getContext().finish(); return performance.now() - t0; },
     state: () => ({ t: state.t, duration: T, playing: state.playing, mode: state.mode,
                     scrubber: Number(scrub.value), robot: !!robot, frames: state.frames, software,
+                    design: state.design, tsl: state.tsl, joints: names.slice(), tool: toolPosition(),
                     camera: camera.position.toArray(), target: controls.target.toArray(), axisLength,
                     labels: placedRects.map((r) => ({ ...r })) }),
   };
