@@ -55,8 +55,9 @@ SOURCES = {"a design from the catalog's twist tuples": "twist tuples",  # the tr
 MAX_CHECKED = 32  # designs checked per DoF, those rejected before planning included
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
 GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step 4)
-GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF before the multi-start (a count,
-# not a time: a given spec and seed give the same design at any machine load)
+GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF (a count, not a time: a given
+# spec and seed give the same design at any machine load) ...
+GRID_FIRST = 8  # ... of which these go before the multi-start, the rest after it
 
 
 def scaled(f: Progress, lo: float, hi: float) -> Progress:
@@ -287,27 +288,35 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
         seen.add(key)
         return checks.submit(syn, SOURCES[what], start, frac[0])
 
-    # first the catalog twist tuples (full poses, n = 3 or 4), then the cheap grid designs
-    # (pose-only starts pulled to the grid; both generators are lazy), then the continuous
-    # multi-start, whose designs the as-built step pulls and rounds
-    cheap = ((timed_iter("twist_tuples", tuple_designs(task, n, deadline, progress=lambda msg: progress(
-                 0.0, f"dof {n}: {msg}"), executor=checks.executor)), "a design from the catalog's twist tuples"),
-             (timed_iter("grid_pull", grid_starts(task, n, deadline, GRID_STARTS, checks.executor)),
-              "a design pulled to the grid"))
+    # first the catalog twist tuples (full poses, n = 3 or 4), then the first grid designs
+    # (pose-only starts pulled to the grid; the generators are lazy), then the continuous
+    # multi-start, whose designs the as-built step pulls and rounds, then the other grid starts
+    def tuples():
+        return tuple_designs(task, n, deadline, progress=lambda msg: progress(0.0, f"dof {n}: {msg}"),
+                             executor=checks.executor)
+
+    def grid(lo: int, hi: int):
+        return lambda: grid_starts(task, n, deadline, hi, checks.executor, first=lo)
+
+    sources = (("twist_tuples", tuples, "a design from the catalog's twist tuples"),
+               ("grid_pull", grid(0, GRID_FIRST), "a design pulled to the grid"),
+               ("multi_start", None, "a continuous design"),
+               ("grid_pull", grid(GRID_FIRST, GRID_STARTS), "a design pulled to the grid"))
     att = None
-    for designs, what in cheap:
-        for table, theta, ev in designs:
-            progress(0.0, f"dof {n}: {what}")
-            if on_feasible(pack(table, theta), ev, what=what) is not False:
-                break
+    for name, designs, what in sources:
+        if designs is None:
+            with stage(name):
+                att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible,
+                                  executor=None if checks.inline else checks.executor)
+        else:
+            for table, theta, ev in timed_iter(name, designs()):
+                progress(0.0, f"dof {n}: {what}")
+                if on_feasible(pack(table, theta), ev, what=what) is not False:
+                    break
         checks.drain()
         if out.settled or out.spent:
             break
-    else:
-        with stage("multi_start"):
-            att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible,
-                              executor=None if checks.inline else checks.executor)
-        checks.drain()
+    if att is not None:
         out.starts = checks.last_start + 1 if checks.stopped else att.starts
         out.objective = (out.accepted.result["objective"] if out.feasible else
                          att.evaluation["objective"] if att.evaluation else None)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from collections import deque
@@ -27,19 +28,35 @@ _STATE: dict[str, Any] = {}  # what forked workers inherit (set before the pool 
 
 def usable_cores() -> int:
     """The processes a pool gets: ``MODSYNTH_PROCESSES`` when set, else the cores this
-    process may run on less the other processes running right now (``/proc/loadavg``'s
-    runnable count; at least 1): on a busy machine the items run inline, where work run
+    process may run on less the other processes running right now (the least of
+    :data:`SAMPLES` reads of ``/proc/loadavg``'s runnable count over 40 ms; at least 1): on a busy machine the items run inline, where work run
     ahead would only slow the others.  The designs do not depend on it."""
     env = os.environ.get("MODSYNTH_PROCESSES", "").strip()
     if env:
         return max(1, int(env))
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     try:
-        with open("/proc/loadavg") as f:
-            running = int(f.read().split()[3].split("/")[0])  # runnable now, this process included
+        running = min(_runnable() for _ in _spaced(SAMPLES, SAMPLE_GAP_S))
     except (OSError, ValueError, IndexError):
         return cores
     return max(1, min(cores, cores - (running - 1)))
+
+
+SAMPLES, SAMPLE_GAP_S = 5, 0.01  # reads of the runnable count: a passing process (a kernel thread) is no load
+
+
+def _runnable() -> int:
+    """``/proc/loadavg``'s count of runnable processes now, this one included."""
+    with open("/proc/loadavg") as f:
+        return int(f.read().split()[3].split("/")[0])
+
+
+def _spaced(k: int, gap_s: float) -> Iterator[int]:
+    """0..k-1, sleeping ``gap_s`` between them."""
+    for i in range(k):
+        if i:
+            time.sleep(gap_s)
+        yield i
 
 
 class InlineExecutor(Executor):

@@ -241,6 +241,36 @@ def available(rv: Review) -> list[str]:
     return [name for name in NAMES if missing(rv, name) is None]
 
 
+def render_all(rv: Review, names: list[str]) -> dict[str, bytes]:
+    """Every plot of ``names`` as PNG bytes, by name, drawn side by side on the cores that
+    are free (:func:`engine.parallel.executor_for`: forked processes that inherit ``rv``;
+    inline on one core).  The PNGs are those of :func:`render`, whatever the count."""
+    from modsynth.engine import parallel
+
+    if len(names) < 2:
+        return {name: render(rv, name) for name in names}
+    _warm()
+    with parallel.executor_for({"review": rv}, min(parallel.usable_cores(), len(names))) as ex:
+        return dict(zip(names, parallel.ordered_map(ex, _render_item, [(name,) for name in names])))
+
+
+def _warm() -> None:
+    """Import what drawing needs and load the fonts, once, before the workers fork (each
+    would otherwise pay for it on its first plot)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(2, 2), dpi=20, layout="constrained")
+    fig.add_subplot().set_title("x")
+    fig.savefig(io.BytesIO(), format="png")
+
+
+def _render_item(name: str) -> bytes:
+    """:func:`render` of the inherited review (a work item)."""
+    from modsynth.engine import parallel
+
+    return render(parallel.inherited("review"), name)
+
+
 def render(rv: Review, name: str) -> bytes:
     """Plot ``name`` as PNG bytes (:data:`WIDTH_PX` x :data:`HEIGHT_PX`)."""
     why = missing(rv, name)

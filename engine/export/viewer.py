@@ -230,7 +230,7 @@ def design_views(spec, result: dict, artifacts: Mapping[str, str], task=None) ->
     caller has it."""
     rv = review_design(spec, result, artifacts, task)
     files: dict[str, str | bytes] = {"viewer.html": viewer_html(rv, artifacts.get("robot.urdf"))}
-    files.update({f"plots/{name}.png": plots.render(rv, name) for name in plots.available(rv)})
+    files.update({f"plots/{name}.png": png for name, png in plots.render_all(rv, plots.available(rv)).items()})
     return files
 
 

@@ -100,7 +100,7 @@ def pull_to_grid(task: Task, dh: np.ndarray, theta: np.ndarray,
     return unpack(solver.full(z), n, N)
 
 
-def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None):
+def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None, first: int = 0):
     """Buildable designs found cheaply: from each of ``starts`` seeded random starts, one
     Gauss-Newton solve of the pose (no clearance phases), then, where the pose is within
     tolerance, both pulls to the grid, each snapped to the catalog and its joint values
@@ -108,7 +108,9 @@ def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None)
 
     Yields ``(dh (n, 3), theta (N, n), evaluation)`` of every snapped design that meets
     the task with its link boxes (:func:`engine.synthesis.search.evaluate_design` feasible),
-    until ``deadline`` (time.monotonic()) or the starts run out.  A continuous design
+    until ``deadline`` (time.monotonic()) or the starts run out; ``first`` skips the
+    first starts (the same random starts are drawn, so starts 0..7 and then 8..31 are
+    starts 0..31 in two parts).  A continuous design
     costs the multi-start its clearance phases (SLSQP) before it can be pulled; here a
     pose-only solve is enough to start from, so many more designs are pulled per second.
     The starts run on ``executor`` (:func:`engine.parallel.ordered_map`; None: inline), each
@@ -117,7 +119,8 @@ def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None)
     prob = make_problem(task, n)
     free = prob.lo < prob.hi
     rng = np.random.default_rng([task.spec.seed, n, 1])
-    z0s = ((n, rng.uniform(prob.lo[free], prob.hi[free]), deadline) for _ in range(starts))
+    drawn = [rng.uniform(prob.lo[free], prob.hi[free]) for _ in range(starts)]
+    z0s = ((n, z0, deadline) for z0 in drawn[first:])
     if executor is None:
         with parallel.executor_for({"task": task}, 1) as inline:
             yield from _found(parallel.ordered_map(inline, _grid_start, z0s))

@@ -265,11 +265,14 @@ def _solve(validator: StateValidator, qs: np.ndarray, goals: list, lower, upper,
     return path, name
 
 
-def _direct_line(validator: StateValidator, qs: np.ndarray, goals: list, max_step: float) -> Optional[np.ndarray]:
+def _direct_line(validator: StateValidator, qs: np.ndarray, goals: list, max_step: float,
+                 work: Work, until: float) -> Optional[np.ndarray]:
     """The straight joint-space path (2, n) from ``qs`` to the first of ``goals`` (in the
     order given: within the limits first, then whole turns of the continuous joints) whose
     dense states (:func:`densify`) are all valid, or None.  Tried before any planner: a
-    clear straight line is the shortest path, and one batch of checks finds it."""
+    clear straight line is the shortest path, and one batch of checks finds it.  The
+    states count as ``work``; a line whose states would take it past ``until`` is not
+    tried (a budget is a budget)."""
     seen: list = []
     for g in goals:
         if any(np.array_equal(g, h) for h in seen):
@@ -277,7 +280,11 @@ def _direct_line(validator: StateValidator, qs: np.ndarray, goals: list, max_ste
         seen.append(g)
         line = np.stack([qs, g])
         dense = densify(line, max_step)[1:-1]
-        if not len(dense) or validator.first_invalid(dense[_bisection_order(len(dense))]) < 0:
+        if work.states + len(dense) > until:
+            return None
+        bad = validator.first_invalid(dense[_bisection_order(len(dense))]) if len(dense) else -1
+        work.add(len(dense) if bad < 0 else bad + 1)
+        if bad < 0:
             return line
     return None
 
@@ -360,7 +367,7 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
         return [int(j) for j in np.flatnonzero(np.abs(end - qg) > 1e-9)]
 
     direct = _direct_line(validator, qs, [qg, *sorted(goals, key=lambda g: float(np.abs(g - qs).max()))],
-                          max_step)
+                          max_step, work, states)
     if direct is not None:
         return result(True, None, direct, "EXACT_SOLUTION", turned(direct[-1]))
     if seed is not None:
