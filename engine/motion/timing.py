@@ -336,6 +336,8 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     wp = polylines[0]
     best = None
     for k, poly in enumerate(polylines):
+        if any(p.shape == poly.shape and np.array_equal(p, poly) for p in polylines[:k]):
+            continue  # timed already, and only a strictly faster candidate replaces the best
         candidates = [("spline", poly)]
         if len(poly) > 2:
             candidates += [(f"spline, corner points {r:g}", _corner_points(poly, r)) for r in (0.25, 0.1)]
