@@ -39,6 +39,7 @@ from modsynth.engine.motion.validity import StateValidator
 DEFAULT_PLANNER = "RRTConnect"
 MAX_STEP = math.radians(1.0)  # [rad] dense check: largest joint step between checked states
 SOLVE_SHARE = 0.8  # share of the budget for the planner; the rest simplifies
+WRAP_FIRST_SHARE = 0.4  # with continuous joints: share of the budget for planning within the limits
 STATES_PER_S = 50_000  # state checks a second of planning budget buys (module doc)
 WALL_SLACK = 4.0  # a query stops at this many times its budget in wall-clock seconds
 PLANNERS = {name: getattr(og, name) for name in PLANNER_NAMES if hasattr(og, name)}
@@ -328,18 +329,20 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     planner : one of :data:`PLANNERS`.  time_budget_s [s] bounds the whole query
     (planning and simplification) by work: ``time_budget_s * STATES_PER_S`` state checks,
     with a wall-clock backstop of ``WALL_SLACK * time_budget_s`` (module doc).  max_step [rad] is the largest
-    joint step between checked states.  seed : re-seed OMPL before the query (see
-    :func:`seed_ompl`), so that it repeats its path.
-    continuous : (n,) bool, joints that may turn past their limits (full turns).  Those
-    joints may then move up to one turn either way, and the goal is accepted up to whole
-    turns: the path's angles are unwrapped (``PlanResult.wrapped`` lists the joints whose
-    end value differs from ``q_goal`` by a turn).
+    joint step between checked states.  seed : re-seed OMPL before each attempt (see
+    :func:`seed_ompl`); a planner that ends on its first exact solution then repeats its
+    path, however long a failed first attempt ran.
+    continuous : (n,) bool, joints that may turn past their limits (full turns).  The
+    planner first plans within the limits (with :data:`WRAP_FIRST_SHARE` of the budget);
+    only if that fails, a second attempt lets those joints move up to one turn either way
+    and accepts the goal up to whole turns: the path's angles are then unwrapped
+    (``PlanResult.wrapped`` lists the joints whose end value differs from ``q_goal`` by a
+    turn).
 
     Before any planner, the straight line to the goal is tried, then the lines to its
     whole turns, shortest first (:func:`_direct_line`): the first clear one is the path.
-    Otherwise one planner query goes to the goal and its turns at once (an earlier
-    version planned within the limits first and spent 40 % of the budget there whenever
-    the way within them was blocked).
+    (One planner query to the goal and all its turns at once was tried: with 4 continuous
+    joints its 81 goals and the wider space made CoBRA PTP_2 slower, 52 s against 30 s.)
     """
     t0 = time.perf_counter()
     lower, upper, cont = _check_args(planner, limits, continuous)
@@ -359,25 +362,30 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
         return result(True, None, qs[None], "EXACT_SOLUTION")
     work = Work(t0 + WALL_SLACK * time_budget_s)
     states = time_budget_s * STATES_PER_S
-    lo, hi, goals = lower, upper, [qg]
-    if cont.any():  # the goal and its whole turns, within one turn of the start
-        lo, hi, goals = _wrapped_goals(qs, qg, cont, lower, upper)
+    attempts = [(lower, upper, [qg], states)]
+    if cont.any():  # within the limits first, with part of the budget
+        attempts = [(lower, upper, [qg], WRAP_FIRST_SHARE * states),
+                    (*_wrapped_goals(qs, qg, cont, lower, upper), states)]
 
     def turned(end: np.ndarray) -> list[int]:
         return [int(j) for j in np.flatnonzero(np.abs(end - qg) > 1e-9)]
 
+    goals = attempts[-1][2]
     direct = _direct_line(validator, qs, [qg, *sorted(goals, key=lambda g: float(np.abs(g - qs).max()))],
                           max_step, work, states)
     if direct is not None:
         return result(True, None, direct, "EXACT_SOLUTION", turned(direct[-1]))
-    if seed is not None:
-        seed_ompl(seed)
-    path, name = _solve(validator, qs, goals, lo, hi, planner, work, states, max_step)
-    if path is None:
-        turns = " (also with full turns of the continuous joints)" if cont.any() else ""
-        return result(False, f"{planner} found no path within the {time_budget_s:g} s budget "
-                      f"({states:.0f} state checks){turns} ({name})", [], name)
-    if validator.first_invalid(densify(path, max_step)) >= 0:
-        return result(False, f"dense re-check (joint step <= {math.degrees(max_step):.2g} deg) found a "
-                      f"colliding state on the {planner} path", [], "DENSE_CHECK_FAILED")
-    return result(True, None, path, name, turned(path[-1]))
+    name = ""
+    for k, (lo, hi, goals, until) in enumerate(attempts):
+        if seed is not None:  # each attempt from its own seed: a time-limited attempt that fails
+            seed_ompl(seed + 7919 * k)  # must not leave the next one a load-dependent RNG state
+        path, name = _solve(validator, qs, goals, lo, hi, planner, work, until, max_step)
+        if path is None:
+            continue
+        if validator.first_invalid(densify(path, max_step)) >= 0:
+            return result(False, f"dense re-check (joint step <= {math.degrees(max_step):.2g} deg) found a "
+                          f"colliding state on the {planner} path", [], "DENSE_CHECK_FAILED")
+        return result(True, None, path, name, turned(path[-1]))
+    turns = " (also with full turns of the continuous joints)" if cont.any() else ""
+    return result(False, f"{planner} found no path within the {time_budget_s:g} s budget "
+                  f"({states:.0f} state checks){turns} ({name})", [], name)
