@@ -74,7 +74,7 @@
     <inertial>
       <origin xyz="0.1603448275862069 0 0.06034482758620689" rpy="0 0 0"/>
       <mass value="0.435"/>
-      <inertia ixx="0.00043358660919540226" ixy="0" ixz="-0.0010221982758620689" iyy="0.010133201551724138" iyz="-1.6241872348519628e-19" izz="0.009822537442528735"/>
+      <inertia ixx="0.00043358660919540226" ixy="0" ixz="-0.0010221982758620689" iyy="0.010133201551724138" iyz="5.069490505423936e-19" izz="0.009822537442528735"/>
     </inertial>
     <visual name="link_2_parallel_link_0">
       <origin xyz="0 0 0.0375" rpy="0 0 0"/>
@@ -86,19 +86,19 @@
       <geometry><box size="0.04 0.04 0.075"/></geometry>
     </collision>
     <visual name="link_2_perpendicular_link_1">
-      <origin xyz="0.225 0 0.075" rpy="0.5235987755982988 0 0"/>
+      <origin xyz="0.225 0 0.075" rpy="-1.0471975511965976 0 0"/>
       <geometry><box size="0.45 0.04 0.04"/></geometry>
       <material name="link"><color rgba="0.8 0.8 0.82 1"/></material>
     </visual>
     <collision name="link_2_perpendicular_link_1">
-      <origin xyz="0.225 0 0.075" rpy="0.5235987755982988 0 0"/>
+      <origin xyz="0.225 0 0.075" rpy="-1.0471975511965976 0 0"/>
       <geometry><box size="0.45 0.04 0.04"/></geometry>
     </collision>
   </link>
   <joint name="tool_joint" type="fixed">
     <parent link="link_2"/>
     <child link="tool"/>
-    <origin xyz="0.45 0 0.075" rpy="0.5235987755982988 0 0"/>
+    <origin xyz="0.45 0 0.075" rpy="-1.0471975511965976 0 0"/>
   </joint>
   <link name="tool">
     <inertial>
