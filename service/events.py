@@ -60,7 +60,9 @@ class JobFeed:
     async def _poll(self) -> None:
         while self.followers:
             try:
-                self.latest.update(await run_in_threadpool(self.store.get_jobs, list(self.followers)))
+                read = await run_in_threadpool(self.store.get_jobs, list(self.followers))
+                # only the jobs still followed: a stream may have ended while the read ran
+                self.latest.update({k: v for k, v in read.items() if k in self.followers})
             except Exception as e:  # noqa: BLE001 - the database is out of reach: the streams wait for the next read
                 log.warning("reading the followed jobs failed: %s", e)
             tick, self.tick = self.tick, asyncio.Event()

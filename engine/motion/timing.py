@@ -3,10 +3,9 @@
 :func:`time_optimal` (the planning stage's timing) shortcuts a planned polyline (random
 partial shortcuts from a few seeds, then straight to the farthest visible waypoint; and
 the vertex shortcut alone), lays a natural cubic spline through each polyline's
-waypoints (chord-length parameter) and times it with TOPP-RA (``toppra``: time-optimal
-under the velocity, acceleration and, given the arm's
-:class:`engine.motion.dynamics.ArmDynamics`, nominal-torque limits, enforced over every grid
-interval), starting and ending at rest (the TSLs).  The timed trajectory is sampled so
+waypoints (chord-length parameter) and times it with TOPP-RA (``toppra``: time-optimal under
+the velocity, acceleration and, given the arm's :class:`engine.motion.dynamics.ArmDynamics`,
+nominal-torque limits, enforced over every grid interval), starting and ending at rest (the TSLs).  The timed trajectory is sampled so
 that no joint moves more than 1 deg between samples, and every sample is re-checked by
 the validator (smoothing leaves the checked polyline); splines pulled towards their
 polyline (extra points near its corners) are candidates too, and the fastest valid
@@ -337,7 +336,7 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     best = None
     for k, poly in enumerate(polylines):
         if any(p.shape == poly.shape and np.array_equal(p, poly) for p in polylines[:k]):
-            continue  # timed already, and only a strictly faster candidate replaces the best
+            continue  # timed already (only a strictly faster candidate replaces the best)
         candidates = [("spline", poly)]
         if len(poly) > 2:
             candidates += [(f"spline, corner points {r:g}", _corner_points(poly, r)) for r in (0.25, 0.1)]
