@@ -87,9 +87,10 @@ class JobFeed:
                 if now.status.terminal:
                     yield f"event: end\ndata: {json.dumps({'id': job.id, 'status': now.status.value})}\n\n"
                     return
-                try:
-                    await asyncio.wait_for(self.tick.wait(), keepalive_s)
-                except asyncio.TimeoutError:
+                try:  # asyncio.timeout, not wait_for: 3.11's wait_for can swallow a cancellation
+                    async with asyncio.timeout(keepalive_s):  # that meets the tick (the stream lived on)
+                        await self.tick.wait()
+                except TimeoutError:
                     yield ": keep-alive\n\n"
         finally:
             self.followers[job.id] -= 1
