@@ -58,6 +58,9 @@ GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no step
 GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF (a count, not a time: a given
 # spec and seed give the same design at any machine load) ...
 GRID_FIRST = 8  # ... of which these go before the multi-start, the rest after it
+#: each source's part of a DoF's progress (twist tuples, first grid starts, multi-start, other
+#: grid starts), by its count of work done: batches, starts
+SHARES = ((0.0, 0.35), (0.35, 0.45), (0.45, 0.9), (0.9, 1.0))
 
 
 def scaled(f: Progress, lo: float, hi: float) -> Progress:
@@ -291,26 +294,31 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     # first the catalog twist tuples (full poses, n = 3 or 4), then the first grid designs
     # (pose-only starts pulled to the grid; the generators are lazy), then the continuous
     # multi-start, whose designs the as-built step pulls and rounds, then the other grid starts
-    def tuples():
-        return tuple_designs(task, n, deadline, progress=lambda msg: progress(0.0, f"dof {n}: {msg}"),
-                             executor=checks.executor)
+    def share(lo: float, hi: float) -> Progress:  # a source's part of this DoF's progress
+        return lambda f, msg: synth_progress(lo + (hi - lo) * min(max(f, 0.0), 1.0), msg)
 
-    def grid(lo: int, hi: int):
-        return lambda: grid_starts(task, n, deadline, hi, checks.executor, first=lo)
+    def tuples():
+        return tuple_designs(task, n, deadline, executor=checks.executor,
+                             progress=lambda f, msg: share(*SHARES[0])(f, f"dof {n}: {msg}"))
+
+    def grid(lo: int, hi: int, part: tuple[float, float]):
+        at = share(*part)
+        return lambda: grid_starts(task, n, deadline, hi, checks.executor, first=lo, progress=lambda f: at(
+            f, f"dof {n}: {lo + round(f * (hi - lo))}/{GRID_STARTS} grid-pull starts"))
 
     sources = (("twist_tuples", tuples, "a design from the catalog's twist tuples"),
-               ("grid_pull", grid(0, GRID_FIRST), "a design pulled to the grid"),
+               ("grid_pull", grid(0, GRID_FIRST, SHARES[1]), "a design pulled to the grid"),
                ("multi_start", None, "a continuous design"),
-               ("grid_pull", grid(GRID_FIRST, GRID_STARTS), "a design pulled to the grid"))
+               ("grid_pull", grid(GRID_FIRST, GRID_STARTS, SHARES[3]), "a design pulled to the grid"))
     att = None
     for name, designs, what in sources:
         if designs is None:
             with stage(name):
-                att = solve_inner(task, n, deadline, synth_progress, on_feasible=on_feasible,
+                att = solve_inner(task, n, deadline, share(*SHARES[2]), on_feasible=on_feasible,
                                   executor=None if checks.inline else checks.executor)
         else:
             for table, theta, ev in timed_iter(name, designs()):
-                progress(0.0, f"dof {n}: {what}")
+                progress(frac[0], f"dof {n}: {what}")
                 if on_feasible(pack(table, theta), ev, what=what) is not False:
                     break
         checks.drain()

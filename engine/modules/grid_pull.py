@@ -100,7 +100,8 @@ def pull_to_grid(task: Task, dh: np.ndarray, theta: np.ndarray,
     return unpack(solver.full(z), n, N)
 
 
-def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None, first: int = 0):
+def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None, first: int = 0,
+                progress=None):
     """Buildable designs found cheaply: from each of ``starts`` seeded random starts, one
     Gauss-Newton solve of the pose (no clearance phases), then, where the pose is within
     tolerance, both pulls to the grid, each snapped to the catalog and its joint values
@@ -114,22 +115,27 @@ def grid_starts(task: Task, n: int, deadline: float, starts: int, executor=None,
     costs the multi-start its clearance phases (SLSQP) before it can be pulled; here a
     pose-only solve is enough to start from, so many more designs are pulled per second.
     The starts run on ``executor`` (:func:`engine.parallel.ordered_map`; None: inline), each
-    a work item on the inherited task, yielded in start order.
+    a work item on the inherited task, yielded in start order; ``progress`` (a callable
+    of the fraction done) after each start.
     """
     prob = make_problem(task, n)
     free = prob.lo < prob.hi
     rng = np.random.default_rng([task.spec.seed, n, 1])
     drawn = [rng.uniform(prob.lo[free], prob.hi[free]) for _ in range(starts)]
     z0s = ((n, z0, deadline) for z0 in drawn[first:])
+    count = max(starts - first, 1)
     if executor is None:
         with parallel.executor_for({"task": task}, 1) as inline:
-            yield from _found(parallel.ordered_map(inline, _grid_start, z0s))
+            yield from _found(parallel.ordered_map(inline, _grid_start, z0s), count, progress)
     else:
-        yield from _found(parallel.ordered_map(executor, _grid_start, z0s))
+        yield from _found(parallel.ordered_map(executor, _grid_start, z0s), count, progress)
 
 
-def _found(results):
-    for r in results:
+def _found(results, count: int, progress=None):
+    """The designs among ``results``; ``progress(fraction of the count done)`` after each."""
+    for k, r in enumerate(results):
+        if progress is not None:
+            progress((k + 1) / count)
         if r is not None:
             yield r
 

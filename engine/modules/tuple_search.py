@@ -310,7 +310,7 @@ def _batch_item(n: int, start: int, stop: int, deadline: float) -> tuple[list, d
 
 
 def tuple_designs(task: Task, n: int, deadline: float, stats: dict | None = None,
-                  max_tuples: int | None = None, progress: Callable[[str], None] | None = None,
+                  max_tuples: int | None = None, progress: Callable[[float, str], None] | None = None,
                   executor=None) -> Iterator[tuple[np.ndarray, np.ndarray, dict]]:
     """Yield (dh (n, 3), theta (N, n), evaluation) of snapped catalog designs that meet the
     task (``evaluate_design`` feasible; the evaluation carries ``dh`` and ``joint_values``
@@ -321,7 +321,7 @@ def tuple_designs(task: Task, n: int, deadline: float, stats: dict | None = None
     machine load: at most ``max_tuples`` (default :data:`MAX_TUPLES`) tuples are visited,
     a count, and the deadline only cuts that short); a design that misses clearance at its
     joint values gets per-TSL alternative IK solutions (:func:`per_tsl_ik`).  ``progress``
-    gets a message after each batch (a job's cancel is checked there).  The batches run on
+    gets the fraction of the tuples fitted and a message after each batch (a job's cancel is checked there).  The batches run on
     ``executor`` (:func:`engine.parallel.ordered_map`, each a work item on the inherited
     task; None: inline), taken in batch order, so the designs yielded do not depend on it."""
     if n not in (3, 4) or not np.all(task.targets.tol.o_kind == GEODESIC):
@@ -348,7 +348,8 @@ def _designs(task: Task, fine: Fitter, results, st: dict, limit: int, deadline: 
         for k, v in bst.items():
             st[k] += v
         if progress is not None:
-            progress(f"{st['tuples']}/{limit} twist tuples fitted, {st['checked']} designs evaluated")
+            progress(st["tuples"] / max(limit, 1),
+                     f"{st['tuples']}/{limit} twist tuples fitted, {st['checked']} designs evaluated")
         if time.monotonic() > deadline:
             return
         for _, dh, th in cands:
