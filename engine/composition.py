@@ -191,15 +191,21 @@ def _export(task: Task, comp: Composition, progress: Optional[Progress], pairs: 
     spec = task.spec
     progress = progress or _noop
     m, v = comp.as_built.mapping, comp.exported
-    bodies = build_bodies(m, v, comp.catalog, spec.link_width, spec.payload_kg)
-    urdf = urdf_xml(robot_name(spec), m.dh, v, bodies, comp.catalog, task.base,
-                    tuple(spec.bounds.theta))
+    urdf, bodies = arm_urdf(task, m, v, comp.catalog)
     progress(0.4, "URDF written; allowed-collision pairs for the SRDF")
     srdf = export_srdf(task, comp, comp.as_built.theta, pairs if pairs is not None else disabled_pairs(task, comp))
     progress(0.8, "SRDF written; building the bill of materials")
     bom_json, bom_csv = bom_documents(bodies, m, v, comp.catalog)
     progress(1.0, "robot.urdf, robot.srdf, bom.json, bom.csv")
     return {"robot.urdf": urdf, "robot.srdf": srdf, "bom.json": bom_json, "bom.csv": bom_csv}
+
+
+def arm_urdf(task: Task, m, variants: str, cat) -> tuple[str, list]:
+    """(``robot.urdf`` text, its bodies) of the mapped arm ``m`` (:class:`engine.modules.mapping.Mapping`)
+    built with the H/L sequence ``variants`` from the catalog ``cat``."""
+    spec = task.spec
+    bodies = build_bodies(m, variants, cat, spec.link_width, spec.payload_kg)
+    return urdf_xml(robot_name(spec), m.dh, variants, bodies, cat, task.base, tuple(spec.bounds.theta)), bodies
 
 
 def disabled_pairs(task: Task, comp: Composition) -> dict[tuple[str, str], str]:

@@ -298,8 +298,9 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
         return lambda f, msg: synth_progress(lo + (hi - lo) * min(max(f, 0.0), 1.0), msg)
 
     def tuples():
+        at = share(*SHARES[0])
         return tuple_designs(task, n, deadline, executor=checks.executor,
-                             progress=lambda f, msg: share(*SHARES[0])(f, f"dof {n}: {msg}"))
+                             progress=lambda f, msg: at(f, f"dof {n}: {msg}"))
 
     def grid(lo: int, hi: int, part: tuple[float, float]):
         at = share(*part)

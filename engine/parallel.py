@@ -29,14 +29,18 @@ _STATE: dict[str, Any] = {}  # what forked workers inherit (set before the pool 
 def usable_cores() -> int:
     """The processes a pool gets: ``MODSYNTH_PROCESSES`` when set, else the cores this
     process may run on less the other processes running right now (the least of
-    :data:`SAMPLES` reads of ``/proc/loadavg``'s runnable count over 40 ms; at least 1): on a busy machine the items run inline, where work run
-    ahead would only slow the others.  The designs do not depend on it."""
+    :data:`SAMPLES` reads of ``/proc/loadavg``'s runnable count over 40 ms; at least 1):
+    on a busy machine the items run inline, where work run ahead would only slow the
+    others.  The designs do not depend on it."""
     env = os.environ.get("MODSYNTH_PROCESSES", "").strip()
     if env:
         return max(1, int(env))
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     try:
-        running = min(_runnable() for _ in _spaced(SAMPLES, SAMPLE_GAP_S))
+        running = _runnable()
+        for _ in range(SAMPLES - 1):
+            time.sleep(SAMPLE_GAP_S)
+            running = min(running, _runnable())
     except (OSError, ValueError, IndexError):
         return cores
     return max(1, min(cores, cores - (running - 1)))
@@ -49,14 +53,6 @@ def _runnable() -> int:
     """``/proc/loadavg``'s count of runnable processes now, this one included."""
     with open("/proc/loadavg") as f:
         return int(f.read().split()[3].split("/")[0])
-
-
-def _spaced(k: int, gap_s: float) -> Iterator[int]:
-    """0..k-1, sleeping ``gap_s`` between them."""
-    for i in range(k):
-        if i:
-            time.sleep(gap_s)
-        yield i
 
 
 class InlineExecutor(Executor):

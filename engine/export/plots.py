@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
 
+from modsynth.engine import parallel
+
 if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn, not with the names
     from matplotlib.figure import Figure
 
@@ -245,8 +247,6 @@ def render_all(rv: Review, names: list[str]) -> dict[str, bytes]:
     """Every plot of ``names`` as PNG bytes, by name, drawn side by side on the cores that
     are free (:func:`engine.parallel.executor_for`: forked processes that inherit ``rv``;
     inline on one core).  The PNGs are those of :func:`render`, whatever the count."""
-    from modsynth.engine import parallel
-
     if len(names) < 2:
         return {name: render(rv, name) for name in names}
     _warm()
@@ -266,8 +266,6 @@ def _warm() -> None:
 
 def _render_item(name: str) -> bytes:
     """:func:`render` of the inherited review (a work item)."""
-    from modsynth.engine import parallel
-
     return render(parallel.inherited("review"), name)
 
 

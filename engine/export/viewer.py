@@ -22,14 +22,12 @@ from typing import Mapping, Optional
 import numpy as np
 
 from modsynth.engine.candidates import arm_of
-from modsynth.engine.composition import robot_name
+from modsynth.engine.composition import arm_urdf
 from modsynth.engine.modules.mapping import map_dh
-from modsynth.engine.modules.mass_model import build_bodies
 from modsynth.engine.synthesis.kinematics import dh_from_rows, pose_matrix
 from modsynth.engine.task import Task
 from modsynth.engine.export import plots
 from modsynth.engine.export.names import resolve_prefix, spec_artifacts
-from modsynth.engine.export.urdf import urdf_xml
 from modsynth.engine.export.review import Review, review_design, tsl_joint_values
 
 ASSETS = Path(__file__).resolve().parent / "viewer_assets"
@@ -190,10 +188,8 @@ def candidate_urdf(task: Task, arm: dict) -> str:
     :func:`engine.composition.export_artifacts` and :func:`engine.export.names.spec_artifacts`
     write a design's: its DH table mapped to ``task``'s catalog again (idempotent on a snapped
     table, as :func:`engine.export.review.as_built_arm` does) with the bodies of its sequence."""
-    spec, cat, variants = task.spec, task.catalog, arm["variants"]
-    m = map_dh(dh_from_rows(arm["dh"]), cat, spec.bounds)
-    bodies = build_bodies(m, variants, cat, spec.link_width, spec.payload_kg)
-    urdf = urdf_xml(robot_name(spec), m.dh, variants, bodies, cat, task.base, tuple(spec.bounds.theta))
+    spec, cat = task.spec, task.catalog
+    urdf, _ = arm_urdf(task, map_dh(dh_from_rows(arm["dh"]), cat, spec.bounds), arm["variants"], cat)
     return spec_artifacts(spec, {"robot.urdf": urdf})["robot.urdf"]
 
 

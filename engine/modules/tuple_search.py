@@ -296,14 +296,19 @@ def _batch(fit: Fitter, fine: Fitter, al: np.ndarray, af: np.ndarray, key: int) 
 _FITTERS: dict = {}  # n -> (task, coarse and fine Fitters, twist tuples) of the task last fitted here
 
 
-def _batch_item(n: int, start: int, stop: int, deadline: float) -> tuple[list, dict]:
-    """One batch of :func:`tuple_designs` as a work item on the inherited task
-    (:mod:`engine.parallel`): tuples ``start:stop`` of :func:`twist_tuples`."""
-    task = parallel.inherited("task")
+def _fitters(task: Task, n: int) -> tuple[Fitter, Fitter, tuple[np.ndarray, np.ndarray]]:
+    """(coarse Fitter, fine Fitter, :func:`twist_tuples`) of ``task`` at n joints, made once
+    per process and task."""
     if n not in _FITTERS or _FITTERS[n][0] is not task:
         _FITTERS.clear()
         _FITTERS[n] = (task, Fitter(task, n), Fitter(task, n, K2, S2), twist_tuples(task, n))
-    _, fit, fine, (alpha, afree) = _FITTERS[n]
+    return _FITTERS[n][1:]
+
+
+def _batch_item(n: int, start: int, stop: int, deadline: float) -> tuple[list, dict]:
+    """One batch of :func:`tuple_designs` as a work item on the inherited task
+    (:mod:`engine.parallel`): tuples ``start:stop`` of :func:`twist_tuples`."""
+    fit, fine, (alpha, afree) = _fitters(parallel.inherited("task"), n)
     if time.monotonic() > deadline:
         return [], {"tuples": 0}
     return _batch(fit, fine, alpha[start:stop], afree[start:stop], start)
@@ -321,13 +326,12 @@ def tuple_designs(task: Task, n: int, deadline: float, stats: dict | None = None
     machine load: at most ``max_tuples`` (default :data:`MAX_TUPLES`) tuples are visited,
     a count, and the deadline only cuts that short); a design that misses clearance at its
     joint values gets per-TSL alternative IK solutions (:func:`per_tsl_ik`).  ``progress``
-    gets the fraction of the tuples fitted and a message after each batch (a job's cancel is checked there).  The batches run on
-    ``executor`` (:func:`engine.parallel.ordered_map`, each a work item on the inherited
+    gets the fraction of the tuples fitted and a message after each batch (a job's cancel
+    is checked there).  The batches run on ``executor`` (:func:`engine.parallel.ordered_map`, each a work item on the inherited
     task; None: inline), taken in batch order, so the designs yielded do not depend on it."""
     if n not in (3, 4) or not np.all(task.targets.tol.o_kind == GEODESIC):
         return  # the orientation curves need n = 3 or 4 and a full orientation at every TSL
-    alpha, _ = twist_tuples(task, n)
-    fine = Fitter(task, n, K2, S2)
+    _, fine, (alpha, _) = _fitters(task, n)
     st = stats if stats is not None else {}
     for k in ("tuples", "fine", "polished", "checked", "t_coarse", "t_fine", "t_polish", "t_check"):
         st[k] = 0

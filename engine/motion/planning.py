@@ -342,7 +342,7 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
     Before any planner, the straight line to the goal is tried, then the lines to its
     whole turns, shortest first (:func:`_direct_line`): the first clear one is the path.
     (One planner query to the goal and all its turns at once was tried: with 4 continuous
-    joints its 81 goals and the wider space made CoBRA PTP_2 slower, 52 s against 30 s.)
+    joints its 81 goals and the wider space made CoBRA PTP_2 slower, 52 s against 39 s.)
     """
     t0 = time.perf_counter()
     lower, upper, cont = _check_args(planner, limits, continuous)

@@ -5,9 +5,9 @@ partial shortcuts from a few seeds, then straight to the farthest visible waypoi
 the vertex shortcut alone), lays a natural cubic spline through each polyline's
 waypoints (chord-length parameter) and times it with TOPP-RA (``toppra``: time-optimal under
 the velocity, acceleration and, given the arm's :class:`engine.motion.dynamics.ArmDynamics`,
-nominal-torque limits, enforced over every grid interval), starting and ending at rest (the TSLs).  The timed trajectory is sampled so
-that no joint moves more than 1 deg between samples, and every sample is re-checked by
-the validator (smoothing leaves the checked polyline); splines pulled towards their
+nominal-torque limits, over every grid interval), rest to rest (the TSLs).  The timed path is
+sampled so that no joint moves more than 1 deg between samples, and every sample is re-checked
+by the validator (smoothing leaves the checked polyline); splines pulled towards their
 polyline (extra points near its corners) are candidates too, and the fastest valid
 candidate wins.  As a last resort the polyline is timed rest to rest at every
 waypoint.  Each result carries its velocity bound (the largest joint distance over the
@@ -335,7 +335,7 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     wp = polylines[0]
     best = None
     for k, poly in enumerate(polylines):
-        if any(p.shape == poly.shape and np.array_equal(p, poly) for p in polylines[:k]):
+        if any(np.array_equal(p, poly) for p in polylines[:k]):
             continue  # timed already (only a strictly faster candidate replaces the best)
         candidates = [("spline", poly)]
         if len(poly) > 2:
