@@ -276,6 +276,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     cat = task.catalog
     seen: set[bytes] = set()
     out = DofOutcome(n, [])
+    progress = forward_only(progress)  # a check settles at the fraction it was submitted at
     checks = CheckQueue(task, n, deadline, progress, out, executor or InlineExecutor(), check_design)
     frac = [0.0]
 
@@ -331,6 +332,17 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
                          att.evaluation["objective"] if att.evaluation else None)
     out.seconds = time.monotonic() - t0
     return out if out.feasible else _finish(out, spec, deadline, att)
+
+
+def forward_only(progress: Progress) -> Progress:
+    """``progress`` that never reports less than it has reported (a check taken from the
+    queue reports the fraction its design was generated at, behind the generator's)."""
+    high = [0.0]
+
+    def report(f: float, msg: str) -> None:
+        high[0] = max(high[0], f)
+        progress(high[0], msg)
+    return report
 
 
 def _finish(out: DofOutcome, spec, deadline: float, att=None) -> DofOutcome:
