@@ -69,6 +69,17 @@ class InlineExecutor(Executor):
         return f
 
 
+def _end_half_read(results) -> None:
+    """A worker terminated while it sent a result leaves part of it in the result pipe, and
+    the pool's manager thread waits for the rest for ever: the CLI hung at exit, where
+    Python joins that thread.  With the workers gone, closing this process's write end
+    (``results``, the pool's result queue) ends that read in EOF, which the manager takes
+    for a broken pool, and it ends."""
+    writer = getattr(results, "_writer", None)
+    if writer is not None:
+        writer.close()
+
+
 def _die_with_parent() -> None:
     """A pool worker's initializer: the default SIGTERM (the pool's shutdown terminates
     workers; a handler inherited from the parent, such as the CLI's, would print a
@@ -137,12 +148,14 @@ def executor_for(state: dict[str, Any], processes: Optional[int] = None) -> Iter
             yield pool
         finally:
             procs = list(getattr(pool, "_processes", {}).values())
+            results = getattr(pool, "_result_queue", None)  # shutdown forgets it
             pool.shutdown(wait=False, cancel_futures=True)
             for p in procs:
                 if p.is_alive():
                     p.terminate()
             for p in procs:
                 p.join(5)
+            _end_half_read(results)
     finally:
         _STATE.clear()
         _STATE.update(saved)
