@@ -16,6 +16,7 @@ from threadpoolctl import threadpool_limits
 
 from modsynth.engine import candidates, composition, margins, timelimit, timings
 from modsynth.engine.parallel import executor_for
+from modsynth.engine.motion import preload as preload_timing
 from modsynth.engine.precheck import refusal
 from modsynth.engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
 from modsynth.engine.spec import TaskSpec
@@ -161,6 +162,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
         return DesignOutput(syn)
     ladder = state.ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
     outcomes: dict[int, DofOutcome] = state.outcomes
+    preload_timing()  # before the workers fork (engine/motion/__init__.py)
     with executor_for({"task": task}) as executor:
         for i, n in enumerate(ladder):
             if time.monotonic() >= deadline:

@@ -60,10 +60,13 @@ class ArmDynamics:
         """Joint torques (M, n) [N m] along samples (M, n) of q, qd, qdd."""
         return np.array([self(q, v, a) for q, v, a in zip(Q, Qd, Qdd)]).reshape(len(Q), -1)
 
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """g(q) (n,) [N m], the torques that hold the arm at rest at q (n,) [rad]."""
+        return self._pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float))
+
     def gravity_ratio(self, q: np.ndarray) -> np.ndarray:
         """|g(q)| / nominal torque (n,) at rest at q (n,) [rad]."""
-        g = self._pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float))
-        return np.abs(np.asarray(g)) / self.torque_limits
+        return np.abs(self.gravity(q)) / self.torque_limits
 
 
 @dataclass
@@ -95,6 +98,7 @@ class HeldValidator:
     def __init__(self, inner, dynamics: ArmDynamics, share: float = 1.0):
         self.inner, self.dynamics, self.share = inner, dynamics, float(share)
         self.margin = inner.margin
+        self._held = self.share * dynamics.torque_limits  # (n,) [N m] the |g(q)| that holds
 
     def with_share(self, share: float) -> "HeldValidator":
         """The same validator with another ``share``."""
@@ -106,7 +110,7 @@ class HeldValidator:
 
     def holds(self, q) -> bool:
         """Whether ``share`` of the nominal torques holds the arm at rest at q (n,) [rad]."""
-        return bool(np.all(self.dynamics.gravity_ratio(q) <= self.share))
+        return bool((np.abs(self.dynamics.gravity(q)) <= self._held).all())
 
     def is_valid(self, q) -> bool:
         """Collision-free by the margin and held against gravity at q (n,) [rad]."""

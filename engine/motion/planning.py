@@ -39,7 +39,8 @@ from modsynth.engine.motion.validity import StateValidator
 DEFAULT_PLANNER = "RRTConnect"
 MAX_STEP = math.radians(1.0)  # [rad] dense check: largest joint step between checked states
 SOLVE_SHARE = 0.8  # share of the budget for the planner; the rest simplifies
-WRAP_FIRST_SHARE = 0.4  # with continuous joints: share of the budget for planning within the limits
+WRAP_FIRST_SHARE = 0.1  # with continuous joints: share of the budget for planning within the limits
+# (0.4 before: a within-limits attempt that fails spends it all; the paper case 4.2 -> 1.5 s)
 STATES_PER_S = 50_000  # state checks a second of planning budget buys (module doc)
 WALL_SLACK = 4.0  # a query stops at this many times its budget in wall-clock seconds
 PLANNERS = {name: getattr(og, name) for name in PLANNER_NAMES if hasattr(og, name)}
