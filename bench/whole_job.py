@@ -4,7 +4,9 @@ Tasks (bench/whole_job_tasks.py): the paper case, CoBRA PTP_2 and PTP_3; three t
 to refuse (a TSL inside a box, one beyond any arm of the bounds, one whose reaching arms
 the catalog cannot hold); and the witness tasks of every family of tests/witness.py
 (bench/buildable.py's and the 5- and 6-joint ones).  Each task runs as
-``python -m modsynth.worker.cli design SPEC --out DIR --quiet`` in its own process.
+``python -m modsynth.worker.cli design SPEC --out DIR`` in its own process, its progress
+lines read as they come (bench/eta.py: the ETA a client would see at 20 % of the job
+against the time actually left, printed after the tables).
 
 Per task, one row: the wall time, split by what result.json gives (``seconds`` of the
 engine, and "out s", the rest of the wall time: interpreter start, imports, the files
@@ -43,6 +45,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from statistics import mean
@@ -50,6 +53,7 @@ from typing import Optional
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
+from bench.eta import eta_at, read_progress, table as eta_table  # noqa: E402
 from bench.whole_job_tasks import ROOT, Task, family_task, fixed_tasks, refusal_tasks  # noqa: E402
 from tests.job_reference import recheck_job  # noqa: E402
 from tests.witness import ALL_FAMILIES  # noqa: E402
@@ -68,7 +72,7 @@ def run_cli(spec: dict, timeout: float, code_root: Path = ROOT) -> tuple[float, 
     (work / "spec.json").write_text(json.dumps(spec))
     env = dict(os.environ, PYTHONPATH=str(code_root))
     cli = "modsynth.worker.cli" if (code_root / "modsynth").is_dir() else "worker.cli"  # a tree before the rename
-    cmd = [sys.executable, "-m", cli, "design", str(work / "spec.json"), "--out", str(work / "out"), "--quiet"]
+    cmd = [sys.executable, "-m", cli, "design", str(work / "spec.json"), "--out", str(work / "out")]
     try:
         return _run(cmd, work, env, timeout, code_root)
     finally:
@@ -77,26 +81,34 @@ def run_cli(spec: dict, timeout: float, code_root: Path = ROOT) -> tuple[float, 
 
 def _run(cmd: list[str], work: Path, env: dict, timeout: float,
          code_root: Path) -> tuple[float, Optional[dict], dict, str]:
-    """:func:`run_cli` in ``work`` (its files are read before ``work`` is removed)."""
+    """:func:`run_cli` in ``work`` (its files are read before ``work`` is removed); the
+    result gets ``_progress``, the CLI's progress lines with their times (bench/eta.py)."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=code_root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen(cmd, cwd=code_root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
+    lines: list[tuple[float, str]] = []
+    pump = threading.Thread(target=lambda: lines.extend((time.perf_counter() - t0, ln.rstrip("\n"))
+                                                        for ln in proc.stderr), daemon=True)
+    pump.start()
     try:
-        _, err = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
+        proc.wait()
         return time.perf_counter() - t0, None, {}, "timeout"
     except BaseException:  # stopped (SIGINT, SIGTERM): its design run stops too
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
         raise
     wall = time.perf_counter() - t0
+    pump.join(10)
+    progress, other = read_progress(lines)
+    err = "\n".join(other).strip()[-300:]
     out = work / "out"
     if not (out / "result.json").exists():
-        return wall, None, {}, err.strip()[-300:]
+        return wall, None, {}, err
     files = {p.name: p.read_text() for p in out.iterdir() if p.is_file() and p.suffix in (".urdf", ".srdf", ".json")}
-    return wall, json.loads(files["result.json"]), files, err.strip()[-300:]
+    return wall, {**json.loads(files["result.json"]), "_progress": progress}, files, err
 
 
 def _checks(r: dict) -> str:
@@ -118,7 +130,8 @@ def run_task(task: Task, timeout: float, code_root: Path = ROOT) -> dict:
     row.update(status=r["status"], dof=r.get("dof"), checks=_checks(r), reason=r.get("reason") or "",
                engine_s=r.get("seconds"), dof_search_s=sum(s.get("seconds") or 0.0 for s in r.get("search", [])),
                per_dof={str(b["dof"]): b["seconds"] for b in bs},
-               designs=sum(b.get("designs_checked", 0) for b in bs),
+               designs=sum(b.get("designs_checked", 0) for b in bs), progress=r.get("_progress", []),
+               eta=eta_at(r.get("_progress", []), wall),
                stages={k: v for k, v in stages.items() if isinstance(v, (int, float))}, recheck="-",
                # each design checked: "dof:source:failed check" (accepted: "ok"), in the order checked
                candidates=[f"{c.get('dof')}:{c.get('source')}:{'ok' if c.get('accepted') else (c.get('failed') or {}).get('check')}"
@@ -304,7 +317,7 @@ def tables(rows: list[dict]) -> None:
     """Print the per-stage table, the summaries and the witness generation of ``rows``."""
     base = {(r["task"], r["seed"]): r["baseline"]["wall"] for r in rows if r.get("baseline")}
     print("\n" + "\n".join(stage_table(rows)))
-    print("\n".join(summary(rows, base)))
+    print("\n".join(summary(rows, base) + eta_table(rows)))
     gens = [r for r in rows if r["gen"]]
     if gens:
         print(f"\n{'witness':22s} {'seed':>4s} {'tries':>5s} {'gen s':>6s}  rejected")

@@ -32,6 +32,10 @@ CancelFn = Callable[[], bool]
 #: "planning": the reported design's last step, its re-plan for the H/L choice by energy
 #: when asked (else only the closing report)
 STAGES = ("search", "planning")
+#: each stage's share of a design job's overall progress: "planning" is the closing report
+#: (or the energy re-plan), the search is the job
+STAGE_SHARES = (0.95, 0.05)
+LADDER_FIRST = 0.6  # of the buildable search's progress: the first DoF tried (module doc of ladder_span)
 SYNTHESIS_SHARE = 0.2  # of the "search" stage: the continuous binary search
 
 
@@ -167,8 +171,9 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
         for i, n in enumerate(ladder):
             if time.monotonic() >= deadline:
                 break
-            within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * i / len(ladder),
-                            SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * (i + 1) / len(ladder))
+            lo, hi = ladder_span(i, len(ladder))
+            within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * lo,
+                            SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * hi)
             outcomes[n] = DofOutcome(n, [])  # filled as designs are checked (the hard deadline reads it)
             outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n])
             if outcomes[n].feasible:
@@ -195,6 +200,15 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
     out.result["candidates"] = candidates.table(outcomes, won)  # engine/candidates.py
     report("planning")(1.0, out.result["status"])
     return out
+
+
+def ladder_span(i: int, count: int, first: float = LADDER_FIRST) -> tuple[float, float]:
+    """The part [lo, hi] of the buildable search's progress that DoF ``i`` of a ladder of
+    ``count`` gets: ``first`` of what is left, the last one all of it.  Most tasks end at
+    the first DoF tried (11 of the bench's 13), so an equal split left the progress below
+    a quarter until the jump to the end (an ETA 5-17 times the time left)."""
+    left = (1.0 - first) ** i
+    return 1.0 - left, 1.0 if i == count - 1 else 1.0 - left * (1.0 - first)
 
 
 def _refused(refused, seconds: float, done: Callable[[float, str], None]) -> DesignOutput:

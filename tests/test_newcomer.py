@@ -62,6 +62,7 @@ def test_ik_tolerances_default_to_the_task_spec_and_targets_override_them(tmp_pa
 
 
 def test_stored_progress_never_goes_back_and_the_end_is_final(db_url: str) -> None:  # noqa: F811
+    from modsynth.worker.kinds import overall
     from modsynth.worker.runner import Lease
 
     store = Store.open(db_url)
@@ -72,12 +73,13 @@ def test_stored_progress_never_goes_back_and_the_end_is_final(db_url: str) -> No
         lease.report("search", 0.5, "dof 2: start 1/2")
         lease.report("planning", 0.5, "re-planning for HHL (least energy)")
         lease.report("search", 0.9, "dof 3: start 1/64")  # an earlier stage's report arriving late
-        assert (lease.stage, lease.progress, lease.message) == ("planning", 0.75, "dof 3: start 1/64")
+        half = overall("design", "planning", 0.5)  # the planning stage's half (worker/kinds.py)
+        assert (lease.stage, lease.progress, lease.message) == ("planning", half, "dof 3: start 1/64")
         assert lease.eta_s is not None and lease.eta_s >= 0
         assert store.heartbeat(job, lease.stage, lease.progress, 30, lease.message, lease.eta_s).held
         store.heartbeat(job, "planning", 0.2, 30, "late report", 9.0)  # an older value arriving late
         j = store.get_job(job.id)
-        assert (j.stage, j.progress, j.message) == ("planning", 0.75, "late report")
+        assert (j.stage, j.progress, j.message) == ("planning", half, "late report")
         assert store.finish(job, {"status": "succeeded", "dof": 2}, {}, stage="planning",
                             message="succeeded: dof 2")
         j = store.get_job(job.id)

@@ -18,10 +18,21 @@ from modsynth.service.jobs import Job
 from modsynth.service.job_requests import PlanRequest, plan_spec
 from modsynth.engine.spec import TaskSpec
 from modsynth.service.store import Store
+from modsynth.engine.pipeline import STAGE_SHARES as DESIGN_SHARES
 from modsynth.engine.pipeline import STAGES as DESIGN_STAGES
 from modsynth.engine.pipeline import Cancelled, DesignOutput, run_design
 
 STAGES = {"design": DESIGN_STAGES, "mapping": ("modules", "urdf", "planning"), "planning": ("ik", "planning")}
+#: each stage's share of a job's overall progress (equal where none is given)
+SHARES = {"design": DESIGN_SHARES}
+
+
+def overall(kind: str, stage: str, frac: float) -> float:
+    """A job's overall progress in [0, 1] at ``frac`` of ``stage`` (an unknown stage: the first)."""
+    stages = STAGES[kind]
+    shares = SHARES.get(kind, (1.0 / len(stages),) * len(stages))
+    i = stages.index(stage) if stage in stages else 0
+    return min(max(sum(shares[:i]) + shares[i] * min(max(frac, 0.0), 1.0), 0.0), 1.0)
 
 
 def _checked(progress: Callable[[str, float, str], None], should_cancel: Callable[[], bool]):

@@ -36,7 +36,7 @@ from modsynth.service.tables import make_engine
 from modsynth.service.settings import Settings
 from modsynth.service.store import Store
 from modsynth.worker.attempt import AttemptStopped, run_attempt
-from modsynth.worker.kinds import STAGES, run_kind
+from modsynth.worker.kinds import STAGES, overall, run_kind
 from modsynth.worker.outcome import summary
 from modsynth.engine.pipeline import Cancelled, DesignOutput
 
@@ -64,11 +64,12 @@ class Lease(threading.Thread):
         """The pipeline's progress callback: overall progress in [0, 1] over the stages,
         monotone (a stage never goes back to an earlier one, nor the fraction), the
         message as the CLI prints it, and the ETA [s] from the mean rate of progress."""
+        done = overall(self.job.kind, stage, frac)
         i = self.stages.index(stage) if stage in self.stages else 0
         if self.stage in self.stages and i < self.stages.index(self.stage):
             stage = self.stage
         self.stage, self.message = stage, msg
-        self.progress = max(self.progress, min(max((i + frac) / len(self.stages), 0.0), 1.0))
+        self.progress = max(self.progress, done)
         self.eta_s = eta(time.monotonic() - self.started, self.progress)
 
     def run(self) -> None:
