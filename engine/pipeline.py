@@ -15,7 +15,7 @@ from typing import Callable, Optional
 from threadpoolctl import threadpool_limits
 
 from modsynth.engine import candidates, composition, margins, timelimit, timings
-from modsynth.engine.parallel import executor_for
+from modsynth.engine.parallel import InlineExecutor, executor_for
 from modsynth.engine.motion import preload as preload_timing
 from modsynth.engine.precheck import refusal
 from modsynth.engine.design_search import DofOutcome, check, export_and_plan, not_proven, scaled, search_dof
@@ -155,19 +155,20 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
         refused = refusal(task)
     if refused is not None:
         return _refused(refused, time.monotonic() - t0, report("planning"))
-    with timings.stage("synthesis"):
-        syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE), deadline=deadline).to_dict()
-    state.syn = syn
-    if syn["status"] != "succeeded":
-        syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
-                         "torque": not_proven("no design"), "motion": not_proven("no design")}
-        syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
-        report("planning")(1.0, "infeasible")
-        return DesignOutput(syn)
-    ladder = state.ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
-    outcomes: dict[int, DofOutcome] = state.outcomes
     preload_timing()  # before the workers fork (engine/motion/__init__.py)
-    with executor_for({"task": task}) as executor:
+    with executor_for({"task": task}) as executor:  # the probes' starts, then the designs' checks
+        with timings.stage("synthesis"):
+            syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE), deadline=deadline,
+                             executor=None if isinstance(executor, InlineExecutor) else executor).to_dict()
+        state.syn = syn
+        if syn["status"] != "succeeded":
+            syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
+                             "torque": not_proven("no design"), "motion": not_proven("no design")}
+            syn["buildable_search"], syn["untried_dof"] = [], syn.get("untried_dof", [])
+            report("planning")(1.0, "infeasible")
+            return DesignOutput(syn)
+        ladder = state.ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
+        outcomes: dict[int, DofOutcome] = state.outcomes
         for i, n in enumerate(ladder):
             if time.monotonic() >= deadline:
                 break

@@ -257,18 +257,20 @@ def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) 
 
 
 def synthesize(task: Task, progress: Optional[Progress] = None,
-               deadline: Optional[float] = None) -> SynthesisResult:
+               deadline: Optional[float] = None, executor=None) -> SynthesisResult:
     """Find the arm with the fewest joints among ``task.spec.dof_candidates`` that does the task.
 
     BLAS runs single-threaded here: the matrices are small (tens of columns) and with
     several worker processes on few cores, threaded OpenBLAS spins and makes one SVD
-    ~100x slower.
+    ~100x slower.  executor : where each probe's starts run (:func:`solve_inner`; the
+    result does not depend on it).
     """
     with threadpool_limits(limits=1):
-        return _synthesize(task, progress, deadline)
+        return _synthesize(task, progress, deadline, executor)
 
 
-def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[float]) -> SynthesisResult:
+def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[float],
+                executor=None) -> SynthesisResult:
     """deadline : time.monotonic() (default: ``time_limit_s`` from now)."""
     spec = task.spec
     t0 = time.monotonic()
@@ -285,7 +287,7 @@ def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[flo
                 progress(min(1.0, (done + frac) / steps), msg)
 
         sub(0.0, f"trying dof {n}")
-        attempts[n] = solve_inner(task, n, deadline, sub)
+        attempts[n] = solve_inner(task, n, deadline, sub, executor=executor)
         return attempts[n].feasible
 
     best = binary_search_order(cands, feasible)
