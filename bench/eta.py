@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 from typing import Optional
 
-from modsynth.worker.kinds import overall
+from modsynth.worker.kinds import STAGES, overall
 from modsynth.worker.runner import eta
 
 AT = 0.2  # of the overall progress
@@ -37,10 +37,10 @@ def read_progress(lines: list[tuple[float, str]]) -> tuple[list[list], list[str]
     return reports, other
 
 
-def eta_at(progress: list[list], wall: float, at: float = AT) -> Optional[dict]:
+def eta_at(progress: list[list], at: float = AT) -> Optional[dict]:
     """At the first report past ``at`` of the overall progress: the ETA [s] given, the
     seconds actually left and their ratio (None when no report got that far)."""
-    job = [(t, stage, frac) for t, stage, frac, _ in progress if stage in ("search", "planning")]
+    job = [(t, stage, frac) for t, stage, frac, _ in progress if stage in STAGES["design"]]
     if not job:
         return None
     start, end = job[0][0], job[-1][0]

@@ -131,7 +131,7 @@ def run_task(task: Task, timeout: float, code_root: Path = ROOT) -> dict:
                engine_s=r.get("seconds"), dof_search_s=sum(s.get("seconds") or 0.0 for s in r.get("search", [])),
                per_dof={str(b["dof"]): b["seconds"] for b in bs},
                designs=sum(b.get("designs_checked", 0) for b in bs), progress=r.get("_progress", []),
-               eta=eta_at(r.get("_progress", []), wall),
+               eta=eta_at(r.get("_progress", [])),
                stages={k: v for k, v in stages.items() if isinstance(v, (int, float))}, recheck="-",
                # each design checked: "dof:source:failed check" (accepted: "ok"), in the order checked
                candidates=[f"{c.get('dof')}:{c.get('source')}:{'ok' if c.get('accepted') else (c.get('failed') or {}).get('check')}"

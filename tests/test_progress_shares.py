@@ -31,7 +31,7 @@ def test_eta_at_a_fifth_of_the_job_against_the_time_left():
              (9.5, "[views       0.0%] writing viewer.html and plots/")]
     progress, other = read_progress(lines)
     assert other == ["warning: x"] and [p[1] for p in progress] == ["search"] * 3 + ["planning", "views"]
-    e = eta_at(progress, 12.0)
+    e = eta_at(progress)
     p = overall("design", "search", 0.211)
     # from the job's first report (t = 1) to its last (t = 9): 2 s done, 6 s left
     assert e["t"] == 2.0 and e["left_s"] == 6.0 and e["eta_s"] == pytest.approx(2.0 * (1 - p) / p, abs=0.05)
