@@ -214,7 +214,9 @@ def final_checks(task: Task, result: dict, comp, validator) -> dict:
                                "link boxes and module geometry clear by delta at every TSL; no SRDF pair touches"),
             "torque": check(comp.selected is not None and held.feasible, torque),
             "motion": check(not failed, "; ".join(failed) or
-                            f"{len(result['planning']['segments'])} segments planned, densely re-checked and timed")}
+                            f"{len(result['planning']['segments'])} segments planned, densely re-checked and timed"
+                            + "".join(f"; segment {s['from']}->{s['to']} ends at TSL {s['returns_to']}'s joint values"
+                                      for s in result["planning"]["segments"] if "returns_to" in s))}
 
 
 @dataclass

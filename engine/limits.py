@@ -26,7 +26,7 @@ MAX_NAME_LENGTH = 200  # obstacle and spec names [characters]
 MAX_NESTING = 16  # depth of a custom catalog's objects and lists
 
 
-_NAMED = re.compile(r"^Value error, ([A-Za-z_]\w*): (.*)$", re.S)
+_NAMED = re.compile(r"^Value error, ([A-Za-z_]\w*(?:\.\w+)*): (.*)$", re.S)  # "field: " or "a.3.b: "
 
 
 def error_field(loc: Sequence, msg: str) -> tuple[str, str]:

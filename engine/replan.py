@@ -231,15 +231,20 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
     arm_reach, origin = reach(m.dh), task.base[:3, 3]
     targets, branches = [], []
     N = len(tg.position)
+    sources = spec.return_sources
     for k, p in enumerate(tg.position):
         distance = float(np.linalg.norm(p - origin))
         found, record = [], {"attempts": 0, "collisions": []}
-        if distance <= arm_reach + tg.tol_p[k]:  # else no IK can help
+        if sources[k] is not None:  # a return: the branches of the TSL it returns to
+            found = branches[sources[k]]
+        elif distance <= arm_reach + tg.tol_p[k]:  # else no IK can help
             found, record = ik_branches(chain, validator, tg.tol.at(k), seeds, rng)
         branches.append(found)
         entry = {"index": k, "reachable": bool(found), "branches": len(found), "ik_runs": record["attempts"],
                  "reason": None, "joint_values": None}
-        if not found:
+        if not found and sources[k] is not None:
+            entry["reason"] = f"it returns to TSL {sources[k]}'s joint values, and TSL {sources[k]} is unreachable"
+        elif not found:
             full = tg.rotation_or_none(k) is not None
             entry["reason"] = unreachable_reason(distance, arm_reach, record, tg.tol_p[k],
                                                  tg.tol_o[k] if full else None, IK_BUDGET_S)
@@ -264,8 +269,13 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
         q_from = branches[k][choice[k]]
         order = sorted(range(len(branches[k + 1])), key=lambda b: (b != choice[k + 1],
                                                                    float(np.linalg.norm(branches[k + 1][b] - q_from))))
-        seg, b = _plan_segment(k, validator, q_from, [(b, branches[k + 1][b]) for b in order], lim, cont,
-                               spec, names, vmax, dynamics)
+        back = sources[k + 1]  # a return goes to the branch its TSL connected, within the limits
+        if back is not None:
+            order = [choice[back]]
+        seg, b = _plan_segment(k, validator, q_from, [(b, branches[k + 1][b]) for b in order], lim,
+                               cont if back is None else np.zeros(m.n, bool), spec, names, vmax, dynamics)
+        if back is not None:
+            motion.mark_return(seg, back, branches[back][choice[back]])
         if b is not None:
             choice[k + 1] = b
         segs.append(seg)
@@ -281,7 +291,8 @@ def _document(spec: TaskSpec, targets: list[dict], segs: list[dict], vmax, attac
     """The plan document (GET /plans/{id} ``result``, ``plan.json`` of the CLI)."""
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
                 "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", []),
-                "goal_branch": s.get("goal_branch"), "dense_check": s.get("dense_check")} for s in segs]
+                "goal_branch": s.get("goal_branch"), "dense_check": s.get("dense_check"),
+                **({"returns_to": s["returns_to"]} if "returns_to" in s else {})} for s in segs]
     unreachable = [t["index"] for t in targets if not t["reachable"]]
     failed = [s for s in summary if not s["ok"]]
     if not unreachable and not failed:

@@ -21,6 +21,7 @@ from modsynth.engine.limits import (  # noqa: F401 (the limits and error formatt
     MAX_ANGLE_RAD, MAX_COORD_M, MAX_DOF, MAX_MESH_FACES, MAX_MESH_VERTICES, MAX_NAME_LENGTH, MAX_NESTING,
     MAX_OBSTACLES, MAX_TASK_LOCATIONS, MAX_TSL_OBSTACLE_PAIRS, MIN_TOLERANCE, error_field, format_validation_error)
 from modsynth.engine.modules.catalog import load_catalog
+from modsynth.engine.returns import fill_returns, return_sources
 
 
 def _depth(node: object) -> int:
@@ -133,6 +134,9 @@ class TaskLocation(_Model):
                            description="time [s] the arm rests at this TSL before moving on (a CoBRA pause)")
     position_intervals: Optional[PositionIntervals] = None
     tool_axis: Optional[ToolAxis] = None
+    returns_to: Optional[int] = Field(default=None, ge=0, description=(
+        "the index of an earlier TSL whose joint values this TSL repeats (CoBRA returnTo): it takes that TSL's "
+        "pose and tolerances, which may be left out, and the move into it ends at that TSL's joint values"))
 
     @model_validator(mode="after")
     def _check_tolerance_kinds(self) -> "TaskLocation":
@@ -316,6 +320,13 @@ class TaskSpec(_Model):
         "'mass' = least total mass, then least peak torque ratio; 'energy' = least work against gravity "
         "along the planned path, then least mass (the arm is re-planned when that changes the choice)")
 
+    _fill_returns = model_validator(mode="before")(classmethod(lambda cls, data: fill_returns(data)))
+
+    @property
+    def return_sources(self) -> list[Optional[int]]:
+        """Per TSL, the TSL whose joint values it repeats (the first of a chain of returns), or None."""
+        return return_sources([t.returns_to for t in self.task_locations])
+
     @field_validator("link_width", "safety_margin", "position_tolerance", "orientation_tolerance",
                      "payload_kg", "time_limit_s")
     @classmethod
@@ -372,23 +383,3 @@ class TaskSpec(_Model):
         ot = [t.orientation_tolerance or self.orientation_tolerance for t in self.task_locations]
         return pt, ot
 
-
-def degrees_warning(spec: TaskSpec) -> Optional[str]:
-    """A warning when every angle the spec gives (rpy of the base, the TSLs, their tolerance
-    frames and the obstacles) looks like degrees: each a whole number, and one past pi.  Angles
-    are radians; degrees past 4 pi are refused by the range checks, smaller ones would pass
-    unnoticed.  None when the angles look like radians (or there are none but zeros)."""
-    given = [("base_pose.rpy", spec.base_pose.rpy)]
-    for k, t in enumerate(spec.task_locations):
-        given.append((f"task_locations.{k}.orientation_rpy", t.orientation_rpy or []))
-        if t.position_intervals is not None:
-            given.append((f"task_locations.{k}.position_intervals.frame_rpy", t.position_intervals.frame_rpy or []))
-    given += [(f"obstacles.{k}.rpy", getattr(o, "rpy", None) or []) for k, o in enumerate(spec.obstacles)]
-    angles = [(abs(v), field) for field, values in given for v in values if v != 0]
-    if not angles or any(abs(v - round(v)) > 1e-9 for v, _ in angles):
-        return None
-    largest, field = max(angles)
-    if largest <= math.pi:
-        return None
-    return (f"every angle of the spec is a whole number and {field} has {largest:g}: degrees? Angles are radians "
-            f"(URDF rpy), e.g. 90 degrees = {math.pi / 2:.4f}")

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 from typing import Optional
 
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_validator
 
 from modsynth.engine.modules.catalog import load_catalog
+from modsynth.engine.returns import fill_returns
 from modsynth.engine.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, Obstacle, TaskLocation, TaskSpec, _Model, error_field
 
 
@@ -28,6 +29,8 @@ class PlanRequest(_Model):
                                                description="the new TSLs, in the order to visit them")
     obstacles: Optional[list[Obstacle]] = Field(default=None, max_length=MAX_OBSTACLES,
                                                 description="replaces the design's obstacles; null keeps them")
+
+    _fill_returns = model_validator(mode="before")(classmethod(lambda cls, data: fill_returns(data)))
 
 
 class MappingRequest(_Model):

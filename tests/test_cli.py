@@ -90,7 +90,8 @@ def test_design_help_lists_every_output(paper_cli):
 
 
 def test_angles_that_look_like_degrees_warn_and_run(tmp_path):
-    from modsynth.engine.spec import TaskSpec, degrees_warning
+    from modsynth.engine.spec import TaskSpec
+    from modsynth.engine.spec_warnings import degrees_warning
 
     spec = tmp_path / "deg.json"
     spec.write_text(json.dumps({"task_locations": [{"position": [10.0, 0, 0], "orientation_rpy": [0, 0, 10]}]}))

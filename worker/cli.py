@@ -115,7 +115,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     from modsynth.engine.pipeline import run_design
     from modsynth.engine.task import prepare_task
     from modsynth.engine.export.viewer import design_files, write_files
-    from modsynth.engine.spec import degrees_warning
+    from modsynth.engine.spec_warnings import degrees_warning
 
     spec = with_prefix(load_spec(args.spec), args.prefix)
     warning = degrees_warning(spec)

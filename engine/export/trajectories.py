@@ -16,7 +16,8 @@ and points ``{t [s], q [rad], qd [rad/s], qdd [rad/s^2]}`` from the timing stage
 The field names are the ROS 2 message's (``ros2 interface show
 trajectory_msgs/msg/JointTrajectory``); ``time_from_start`` is a
 ``builtin_interfaces/Duration``.  A failed segment is kept, with ``ok: false``, its
-``reason`` and no points.  ``trajectories.csv``: one row per point, columns ``segment,
+``reason`` and no points.  A move into a returning TSL (spec ``returns_to``, CoBRA ``returnTo``)
+has ``returns_to``: the TSL whose joint values its last point is.  ``trajectories.csv``: one row per point, columns ``segment,
 from, to, time_from_start`` [s], then ``<joint>.position``, ``<joint>.velocity`` and
 ``<joint>.acceleration`` per joint (the joints of a design's segments are the same).
 Positions are copied from ``paths.json`` exactly (``repr`` floats in the CSV).
@@ -54,6 +55,8 @@ def trajectories(paths_json: str, frame_id: str = "world") -> dict[str, Any]:
     for s in segs:
         ok = "reason" not in s and bool(s.get("points"))
         doc: dict[str, Any] = {"from": s["from"], "to": s["to"], "ok": ok}
+        if "returns_to" in s:  # the move ends at TSL returns_to's joint values (a return)
+            doc["returns_to"] = s["returns_to"]
         if not ok:
             doc["reason"] = s.get("reason", "no points")
         doc["joint_trajectory"] = {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": frame_id},

@@ -5,8 +5,10 @@
 :class:`CobraError` naming the element (``goals[2] (ID '3', type 'follow')``), never
 dropped.  Supported:
 
-- goals ``reach`` and ``at`` (a TSL at ``goalPose.nominal``), ``returnTo`` (a TSL at the
-  pose of the goal ``returnToGoal`` names) and ``pause`` (``duration`` [s]: the
+- goals ``reach`` and ``at`` (a TSL at ``goalPose.nominal``), ``returnTo`` (a TSL with
+  ``returns_to``: the joint values of the goal ``returnToGoal`` names, or without it of the
+  start, TSL 0, where the motion starts; repeated exactly, within Timor's epsilon 1e-4) and
+  ``pause`` (``duration`` [s]: the
   previous TSL's ``dwell_s``); ordered by ``allGoalsFulfilledInOrder`` (the goals it
   lists take the places they hold in the file, in its order; the others keep theirs);
 - goal tolerances (:mod:`engine.importers.cobra_tolerance`, exact or refused): ``r_sph`` ->
@@ -165,7 +167,7 @@ def _ordered(goals: list, order: list) -> list[tuple[int, dict]]:
 
 
 def _locations(goals: list, order: list, notes: list[str]) -> list[dict]:
-    tsl_of: dict[str, dict] = {}
+    index_of: dict[str, int] = {}  # goal ID -> its TSL's index
     out: list[dict] = []
     for k, g in _ordered(goals, order):
         kind, where = g.get("type"), _label(g, k)
@@ -179,12 +181,14 @@ def _locations(goals: list, order: list, notes: list[str]) -> list[dict]:
             tol, oriented, note = goal_tolerance(pose, f"{where}.goalPose", np.asarray(pose["nominal"], float)[:3, :3])
             notes += [note] if note else []
             tsl = {"position": p, "orientation_rpy": rpy if oriented else None, **tol}
-        elif kind == "returnTo":
-            target = str(g.get("returnToGoal"))
-            if target not in tsl_of:
-                raise CobraError(f"{where}.returnToGoal: {g.get('returnToGoal')!r} must name a reach or at goal "
+        elif kind == "returnTo":  # the joint values at that goal, or at the start (TSL 0, where the motion starts)
+            target = g.get("returnToGoal")
+            if target is not None and str(target) not in index_of:
+                raise CobraError(f"{where}.returnToGoal: {target!r} must name a reach or at goal "
                                  "visited before it")
-            tsl = {key: v for key, v in tsl_of[target].items() if key != "dwell_s"}
+            if not out:
+                raise CobraError(f"{where}: a returnTo before any reach or at goal has no state to return to")
+            tsl = {"returns_to": 0 if target is None else index_of[str(target)]}
         else:  # pause: a dwell at the previous TSL
             d = g.get("duration")
             if not isinstance(d, (int, float)) or not np.isfinite(d) or d < 0:
@@ -193,7 +197,7 @@ def _locations(goals: list, order: list, notes: list[str]) -> list[dict]:
                 raise CobraError(f"{where}: a pause before any reach or at goal has no pose to wait at")
             out[-1]["dwell_s"] = out[-1].get("dwell_s", 0.0) + float(d)
             continue
-        tsl_of[str(g.get("ID"))] = tsl
+        index_of[str(g.get("ID"))] = len(out)
         out.append(dict(tsl))
     return out
 

@@ -24,6 +24,7 @@ from modsynth.engine.modules.mass_model import build_bodies, drawn_parts
 from modsynth.engine.motion.planning import DEFAULT_PLANNER, PlanResult, plan
 from modsynth.engine.motion.timing import DEFAULT_ACCELERATION, time_optimal, velocity_limits
 from modsynth.engine.task import Task
+from modsynth.engine.returns import tie_returns
 from modsynth.engine.tolerance import Tolerances
 from modsynth.engine.export.srdf import checked_body_pairs
 from modsynth.engine.motion.validity import Attachment, StateValidator
@@ -31,6 +32,7 @@ from modsynth.engine.motion.validity import Attachment, StateValidator
 
 PLAN_SHARE = 0.85  # planned states need at most this share of the nominal torques at rest
 IK_BUDGET_S = 2.0  # [s] per TSL: the IK re-solve of joint values that miss or collide
+RETURN_ATOL = 1e-9  # [rad] how far a return may end from the joint values it returns to
 SEARCH_IK_BUDGET_S = 0.5  # [s] per TSL in the design search (run_stage's stop_on_failure)
 
 
@@ -118,7 +120,12 @@ def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
     rng = np.random.default_rng(seed)
     notes: list[str] = []
     failed = False  # some TSL had no collision-free IK solution
+    sources = task.spec.return_sources
     for k in range(len(tg.position)):
+        if sources[k] is not None:  # the joint values of an earlier TSL, resolved above
+            Q[k] = Q[sources[k]]
+            notes.append(f"the joint values of TSL {sources[k]} (returns_to)")
+            continue
         if stop_on_failure and failed:
             notes.append("not checked: an earlier TSL has no collision-free IK solution")
             continue
@@ -210,6 +217,18 @@ def _segment_entry(k: int, res: PlanResult, names, vmax, amax, validator=None, d
     return seg
 
 
+def mark_return(seg: dict, back: int, q_back: np.ndarray) -> None:
+    """Mark the segment into a returning TSL with the TSL it returns to, and fail it unless its
+    last timed state is that TSL's joint values q_back (n,) [rad] (to RETURN_ATOL)."""
+    seg["returns_to"] = back
+    if "reason" in seg or not seg["points"]:
+        return
+    gap = float(np.max(np.abs(np.asarray(seg["points"][-1]["q"]) - q_back)))
+    seg["return_gap_rad"] = gap
+    if gap > RETURN_ATOL:
+        seg["reason"] = f"ends {gap:.2e} rad from TSL {back}'s joint values, which it returns to"
+
+
 def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_limits: np.ndarray,
               joint_limits: Optional[np.ndarray] = None, acceleration_limit=DEFAULT_ACCELERATION,
               planner: str = DEFAULT_PLANNER, time_budget_s: float = 5.0,
@@ -239,7 +258,8 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
     """
     spec = task.spec
     dh = np.asarray(dh, dtype=float)
-    Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
+    sources = spec.return_sources
+    Q = tie_returns(np.atleast_2d(np.asarray(joint_values, dtype=float)), sources)
     n = len(dh)
     if Q.shape[1] != n:
         raise ValueError(f"joint_values must have shape (N, {n}), got {Q.shape}")
@@ -264,12 +284,16 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
             segs.append({"from": k, "to": k + 1, "joint_names": names, "points": [], "reason": f"not planned: {why}"})
             continue
         held = _held_share(validator, Q[k], Q[k + 1])
-        res = plan(held, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k, continuous=cont)
+        back = sources[k + 1]  # a return ends at the joint values themselves, not a whole turn away
+        res = plan(held, Q[k], Q[k + 1], lim, planner, time_budget_s, seed=seed + k,
+                   continuous=cont if back is None else np.zeros(n, bool))
         segs.append(_segment_entry(k, res, names, vmax, acceleration_limit, held, dynamics, validator,
                                    _earlier_paths(segs, res.path)))
+        if back is not None:
+            mark_return(segs[-1], back, Q[back])
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
                 "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", []),
-                "timing": s.get("timing")}
+                "timing": s.get("timing"), **({"returns_to": s["returns_to"]} if "returns_to" in s else {})}
                for s in segs]
     planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
     # a dwell (CoBRA pause) at TSL k: the arm rests at its last point for that long before segment k
