@@ -15,7 +15,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 #: the fields a returning TSL takes from the TSL it returns to
-POSE_FIELDS = ("position", "orientation_rpy", "position_tolerance", "orientation_tolerance",
+POSE_FIELDS = ("position", "orientation_rpy", "position_tolerance", "orientation_tolerance", "tolerance",
                "position_intervals", "tool_axis")
 
 

@@ -50,7 +50,7 @@ class Targets:
 def tsl_targets(spec: TaskSpec) -> Targets:
     """The targets of ``spec.task_locations`` in spec order."""
     tol = tolerances_of(spec)
-    return Targets(position=tol.position, rotation=tol.rotation, has_orientation=tol.o_kind != 0,
+    return Targets(position=tol.position, rotation=tol.rotation, has_orientation=tol.oriented,
                    tol_p=tol.reach_radius, tol_o=tol.angle, tol=tol)
 
 

@@ -18,8 +18,8 @@ from typing import Optional
 from pydantic import Field, ValidationError, model_validator
 
 from modsynth.engine.modules.catalog import load_catalog
-from modsynth.engine.returns import fill_returns
-from modsynth.engine.spec import MAX_OBSTACLES, MAX_TASK_LOCATIONS, Obstacle, TaskLocation, TaskSpec, _Model, error_field
+from modsynth.engine.spec import (MAX_OBSTACLES, MAX_TASK_LOCATIONS, Obstacle, TaskLocation, TaskSpec, _Model,
+                                  error_field, fill_returns)
 
 
 class PlanRequest(_Model):

@@ -24,6 +24,7 @@ import fcl
 import numpy as np
 import pinocchio as pin
 
+from tests import timor_reference
 from tests.independent import _rpy, obstacles, signed_distance
 from tests.modules_helpers import pin_q
 
@@ -81,6 +82,10 @@ def tsl_misses(spec: dict, tsl: dict, p: np.ndarray, R: np.ndarray) -> list[str]
     or the tool z axis within an angle of a direction (roll free)."""
     out = []
     goal = _rpy(*tsl["orientation_rpy"]) if tsl.get("orientation_rpy") is not None else np.eye(3)
+    if tsl.get("tolerance"):  # CoBRA's bounds, by Timor's definitions (tests/timor_reference.py)
+        Td, T = np.eye(4), np.eye(4)
+        Td[:3, :3], Td[:3, 3], T[:3, :3], T[:3, 3] = goal, tsl["position"], R, p
+        return timor_reference.misses(Td, T, tsl["tolerance"])
     off = p - np.asarray(tsl["position"], dtype=float)
     iv = tsl.get("position_intervals")
     if iv:

@@ -16,6 +16,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from modsynth.engine.spec import TaskSpec
+from tests import timor_reference
 from tests.job_reference import Arm, recheck_job
 from tests.service_harness import cluster_factory, wait_for, JOB_WAIT_S  # noqa: F401
 from modsynth.worker.cli import main
@@ -226,36 +227,78 @@ def test_free_roll_note_and_width() -> None:
 UNSUPPORTED = {
     "follow goal": (lambda t: t["goals"].append({"ID": "9", "type": "follow", "trajectory": {}}),
                     "goals[2] (ID '9', type 'follow'): goal type 'follow' is not supported"),
-    "N_z rotation-vector bound": (lambda t: t["goals"][0]["goalPose"].update(toleranceProjection=["r_sph", "N_z"]),
-                                  "goals[0] (ID '1', type 'at').goalPose.toleranceProjection[1]: 'N_z' [0.0, 0.1] "
-                                  "bounds a component of the rotation vector"),
-    # Timor's tests/data/sample_tasks/simple/PTP_mixed_frames.json, goal 1 (MIT): z in two frames, N_z [0.999, 1]
-    "PTP_mixed_frames goal": (
-        lambda t: _goal(t, ["x", "z", "z", "N_z", "Theta_R"],
-                        [[-0.01, 0.01], [-0.05, -0.01], [-0.001, 0.001], [0.999, 1.0], [0, 3.14159265]],
-                        ["nominal", "nominal", "world", "nominal", "nominal"],
-                        [[0.707106781, 0, 0.707106781, 0.95], [-0.707106781, 0, 0.707106781, 0.95],
-                         [0, -1.0, 0, 1.0], [0, 0, 0, 1.0]]),
-        "goalPose.toleranceProjection[2]: 'z' in the 'world' frame, but 'x' is in the 'nominal' frame"),
     "zero-width x": (lambda t: _goal(t, ["x", "Theta_R"], [[0.01, 0.01], [0, 0.1]]),
                      "goalPose.tolerance[0]: the interval of 'x' has zero width"),
-    "sphere cut by a box": (lambda t: _goal(t, ["r_sph", "x"], [[0, 0.01], [-0.005, 0.005]]),
-                            "goalPose.toleranceProjection[1]: x/y/z intervals together with r_sph"),
-    "free roll in the world frame, tilted nominal": (
-        lambda t: _goal(t, ["r_sph", "N_x", "N_y"], [[0, 0.01], [0, 0], [0, 0]], ["nominal", "world", "world"],
-                        NOMINAL.tolist()),
-        "goalPose.toleranceProjection[1]: 'N_x' [0.0, 0.0] bounds a component of the rotation vector"),
-    "bounded roll": (lambda t: _goal(t, ["r_sph", "N_x", "N_y", "N_z"], [[0, 0.01], [0, 0], [0, 0], [-1, 1]]),
-                     "goalPose.toleranceProjection[1]: 'N_x'"),
     "frame tree": (lambda t: _goal(t, ["r_sph"], [[0, 0.01]], ["tcp"]),
                    "goalPose.toleranceFrame[0]: 'tcp' is not supported"),
-    "cylinder tolerance": (lambda t: _goal(t, ["r_cyl"], [[0, 0.01]]),
-                           "goalPose.toleranceProjection[0]: 'r_cyl' is not supported"),
+    "a projection Timor lacks": (lambda t: _goal(t, ["rho"], [[0, 0.01]]),
+                                 "goalPose.toleranceProjection[0]: 'rho' is not a projection Timor defines"),
+    "r_cyl below zero": (lambda t: _goal(t, ["r_cyl"], [[-0.01, 0.01]]),
+                         "goalPose.tolerance[0]: the interval of 'r_cyl' must lie in [0, inf]"),
+    "no position bound": (lambda t: _goal(t, ["Theta_R"], [[0, 0.1]]), "the position must be bounded"),
     "unknown constraint": (lambda t: t["constraints"].append({"type": "maxEnergy"}),
                            "constraints[4] (type 'maxEnergy'): constraint type 'maxEnergy' is not supported"),
     "composed geometry": (lambda t: t["obstacles"].append({"ID": "7", "collision": [{"type": "composed"}]}),
                           "obstacles[0] (ID '7').collision[0]: geometry type 'composed' is not supported"),
 }
+
+# bounds no shorthand expresses: they import as the TSL's tolerance (a list of bounds), as they are
+AS_BOUNDS = {
+    "N_z rotation-vector bound": (["r_sph", "N_z"], [[0, 0.02], [-0.05, 0.1]], None),
+    # Timor's tests/data/sample_tasks/simple/PTP_mixed_frames.json, goal 1 (MIT): z in two frames, N_z [0.999, 1]
+    "PTP_mixed_frames goal": (["x", "z", "z", "N_z", "Theta_R"],
+                              [[-0.01, 0.01], [-0.05, -0.01], [-0.001, 0.001], [0.999, 1.0], [0, 3.14159265]],
+                              ["nominal", "nominal", "world", "nominal", "nominal"]),
+    "sphere cut by a box": (["r_sph", "x"], [[0, 0.02], [-0.005, 0.005]], None),
+    "cylinder, phi and theta": (["r_cyl", "phi_cyl", "z", "theta", "Theta_R"],
+                                [[0, 0.02], [-2, 2], [-0.02, 0.02], [0.3, 2.8], [0, 0.12]],
+                                ["world", "nominal", "world", "nominal", "nominal"]),
+    "bounded roll (N_x, N_y zero width)": (["r_sph", "N_x", "N_y", "N_z"], [[0, 0.02], [0, 0], [0, 0], [-1, 1]], None),
+}
+
+
+def _mixed_samples(n: int) -> np.ndarray:
+    """(n, 4, 4) poses about NOMINAL near the PTP_mixed_frames goal's narrow region: nominal
+    x, z offsets about their bands, y chosen to put the world z within +-1.5 mm, a turn of
+    0.99..1.01 rad about the nominal z and a tilt of up to 3 mrad."""
+    rng = np.random.default_rng(1)
+    Rd = NOMINAL[:3, :3]
+    ux, uz, wz = rng.uniform(-0.015, 0.015, n), rng.uniform(-0.055, -0.005, n), rng.uniform(-0.0015, 0.0015, n)
+    uy = (wz - Rd[2, 0] * ux - Rd[2, 2] * uz) / Rd[2, 1]
+    T = np.repeat(NOMINAL[None], n, axis=0)
+    T[:, :3, 3] += (Rd @ np.stack([ux, uy, uz])).T
+    tilt = Rotation.from_rotvec(rng.normal(size=(n, 3)) * 0.0017).as_matrix()
+    T[:, :3, :3] = Rd @ np.array([_rotz(g) for g in rng.uniform(0.99, 1.01, n)]) @ tilt
+    return T
+
+
+@pytest.mark.parametrize("case", AS_BOUNDS, ids=list(AS_BOUNDS))
+def test_other_bounds_import_as_the_tsls_tolerance(case: str) -> None:
+    """The bounds become the TSL's tolerance; the model accepts exactly what Timor's
+    definitions (tests/timor_reference.py) accept on sampled poses, but a zero-width N
+    interval, which is widened by 1 mrad either way (said in the description)."""
+    proj, tol, frames = AS_BOUNDS[case]
+    frames = frames or ["nominal"] * len(proj)
+    t = _task()
+    _goal(t, proj, tol, frames, NOMINAL.tolist())
+    spec = convert_task(t, lambda *_: b"")
+    tsl = spec["task_locations"][0]
+    widened = [lo == hi for lo, hi in tol]
+    want = [{"projection": p, "interval": [lo - 1e-3, hi + 1e-3] if w else [lo, hi], "frame": f}
+            for p, (lo, hi), f, w in zip(proj, tol, frames, widened)]
+    assert tsl["tolerance"] == want and tsl["orientation_rpy"] is not None
+    assert ("widened by 0.001 rad" in spec["description"]) == any(widened)
+    model = tolerances_of(TaskSpec.model_validate(spec)).at(0)
+    T = _mixed_samples(3000) if case.startswith("PTP_mixed") else _samples(NOMINAL, 3000)
+    got = model.tile(len(T)).satisfied(T)
+    bounds = [{"projection": p, "interval": iv, "frame": f} for p, iv, f in zip(proj, tol, frames)]
+    ref = np.array([timor_reference.valid(NOMINAL, x, bounds) for x in T])
+    assert not np.any(ref & ~got)  # never refuses what CoBRA accepts
+    if not any(widened):
+        assert 30 <= ref.sum() <= len(T) - 30, ref.sum()
+        assert np.array_equal(got, ref)
+    else:  # accepts more only within the widening
+        assert np.array_equal(got, np.array([timor_reference.valid(NOMINAL, x, want) for x in T]))
 
 
 @pytest.mark.parametrize("case", UNSUPPORTED, ids=list(UNSUPPORTED))

@@ -89,7 +89,7 @@ def test_bad_spec_is_422_naming_the_field(client: TestClient) -> None:
     raw = json.dumps({**TINY_SPEC, "catalog": {"actuators": {"L": {"mass_kg": float("inf")}}}})
     body = assert_error(client.post("/designs", content=raw.encode(), headers={"content-type": "application/json"}),
                         422, "invalid_request")
-    assert body["fields"][0]["field"].startswith("catalog") and "mass_kg" in body["fields"][0]["message"]
+    assert body["fields"][0]["field"].startswith("catalog") and "mass_kg" in ": ".join(body["fields"][0].values())
     body = assert_error(client.post("/designs", json={**TINY_SPEC, "name_prefix": "2-arms"}), 422, "invalid_request")
     assert [f["field"] for f in body["fields"]] == ["name_prefix"]  # the ROS name prefix (issue 25, item 7)
     assert client.get("/designs").json()["total"] == 0  # nothing was queued

@@ -29,6 +29,7 @@ from modsynth.engine.task import Task
 from modsynth.engine.export import plots
 from modsynth.engine.export.names import resolve_prefix, spec_artifacts
 from modsynth.engine.export.review import Review, review_design, tsl_joint_values
+from modsynth.engine.tolerance import tolerances_of
 
 ASSETS = Path(__file__).resolve().parent / "viewer_assets"
 SCRIPTS = ("vendor.js", "viewer.js")
@@ -80,7 +81,10 @@ def _primitive_mesh(ob) -> dict:
 
 
 def _tsls(rv: Review) -> list[dict]:
-    tp, to = rv.spec.tolerances()
+    tol = rv.task.targets.tol if rv.task is not None else tolerances_of(rv.spec)  # the one model: the
+    # drawn sphere encloses the TSL's region
+    tp = np.where(np.isfinite(tol.reach_radius), tol.reach_radius, tol.scale_p)
+    to = tol.angle
     q = tsl_joint_values(rv.result or {}) or []
     n = len(rv.timeline.joint_names) if rv.timeline is not None else None
     out = []
@@ -88,8 +92,8 @@ def _tsls(rv: Review) -> list[dict]:
         rpy = t.orientation_rpy if t.orientation_rpy is not None else (0.0, 0.0, 0.0)
         qk = q[k] if k < len(q) and (n is None or len(q[k]) == n) else None
         out.append({"index": k, "matrix": _rows(pose_matrix(t.position, rpy)),
-                    "has_orientation": t.orientation_rpy is not None, "position_tolerance": tp[k],
-                    "orientation_tolerance": to[k], "q": qk})
+                    "has_orientation": bool(tol.oriented[k]), "position_tolerance": float(tp[k]),
+                    "orientation_tolerance": float(to[k]), "q": qk})
     return out
 
 

@@ -1,27 +1,26 @@
-"""CoBRA goal-pose tolerance projections mapped to the TSL tolerance fields, exactly or refused.
+"""CoBRA goal-pose tolerance projections mapped to the TSL tolerance fields.
 
-Timor's definitions (timor-python ``src/timor/task/Tolerance.py``, ``utilities/frames.py``):
-each projection is checked on delta = T_d^-1 T (the tool pose T relative to the nominal
-T_d), turned into the projection's ``toleranceFrame`` ("nominal", the default: delta
-itself; "world": R_d delta R_d^T), with inclusive bounds:
+Timor's definitions (timor-python ``src/timor/task/Tolerance.py``, ``utilities/frames.py``;
+written anew in :mod:`engine.projections`): each projection is checked on delta = T_d^-1 T
+(the tool pose T relative to the nominal T_d), turned into the projection's
+``toleranceFrame`` ("nominal", the default: delta itself; "world": R_d delta R_d^T), with
+inclusive bounds, all of which must hold (Timor's Composed).
 
-- ``x``/``y``/``z`` (CartesianXYZ): the translation of delta, i.e. R_d^T (p - p_d) in the
-  nominal frame or p - p_d in the world frame -> ``position_intervals`` with ``frame_rpy``
-  the nominal's rpy or [0, 0, 0];
-- ``r_sph`` [0, r]: |p - p_d| <= r -> ``position_tolerance`` (frame-free);
-- ``Theta_R`` [0, t]: the rotation angle of delta -> ``orientation_tolerance`` (frame-free);
-- ``N_x``/``N_y``/``N_z`` (RotationAxis, bounds within [-pi, pi]): the components of the
-  rotation VECTOR (axis times angle, scipy's rotvec) of delta in the frame.  A box in
-  rotation-vector space is neither a geodesic ball nor a tool-axis cone, so it is read only
-  where it is exact: an interval containing [-t, t] is implied by ``Theta_R`` [0, t] (or by
-  nothing: t = pi) and adds nothing; ``N_x`` = ``N_y`` = [0, 0] with ``N_z`` and
-  ``Theta_R`` free, in a frame whose z is the nominal's z, allows exactly the rolls about
-  the nominal's tool axis -> ``tool_axis`` (see AXIS_WIDTH).  Any other N interval is refused.
+Where a shorthand of the spec expresses the bounds exactly, the importer writes it (so the
+simple tasks import as before):
 
-Several intervals combine as Timor's Composed (AND): x/y/z in one frame intersect per
-axis; x/y/z in two different frames, or a sphere and a box where neither contains the
-other, are not one TSL region and are refused.  Zero-width intervals are refused (the
-TSL model needs lo < hi: no arm meets an exact offset), except N_x = N_y = [0, 0] above.
+- ``x``/``y``/``z`` in one frame -> ``position_intervals`` with ``frame_rpy`` the nominal's
+  rpy or [0, 0, 0]; ``r_sph`` [0, r] -> ``position_tolerance`` (a box inside the sphere, or
+  a sphere inside the box, is the inner one alone);
+- ``Theta_R`` [0, t] -> ``orientation_tolerance``; an ``N_*`` interval containing [-t, t]
+  adds nothing; ``N_x`` = ``N_y`` = [0, 0] with ``N_z`` and ``Theta_R`` free, in a frame
+  whose z is the nominal's z, allows exactly the rolls about the nominal's tool axis ->
+  ``tool_axis`` within AXIS_WIDTH.
+
+Any other set of bounds (two frames, ``r_cyl``, ``phi_cyl``, ``theta``, ``phi_sph``, an
+``N_*`` box, a sphere cut by a box) becomes the TSL's ``tolerance``: the list of bounds as
+they are.  Zero-width intervals are refused (no arm meets an exact value), except ``N_*``:
+widened by AXIS_WIDTH either way, with a note.  A goal with no position bound is refused.
 """
 from __future__ import annotations
 
@@ -29,11 +28,11 @@ from typing import Any, Optional
 
 import numpy as np
 
+from modsynth.engine.projections import FRAMES, PROJECTIONS, RANGE
 from modsynth.engine.synthesis.kinematics import rpy_from_matrix
 
-POSITION = ("r_sph", "x", "y", "z")
+POSITION = ("r_sph", "x", "y", "z")  # the projections of the exact shorthands
 ROTATION = ("Theta_R", "N_x", "N_y", "N_z")
-FRAMES = ("nominal", "world")
 # bounds within this of +-pi count as +-pi: the files write pi to 8 digits (3.14159265)
 PI_SLACK = 1e-8
 # the cone angle [rad] for CoBRA's exact tool axis (N_x = N_y = [0, 0]): the model needs
@@ -45,6 +44,10 @@ class CobraError(ValueError):
     """A task element that cannot be converted; the message names it."""
 
 
+class _NotExact(CobraError):
+    """The bounds are not one of the shorthands (sphere, box, geodesic, free roll)."""
+
+
 def goal_tolerance(pose: dict, where: str, R_d: np.ndarray) -> tuple[dict, bool, Optional[str]]:
     """(TSL tolerance fields, whether the TSL keeps ``orientation_rpy``, a note for the
     description or None) of a CoBRA goal pose with nominal rotation R_d (3, 3)."""
@@ -52,6 +55,31 @@ def goal_tolerance(pose: dict, where: str, R_d: np.ndarray) -> tuple[dict, bool,
     if proj is None and tol is None:
         return {}, True, None
     items = _items(pose, where)
+    try:
+        return _shorthand(items, where, R_d)
+    except _NotExact:
+        return _as_bounds(items, where)
+
+
+def _as_bounds(items: list, where: str) -> tuple[dict, bool, Optional[str]]:
+    """The TSL's ``tolerance``: every bound as it is, except that a zero-width N_* interval
+    (which no arm meets but within rounding) is widened by AXIS_WIDTH either way (noted)."""
+    bounds, widened = [], []
+    for name, lo, hi, fr, at in items:
+        if name.startswith("N_") and lo == hi:
+            lo, hi = max(lo - AXIS_WIDTH, -np.pi), min(hi + AXIS_WIDTH, np.pi)
+            widened.append(name)
+        bounds.append({"projection": name, "interval": [lo, hi], "frame": fr})
+    note = (f"{where}: the zero-width {', '.join(widened)} intervals were widened by {AXIS_WIDTH} rad either way."
+            if widened else None)
+    return {"tolerance": bounds}, True, note
+
+
+def _shorthand(items: list, where: str, R_d: np.ndarray) -> tuple[dict, bool, Optional[str]]:
+    """The TSL fields of the bounds where a shorthand expresses them exactly, else _NotExact."""
+    if any(name not in POSITION + ROTATION for name, *_ in items) or \
+            any(name in ("r_sph", "Theta_R") and lo != 0.0 for name, lo, *_ in items):
+        raise _NotExact(where)
     frame_of = {"nominal": np.asarray(R_d, float), "world": np.eye(3)}
     fields = _position([x for x in items if x[0] in POSITION], where, frame_of)
     thetas = [hi for name, _, hi, _, _ in items if name == "Theta_R"]
@@ -65,12 +93,7 @@ def goal_tolerance(pose: dict, where: str, R_d: np.ndarray) -> tuple[dict, bool,
         note = (f"{where}: N_x = N_y = [0, 0] (the tool axis exactly the nominal's z, the roll free) "
                 f"became tool_axis within {AXIS_WIDTH} rad.")
         return {**fields, "tool_axis": {"angle": AXIS_WIDTH}}, True, note
-    name, lo, hi, _, at = rest[0]
-    raise CobraError(f"{at}: {name!r} [{lo}, {hi}] bounds a component of the rotation vector of the "
-                     "relative rotation (Timor's RotationAxis); the TSL tolerances (a geodesic angle, a "
-                     "tool-axis cone) cannot express it exactly, and it is not implied by Theta_R. Read: N "
-                     "intervals containing [-Theta_R, Theta_R], and N_x = N_y = [0, 0] with N_z and "
-                     "Theta_R free (a free roll)")
+    raise _NotExact(where)
 
 
 def _items(pose: dict, where: str) -> list[tuple[str, float, float, str, str]]:
@@ -86,9 +109,8 @@ def _items(pose: dict, where: str) -> list[tuple[str, float, float, str, str]]:
     out = []
     for i, (name, iv, fr) in enumerate(zip(proj, tol, frames)):
         at = f"{where}.toleranceProjection[{i}]"
-        if name not in POSITION + ROTATION:
-            raise CobraError(f"{at}: {name!r} is not supported (it is not a box, sphere, geodesic or free-roll "
-                             f"region); supported: {', '.join(POSITION + ROTATION)}")
+        if name not in PROJECTIONS:
+            raise CobraError(f"{at}: {name!r} is not a projection Timor defines; supported: {', '.join(PROJECTIONS)}")
         if fr not in FRAMES:
             raise CobraError(f"{where}.toleranceFrame[{i}]: {fr!r} is not supported (modsynth reads no frame "
                              f"tree; supported: {', '.join(FRAMES)})")
@@ -99,14 +121,14 @@ def _items(pose: dict, where: str) -> list[tuple[str, float, float, str, str]]:
         if not (np.isfinite(lo) and np.isfinite(hi)) or lo > hi:
             raise CobraError(f"{where}.tolerance[{i}]: the interval of {name!r} must be finite with lo <= hi, "
                              f"got {iv!r}")
-        if name in ("r_sph", "Theta_R") and (lo != 0.0 or not hi > 0 or (name == "Theta_R" and hi > np.pi)):
-            raise CobraError(f"{where}.tolerance[{i}]: the interval of {name!r} must be [0, hi] with hi > 0 "
-                             f"(a sphere or a geodesic ball about the nominal; Theta_R hi <= pi), got {iv!r}")
-        if name.startswith("N_") and (lo < -np.pi - PI_SLACK or hi > np.pi + PI_SLACK):
-            raise CobraError(f"{where}.tolerance[{i}]: the interval of {name!r} must lie in [-pi, pi], got {iv!r}")
-        if name in ("x", "y", "z") and lo == hi:
+        a, b = RANGE[name]
+        if lo < a - PI_SLACK or hi > b + PI_SLACK:
+            raise CobraError(f"{where}.tolerance[{i}]: the interval of {name!r} must lie in [{a:g}, {b:g}], "
+                             f"got {iv!r}")
+        lo, hi = max(lo, a), min(hi, b)
+        if lo == hi and not name.startswith("N_"):
             raise CobraError(f"{where}.tolerance[{i}]: the interval of {name!r} has zero width; the TSL model "
-                             "needs lo < hi (no arm meets an exact offset): give the width you accept")
+                             "needs lo < hi (no arm meets an exact value): give the width you accept")
         out.append((name, lo, hi, fr, at))
     return out
 
@@ -124,8 +146,7 @@ def _position(items: list, where: str, frame_of: dict) -> dict:
     lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
     for name, a, b, fr, at in boxes:
         if not np.allclose(frame_of[fr], F, atol=1e-12, rtol=0):
-            raise CobraError(f"{at}: {name!r} in the {fr!r} frame, but {boxes[0][0]!r} is in the {boxes[0][3]!r} "
-                             "frame: intervals in two frames do not make one box (one tolerance frame per TSL)")
+            raise _NotExact(at)  # intervals in two frames: not one box
         k = "xyz".index(name)
         lo[k], hi[k] = max(lo[k], a), min(hi[k], b)
         if not lo[k] < hi[k]:
@@ -137,8 +158,7 @@ def _position(items: list, where: str, frame_of: dict) -> dict:
         elif np.all((lo[bounded] <= -r) & (hi[bounded] >= r)):
             return {"position_tolerance": r}  # the sphere lies in the box
         else:
-            raise CobraError(f"{boxes[0][4]}: x/y/z intervals together with r_sph: a sphere cut by a box (neither "
-                             "inside the other) is not one TSL region; give either")
+            raise _NotExact(boxes[0][4])  # a sphere cut by a box
     iv: dict[str, Any] = {"xyz"[k]: [float(lo[k]), float(hi[k])] for k in range(3) if bounded[k]}
     iv["frame_rpy"] = rpy_from_matrix(F).tolist()
     return {"position_intervals": iv}

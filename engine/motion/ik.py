@@ -30,6 +30,7 @@ from scipy.optimize import least_squares
 from modsynth.engine.motion.chain import Chain
 from modsynth.engine.motion.tracik import tracik_available, tracik_run
 from modsynth.engine.synthesis.kinematics import cross, log_so3
+from modsynth.engine.tolerance import GENERAL_INSIDE
 
 STRATEGIES = ("dls", "sqp")  # the own solvers
 TRACIK = "tracik"
@@ -183,6 +184,9 @@ class _TolProblem(_Problem):
         Jo = np.where(kind[:, :, None] == 2, Jw_axis, np.where(kind[:, :, None] == 1, J[:, 3:], 0.0)) \
             / tol.angle[:, None, None]
         ep, eo = tol.normalized(T)
+        if tol.g_code.shape[1]:  # the other bounds (CoBRA projections): rows of -e, de/dq
+            e_g, dp, dw = tol.general_residual(T)
+            Ep, Jp = np.concatenate([Ep, -e_g], axis=1), np.concatenate([Jp, dp @ J[:, :3] + dw @ J[:, 3:]], axis=1)
         return np.concatenate([Ep, Eo], axis=1), np.concatenate([Jp, Jo], axis=1), ep, eo
 
 
@@ -229,6 +233,8 @@ def solve_ik(chain: Chain, position: np.ndarray, rotation: Optional[np.ndarray] 
         position, rotation = tolerance.position[0], None
         orientation_tolerance = aim
         position_tolerance = min(1.0, BOX_INSIDE + aim) if tolerance.p_kind[0] else aim
+        if tolerance.general[0]:  # the other bounds' residuals vanish in the inner part (GENERAL_INSIDE)
+            position_tolerance = orientation_tolerance = min(1.0, GENERAL_INSIDE + aim)
     elif tolerance is not None:  # the default kinds: aim at a fraction of the sphere and geodesic
         position = tolerance.position[0]
         rotation = tolerance.rotation[0] if tolerance.o_kind[0] else None

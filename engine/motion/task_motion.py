@@ -258,8 +258,9 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
     """
     spec = task.spec
     dh = np.asarray(dh, dtype=float)
-    sources = spec.return_sources
-    Q = tie_returns(np.atleast_2d(np.asarray(joint_values, dtype=float)), sources)
+    Q = np.atleast_2d(np.asarray(joint_values, dtype=float))
+    sources = spec.return_sources if len(Q) == len(spec.task_locations) else [None] * len(Q)  # rows not TSLs
+    Q = tie_returns(Q, sources)
     n = len(dh)
     if Q.shape[1] != n:
         raise ValueError(f"joint_values must have shape (N, {n}), got {Q.shape}")

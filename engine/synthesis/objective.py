@@ -99,18 +99,6 @@ def column_map(n: int, N: int) -> np.ndarray:
     return cm
 
 
-def _inv_left_jacobian(r: np.ndarray) -> np.ndarray:
-    """Inverse left Jacobian of SO(3) at rotation vectors r (N, 3) -> (N, 3, 3)."""
-    th = np.linalg.norm(r, axis=-1)
-    K = np.zeros(r.shape + (3,))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
-    safe = np.where(th < 1e-6, 1.0, th)
-    c = np.where(th < 1e-6, 1.0 / 12.0,
-                 1.0 / safe**2 - (1.0 + np.cos(safe)) / (2.0 * safe * np.sin(np.minimum(safe, np.pi - 1e-9))))
-    return np.eye(3) - 0.5 * K + c[:, None, None] * (K @ K)
-
-
 class Evaluator:
     """Residuals, clearances and their Jacobians at a design vector, cached per x."""
 
@@ -121,6 +109,7 @@ class Evaluator:
         self._x = None
         t = prob.tol  # residual terms of the tolerance model (see the module docstring)
         self._S, self._c, self._Rd, self._W = t.pos_weight, t.pos_offset, t.ori_target, t.ori_weight
+        self._B = t.g_code.shape[1]  # the other bounds per TSL
 
     # -- state -----------------------------------------------------------------
     def _update(self, x: np.ndarray) -> None:
@@ -142,7 +131,8 @@ class Evaluator:
 
     # -- pose ------------------------------------------------------------------
     def residual(self, x: np.ndarray) -> np.ndarray:
-        """Normalized pose residuals (12N,): position (3) then chordal orientation (9).
+        """Normalized pose residuals ((12 + B) N,): position (3), chordal orientation (9), then
+        the B other bounds of the tolerance model (:meth:`Tolerances.general_residual`).
 
         The default orientation part is vec(R - R_d) / (sqrt(2) tol_o): smooth everywhere,
         zero exactly where the geodesic is, and of norm 2 sin(phi / 2) / tol_o ~ phi / tol_o.
@@ -152,10 +142,13 @@ class Evaluator:
         T = self.frames[:, -1]
         e_p = np.einsum("nij,nj->ni", self._S, T[:, :3, 3] - p.p_target) - self._c
         e_o = (T[:, :3, :3] - self._Rd).reshape(p.N, 9) * self._W
+        if self._B:  # the other bounds (CoBRA projections), after the 12
+            e_g = p.tol.general_residual(T)[0]
+            return np.concatenate([e_p, e_o, e_g], axis=1).ravel()
         return np.concatenate([e_p, e_o], axis=1).ravel()
 
     def pose(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Normalized residuals (12N,) and their Jacobian (12N, nx)."""
+        """Normalized residuals ((12 + B) N,) and their Jacobian ((12 + B) N, nx)."""
         res = self.residual(x)
         p = self.prob
         axis, point, is_rot = self.screws
@@ -166,7 +159,11 @@ class Evaluator:
         # d R[:, c] / d q_m = omega_m x R[:, c]  ->  (N, 4n, 3 rows, 3 cols)
         dR = cross(omega[:, :, None, :], np.swapaxes(R, 1, 2)[:, None, :, :])
         Jo = np.swapaxes(dR, 2, 3).reshape(p.N, -1, 9).transpose(0, 2, 1) * self._W[:, :, None]
-        jac = self._scatter(np.concatenate([Jp, Jo], axis=1)).reshape(12 * p.N, p.nx)
+        blocks = [Jp, Jo]
+        if self._B:  # de/dq_m = de/dp . v_m + de/dw . omega_m
+            _, dp, dw = p.tol.general_residual(self.frames[:, -1])
+            blocks.append(np.einsum("nbi,nmi->nbm", dp, v) + np.einsum("nbi,nmi->nbm", dw, omega))
+        jac = self._scatter(np.concatenate(blocks, axis=1)).reshape(len(res), p.nx)
         return res, jac
 
     def tsl_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
