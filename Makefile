@@ -59,6 +59,7 @@ bench: setup
 	$(BIN)/python bench/api.py
 	$(BIN)/python bench/whole_job.py
 	$(BIN)/python bench/time_limit.py
+	$(BIN)/python bench/base_region.py
 
 openapi: setup
 	$(BIN)/modsynth openapi --out openapi/openapi.json

@@ -22,7 +22,7 @@ from modsynth.engine.design_search import DofOutcome, check, export_and_plan, no
 from modsynth.engine.spec import TaskSpec
 from modsynth.engine.synthesis.search import synthesize
 from modsynth.engine.export.names import spec_artifacts
-from modsynth.engine.task import Task, prepare_task
+from modsynth.engine.task import Task, placed, prepare_task
 
 # progress(stage, fraction in [0, 1] of that stage, message)
 ProgressFn = Callable[[str, float, str], None]
@@ -156,6 +156,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
     if refused is not None:
         return _refused(refused, time.monotonic() - t0, report("planning"))
     preload_timing()  # before the workers fork (engine/motion/__init__.py)
+    outcomes: dict[int, DofOutcome] = state.outcomes
     with executor_for({"task": task}) as executor:  # the probes' starts, then the designs' checks
         with timings.stage("synthesis"):
             syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE), deadline=deadline,
@@ -168,17 +169,12 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
             report("planning")(1.0, "infeasible")
             return DesignOutput(syn)
         ladder = state.ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
-        outcomes: dict[int, DofOutcome] = state.outcomes
-        for i, n in enumerate(ladder):
-            if time.monotonic() >= deadline:
-                break
-            lo, hi = ladder_span(i, len(ladder))
-            within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * lo,
-                            SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * hi)
-            outcomes[n] = DofOutcome(n, [])  # filled as designs are checked (the hard deadline reads it)
-            outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n])
-            if outcomes[n].feasible:
-                break
+        if task.region is None:
+            _ladder(task, ladder, deadline, search, executor, outcomes)
+    if task.region is not None:  # the base stands where the synthesis put it: the workers inherit that task
+        task = placed(task, syn["base_pose"])
+        with executor_for({"task": task}) as executor:
+            _ladder(task, ladder, deadline, search, executor, outcomes)
     search(1.0, "search done")
     untried = list(syn.get("untried_dof", [])) + [n for n in ladder if n not in outcomes and
                                                    not any(o.feasible for o in outcomes.values())]
@@ -197,10 +193,26 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
     if won is not None and spec.selection == "energy":
         with timings.stage("energy_selection"):
             select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
+    if spec.base_region is not None:
+        out.result["base_pose"] = syn["base_pose"]  # the base chosen in the region (the URDF's base_mount)
     out.result["margins"] = margins.report(task, out.result)  # engine/margins.py
     out.result["candidates"] = candidates.table(outcomes, won)  # engine/candidates.py
     report("planning")(1.0, out.result["status"])
     return out
+
+
+def _ladder(task: Task, ladder: list[int], deadline: float, search, executor, outcomes: dict) -> None:
+    """The buildable search: n = n0, n0 + 1, ... until a design does the job (fills outcomes)."""
+    for i, n in enumerate(ladder):
+        if time.monotonic() >= deadline:
+            break
+        lo, hi = ladder_span(i, len(ladder))
+        within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * lo,
+                        SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * hi)
+        outcomes[n] = DofOutcome(n, [])  # filled as designs are checked (the hard deadline reads it)
+        outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n])
+        if outcomes[n].feasible:
+            break
 
 
 def ladder_span(i: int, count: int, first: float = LADDER_FIRST) -> tuple[float, float]:

@@ -35,6 +35,10 @@ bench's witness tasks):
   lightest joint module, t the flange's thickness.  When that exceeds the strongest
   actuator's nominal torque for every DoF candidate that reaches the TSL, no arm holds it.
 
+With a ``base_region`` the reach bound measures from the region's nearest point, the base
+check holds only for a base whose position the region fixes, and the torque bound is not
+used (the base's axis and position move).
+
 Signed distances are exact for box, sphere and cylinder obstacles; a mesh obstacle is
 not used by these bounds (a triangle soup has no inside), which only makes them weaker.
 """
@@ -84,10 +88,12 @@ def reach_refusal(task: Task, n: int) -> str:
     """A reason when some TSL is farther from the base than an n-joint arm reaches, else ''."""
     reach = max_reach(task, n)
     tg = task.targets
-    dist = np.linalg.norm(tg.position - task.base[:3, 3], axis=1)
+    near = task.base[:3, 3] if task.region is None else np.clip(tg.position, task.region[0, :3], task.region[1, :3])
+    dist = np.linalg.norm(tg.position - near, axis=1)  # from the base, or the nearest base in its region
     j = int(np.argmax(dist - tg.tol_p))
     if dist[j] - tg.tol_p[j] > reach:
-        return (f"TSL {j} is {dist[j]:.3f} m from the base, but a {n}-DoF arm within the "
+        where = "the base" if task.region is None else "every base position in base_region"
+        return (f"TSL {j} is {dist[j]:.3f} m from {where}, but a {n}-DoF arm within the "
                 f"bounds reaches at most {reach:.3f} m")
     return ""
 
@@ -95,6 +101,8 @@ def reach_refusal(task: Task, n: int) -> str:
 def torque_refusal(task: Task) -> str:
     """A reason when joint 1 cannot hold the arm at some TSL (module doc), else ''."""
     spec, cat = task.spec, task.catalog
+    if task.region is not None:
+        return ""  # the base moves in its region: its axis and levers are not fixed, no bound
     z0, o0 = task.base[:3, 2], task.base[:3, 3]
     u = np.cross([0.0, 0.0, 1.0], z0)
     tilt = float(np.linalg.norm(u))
@@ -131,8 +139,9 @@ def refusal(task: Task) -> Optional[Refusal]:
     spec, scene = task.spec, task.scene
     delta = spec.safety_margin
     base = task.base[:3, 3]
+    fixed = task.region is None or bool(np.all(task.region[0, :3] == task.region[1, :3]))
     for k, (shape, pose) in enumerate(zip(scene.shapes, scene.poses)):
-        d = signed_distance(base, shape, pose)
+        d = signed_distance(base, shape, pose) if fixed else None  # a base that moves may move out
         if d is not None and d < 0.0:
             return Refusal("clearance", f"the base (at {np.round(base, 4).tolist()} m) is inside "
                                         f"{scene.names[k]}: {-d:.4f} m deep")

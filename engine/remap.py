@@ -24,7 +24,7 @@ from modsynth.engine.spec import TaskSpec
 from modsynth.engine import composition, margins, pipeline
 from modsynth.engine.design_search import check_design
 from modsynth.engine.export.names import spec_artifacts
-from modsynth.engine.task import prepare_task
+from modsynth.engine.task import placed, prepare_task
 
 STAGES = ("modules", "urdf", "planning")
 #: the fields of the design's synthesis that the revision keeps
@@ -48,11 +48,13 @@ def remap(spec: TaskSpec, design_result: dict, revision_of: Optional[str] = None
         raise ValueError("result: the design has no DH table to re-map (its synthesis did not succeed)")
     synthesis = {k: design_result[k] for k in SYNTHESIS_FIELDS if k in design_result}
     deadline = time.monotonic() + spec.time_limit_s
-    task = prepare_task(spec)
+    task = placed(prepare_task(spec), design_result.get("base_pose"))  # the base chosen in base_region
     stage = _stage(progress, "modules")
     cand = check_design(task, {**synthesis, "status": "succeeded"}, deadline, stage, thorough=True)
     margins.judge(task, cand)  # strict margins fail its checks; preferred ones are reported below
     result = {**cand.result, "status": "succeeded", "reason": ""}
+    if design_result.get("base_pose") is not None:
+        result["base_pose"] = design_result["base_pose"]
     out = pipeline.DesignOutput(result=result, artifacts=cand.artifacts or
                                 composition.export_artifacts(task, cand.comp, progress=_stage(progress, "urdf")))
     if cand.ok and spec.selection == "energy":

@@ -43,7 +43,7 @@ from modsynth.engine.motion.ik import solve_ik
 from modsynth.engine.synthesis.kinematics import dh_from_rows, is_full_turn
 from modsynth.engine.modules.mapping import map_dh
 from modsynth.engine.motion.planning import MAX_STEP, densify, plan
-from modsynth.engine.task import Task, prepare_task
+from modsynth.engine.task import Task, placed, prepare_task
 from modsynth.engine.tolerance import Tolerances
 from modsynth.engine.motion.timing import velocity_limits
 from modsynth.engine.motion.validity import StateValidator
@@ -215,7 +215,7 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
     """
     t0 = time.perf_counter()
     report = progress or (lambda stage, frac, msg: None)
-    task = prepare_task(spec)
+    task = placed(prepare_task(spec), result.get("base_pose"))  # the base chosen in base_region
     comp = stored_arm(task, result)
     m, variants, cat = comp.as_built.mapping, comp.exported, comp.catalog
     report("ik", 0.0, "rebuilding the arm's collision geometry")

@@ -167,12 +167,43 @@ class Margins(_Model):
         return v
 
 
+class BaseRegion(_Model):
+    """Where the base may stand: each given axis of its position [m] (world) within its
+    interval, its yaw [rad] (about the world z) within ``yaw``; roll and pitch stay
+    ``base_pose``'s (the arm stands on a surface), as does every axis not given.
+    ``base_pose`` must lie in the region: it is the synthesis's first guess."""
+
+    x: Optional[Interval] = None
+    y: Optional[Interval] = None
+    z: Optional[Interval] = None
+    yaw: Optional[Interval] = None
+
+    @model_validator(mode="after")
+    def _check(self) -> "BaseRegion":
+        for k in ("x", "y", "z", "yaw"):
+            v = getattr(self, k)
+            if v is not None and not _finite(v, f"{k} bound", MAX_ANGLE_RAD if k == "yaw" else MAX_COORD_M)[0] < v[1]:
+                raise ValueError(f"{k}: must be an interval [lo, hi] with lo < hi, got {v}")
+        if all(getattr(self, k) is None for k in ("x", "y", "z", "yaw")):
+            raise ValueError("x: give at least one of x, y, z, yaw")
+        return self
+
+    def free(self, pose: Pose) -> tuple[list[float], list[float]]:
+        """(lo, hi) of the base's [x, y, z, yaw]: the intervals, base_pose's value where none."""
+        now = [*pose.position, pose.rpy[2]]
+        ivs = [self.x, self.y, self.z, self.yaw]
+        return [v[0] if v else c for v, c in zip(ivs, now)], [v[1] if v else c for v, c in zip(ivs, now)]
+
+
 class TaskSpec(_Model):
     """A design request.  See the README for every field."""
 
     name: Optional[str] = Field(default=None, max_length=MAX_NAME_LENGTH)
     description: Optional[str] = Field(default=None, max_length=5000)
     base_pose: Pose = Field(default_factory=Pose)
+    base_region: Optional[BaseRegion] = Field(default=None, description=(
+        "where the base may stand (a box and a yaw interval); the synthesis chooses the base pose in it with the "
+        "DH parameters, and result.json's base_pose gives the choice. null: the base stands at base_pose"))
     task_locations: list[TaskLocation] = Field(min_length=1, max_length=MAX_TASK_LOCATIONS)
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     dof_candidates: list[int] = Field(default_factory=lambda: [2, 3, 4, 5, 6, 7, 8], min_length=1)
@@ -245,6 +276,17 @@ class TaskSpec(_Model):
             raise ValueError(
                 f"dof_candidates: at most {most} joints can be built from the catalog (each variant "
                 f"carries at most epsilon + 1 modules of its kind in series), got {self.dof_candidates}")
+        return self
+
+    @model_validator(mode="after")
+    def _check_base_in_region(self) -> "TaskSpec":
+        if self.base_region is not None:
+            lo, hi = self.base_region.free(self.base_pose)
+            now = [*self.base_pose.position, self.base_pose.rpy[2]]
+            bad = [k for k, a, v, b in zip(("x", "y", "z", "yaw"), lo, now, hi) if not a <= v <= b]
+            if bad:
+                raise ValueError(f"base_region: base_pose's {bad[0]} is outside the region; base_pose is the "
+                                 "synthesis's first guess and must lie in it")
         return self
 
     @model_validator(mode="after")

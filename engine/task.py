@@ -8,6 +8,7 @@ and the module catalog.  The pipeline prepares one per design and hands it to ev
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 
@@ -72,6 +73,7 @@ class Task:
     bounds: np.ndarray
     scene: Scene
     catalog: Catalog
+    region: Optional[np.ndarray] = None  # (2, 4) lo, hi of the base's [x, y, z, yaw] (spec.base_region)
 
     def with_starts(self, max_starts: int) -> "Task":
         """The same task with ``spec.max_starts`` replaced (the multi-start count changes
@@ -82,6 +84,23 @@ class Task:
 def prepare_task(spec: TaskSpec) -> Task:
     """The :class:`Task` of ``spec``: its scene built and its catalog loaded, once."""
     b = spec.bounds
+    region = None if spec.base_region is None else np.array(spec.base_region.free(spec.base_pose), dtype=float)
     return Task(spec=spec, base=base_matrix(spec), targets=tsl_targets(spec),
                 bounds=np.array([b.a, b.alpha, b.d, b.theta], dtype=float), scene=build_scene(spec),
-                catalog=load_catalog(spec.catalog))
+                catalog=load_catalog(spec.catalog), region=region)
+
+
+def base_of(task: Task, xyz_yaw: np.ndarray) -> np.ndarray:
+    """World pose (4, 4) of a base at [x, y, z] [m] with yaw [rad] (4,), roll and pitch base_pose's."""
+    r, p, _ = task.spec.base_pose.rpy
+    return pose_matrix(list(xyz_yaw[:3]), [r, p, float(xyz_yaw[3])])
+
+
+def placed(task: Task, base_pose: Optional[dict]) -> Task:
+    """The task with its base at ``base_pose`` ({position [m], rpy [rad]}, a result's choice
+    in the base region), the scene and targets shared; the task itself for None."""
+    if base_pose is None:
+        return task
+    pose = task.spec.base_pose.model_validate(base_pose)
+    spec = task.spec.model_copy(update={"base_pose": pose})
+    return replace(task, spec=spec, base=base_matrix(spec))

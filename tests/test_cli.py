@@ -131,3 +131,19 @@ def test_the_paper_case_lists_every_design_checked_side_by_side(paper_cli):
     assert won["mass_kg"] == combo["mass_kg"]
     assert "INFEASIBLE" not in paper_cli.stderr
     assert (paper_cli.out / "plots" / "candidates.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_main_called_in_process_counts_the_time_limit_from_its_call(tmp_path, monkeypatch):
+    """main() called again in a long-lived process (a test run, a script) gives the design its
+    whole time_limit_s: it once counted from the module's import, so a design 600 s into a test
+    session was cut before its first DoF ("not tried within the time limit")."""
+    import time
+
+    from modsynth.worker import cli
+
+    monkeypatch.setattr(cli, "STARTED", time.monotonic() - 10_000.0)  # imported long ago
+    spec = tmp_path / "s.json"
+    spec.write_text(json.dumps({"task_locations": [{"position": [0.3, 0.0, 0.3]}, {"position": [0.0, 0.3, 0.3]}],
+                                "time_limit_s": 60.0}))
+    assert cli.main(["design", str(spec), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert json.loads((tmp_path / "out" / "result.json").read_text())["untried_dof"] == []

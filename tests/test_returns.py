@@ -80,12 +80,12 @@ def test_cycle_designs_and_ends_where_it_started(tmp_path: Path) -> None:
     traj = json.loads((out / "trajectories.json").read_text())["segments"]
     assert traj[-1]["returns_to"] == 0
     assert traj[-1]["joint_trajectory"]["points"][-1]["positions"] == segs[-1]["points"][-1]["q"]
-    # re-planning the arm for new TSLs keeps the return: the plan ends at TSL 0's branch
-    spec_tsl = spec["task_locations"][0]
+    # re-planning the arm for other TSLs (two of the design's, then back) keeps the return:
+    # the plan ends at TSL 0's branch
+    keys = ("position", "orientation_rpy", "orientation_tolerance", "position_tolerance")
     targets = tmp_path / "targets.json"
     targets.write_text(json.dumps({"task_locations": [
-        {k: spec_tsl[k] for k in ("position", "orientation_rpy", "orientation_tolerance")},
-        {"position": [0.05, 0.45, 0.25]}, {"returns_to": 0}]}))
+        {k: spec["task_locations"][j][k] for k in keys} for j in (0, 2)] + [{"returns_to": 0}]}))
     assert main(["plan", str(out), "--targets", str(targets), "--quiet"]) == 0
     plan = json.loads((out / "plan" / "plan.json").read_text())
     assert plan["status"] == "succeeded", plan["reason"]

@@ -26,7 +26,7 @@ from modsynth.engine.synthesis.link_model import segments
 from modsynth.engine.modules.mass_model import build_bodies
 from modsynth.engine.modules.mapping import Mapping as ModuleMapping, map_dh
 from modsynth.engine.motion.task_motion import make_validator, module_attachments
-from modsynth.engine.task import Task, prepare_task
+from modsynth.engine.task import Task, placed, prepare_task
 from modsynth.engine.motion.validity import StateValidator
 
 MAX_CLEARANCE_SAMPLES = 200  # exact clearances along the path: at most this many, then refined
@@ -161,7 +161,7 @@ def review_design(spec: dict | TaskSpec, result: Optional[dict], artifacts: Mapp
         return Review(spec, result, None, None)
     paths = json.loads(artifacts["paths.json"]) if artifacts.get("paths.json") else None
     tl = timeline(paths, result)
-    task = task or prepare_task(spec)
+    task = placed(task or prepare_task(spec), result.get("base_pose"))  # the base chosen in base_region
     arm = as_built_arm(task, result)
     rv = Review(spec, result, tl, arm, task=task)
     if tl is None or arm is None or tl.q.shape[1] != len(arm.dh):

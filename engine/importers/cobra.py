@@ -16,8 +16,9 @@ dropped.  Supported:
   ``position_intervals``, ``Theta_R`` -> ``orientation_tolerance``, ``N_x`` = ``N_y`` =
   [0, 0] (a free roll) -> ``tool_axis``; without a rotation bound the TSL is position
   only; a goal pose without tolerances gets the spec's defaults;
-- constraints ``basePlacement`` (the nominal pose; a tolerance around it is noted in the
-  description: the base stays at the nominal pose), ``collisionFree``,
+- constraints ``basePlacement`` (the nominal pose; a tolerance around it becomes the largest
+  ``base_region`` inside it, :mod:`engine.importers.cobra_base`; a task without one gets a
+  region around its goals, stated in the description), ``collisionFree``,
   ``selfCollisionFree``, ``joint`` (parts q, dq, ddq, tau: modsynth always holds the
   joint limits, speeds and nominal torques), ``allGoalsFulfilled`` (always required);
 - obstacles' ``collision`` geometries: ``box`` {x, y, z}, ``cylinder`` {r, z},
@@ -35,7 +36,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from modsynth.engine.importers.cobra_tolerance import CobraError, goal_tolerance
+from modsynth.engine.importers.cobra_base import free_region, placement_region
+from modsynth.engine.importers.cobra_tolerance import CobraError, bound_items, goal_tolerance
 from modsynth.engine.synthesis.kinematics import rpy_from_matrix
 from modsynth.engine.importers.mesh_files import MeshFileError, mesh_arrays
 
@@ -51,6 +53,8 @@ CONSTRAINTS = ("basePlacement", "collisionFree", "selfCollisionFree", "joint", "
                "allGoalsFulfilledInOrder")
 JOINT_PARTS = ("q", "dq", "ddq", "tau")
 GRAVITY = (0.0, 0.0, -9.81)
+FREE_BASE_NOTE = ("The task has no basePlacement, so CoBRA leaves the base free: modsynth puts it on the floor "
+                  "plane z = 0 in the box of the goals' x and y, at any yaw (base_region {region}).")
 
 
 def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
@@ -67,10 +71,19 @@ def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
                          "(it reads header, obstacles, constraints, goals)")
     header = _obj(task.get("header", {}), "header")
     notes: list[str] = []
-    base, order = _constraints(_list(task.get("constraints", []), "constraints"), notes)
+    constraints = _list(task.get("constraints", []), "constraints")
+    base, order = _constraints(constraints, notes)
     goals = _list(task.get("goals", []), "goals")
-    spec: dict[str, Any] = {"base_pose": base, "task_locations": _locations(goals, order, notes),
+    tsls = _locations(goals, order, notes)
+    region = base.pop("region", None)
+    placed = any(isinstance(c, dict) and c.get("type") == "basePlacement" for c in constraints)
+    if not placed and tsls:  # CoBRA leaves the base free: a region, stated (FREE_BASE_NOTE)
+        base, region = free_region([t["position"] for t in tsls if "position" in t])
+        notes.append(FREE_BASE_NOTE.format(region=region))
+    spec: dict[str, Any] = {"base_pose": base, "task_locations": tsls,
                             "obstacles": _obstacles(_list(task.get("obstacles", []), "obstacles"), read)}
+    if region is not None:
+        spec["base_region"] = region
     gravity = header.get("gravity")
     if gravity is not None and not (isinstance(gravity, list) and len(gravity) == 3
                                     and np.allclose(np.asarray(gravity, float), GRAVITY, atol=1e-6)):
@@ -135,11 +148,14 @@ def _constraints(items: list, notes: list[str]) -> tuple[dict, list]:
         _keys(c, CONSTRAINT_KEYS.get(kind, ("type",)), where)
         if kind == "basePlacement":
             pose = _obj(c.get("pose"), f"{where}.pose")
-            _keys(pose, ("nominal", "toleranceProjection", "tolerance"), f"{where}.pose")
+            _keys(pose, ("nominal", "toleranceProjection", "tolerance", "toleranceFrame"), f"{where}.pose")
             p, rpy = _pose(pose.get("nominal"), f"{where}.pose.nominal")
             base = {"position": p, "rpy": rpy}
             if pose.get("tolerance") or pose.get("toleranceProjection"):
-                notes.append("The base placement's tolerance is not used: the base stands at its nominal pose.")
+                items = [x[:4] for x in bound_items(pose, f"{where}.pose")]
+                region = placement_region(items, np.asarray(pose["nominal"], float), notes, f"{where}.pose")
+                if region is not None:
+                    base["region"] = region
         elif kind == "joint":
             bad = [x for x in _list(c.get("parts", []), f"{where}.parts") if x not in JOINT_PARTS]
             if bad:

@@ -54,7 +54,7 @@ def goal_tolerance(pose: dict, where: str, R_d: np.ndarray) -> tuple[dict, bool,
     proj, tol = pose.get("toleranceProjection"), pose.get("tolerance")
     if proj is None and tol is None:
         return {}, True, None
-    items = _items(pose, where)
+    items = bound_items(pose, where)
     try:
         return _shorthand(items, where, R_d)
     except _NotExact:
@@ -96,7 +96,7 @@ def _shorthand(items: list, where: str, R_d: np.ndarray) -> tuple[dict, bool, Op
     raise _NotExact(where)
 
 
-def _items(pose: dict, where: str) -> list[tuple[str, float, float, str, str]]:
+def bound_items(pose: dict, where: str) -> list[tuple[str, float, float, str, str]]:
     """(name, lo, hi, frame name, label) of each projection, checked as Timor does."""
     proj, tol = pose.get("toleranceProjection"), pose.get("tolerance")
     if not isinstance(proj, list) or not isinstance(tol, list):

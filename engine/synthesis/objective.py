@@ -5,6 +5,9 @@ Design vector (the paper's (3 + N) n variables), full layout::
 
     x = [a_1..a_n, alpha_1..alpha_n, d_1..d_n, theta_11..theta_1n, ..., theta_N1..theta_Nn]
 
+and, when the base may move in ``base_region`` (:func:`make_problem` ``with_base``), its
+[x, y, z, yaw] after them: four more elementary motions that precede every joint.
+
 Units: a, d in m; alpha, theta in rad.  A subset of entries may be held fixed
 (``free`` mask); the solvers see only the free entries z = x[free].
 
@@ -27,7 +30,8 @@ import numpy as np
 
 from modsynth.engine.task import Task
 from modsynth.engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
-from modsynth.engine.synthesis.kinematics import cross, elementary_screws, forward_kinematics, point_velocities
+from modsynth.engine.synthesis.kinematics import (cross, elementary_screws, forward_kinematics, point_velocities,
+                                                  pose_matrix)
 from modsynth.engine.synthesis.link_model import active_pair_mask, candidate_pairs, segments
 from modsynth.engine.tolerance import Tolerances
 
@@ -57,20 +61,34 @@ class Problem:
     radius: float
     delta: float
     scene: Scene
+    nb: int = 0  # 4 when the base pose is a variable too: [x, y, z, yaw] after the thetas
+    base_rp: tuple[float, float] = (0.0, 0.0)  # [rad] the base's fixed roll and pitch
 
     @property
     def nx(self) -> int:
-        return (3 + self.N) * self.n
+        return (3 + self.N) * self.n + self.nb
+
+    def base_at(self, x: np.ndarray) -> np.ndarray:
+        """World pose (4, 4) of the base at design vector x (the fixed base without base variables)."""
+        if not self.nb:
+            return self.base
+        b = x[-self.nb:]
+        return pose_matrix(list(b[:3]), [self.base_rp[0], self.base_rp[1], float(b[3])])
 
 
-def make_problem(task: Task, n: int) -> Problem:
+def make_problem(task: Task, n: int, with_base: bool = False) -> Problem:
     """The inner problem of ``task`` for an n-joint arm (its targets, bounds and scene as
-    prepared; nothing is rebuilt)."""
+    prepared; nothing is rebuilt).  with_base : the base's [x, y, z, yaw] are variables
+    within ``task.region`` (the last 4 entries of x; entries the region fixes have lo = hi)."""
     spec, tg, b = task.spec, task.targets, task.bounds
     N = len(tg.position)
     lo = np.concatenate([np.full(n, b[0, 0]), np.full(n, b[1, 0]), np.full(n, b[2, 0]), np.full(n * N, b[3, 0])])
     hi = np.concatenate([np.full(n, b[0, 1]), np.full(n, b[1, 1]), np.full(n, b[2, 1]), np.full(n * N, b[3, 1])])
-    return Problem(
+    nb = 4 if with_base and task.region is not None else 0
+    if nb:
+        lo, hi = np.concatenate([lo, task.region[0]]), np.concatenate([hi, task.region[1]])
+    return Problem(nb=nb, base_rp=tuple(task.spec.base_pose.rpy[:2]),  # type: ignore[arg-type]
+
         n=n, N=N, base=task.base, p_target=tg.position, R_target=tg.rotation,
         has_ori=tg.has_orientation, tol_p=tg.tol.scale_p, tol_o=tg.tol_o, tol=tg.tol, lo=lo, hi=hi,
         width=spec.link_width, radius=spec.link_width / np.sqrt(2.0),
@@ -79,9 +97,9 @@ def make_problem(task: Task, n: int) -> Problem:
 
 
 def unpack(x: np.ndarray, n: int, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Full design vector -> (dh (n, 3) columns a, alpha, d; theta (N, n))."""
+    """Full design vector -> (dh (n, 3) columns a, alpha, d; theta (N, n)); base entries after them are left."""
     dh = np.stack([x[:n], x[n:2 * n], x[2 * n:3 * n]], axis=1)
-    return dh, x[3 * n:].reshape(N, n)
+    return dh, x[3 * n:3 * n + N * n].reshape(N, n)
 
 
 def pack(dh: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -105,6 +123,9 @@ class Evaluator:
     def __init__(self, prob: Problem) -> None:
         self.prob = prob
         self.cmap = column_map(prob.n, prob.N)
+        if prob.nb:  # the base's motions map to the last nb entries of x, for every TSL
+            base_cols = np.broadcast_to(prob.nx - prob.nb + np.arange(prob.nb), (prob.N, prob.nb))
+            self.cmap = np.concatenate([base_cols, self.cmap], axis=1)
         self.pairs = candidate_pairs(prob.n)
         self._x = None
         t = prob.tol  # residual terms of the tolerance model (see the module docstring)
@@ -118,8 +139,15 @@ class Evaluator:
         p = self.prob
         self._x = x.copy()
         self.dh, self.theta = unpack(x, p.n, p.N)
-        self.frames = forward_kinematics(self.dh, self.theta, p.base)
+        base = p.base_at(x)
+        self.frames = forward_kinematics(self.dh, self.theta, base)
         self.screws = elementary_screws(self.dh, self.frames)
+        if p.nb:  # the base's motions first (every body moves with them): x, y, z along the world axes, yaw
+            axis, point, is_rot = self.screws
+            bax = np.broadcast_to(np.eye(3)[[0, 1, 2, 2]], (p.N, 4, 3))
+            bpt = np.broadcast_to(base[:3, 3], (p.N, 4, 3))
+            self.screws = (np.concatenate([bax, axis], axis=1), np.concatenate([bpt, point], axis=1),
+                           np.concatenate([[False, False, False, True], is_rot]))
         self._clear = None
 
     def _scatter(self, g_elem: np.ndarray) -> np.ndarray:
@@ -192,7 +220,7 @@ class Evaluator:
         axis, point, is_rot = self.screws
         v = point_velocities(axis, point, is_rot, pts)
         m = np.arange(axis.shape[1])
-        own_k = own[seg_idx]
+        own_k = own[seg_idx] + self.prob.nb  # the base's motions come first
         g = np.einsum("nkmc,nkc->nkm", v, normal) * (m[None, :] < own_k[:, None])[None]
         own_axis = axis[:, own_k]  # (N, K, 3)
         g[:, np.arange(len(seg_idx)), own_k] += tpar * np.einsum("nkc,nkc->nk", own_axis, normal)

@@ -35,7 +35,7 @@ from modsynth.engine.synthesis.kinematics import dh_to_rows, forward_kinematics
 from modsynth.engine.synthesis.link_model import segments
 from modsynth.engine.synthesis.objective import Evaluator, Problem, make_problem, pack, unpack
 from modsynth.engine.synthesis.solver import Solver
-from modsynth.engine.task import Task
+from modsynth.engine.task import Task, placed
 
 Progress = Callable[[float, str], None]
 
@@ -60,7 +60,7 @@ class Attempt:
         return self.feasible or not self.cut and (self.starts > 0 or self.x is None)
 
 
-def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray) -> dict:
+def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray, base: Optional[np.ndarray] = None) -> dict:
     """Exact check of a design: tolerances and box clearances (python-fcl).
 
     dh : (n, 3) columns a [m], alpha [rad], d [m]; theta : (N, n) [rad].
@@ -69,10 +69,13 @@ def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray) -> dict:
     ``objective`` (the paper's f), ``min_obstacle_clearance``, ``min_self_clearance``
     (m, None when nothing is checked), ``feasible`` and ``violations`` (text): the
     ``reach_violations`` (tolerances), then the ``clearance_violations`` (link boxes).
+    base : the base's [x, y, z, yaw] (4,) in the base region (default: the task's base).
     """
     spec, scene = task.spec, task.scene
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    if base is not None:
+        task = placed(task, base_pose_of(task, base))
     prob = make_problem(task, dh.shape[0])
     ep, eo = Evaluator(prob).tsl_errors(pack(dh, theta))
     frames = forward_kinematics(dh, theta, prob.base)
@@ -104,7 +107,7 @@ def solve_inner(task: Task, n: int, deadline: float,
                 progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
                 free: Optional[np.ndarray] = None,
                 on_feasible: Optional[Callable[[np.ndarray, dict, int], Optional[bool]]] = None,
-                executor=None) -> Attempt:
+                executor=None, with_base: bool = False) -> Attempt:
     """Multi-start solve for an n-joint arm; stops at the first accepted feasible design.
 
     x_start : optional full design vector (3n + nN,) used as the first start; it also
@@ -115,10 +118,12 @@ def solve_inner(task: Task, n: int, deadline: float,
     counts the starts run.  executor : the starts run as work items there, ahead of the
     caller (:func:`engine.parallel.ordered_map`, on the inherited task), and are taken in
     start order, so the result does not depend on it; None runs them here, one by one.
+    with_base : the base pose is a variable in the task's base region (x then ends with
+    the base's [x, y, z, yaw]; :func:`engine.synthesis.objective.make_problem`).
     """
     t0 = time.monotonic()
     spec = task.spec
-    prob = make_problem(task, n)
+    prob = make_problem(task, n, with_base)
     reach = reach_refusal(task, n)
     if reach:
         return Attempt(n, False, None, None, reach, time.monotonic() - t0)
@@ -135,7 +140,7 @@ def solve_inner(task: Task, n: int, deadline: float,
             z0 = np.asarray(x_start, float)[free] if k == 0 and x_start is not None else \
                 rng.uniform(prob.lo[free], prob.hi[free])
             # inline: this solver (its tick reports progress); a worker builds its own
-            yield (solver, k, z0, task) if executor is None else ((n, free, x_fixed, deadline), k, z0, None)
+            yield (solver, k, z0, task) if executor is None else ((n, free, x_fixed, deadline, with_base), k, z0, None)
 
     runs = map(lambda item: _run_start(*item), starts()) if executor is None else \
         parallel.ordered_map(executor, _run_start, starts())
@@ -161,7 +166,7 @@ def solve_inner(task: Task, n: int, deadline: float,
         return Attempt(n, False, None, None, "time limit reached before the first start",
                        time.monotonic() - t0, cut=True)
     x = solver.full(best_z)
-    ev = feasible_ev or evaluate_design(task, *unpack(x, n, prob.N))
+    ev = feasible_ev or evaluate_design(task, *unpack(x, n, prob.N), base_vars(prob, x))
     best = Attempt(n, ev["feasible"] and (feasible_ev is not None or on_feasible is None), x, ev,
                    "; ".join(ev["violations"]) or "no feasible design was accepted", 0.0, ran)
     best.seconds = time.monotonic() - t0
@@ -178,9 +183,9 @@ def _run_start(solver, k: int, z0: np.ndarray, task: Optional[Task]) -> tuple[np
     :class:`Solver`, or (n, free, x_fixed, deadline) to build one on the inherited task
     (a work item in a worker process; ``task`` None)."""
     if isinstance(solver, tuple):
-        n, free, x_fixed, deadline = solver
+        n, free, x_fixed, deadline, with_base = solver
         task = parallel.inherited("task")
-        solver = Solver(make_problem(task, n), free, x_fixed, deadline)
+        solver = Solver(make_problem(task, n, with_base), free, x_fixed, deadline)
     solver.tick.start = k  # type: ignore[attr-defined]
     z = solver.phase_a(z0, hinge=False)
     # the constrained phases only pay off where the pose itself is reachable: from a
@@ -190,8 +195,21 @@ def _run_start(solver, k: int, z0: np.ndarray, task: Optional[Task]) -> tuple[np
         if not (solver.pose_ok(z) and solver.clear(z)):
             z = solver.phase_b(z)
     m = solver.merit(z)
-    ev = evaluate_design(task, *unpack(solver.full(z), solver.prob.n, solver.prob.N)) if solver.pose_ok(z) else None
+    x = solver.full(z)
+    ev = evaluate_design(task, *unpack(x, solver.prob.n, solver.prob.N), base_vars(solver.prob, x)) \
+        if solver.pose_ok(z) else None
     return z, m, ev
+
+
+def base_vars(prob, x: np.ndarray) -> Optional[np.ndarray]:
+    """The base's [x, y, z, yaw] (4,) of design vector x, or None when the base is fixed."""
+    return np.asarray(x[-prob.nb:], dtype=float) if prob.nb else None
+
+
+def base_pose_of(task: Task, b: np.ndarray) -> dict:
+    """The base pose {position [m], rpy [rad]} of the base's [x, y, z, yaw] (4,)."""
+    r, p, _ = task.spec.base_pose.rpy
+    return {"position": [float(v) for v in b[:3]], "rpy": [r, p, float(b[3])]}
 
 
 def _throttled(progress: Optional[Progress], n: int, starts: int, every_s: float = 1.0):
@@ -221,6 +239,7 @@ class SynthesisResult:
     search: list[dict] = field(default_factory=list)
     seconds: float = 0.0
     untried: list[int] = field(default_factory=list)  # not decided: the time limit came first
+    base_pose: Optional[dict] = None  # the base chosen in the base region ({position, rpy})
 
     def to_dict(self) -> dict:
         d: dict = {"status": self.status, "reason": self.reason, "dof": self.dof,
@@ -228,12 +247,14 @@ class SynthesisResult:
                    "min_obstacle_clearance": None, "min_self_clearance": None}
         if self.x is not None and self.dof is not None:
             n = self.dof
-            N = (len(self.x) - 3 * n) // n
+            N = (len(self.x) - 3 * n - (4 if self.base_pose else 0)) // n
             dh, theta = unpack(self.x, n, N)
             d["dh"] = dh_to_rows(dh)
             d["joint_values"] = theta.tolist()
             for k in ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance"):
                 d[k] = self.evaluation[k]
+        if self.base_pose is not None:
+            d["base_pose"] = self.base_pose
         d["search"] = self.search
         d["seconds"] = self.seconds
         d["untried_dof"] = self.untried
@@ -287,7 +308,7 @@ def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[flo
                 progress(min(1.0, (done + frac) / steps), msg)
 
         sub(0.0, f"trying dof {n}")
-        attempts[n] = solve_inner(task, n, deadline, sub, executor=executor)
+        attempts[n] = solve_inner(task, n, deadline, sub, executor=executor, with_base=task.region is not None)
         return attempts[n].feasible
 
     best = binary_search_order(cands, feasible)
@@ -305,8 +326,9 @@ def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[flo
     if best is not None:
         a = attempts[best]
         found = "found " if untried else ""
+        base = base_pose_of(task, a.x[-4:]) if task.region is not None else None
         return SynthesisResult("succeeded", f"smallest feasible DoF {found}among {cands} is {best}{note}",
-                               best, a.x, a.evaluation, trace, secs, untried)
+                               best, a.x, a.evaluation, trace, secs, untried, base)
     tried = sorted(a.dof for a in attempts.values() if a.decided)
     reason = (f"no DoF in {tried} gave a feasible design; at dof {tried[-1]}: {attempts[tried[-1]].reason}"
               if tried else f"no DoF was decided: the time limit cut the search at dof {sorted(attempts)}") + note

@@ -36,9 +36,12 @@ class Solver:
         # a joint whose range is a full turn is periodic: solve unbounded, then wrap
         lo, hi = prob.lo.copy(), prob.hi.copy()
         self.periodic = np.zeros(prob.nx, bool)
-        if is_full_turn(prob.lo[-1], prob.hi[-1]):
-            self.periodic[3 * prob.n:] = True
-            lo[self.periodic], hi[self.periodic] = -np.inf, np.inf
+        th = slice(3 * prob.n, 3 * prob.n + prob.n * prob.N)  # the joint values (then any base entries)
+        if is_full_turn(prob.lo[th.start], prob.hi[th.start]):
+            self.periodic[th] = True
+        if prob.nb and is_full_turn(prob.lo[-1], prob.hi[-1]):
+            self.periodic[-1] = True  # the base's yaw
+        lo[self.periodic], hi[self.periodic] = -np.inf, np.inf
         self.tick: Callable[[], None] = lambda: None  # called every solver iteration
         self.lo, self.hi = lo[free], hi[free]
 
