@@ -61,6 +61,9 @@ def test_a_region_makes_a_task_feasible_that_its_centre_is_not(tmp_path: Path) -
     data = json.loads(re.search(r'<script type="application/json" id="modsynth-data">(.*?)</script>', page,
                                 re.S).group(1))
     assert f'<origin xyz="{mount.group(1)}" rpy="{mount.group(2)}"/>' in data["urdf"]  # the viewer's arm: same base
+    assert main(["export", str(out), "--moveit", str(tmp_path / "ws")]) == 0  # the MoveIt package's URDF too
+    pkg_urdf = next((tmp_path / "ws").glob("*_moveit_config/config/*.urdf")).read_text()
+    assert f'<origin xyz="{mount.group(1)}" rpy="{mount.group(2)}"/>' in pkg_urdf
     trace = np.asarray(data["path"]["trace"])
     assert np.linalg.norm(trace[0] - TASK["task_locations"][0]["position"]) <= 0.01 + 1e-5  # drawn from that base
     assert np.linalg.norm(trace[-1] - TASK["task_locations"][1]["position"]) <= 0.01 + 1e-5
