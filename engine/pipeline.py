@@ -115,6 +115,8 @@ def _timed_out(spec: TaskSpec, state: _Progress, t0: float) -> DesignOutput:
         result.update(status="infeasible", search=syn["search"], untried_dof=untried, reason=(
             f"{limit} during the buildable search (the continuous synthesis found dof {syn['dof']})"
             + (f"; {why}" if why else "") + f"; not decided: {untried}"))
+        if syn.get("base_pose") is not None:  # its designs stand on the base chosen in base_region
+            result["base_pose"] = syn["base_pose"]
     result["checks"] = result.get("checks") or {k: not_proven(limit) for k in ("reach", "clearance", "torque",
                                                                              "motion")}
     result.update(seconds=time.monotonic() - t0, buildable_search=[o.trace() for o in outcomes.values()],

@@ -276,8 +276,8 @@ def replan(spec: TaskSpec, result: dict, progress: Optional[Callable[[str, float
                                cont if back is None else np.zeros(m.n, bool), spec, names, vmax, dynamics)
         if back is not None:
             motion.mark_return(seg, back, branches[back][choice[back]])
-        if b is not None:
-            choice[k + 1] = b
+        if b is not None or back is not None:  # a return stays on its TSL's branch, planned or not
+            choice[k + 1] = b if back is None else choice[back]
         segs.append(seg)
     for t, c in zip(targets, choice):
         t["joint_values"] = None if c is None else branches[t["index"]][c].tolist()

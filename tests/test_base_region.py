@@ -140,3 +140,17 @@ def test_import_without_base_placement_warns(tmp_path: Path, capsys) -> None:
     assert main(["import-cobra", str(tmp_path / "t.json"), "--out", str(tmp_path / "s.json")]) == 0
     assert "warning: The task has no basePlacement" in capsys.readouterr().err
     assert json.loads((tmp_path / "s.json").read_text())["base_region"]["x"] == [-0.35, 0.45]
+
+
+def test_a_bound_the_region_cannot_express_pins_what_it_depends_on() -> None:
+    """world x free in [-0.5, 0.5] but r_cyl <= 0.1 too: a region box would leave the
+    cylinder, so the position stays at the nominal (noted) and only the yaw is free."""
+    from modsynth.engine.importers.cobra_base import placement_region
+
+    notes: list[str] = []
+    region = placement_region([("x", -0.5, 0.5, "world"), ("r_cyl", 0.0, 0.1, "world"),
+                               ("N_z", -0.3, 0.3, "world")], np.eye(4), notes, "bp")
+    assert region == {"yaw": [-0.3, 0.3]} and "r_cyl keep the base's position at the nominal" in notes[0]
+    notes = []
+    assert placement_region([("x", -0.5, 0.5, "world"), ("N_y", 0.1, 0.3, "world"), ("N_z", -0.3, 0.3, "world")],
+                            np.eye(4), notes, "bp") == {"x": [-0.5, 0.5]}  # N_y without the nominal: yaw pinned

@@ -12,7 +12,8 @@ always a valid CoBRA base placement:
 - ``N_z`` (world, or nominal when the nominal's z is the world's): the yaw interval about
   the nominal yaw; ``Theta_R`` [0, t]: the yaw within [-t, t] of it (a pure yaw's angle);
   ``N_x``/``N_y`` intervals that contain 0 hold (roll and pitch stay the nominal's);
-- any other bound keeps its part of the pose at the nominal (noted).
+- any other bound pins what it may depend on at the nominal: a position bound the whole
+  position, a rotation bound the yaw (noted); an interval without the nominal frees nothing.
 
 A task without ``basePlacement`` leaves the base free in CoBRA: it imports with the base
 on the floor plane z = 0, anywhere in the box of the goals' x and y, at any yaw
@@ -57,9 +58,15 @@ def placement_region(items: list[tuple[str, float, float, str]], T: np.ndarray,
             continue  # roll and pitch stay the nominal's, which meets them
         else:
             kept.append(name)
-    if kept:
-        notes.append(f"{where}: {', '.join(kept)} keep that part of the base at the nominal pose (the base region "
-                     "is a box and a yaw interval).")
+    if kept:  # a bound the region cannot express pins every part of the base it may depend on
+        pos = [k for k in kept if k in ("x", "y", "z", "r_cyl", "phi_cyl", "r_sph", "theta", "phi_sph")]
+        if pos:
+            lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
+        if len(pos) < len(kept):
+            ylo, yhi = -np.inf, np.inf
+        notes.append(f"{where}: {', '.join(kept)} keep the base's {'position' if pos else ''}"
+                     f"{' and ' if pos and len(pos) < len(kept) else ''}{'yaw' if len(pos) < len(kept) else ''} "
+                     "at the nominal pose (the base region is a box and a yaw interval).")
     # an axis is free where its interval is finite, wide and holds the nominal (the first guess)
     region = {ax: [float(p[k] + lo[k]), float(p[k] + hi[k])] for k, ax in enumerate(AXES)
               if np.isfinite(lo[k]) and np.isfinite(hi[k]) and lo[k] < hi[k] and lo[k] <= 0.0 <= hi[k]}
