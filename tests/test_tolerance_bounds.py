@@ -171,3 +171,26 @@ def test_a_tsl_with_bounds_in_both_frames_designs_and_meets_every_bound(tmp_path
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = np.asarray(M.rotation), np.asarray(M.translation)
         assert timor_reference.valid(Td, T, tsl["tolerance"]), timor_reference.misses(Td, T, tsl["tolerance"])
+
+
+@pytest.mark.parametrize("shorthand, bounds", [
+    ({"position_tolerance": 0.02, "orientation_tolerance": 0.05},
+     [{"projection": "r_sph", "interval": [0.0, 0.02]}, {"projection": "Theta_R", "interval": [0.0, 0.05]}]),
+    ({"position_intervals": {"x": [-0.01, 0.02], "z": [-0.03, 0.0]}, "orientation_tolerance": 0.1},
+     [{"projection": "x", "interval": [-0.01, 0.02]}, {"projection": "z", "interval": [-0.03, 0.0]},
+      {"projection": "Theta_R", "interval": [0.0, 0.1]}]),
+    ({"position_intervals": {"y": [-0.01, 0.01], "frame_rpy": [0.0, 0.0, 0.0]}, "orientation_tolerance": 0.1},
+     [{"projection": "y", "interval": [-0.01, 0.01], "frame": "world"}, {"projection": "Theta_R", "interval": [0, 0.1]}]),
+])
+def test_the_fields_are_shorthands_for_their_bounds(shorthand: dict, bounds: list[dict]) -> None:
+    """The spec's fields and the bounds they stand for give the same tolerance model, array for
+    array (so the same residuals, checks and designs)."""
+    tsl = {"position": NOMINAL[:3, 3].tolist(), "orientation_rpy": RPY}
+    a = tolerances_of(TaskSpec.model_validate({"task_locations": [{**tsl, **shorthand}]}))
+    b = tolerances_of(TaskSpec.model_validate({"task_locations": [{**tsl, "tolerance": bounds}]}))
+    for f in ("position", "rotation", "p_kind", "frame", "lo", "hi", "o_kind", "angle", "axis"):
+        assert np.allclose(getattr(a, f), getattr(b, f), atol=1e-12), f
+    assert np.isnan(a.radius[0]) == np.isnan(b.radius[0]) and (np.isnan(a.radius[0]) or a.radius[0] == b.radius[0])
+    assert b.g_code.size == 0 or (b.g_code < 0).all()
+    T = _samples(500, seed=4)
+    assert np.array_equal(a.tile(500).satisfied(T), b.tile(500).satisfied(T))
