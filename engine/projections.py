@@ -30,8 +30,6 @@ import numpy as np
 from modsynth.engine.synthesis.kinematics import log_so3
 
 PROJECTIONS = ("x", "y", "z", "r_cyl", "phi_cyl", "r_sph", "theta", "phi_sph", "N_x", "N_y", "N_z", "Theta_R")
-POSITION = PROJECTIONS[:8]
-ROTATION = PROJECTIONS[8:]
 FRAMES = ("nominal", "world")
 WRAPPED = (PROJECTIONS.index("phi_cyl"), PROJECTIONS.index("phi_sph"))
 #: the range of each projection's values (intervals must lie in it)

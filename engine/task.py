@@ -90,10 +90,10 @@ def prepare_task(spec: TaskSpec) -> Task:
                 catalog=load_catalog(spec.catalog), region=region)
 
 
-def base_of(task: Task, xyz_yaw: np.ndarray) -> np.ndarray:
-    """World pose (4, 4) of a base at [x, y, z] [m] with yaw [rad] (4,), roll and pitch base_pose's."""
-    r, p, _ = task.spec.base_pose.rpy
-    return pose_matrix(list(xyz_yaw[:3]), [r, p, float(xyz_yaw[3])])
+def base_pose_at(roll_pitch: tuple[float, float], b: np.ndarray) -> dict:
+    """The base pose {position [m], rpy [rad]} of a base at [x, y, z, yaw] b (4,) in the base
+    region, with the fixed roll and pitch [rad]."""
+    return {"position": [float(v) for v in b[:3]], "rpy": [float(roll_pitch[0]), float(roll_pitch[1]), float(b[3])]}
 
 
 def placed(task: Task, base_pose: Optional[dict]) -> Task:

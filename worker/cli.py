@@ -19,7 +19,6 @@ from __future__ import annotations
 import time
 
 STARTED = time.monotonic()  # the process's start: time_limit_s counts from here for the command line's design
-_ENTRY = [False, 0]  # main() ran as the command line (argv from sys.argv); designs run in this process
 
 import argparse  # noqa: E402
 import os
@@ -126,11 +125,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     staging = _staging_dir(out)
     try:
         task = prepare_task(spec)  # the pipeline's, and the views'
-        # the command line's one design counts from the process start; main() called in-process
-        # (tests, scripts) counts from its call
-        started = STARTED if _ENTRY[0] and _ENTRY[1] == 0 else time.monotonic()
-        _ENTRY[1] += 1
-        res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task, started=started,
+        res = run_design(spec, progress=None if args.quiet else _stderr_progress, task=task, started=args.started,
                          reserve_s=min(VIEWS_RESERVE_S, 0.05 * spec.time_limit_s))
         if not args.quiet:
             _stderr_progress("views", 0.0, "writing viewer.html and plots/")
@@ -187,9 +182,11 @@ def _terminate(signum, frame) -> None:
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    _ENTRY[0] = argv is None
     parser = build_parser()
     args = parser.parse_args(argv)  # argparse exits 2 on bad usage
+    # the command line's design counts time_limit_s from the process start; main() called
+    # in-process (tests, scripts) from its call
+    args.started = STARTED if argv is None else time.monotonic()
     if args.command == "design":  # serve and worker have their own SIGTERM handling
         signal.signal(signal.SIGTERM, _terminate)
     func: Callable[[argparse.Namespace], int] = args.func

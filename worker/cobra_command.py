@@ -19,7 +19,7 @@ from pydantic import ValidationError
 
 from modsynth.engine.spec import TaskSpec, format_validation_error
 from modsynth.worker.cli_input import InputError, read_json
-from modsynth.engine.importers.cobra import FREE_BASE_NOTE, CobraError, convert_task, with_options
+from modsynth.engine.importers.cobra import FREE_BASE_NOTE, CobraError, convert_task, free_base, with_options
 from modsynth.engine.importers.mesh_files import MeshFileError, file_reader
 
 
@@ -72,7 +72,7 @@ def cmd_import_cobra(args: argparse.Namespace) -> int:
     if empty:
         print("warning: the task has no reach or at goals, so the spec has no task locations; "
               "modsynth design needs at least one", file=sys.stderr)
-    elif FREE_BASE_NOTE.split(":")[0] in (doc.get("description") or ""):
+    elif free_base(task):
         print(f"warning: {FREE_BASE_NOTE.format(region=doc['base_region'])}", file=sys.stderr)
     return 0
 

@@ -76,8 +76,7 @@ def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
     goals = _list(task.get("goals", []), "goals")
     tsls = _locations(goals, order, notes)
     region = base.pop("region", None)
-    placed = any(isinstance(c, dict) and c.get("type") == "basePlacement" for c in constraints)
-    if not placed and tsls:  # CoBRA leaves the base free: a region, stated (FREE_BASE_NOTE)
+    if free_base(task) and tsls:  # CoBRA leaves the base free: a region, stated (FREE_BASE_NOTE)
         base, region = free_region([t["position"] for t in tsls if "position" in t])
         notes.append(FREE_BASE_NOTE.format(region=region))
     spec: dict[str, Any] = {"base_pose": base, "task_locations": tsls,
@@ -95,6 +94,12 @@ def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
     spec["description"] = (f"CoBRA task {ident} ({header.get('taskName', ident)})" + (f", by {by}" if by else "")
                            + f"; converted by modsynth import-cobra.{''.join(' ' + n for n in notes)}")[:5000]
     return spec
+
+
+def free_base(task: dict) -> bool:
+    """Whether a CoBRA task (a converted one: its constraints are a list) leaves the base free:
+    no ``basePlacement`` constraint."""
+    return not any(isinstance(c, dict) and c.get("type") == "basePlacement" for c in task.get("constraints", []))
 
 
 def _obj(v: Any, where: str) -> dict:

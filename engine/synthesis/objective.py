@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from modsynth.engine.task import Task
+from modsynth.engine.task import Task, base_pose_at
 from modsynth.engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
 from modsynth.engine.synthesis.kinematics import (cross, elementary_screws, forward_kinematics, point_velocities,
                                                   pose_matrix)
@@ -72,8 +72,7 @@ class Problem:
         """World pose (4, 4) of the base at design vector x (the fixed base without base variables)."""
         if not self.nb:
             return self.base
-        b = x[-self.nb:]
-        return pose_matrix(list(b[:3]), [self.base_rp[0], self.base_rp[1], float(b[3])])
+        return pose_matrix(**base_pose_at(self.base_rp, x[-self.nb:]))
 
 
 def make_problem(task: Task, n: int, with_base: bool = False) -> Problem:

@@ -35,7 +35,7 @@ from modsynth.engine.synthesis.kinematics import dh_to_rows, forward_kinematics
 from modsynth.engine.synthesis.link_model import segments
 from modsynth.engine.synthesis.objective import Evaluator, Problem, make_problem, pack, unpack
 from modsynth.engine.synthesis.solver import Solver
-from modsynth.engine.task import Task, placed
+from modsynth.engine.task import Task, base_pose_at, placed
 
 Progress = Callable[[float, str], None]
 
@@ -75,7 +75,7 @@ def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray, base: Optiona
     dh = np.asarray(dh, dtype=float)
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     if base is not None:
-        task = placed(task, base_pose_of(task, base))
+        task = placed(task, base_pose_at(task.spec.base_pose.rpy[:2], base))
     prob = make_problem(task, dh.shape[0])
     ep, eo = Evaluator(prob).tsl_errors(pack(dh, theta))
     frames = forward_kinematics(dh, theta, prob.base)
@@ -206,12 +206,6 @@ def base_vars(prob, x: np.ndarray) -> Optional[np.ndarray]:
     return np.asarray(x[-prob.nb:], dtype=float) if prob.nb else None
 
 
-def base_pose_of(task: Task, b: np.ndarray) -> dict:
-    """The base pose {position [m], rpy [rad]} of the base's [x, y, z, yaw] (4,)."""
-    r, p, _ = task.spec.base_pose.rpy
-    return {"position": [float(v) for v in b[:3]], "rpy": [r, p, float(b[3])]}
-
-
 def _throttled(progress: Optional[Progress], n: int, starts: int, every_s: float = 1.0):
     """A per-iteration tick that reports progress (and so checks cancellation) at most
     every ``every_s`` seconds while one start runs; its ``start`` attribute is the index."""
@@ -326,7 +320,7 @@ def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[flo
     if best is not None:
         a = attempts[best]
         found = "found " if untried else ""
-        base = base_pose_of(task, a.x[-4:]) if task.region is not None else None
+        base = base_pose_at(task.spec.base_pose.rpy[:2], a.x[-4:]) if task.region is not None else None
         return SynthesisResult("succeeded", f"smallest feasible DoF {found}among {cands} is {best}{note}",
                                best, a.x, a.evaluation, trace, secs, untried, base)
     tried = sorted(a.dof for a in attempts.values() if a.decided)
