@@ -64,12 +64,20 @@ REFUSE_TARGET = 3.0
 STAGE_DICTS = ("stage_seconds", "timings")
 
 
+def _without_nulls(v):
+    """``v`` (JSON) with every null-valued object key left out, at any depth."""
+    if isinstance(v, dict):
+        return {k: _without_nulls(x) for k, x in v.items() if x is not None}
+    return [_without_nulls(x) for x in v] if isinstance(v, list) else v
+
+
 def run_cli(spec: dict, timeout: float, code_root: Path = ROOT) -> tuple[float, Optional[dict], dict, str]:
     """(wall seconds, result.json or None, the design's files, stderr tail) of one
     ``modsynth design`` run of ``spec`` with the engine at ``code_root``; result None
     when the run passed ``timeout`` (its process group is killed) or wrote nothing."""
     work = Path(tempfile.mkdtemp(prefix="whole_job."))
-    (work / "spec.json").write_text(json.dumps(spec))
+    # without the null fields (every one a default): an older tree's spec refuses a field it lacks
+    (work / "spec.json").write_text(json.dumps(_without_nulls(spec)))
     env = dict(os.environ, PYTHONPATH=str(code_root))
     cli = "modsynth.worker.cli" if (code_root / "modsynth").is_dir() else "worker.cli"  # a tree before the rename
     cmd = [sys.executable, "-m", cli, "design", str(work / "spec.json"), "--out", str(work / "out")]
