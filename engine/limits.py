@@ -17,6 +17,7 @@ MAX_OBSTACLES = 200
 MAX_MESH_VERTICES = 50_000
 MAX_MESH_FACES = 100_000
 MAX_DOF = 12
+MAX_PATH_SAMPLES = 8  # poses of a process path the synthesis sees (engine/path_layout.py)
 MAX_TSL_OBSTACLE_PAIRS = 2000  # len(task_locations) * len(obstacles): bounds the constraint count
 #: physical ranges, checked at the door so the engine never sees an absurd finite number
 MAX_COORD_M = 1000.0  # |coordinate|, size, DH length bound [m]

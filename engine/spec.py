@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from modsynth.engine.limits import (  # noqa: F401 (the limits and error formatting are re-exported: the spec's API)
     MAX_ANGLE_RAD, MAX_COORD_M, MAX_DOF, MAX_MESH_FACES, MAX_MESH_VERTICES, MAX_NAME_LENGTH, MAX_NESTING,
-    MAX_OBSTACLES, MAX_TASK_LOCATIONS, MAX_TSL_OBSTACLE_PAIRS, MIN_TOLERANCE, error_field, format_validation_error)
+    MAX_OBSTACLES, MAX_PATH_SAMPLES, MAX_TASK_LOCATIONS, MAX_TSL_OBSTACLE_PAIRS, MIN_TOLERANCE, error_field, format_validation_error)
 from modsynth.engine.modules.catalog import load_catalog
 from modsynth.engine.returns import fill_returns, return_sources
 
@@ -35,8 +35,9 @@ def _depth(node: object) -> int:
     return deepest
 
 from modsynth.engine.spec_tsl import (  # noqa: F401 (re-exported: the spec's API)
-    PI, Interval, PositionIntervals, Pose, TaskLocation, ToleranceBound, ToolAxis, Vec3, _Model, _angles, _coordinates,
-    _finite)
+    PI, Interval, PositionIntervals, Pose, TaskLocation, TolerancedPose, ToleranceBound, ToolAxis, Vec3, _Model,
+    _angles, _coordinates, _finite)
+from modsynth.engine.spec_path import MAX_PATHS, ProcessPath, Wrench  # noqa: F401 (re-exported)
 
 
 class BoxObstacle(Pose):  # position, rpy: the pose
@@ -204,7 +205,9 @@ class TaskSpec(_Model):
     base_region: Optional[BaseRegion] = Field(default=None, description=(
         "where the base may stand (a box and a yaw interval); the synthesis chooses the base pose in it with the "
         "DH parameters, and result.json's base_pose gives the choice. null: the base stands at base_pose"))
-    task_locations: list[TaskLocation] = Field(min_length=1, max_length=MAX_TASK_LOCATIONS)
+    task_locations: list[TaskLocation] = Field(default_factory=list, max_length=MAX_TASK_LOCATIONS)
+    paths: list[ProcessPath] = Field(default_factory=list, max_length=MAX_PATHS, description=(
+        "process paths the tool follows (CoBRA follow goals), each placed among the TSLs by its 'after'"))
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     dof_candidates: list[int] = Field(default_factory=lambda: [2, 3, 4, 5, 6, 7, 8], min_length=1)
     bounds: Bounds = Field(default_factory=Bounds)
@@ -290,11 +293,23 @@ class TaskSpec(_Model):
         return self
 
     @model_validator(mode="after")
+    def _check_paths(self) -> "TaskSpec":
+        if not self.task_locations and not self.paths:
+            raise ValueError("task_locations: give at least one TSL or one path")
+        N = len(self.task_locations)
+        for i, p in enumerate(self.paths):
+            if p.after is not None and p.after >= N:
+                raise ValueError(f"paths.{i}.after: must be -1 or the index of a TSL (0..{N - 1}), got {p.after}")
+        return self
+
+    @model_validator(mode="after")
     def _check_size(self) -> "TaskSpec":
-        pairs = len(self.task_locations) * len(self.obstacles)
+        rows = len(self.task_locations) + MAX_PATH_SAMPLES * len(self.paths)  # each path adds its samples
+        pairs = rows * len(self.obstacles)
         if pairs > MAX_TSL_OBSTACLE_PAIRS:
             raise ValueError(
-                f"obstacles: {len(self.task_locations)} task locations x {len(self.obstacles)} obstacles = "
+                f"obstacles: {len(self.task_locations)} task locations"
+                + (f" + {MAX_PATH_SAMPLES} samples per path" if self.paths else "") + f" x {len(self.obstacles)} obstacles = "
                 f"{pairs} exceeds {MAX_TSL_OBSTACLE_PAIRS}; merge obstacles into meshes")
         return self
 

@@ -119,8 +119,9 @@ class ToleranceBound(_Model):
         return self
 
 
-class TaskLocation(_Model):
-    """One TSL: a tool position, optionally a full orientation, and tolerances.
+class TolerancedPose(_Model):
+    """A tool pose with its tolerances (a TSL's, or one pose of a process path's): a tool
+    position, optionally a full orientation, and tolerances.
 
     Default tolerance: a sphere (``position_tolerance``) and a geodesic angle
     (``orientation_tolerance``).  ``position_intervals`` replaces the sphere and
@@ -131,20 +132,14 @@ class TaskLocation(_Model):
     orientation_rpy: Optional[Vec3] = None
     position_tolerance: Optional[float] = Field(default=None, ge=MIN_TOLERANCE, le=MAX_COORD_M)
     orientation_tolerance: Optional[float] = Field(default=None, ge=MIN_TOLERANCE, le=PI)
-    dwell_s: float = Field(default=0.0, ge=0, le=3600.0, allow_inf_nan=False,
-                           description="time [s] the arm rests at this TSL before moving on (a CoBRA pause)")
     position_intervals: Optional[PositionIntervals] = None
     tool_axis: Optional[ToolAxis] = None
     tolerance: Optional[list[ToleranceBound]] = Field(default=None, min_length=1, max_length=12, description=(
         "the TSL's tolerance as CoBRA's list of bounds, all of which must hold (replaces position_tolerance, "
         "orientation_tolerance, position_intervals and tool_axis; orientation_rpy is then the nominal frame, "
         "and the orientation is bounded only by the rotation projections listed)"))
-    returns_to: Optional[int] = Field(default=None, ge=0, description=(
-        "the index of an earlier TSL whose joint values this TSL repeats (CoBRA returnTo): it takes that TSL's "
-        "pose and tolerances, which may be left out, and the move into it ends at that TSL's joint values"))
-
     @model_validator(mode="after")
-    def _check_tolerance_kinds(self) -> "TaskLocation":
+    def _check_tolerance_kinds(self) -> "TolerancedPose":
         if self.tolerance is not None:
             other = next((f for f in ("position_tolerance", "orientation_tolerance", "position_intervals", "tool_axis")
                           if getattr(self, f) is not None), None)
@@ -168,3 +163,13 @@ class TaskLocation(_Model):
         if v is not None and not math.isfinite(v):
             raise ValueError(f"must be finite, got {v}")
         return v
+
+
+class TaskLocation(TolerancedPose):
+    """One TSL: a :class:`TolerancedPose` the tool must reach, with a dwell and an optional return."""
+
+    dwell_s: float = Field(default=0.0, ge=0, le=3600.0, allow_inf_nan=False,
+                           description="time [s] the arm rests at this TSL before moving on (a CoBRA pause)")
+    returns_to: Optional[int] = Field(default=None, ge=0, description=(
+        "the index of an earlier TSL whose joint values this TSL repeats (CoBRA returnTo): it takes that TSL's "
+        "pose and tolerances, which may be left out, and the move into it ends at that TSL's joint values"))

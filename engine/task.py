@@ -13,6 +13,7 @@ from typing import Optional
 import numpy as np
 
 from modsynth.engine.modules.catalog import Catalog, load_catalog
+from modsynth.engine.path_layout import Layout, expand
 from modsynth.engine.spec import TaskSpec
 from modsynth.engine.synthesis.collision import Scene, build_scene
 from modsynth.engine.synthesis.kinematics import pose_matrix
@@ -74,6 +75,12 @@ class Task:
     scene: Scene
     catalog: Catalog
     region: Optional[np.ndarray] = None  # (2, 4) lo, hi of the base's [x, y, z, yaw] (spec.base_region)
+    layout: Optional[Layout] = None  # the process paths' rows (engine/path_layout.py); None without paths
+
+    @property
+    def wrenches(self) -> Optional[np.ndarray]:
+        """(N, 6) [N, N m] the process wrench at each row (None without paths)."""
+        return None if self.layout is None else self.layout.wrenches
 
     def with_starts(self, max_starts: int) -> "Task":
         """The same task with ``spec.max_starts`` replaced (the multi-start count changes
@@ -82,12 +89,15 @@ class Task:
 
 
 def prepare_task(spec: TaskSpec) -> Task:
-    """The :class:`Task` of ``spec``: its scene built and its catalog loaded, once."""
+    """The :class:`Task` of ``spec``: its scene built and its catalog loaded, once.  A spec with
+    process paths is expanded (:func:`engine.path_layout.expand`): ``Task.spec`` is then the
+    spec of the rows (the TSLs and the paths' samples in visiting order), ``Task.layout`` the rest."""
+    spec, layout = expand(spec)
     b = spec.bounds
     region = None if spec.base_region is None else np.array(spec.base_region.free(spec.base_pose), dtype=float)
     return Task(spec=spec, base=base_matrix(spec), targets=tsl_targets(spec),
                 bounds=np.array([b.a, b.alpha, b.d, b.theta], dtype=float), scene=build_scene(spec),
-                catalog=load_catalog(spec.catalog), region=region)
+                catalog=load_catalog(spec.catalog), region=region, layout=layout)
 
 
 def base_pose_at(roll_pitch: tuple[float, float], b: np.ndarray) -> dict:

@@ -24,7 +24,7 @@ for every segment-obstacle pair at every TSL and every candidate self pair
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +34,13 @@ from modsynth.engine.synthesis.kinematics import (cross, elementary_screws, forw
                                                   pose_matrix)
 from modsynth.engine.synthesis.link_model import active_pair_mask, candidate_pairs, segments
 from modsynth.engine.tolerance import Tolerances
+
+
+#: the continuity term between consecutive samples of a process path: each joint may change by
+#: STEP_FREE_RAD + STEP_FREE_RAD_PER_M x the samples' distance [m] at no cost, and each STEP_SCALE_RAD
+#: beyond costs as much as a TSL error at its tolerance's edge (a jump between IK branches costs; the
+#: followed path, engine/motion/follow.py, proves the continuity)
+STEP_FREE_RAD, STEP_FREE_RAD_PER_M, STEP_SCALE_RAD = 0.35, 3.0, 0.1
 
 
 @dataclass(frozen=True)
@@ -62,6 +69,8 @@ class Problem:
     delta: float
     scene: Scene
     nb: int = 0  # 4 when the base pose is a variable too: [x, y, z, yaw] after the thetas
+    steps: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), int))  # (P, 2) rows of consecutive path samples
+    step_dead: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (P,) [rad] joint change free of cost
     base_rp: tuple[float, float] = (0.0, 0.0)  # [rad] the base's fixed roll and pitch
 
     @property
@@ -84,9 +93,12 @@ def make_problem(task: Task, n: int, with_base: bool = False) -> Problem:
     lo = np.concatenate([np.full(n, b[0, 0]), np.full(n, b[1, 0]), np.full(n, b[2, 0]), np.full(n * N, b[3, 0])])
     hi = np.concatenate([np.full(n, b[0, 1]), np.full(n, b[1, 1]), np.full(n, b[2, 1]), np.full(n * N, b[3, 1])])
     nb = 4 if with_base and task.region is not None else 0
+    steps = task.layout.steps() if task.layout is not None else np.zeros((0, 2), int)
+    dead = STEP_FREE_RAD + STEP_FREE_RAD_PER_M * np.linalg.norm(tg.position[steps[:, 1]] - tg.position[steps[:, 0]],
+                                                                axis=1)
     if nb:
         lo, hi = np.concatenate([lo, task.region[0]]), np.concatenate([hi, task.region[1]])
-    return Problem(nb=nb, base_rp=tuple(task.spec.base_pose.rpy[:2]),  # type: ignore[arg-type]
+    return Problem(nb=nb, base_rp=tuple(task.spec.base_pose.rpy[:2]), steps=steps, step_dead=dead,  # type: ignore[arg-type]
 
         n=n, N=N, base=task.base, p_target=tg.position, R_target=tg.rotation,
         has_ori=tg.has_orientation, tol_p=tg.tol.scale_p, tol_o=tg.tol_o, tol=tg.tol, lo=lo, hi=hi,
@@ -169,10 +181,27 @@ class Evaluator:
         T = self.frames[:, -1]
         e_p = np.einsum("nij,nj->ni", self._S, T[:, :3, 3] - p.p_target) - self._c
         e_o = (T[:, :3, :3] - self._Rd).reshape(p.N, 9) * self._W
-        if self._B:  # the other bounds (CoBRA projections), after the 12
-            e_g = p.tol.general_residual(T)[0]
-            return np.concatenate([e_p, e_o, e_g], axis=1).ravel()
-        return np.concatenate([e_p, e_o], axis=1).ravel()
+        parts = [e_p, e_o] + ([p.tol.general_residual(T)[0]] if self._B else [])  # the other bounds after the 12
+        res = np.concatenate(parts, axis=1).ravel()
+        return np.concatenate([res, self._steps()[0]]) if len(p.steps) else res
+
+    def _steps(self) -> tuple[np.ndarray, np.ndarray]:
+        """The continuity rows (P n,) of the path samples (the module doc of STEP_FREE_RAD) and
+        their Jacobian (P n, nx)."""
+        p = self.prob
+        a, b = p.steps[:, 0], p.steps[:, 1]
+        d = self.theta[b] - self.theta[a]  # (P, n)
+        if p.hi[-1 - p.nb] - p.lo[-1 - p.nb] >= 2 * np.pi - 1e-9:  # periodic joints: the shorter way round
+            d = np.mod(d + np.pi, 2 * np.pi) - np.pi
+        over = np.abs(d) - p.step_dead[:, None]
+        r = np.maximum(over, 0.0) / STEP_SCALE_RAD
+        g = np.sign(d) * (over > 0) / STEP_SCALE_RAD
+        J = np.zeros((r.size, p.nx))
+        rows = np.arange(r.size).reshape(r.shape)
+        cols = 3 * p.n + np.arange(p.n)[None, :]
+        J[rows, cols + b[:, None] * p.n] = g
+        J[rows, cols + a[:, None] * p.n] = -g
+        return r.ravel(), J
 
     def pose(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Normalized residuals ((12 + B) N,) and their Jacobian ((12 + B) N, nx)."""
@@ -190,7 +219,9 @@ class Evaluator:
         if self._B:  # de/dq_m = de/dp . v_m + de/dw . omega_m
             _, dp, dw = p.tol.general_residual(self.frames[:, -1])
             blocks.append(np.einsum("nbi,nmi->nbm", dp, v) + np.einsum("nbi,nmi->nbm", dw, omega))
-        jac = self._scatter(np.concatenate(blocks, axis=1)).reshape(len(res), p.nx)
+        jac = self._scatter(np.concatenate(blocks, axis=1)).reshape(p.N * (12 + self._B), p.nx)
+        if len(p.steps):
+            jac = np.concatenate([jac, self._steps()[1]])
         return res, jac
 
     def tsl_errors(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
