@@ -18,6 +18,7 @@ import numpy as np
 
 from modsynth.engine.motion.dynamics import ArmDynamics, HeldValidator
 from modsynth.engine.motion.chain import Chain
+from modsynth.engine.motion.follow_stage import follow_segment
 from modsynth.engine.motion.ik import solve_ik
 from modsynth.engine.synthesis.kinematics import is_full_turn
 from modsynth.engine.modules.mass_model import build_bodies, drawn_parts
@@ -278,11 +279,27 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
     segs: list[dict] = []
     # stop_on_failure: an invalid TSL state fails the motion whatever is planned, so none is
     bad = next((k for k, q in enumerate(Q) if not validator.is_valid(q)), None) if stop_on_failure else None
-    for k in range(len(Q) - 1):
+    layout = task.layout if len(Q) == len(spec.task_locations) else None
+    chain = Chain.from_dh(dh, lim, task.base) if layout is not None else None
+    inner = validator.inner if isinstance(validator, HeldValidator) else validator  # the follow checks its torques
+    k = 0
+    while k < len(Q) - 1:
+        fol = layout.follow_of(k) if layout is not None else None
         if bad is not None or (stop_on_failure and segs and "reason" in segs[-1]):
             why = (f"TSL {bad} is not a valid state ({validator.clearance(Q[bad]).describe(validator.margin)})"
-                   if bad is not None else f"segment {k - 1}->{k} failed")
-            segs.append({"from": k, "to": k + 1, "joint_names": names, "points": [], "reason": f"not planned: {why}"})
+                   if bad is not None else f"segment {segs[-1]['from']}->{segs[-1]['to']} failed")
+            to = fol[0].rows[-1] if fol is not None else k + 1
+            segs.append({"from": k, "to": to, "joint_names": names, "points": [], "reason": f"not planned: {why}",
+                         **({"kind": "follow", "path": fol[0].path} if fol is not None else {})})
+            k = to
+            continue
+        if fol is not None:  # a process path: followed through every pose, not planned
+            seg, end = follow_segment(task, chain, inner, dynamics, Q[k], fol[0], names, vmax, acceleration_limit)
+            segs.append(seg)
+            if end is not None:
+                Q[list(fol[0].rows)] = [p["q"] for p in seg["points"] if float(p["pose"]).is_integer() and
+                                  int(p["pose"]) in fol[0].poses][:len(fol[0].rows)]
+            k = fol[0].rows[-1]
             continue
         held = _held_share(validator, Q[k], Q[k + 1])
         back = sources[k + 1]  # a return ends at the joint values themselves, not a whole turn away
@@ -292,11 +309,14 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
                                    _earlier_paths(segs, res.path)))
         if back is not None:
             mark_return(segs[-1], back, Q[back])
+        k += 1
     summary = [{"from": s["from"], "to": s["to"], "ok": "reason" not in s, "reason": s.get("reason"),
+                **({"kind": "follow", "path": s["path"]} if s.get("kind") == "follow" else {}),
                 "duration_s": s.get("duration_s"), "wrapped_joints": s.get("wrapped_joints", []),
                 "timing": s.get("timing"), **({"returns_to": s["returns_to"]} if "returns_to" in s else {})}
                for s in segs]
-    planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary}
+    planning = {"ok": all(s["ok"] for s in summary), "planner": planner, "segments": summary,
+                "joint_values": Q.tolist()}  # the followed paths' rows are where the follow put them
     # a dwell (CoBRA pause) at TSL k: the arm rests at its last point for that long before segment k
     waits = [{"tsl": k, "seconds": t.dwell_s} for k, t in enumerate(spec.task_locations) if t.dwell_s > 0]
     if waits:
@@ -346,7 +366,6 @@ def run_stage(task: Task, dh: np.ndarray, joint_values: np.ndarray, units: Optio
                                 joint_names=joint_names, seed=spec.seed, attachments=attachments,
                                 self_pairs=self_pairs, dynamics=dynamics, stop_on_failure=stop_on_failure,
                                 acceleration_limit=spec.planning.acceleration_limit)
-    planning["joint_values"] = Q.tolist()
     planning["tsl_notes"] = notes
     planning["velocity_limits"] = vmax.tolist()
     planning["checked_geometry"] = ("link boxes" + (f" + {len(attachments)} module cylinders" if attachments else "")
