@@ -100,12 +100,12 @@ def _compose(task: Task, synthesis: dict, progress: Optional[Progress], as_built
     progress(0.7, ("as-built design meets the task" if ab.feasible else
                    f"as-built design misses the task ({misses[0] if misses else 'see its evaluation'})")
              + "; ranking H/L sequences")
-    combos = rank(ab.mapping, cat, ab.theta, task.base, spec.link_width, spec.payload_kg)
+    combos = rank(ab.mapping, cat, ab.theta, task.base, spec.link_width, spec.payload_kg, task.wrenches)
     best = next((c for c in combos if c.feasible), None)
     if best is None:
         reason = (f"no H/L sequence keeps every joint within its nominal torque; the lowest peak "
                   f"torque ratio is {combos[0].peak_torque_ratio:.3f} ({combos[0].variants}), whose "
-                  f"URDF and BOM are written for inspection only")
+                  f"URDF and BOM are written for inspection only" + _worst_row(task, combos[0], cat))
     else:
         reason = (f"{best.variants}: lightest feasible ({best.mass_kg:.3f} kg, peak torque ratio "
                   f"{best.peak_torque_ratio:.3f}) of {len(combos)} sequences")
@@ -114,6 +114,17 @@ def _compose(task: Task, synthesis: dict, progress: Optional[Progress], as_built
                                             reason + _as_built_note(ab)))
     progress(1.0, comp.reason)
     return comp
+
+
+def _worst_row(task: Task, c, cat) -> str:
+    """Where sequence ``c`` needs the most of a nominal torque: the joint, the torque, the
+    nominal and, at a process path's sample, the path and its wrench."""
+    k, j = np.unravel_index(int(np.argmax(c.ratios)), c.ratios.shape)
+    nominal = cat.actuators[c.variants[j]].nominal_torque_nm
+    row = task.layout.rows[k] if task.layout is not None else ("tsl", k)
+    where = (f"TSL {row[1]}" if row[0] == "tsl" else
+             f"path {row[1]} pose {row[2]} under its wrench {task.layout.paths[row[1]].wrench_vector()} N, N m")
+    return f"; joint {j + 1} needs {abs(c.torques[k, j]):.1f} N m at {where}, beyond its nominal {nominal:.1f} N m"
 
 
 def _as_built_note(ab: AsBuilt) -> str:

@@ -92,8 +92,13 @@ class Candidate:
         return self.result["checks"]
 
     @property
+    def keys(self) -> tuple:
+        """The checks of this design: the four, and ``path`` for a task with process paths."""
+        return CHECKS + (("path",) if "path" in self.checks else ())
+
+    @property
     def ok(self) -> bool:
-        return all(self.checks[k]["ok"] for k in CHECKS)
+        return all(self.checks[k]["ok"] for k in self.keys)
 
     @property
     def planned(self) -> bool:
@@ -104,11 +109,11 @@ class Candidate:
     @property
     def score(self) -> int:
         """How many of the checks pass."""
-        return sum(bool(self.checks[k]["ok"]) for k in CHECKS)
+        return sum(bool(self.checks[k]["ok"]) for k in self.keys)
 
     def failed_check(self) -> Optional[str]:
         """The first check that failed (one that was not proven only when none failed)."""
-        bad = [k for k in CHECKS if not self.checks[k]["ok"]]
+        bad = [k for k in self.keys if not self.checks[k]["ok"]]
         real = [k for k in bad if not self.checks[k]["reason"].startswith("not proven")]
         return (real or bad or [None])[0]
 
@@ -204,19 +209,35 @@ def final_checks(task: Task, result: dict, comp, validator) -> dict:
     clear = list(ev["clearance_violations"])
     clear += [f"TSL {k}: {validator.clearance(q).describe(validator.margin)}"
               for k, q in enumerate(Q) if not validator.is_valid(q)]
-    held = evaluate(m, comp.exported, comp.catalog, Q, task.base, spec.link_width, spec.payload_kg)
+    held = evaluate(m, comp.exported, comp.catalog, Q, task.base, spec.link_width, spec.payload_kg, task.wrenches)
     torque = (f"{comp.exported}: peak torque ratio {held.peak_torque_ratio:.3f} at the planned TSL joint values"
               + ("" if comp.selected else "; no sequence is within the nominal torques"))
-    failed = [f"segment {s['from']}->{s['to']}: {s['reason']}" for s in result["planning"]["segments"] if not s["ok"]]
-    return {"reach": check(not ev["reach_violations"], "; ".join(ev["reach_violations"]) or
+    segs = result["planning"]["segments"]
+    moves = [s for s in segs if s.get("kind") != "follow"]
+    failed = [f"segment {s['from']}->{s['to']}: {s['reason']}" for s in moves if not s["ok"]]
+    out = {"reach": check(not ev["reach_violations"], "; ".join(ev["reach_violations"]) or
                            "every TSL within tolerance at the planned joint values"),
             "clearance": check(not clear, "; ".join(clear) or
                                "link boxes and module geometry clear by delta at every TSL; no SRDF pair touches"),
             "torque": check(comp.selected is not None and held.feasible, torque),
             "motion": check(not failed, "; ".join(failed) or
-                            f"{len(result['planning']['segments'])} segments planned, densely re-checked and timed"
+                            f"{len(moves)} segments planned, densely re-checked and timed"
                             + "".join(f"; segment {s['from']}->{s['to']} ends at TSL {s['returns_to']}'s joint values"
-                                      for s in result["planning"]["segments"] if "returns_to" in s))}
+                                      for s in moves if "returns_to" in s))}
+    if task.layout is not None:  # the process paths: each followed in order (engine/motion/follow.py)
+        out["path"] = path_check(task, [s for s in segs if s.get("kind") == "follow"])
+    return out
+
+
+def path_check(task: Task, followed: list[dict]) -> dict:
+    """result.json's ``path`` check: every path followed in order within its tolerances,
+    continuously, clear and within the nominal torques under its wrench (its followed segment)."""
+    bad = [f"path {s['path']}: {s['reason']}" for s in followed if not s["ok"]]
+    missing = [p for p in range(len(task.layout.paths)) if p not in {s["path"] for s in followed}]
+    bad += [f"path {p}: not followed" for p in missing]
+    return check(not bad, "; ".join(bad) or (
+        f"{len(followed)} path(s) followed: every pose in order within its tolerance, joint steps of at most 1 deg, "
+        "clear by delta, within the nominal torques under the process wrench"))
 
 
 @dataclass

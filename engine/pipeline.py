@@ -185,7 +185,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
         out = DesignOutput(won.result, won.artifacts)
         out.result.update(status="succeeded", reason=(
             f"{won.dof} DoF: the smallest DoF whose as-built arm does the job (reach, clearance, torque, "
-            f"motion); {_below(spec.dof_candidates, syn)} (binary search over {spec.dof_candidates})"
+            f"motion{', path' if task.layout is not None else ''}); {_below(spec.dof_candidates, syn)} (binary search over {spec.dof_candidates})"
             + (f"; not tried within the time limit of {spec.time_limit_s} s: "
                f"{untried}, so minimality is not proven" if untried else "")))
     else:

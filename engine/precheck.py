@@ -35,6 +35,12 @@ bench's witness tasks):
   lightest joint module, t the flange's thickness.  When that exceeds the strongest
   actuator's nominal torque for every DoF candidate that reaches the TSL, no arm holds it.
 
+* **a process wrench the catalog cannot hold.**  With an upright base (z0 vertical) gravity
+  has no moment about joint 1's axis, so joint 1 holds exactly the wrench's share,
+  z0 . ((p - o0) x f + tau), at a tool position p; within a pose's tolerance ball of radius
+  r that is at least |z0 . ((p_nom - o0) x f + tau)| - r |f|, whatever the arm.  When it
+  exceeds the strongest actuator's nominal torque at some pose of a path, no arm holds it.
+
 With a ``base_region`` the reach bound measures from the region's nearest point, the base
 check holds only for a base whose position the region fixes, and the torque bound is not
 used (the base's axis and position move).
@@ -93,7 +99,7 @@ def reach_refusal(task: Task, n: int) -> str:
     j = int(np.argmax(dist - tg.tol_p))
     if dist[j] - tg.tol_p[j] > reach:
         where = "the base" if task.region is None else "every base position in base_region"
-        return (f"TSL {j} is {dist[j]:.3f} m from {where}, but a {n}-DoF arm within the "
+        return (f"{row_name(task, j)} is {dist[j]:.3f} m from {where}, but a {n}-DoF arm within the "
                 f"bounds reaches at most {reach:.3f} m")
     return ""
 
@@ -128,10 +134,44 @@ def torque_refusal(task: Task) -> str:
                 break  # some part may lie behind the axis: no bound
             bounds.append(g * (tip * (lever - tilt * thick) + m_min * sum(levers)))
         if bounds and min(bounds) > nominal:
-            return (f"TSL {j} is {lever:.3f} m out from joint 1's axis (the base's z axis, {np.degrees(np.arcsin(min(tilt, 1.0))):.1f} deg "
+            return (f"{row_name(task, j)} is {lever:.3f} m out from joint 1's axis (the base's z axis, {np.degrees(np.arcsin(min(tilt, 1.0))):.1f} deg "
                     f"from vertical): any arm within the bounds that reaches it holds at least {min(bounds):.1f} N m "
                     f"of gravity torque at joint 1, more than the strongest actuator's nominal {nominal:.1f} N m")
     return ""
+
+
+def wrench_refusal(task: Task) -> str:
+    """A reason when joint 1 cannot hold a path's wrench at some pose (module doc), else ''."""
+    if task.layout is None or task.region is not None:
+        return ""
+    z0, o0 = task.base[:3, 2], task.base[:3, 3]
+    if np.linalg.norm(np.cross([0.0, 0.0, 1.0], z0)) > 1e-9:
+        return ""  # a tilted base: gravity adds a moment about joint 1 of either sign
+    from modsynth.engine.motion.follow_stage import path_tolerances
+
+    cat = task.catalog
+    nominal = max(a.nominal_torque_nm for a in cat.actuators.values())
+    for i, path in enumerate(task.layout.paths):
+        w = np.asarray(path.wrench_vector(), dtype=float)
+        if not w.any():
+            continue
+        tol = path_tolerances(task, i)
+        moment = (np.cross(tol.position - o0, w[:3]) + w[3:]) @ z0
+        need = np.abs(moment) - tol.reach_radius * np.linalg.norm(w[:3])
+        k = int(np.argmax(need))
+        if need[k] > nominal:
+            return (f"path {i} pose {k} (at {np.round(tol.position[k], 4).tolist()} m): its wrench "
+                    f"{w.tolist()} N, N m needs at least {need[k]:.1f} N m at joint 1 (about the base's z axis), "
+                    f"whatever the arm, more than the strongest actuator's nominal {nominal:.1f} N m")
+    return ""
+
+
+def row_name(task: Task, j: int) -> str:
+    """'TSL k' or 'path p pose i' of row j of the task (the expanded rows of its paths)."""
+    if task.layout is None:
+        return f"TSL {j}"
+    r = task.layout.rows[j]
+    return f"TSL {r[1]}" if r[0] == "tsl" else f"path {r[1]} pose {r[2]}"
 
 
 def refusal(task: Task) -> Optional[Refusal]:
@@ -155,7 +195,7 @@ def refusal(task: Task) -> Optional[Refusal]:
                 where = f"inside {scene.names[k]} ({-d:.4f} m deep)" if d < 0 else \
                     f"{d:.4f} m from {scene.names[k]}"
                 return Refusal("clearance", (
-                    f"TSL {j} (at {np.round(p, 4).tolist()} m) is {where}: every tool position within its "
+                    f"{row_name(task, j)} (at {np.round(p, 4).tolist()} m) is {where}: every tool position within its "
                     f"tolerance ({tg.tol_p[j]:.4f} m) is nearer than delta ({delta} m) to {scene.names[k]}, "
                     f"and the tool flange must clear it by delta"))
     n = max(spec.dof_candidates)
@@ -163,5 +203,5 @@ def refusal(task: Task) -> Optional[Refusal]:
     if why:
         return Refusal("reach", f"{why} (the largest DoF candidate; bounds a {list(spec.bounds.a)} m, "
                                 f"d {list(spec.bounds.d)} m)")
-    why = torque_refusal(task)
+    why = torque_refusal(task) or wrench_refusal(task)
     return Refusal("torque", why) if why else None

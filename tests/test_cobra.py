@@ -63,7 +63,7 @@ def test_every_simple_task_imports(tmp_path: Path, task: Path, capsys) -> None:
     goals = [g for g in json.loads(task.read_text())["goals"] if g["type"] in ("reach", "at")]
     assert len(spec["task_locations"]) == len(goals)
     if not goals:  # Empty: nothing to design, said so
-        assert "no reach or at goals" in capsys.readouterr().err
+        assert "no reach, at or follow goals" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name", ["PTP_2", "PTP_3"])
@@ -225,8 +225,10 @@ def test_free_roll_note_and_width() -> None:
 
 
 UNSUPPORTED = {
-    "follow goal": (lambda t: t["goals"].append({"ID": "9", "type": "follow", "trajectory": {}}),
-                    "goals[2] (ID '9', type 'follow'): goal type 'follow' is not supported"),
+    "follow goal without poses": (lambda t: t["goals"].append({"ID": "9", "type": "follow", "trajectory": {}}),
+                                  "goals[2] (ID '9', type 'follow').trajectory.pose: must be a list"),
+    "unknown goal": (lambda t: t["goals"].append({"ID": "9", "type": "grasp"}),
+                     "goals[2] (ID '9', type 'grasp'): goal type 'grasp' is not supported"),
     "zero-width x": (lambda t: _goal(t, ["x", "Theta_R"], [[0.01, 0.01], [0, 0.1]]),
                      "goalPose.tolerance[0]: the interval of 'x' has zero width"),
     "frame tree": (lambda t: _goal(t, ["r_sph"], [[0, 0.01]], ["tcp"]),
@@ -365,11 +367,11 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     c = cluster_factory(f"sqlite:///{tmp_path / 'cobra.db'}")
     c.start_api(workers=1)
     bad = _task()
-    bad["goals"][1]["type"] = "follow"
+    bad["goals"][1]["type"] = "grasp"
     r = c.http.post("/designs/cobra", content=json.dumps(bad),
                     headers={"Content-Type": "application/vnd.cobra.task+json"})
     assert r.status_code == 422, r.text
-    assert r.json()["fields"][0]["field"] == "goals[1] (ID '2', type 'follow')"
+    assert r.json()["fields"][0]["field"] == "goals[1] (ID '2', type 'grasp')"
     task = _task()
     free = (["x", "y", "z", "N_x", "N_y"], [[-0.01, 0.01], [-0.01, 0.01], [-0.005, 0.01], [0, 0], [0, 0]])
     _goal(task, *free)  # goal 1: a box in its frame and a free roll

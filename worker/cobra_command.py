@@ -49,9 +49,9 @@ def cmd_import_cobra(args: argparse.Namespace) -> int:
                            options)
     except CobraError as e:
         raise InputError(f"{args.task}: {e}")
-    # a task without goals (CoBRA's Empty) converts to a spec without task locations: written
-    # as it is, everything else validated, and `modsynth design` refuses it (1..50 TSLs)
-    empty = not raw["task_locations"]
+    # a task without goals (CoBRA's Empty) converts to a spec without task locations or paths:
+    # written as it is, everything else validated, and `modsynth design` refuses it
+    empty = not raw["task_locations"] and not raw.get("paths")
     probe = {**raw, "task_locations": [{"position": [0.0, 0.0, 0.0]}]} if empty else raw
     try:
         spec = TaskSpec.model_validate(probe)
@@ -67,11 +67,13 @@ def cmd_import_cobra(args: argparse.Namespace) -> int:
     except OSError as e:
         raise InputError(f"--out {out}: cannot be written: {e}")
     dwell = sum(t["dwell_s"] for t in doc["task_locations"])
-    print(f"imported {args.task}: {len(doc['task_locations'])} task locations, {len(doc['obstacles'])} obstacles"
+    print(f"imported {args.task}: {len(doc['task_locations'])} task locations, "
+          + "".join(f"a path of {len(p['poses'])} poses, " for p in doc.get("paths", []))
+          + f"{len(doc['obstacles'])} obstacles"
           + (f", {dwell:g} s of pauses" if dwell else "") + f" -> {out}", file=sys.stderr)
     if empty:
-        print("warning: the task has no reach or at goals, so the spec has no task locations; "
-              "modsynth design needs at least one", file=sys.stderr)
+        print("warning: the task has no reach, at or follow goals, so the spec has no task locations and no "
+              "paths; modsynth design needs at least one", file=sys.stderr)
     elif free_base(task):
         print(f"warning: {FREE_BASE_NOTE.format(region=doc['base_region'])}", file=sys.stderr)
     return 0

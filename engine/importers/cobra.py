@@ -9,7 +9,9 @@ dropped.  Supported:
   ``returns_to``: the joint values of the goal ``returnToGoal`` names, or without it of the
   start, TSL 0, where the motion starts; repeated exactly, within Timor's epsilon 1e-4) and
   ``pause`` (``duration`` [s]: the
-  previous TSL's ``dwell_s``); ordered by ``allGoalsFulfilledInOrder`` (the goals it
+  previous TSL's ``dwell_s``) and ``follow`` (a ``paths`` entry after the TSL before it: the
+  trajectory's poses with their tolerances, its ``t`` as the path's times, ``externalForce`` /
+  ``externalTorque`` as its wrench, world frame only); ordered by ``allGoalsFulfilledInOrder`` (the goals it
   lists take the places they hold in the file, in its order; the others keep theirs);
 - goal tolerances (:mod:`engine.importers.cobra_tolerance`, exact or refused): ``r_sph`` ->
   ``position_tolerance``, ``x``/``y``/``z`` (frames "nominal" and "world") ->
@@ -42,9 +44,11 @@ from modsynth.engine.synthesis.kinematics import rpy_from_matrix
 from modsynth.engine.importers.mesh_files import MeshFileError, mesh_arrays
 
 MEDIA_TYPE = "application/vnd.cobra.task+json"
-GOALS = ("reach", "at", "returnTo", "pause")
+GOALS = ("reach", "at", "returnTo", "pause", "follow")
 GOAL_KEYS = {"reach": ("ID", "type", "goalPose"), "at": ("ID", "type", "goalPose"),
-             "returnTo": ("ID", "type", "returnToGoal"), "pause": ("ID", "type", "duration")}
+             "returnTo": ("ID", "type", "returnToGoal"), "pause": ("ID", "type", "duration"),
+             "follow": ("ID", "type", "trajectory", "constraints", "externalForce", "externalTorque",
+                        "forceTorqueReferenceFrame")}
 CONSTRAINT_KEYS = {"basePlacement": ("type", "pose"), "joint": ("type", "parts"),
                    "allGoalsFulfilledInOrder": ("type", "order")}
 GEOMETRY_PARAMETERS = {"box": ("x", "y", "z"), "cylinder": ("r", "z"), "sphere": ("r",), "mesh": ("file", "scale")}
@@ -74,12 +78,14 @@ def convert_task(task: Any, read: Callable[[str, str], bytes]) -> dict:
     constraints = _list(task.get("constraints", []), "constraints")
     base, order = _constraints(constraints, notes)
     goals = _list(task.get("goals", []), "goals")
-    tsls = _locations(goals, order, notes)
+    paths: list[dict] = []
+    tsls = _locations(goals, order, notes, paths)
     region = base.pop("region", None)
-    if free_base(task) and tsls:  # CoBRA leaves the base free: a region, stated (FREE_BASE_NOTE)
-        base, region = free_region([t["position"] for t in tsls if "position" in t])
+    if free_base(task) and (tsls or paths):  # CoBRA leaves the base free: a region, stated (FREE_BASE_NOTE)
+        base, region = free_region([t["position"] for t in tsls if "position" in t]
+                                   + [p["position"] for path in paths for p in path["poses"]])
         notes.append(FREE_BASE_NOTE.format(region=region))
-    spec: dict[str, Any] = {"base_pose": base, "task_locations": tsls,
+    spec: dict[str, Any] = {"base_pose": base, "task_locations": tsls, **({"paths": paths} if paths else {}),
                             "obstacles": _obstacles(_list(task.get("obstacles", []), "obstacles"), read)}
     if region is not None:
         spec["base_region"] = region
@@ -187,7 +193,50 @@ def _ordered(goals: list, order: list) -> list[tuple[int, dict]]:
     return seq
 
 
-def _locations(goals: list, order: list, notes: list[str]) -> list[dict]:
+def _tolerated_pose(pose: Any, where: str, notes: list[str]) -> dict:
+    """The spec fields (position, orientation_rpy, tolerances) of a CoBRA tolerated pose."""
+    pose = _obj(pose, where)
+    _keys(pose, ("nominal", "toleranceProjection", "tolerance", "toleranceFrame"), where)
+    p, rpy = _pose(pose.get("nominal"), f"{where}.nominal")
+    tol, oriented, note = goal_tolerance(pose, where, np.asarray(pose["nominal"], float)[:3, :3])
+    if note and note not in notes:
+        notes.append(note)
+    return {"position": p, "orientation_rpy": rpy if oriented else None, **tol}
+
+
+def _follow(g: dict, where: str, after: int, notes: list[str]) -> dict:
+    """The spec path of a follow goal: its trajectory's poses in order, the times of a timed
+    trajectory (``t``, from its first), the external force and torque (world frame) as the wrench."""
+    if _list(g.get("constraints", []), f"{where}.constraints"):
+        raise CobraError(f"{where}.constraints: goal-level constraints are not supported")
+    frame = g.get("forceTorqueReferenceFrame", "world")
+    if frame != "world":
+        raise CobraError(f"{where}.forceTorqueReferenceFrame: only 'world' is supported (as in Timor), got {frame!r}")
+    traj = _obj(g.get("trajectory"), f"{where}.trajectory")
+    _keys(traj, ("pose", "t"), f"{where}.trajectory")
+    poses = [_tolerated_pose(P, f"{where}.trajectory.pose[{i}]", notes)
+             for i, P in enumerate(_list(traj.get("pose"), f"{where}.trajectory.pose"))]
+    path: dict[str, Any] = {"poses": poses, "after": after}
+    t = traj.get("t")
+    if t is not None:
+        ts = [t * i for i in range(len(poses))] if isinstance(t, (int, float)) else _list(t, f"{where}.trajectory.t")
+        if len(ts) != len(poses) or not all(isinstance(v, (int, float)) for v in ts):
+            raise CobraError(f"{where}.trajectory.t: one time per pose ({len(poses)}), got {t!r}")
+        path["times"] = [float(v) - float(ts[0]) for v in ts]
+    wrench = {}
+    for key, field in (("externalForce", "force"), ("externalTorque", "torque")):
+        v = g.get(key)
+        if v is not None:
+            if not (isinstance(v, list) and len(v) == 3 and all(isinstance(c, (int, float)) for c in v)):
+                raise CobraError(f"{where}.{key}: must be a list of 3 numbers (a constant force [N] or torque [N m])")
+            wrench[field] = [float(c) for c in v]
+    if wrench:
+        path["wrench"] = wrench
+    return path
+
+
+def _locations(goals: list, order: list, notes: list[str], paths: list[dict]) -> list[dict]:
+    """The TSLs of the goals in visiting order (a follow goal's path goes into ``paths``, after the TSL before it)."""
     index_of: dict[str, int] = {}  # goal ID -> its TSL's index
     out: list[dict] = []
     for k, g in _ordered(goals, order):
@@ -195,13 +244,11 @@ def _locations(goals: list, order: list, notes: list[str]) -> list[dict]:
         if kind not in GOALS:
             raise CobraError(f"{where}: goal type {kind!r} is not supported (supported: {', '.join(GOALS)})")
         _keys(g, GOAL_KEYS[kind], where)
+        if kind == "follow":
+            paths.append(_follow(g, where, len(out) - 1, notes))
+            continue
         if kind in ("reach", "at"):
-            pose = _obj(g.get("goalPose"), f"{where}.goalPose")
-            _keys(pose, ("nominal", "toleranceProjection", "tolerance", "toleranceFrame"), f"{where}.goalPose")
-            p, rpy = _pose(pose.get("nominal"), f"{where}.goalPose.nominal")
-            tol, oriented, note = goal_tolerance(pose, f"{where}.goalPose", np.asarray(pose["nominal"], float)[:3, :3])
-            notes += [note] if note else []
-            tsl = {"position": p, "orientation_rpy": rpy if oriented else None, **tol}
+            tsl = _tolerated_pose(g.get("goalPose"), f"{where}.goalPose", notes)
         elif kind == "returnTo":  # the joint values at that goal, or at the start (TSL 0, where the motion starts)
             target = g.get("returnToGoal")
             if target is not None and str(target) not in index_of:

@@ -21,6 +21,7 @@ by peak ratio.  The first feasible sequence is selected.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -76,11 +77,23 @@ class Combination:
                 "torques_nm": self.torques.tolist()}
 
 
+def wrench_torques(dh: np.ndarray, theta: np.ndarray, base: np.ndarray, wrenches: np.ndarray) -> np.ndarray:
+    """J(q)^T w (N, n) [N m]: the joint torques that a wrench w (N, 6) [N, N m] on the tool
+    (world frame, acting on the arm) takes off the holding torques, at theta (N, n) [rad]."""
+    from modsynth.engine.motion.chain import Chain
+
+    J = Chain.from_dh(np.asarray(dh, dtype=float), None, base).fk_jacobian(np.atleast_2d(theta))[1]
+    return np.einsum("kin,ki->kn", J, np.asarray(wrenches, dtype=float))
+
+
 def evaluate(mapping: Mapping, variants: str, cat: Catalog, theta: np.ndarray, base: np.ndarray,
-             link_width: float, payload_kg: float) -> Combination:
-    """Gravity torques, ratios and mass of one sequence."""
+             link_width: float, payload_kg: float, wrenches: Optional[np.ndarray] = None) -> Combination:
+    """Static torques, ratios and mass of one sequence: gravity, minus J^T w where a process
+    wrench acts (wrenches (N, 6) [N, N m] per row of theta, world frame; None: none)."""
     bodies = build_bodies(mapping, variants, cat, link_width, payload_kg)
     tau = gravity_torques(bodies, mapping.dh, theta, base, cat.gravity_m_s2.value)
+    if wrenches is not None and np.any(wrenches):
+        tau = tau - wrench_torques(mapping.dh, theta, base, wrenches)
     nominal = np.array([cat.actuators[v].nominal_torque_nm for v in variants])
     ratios = np.abs(tau) / nominal
     peak = float(ratios.max())
@@ -114,8 +127,9 @@ def _order(c: Combination) -> tuple:
 
 
 def rank(mapping: Mapping, cat: Catalog, theta: np.ndarray, base: np.ndarray,
-         link_width: float, payload_kg: float) -> list[Combination]:
-    """Every allowed sequence evaluated at theta (N, n) [rad], in ranking order."""
+         link_width: float, payload_kg: float, wrenches: Optional[np.ndarray] = None) -> list[Combination]:
+    """Every allowed sequence evaluated at theta (N, n) [rad] (under wrenches (N, 6), see
+    :func:`evaluate`), in ranking order."""
     seqs = sequences(mapping.n, cat.modules_in_series("H"), cat.modules_in_series("L"))
-    combos = [evaluate(mapping, s, cat, theta, base, link_width, payload_kg) for s in seqs]
+    combos = [evaluate(mapping, s, cat, theta, base, link_width, payload_kg, wrenches) for s in seqs]
     return sorted(combos, key=_order)
