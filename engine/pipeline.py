@@ -197,6 +197,10 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
             select_by_energy(task, out.result, won.comp, out, report("planning"), deadline)
     if spec.base_region is not None:
         out.result["base_pose"] = syn["base_pose"]  # the base chosen in the region (the URDF's base_mount)
+    if task.layout is not None:  # which row of joint_values, tsl_errors, ... is which TSL or path pose
+        out.result["task_sequence"] = task.layout.describe()
+        out.result["path_samples"] = [{"path": pr.path, "poses": list(pr.poses), **pr.skipped}
+                                      for pr in task.layout.path_rows]
     out.result["margins"] = margins.report(task, out.result)  # engine/margins.py
     out.result["candidates"] = candidates.table(outcomes, won)  # engine/candidates.py
     report("planning")(1.0, out.result["status"])
