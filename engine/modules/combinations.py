@@ -81,9 +81,9 @@ def wrench_torques(dh: np.ndarray, theta: np.ndarray, base: np.ndarray, wrenches
     """J(q)^T w (N, n) [N m]: the joint torques that a wrench w (N, 6) [N, N m] on the tool
     (world frame, acting on the arm) takes off the holding torques, at theta (N, n) [rad]."""
     from modsynth.engine.motion.chain import Chain
+    from modsynth.engine.motion.follow import wrench_torques as along
 
-    J = Chain.from_dh(np.asarray(dh, dtype=float), None, base).fk_jacobian(np.atleast_2d(theta))[1]
-    return np.einsum("kin,ki->kn", J, np.asarray(wrenches, dtype=float))
+    return along(Chain.from_dh(np.asarray(dh, dtype=float), None, base), theta, wrenches)
 
 
 def evaluate(mapping: Mapping, variants: str, cat: Catalog, theta: np.ndarray, base: np.ndarray,

@@ -231,9 +231,11 @@ def chain_positions(chain: Chain, Q: np.ndarray) -> np.ndarray:
 
 
 def wrench_torques(chain: Chain, Q: np.ndarray, wrench) -> np.ndarray:
-    """J(q)^T w (K, n) [N m] of the wrench w (6,) [N, N m] at the tool, at Q (K, n)."""
-    J = chain.fk_jacobian(np.asarray(Q, dtype=float))[1]
-    return np.einsum("kin,i->kn", J, np.asarray(wrench, dtype=float))
+    """J(q)^T w (K, n) [N m] of the wrench w [N, N m] on the tool (world frame), (6,) or one
+    per state (K, 6), at Q (K, n): the joint torques it takes off the holding torques."""
+    J = chain.fk_jacobian(np.atleast_2d(np.asarray(Q, dtype=float)))[1]
+    w = np.broadcast_to(np.asarray(wrench, dtype=float), (len(J), 6))
+    return np.einsum("kin,ki->kn", J, w)
 
 
 def torque_ratios(chain: Chain, dynamics, Q, Qd, Qdd, wrench) -> tuple[np.ndarray, np.ndarray]:
