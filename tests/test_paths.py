@@ -23,6 +23,7 @@ from modsynth.engine.task import prepare_task
 from modsynth.engine.synthesis.objective import Evaluator, make_problem
 from modsynth.worker.cli import main
 from tests.path_reference import recheck_paths
+from tests.service_harness import cluster_factory, JOB_WAIT_S  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAJ_1 = ROOT / "tests" / "data" / "cobra" / "traj_1.json"
@@ -159,3 +160,24 @@ def test_the_continuity_term_has_its_exact_jacobian() -> None:
         y[i] += eps
         fd = (ev.residual(y) - ev.residual(x - (y - x))) / (2 * eps)
         assert np.allclose(J[prob.N * 12:, i], fd[prob.N * 12:], atol=1e-4)
+
+
+def test_the_api_takes_paths(cluster_factory, tmp_path: Path) -> None:  # noqa: F811
+    """A real server and worker on SQLite: a bad path is a 422 naming its field; the thrust path
+    with the strong catalog designs to succeeded, its files re-checked apart from the engine."""
+    c = cluster_factory(f"sqlite:///{tmp_path / 'paths.db'}")
+    c.start_api(workers=1)
+    bad = {"paths": [{"poses": _line(3, [0.3, 0, 0.3], [0.3, 0.1, 0.3]), "after": 2}]}
+    r = c.http.post("/designs", json=bad)
+    assert r.status_code == 422, r.text
+    assert r.json()["fields"][0]["field"] == "paths.0.after", r.text
+    r = c.http.post("/designs", json=_thrust_spec(400.0, STRONG))
+    assert r.status_code == 202, r.text
+    acc = r.json()
+    job = c.wait_status(acc["job_id"], {"succeeded", "failed", "cancelled"}, timeout=JOB_WAIT_S)
+    assert job["status"] == "succeeded", c.logs()
+    get = lambda p: c.http.get(f"/designs/{acc['id']}/{p}")  # noqa: E731
+    spec, result = get("spec").json(), get("result").json()
+    assert result["status"] == "succeeded" and result["checks"]["path"]["ok"], result["reason"]
+    files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
+    recheck_paths(spec, result, files, tmp_path)
