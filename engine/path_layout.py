@@ -66,6 +66,10 @@ class Layout:
                 return pr, pr.rows.index(k)
         return None
 
+    def followed_rows(self) -> set[int]:
+        """The rows whose joint values the follow of their path sets (every sample but the first)."""
+        return {r for pr in self.path_rows for r in pr.rows[1:]}
+
     def steps(self) -> np.ndarray:
         """(P, 2) int: the row pairs (k, k + 1) of consecutive samples of a path."""
         out = [(r, r + 1) for pr in self.path_rows for r in pr.rows[:-1]]

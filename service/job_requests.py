@@ -64,8 +64,9 @@ def _validated(raw: dict, prefix: dict[str, str]) -> TaskSpec:
 
 
 def plan_spec(design_spec: dict, request: PlanRequest) -> TaskSpec:
-    """The design's spec with the request's task locations (and obstacles when given)."""
-    raw = dict(design_spec, task_locations=[t.model_dump(mode="json") for t in request.task_locations])
+    """The design's spec with the request's task locations (and obstacles when given).  A plan is
+    point to point through them: the design's process paths are not part of it."""
+    raw = dict(design_spec, task_locations=[t.model_dump(mode="json") for t in request.task_locations], paths=[])
     if request.obstacles is not None:
         raw["obstacles"] = [o.model_dump(mode="json") for o in request.obstacles]
     return _validated(raw, {})

@@ -122,10 +122,14 @@ def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
     notes: list[str] = []
     failed = False  # some TSL had no collision-free IK solution
     sources = task.spec.return_sources
+    followed = task.layout.followed_rows() if task.layout is not None else set()
     for k in range(len(tg.position)):
         if sources[k] is not None:  # the joint values of an earlier TSL, resolved above
             Q[k] = Q[sources[k]]
             notes.append(f"the joint values of TSL {sources[k]} (returns_to)")
+            continue
+        if k in followed:  # a path's sample after its first: where the follow of the path gets to
+            notes.append("set by the follow of its path")
             continue
         if stop_on_failure and failed:
             notes.append("not checked: an earlier TSL has no collision-free IK solution")
@@ -278,8 +282,10 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
     cont = is_full_turn(lim[:, 0], lim[:, 1]) if continuous is None else np.asarray(continuous, bool)
     segs: list[dict] = []
     # stop_on_failure: an invalid TSL state fails the motion whatever is planned, so none is
-    bad = next((k for k, q in enumerate(Q) if not validator.is_valid(q)), None) if stop_on_failure else None
     layout = task.layout if len(Q) == len(spec.task_locations) else None
+    followed = layout.followed_rows() if layout is not None else set()  # set by the follow, not checked here
+    bad = next((k for k, q in enumerate(Q) if k not in followed and not validator.is_valid(q)), None) \
+        if stop_on_failure else None
     chain = Chain.from_dh(dh, lim, task.base) if layout is not None else None
     inner = validator.inner if isinstance(validator, HeldValidator) else validator  # the follow checks its torques
     k = 0
