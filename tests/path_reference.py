@@ -9,7 +9,9 @@ For every path of the spec (JSON) and its ``follow`` segment in paths.json:
   * every state clears every obstacle by delta and no SRDF-enabled pair touches;
   * at every timed state, pinocchio's RNEA(q, qd, qdd, f_ext) is within each joint's nominal
     torque (the catalog's, or the spec's custom catalog over it);
-  * no joint outruns its module's no-load speed between time stamps.
+  * no joint outruns its module's no-load speed between time stamps;
+and the TSL rows (result.json's task_sequence) meet their TSLs, and each segment of paths.json
+starts where the one before it ends.
 """
 from __future__ import annotations
 
@@ -59,6 +61,16 @@ def recheck_paths(spec: dict, result: dict, files: dict[str, str], tmp: Path) ->
     vmax = np.array([act[v]["no_load_speed_rpm"] * 2 * math.pi / 60 for v in variants])
     out = {}
     assert len(segs) == len(spec["paths"]), "one follow segment per path"
+    Q_rows = np.asarray(result["planning"]["joint_values"], dtype=float)
+    for k, row in enumerate(result["task_sequence"]):  # the TSLs among the rows, met at their states
+        if "tsl" in row:
+            M = arm.tool_pose(Q_rows[k])
+            miss = tsl_misses(spec, spec["task_locations"][row["tsl"]], np.asarray(M.translation),
+                              np.asarray(M.rotation))
+            assert not miss, (k, row, miss)
+    every = json.loads(files["paths.json"])["segments"]
+    for a, b in zip(every, every[1:]):  # the motion is one: each segment starts where the one before ends
+        assert a["to"] == b["from"] and np.allclose(a["points"][-1]["q"], b["points"][0]["q"], atol=1e-9), (a, b)
     for s in segs:
         path = spec["paths"][s["path"]]
         pts = s["points"]

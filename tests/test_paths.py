@@ -88,6 +88,27 @@ def test_a_strong_catalog_holds_the_thrust_rechecked_by_rnea(tmp_path: Path) -> 
     assert 150.0 < tau1.max() < 200.0 and 0.3 < got[0]["peak_torque_ratio"] <= 1.0
 
 
+def test_a_path_between_tsls_among_obstacles_at_its_speed(tmp_path: Path) -> None:
+    """TSL 0, a 0.2 m line at 0.05 m/s under a 5 N push down, TSL 1, beside a box: planned moves and the follow join up."""
+    line = _line(300, [0.35, -0.1, 0.25], [0.35, 0.1, 0.25], orientation_rpy=[math.pi, 0, 0],
+                 orientation_tolerance=0.02, position_tolerance=0.002)
+    spec = TaskSpec.model_validate({
+        "task_locations": [{"position": [0.25, -0.2, 0.35]}, {"position": [0.2, 0.25, 0.35]}],
+        "paths": [{"poses": line, "after": 0, "speed": 0.05, "wrench": {"force": [0, 0, -5.0]}}],
+        "obstacles": [{"type": "box", "position": [0.35, 0.0, 0.1], "size": [0.2, 0.4, 0.2]}],
+        "time_limit_s": 200}).model_dump(mode="json")
+    spec_path, out = tmp_path / "spec.json", tmp_path / "out"
+    spec_path.write_text(json.dumps(spec))
+    assert main(["design", str(spec_path), "--out", str(out), "--quiet"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["status"] == "succeeded" and all(c["ok"] for c in result["checks"].values()), result["reason"]
+    kinds = [s.get("kind") for s in json.loads((out / "paths.json").read_text())["segments"]]
+    assert kinds == [None, "follow", None]
+    recheck_paths(spec, result, _files(out), tmp_path)
+    follow = next(s for s in result["planning"]["segments"] if s.get("kind") == "follow")
+    assert follow["duration_s"] >= 0.2 / 0.05  # no faster than the tool speed asked
+
+
 @pytest.mark.parametrize("path, field, words", [
     ({"poses": [{"position": [0.3, 0, 0.3]}]}, "paths.0.poses", "at least 2"),
     ({"poses": _line(3, [0.3, 0, 0.3], [0.3, 0.1, 0.3]), "after": 5}, "paths.0.after", "index of a TSL"),

@@ -187,7 +187,7 @@ def _earlier_paths(segs: list[dict], path: np.ndarray) -> list[np.ndarray]:
     if len(path) < 2:
         return out
     for s in segs:
-        wp = s.get("timing") and np.asarray(s["timed_waypoints"], dtype=float)
+        wp = s.get("timing") and s.get("timed_waypoints") and np.asarray(s["timed_waypoints"], dtype=float)
         if wp is None or wp is False or len(wp) < 2:
             continue
         for cand in (wp, wp[::-1]):
