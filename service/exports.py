@@ -24,7 +24,8 @@ exports = APIRouter(tags=["artifacts"])
 class Exporter(Protocol):
     """Builds exports of a stored design (see :class:`worker.exports.DesignExports`)."""
 
-    def moveit_zip(self, spec: dict, urdf: str, srdf: str, timestamp: Optional[float]) -> bytes: ...
+    def moveit_zip(self, spec: dict, urdf: str, srdf: str, timestamp: Optional[float],
+                   paths_json: Optional[str] = None) -> bytes: ...
 
     def trajectories(self, paths_json: str, fmt: str) -> str: ...
 
@@ -47,10 +48,12 @@ def _artifacts(store: Store, d: Design, *names: str) -> list[str]:
 def get_moveit(design_id: str, store: StoreDep, exporter: ExporterDep) -> Response:
     """A MoveIt 2 configuration package of the arm (the Setup Assistant's layout; files
     under ``<robot>_moveit_config/``): URDF with ``<ros2_control>``, SRDF, kinematics
-    (KDL), joint limits, OMPL, controllers, the obstacles as a ``.scene``, launch files."""
+    (KDL), joint limits, OMPL, controllers, the obstacles as a ``.scene``, launch files, and the
+    design's planned and followed segments as ``config/trajectories.json``."""
     d = design_or_404(store, design_id, with_spec=True)  # the obstacles go into the .scene
     urdf, srdf = _artifacts(store, d, "robot.urdf", "robot.srdf")
-    return attachment(d, "moveit.zip", exporter.moveit_zip(d.spec, urdf, srdf, d.job.finished_at),
+    paths = store.get_artifact(d.id, "paths.json")  # its planned and followed segments, when planned
+    return attachment(d, "moveit.zip", exporter.moveit_zip(d.spec, urdf, srdf, d.job.finished_at, paths),
                        "application/zip")
 
 

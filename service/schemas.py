@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from modsynth.service.jobs import Job, JobStatus
 from modsynth.service.records import Design, DesignSummary, Plan, spec_summary
 
-PLOT_NAMES = ("joints", "torques", "clearance", "search", "candidates")  # the plots of engine.export.plots (tests/test_viewer.py)
+PLOT_NAMES = ("joints", "torques", "clearance", "search", "candidates", "path_deviation")  # the plots of engine.export.plots (tests/test_viewer.py)
 
 
 class Links(BaseModel):

@@ -121,7 +121,9 @@ def test_files_and_keys_are_the_setup_assistants(design) -> None:
     _, pkg = design
     files = {str(p.relative_to(pkg)) for p in pkg.rglob("*") if p.is_file()}
     expected = {*SETUP_ASSISTANT_YAML, *SETUP_ASSISTANT_OTHER, *(f"launch/{n}.launch.py" for n in LAUNCHES)}
-    assert files == expected | {f"config/{ROBOT}.scene"}, f"vs the Setup Assistant ({MOVEIT2}): {files ^ expected}"
+    # beyond the Setup Assistant's: the obstacles' scene and the design's planned (and followed) segments
+    assert files == expected | {f"config/{ROBOT}.scene", "config/trajectories.json"}, \
+        f"vs the Setup Assistant ({MOVEIT2}): {files ^ expected}"
     for name, keys in SETUP_ASSISTANT_YAML.items():
         _keys_match(_yaml(pkg, name), keys, name)
     xml = ET.parse(pkg / "package.xml").getroot()

@@ -176,11 +176,14 @@ def test_api_lists_and_serves_plots(runs) -> None:
     for name, design_id in runs.ids.items():
         links = http.get(f"/designs/{design_id}").json()["links"]
         assert links["viewer"] == f"/designs/{design_id}/viewer"
-        assert set(links["plots"]) == {"joints", "torques", "clearance", "search", "candidates"}
+        assert set(links["plots"]) == {"joints", "torques", "clearance", "search", "candidates", "path_deviation"}
         for plot, url in links["plots"].items():
             if name == "cobra" and plot != "clearance":
                 continue  # the CLI's PTP_3 plots are checked above; one from the API suffices
             r = http.get(url, timeout=120)
+            if plot == "path_deviation":  # these tasks have no process path: a 404 saying so
+                assert r.status_code == 404 and "followed no process path" in r.text, r.text[:300]
+                continue
             assert r.status_code == 200 and r.headers["content-type"] == "image/png", (name, plot, r.text[:300])
             _png_ok(r.content)
     r = http.get(f"/designs/{runs.ids['paper']}/plots/nope.png")

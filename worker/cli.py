@@ -45,7 +45,7 @@ EXIT_OK, EXIT_INFEASIBLE, EXIT_INVALID, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1
 VIEWS_RESERVE_S = 1.5  # [s] of time_limit_s kept for writing viewer.html and the plots (at most 5 %)
 OUTPUTS = ("result.json", "robot.urdf", "robot.srdf", "bom.json", "bom.csv", "paths.json", "spec.json",
            "viewer.html")
-PLOTS = ("joints", "torques", "clearance", "search", "candidates")  # engine.export.plots.NAMES
+PLOTS = ("joints", "torques", "clearance", "search", "candidates", "path_deviation")  # engine.export.plots.NAMES
 
 DESIGN_EPILOG = f"""\
 outputs (in DIR, written only when the run ends; an earlier DIR's files of the same
@@ -139,7 +139,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     print(f"{summary(res.result)} -> {out / 'result.json'}", file=sys.stderr)
     if args.moveit and "robot.urdf" in res.artifacts:
         pkg = write_package(Path(args.moveit), spec.model_dump(mode="json"),
-                            res.artifacts["robot.urdf"], res.artifacts["robot.srdf"])
+                            res.artifacts["robot.urdf"], res.artifacts["robot.srdf"], res.artifacts.get("paths.json"))
         print(f"MoveIt package {pkg.name} -> {pkg}", file=sys.stderr)
     elif args.moveit:
         print(f"no MoveIt package: the design has no URDF ({res.result['status']})", file=sys.stderr)

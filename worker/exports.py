@@ -28,17 +28,19 @@ from modsynth.engine.export.trajectories import trajectories_csv, trajectories_j
 class DesignExports:
     """The engine side of the export routes (:class:`service.app.Exporter`)."""
 
-    def moveit_zip(self, spec: Mapping[str, Any], urdf: str, srdf: str, timestamp: Optional[float]) -> bytes:
-        return package_zip(spec, urdf, srdf, timestamp)
+    def moveit_zip(self, spec: Mapping[str, Any], urdf: str, srdf: str, timestamp: Optional[float],
+                   paths_json: Optional[str] = None) -> bytes:
+        return package_zip(spec, urdf, srdf, timestamp, paths_json)
 
     def trajectories(self, paths_json: str, fmt: str) -> str:
         return trajectories_csv(paths_json) if fmt == "csv" else trajectories_json(paths_json)
 
 
-def write_package(out: Path, spec: Mapping[str, Any], urdf: str, srdf: str) -> Path:
+def write_package(out: Path, spec: Mapping[str, Any], urdf: str, srdf: str, paths_json: Optional[str] = None) -> Path:
     """Write the MoveIt package's files into ``out/<package name>/`` (created), as the zip
-    holds them; returns that folder."""
-    pkg, files = package_files(spec, urdf, srdf)
+    holds them (with ``config/trajectories.json`` of ``paths_json``'s segments when given);
+    returns that folder."""
+    pkg, files = package_files(spec, urdf, srdf, paths_json=paths_json)
     try:
         for path, text in files.items():
             (out / pkg / path).parent.mkdir(parents=True, exist_ok=True)
@@ -73,7 +75,7 @@ def cmd_export(args: argparse.Namespace) -> int:
           f"({len(json.loads(docs['trajectories.json'])['segments'])} segments)", file=sys.stderr)
     if args.moveit:
         spec = read_json(str(src / "spec.json"), "spec")
-        pkg = write_package(Path(args.moveit), spec, _text(src / "robot.urdf"), _text(src / "robot.srdf"))
+        pkg = write_package(Path(args.moveit), spec, _text(src / "robot.urdf"), _text(src / "robot.srdf"), paths)
         print(f"wrote MoveIt package {pkg.name} -> {pkg}", file=sys.stderr)
     return 0
 

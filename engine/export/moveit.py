@@ -22,6 +22,11 @@ name, the package ``<robot>_moveit_config``):
   JointTrajectoryController ``arm_controller`` and the joint-state broadcaster),
   ``initial_positions.yaml``, ``pilz_cartesian_limits.yaml``;
 - ``config/<robot>.scene``: the obstacles (:mod:`engine.export.moveit_scene`);
+- ``config/trajectories.json`` (when the design's ``paths.json`` is given): the design's
+  motion, every planned move and every followed process path (``kind`` "plan" or
+  "follow"), as ``trajectory_msgs/JointTrajectory``-shaped segments
+  (:mod:`engine.export.trajectories`), for the ``arm_controller``'s
+  ``follow_joint_trajectory`` action;
 - ``launch/``: ``demo`` (which also publishes ``config/<robot>.scene`` to the planning scene), ``move_group``, ``rsp``, ``moveit_rviz``, ``spawn_controllers``,
   ``static_virtual_joint_tfs``, ``warehouse_db`` and ``setup_assistant`` ``.launch.py``,
   each calling ``moveit_configs_utils.launches.generate_<name>_launch``.
@@ -39,6 +44,7 @@ from typing import Any, Mapping, Optional
 import yaml
 
 from modsynth.engine.export.moveit_scene import scene_text
+from modsynth.engine.export.trajectories import trajectories_json
 
 GROUP, CONTROLLER = "arm", "arm_controller"
 LAUNCHES = ("demo", "move_group", "rsp", "moveit_rviz", "spawn_controllers", "static_virtual_joint_tfs",
@@ -236,13 +242,14 @@ def _launch(name: str, robot: str, pkg: str) -> str:
             f"    return generate_{name}_launch(config)\n")
 
 
-def package_files(spec: Mapping[str, Any], urdf: str, srdf: str,
-                  timestamp: Optional[float] = None) -> tuple[str, dict[str, str]]:
+def package_files(spec: Mapping[str, Any], urdf: str, srdf: str, timestamp: Optional[float] = None,
+                  paths_json: Optional[str] = None) -> tuple[str, dict[str, str]]:
     """(package name, {path in the package: text}) of a design.
 
     spec : the task spec as JSON (``planning`` and ``obstacles`` are used); urdf, srdf :
     ``robot.urdf`` and ``robot.srdf``; timestamp [s since the epoch] for
-    ``.setup_assistant`` (default now).
+    ``.setup_assistant`` (default now); paths_json : the design's ``paths.json`` text, whose
+    planned and followed segments go to ``config/trajectories.json`` (None: no such file).
     """
     robot, joints = arm_joints(urdf)
     names = [j["name"] for j in joints]
@@ -272,13 +279,16 @@ def package_files(spec: Mapping[str, Any], urdf: str, srdf: str,
         "config/pilz_cartesian_limits.yaml": _pilz(joints, _reach(urdf)),
         f"config/{robot}.scene": scene_text(robot, spec.get("obstacles") or []),
     }
+    if paths_json is not None:
+        files["config/trajectories.json"] = trajectories_json(paths_json)
     files.update({f"launch/{n}.launch.py": _launch(n, robot, pkg) for n in LAUNCHES})
     return pkg, files
 
 
-def package_zip(spec: Mapping[str, Any], urdf: str, srdf: str, timestamp: Optional[float] = None) -> bytes:
-    """The package as a ZIP, its files under ``<package name>/``."""
-    pkg, files = package_files(spec, urdf, srdf, timestamp)
+def package_zip(spec: Mapping[str, Any], urdf: str, srdf: str, timestamp: Optional[float] = None,
+                paths_json: Optional[str] = None) -> bytes:
+    """The package as a ZIP, its files under ``<package name>/`` (see :func:`package_files`)."""
+    pkg, files = package_files(spec, urdf, srdf, timestamp, paths_json)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         for path, text in files.items():

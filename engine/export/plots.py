@@ -6,13 +6,18 @@ Each plot is :data:`WIDTH_PX` x :data:`HEIGHT_PX` pixels and is drawn from a
 * ``joints``: joint angles [rad] and interval velocities [rad/s] against time, with the
   velocity limits;
 * ``torques``: the static gravity torque of every joint along the path [N m], against
-  its actuator's nominal and maximum torque;
+  its actuator's nominal and maximum torque; along a followed process path also the
+  segment's own torques (paths.json's ``torques_nm``: gravity + inertia - J^T w, the
+  process wrench included);
 * ``clearance``: the exact obstacle and self clearances along the path [mm] against the
   safety margin delta, the least obstacle clearance marked;
 * ``search``: the DoF search trace (DoF tried, feasible or not, objective, seconds);
 * ``candidates``: every design the whole-job search checked (``result.json``'s
   ``candidates``), side by side: its least clearance against delta, its cycle time, its
-  DoF, units and mass, and the check it failed.
+  DoF, units and mass, and the check it failed;
+* ``path_deviation``: along each followed process path, the tool's deviation from the path
+  (:class:`engine.export.review.FollowView`): position error [mm], orientation error
+  [mrad] and the normalized tolerance error (<= 1 within, log scale) per state.
 
 A design without a planned path plots its TSL poses (x axis: TSL index).
 :func:`available` says which plots a design has and why the others are missing.
@@ -32,7 +37,7 @@ if TYPE_CHECKING:  # matplotlib is imported when a plot is drawn, not with the n
     from modsynth.engine.export.review import Review
 
 WIDTH_PX, HEIGHT_PX, DPI = 1200, 800, 100
-NAMES = ("joints", "torques", "clearance", "search", "candidates")
+NAMES = ("joints", "torques", "clearance", "search", "candidates", "path_deviation")
 
 
 def _figure() -> Figure:
@@ -51,7 +56,11 @@ def _segment_marks(ax, rv: Review) -> None:
         for s in rv.timeline.segments[1:]:
             ax.axvline(s["t0"], color="0.7", lw=0.8, ls=":")
     else:
-        ax.set_xticks(rv.timeline.t, [f"TSL {int(k)}" for k in rv.timeline.t])
+        from modsynth.engine.export.review import row_names
+
+        names = row_names(rv)
+        ax.set_xticks(rv.timeline.t, [names[int(k)] if int(k) < len(names) else f"TSL {int(k)}"
+                                      for k in rv.timeline.t])
 
 
 def _style(rv: Review) -> dict:
@@ -103,6 +112,9 @@ def torques_figure(rv: Review) -> Figure:
     for j, name in enumerate(tl.joint_names):
         ax, unit = axes[j], rv.arm.mapping.labels(rv.arm.variants)[j]
         ax.plot(tl.t, rv.torques[:, j], color="C0", label="gravity torque", **_style(rv))
+        for i, f in enumerate(fw for fw in rv.follows if fw.torques is not None):
+            ax.plot(f.t, f.torques[:, j], color="C2", lw=1.2, label="followed path: gravity + inertia − Jᵀw"
+                    if i == 0 else None)
         for sign in (1, -1):
             ax.axhline(sign * rv.nominal_torque[j], color="C1", ls="--", lw=1,
                        label=f"nominal {rv.nominal_torque[j]:g} N·m" if sign > 0 else None)
@@ -117,7 +129,62 @@ def torques_figure(rv: Review) -> Figure:
     for ax in axes[max(0, n - cols):n]:
         ax.set_xlabel(_xlabel(rv))
         ax.tick_params(labelbottom=True)
-    fig.suptitle(f"static gravity torque per joint ({rv.arm.variants}, payload {rv.spec.payload_kg:g} kg)")
+    wrenches = [f"path {f.path}: wrench {_num(f.wrench)} N, N·m" for f in rv.follows if f.torques is not None]
+    head = f"static gravity torque per joint ({rv.arm.variants}, payload {rv.spec.payload_kg:g} kg)"
+    fig.suptitle(head + (", and gravity + inertia − Jᵀw along the followed paths\n" + "; ".join(wrenches)
+                         if wrenches else ""))
+    return fig
+
+
+def _num(v: np.ndarray) -> str:
+    """A short list of numbers, e.g. ``[0, 0, -10, 0, 0, 0]``."""
+    return "[" + ", ".join(f"{x:g}" for x in np.round(np.asarray(v, dtype=float), 3)) + "]"
+
+
+def path_deviation_figure(rv: Review) -> Figure:
+    """Along every followed process path: the tool's position error [mm] (top), orientation
+    error [mrad] (middle) and normalized tolerance error (bottom, log scale, 1 = the
+    tolerance's edge) per followed state against time, from the as-built FK."""
+    fig = _figure()
+    if not rv.follows:  # a point-to-point task (or no follow was planned): said so, as the other plots do
+        ax = fig.subplots()
+        ax.axis("off")
+        ax.text(0.5, 0.5, "no followed process path: the task has no paths, or none was followed",
+                ha="center", va="center", fontsize="large")
+        return fig
+    ax_p, ax_o, ax_n = fig.subplots(3, 1, sharex=True)
+    worst = []
+    for i, f in enumerate(rv.follows):
+        c, name = f"C{i % 10}", rv.spec.paths[f.path].name if f.path < len(rv.spec.paths) else None
+        label = f"path {f.path}" + (f" ({name})" if name else "") + f", {len(f.t)} states"
+        ax_p.plot(f.t, 1e3 * f.position_error, color=c, lw=1, label=label)
+        ax_o.plot(f.t, 1e3 * f.orientation_error, color=c, lw=1, label=label if f.oriented else label +
+                  " (no orientation)")
+        ax_n.plot(f.t, np.maximum(f.normalized, 1e-7), color=c, lw=1, label=label)
+        worst.append(f"path {f.path}: max {1e3 * f.position_error.max():.3g} mm, "
+                     f"{1e3 * f.orientation_error.max():.3g} mrad, normalized {f.normalized.max():.3g} "
+                     f"(tolerance {1e3 * f.position_tolerance.min():.3g} mm"
+                     + (f", {1e3 * f.orientation_tolerance.min():.3g} mrad)" if f.oriented else ")"))
+    ax_n.set_yscale("log")
+    ax_n.axhline(1.0, color="C3", ls="--", lw=1, label="tolerance edge (1)")
+    top = max([1.0] + [float(f.normalized.max()) for f in rv.follows])
+    ax_n.set_ylim(max(1e-7, min([1.0] + [float(np.maximum(f.normalized, 1e-7).min()) for f in rv.follows]) / 3),
+                  3 * top)
+    ax_p.set_ylabel("position error [mm]")
+    ax_o.set_ylabel("orientation error [mrad]")
+    ax_n.set_ylabel("normalized error\n(≤ 1 within tolerance)")
+    ax_n.set_xlabel("time along the planned path [s]")
+    for ax in (ax_p, ax_o):
+        ax.set_ylim(bottom=0.0)
+    for ax in (ax_p, ax_o, ax_n):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize="small")
+    if len(rv.follows) == 1:  # the path's pose index along the top
+        f = rv.follows[0]
+        sec = ax_p.secondary_xaxis("top", functions=(lambda t: np.interp(t, f.t, f.pose),
+                                                     lambda s: np.interp(s, f.pose, f.t)))
+        sec.set_xlabel("path pose")
+    ax_p.set_title("tool deviation from the process path along the follow (as-built FK)\n" + "; ".join(worst))
     return fig
 
 
@@ -220,7 +287,7 @@ def candidates_figure(rv: Review) -> Figure:
 
 FIGURES: dict[str, Callable[[Review], Figure]] = {
     "joints": joints_figure, "torques": torques_figure, "clearance": clearance_figure, "search": search_figure,
-    "candidates": candidates_figure}
+    "candidates": candidates_figure, "path_deviation": path_deviation_figure}
 
 
 def missing(rv: Review, name: str) -> Optional[str]:
@@ -233,6 +300,8 @@ def missing(rv: Review, name: str) -> Optional[str]:
         return None if rv.result.get("candidates") else "no design was checked as built"
     if rv.timeline is None or rv.arm is None:
         return "the design has no as-built arm (the synthesis found no design to build)"
+    if name == "path_deviation" and not rv.follows:
+        return "the design followed no process path (no followed segment in paths.json)"
     if name == "clearance" and rv.clearance_at is None:
         return "no clearances were evaluated"
     return None

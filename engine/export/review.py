@@ -6,16 +6,21 @@ module rebuilds the as-built arm with the engine's own code (the catalog mapping
 as-built DH table, its bodies and joint-module cylinders, the FCL state validator) and
 evaluates, along the planned motion: joint angles and interval velocities, the static
 gravity torque at every joint, the exact clearances and the point of least clearance to
-the obstacles.  A design whose planning failed has no motion: its "timeline" is then the
-TSL poses themselves (``Timeline.is_path`` False), so every design gets its poses.
+the obstacles; and per followed process path (paths.json's segments of kind "follow",
+:class:`FollowView`) the tool's trace and its deviation from the path (the engine's FK of
+the as-built DH table against the path's tolerance model, the pose interpolated at each
+state's path parameter as :mod:`engine.motion.follow` tracks it) and the segment's torques.
+A design whose planning failed has no motion: its "timeline" is then the TSL poses
+themselves (``Timeline.is_path`` False), so every design gets its poses.
 """
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping, Optional
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from modsynth.engine.modules.catalog import Catalog
 from modsynth.engine.spec import TaskSpec
@@ -25,9 +30,11 @@ from modsynth.engine.synthesis.kinematics import dh_from_rows, forward_kinematic
 from modsynth.engine.synthesis.link_model import segments
 from modsynth.engine.modules.mass_model import build_bodies
 from modsynth.engine.modules.mapping import Mapping as ModuleMapping, map_dh
+from modsynth.engine.motion.follow_stage import path_tolerances
 from modsynth.engine.motion.task_motion import make_validator, module_attachments
 from modsynth.engine.task import Task, placed, prepare_task
 from modsynth.engine.motion.validity import StateValidator
+from modsynth.engine.tolerance import Tolerances
 
 MAX_CLEARANCE_SAMPLES = 200  # exact clearances along the path: at most this many, then refined
 
@@ -39,7 +46,8 @@ class Timeline:
     t : (M,) [s] (for a design without a planned path: the TSL index 0..N-1);
     q : (M, n) [rad]; segment : (M,) index into ``segments`` (-1 for TSL poses);
     segments : paths.json's segments without points, each with its start ``t0`` [s];
-    is_path : whether ``t`` is time along a planned path.
+    is_path : whether ``t`` is time along a planned path; pose : (M,) the path parameter of
+    the states of a followed segment (its points' ``pose``), NaN elsewhere.
     """
 
     joint_names: list[str]
@@ -48,6 +56,7 @@ class Timeline:
     segment: np.ndarray
     segments: list[dict]
     is_path: bool
+    pose: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -82,6 +91,38 @@ class LeastClearance:
 
 
 @dataclass
+class FollowView:
+    """One followed process path (a paths.json segment of kind "follow" with points).
+
+    segment : its index in ``Timeline.segments``; path : the spec's path index; at : (K,)
+    timeline indices of its states; t : (K,) [s] timeline time; pose : (K,) path parameter
+    (pose index, fractional between poses); trace : (K, 3) [m] tool positions (FK);
+    position_error : (K,) [m] tool distance from the path pose at ``pose`` (position
+    interpolated linearly, rotation by slerp); orientation_error : (K,) [rad] its geodesic
+    (or tool-axis) angle, 0 where the pose has no orientation; normalized : (K,) the
+    normalized tolerance error (max of position and orientation; <= 1 within);
+    torques : (K, n) [N m] paths.json's ``torques_nm`` (gravity + inertia - J^T w; None when
+    not computed); wrench : (6,) [N, N m]; oriented : whether any pose has an orientation;
+    position_tolerance (K,) [m], orientation_tolerance (K,) [rad]: the tolerance scales there.
+    """
+
+    segment: int
+    path: int
+    at: np.ndarray
+    t: np.ndarray
+    pose: np.ndarray
+    trace: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    normalized: np.ndarray
+    torques: Optional[np.ndarray]
+    wrench: np.ndarray
+    oriented: bool
+    position_tolerance: np.ndarray
+    orientation_tolerance: np.ndarray
+
+
+@dataclass
 class Review:
     """Everything the viewer and the plots show of one design (see the module docstring)."""
 
@@ -100,6 +141,25 @@ class Review:
     least: Optional[LeastClearance] = None
     tool_trace: Optional[np.ndarray] = None  # (M, 3) [m] tool origin in the world
     task: Optional[Task] = None  # the prepared task (None without a result)
+    follows: list[FollowView] = field(default_factory=list)  # the followed process paths
+
+
+def row_names(rv: Review) -> list[str]:
+    """The name of each row of the prepared task (its TSLs and path samples in visiting
+    order): "TSL k" (k in the user's ``task_locations``) or "path p pose i"."""
+    rows = rv.task.layout.rows if rv.task is not None and rv.task.layout is not None else None
+    if rows is None:
+        return [f"TSL {k}" for k in range(len(rv.spec.task_locations))]
+    return [f"TSL {r[1]}" if r[0] == "tsl" else f"path {r[1]} pose {r[2]}" for r in rows]
+
+
+def tsl_rows(rv: Review) -> list[int]:
+    """The row of each of the user's TSLs (``spec.task_locations``) in the prepared task."""
+    rows = rv.task.layout.rows if rv.task is not None and rv.task.layout is not None else None
+    if rows is None:
+        return list(range(len(rv.spec.task_locations)))
+    at = {r[1]: i for i, r in enumerate(rows) if r[0] == "tsl"}
+    return [at[k] for k in range(len(rv.spec.task_locations))]
 
 
 def tsl_joint_values(result: dict) -> Optional[list]:
@@ -114,7 +174,7 @@ def tsl_joint_values(result: dict) -> Optional[list]:
 def timeline(paths: Optional[dict], result: dict) -> Optional[Timeline]:
     """The planned segments of ``paths`` (paths.json) back to back; without any planned
     point, the TSL poses of ``result``; None when there are neither."""
-    segs, ts, qs, idx, names, t0 = [], [], [], [], None, 0.0
+    segs, ts, qs, idx, poses, names, t0 = [], [], [], [], [], None, 0.0
     for k, s in enumerate((paths or {}).get("segments", [])):
         names = names or s.get("joint_names")
         pts = s.get("points") or []
@@ -125,9 +185,11 @@ def timeline(paths: Optional[dict], result: dict) -> Optional[Timeline]:
         ts.append(t0 + t)
         qs.append(np.array([p["q"] for p in pts], dtype=float))
         idx.append(np.full(len(t), k))
+        poses.append(np.array([p.get("pose", np.nan) for p in pts], dtype=float))
         t0 += float(t[-1])
     if ts:
-        return Timeline(list(names), np.concatenate(ts), np.vstack(qs), np.concatenate(idx), segs, True)
+        return Timeline(list(names), np.concatenate(ts), np.vstack(qs), np.concatenate(idx), segs, True,
+                        np.concatenate(poses))
     q = tsl_joint_values(result)
     if not q:
         return None
@@ -180,9 +242,50 @@ def review_design(spec: dict | TaskSpec, result: Optional[dict], artifacts: Mapp
     rv.torques = gravity_torques(bodies, arm.dh, tl.q, arm.base, arm.catalog.gravity_m_s2.value)
     rv.nominal_torque = np.array([arm.catalog.actuators[u].nominal_torque_nm for u in arm.variants])
     rv.max_torque = np.array([arm.catalog.actuators[u].max_torque_nm for u in arm.variants])
-    rv.tool_trace = forward_kinematics(arm.dh, tl.q, arm.base)[:, n, :3, 3]
+    tool = forward_kinematics(arm.dh, tl.q, arm.base)[:, n]  # (M, 4, 4)
+    rv.tool_trace = tool[:, :3, 3]
+    rv.follows = _follows(rv, tool)
     _clearances(rv)
     return rv
+
+
+def _path_targets(tol: Tolerances, s: np.ndarray) -> Tolerances:
+    """The tolerance model (K rows) at path parameters s (K,) of a path whose model is
+    ``tol`` (M poses): pose floor(s)'s tolerance, its nominal moved the fraction of the way
+    to the next pose's (position linear, rotation slerp), as the follow tracks it."""
+    M = len(tol.position)
+    i = np.clip(np.floor(s + 1e-9).astype(int), 0, M - 1)
+    j = np.minimum(i + 1, M - 1)
+    u = np.clip(s - i, 0.0, 1.0)
+    out = Tolerances(**{f: getattr(tol, f)[i] for f in tol.__dataclass_fields__})
+    ri, rj = Rotation.from_matrix(tol.rotation[i]), Rotation.from_matrix(tol.rotation[j])
+    R = (ri * Rotation.from_rotvec((ri.inv() * rj).as_rotvec() * u[:, None])).as_matrix()
+    pos = (1 - u)[:, None] * tol.position[i] + u[:, None] * tol.position[j]
+    return Tolerances(**{**{f: getattr(out, f) for f in out.__dataclass_fields__}, "position": pos, "rotation": R})
+
+
+def _follows(rv: Review, tool: np.ndarray) -> list[FollowView]:
+    """The :class:`FollowView` of every followed segment with points; tool : (M, 4, 4) the
+    tool poses of the timeline's states."""
+    tl, task, out = rv.timeline, rv.task, []
+    if task is None or task.layout is None:
+        return out
+    for k, seg in enumerate(tl.segments):
+        at = np.flatnonzero(tl.segment == k)
+        if seg.get("kind") != "follow" or not len(at):
+            continue
+        p = int(seg["path"])
+        s = tl.pose[at]
+        target = _path_targets(path_tolerances(task, p), s)
+        T = tool[at]
+        ep, eo = target.errors(T)
+        e_p, e_o = target.normalized(T)
+        tau = seg.get("torques_nm")
+        tau = np.asarray(tau, dtype=float) if tau is not None and len(tau) == len(at) else None
+        out.append(FollowView(k, p, at, tl.t[at], s, T[:, :3, 3], ep, eo, np.maximum(e_p, e_o), tau,
+                              np.asarray(seg.get("wrench") or [0.0] * 6, dtype=float), bool(target.oriented.any()),
+                              target.scale_p, target.angle))
+    return out
 
 
 def _clearances(rv: Review) -> None:

@@ -4,6 +4,7 @@
 ``viewer.html``, the app ``viewer.js`` and ``vendor.js``, the bundle of the npm packages
 ``three`` and ``urdf-loader``; see that folder's README).  The data (URDF text,
 obstacles, TSL frames with their tolerances, the planned motion with the tool's trace,
+the process paths (their poses, the samples the synthesis saw and the followed tool trace),
 the point of least clearance from :mod:`engine.export.review`, and the designs checked,
 result.json's ``candidates``, each other one with an arm with its own URDF and TSL joint
 values, :func:`candidate_urdf`) is inlined as JSON.
@@ -28,7 +29,7 @@ from modsynth.engine.synthesis.kinematics import dh_from_rows, pose_matrix
 from modsynth.engine.task import Task
 from modsynth.engine.export import plots
 from modsynth.engine.export.names import resolve_prefix, spec_artifacts
-from modsynth.engine.export.review import Review, review_design, tsl_joint_values
+from modsynth.engine.export.review import Review, review_design, row_names, tsl_joint_values, tsl_rows
 from modsynth.engine.tolerance import tolerances_of
 
 ASSETS = Path(__file__).resolve().parent / "viewer_assets"
@@ -80,20 +81,56 @@ def _primitive_mesh(ob) -> dict:
     return {**dims, "vertices": np.round(m.vertices, 9).tolist(), "faces": m.faces.tolist()}
 
 
-def _tsls(rv: Review) -> list[dict]:
-    tol = rv.task.targets.tol if rv.task is not None else tolerances_of(rv.spec)  # the one model: the
-    # drawn sphere encloses the TSL's region
-    tp = np.where(np.isfinite(tol.reach_radius), tol.reach_radius, tol.scale_p)
-    to = tol.angle
+def _row_q(rv: Review) -> list[Optional[list[float]]]:
+    """The reported design's joint values (n,) [rad] at each row of the task (its TSLs and
+    path samples in visiting order; None where it has none)."""
     q = tsl_joint_values(rv.result or {}) or []
     n = len(rv.timeline.joint_names) if rv.timeline is not None else None
+    return [qk if n is None or len(qk) == n else None for qk in q]
+
+
+def _tsls(rv: Review) -> list[dict]:
+    """The user's TSLs (``spec.task_locations``), each with its ``row`` in the task."""
+    tol = rv.task.targets.tol if rv.task is not None else tolerances_of(rv.spec)  # the one model (per
+    # row): the drawn sphere encloses the TSL's region
+    tp = np.where(np.isfinite(tol.reach_radius), tol.reach_radius, tol.scale_p)
+    to = tol.angle
+    q = _row_q(rv)
     out = []
-    for k, t in enumerate(rv.spec.task_locations):
+    for k, (t, r) in enumerate(zip(rv.spec.task_locations, tsl_rows(rv))):
         rpy = t.orientation_rpy if t.orientation_rpy is not None else (0.0, 0.0, 0.0)
-        qk = q[k] if k < len(q) and (n is None or len(q[k]) == n) else None
-        out.append({"index": k, "matrix": _rows(pose_matrix(t.position, rpy)),
-                    "has_orientation": bool(tol.oriented[k]), "position_tolerance": float(tp[k]),
-                    "orientation_tolerance": float(to[k]), "q": qk})
+        out.append({"index": k, "row": r, "matrix": _rows(pose_matrix(t.position, rpy)),
+                    "has_orientation": bool(tol.oriented[r]), "position_tolerance": float(tp[r]),
+                    "orientation_tolerance": float(to[r]), "q": q[r] if r < len(q) else None})
+    return out
+
+
+def _paths(rv: Review) -> list[dict]:
+    """The spec's process paths as the page draws them: per path its ``poses`` (M, 3) [m]
+    (the polyline), the ``samples`` the synthesis saw (their ``row`` in the task, ``pose``
+    index, pose ``matrix`` and the design's joint values ``q`` (n,) [rad] there), and once
+    followed its ``follow``: the segment, start and end time [s], the tool ``trace`` (K, 3)
+    [m] (the engine's FK of the followed states) and the largest deviation from the path."""
+    layout = rv.task.layout if rv.task is not None else None
+    rows = {pr.path: pr for pr in layout.path_rows} if layout is not None else {}
+    follows = {f.path: f for f in rv.follows}
+    q = _row_q(rv)
+    out = []
+    for p, path in enumerate(rv.spec.paths):
+        pr, f = rows.get(p), follows.get(p)
+        samples = []
+        for r, i in zip(pr.rows, pr.poses) if pr is not None else ():
+            pose = path.poses[i]
+            rpy = pose.orientation_rpy if pose.orientation_rpy is not None else (0.0, 0.0, 0.0)
+            samples.append({"row": r, "pose": i, "matrix": _rows(pose_matrix(pose.position, rpy)),
+                            "has_orientation": pose.orientation_rpy is not None, "q": q[r] if r < len(q) else None})
+        follow = None if f is None else {
+            "segment": f.segment, "t0": round(float(f.t[0]), 6), "t1": round(float(f.t[-1]), 6),
+            "trace": np.round(f.trace, 6).tolist(), "max_position_error_mm": float(1e3 * f.position_error.max()),
+            "max_orientation_error_mrad": float(1e3 * f.orientation_error.max()),
+            "max_normalized_error": float(f.normalized.max())}
+        out.append({"index": p, "name": path.name, "poses": np.round([x.position for x in path.poses], 6).tolist(),
+                    "samples": samples, "wrench": path.wrench_vector(), "follow": follow})
     return out
 
 
@@ -104,7 +141,8 @@ def _path(rv: Review) -> Optional[dict]:
     return {"t": [round(float(x), 6) for x in tl.t], "q": np.round(tl.q, 6).tolist(),
             "trace": np.round(rv.tool_trace, 5).tolist(),
             "segments": [{"from": s["from"], "to": s["to"], "ok": s["ok"], "t0": s["t0"],
-                          "reason": s.get("reason")} for s in tl.segments]}
+                          "reason": s.get("reason"), "kind": s.get("kind", "plan")} for s in tl.segments],
+            "followed_states": [[int(f.at[0]), int(f.at[-1])] for f in rv.follows]}  # first, last index
 
 
 def _least(rv: Review) -> Optional[dict]:
@@ -112,7 +150,9 @@ def _least(rv: Review) -> Optional[dict]:
     if lc is None:
         return None
     on_path = rv.timeline.is_path
-    return {"value": lc.value, "t": lc.t if on_path else None, "tsl": None if on_path else int(lc.t),
+    names = row_names(rv)
+    where = None if on_path else names[int(lc.t)] if int(lc.t) < len(names) else f"TSL {int(lc.t)}"
+    return {"value": lc.value, "t": lc.t if on_path else None, "tsl": None if on_path else int(lc.t), "where": where,
             "what": lc.what, "obstacle": lc.obstacle, "q": lc.q.tolist(),
             "on_arm": lc.on_arm.tolist(), "on_obstacle": lc.on_obstacle.tolist()}
 
@@ -133,10 +173,14 @@ def _summary(rv: Review, status: str) -> tuple[str, list[str]]:
     if plan is not None:
         line += ", planned" if plan.get("ok") else ", planning incomplete"
         for s in plan.get("segments", []):
-            if not s.get("ok"):
+            if not s.get("ok") and s.get("kind") == "follow":
+                notes.append(f"path {s.get('path')} not followed: {s.get('reason')}")
+            elif not s.get("ok"):
                 notes.append(f"segment TSL {s['from']} → {s['to']} not planned: {s.get('reason')}")
         if rv.timeline is not None and not rv.timeline.is_path:
             notes.append("no planned motion: the arm is shown at its TSL poses")
+    for f in rv.follows:
+        line += f"; path {f.path} followed, {1e3 * f.position_error.max():.3g} mm from it at most"
     if rv.least is not None:
         line += f"; least clearance {1e3 * rv.least.value:.1f} mm (δ {1e3 * rv.spec.safety_margin:g} mm)"
     return line, notes
@@ -182,9 +226,10 @@ def _candidate_arm(rv: Review, c: dict, urdf: Optional[str]) -> dict:
     if arm is None or rv.task is None:
         return {"selectable": False, "reported": False}
     prefix = resolve_prefix(rv.spec.name_prefix, rv.spec.name)
+    q = None if arm["joint_values"] is None else np.round(arm["joint_values"], 9).tolist()
     return {"selectable": True, "reported": False, "urdf": candidate_urdf(rv.task, arm),
             "joint_names": [f"{prefix}joint_{i + 1}" for i in range(len(arm["dh"]))],
-            "q": None if arm["joint_values"] is None else np.round(arm["joint_values"], 9).tolist()}
+            "q": None if q is None else [q[r] if r < len(q) else None for r in tsl_rows(rv)]}
 
 
 def candidate_urdf(task: Task, arm: dict) -> str:
@@ -205,7 +250,7 @@ def viewer_data(rv: Review, urdf: Optional[str], status: Optional[str] = None) -
             "urdf": urdf if rv.arm is not None else None,
             "joint_names": rv.timeline.joint_names if rv.timeline is not None else [],
             "safety_margin": rv.spec.safety_margin, "obstacles": _obstacles(rv), "tsls": _tsls(rv),
-            "path": _path(rv), "least_clearance": _least(rv),
+            "path": _path(rv), "paths": _paths(rv), "least_clearance": _least(rv),
             "candidates": _candidates(rv, urdf)}
 
 

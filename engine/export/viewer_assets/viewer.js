@@ -3,7 +3,7 @@
 // (vendor.js) and the design's data in <script type="application/json" id="modsynth-data">
 // (written by engine/export/viewer.py).  World frame: z up, metres, as in the task spec.
 // window.modsynthViewer exposes the state for tests: ready, play(), pause(), setTime(t),
-// showTsl(k), showDesign(index or "reported"), state(), armPixelFraction().
+// showTsl(k), showRow(r), showDesign(index or "reported"), state(), armPixelFraction(), pathObjects.
 (function () {
   "use strict";
   const { THREE, OrbitControls, URDFLoader } = window.MS3;
@@ -119,16 +119,72 @@
     robot.updateMatrixWorld(true);
   }
 
+  // ---- process paths: the poses (dashed), the samples the synthesis saw, the followed trace --
+  const PATH_COLOR = 0x1f5fd0, FOLLOW_COLOR = 0xf08c00;
+  function dashes(pts, count) { // the polyline pts as LineSegments pairs: every other of `count` dashes
+    let total = 0;
+    for (let i = 1; i < pts.length; i++) total += pts[i].distanceTo(pts[i - 1]);
+    const dash = Math.max(total / count, 1e-5), out = [];
+    let s = 0; // arc length at pts[i - 1]
+    for (let i = 1; i < pts.length; i++) {
+      const a = pts[i - 1], b = pts[i], len = a.distanceTo(b);
+      for (let u = 0; u < len;) {
+        const k = Math.floor((s + u) / dash);
+        const end = Math.max(Math.min(len, (k + 1) * dash - s), u + 1e-9);
+        if (k % 2 === 0) out.push(a.clone().lerp(b, u / len), a.clone().lerp(b, Math.min(end, len) / len));
+        u = end;
+      }
+      s += len;
+    }
+    return out;
+  }
+  const pathObjects = []; // per path {poses, samples, follow}: the drawn objects (tests)
+  for (const pp of data.paths || []) {
+    const pts = pp.poses.map((p) => new THREE.Vector3(...p));
+    const poses = new THREE.LineSegments(new THREE.BufferGeometry().setFromPoints(dashes(pts, 120)),
+      new THREE.LineBasicMaterial({ color: PATH_COLOR }));
+    poses.renderOrder = 3; // over the followed trace: where they coincide, the trace shows between dashes
+    poses.name = `path ${pp.index} poses`;
+    scene.add(poses);
+    const marks = new THREE.Group();
+    const dot = new THREE.MeshBasicMaterial({ color: PATH_COLOR, transparent: true, opacity: 0.8, depthWrite: false });
+    for (const smp of pp.samples) {
+      const g = placed(new THREE.Group(), smp.matrix);
+      g.add(new THREE.Mesh(new THREE.SphereGeometry(0.005, 12, 8), dot));
+      if (smp.has_orientation) g.add(new THREE.AxesHelper(0.025));
+      marks.add(g);
+    }
+    scene.add(marks);
+    let follow = null;
+    if (pp.follow && pp.follow.trace.length > 1) {
+      follow = new THREE.Line(new THREE.BufferGeometry().setFromPoints(pp.follow.trace.map((p) => new THREE.Vector3(...p))),
+        new THREE.LineBasicMaterial({ color: FOLLOW_COLOR }));
+      follow.renderOrder = 2;
+      follow.name = `path ${pp.index} followed`;
+      scene.add(follow);
+      reportedOnly.push(follow);
+    }
+    pts.forEach((p) => bounds.expandByPoint(p));
+    const name = pp.name ? ` (${pp.name})` : "";
+    const dev = pp.follow ? `, followed within ${pp.follow.max_position_error_mm.toPrecision(2)} mm` : "";
+    label(`path ${pp.index}${name}: ${pts.length} poses${dev}`, pts[0].clone().add(new THREE.Vector3(0, 0, 0.03)), "path");
+    pathObjects.push({ poses, samples: marks, follow });
+  }
+
   // ---- path: tool trace, least clearance ----------------------------------------------
   const path = data.path;
   const T = path ? path.t[path.t.length - 1] : 0;
-  if (path && path.trace.length > 1) {
-    const g = new THREE.BufferGeometry().setFromPoints(path.trace.map((p) => new THREE.Vector3(...p)));
-    const trace = new THREE.Line(g, new THREE.LineBasicMaterial({ color: 0xd0206a }));
+  if (path && path.trace.length > 1) { // the planned moves' trace (a followed path's is drawn above)
+    const followed = (i) => (path.followed_states || []).some(([a, b]) => a <= i && i + 1 <= b);
+    const pairs = [];
+    for (let i = 0; i + 1 < path.trace.length; i++) {
+      if (!followed(i)) pairs.push(new THREE.Vector3(...path.trace[i]), new THREE.Vector3(...path.trace[i + 1]));
+    }
+    const g = new THREE.BufferGeometry().setFromPoints(pairs);
+    const trace = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color: 0xd0206a }));
     scene.add(trace);
     reportedOnly.push(trace);
-    g.computeBoundingBox();
-    bounds.union(g.boundingBox);
+    path.trace.forEach((p) => bounds.expandByPoint(new THREE.Vector3(...p)));
   }
   const lc = data.least_clearance;
   if (lc) {
@@ -143,7 +199,7 @@
       rod.position.copy(a).lerp(b, 0.5);
       rod.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), b.clone().sub(a).normalize());
     }
-    const where = lc.t === null ? `at TSL ${lc.tsl}` : `at t = ${lc.t.toFixed(2)} s`;
+    const where = lc.t === null ? `at ${lc.where || "TSL " + lc.tsl}` : `at t = ${lc.t.toFixed(2)} s`;
     label(`least clearance ${(1e3 * lc.value).toFixed(1)} mm (δ ${(1e3 * data.safety_margin).toFixed(1)} mm)\n` +
           `${lc.what} ↔ ${lc.obstacle}, ${where}`, b.clone(), "least");
     Object.assign(labels[labels.length - 1], { above: true, reportedOnly: true });
@@ -153,6 +209,15 @@
   const select = $("pose"), playBtn = $("play"), scrub = $("scrub"), clock = $("clock");
   if (path) select.add(new Option("planned path (animated)", "path"));
   data.tsls.forEach((tsl) => select.add(new Option(`arm at TSL ${tsl.index}`, String(tsl.index))));
+  for (const pp of data.paths || []) { // the reported design's motion and poses along each path
+    if (pp.follow && path) select.add(new Option(`path ${pp.index}: start of its follow`, `t:${pp.follow.t0}`));
+    pp.samples.forEach((smp) => select.add(new Option(`arm at path ${pp.index} pose ${smp.pose} (a sample)`, `row:${smp.row}`)));
+  }
+  const rowQ = [], rowName = [];
+  (data.paths || []).forEach((pp) => pp.samples.forEach((smp) => {
+    rowQ[smp.row] = smp.q;
+    rowName[smp.row] = `path ${pp.index} pose ${smp.pose}`;
+  }));
   if (lc && lc.t !== null) select.add(new Option("least clearance", "least"));
   const state = { t: 0, playing: false, mode: path ? "path" : "tsl", tsl: 0, last: null, frames: 0,
                   design: "reported" };
@@ -183,6 +248,13 @@
     pose(tslQ[k]);
     clock.textContent = tslQ[k] ? `TSL ${k}` : `TSL ${k}: no joint values`;
   }
+  function showRow(r) { // the reported arm at row r of the task (a path sample)
+    pause();
+    state.mode = "tsl";
+    pose(rowQ[r]);
+    const name = rowName[r] || `row ${r}`;
+    clock.textContent = rowQ[r] ? name : `${name}: no joint values`;
+  }
   function play() {
     if (!path || state.design !== "reported") return;
     if (state.mode !== "path") { select.value = "path"; setTime(0); }
@@ -200,6 +272,8 @@
   select.onchange = () => {
     if (select.value === "path") setTime(state.t);
     else if (select.value === "least") { pause(); setTime(lc.t); select.value = "least"; }
+    else if (select.value.startsWith("t:")) { const v = select.value; pause(); setTime(Number(v.slice(2))); select.value = v; }
+    else if (select.value.startsWith("row:")) showRow(Number(select.value.slice(4)));
     else showTsl(Number(select.value));
   };
   if (!path) {
@@ -259,7 +333,9 @@
     reportedOnly.forEach((o) => (o.visible = !c));
     obstacleGroup.children.forEach((m, k) => // the obstacles the failing check names, in red
       m.material.color.setHex(c && c.failed_obstacles.includes(k) ? 0xe04040 : m.userData.color));
-    for (const opt of select.options) opt.disabled = !!c && (opt.value === "path" || opt.value === "least");
+    for (const opt of select.options) {
+      opt.disabled = !!c && (opt.value === "path" || opt.value === "least" || /^(t|row):/.test(opt.value));
+    }
     playBtn.disabled = scrub.disabled = !!c || !path;
     const text = c ? describe(c) : { summary: data.summary, notes: data.notes };
     $("status").textContent = text.summary;
@@ -405,7 +481,7 @@
   else select.value = path ? "path" : "0";
   requestAnimationFrame(frame);
   window.modsynthViewer = {
-    ready: true, data, scene, play, pause, setTime, showTsl, showDesign, armPixelFraction,
+    ready: true, data, scene, play, pause, setTime, showTsl, showRow, showDesign, armPixelFraction, pathObjects,
     renderMs: () => { const t0 = performance.now(); renderer.render(scene, camera);
                       renderer.getContext().finish(); return performance.now() - t0; },
     state: () => ({ t: state.t, duration: T, playing: state.playing, mode: state.mode,
