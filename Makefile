@@ -60,6 +60,7 @@ bench: setup
 	$(BIN)/python bench/whole_job.py
 	$(BIN)/python bench/time_limit.py
 	$(BIN)/python bench/base_region.py
+	$(BIN)/python bench/paths.py --seeds 10
 
 openapi: setup
 	$(BIN)/modsynth openapi --out openapi/openapi.json

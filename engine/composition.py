@@ -124,7 +124,8 @@ def _worst_row(task: Task, c, cat) -> str:
     row = task.layout.rows[k] if task.layout is not None else ("tsl", k)
     where = (f"TSL {row[1]}" if row[0] == "tsl" else
              f"path {row[1]} pose {row[2]} under its wrench {task.layout.paths[row[1]].wrench_vector()} N, N m")
-    return f"; joint {j + 1} needs {abs(c.torques[k, j]):.1f} N m at {where}, beyond its nominal {nominal:.1f} N m"
+    return (f"; joint {j + 1} needs {abs(c.torques[k, j]):.3g} N m ({c.ratios[k, j]:.3f}x) at {where}, beyond its "
+            f"nominal {nominal:.3g} N m")
 
 
 def _as_built_note(ab: AsBuilt) -> str:

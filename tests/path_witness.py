@@ -31,7 +31,8 @@ TSL at q_a's tool pose before the path instead).  How it is made (:func:`path_wi
    and the witness meets every path pose (FK at each pose's s: the engine's tolerance model,
    and independently the position distance and the geodesic angle against the tolerances) and
    the interpolated pose halfway between consecutive poses (what the follow checks at its
-   steps' midpoints), all asserted.
+   steps' midpoints), all asserted.  (With ``stats``, the engine's own follow of the witness
+   arm is run and reported too.)
 
 Each pose has the task's ``position_tolerance`` (drawn in 1-2 mm) and, when ``oriented``, its
 ``orientation_rpy`` and ``orientation_tolerance`` (drawn in 0.01-0.02 rad).  The engine
@@ -40,7 +41,6 @@ does it, so the reported DoF should be <= n.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -184,8 +184,10 @@ def path_witness_task(n: int, seed: int, poses: int = 300, oriented: bool = True
 
     max_len : the witness's longest a or d [m] (default 0.3, 0.15 for 5 joints, 0.125 for 6).
     tsl_before : one TSL at the path's first pose, the path after it (default: the path alone).
-    stats : when given, filled with ``tries`` and ``rejected`` (why: witness, length,
-        singular, as-built, torque, moved, gravity, motion, boxes, final)."""
+    stats : when given, filled with ``tries``, ``rejected`` (why: witness, length, singular,
+        as-built, torque, moved, gravity, motion, boxes, final) and ``witness_follow``: the
+        engine's own follow (engine.motion.follow) of the witness arm from Q[0] with the
+        final validator ({ok, reason, max_normalized_error}; reported, not required)."""
     if not 200 <= poses <= 5000:
         raise ValueError("poses: 200..5000")
     max_len = _default_max_len(n) if max_len is None else max_len
@@ -280,5 +282,12 @@ def path_witness_task(n: int, seed: int, poses: int = 300, oriented: bool = True
             reject("final")
             continue
         witness_meets(spec, chain, Q, 0.5 * (Q[:-1] + Q[1:]))
+        if stats is not None:  # the engine's own follow of the witness (reported, not required)
+            from modsynth.engine.motion import task_motion as motion
+            from modsynth.engine.motion.follow import follow
+            from modsynth.engine.motion.follow_stage import path_tolerances
+            fol = follow(chain, motion.make_validator(task, dh, *_geometry(task, comp)), path_tolerances(task, 0),
+                         Q[0], 0, poses - 1)
+            stats["witness_follow"] = {"ok": fol.ok, "reason": fol.reason, "max_normalized_error": float(fol.error.max())}
         return spec, dh, Q
     raise RuntimeError(f"no path witness for n={n}, seed={seed}: rejected {rejected}")

@@ -31,8 +31,9 @@ from modsynth.engine.motion.ik import _TolProblem
 from modsynth.engine.tolerance import Tolerances
 
 MAX_STEP_RAD = math.radians(1.0)  # the largest joint change between two followed states
-AIM = 0.25  # a tracked pose is accepted when its normalized error is below this (inside its tolerance)
+ACCEPT = 1.0  # a tracked pose is accepted when its normalized error is within this (its tolerance)
 TRACK_ITERATIONS = 40
+MIN_DT = 1e-3  # [s] the least time between two followed states
 MAX_SUBSTEPS = 64  # interpolated poses per pose-to-pose step at most
 
 
@@ -71,27 +72,33 @@ def _error(chain: Chain, tol: Tolerances, q: np.ndarray) -> float:
 
 
 def track(chain: Chain, tol: Tolerances, q0: np.ndarray, iterations: int = TRACK_ITERATIONS) -> Optional[np.ndarray]:
-    """Joint values near q0 (n,) [rad] that meet the one-pose tolerance ``tol`` well inside it
-    (normalized error <= AIM), by damped least squares from q0 within the joint limits; None
-    when the local solve does not get there."""
+    """Joint values near q0 (n,) [rad] that meet the one-pose tolerance ``tol``: damped least
+    squares from q0 toward the pose's centre (the nominal; for an arm that cannot reach it
+    exactly, e.g. fewer than 6 joints on a full pose, the nearest best fit), within the joint
+    limits, run to convergence so that the states move with the path and never stand still
+    inside the tolerance; None when the result is outside the tolerance (normalized error > 1)."""
     prob = _TolProblem(chain, tol)
     q = np.clip(np.asarray(q0, dtype=float), chain.lower, chain.upper)
     E, J, ep, eo = prob.errors(q[None])
-    lam = 1e-3
+    cost, lam = float(E[0] @ E[0]), 1e-6
     for _ in range(iterations):
-        if max(ep[0], eo[0]) <= AIM:
-            return q
+        if cost < 1e-16:
+            break
         A = J[0] @ J[0].T + lam * np.eye(J.shape[1])
         step = J[0].T @ np.linalg.solve(A, E[0])
         qn = np.clip(q + step, chain.lower, chain.upper)
         En, Jn, epn, eon = prob.errors(qn[None])
-        if En[0] @ En[0] < E[0] @ E[0]:
-            q, E, J, ep, eo, lam = qn, En, Jn, epn, eon, max(lam * 0.3, 1e-9)
+        cn = float(En[0] @ En[0])
+        if cn < cost:
+            done = cost - cn < 1e-10 * cost or np.abs(qn - q).max() < 1e-12
+            q, E, J, ep, eo, cost, lam = qn, En, Jn, epn, eon, cn, max(lam * 0.3, 1e-12)
+            if done:
+                break
         else:
             lam *= 10.0
             if lam > 1e6:
                 break
-    return q if max(ep[0], eo[0]) <= AIM else None
+    return q if max(ep[0], eo[0]) <= ACCEPT else None
 
 
 def follow(chain: Chain, validator, tol: Tolerances, q0: np.ndarray, first: int, last: int,
@@ -208,21 +215,29 @@ def time_follow(chain: Chain, Q: np.ndarray, pose: np.ndarray, vmax: np.ndarray,
         v[k] = min(cap[k], math.sqrt(v[k - 1] ** 2 + 2 * acap[k - 1] * ds[k - 1]))
     for k in range(K - 2, -1, -1):  # backward: brake within acap
         v[k] = min(v[k], math.sqrt(v[k + 1] ** 2 + 2 * acap[k] * ds[k]))
-    dt = 2 * ds / np.maximum(v[1:] + v[:-1], 1e-12)
-    t = np.concatenate([[0.0], np.cumsum(dt)])
-    for _ in range(8):  # stretch time until the finite-difference motion keeps the limits
+    dt = np.maximum(2 * ds / np.maximum(v[1:] + v[:-1], 1e-12), MIN_DT)
+    for _ in range(40):  # stretch the steps where the finite-difference motion breaks a limit
+        t = np.concatenate([[0.0], np.cumsum(dt)])
         qd, qdd = _derivatives(t, Q)
-        over = _limit_ratio(qd, qdd, vmax, amax)
+        ratio = _limit_ratios(qd, qdd, vmax, amax)  # (K,)
+        over = float(ratio.max())
         if over <= 1.0:
             break
-        t = t * math.sqrt(over) * 1.02
+        at = np.maximum(ratio[1:], ratio[:-1])  # each step by the worse of its two states
+        grow = np.where(at > 1.0, np.sqrt(at) * 1.05, 1.0)
+        dt = dt * np.convolve(grow, np.ones(3) / 3, mode="same").clip(min=1.0)  # and its neighbours a little
     return FollowTiming(t, qd, qdd, bool(over <= 1.0 + 1e-6),
                         ("at the tool speed of %.3g m/s where the joint limits allow it" % speed if speed else
                          "as fast as the joint velocity and acceleration limits allow"))
 
 
+def _limit_ratios(qd: np.ndarray, qdd: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> np.ndarray:
+    """(K,) per state, the largest share of a joint's velocity or acceleration limit used."""
+    return np.maximum(np.max(np.abs(qd) / vmax, axis=1), np.max(np.abs(qdd) / amax, axis=1))
+
+
 def _limit_ratio(qd: np.ndarray, qdd: np.ndarray, vmax: np.ndarray, amax: np.ndarray) -> float:
-    return float(max(np.max(np.abs(qd) / vmax), np.max(np.abs(qdd) / amax)))
+    return float(_limit_ratios(qd, qdd, vmax, amax).max())
 
 
 def chain_positions(chain: Chain, Q: np.ndarray) -> np.ndarray:
