@@ -36,7 +36,7 @@ def test_moveit_zip_and_trajectories_from_the_api(cluster_factory, tmp_path: Pat
     got = {n.split("/", 1)[1]: z.read(n).decode() for n in z.namelist()}
     assert {n.split("/", 1)[0] for n in z.namelist()} == {f"{ROBOT}_moveit_config"}
     stamp = yaml.safe_load(got[".setup_assistant"])["moveit_setup_assistant_config"]["package_settings"]
-    _, expected = package_files(spec, urdf, srdf, stamp["generated_timestamp"])
+    _, expected = package_files(spec, urdf, srdf, stamp["generated_timestamp"], paths)  # with its planned segments
     assert got == expected
 
     for fmt, make in (("json", trajectories_json), ("csv", trajectories_csv)):
