@@ -236,8 +236,10 @@ def export_srdf(task: Task, comp: Composition, tsl_joint_values, pairs: dict) ->
     group states at ``tsl_joint_values`` (N, n) [rad] and the :func:`disabled_pairs`."""
     spec = task.spec
     n = comp.as_built.mapping.n
+    names = None if task.layout is None else [f"tsl_{r[1]}" if r[0] == "tsl" else f"path_{r[1]}_pose_{r[2]}"
+                                              for r in task.layout.rows]
     return srdf_xml(robot_name(spec), [f"joint_{i + 1}" for i in range(n)], np.asarray(tsl_joint_values), pairs,
-                    payload=spec.payload_kg > 0)
+                    payload=spec.payload_kg > 0, state_names=names)
 
 
 def compose(task: Task, synthesis: dict, progress_modules: Optional[Progress] = None,

@@ -211,6 +211,7 @@ def final_checks(task: Task, result: dict, comp, validator) -> dict:
               for k, q in enumerate(Q) if not validator.is_valid(q)]
     held = evaluate(m, comp.exported, comp.catalog, Q, task.base, spec.link_width, spec.payload_kg, task.wrenches)
     torque = (f"{comp.exported}: peak torque ratio {held.peak_torque_ratio:.3f} at the planned TSL joint values"
+              + (" (the path samples' under their wrench)" if task.layout is not None else "")
               + ("" if comp.selected else "; no sequence is within the nominal torques"))
     segs = result["planning"]["segments"]
     moves = [s for s in segs if s.get("kind") != "follow"]

@@ -202,3 +202,20 @@ def test_the_api_takes_paths(cluster_factory, tmp_path: Path) -> None:  # noqa: 
     assert result["status"] == "succeeded" and result["checks"]["path"]["ok"], result["reason"]
     files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
     recheck_paths(spec, result, files, tmp_path)
+
+
+def test_the_srdf_names_a_path_sample_state_by_its_path_and_pose(tmp_path: Path) -> None:
+    """With a path before TSL 0, the SRDF's group states are the user's TSL indices and the samples' path poses."""
+    from modsynth.engine.composition import compose_modules, export_srdf, disabled_pairs
+    from modsynth.engine.synthesis.search import synthesize
+
+    spec = TaskSpec.model_validate({"task_locations": [{"position": [0.3, 0.0, 0.3]}],
+                                    "paths": [{"poses": _line(20, [0.25, -0.1, 0.3], [0.25, 0.1, 0.3]), "after": -1}]})
+    task = prepare_task(spec)
+    syn = synthesize(task).to_dict()
+    comp = compose_modules(task, syn)
+    srdf = export_srdf(task, comp, comp.as_built.theta, disabled_pairs(task, comp))
+    names = [r for r in task.layout.rows]
+    want = [f"tsl_{r[1]}" if r[0] == "tsl" else f"path_{r[1]}_pose_{r[2]}" for r in names]
+    assert want[-1] == "tsl_0" and want[0] == "path_0_pose_0"
+    assert [line.split('"')[1] for line in srdf.splitlines() if "<group_state " in line] == want

@@ -3,7 +3,8 @@ and the allowed-collision pairs of the URDF's collision geometry.
 
 - group ``arm``: the chain ``base_link`` -> ``tool``; group ``tool``: the links ``tool``
   (and ``payload``), the end effector ``tool`` (parent link ``tool``, parent group ``arm``);
-- group states ``tsl_0`` .. ``tsl_{N-1}``: the as-built joint values at the TSLs;
+- group states ``tsl_0`` .. ``tsl_{N-1}``: the as-built joint values at the TSLs (with process
+  paths, ``tsl_k`` for the user's TSL k and ``path_p_pose_i`` for a path's sample);
 - the virtual joint ``virtual_joint``: fixed, from the frame ``world`` to the URDF's root link
   (MoveIt attaches it only to the root; the URDF's root is ``world``, or ``<prefix>world``
   with a name prefix, :mod:`engine.export.names`; the base pose is the URDF's ``base_mount``);
@@ -22,6 +23,7 @@ pairs.  "Never" is a sampled claim, as in MoveIt.
 from __future__ import annotations
 
 from itertools import combinations
+from typing import Optional, Sequence
 from xml.sax.saxutils import quoteattr
 
 import fcl
@@ -82,15 +84,18 @@ def collision_pairs(bodies: list[Body], dh: np.ndarray, base: np.ndarray, lower:
 
 
 def srdf_xml(robot_name: str, joint_names: list[str], tsl_joint_values: np.ndarray,
-             pairs: dict[tuple[str, str], str], payload: bool = False) -> str:
+             pairs: dict[tuple[str, str], str], payload: bool = False,
+             state_names: Optional[Sequence[str]] = None) -> str:
     """The SRDF text.  tsl_joint_values : (N, n) [rad]; pairs : :func:`collision_pairs`;
-    payload : the URDF has a ``payload`` link (it joins the end-effector group)."""
+    payload : the URDF has a ``payload`` link (it joins the end-effector group); state_names :
+    the group state of each row (default ``tsl_k``; a process path's samples are ``path_p_pose_i``)."""
     lines = ['<?xml version="1.0"?>', f"<robot name={quoteattr(robot_name)}>",
              '  <group name="arm">', '    <chain base_link="base_link" tip_link="tool"/>', "  </group>",
              '  <group name="tool">', '    <link name="tool"/>', *(['    <link name="payload"/>'] if payload else []),
              "  </group>"]
     for k, q in enumerate(np.atleast_2d(tsl_joint_values)):
-        lines.append(f'  <group_state name="tsl_{k}" group="arm">')
+        name = state_names[k] if state_names is not None else f"tsl_{k}"
+        lines.append(f'  <group_state name={quoteattr(name)} group="arm">')
         lines += [f'    <joint name={quoteattr(j)} value="{float(v)!r}"/>' for j, v in zip(joint_names, q)]
         lines.append("  </group_state>")
     lines += ['  <end_effector name="tool" parent_link="tool" group="tool" parent_group="arm"/>',
