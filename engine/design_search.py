@@ -207,7 +207,7 @@ def final_checks(task: Task, result: dict, comp, validator) -> dict:
     Q = np.asarray(result["planning"]["joint_values"], dtype=float)
     ev = evaluate_design(task, m.dh, Q)
     clear = list(ev["clearance_violations"])
-    clear += [f"TSL {k}: {validator.clearance(q).describe(validator.margin)}"
+    clear += [f"{task.row_name(k)}: {validator.clearance(q).describe(validator.margin)}"
               for k, q in enumerate(Q) if not validator.is_valid(q)]
     held = evaluate(m, comp.exported, comp.catalog, Q, task.base, spec.link_width, spec.payload_kg, task.wrenches)
     torque = (f"{comp.exported}: peak torque ratio {held.peak_torque_ratio:.3f} at the planned TSL joint values"

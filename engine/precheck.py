@@ -99,7 +99,7 @@ def reach_refusal(task: Task, n: int) -> str:
     j = int(np.argmax(dist - tg.tol_p))
     if dist[j] - tg.tol_p[j] > reach:
         where = "the base" if task.region is None else "every base position in base_region"
-        return (f"{row_name(task, j)} is {dist[j]:.3f} m from {where}, but a {n}-DoF arm within the "
+        return (f"{task.row_name(j)} is {dist[j]:.3f} m from {where}, but a {n}-DoF arm within the "
                 f"bounds reaches at most {reach:.3f} m")
     return ""
 
@@ -134,7 +134,7 @@ def torque_refusal(task: Task) -> str:
                 break  # some part may lie behind the axis: no bound
             bounds.append(g * (tip * (lever - tilt * thick) + m_min * sum(levers)))
         if bounds and min(bounds) > nominal:
-            return (f"{row_name(task, j)} is {lever:.3f} m out from joint 1's axis (the base's z axis, {np.degrees(np.arcsin(min(tilt, 1.0))):.1f} deg "
+            return (f"{task.row_name(j)} is {lever:.3f} m out from joint 1's axis (the base's z axis, {np.degrees(np.arcsin(min(tilt, 1.0))):.1f} deg "
                     f"from vertical): any arm within the bounds that reaches it holds at least {min(bounds):.1f} N m "
                     f"of gravity torque at joint 1, more than the strongest actuator's nominal {nominal:.1f} N m")
     return ""
@@ -166,14 +166,6 @@ def wrench_refusal(task: Task) -> str:
     return ""
 
 
-def row_name(task: Task, j: int) -> str:
-    """'TSL k' or 'path p pose i' of row j of the task (the expanded rows of its paths)."""
-    if task.layout is None:
-        return f"TSL {j}"
-    r = task.layout.rows[j]
-    return f"TSL {r[1]}" if r[0] == "tsl" else f"path {r[1]} pose {r[2]}"
-
-
 def refusal(task: Task) -> Optional[Refusal]:
     """The first bound (module doc) that proves the task cannot be done, else None."""
     spec, scene = task.spec, task.scene
@@ -195,7 +187,7 @@ def refusal(task: Task) -> Optional[Refusal]:
                 where = f"inside {scene.names[k]} ({-d:.4f} m deep)" if d < 0 else \
                     f"{d:.4f} m from {scene.names[k]}"
                 return Refusal("clearance", (
-                    f"{row_name(task, j)} (at {np.round(p, 4).tolist()} m) is {where}: every tool position within its "
+                    f"{task.row_name(j)} (at {np.round(p, 4).tolist()} m) is {where}: every tool position within its "
                     f"tolerance ({tg.tol_p[j]:.4f} m) is nearer than delta ({delta} m) to {scene.names[k]}, "
                     f"and the tool flange must clear it by delta"))
     n = max(spec.dof_candidates)

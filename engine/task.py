@@ -82,6 +82,13 @@ class Task:
         """(N, 6) [N, N m] the process wrench at each row (None without paths)."""
         return None if self.layout is None else self.layout.wrenches
 
+    def row_name(self, j: int) -> str:
+        """'TSL k' or 'path p pose i' of row j (the user's TSL, or a process path's sample)."""
+        if self.layout is None:
+            return f"TSL {j}"
+        r = self.layout.rows[j]
+        return f"TSL {r[1]}" if r[0] == "tsl" else f"path {r[1]} pose {r[2]}"
+
     def with_starts(self, max_starts: int) -> "Task":
         """The same task with ``spec.max_starts`` replaced (the multi-start count changes
         no prepared array, so the scene and targets are shared)."""

@@ -147,10 +147,9 @@ class Review:
 def row_names(rv: Review) -> list[str]:
     """The name of each row of the prepared task (its TSLs and path samples in visiting
     order): "TSL k" (k in the user's ``task_locations``) or "path p pose i"."""
-    rows = rv.task.layout.rows if rv.task is not None and rv.task.layout is not None else None
-    if rows is None:
+    if rv.task is None or rv.task.layout is None:
         return [f"TSL {k}" for k in range(len(rv.spec.task_locations))]
-    return [f"TSL {r[1]}" if r[0] == "tsl" else f"path {r[1]} pose {r[2]}" for r in rows]
+    return [rv.task.row_name(j) for j in range(len(rv.task.layout.rows))]
 
 
 def tsl_rows(rv: Review) -> list[int]:

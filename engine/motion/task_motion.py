@@ -292,7 +292,7 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
     while k < len(Q) - 1:
         fol = layout.follow_of(k) if layout is not None else None
         if bad is not None or (stop_on_failure and segs and "reason" in segs[-1]):
-            why = (f"TSL {bad} is not a valid state ({validator.clearance(Q[bad]).describe(validator.margin)})"
+            why = (f"{task.row_name(bad)} is not a valid state ({validator.clearance(Q[bad]).describe(validator.margin)})"
                    if bad is not None else f"segment {segs[-1]['from']}->{segs[-1]['to']} failed")
             to = fol[0].rows[-1] if fol is not None else k + 1
             segs.append({"from": k, "to": to, "joint_names": names, "points": [], "reason": f"not planned: {why}",

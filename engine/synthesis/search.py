@@ -83,10 +83,10 @@ def evaluate_design(task: Task, dh: np.ndarray, theta: np.ndarray, base: Optiona
     min_o = float(obst.min()) if np.isfinite(obst).any() else None
     min_s = float(selfc.min()) if selfc.size else None
     clear: list[str] = []
-    reach = [f"TSL {j}: {why}" for j, why in enumerate(prob.tol.misses(frames[:, -1])) if why]
+    reach = [f"{task.row_name(j)}: {why}" for j, why in enumerate(prob.tol.misses(frames[:, -1])) if why]
     if min_o is not None and min_o < prob.delta:
         j, s, o = np.unravel_index(np.argmin(obst), obst.shape)
-        clear.append(f"TSL {j}: link segment {s} is {min_o:.4f} m from {scene.names[o]} (< delta {prob.delta} m)")
+        clear.append(f"{task.row_name(int(j))}: link segment {s} is {min_o:.4f} m from {scene.names[o]} (< delta {prob.delta} m)")
     if min_s is not None and min_s < prob.delta:
         clear.append(f"self clearance {min_s:.4f} m < delta {prob.delta} m")
     viol = reach + clear
