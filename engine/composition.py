@@ -121,9 +121,9 @@ def _worst_row(task: Task, c, cat) -> str:
     nominal and, at a process path's sample, the path and its wrench."""
     k, j = np.unravel_index(int(np.argmax(c.ratios)), c.ratios.shape)
     nominal = cat.actuators[c.variants[j]].nominal_torque_nm
-    row = task.layout.rows[k] if task.layout is not None else ("tsl", k)
-    where = (f"TSL {row[1]}" if row[0] == "tsl" else
-             f"path {row[1]} pose {row[2]} under its wrench {task.layout.paths[row[1]].wrench_vector()} N, N m")
+    where = task.row_name(k)
+    if task.layout is not None and task.layout.rows[k][0] == "path":
+        where += f" under its wrench {task.layout.paths[task.layout.rows[k][1]].wrench_vector()} N, N m"
     return (f"; joint {j + 1} needs {abs(c.torques[k, j]):.3g} N m ({c.ratios[k, j]:.3f}x) at {where}, beyond its "
             f"nominal {nominal:.3g} N m")
 

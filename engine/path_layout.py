@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from modsynth.engine.limits import MAX_PATH_SAMPLES
 from modsynth.engine.spec import TaskLocation, TaskSpec
-from modsynth.engine.tolerance import tolerances_for
+from modsynth.engine.tolerance import Tolerances, tolerances_for
 
 MAX_GAP_M = 0.1  # [m] the longest stretch of a path between two samples (while samples are left)
 
@@ -52,19 +52,18 @@ class Layout:
     rows : per row, ("tsl", k) with k the index in the user's ``task_locations``, or
     ("path", p, i) for pose i of path p.  paths : the spec's paths (ProcessPath) and their
     :class:`PathRows`.  wrenches : (N, 6) [N, N m] the process wrench at each row (zero at TSLs).
+    tolerances : per path, the tolerance model of every one of its poses (the spec's defaults applied).
     """
 
     rows: tuple[tuple, ...]
     paths: tuple
     path_rows: tuple[PathRows, ...]
     wrenches: np.ndarray
+    tolerances: tuple[Tolerances, ...]
 
-    def follow_of(self, k: int) -> Optional[tuple[PathRows, int]]:
-        """(the path's rows, j) when rows k and k + 1 are samples j and j + 1 of one path, else None."""
-        for pr in self.path_rows:
-            if k in pr.rows[:-1]:
-                return pr, pr.rows.index(k)
-        return None
+    def follow_of(self, k: int) -> Optional[PathRows]:
+        """The rows of the path that rows k and k + 1 are consecutive samples of, else None."""
+        return next((pr for pr in self.path_rows if k in pr.rows[:-1]), None)
 
     def followed_rows(self) -> set[int]:
         """The rows whose joint values the follow of their path sets (every sample but the first)."""
@@ -144,11 +143,11 @@ def expand(spec: TaskSpec) -> tuple[TaskSpec, Optional[Layout]]:
     row_of: dict[int, int] = {}
     path_rows: list[PathRows] = []
     wrenches: list[list[float]] = []
+    tols = tuple(tolerances_for(p.poses, spec.position_tolerance, spec.orientation_tolerance) for p in spec.paths)
 
     def add_paths(k: int) -> None:
         for i in placed.get(k, []):
-            path = spec.paths[i]
-            tol = tolerances_for(path.poses, spec.position_tolerance, spec.orientation_tolerance)
+            path, tol = spec.paths[i], tols[i]
             idx, skipped = subsample(path.poses, tol.scale_p, np.maximum(tol.angle, 1e-6))
             first = len(locations)
             for j in idx:
@@ -166,4 +165,4 @@ def expand(spec: TaskSpec) -> tuple[TaskSpec, Optional[Layout]]:
         wrenches.append([0.0] * 6)
         add_paths(k)
     out = spec.model_copy(update={"task_locations": locations, "paths": []})
-    return out, Layout(tuple(rows), tuple(spec.paths), tuple(path_rows), np.array(wrenches, dtype=float))
+    return out, Layout(tuple(rows), tuple(spec.paths), tuple(path_rows), np.array(wrenches, dtype=float), tols)

@@ -147,15 +147,13 @@ def wrench_refusal(task: Task) -> str:
     z0, o0 = task.base[:3, 2], task.base[:3, 3]
     if np.linalg.norm(np.cross([0.0, 0.0, 1.0], z0)) > 1e-9:
         return ""  # a tilted base: gravity adds a moment about joint 1 of either sign
-    from modsynth.engine.motion.follow_stage import path_tolerances
-
     cat = task.catalog
     nominal = max(a.nominal_torque_nm for a in cat.actuators.values())
     for i, path in enumerate(task.layout.paths):
         w = np.asarray(path.wrench_vector(), dtype=float)
         if not w.any():
             continue
-        tol = path_tolerances(task, i)
+        tol = task.layout.tolerances[i]
         moment = (np.cross(tol.position - o0, w[:3]) + w[3:]) @ z0
         need = np.abs(moment) - tol.reach_radius * np.linalg.norm(w[:3])
         k = int(np.argmax(need))

@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from typing import Mapping, Optional
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from modsynth.engine.modules.catalog import Catalog
 from modsynth.engine.spec import TaskSpec
@@ -30,11 +29,10 @@ from modsynth.engine.synthesis.kinematics import dh_from_rows, forward_kinematic
 from modsynth.engine.synthesis.link_model import segments
 from modsynth.engine.modules.mass_model import build_bodies
 from modsynth.engine.modules.mapping import Mapping as ModuleMapping, map_dh
-from modsynth.engine.motion.follow_stage import path_tolerances
+from modsynth.engine.motion.follow import path_targets
 from modsynth.engine.motion.task_motion import make_validator, module_attachments
 from modsynth.engine.task import Task, placed, prepare_task
 from modsynth.engine.motion.validity import StateValidator
-from modsynth.engine.tolerance import Tolerances
 
 MAX_CLEARANCE_SAMPLES = 200  # exact clearances along the path: at most this many, then refined
 
@@ -248,21 +246,6 @@ def review_design(spec: dict | TaskSpec, result: Optional[dict], artifacts: Mapp
     return rv
 
 
-def _path_targets(tol: Tolerances, s: np.ndarray) -> Tolerances:
-    """The tolerance model (K rows) at path parameters s (K,) of a path whose model is
-    ``tol`` (M poses): pose floor(s)'s tolerance, its nominal moved the fraction of the way
-    to the next pose's (position linear, rotation slerp), as the follow tracks it."""
-    M = len(tol.position)
-    i = np.clip(np.floor(s + 1e-9).astype(int), 0, M - 1)
-    j = np.minimum(i + 1, M - 1)
-    u = np.clip(s - i, 0.0, 1.0)
-    out = Tolerances(**{f: getattr(tol, f)[i] for f in tol.__dataclass_fields__})
-    ri, rj = Rotation.from_matrix(tol.rotation[i]), Rotation.from_matrix(tol.rotation[j])
-    R = (ri * Rotation.from_rotvec((ri.inv() * rj).as_rotvec() * u[:, None])).as_matrix()
-    pos = (1 - u)[:, None] * tol.position[i] + u[:, None] * tol.position[j]
-    return Tolerances(**{**{f: getattr(out, f) for f in out.__dataclass_fields__}, "position": pos, "rotation": R})
-
-
 def _follows(rv: Review, tool: np.ndarray) -> list[FollowView]:
     """The :class:`FollowView` of every followed segment with points; tool : (M, 4, 4) the
     tool poses of the timeline's states."""
@@ -275,7 +258,7 @@ def _follows(rv: Review, tool: np.ndarray) -> list[FollowView]:
             continue
         p = int(seg["path"])
         s = tl.pose[at]
-        target = _path_targets(path_tolerances(task, p), s)
+        target = path_targets(task.layout.tolerances[p], s)
         T = tool[at]
         ep, eo = target.errors(T)
         e_p, e_o = target.normalized(T)

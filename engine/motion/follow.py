@@ -20,11 +20,11 @@ w acts on the arm).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from modsynth.engine.motion.chain import Chain
 from modsynth.engine.motion.ik import _TolProblem
@@ -54,17 +54,21 @@ class Followed:
     error: np.ndarray
     worst_midpoint: float = 0.0
     max_step_rad: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
-def _at(tol: Tolerances, i: int, j: int, u: float) -> Tolerances:
-    """Pose i's tolerance with its nominal moved a fraction u of the way to pose j's."""
-    a = tol.at(i)
-    if u == 0.0:
-        return a
-    p = (1 - u) * tol.position[i] + u * tol.position[j]
-    R = Slerp([0.0, 1.0], Rotation.from_matrix(tol.rotation[[i, j]]))([u]).as_matrix()
-    return replace(a, position=p[None], rotation=R)
+def path_targets(tol: Tolerances, s) -> Tolerances:
+    """The tolerance model (K rows) at path parameters s (K,) of a path whose model is ``tol``
+    (M poses): pose floor(s)'s tolerance, its nominal moved the fraction of the way to the next
+    pose's (position linear, rotation slerp) -- what the follow tracks between two poses."""
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    M = len(tol.position)
+    i = np.clip(np.floor(s + 1e-9).astype(int), 0, M - 1)
+    j = np.minimum(i + 1, M - 1)
+    u = np.clip(s - i, 0.0, 1.0)
+    ri, rj = Rotation.from_matrix(tol.rotation[i]), Rotation.from_matrix(tol.rotation[j])
+    R = (ri * Rotation.from_rotvec((ri.inv() * rj).as_rotvec() * u[:, None])).as_matrix()
+    pos = (1 - u)[:, None] * tol.position[i] + u[:, None] * tol.position[j]
+    return replace(Tolerances(**{f: getattr(tol, f)[i] for f in tol.__dataclass_fields__}), position=pos, rotation=R)
 
 
 def _error(chain: Chain, tol: Tolerances, q: np.ndarray) -> float:
@@ -120,7 +124,7 @@ def follow(chain: Chain, validator, tol: Tolerances, q0: np.ndarray, first: int,
         while True:  # track pose i in ``subs`` equal parts from pose i - 1
             qs, ok = [], True
             for s in range(1, subs + 1):
-                target = _at(tol, i - 1, i, s / subs) if s < subs else tol.at(i)
+                target = path_targets(tol, i - 1 + s / subs) if s < subs else tol.at(i)
                 nxt = track(chain, target, qs[-1] if qs else q)
                 if nxt is None:
                     ok = False
@@ -139,11 +143,11 @@ def follow(chain: Chain, validator, tol: Tolerances, q0: np.ndarray, first: int,
         for s, nxt in enumerate(qs, 1):
             u = s / subs
             prev_u = (s - 1) / subs
-            mid = _error(chain, _at(tol, i - 1, i, 0.5 * (u + prev_u)), 0.5 * (states[-1] + nxt))
+            mid = _error(chain, path_targets(tol, i - 1 + 0.5 * (u + prev_u)), 0.5 * (states[-1] + nxt))
             worst_mid = max(worst_mid, mid)
             states.append(nxt)
             where.append(i - 1 + u)
-            errs.append(_error(chain, _at(tol, i - 1, i, u) if s < subs else tol.at(i), nxt))
+            errs.append(_error(chain, path_targets(tol, i - 1 + u) if s < subs else tol.at(i), nxt))
         if worst_mid > 1.0:
             return fail(f"between poses {i - 1} and {i}: the tool leaves the tolerance between two states "
                         f"(normalized error {worst_mid:.3f})")

@@ -1,7 +1,8 @@
 """The planning stage's followed segments: one per process path, from its first sample's
 joint values through every pose of the path (:mod:`engine.motion.follow`), timed and held
 under the path's wrench.  :func:`follow_segment` gives the segment of ``paths.json`` (kind
-"follow") and the joint values it ends at, which the next segment starts from.
+"follow") and the joint values at the path's samples, where the follow put them (the
+next segment starts from the last).
 """
 from __future__ import annotations
 
@@ -13,24 +14,18 @@ from modsynth.engine.motion.chain import Chain
 from modsynth.engine.motion.follow import follow, time_follow, torque_ratios, wrench_torques
 from modsynth.engine.path_layout import PathRows
 from modsynth.engine.task import Task
-from modsynth.engine.tolerance import Tolerances, tolerances_for
-
-
-def path_tolerances(task: Task, p: int) -> Tolerances:
-    """The tolerance model of every pose of path p (M poses; the spec's defaults applied)."""
-    spec = task.spec
-    return tolerances_for(task.layout.paths[p].poses, spec.position_tolerance, spec.orientation_tolerance)
 
 
 def follow_segment(task: Task, chain: Chain, validator, dynamics, q0: np.ndarray, pr: PathRows,
                    names: Sequence[str], vmax: np.ndarray, amax) -> tuple[dict, Optional[np.ndarray]]:
-    """(the followed segment of path ``pr``, the joint values (n,) it ends at, or None when it failed).
+    """(the followed segment of path ``pr``, the followed joint values (len(pr.rows), n) [rad] at its
+    samples, or None when it failed).
 
     The segment: from/to rows, ``kind`` "follow", ``path``, ``points`` (t, q, qd, qdd and the
     path parameter ``pose`` of each state), the deviation and step figures, the timing and the
     peak torque ratio under gravity, inertia and the wrench (with ``dynamics``; None: not checked)."""
     path = task.layout.paths[pr.path]
-    tol = path_tolerances(task, pr.path)
+    tol = task.layout.tolerances[pr.path]
     M = len(path.poses)
     seg = {"from": pr.rows[0], "to": pr.rows[-1], "kind": "follow", "path": pr.path, "joint_names": list(names),
            "points": [], "poses": M, "samples": list(pr.poses), "skipped_by_synthesis": pr.skipped}
@@ -61,4 +56,5 @@ def follow_segment(task: Task, chain: Chain, validator, dynamics, q0: np.ndarray
     seg["points"] = [{"t": float(t), "q": q.tolist(), "qd": v.tolist(), "qdd": a.tolist(), "pose": float(s)}
                      for t, q, v, a, s in zip(tm.t, fol.q, tm.qd, tm.qdd, fol.pose)]
     seg["duration_s"] = float(tm.t[-1])
-    return seg, (fol.q[-1] if "reason" not in seg else None)
+    at = [int(np.flatnonzero(fol.pose == i)[0]) for i in pr.poses]  # the state at each sample's pose
+    return seg, (fol.q[at] if "reason" not in seg else None)

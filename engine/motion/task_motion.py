@@ -294,18 +294,18 @@ def plan_task(task: Task, dh: np.ndarray, joint_values: np.ndarray, velocity_lim
         if bad is not None or (stop_on_failure and segs and "reason" in segs[-1]):
             why = (f"{task.row_name(bad)} is not a valid state ({validator.clearance(Q[bad]).describe(validator.margin)})"
                    if bad is not None else f"segment {segs[-1]['from']}->{segs[-1]['to']} failed")
-            to = fol[0].rows[-1] if fol is not None else k + 1
+            to = fol.rows[-1] if fol is not None else k + 1
             segs.append({"from": k, "to": to, "joint_names": names, "points": [], "reason": f"not planned: {why}",
-                         **({"kind": "follow", "path": fol[0].path} if fol is not None else {})})
+                         **({"kind": "follow", "path": fol.path} if fol is not None else {})})
             k = to
             continue
         if fol is not None:  # a process path: followed through every pose, not planned
-            seg, end = follow_segment(task, chain, inner, dynamics, Q[k], fol[0], names, vmax, acceleration_limit)
+            seg, at_samples = follow_segment(task, chain, inner, dynamics, Q[k], fol, names, vmax,
+                                             acceleration_limit)
             segs.append(seg)
-            if end is not None:
-                Q[list(fol[0].rows)] = [p["q"] for p in seg["points"] if float(p["pose"]).is_integer() and
-                                  int(p["pose"]) in fol[0].poses][:len(fol[0].rows)]
-            k = fol[0].rows[-1]
+            if at_samples is not None:
+                Q[list(fol.rows)] = at_samples
+            k = fol.rows[-1]
             continue
         held = _held_share(validator, Q[k], Q[k + 1])
         back = sources[k + 1]  # a return ends at the joint values themselves, not a whole turn away
