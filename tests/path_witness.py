@@ -52,7 +52,7 @@ from modsynth.engine.motion.planning import densify
 from modsynth.engine.spec import TaskSpec
 from modsynth.engine.task import base_matrix, prepare_task
 from tests.known_arm import chain as dh_chain
-from tests.witness import witness_task
+from tests.witness import all_valid, arm_geometry, compose_at, not_as_built, witness_task
 
 MIN_TOOL_PATH = 0.08  # [m] the shortest tool path of the line
 MIN_SINGULAR = 0.03  # least singular value of the line's Jacobian (m/rad and 1 mixed for full poses)
@@ -109,28 +109,10 @@ def _path_spec(poses_T: np.ndarray, oriented: bool, tol_p: float, tol_o: float, 
 def _compose(spec: TaskSpec, dh: np.ndarray, line):
     """The engine's composition of ``spec``'s rows with the witness's joint values there
     (each path row at its pose's s, a TSL at s = 0); (comp, task, row joint values)."""
-    from modsynth.engine import composition
-    from modsynth.engine.synthesis.kinematics import dh_to_rows
     task = prepare_task(spec)
     M = len(spec.paths[0].poses)
-    s_of = [0.0 if r[0] == "tsl" else r[2] / (M - 1) for r in task.layout.rows]
-    Qr = np.array([line(s) for s in s_of])
-    syn = {"status": "succeeded", "dof": len(dh), "dh": dh_to_rows(dh), "joint_values": Qr.tolist()}
-    return composition.compose_modules(task, syn), task, Qr
-
-
-def _geometry(task, comp):
-    from modsynth.engine import composition
-    from modsynth.engine.motion import task_motion as motion
-    m = comp.as_built.mapping
-    atts = motion.module_attachments(m, comp.exported, comp.catalog, task.spec.link_width)
-    pairs = motion.module_self_pairs(task, m, comp.exported, comp.catalog, composition.disabled_pairs(task, comp))
-    return atts, pairs
-
-
-def _valid(spec: TaskSpec, dh: np.ndarray, geometry, dense: np.ndarray) -> bool:
-    from modsynth.engine.motion import task_motion as motion
-    return bool(motion.make_validator(prepare_task(spec), dh, *geometry).check_many(dense).all())
+    Qr = np.array([line(0.0 if r[0] == "tsl" else r[2] / (M - 1)) for r in task.layout.rows])
+    return compose_at(task, dh, Qr), task, Qr
 
 
 def _rot_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
@@ -143,9 +125,8 @@ def witness_meets(spec: TaskSpec, chain: Chain, Q: np.ndarray, mid: Optional[np.
     """Assert that the states Q (M, n) meet the M poses of ``spec``'s path (and, with ``mid``
     (M - 1, n), the poses interpolated halfway between consecutive ones); (the worst
     normalized error at the poses, at the midpoints)."""
-    from modsynth.engine.motion.follow_stage import path_tolerances
     task = prepare_task(spec)
-    tol = path_tolerances(task, 0)
+    tol = task.layout.tolerances[0]
     path = spec.paths[0]
     T = chain.fk_jacobian(Q)[0]
     e_p, e_o = tol.normalized(T)
@@ -234,22 +215,17 @@ def path_witness_task(n: int, seed: int, poses: int = 300, oriented: bool = True
         poses_T = chain.fk_jacobian(Q)[0]
         spec = _path_spec(poses_T, oriented, tol_p, tol_o, [], seed, tsl_before)
         comp, task, Qr = _compose(spec, dh, line)
-        if not comp.as_built.feasible:
-            reject("as-built")
-            continue
-        if comp.selected is None:
-            reject("torque")
-            continue
-        if not (np.allclose(comp.as_built.mapping.dh, dh) and np.allclose(comp.as_built.theta, Qr, atol=1e-6)):
-            reject("moved")
+        why = not_as_built(comp, dh, Qr)
+        if why:
+            reject(why)
             continue
         from modsynth.engine.motion.task_motion import arm_dynamics
         dyn = arm_dynamics(task, comp)
         if max(np.max(dyn.gravity_ratio(qq)) for qq in dense) > GRAVITY_SHARE:
             reject("gravity")
             continue
-        geometry = _geometry(task, comp)
-        if not _valid(spec, dh, geometry, dense):
+        geometry = arm_geometry(task, comp)
+        if not all_valid(spec, dh, geometry, dense):
             reject("motion")
             continue
         # boxes beside the tool path, clear of the whole arm on the line by 2 delta + link width
@@ -269,7 +245,7 @@ def path_witness_task(n: int, seed: int, poses: int = 300, oriented: bool = True
             b = {"type": "box", "name": f"beside_{len(boxes)}", "size": [box] * 3, "position": c.tolist(),
                  "rpy": [0.0, 0.0, 0.0]}
             trial = _path_spec(poses_T, oriented, tol_p, tol_o, boxes + [b], seed, tsl_before, margin=wide)
-            if _valid(trial, dh, geometry, dense):
+            if all_valid(trial, dh, geometry, dense):
                 boxes.append(b)
         if len(boxes) < obstacles:
             reject("boxes")
@@ -278,15 +254,14 @@ def path_witness_task(n: int, seed: int, poses: int = 300, oriented: bool = True
         comp, task, Qr = _compose(spec, dh, line)
         if not (comp.as_built.feasible and comp.selected is not None
                 and np.allclose(comp.as_built.theta, Qr, atol=1e-6)
-                and _valid(spec, dh, _geometry(task, comp), dense)):
+                and all_valid(spec, dh, arm_geometry(task, comp), dense)):
             reject("final")
             continue
         witness_meets(spec, chain, Q, 0.5 * (Q[:-1] + Q[1:]))
         if stats is not None:  # the engine's own follow of the witness (reported, not required)
             from modsynth.engine.motion import task_motion as motion
             from modsynth.engine.motion.follow import follow
-            from modsynth.engine.motion.follow_stage import path_tolerances
-            fol = follow(chain, motion.make_validator(task, dh, *_geometry(task, comp)), path_tolerances(task, 0),
+            fol = follow(chain, motion.make_validator(task, dh, *arm_geometry(task, comp)), task.layout.tolerances[0],
                          Q[0], 0, poses - 1)
             stats["witness_follow"] = {"ok": fol.ok, "reason": fol.reason, "max_normalized_error": float(fol.error.max())}
         return spec, dh, Q

@@ -168,6 +168,12 @@ class Cluster:
         return wait_for(lambda: (j := self.job(job_id))["status"] in statuses and j, timeout,
                         f"job {job_id} to reach {statuses}")
 
+    def design_outputs(self, design_id: str) -> tuple[dict, dict, dict[str, str]]:
+        """(the stored spec, result.json, {robot.urdf, robot.srdf, paths.json: text}) of a design, over HTTP."""
+        get = lambda p: self.http.get(f"/designs/{design_id}/{p}")  # noqa: E731
+        files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
+        return get("spec").json(), get("result").json(), files
+
     @staticmethod
     def job_offline(url: str, job_id: str):
         """The job read from the database directly (while the API is down)."""

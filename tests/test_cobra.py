@@ -382,11 +382,9 @@ def test_cobra_task_posted_to_the_api_is_designed(cluster_factory, tmp_path: Pat
     acc = r.json()
     job = c.wait_status(acc["job_id"], {"succeeded", "failed", "cancelled"}, timeout=JOB_WAIT_S)
     assert job["status"] == "succeeded", c.logs()
-    get = lambda p: c.http.get(f"/designs/{acc['id']}/{p}")  # noqa: E731
-    spec, result = get("spec").json(), get("result").json()
+    spec, result, files = c.design_outputs(acc["id"])
     assert result["status"] == "succeeded", result["reason"]
     assert spec["base_pose"]["position"] == [1.0, 2.0, 3.0] and len(spec["task_locations"]) == 2
-    files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
     recheck_job(spec, result, files, tmp_path)
     assert [t["dwell_s"] for t in spec["task_locations"]] == [0.4, 0.0]
     # the as-built tool poses (pinocchio FK of the URDF) meet the CoBRA goals by Timor's definition:

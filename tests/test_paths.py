@@ -197,10 +197,8 @@ def test_the_api_takes_paths(cluster_factory, tmp_path: Path) -> None:  # noqa: 
     acc = r.json()
     job = c.wait_status(acc["job_id"], {"succeeded", "failed", "cancelled"}, timeout=JOB_WAIT_S)
     assert job["status"] == "succeeded", c.logs()
-    get = lambda p: c.http.get(f"/designs/{acc['id']}/{p}")  # noqa: E731
-    spec, result = get("spec").json(), get("result").json()
+    spec, result, files = c.design_outputs(acc["id"])
     assert result["status"] == "succeeded" and result["checks"]["path"]["ok"], result["reason"]
-    files = {n: get(p).text for n, p in (("robot.urdf", "urdf"), ("robot.srdf", "srdf"), ("paths.json", "paths"))}
     recheck_paths(spec, result, files, tmp_path)
 
 

@@ -56,29 +56,49 @@ def _spec(dh, q, position_only: bool, boxes: list, seed: int, margin: float = 0.
                                     "safety_margin": margin, "seed": seed})
 
 
-def _composition(spec: TaskSpec, dh: np.ndarray, q: np.ndarray):
+def compose_at(task, dh: np.ndarray, q: np.ndarray):
+    """The engine's composition of the prepared ``task`` for the arm ``dh`` (n, 3) at its
+    rows' joint values q (N, n) [rad], as a synthesis result would hand it over."""
     from modsynth.engine import composition
     from modsynth.engine.synthesis.kinematics import dh_to_rows
     syn = {"status": "succeeded", "dof": len(dh), "dh": dh_to_rows(dh), "joint_values": q.tolist()}
-    return composition.compose_modules(prepare_task(spec), syn)
+    return composition.compose_modules(task, syn)
 
 
-def _geometry(spec: TaskSpec, comp) -> tuple[list, list]:
+def not_as_built(comp, dh: np.ndarray, q: np.ndarray) -> Optional[str]:
+    """Why the composition is not the witness itself ("as-built", "torque", "moved"), or None:
+    the as-built arm meets the task, some sequence holds it, and the catalog kept its DH table
+    and its joint values q (N, n) [rad]."""
+    if not comp.as_built.feasible:
+        return "as-built"
+    if comp.selected is None:
+        return "torque"
+    if not (np.allclose(comp.as_built.mapping.dh, dh) and np.allclose(comp.as_built.theta, q, atol=1e-6)):
+        return "moved"
+    return None
+
+
+def arm_geometry(task, comp) -> tuple[list, list]:
     """(module attachments, SRDF-enabled body pairs) of the composition's exported arm."""
     from modsynth.engine import composition
     from modsynth.engine.motion import task_motion as motion
     m = comp.as_built.mapping
-    atts = motion.module_attachments(m, comp.exported, comp.catalog, spec.link_width)
-    pairs = motion.module_self_pairs(prepare_task(spec), m, comp.exported, comp.catalog, composition.disabled_pairs(prepare_task(spec), comp))
+    atts = motion.module_attachments(m, comp.exported, comp.catalog, task.spec.link_width)
+    pairs = motion.module_self_pairs(task, m, comp.exported, comp.catalog, composition.disabled_pairs(task, comp))
     return atts, pairs
+
+
+def all_valid(spec: TaskSpec, dh: np.ndarray, geometry: tuple[list, list], states: np.ndarray) -> bool:
+    """Every state (K, n) [rad] is valid with the arm's whole geometry in ``spec``'s scene."""
+    from modsynth.engine.motion import task_motion as motion
+    return bool(motion.make_validator(prepare_task(spec), dh, *geometry).check_many(states).all())
 
 
 def _motion_ok(spec: TaskSpec, dh: np.ndarray, geometry: tuple[list, list], q: np.ndarray) -> bool:
     """Every TSL configuration and every 1-deg state of the straight lines between
     consecutive ones is valid with the as-built arm's whole geometry."""
-    from modsynth.engine.motion import task_motion as motion
     from modsynth.engine.motion.planning import densify
-    return bool(motion.make_validator(prepare_task(spec), dh, *geometry).check_many(densify(q)).all())
+    return all_valid(spec, dh, geometry, densify(q))
 
 
 def witness_task(n: int, N: int, seed: int, position_only: bool = False, n_boxes: int = 4,
@@ -117,17 +137,13 @@ def witness_task(n: int, N: int, seed: int, position_only: bool = False, n_boxes
             reject("distinct")
             continue  # distinct TSLs
         spec = _spec(dh, q, position_only, [], seed)
-        comp = _composition(spec, dh, q)
-        if not comp.as_built.feasible:
-            reject("as-built")
+        task = prepare_task(spec)
+        comp = compose_at(task, dh, q)
+        why = not_as_built(comp, dh, q)
+        if why:
+            reject(why)
             continue
-        if comp.selected is None:
-            reject("torque")
-            continue
-        if not (np.allclose(comp.as_built.mapping.dh, dh) and np.allclose(comp.as_built.theta, q, atol=1e-6)):
-            reject("moved")
-            continue
-        geometry = _geometry(spec, comp)
+        geometry = arm_geometry(task, comp)
         if not _motion_ok(spec, dh, geometry, q):
             reject("motion")
             continue
@@ -143,8 +159,9 @@ def witness_task(n: int, N: int, seed: int, position_only: bool = False, n_boxes
             reject("boxes")
             continue
         spec = _spec(dh, q, position_only, boxes, seed)
-        comp = _composition(spec, dh, q)
-        if comp.as_built.feasible and comp.selected is not None and _motion_ok(spec, dh, _geometry(spec, comp), q):
+        task = prepare_task(spec)
+        comp = compose_at(task, dh, q)
+        if comp.as_built.feasible and comp.selected is not None and _motion_ok(spec, dh, arm_geometry(task, comp), q):
             return spec, dh, q
         reject("final")
     raise RuntimeError(f"no witness arm for n={n}, N={N}, seed={seed}")
