@@ -156,6 +156,14 @@ class DenseMotionValidator(ob.MotionValidator):
         return bad < 0
 
 
+def any_invalid(validator: StateValidator, states: np.ndarray) -> bool:
+    """Whether some state of ``states`` (M, n) [rad] is invalid: the same answer as a check
+    in order, found sooner where a motion is blocked (midpoints first, as OMPL's motion
+    validator; a blocked shortcut is blocked somewhere inside it, seldom at its ends)."""
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    return len(states) > 0 and validator.first_invalid(states[_bisection_order(len(states))]) >= 0
+
+
 @lru_cache(maxsize=4096)
 def _bisection_order(k: int) -> np.ndarray:
     """Indices 0..k-1, midpoints first (as OMPL's motion validator): collisions show early."""
@@ -383,7 +391,7 @@ def plan(validator: StateValidator, q_start: np.ndarray, q_goal: np.ndarray, lim
         path, name = _solve(validator, qs, goals, lo, hi, planner, work, until, max_step)
         if path is None:
             continue
-        if validator.first_invalid(densify(path, max_step)) >= 0:
+        if any_invalid(validator, densify(path, max_step)):
             return result(False, f"dense re-check (joint step <= {math.degrees(max_step):.2g} deg) found a "
                           f"colliding state on the {planner} path", [], "DENSE_CHECK_FAILED")
         return result(True, None, path, name, turned(path[-1]))

@@ -29,7 +29,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from modsynth.engine.motion.planning import densify
+from modsynth.engine.motion.planning import any_invalid, densify
 
 NO_LOAD_RPM = {"H": 12.2, "L": 20.3}  # KA-75+ (Heavy), KA-58 (Light)
 DEFAULT_ACCELERATION = 2.0  # [rad/s^2] per joint unless configured
@@ -184,7 +184,7 @@ def shortcut(path: np.ndarray, validator, max_step: float = MAX_STEP) -> np.ndar
     out, i = [0], 0
     while i < len(path) - 1:
         j = len(path) - 1
-        while j > i + 1 and validator.first_invalid(densify(path[[i, j]], max_step)) >= 0:
+        while j > i + 1 and any_invalid(validator, densify(path[[i, j]], max_step)):
             j -= 1
         out.append(j)
         i = j
@@ -209,7 +209,7 @@ def partial_shortcuts(path: np.ndarray, validator, tries: int, seed: int = 0,
             continue
         p1 = path[i1] + (s1 - cum[i1]) / seg[i1] * (path[i1 + 1] - path[i1])
         p2 = path[i2] + (s2 - cum[i2]) / seg[i2] * (path[i2 + 1] - path[i2])
-        if validator.first_invalid(densify(np.stack([p1, p2]), max_step)) < 0:
+        if not any_invalid(validator, densify(np.stack([p1, p2]), max_step)):
             path = np.vstack([path[:i1 + 1], p1, p2, path[i2 + 1:]])
     return path
 
@@ -284,14 +284,18 @@ def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
     def ratio_at(x: float) -> float:
         return float(np.max(np.abs(dynamics.torques(q, qd / x, qdd / (x * x))) / lim))
 
-    ratio = ratio_at(k)
+    tau = dynamics.torques(q, qd / k, qdd / (k * k))
+    ratio = float(np.max(np.abs(tau) / lim))
     if ratio > 1.0 + 1e-9 and np.all(room > 0):  # else stretching cannot help against gravity
-        # tau - g scales as 1/k^2, so |tau| <= |tau - g| / s^2 + |g| <= lim from s below; bisect
-        moving = dynamics.torques(q, qd / k, qdd / (k * k)) - grav
+        # tau - g = M(q) qdd + C(q, qd) qd scales as 1/s^2 when time stretches by s, so
+        # |tau| <= |tau - g| / s^2 + |g| <= lim from s below; bisect on that closed form
+        # (no dynamics call per step)
+        moving = tau - grav
         lo, hi = k, k * math.sqrt(max(1.0, float(np.max(np.abs(moving) / room))))
         for _ in range(20):
             mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if ratio_at(mid) <= 1.0 else (mid, hi)
+            at_mid = float(np.max(np.abs(grav + moving * (k / mid) ** 2) / lim))
+            lo, hi = (lo, mid) if at_mid <= 1.0 else (mid, hi)
         k, ratio = hi, ratio_at(hi)
     return k * t, q, qd / k, qdd / (k * k), ratio
 
@@ -343,7 +347,7 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
         for method, pts in candidates:
             timed = _timed(pts, vmax, amax, dynamics, max_step, grid)
             if timed is not None and (best is None or timed[0][-1] < best[0][0][-1]) and \
-                    (recheck is None or recheck.first_invalid(timed[1]) < 0):
+                    (recheck is None or not any_invalid(recheck, timed[1])):
                 best = (timed, method + (f" (shortcut {k})" if 0 < k < own else " (an earlier path)" if k else ""), poly)
     if best is not None:
         return _result(best[0], best[1], best[2], vmax, amax, float(t_old[-1]))
@@ -353,7 +357,7 @@ def time_optimal(path: np.ndarray, vmax: np.ndarray, amax=DEFAULT_ACCELERATION, 
     pieces = []
     for k in range(len(wp) - 1):
         piece = _timed(wp[k:k + 2], vmax, amax, dynamics, max_step, grid)
-        ok = piece is not None and (recheck is None or recheck.first_invalid(piece[1]) < 0)
+        ok = piece is not None and (recheck is None or not any_invalid(recheck, piece[1]))
         pieces.append(piece if ok else _trapezoid(wp[k], wp[k + 1], vmax, amax, dynamics, max_step))
     return _result(_concatenate(pieces), "polyline, rest at every waypoint", wp, vmax, amax, float(t_old[-1]))
 
