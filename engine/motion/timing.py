@@ -280,23 +280,16 @@ def _within_limits(t, q, qd, qdd, vmax, amax, dynamics):
     lim = dynamics.torque_limits
     grav = dynamics.torques(q, 0 * qd, 0 * qdd)  # (M, n) at rest
     room = lim - np.abs(grav)
-
-    def ratio_at(x: float) -> float:
-        return float(np.max(np.abs(dynamics.torques(q, qd / x, qdd / (x * x))) / lim))
-
     tau = dynamics.torques(q, qd / k, qdd / (k * k))
     ratio = float(np.max(np.abs(tau) / lim))
     if ratio > 1.0 + 1e-9 and np.all(room > 0):  # else stretching cannot help against gravity
-        # tau - g = M(q) qdd + C(q, qd) qd scales as 1/s^2 when time stretches by s, so
-        # |tau| <= |tau - g| / s^2 + |g| <= lim from s below; bisect on that closed form
-        # (no dynamics call per step)
+        # tau - g = M qdd + C qd scales as 1/s^2 when time stretches by s: bisect on that
         moving = tau - grav
         lo, hi = k, k * math.sqrt(max(1.0, float(np.max(np.abs(moving) / room))))
         for _ in range(20):
             mid = 0.5 * (lo + hi)
-            at_mid = float(np.max(np.abs(grav + moving * (k / mid) ** 2) / lim))
-            lo, hi = (lo, mid) if at_mid <= 1.0 else (mid, hi)
-        k, ratio = hi, ratio_at(hi)
+            lo, hi = (lo, mid) if float(np.max(np.abs(grav + moving * (k / mid) ** 2) / lim)) <= 1.0 else (mid, hi)
+        k, ratio = hi, float(np.max(np.abs(dynamics.torques(q, qd / hi, qdd / (hi * hi))) / lim))
     return k * t, q, qd / k, qdd / (k * k), ratio
 
 
