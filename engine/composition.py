@@ -76,11 +76,12 @@ def _noop(frac: float, msg: str) -> None:
 
 
 def compose_modules(task: Task, synthesis: dict, progress: Optional[Progress] = None,
-                    **as_built_effort: int) -> Composition:
+                    **as_built_effort) -> Composition:
     """As-built arm and H/L ranking for a succeeded ``synthesis`` result dict (timed as the
     stages ``as_built`` and ``composition``, :mod:`engine.timings`).
 
-    as_built_effort : ``starts`` / ``grid_trials`` of :func:`engine.modules.as_built.build_as_built`."""
+    as_built_effort : ``starts`` / ``grid_trials`` / ``last_resort`` / ``pull`` of
+    :func:`engine.modules.as_built.build_as_built`."""
     with stage("composition"):
         return _compose(task, synthesis, progress, as_built_effort)
 

@@ -7,9 +7,12 @@ Steps (each is recorded in ``attempts``):
      (:func:`engine.synthesis.search.refine_design`) and re-check tolerances and exact
      clearances (:func:`engine.synthesis.search.evaluate_design`).
   2. ``pulled to the grid``, then ``pulled to the grid (sparse first)``, only when step 1
-     is infeasible: the continuous design moved toward the grid (toward zero lengths
-     first) by a penalty continuation (:func:`engine.modules.grid_pull.pull_to_grid`), snapped,
-     its joint values re-solved.
+     is infeasible and ``pull`` is set: the continuous design moved toward the grid (toward
+     zero lengths first) by a penalty continuation (:func:`engine.modules.grid_pull.pull_to_grid`),
+     snapped, its joint values re-solved.  The whole-job search leaves it out: on the
+     bench's tasks (the paper case, CoBRA PTP_2/PTP_3, a seed of every witness family)
+     it made none of 27 multi-start designs buildable and cost a quarter of their
+     as-built time; steps 3 and 4 made the three that were.
   3. ``twists and lengths rounded one at a time``, only when step 2 is infeasible: from
      the continuous design, snap the entry nearest its grid and re-optimize every free
      entry and the joint values, until all are on the grid (:func:`_round_all`).
@@ -80,13 +83,13 @@ def _merit(ev: dict) -> tuple:
 
 
 def build_as_built(task: Task, dh: np.ndarray, theta: np.ndarray, progress=None, starts: int = AS_BUILT_STARTS,
-                   grid_trials: int = MAX_GRID_TRIALS, last_resort: bool = True) -> AsBuilt:
+                   grid_trials: int = MAX_GRID_TRIALS, last_resort: bool = True, pull: bool = True) -> AsBuilt:
     """Snap ``dh`` (n, 3) to the task's catalog, re-solve from ``theta`` (N, n) [rad] and re-check.
 
     progress : optional ``f(fraction, message)``, called after every attempt.
     starts : multi-starts of the step-1 and step-3 re-solves; grid_trials : at most this
-    many step-3 grid tables; last_resort : run step 4 (the whole-job search, which
-    checks several continuous designs per DoF, spends less on each).
+    many step-4 grid tables; last_resort : run step 5; pull : run step 2 (the whole-job
+    search, which checks several continuous designs per DoF, spends less on each).
     """
     def report(attempts: list[dict]) -> None:
         if progress is not None:
@@ -117,7 +120,7 @@ def build_as_built(task: Task, dh: np.ndarray, theta: np.ndarray, progress=None,
     if attempt("snapped", dh, theta, task):
         return best[0]
     one_start = task.with_starts(1)
-    for sparse_first in (False, True):
+    for sparse_first in ((False, True) if pull else ()):
         if attempt("pulled to the grid" + (" (sparse first)" if sparse_first else ""),
                    *pull_to_grid(task, dh, theta, sparse_first), one_start):
             return best[0]
