@@ -9,6 +9,12 @@ overrides it; 1 runs every item inline, in this process).  Any other executor wi
 ``distributed.Client``, a Ray-backed one) can stand behind the same seam, given work
 items that carry what they need.
 
+:func:`ordered_map` keeps every worker busy while its consumer waits for a slow head
+(results are held for it, up to :data:`AHEAD`); when its consumer stops, the items it
+will never take end at their next evaluation (:func:`check_abort`), so the work that
+comes next (a design's check) does not wait behind them.  Neither changes a result: the
+items are drawn and taken in order, and an abandoned item's result is never read.
+
 Work items are module-level functions of picklable arguments.  The prepared Task holds
 FCL objects, which do not pickle: a forked worker inherits it instead, from the state
 given to :func:`executor_for` (read with :func:`inherited`).
@@ -18,12 +24,43 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import time
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from collections import deque
 from typing import Any, Callable, Iterable, Iterator, Optional
 
 _STATE: dict[str, Any] = {}  # what forked workers inherit (set before the pool forks)
+AHEAD = 6  # results an ordered_map may hold ahead of its consumer, running ones included (module doc)
+MAP_SLOTS = 256  # abandon flags: one per ordered_map, reused round the ring
+_FLAGS: Any = None  # a shared byte array (multiprocessing.RawArray) the pool's workers inherit
+_CURRENT = -1  # in a worker: the flag slot of the ordered_map whose item runs here
+_NEXT_SLOT = [0]
+
+
+class Aborted(BaseException):
+    """Raised in a work item whose ordered_map's consumer has stopped (:func:`check_abort`).
+
+    A BaseException, so that no ``except Exception`` on the way swallows it."""
+
+
+def check_abort() -> None:
+    """Raise :class:`Aborted` inside a work item that nobody will take any more (its
+    ordered_map was closed).  Long computations call it between steps (the optimizer's
+    every evaluation); outside a work item it does nothing."""
+    if _CURRENT >= 0 and _FLAGS is not None and _FLAGS[_CURRENT]:
+        raise Aborted
+
+
+def _tagged(slot: int, fn: Callable, *args: Any) -> Any:
+    """``fn(*args)`` as an item of the ordered_map of flag ``slot`` (None once abandoned)."""
+    global _CURRENT
+    _CURRENT = slot
+    try:
+        return fn(*args)
+    except Aborted:
+        return None
+    finally:
+        _CURRENT = -1
 
 
 def usable_cores() -> int:
@@ -111,20 +148,48 @@ def width(executor: Executor) -> int:
 
 
 def ordered_map(executor: Executor, fn: Callable, args: Iterable[tuple]) -> Iterator[Any]:
-    """``fn(*a)`` for each ``a`` of ``args``, yielded in the order of ``args``, with up to
-    :func:`width` items in flight ahead of the consumer (``args`` is drawn lazily, one
-    item per submission, so a seeded generator of starts draws the same values on any
-    width).  Closing the iterator cancels the items not yet started."""
+    """``fn(*a)`` for each ``a`` of ``args``, yielded in the order of ``args``.
+
+    On a pool, one item runs per worker while the consumer waits for the head: as any of
+    them ends, the next is submitted (up to :data:`AHEAD` results kept ahead of the
+    consumer), so a slow head does not leave the other workers idle, and an item someone
+    else submits (a design's check) waits for one item at most.  Inline, each item runs
+    when the consumer asks for it.  ``args`` is drawn lazily and in order, so a seeded
+    generator of starts draws the same values on any width.  Closing the iterator
+    cancels the items not yet started and abandons the running ones (:func:`check_abort`)."""
+    if is_inline(executor):
+        for a in args:
+            yield executor.submit(fn, *a).result()
+        return
     pending: deque = deque()
     w = width(executor)
+    it = iter(args)
+    slot = -1
+    if _FLAGS is not None:
+        slot = _NEXT_SLOT[0] % MAP_SLOTS
+        _NEXT_SLOT[0] += 1
+        _FLAGS[slot] = 0
+
+    def fill() -> None:
+        while len(pending) < w + AHEAD and sum(not f.done() for f in pending) < w:
+            a = next(it, None)
+            if a is None:
+                return
+            pending.append(executor.submit(_tagged, slot, fn, *a) if slot >= 0 else executor.submit(fn, *a))
+
     try:
-        for a in args:
-            pending.append(executor.submit(fn, *a))
-            if len(pending) >= w:
-                yield pending.popleft().result()
+        fill()
         while pending:
-            yield pending.popleft().result()
+            head = pending[0]
+            while not head.done():
+                wait([f for f in pending if not f.done()], return_when=FIRST_COMPLETED)
+                fill()
+            pending.popleft()
+            yield head.result()
+            fill()
     finally:
+        if pending and slot >= 0:
+            _FLAGS[slot] = 1
         for f in pending:
             f.cancel()
 
@@ -135,15 +200,18 @@ def executor_for(state: dict[str, Any], processes: Optional[int] = None) -> Iter
     ``processes`` forked workers (default :func:`usable_cores`), or the inline executor
     for 1 (or where fork is not available).  On exit the workers are terminated, so no
     speculative item outlives the search that no longer needs it."""
+    global _FLAGS
     n = usable_cores() if processes is None else max(1, processes)
-    saved = dict(_STATE)
+    saved, saved_flags = dict(_STATE), _FLAGS
     _STATE.clear()
     _STATE.update(state)
     try:
         if n <= 1 or "fork" not in mp.get_all_start_methods():
             yield InlineExecutor()
             return
-        pool = ProcessPoolExecutor(n, mp_context=mp.get_context("fork"), initializer=_die_with_parent)
+        ctx = mp.get_context("fork")
+        _FLAGS = ctx.RawArray("b", MAP_SLOTS)  # before the fork: the workers share it
+        pool = ProcessPoolExecutor(n, mp_context=ctx, initializer=_die_with_parent)
         try:
             yield pool
         finally:
@@ -159,3 +227,4 @@ def executor_for(state: dict[str, Any], processes: Optional[int] = None) -> Iter
     finally:
         _STATE.clear()
         _STATE.update(saved)
+        _FLAGS = saved_flags

@@ -268,6 +268,7 @@ def _batch(fit: Fitter, fine: Fitter, al: np.ndarray, af: np.ndarray, key: int) 
     t0 = clock()
     cost, _, _ = fit.fit(al, af)
     st["t_coarse"] = clock() - t0
+    parallel.check_abort()
     order = np.argsort(cost)[:TOP]
     order = order[cost[order] < POLISH_GATE]
     if order.size == 0:
@@ -275,6 +276,7 @@ def _batch(fit: Fitter, fine: Fitter, al: np.ndarray, af: np.ndarray, key: int) 
     t0 = clock()
     fine.fit(al[order], af[order])
     st["t_fine"], st["fine"] = clock() - t0, len(order)
+    parallel.check_abort()
     c2, L2, th2 = fine.all  # (t, S2), (t, S2, 2n), (t, S2, N, n)
     picks = []
     for t in range(len(order)):

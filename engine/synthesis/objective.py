@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from modsynth.engine.parallel import check_abort
 from modsynth.engine.task import Task, base_pose_at
 from modsynth.engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
 from modsynth.engine.synthesis.kinematics import (cross, elementary_screws, forward_kinematics, point_velocities,
@@ -147,6 +148,7 @@ class Evaluator:
     def _update(self, x: np.ndarray) -> None:
         if self._x is not None and np.array_equal(x, self._x):
             return
+        check_abort()  # a work item nobody will take ends here (engine.parallel)
         p = self.prob
         self._x = x.copy()
         self.dh, self.theta = unpack(x, p.n, p.N)
