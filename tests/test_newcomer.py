@@ -145,8 +145,12 @@ def test_ctrl_c_and_sigterm_exit_with_one_line_and_write_nothing(tmp_path: Path,
     spec = tmp_path / "medium.json"
     spec.write_text(json.dumps(MEDIUM))
     out = tmp_path / "out"
+    # as a terminal's foreground job: Ctrl-C's SIGINT at its default (a parent that ignores it,
+    # such as a CI script started in the background, would pass SIG_IGN on, and Python then
+    # leaves SIGINT ignored)
     proc = subprocess.Popen([sys.executable, "-m", "modsynth.worker.cli", "design", str(spec), "--out", str(out)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         first = proc.stderr.readline()  # a progress line: the run is under way
         assert first.startswith("[search"), first
