@@ -264,6 +264,11 @@ def shape_geometry(shape: tuple, grow: float = 0.0):
     raise ValueError(f"shape kind must be cylinder, box, sphere or (not grown) mesh, got {kind!r}")
 
 
+#: one request serves every query (it is read, never written): 30 % of a query's time was
+#: making it and converting its answer (CoBRA PTP_2's mesh: 73 -> 52 us a query)
+_DISTANCE_REQUEST = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=False)
+
+
 def fcl_signed(o1, o2):
     """Signed distance [m] between FCL objects, the witness point on o1 and the unit
     normal along which the distance grows when o1 moves.
@@ -277,13 +282,12 @@ def fcl_signed(o1, o2):
     aborts the process (an uncaught C++ logic_error) on some shallow capsule-sphere
     penetrations; the collide query's contacts give the depth instead.
     """
-    req = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=False)
     res = fcl.DistanceResult()
-    d = fcl.distance(o1, o2, req, res)
+    d = fcl.distance(o1, o2, _DISTANCE_REQUEST, res)
     if d > 0:
-        p1, p2 = (np.asarray(p) for p in res.nearest_points)
+        p1, p2 = (p if type(p) is np.ndarray else np.asarray(p) for p in res.nearest_points)
         n = p1 - p2
-        nn = np.linalg.norm(n)
+        nn = math.sqrt(n.dot(n))  # np.linalg.norm's own arithmetic, without its overhead
         return d, p1, (n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0]))
     creq = fcl.CollisionRequest(num_max_contacts=64, enable_contact=True)
     cres = fcl.CollisionResult()
