@@ -285,7 +285,7 @@ def fcl_signed(o1, o2):
     res = fcl.DistanceResult()
     d = fcl.distance(o1, o2, _DISTANCE_REQUEST, res)
     if d > 0:
-        p1, p2 = (p if type(p) is np.ndarray else np.asarray(p) for p in res.nearest_points)
+        p1, p2 = (np.asarray(p) for p in res.nearest_points)  # numpy arrays already: no copy
         n = p1 - p2
         nn = math.sqrt(n.dot(n))  # np.linalg.norm's own arithmetic, without its overhead
         return d, p1, (n / nn if nn > 1e-12 else np.array([0.0, 0.0, 1.0]))
