@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from tests.perturbed import perturbed_designs
 from tests.witness import FAMILIES, witness_task
 from modsynth.engine.task import prepare_task
 from modsynth.engine.modules.grid_pull import pull_to_grid
 from modsynth.engine.modules.mapping import map_dh
-from modsynth.engine.synthesis.objective import make_problem, pack, unpack
 from modsynth.engine.synthesis.search import evaluate_design, refine_design
-from modsynth.engine.synthesis.solver import Solver
 
 
 def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():
@@ -25,19 +24,8 @@ def test_a_perturbed_witness_is_pulled_back_onto_its_own_grid_table():
     task = prepare_task(spec)
     cat = task.catalog
     assert np.allclose(map_dh(dh, cat, spec.bounds).dh, dh)  # the reference is on the grid
-    prob = make_problem(task, n)
-    free = prob.lo < prob.hi
-    rng = np.random.default_rng(0)
     recovered = 0
-    for _ in range(5):
-        d = dh.copy()
-        d[:, [0, 2]] = np.clip(d[:, [0, 2]] + rng.normal(0, 0.01, (n, 2)), 0.0, 0.5)
-        d[:, 1] = np.clip(d[:, 1] + rng.normal(0, 0.03, n), -np.pi / 2, np.pi / 2)
-        solver = Solver(prob, free, pack(d, q))
-        z = solver.phase_a(pack(d, q)[free], hinge=False)
-        assert solver.pose_ok(z)  # a continuous design that meets the task, off the grid
-        d1, th1 = unpack(solver.full(z), n, N)
-        assert not np.allclose(map_dh(d1, cat, spec.bounds).dh, d1)
+    for d1, th1 in perturbed_designs(task, dh, q, 5, 0, 0.01, 0.03):
         d2, th2 = pull_to_grid(task, d1, th1)
         table = map_dh(d2, cat, spec.bounds).dh
         if np.allclose(table, dh):

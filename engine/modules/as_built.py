@@ -12,17 +12,22 @@ Steps (each is recorded in ``attempts``):
      snapped, its joint values re-solved.  The whole-job search leaves it out: on the
      bench's tasks (the paper case, CoBRA PTP_2/PTP_3, a seed of every witness family)
      it made none of 27 multi-start designs buildable and cost a quarter of their
-     as-built time; steps 3 and 4 made the three that were.
-  3. ``twists and lengths rounded one at a time``, only when step 2 is infeasible: from
-     the continuous design, snap the entry nearest its grid and re-optimize every free
-     entry and the joint values, until all are on the grid (:func:`_round_all`).
-  4. ``lengths re-optimized``, only when step 3 found nothing: hold the twists at their
+     as-built time; the two rounding steps made the three that were.
+  3. ``lengths re-optimized``, only when step 2 is infeasible: hold the twists at their
      realizable values and the zero lengths at zero, re-optimize the non-zero lengths
      and the joint values (continuous), then try the offered lengths around that
-     optimum: each non-zero length rounded down or up to the catalog grid, the
-     combinations nearest the optimum first (at most ``MAX_GRID_TRIALS``), each with a
-     one-start re-solve of the joint values, stopping at the first feasible one.
-  5. ``lengths rounded one at a time``, only when step 4 found nothing: from the step-4
+     optimum: each non-zero length rounded down or up to the catalog grid, ranked by the
+     first-order prediction of the re-solve's worst TSL error
+     (:func:`engine.modules.linear_rounding.linear_candidates`; at most ``grid_trials``,
+     and after the first only those predicted within ``LINEAR_GATE`` of the tolerance),
+     each re-solved from its predicted joint values, stopping at the first feasible one.
+     On the 8 multi-start designs of a 5-joint witness task (5dof_6poses, seed 2) at
+     dof 5 the ranking made 5 buildable in 16 trials (3 at the first), the nearest-lengths-
+     first order of before 3 (none in its first 4, the search's budget).
+  4. ``twists and lengths rounded one at a time``, only when step 3 found nothing: from
+     the continuous design, snap the entry nearest its grid and re-optimize every free
+     entry and the joint values, until all are on the grid (:func:`_round_all`).
+  5. ``lengths rounded one at a time``, only when step 4 found nothing: from the step-3
      optimum, snap the free length nearest its grid, re-optimize the remaining free
      lengths and the joint values, and repeat until every length is on the grid.
 The first feasible attempt is the as-built design; when none is, the best of them is
@@ -31,7 +36,6 @@ reported with ``feasible: false`` and the violations.  Re-solves use at most
 """
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +43,7 @@ import numpy as np
 from modsynth.engine.spec import TaskSpec
 from modsynth.engine.modules.catalog import Catalog
 from modsynth.engine.modules.grid_pull import pull_to_grid
+from modsynth.engine.modules.linear_rounding import length_grid, linear_candidates, twist_grid
 from modsynth.engine.synthesis.kinematics import dh_to_rows
 from modsynth.engine.modules.mapping import Mapping, map_dh, snap_length
 from modsynth.engine.synthesis.search import refine_design
@@ -46,7 +51,7 @@ from modsynth.engine.task import Task
 
 MAX_GRID_TRIALS = 16
 AS_BUILT_STARTS = 4  # multi-starts of each re-solve (the first start is the given design)
-MAX_VARIED = 6
+LINEAR_GATE = 2.0  # predicted worst normalized TSL error past which no further grid table is tried
 _KEYS = ("objective", "tsl_errors", "min_obstacle_clearance", "min_self_clearance", "feasible", "violations")
 
 
@@ -124,43 +129,26 @@ def build_as_built(task: Task, dh: np.ndarray, theta: np.ndarray, progress=None,
         if attempt("pulled to the grid" + (" (sparse first)" if sparse_first else ""),
                    *pull_to_grid(task, dh, theta, sparse_first), one_start):
             return best[0]
-    dh0, th0 = _round_all(one_start, dh, theta,
-                          tick=lambda k, m: progress and progress(len(attempts) / (grid_trials + 2),
-                                                                  f"as-built rounding {k}/{m}"))
-    if dh0 is not None and attempt("twists and lengths rounded one at a time", dh0, th0, one_start):
-        return best[0]
     snapped = map_dh(dh, cat, spec.bounds).dh
     fixed = np.zeros(dh.shape, bool)
     fixed[:, 1] = True
     fixed[:, [0, 2]] = snapped[:, [0, 2]] == 0.0
     ref = refine_design(task, snapped, solved[0], fixed)
-    for cand in _grid_candidates(np.asarray(ref["dh"]), ~fixed, cat, spec)[:grid_trials]:
-        if attempt("lengths re-optimized", cand, np.asarray(ref["joint_values"]), one_start):
+    ref_dh, ref_theta = np.asarray(ref["dh"]), np.asarray(ref["joint_values"])
+    for k, (cand, th, predicted) in enumerate(linear_candidates(task, ref_dh, ref_theta, grid_trials, fixed)):
+        if k and predicted > LINEAR_GATE:
+            break
+        if attempt("lengths re-optimized", cand, th, one_start):
             return best[0]
+    dh0, th0 = _round_all(one_start, dh, theta,
+                          tick=lambda k, m: progress and progress(len(attempts) / (grid_trials + 2),
+                                                                  f"as-built rounding {k}/{m}"))
+    if dh0 is not None and attempt("twists and lengths rounded one at a time", dh0, th0, one_start):
+        return best[0]
     if last_resort:
-        dh3, th3 = _sequential_rounding(one_start, np.asarray(ref["dh"]), np.asarray(ref["joint_values"]), fixed)
+        dh3, th3 = _sequential_rounding(one_start, ref_dh, ref_theta, fixed)
         attempt("lengths rounded one at a time", dh3, th3, task)
     return best[0]
-
-
-def _grid_candidates(dh: np.ndarray, free: np.ndarray, cat: Catalog, spec: TaskSpec) -> list[np.ndarray]:
-    """DH tables with the free lengths (a or d) on the grid around them, nearest first.
-
-    The ``MAX_VARIED`` lengths farthest from the grid take either neighbour, the others
-    their nearest grid value (at most 2 ** MAX_VARIED tables).
-    """
-    cells = _length_cells(free)
-    options = [_nearest_lengths(dh[i, c], c, cat, spec)[:2] for i, c in cells]
-    residual = [abs(o[0] - dh[i, c]) for o, (i, c) in zip(options, cells)]
-    varied = set(np.argsort(residual)[::-1][:MAX_VARIED].tolist())
-    options = [o if k in varied else o[:1] for k, o in enumerate(options)]
-    out = []
-    for combo in itertools.product(*options):
-        cand = dh.copy()
-        for (i, c), v in zip(cells, combo):
-            cand[i, c] = v
-        out.append(cand)
-    return sorted(out, key=lambda d: float(np.sum((d - dh) ** 2)))
 
 
 def _length_cells(free: np.ndarray) -> list[tuple[int, int]]:
@@ -234,17 +222,12 @@ def _grid_neighbours(dh: np.ndarray, i: int, c: int, cat: Catalog, spec: TaskSpe
     the slot grid (within ``bounds.alpha``); lengths from the offered ones or 0."""
     b = spec.bounds
     if c == 1:
-        tu = cat.twist_unit
         port = snap_length(dh[i, 0], cat.links.realizable("perpendicular"), tuple(b.a)) != 0.0
-        unit = np.radians(tu.port_step_deg if port else tu.slot_step_deg)
-        lo, hi = b.alpha
-        grid = unit * np.arange(np.ceil(lo / unit - 1e-9), np.floor(hi / unit + 1e-9) + 1)
+        grid = twist_grid(cat, b.alpha, port)
+        unit = np.radians(cat.twist_unit.port_step_deg if port else cat.twist_unit.slot_step_deg)
     else:
-        off = cat.links.realizable("perpendicular" if c == 0 else "parallel")
-        lo, hi = b.a if c == 0 else b.d
-        grid = np.concatenate([-off[::-1], [0.0], off])
-        grid = grid[(grid >= lo - 1e-12) & (grid <= hi + 1e-12)]
-        unit = float(np.min(np.diff(np.concatenate([[0.0], off]))))
+        grid = length_grid(cat, b.a if c == 0 else b.d, c)
+        unit = cat.links.step("perpendicular" if c == 0 else "parallel")
     order = np.argsort(np.abs(grid - dh[i, c]))[:2]
     out = [(float(abs(grid[k] - dh[i, c]) / unit), float(grid[k])) for k in order]
     return out if len(out) == 2 else out * 2
