@@ -143,7 +143,9 @@ def run_task(task: Task, timeout: float, code_root: Path = ROOT) -> dict:
                stages={k: v for k, v in stages.items() if isinstance(v, (int, float))}, recheck="-",
                # each design checked: "dof:source:failed check" (accepted: "ok"), in the order checked
                candidates=[f"{c.get('dof')}:{c.get('source')}:{'ok' if c.get('accepted') else (c.get('failed') or {}).get('check')}"
-                           for c in r.get("candidates", [])])
+                           for c in r.get("candidates", [])],
+               # the as-built step that made the accepted design buildable
+               as_built_step=((r.get("as_built") or {}).get("attempts") or [{}])[-1].get("step"))
     if r["status"] == "succeeded":
         tmp = Path(tempfile.mkdtemp(prefix="whole_job_recheck."))
         try:

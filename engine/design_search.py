@@ -54,7 +54,7 @@ SOURCES = {"a design from the catalog's twist tuples": "twist tuples",  # the tr
            "a design pulled to the grid": "grid pull", "a continuous design": MULTI_START}
 MAX_CHECKED = 32  # designs checked per DoF, those rejected before planning included
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
-GRID_TRIALS = 4  # grid tables of re-optimized lengths tried per design (no steps 2 and 5)
+GRID_TRIALS = 8  # grid tables of re-optimized lengths tried per design (no steps 2 and 5)
 GRID_STARTS = 32  # pose-only starts pulled to the grid per DoF (a count, not a time: a given
 # spec and seed give the same design at any machine load) ...
 GRID_FIRST = 8  # ... of which these go before the multi-start, the rest after it
