@@ -18,7 +18,7 @@ H/L, export, plan (TSL joint values re-solved by collision-aware IK where the mo
 collide) and check.  The first design that passes all four makes n feasible; a design
 whose snapped DH table was checked already is skipped; per DoF at most ``MAX_DESIGNS``
 designs are planned, at most ``MAX_DESIGNS`` designs of the multi-start are checked (each
-costs its SLSQP phases), and at most ``MAX_CHECKED`` designs are checked in all (a design
+costs its SLSQP phases; ``MAX_ISOLATED`` where they are isolated, :func:`multi_start_cap`), and at most ``MAX_CHECKED`` designs are checked in all (a design
 of the twist tuples or the grid pull rejected before planning, e.g. at a TSL where its
 module housings touch, costs little).  Nothing here raises for an infeasible design: the checks say why.
 """
@@ -52,6 +52,7 @@ MAX_DESIGNS = 8  # designs planned per DoF (a count: the same spec and seed chec
 MULTI_START = "multi-start"
 SOURCES = {"a design from the catalog's twist tuples": "twist tuples",  # the trace's name of each
            "a design pulled to the grid": "grid pull", "a continuous design": MULTI_START}
+MAX_ISOLATED = 4  # multi-start designs checked at a DoF whose continuous designs are isolated
 MAX_CHECKED = 32  # designs checked per DoF, those rejected before planning included
 AS_BUILT_STARTS = 1  # the as-built re-solve of each starts from its design only
 GRID_TRIALS = 8  # grid tables of re-optimized lengths tried per design (no steps 2 and 5)
@@ -252,6 +253,7 @@ class DofOutcome:
     seconds: float = 0.0
     reason: str = ""  # why no design was accepted
     objective: Optional[float] = None
+    max_multi: int = MAX_DESIGNS  # multi-start designs checked at most (:func:`multi_start_cap`)
 
     @property
     def accepted(self) -> Optional[Candidate]:
@@ -272,7 +274,7 @@ class DofOutcome:
     def spent(self) -> bool:
         """Whether the design counts are used up (module doc)."""
         return (sum(c.planned for c in self.candidates) >= MAX_DESIGNS
-                or sum(c.source == MULTI_START for c in self.candidates) >= MAX_DESIGNS
+                or sum(c.source == MULTI_START for c in self.candidates) >= self.max_multi
                 or len(self.candidates) >= MAX_CHECKED)
 
     def trace(self) -> dict:
@@ -300,7 +302,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     t0 = time.monotonic()
     cat = task.catalog
     seen: set[bytes] = set()
-    out = DofOutcome(n, [])
+    out = DofOutcome(n, [], max_multi=multi_start_cap(task, n))
     progress = forward_only(progress)  # a check settles at the fraction it was submitted at
     checks = CheckQueue(task, n, deadline, progress, out, executor or InlineExecutor(), check_design)
     frac = [0.0]
@@ -357,6 +359,16 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
                          att.evaluation["objective"] if att.evaluation else None)
     out.seconds = time.monotonic() - t0
     return out if out.feasible else _finish(out, spec, deadline, att)
+
+
+def multi_start_cap(task: Task, n: int) -> int:
+    """Multi-start designs checked at DoF n: ``MAX_DESIGNS``, or ``MAX_ISOLATED`` where the
+    continuous designs are isolated points (by count, 3n DH entries and n joint values per TSL
+    less the pose components the TSLs fix, :attr:`Tolerances.fixed_components`, <= 0): such a design has
+    no freedom left to absorb the rounding to the catalog, so its as-built arm rarely meets
+    the task (on the bench's 6-pose tasks at 4 joints, 1 of 44 did, the 4th of its DoF)."""
+    tol = task.targets.tol
+    return MAX_ISOLATED if 3 * n + n * len(tol.o_kind) - int(tol.fixed_components.sum()) <= 0 else MAX_DESIGNS
 
 
 def forward_only(progress: Progress) -> Progress:

@@ -88,6 +88,13 @@ class Tolerances:
         return (self.g_code >= 0).any(axis=1)
 
     @property
+    def fixed_components(self) -> np.ndarray:
+        """(N,) int: the pose components a TSL fixes, by count (each bounded position axis,
+        3 for a geodesic orientation, 2 for a tool axis; the other bounds not counted)."""
+        pos = np.where(self.p_kind == BOX, np.sum(np.isfinite(self.lo) | np.isfinite(self.hi), axis=1), 3)
+        return pos + np.where(self.o_kind == GEODESIC, 3, np.where(self.o_kind == AXIS, 2, 0))
+
+    @property
     def oriented(self) -> np.ndarray:
         """(N,) bool: the orientation is bounded (a geodesic, a tool axis or a rotation projection)."""
         return (self.o_kind != NONE) | (self.g_code >= ROT0).any(axis=1)

@@ -1,0 +1,39 @@
+"""How many multi-start designs a DoF checks (engine.design_search.multi_start_cap): fewer
+where the continuous designs that meet the task are isolated points, by count of the DH
+entries and joint values against the pose components the TSLs fix."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from modsynth.engine.design_search import MAX_DESIGNS, MAX_ISOLATED, multi_start_cap
+from modsynth.engine.spec import TaskSpec
+from modsynth.engine.task import prepare_task
+from tests.modules_helpers import ROOT
+
+
+def _task(name: str, **tsl_changes):
+    raw = json.loads((ROOT / "examples" / name).read_text())
+    for t in raw["task_locations"]:
+        t.update(tsl_changes)
+    return prepare_task(TaskSpec.model_validate(raw))
+
+
+def test_full_poses_count_six_components_and_positions_three():
+    ptp2 = _task("cobra_PTP_2.json")  # 3 full poses: 18 fixed components
+    np.testing.assert_array_equal(ptp2.targets.tol.fixed_components, [6, 6, 6])
+    # n = 3: 9 DH entries + 9 joint values = 18, isolated; n = 4: 12 + 12 > 18
+    assert multi_start_cap(ptp2, 3) == MAX_ISOLATED and multi_start_cap(ptp2, 4) == MAX_DESIGNS
+    paper = _task("paper_case.json")  # 3 positions: 9; n = 2: 6 + 6 > 9
+    np.testing.assert_array_equal(paper.targets.tol.fixed_components, [3, 3, 3])
+    assert multi_start_cap(paper, 2) == MAX_DESIGNS
+
+
+def test_a_free_axis_and_a_tool_axis_fix_fewer_components():
+    boxed = _task("cobra_PTP_2.json", position_tolerance=None,
+                  position_intervals={"x": [-0.01, 0.01], "y": [-0.01, 0.01]})  # z free
+    np.testing.assert_array_equal(boxed.targets.tol.fixed_components, [5, 5, 5])
+    assert multi_start_cap(boxed, 3) == MAX_DESIGNS  # 18 > 15
+    axis = _task("cobra_PTP_2.json", orientation_tolerance=None, tool_axis={"angle": 0.1})
+    np.testing.assert_array_equal(axis.targets.tol.fixed_components, [5, 5, 5])
