@@ -37,3 +37,13 @@ def test_a_free_axis_and_a_tool_axis_fix_fewer_components():
     assert multi_start_cap(boxed, 3) == MAX_DESIGNS  # 18 > 15
     axis = _task("cobra_PTP_2.json", orientation_tolerance=None, tool_axis={"angle": 0.1})
     np.testing.assert_array_equal(axis.targets.tol.fixed_components, [5, 5, 5])
+
+
+def test_a_path_task_keeps_the_full_count():
+    """A path's samples are not independent poses (CoBRA's traj_1, a line at a fixed
+    orientation, is traced by a planar 3-joint arm): the count is not applied there."""
+    poses = [{"position": [0.45, -0.05 + 0.1 * i / 99, 0.3], "orientation_rpy": [0.0, 1.57, 0.0]} for i in range(100)]
+    task = prepare_task(TaskSpec.model_validate({"paths": [{"poses": poses}], "dof_candidates": [2, 3, 4]}))
+    rows = len(task.targets.tol.o_kind)  # the path's rows (a subsample of its poses)
+    assert 3 * 2 + 2 * rows <= int(task.targets.tol.fixed_components.sum())  # isolated by the count at n = 2
+    assert multi_start_cap(task, 2) == MAX_DESIGNS
