@@ -98,3 +98,14 @@ class CheckQueue:
                 return True if out.settled else None
             block = False
         return False
+
+
+def forward_only(progress: Progress) -> Progress:
+    """``progress`` that never reports less than it has reported (a check taken from the
+    queue reports the fraction its design was generated at, behind the generator's)."""
+    high = [0.0]
+
+    def report(f: float, msg: str) -> None:
+        high[0] = max(high[0], f)
+        progress(high[0], msg)
+    return report

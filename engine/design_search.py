@@ -32,7 +32,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from modsynth.engine import composition
-from modsynth.engine.check_queue import CheckQueue
+from modsynth.engine.check_queue import CheckQueue, forward_only
 from modsynth.engine.parallel import InlineExecutor
 from modsynth.engine.modules.combinations import evaluate
 from modsynth.engine.modules.grid_pull import grid_starts
@@ -254,6 +254,7 @@ class DofOutcome:
     reason: str = ""  # why no design was accepted
     objective: Optional[float] = None
     max_multi: int = MAX_DESIGNS  # multi-start designs checked at most (:func:`multi_start_cap`)
+    sources: list[str] = field(default_factory=list)  # the design sources run, in order
 
     @property
     def accepted(self) -> Optional[Candidate]:
@@ -291,8 +292,14 @@ class DofOutcome:
 
 
 def search_dof(task: Task, n: int, deadline: float, progress: Progress,
-               executor: Optional[Executor] = None, out: Optional[DofOutcome] = None) -> DofOutcome:
+               executor: Optional[Executor] = None, out: Optional[DofOutcome] = None,
+               grid_first: bool = True) -> DofOutcome:
     """Search DoF n for a design that does the job (module doc).
+
+    out : the outcome to fill (its designs are there as they are checked); grid_first :
+    the first ``GRID_FIRST`` grid-pull starts go before the multi-start (False: all after
+    it; :func:`engine.pipeline._ladder` sets it where the grid pull yielded nothing at a
+    lower DoF).
 
     executor : where the designs are checked (:mod:`engine.parallel`; None: inline).  The
     designs are generated here, in order, and checked up to one per worker at once while
@@ -302,7 +309,8 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     t0 = time.monotonic()
     cat = task.catalog
     seen: set[bytes] = set()
-    out = DofOutcome(n, [], max_multi=multi_start_cap(task, n))
+    out = out if out is not None else DofOutcome(n, [])
+    out.max_multi = multi_start_cap(task, n)
     progress = forward_only(progress)  # a check settles at the fraction it was submitted at
     checks = CheckQueue(task, n, deadline, progress, out, executor or InlineExecutor(), check_design)
     frac = [0.0]
@@ -335,15 +343,20 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
         return lambda: grid_starts(task, n, deadline, hi, checks.executor, first=lo, progress=lambda f: at(
             f, f"dof {n}: {lo + round(f * (hi - lo))}/{GRID_STARTS} grid-pull starts"))
 
+    first = GRID_FIRST if grid_first else 0
+    multi = SHARES[2] if grid_first else (SHARES[1][0], SHARES[2][1])
     sources = (("twist_tuples", tuples, "a design from the catalog's twist tuples"),
-               ("grid_pull", grid(0, GRID_FIRST, SHARES[1]), "a design pulled to the grid"),
-               ("multi_start", None, "a continuous design"),
-               ("grid_pull", grid(GRID_FIRST, GRID_STARTS, SHARES[3]), "a design pulled to the grid"))
+               ("grid_pull", grid(0, first, SHARES[1]) if first else None, "a design pulled to the grid"),
+               ("multi_start", solve_inner, "a continuous design"),
+               ("grid_pull", grid(first, GRID_STARTS, SHARES[3]), "a design pulled to the grid"))
     att = None
     for name, designs, what in sources:
         if designs is None:
+            continue
+        out.sources.append(name)
+        if designs is solve_inner:
             with stage(name):
-                att = solve_inner(task, n, deadline, share(*SHARES[2]), on_feasible=on_feasible,
+                att = solve_inner(task, n, deadline, share(*multi), on_feasible=on_feasible,
                                   executor=None if checks.inline else checks.executor)
         else:
             for table, theta, ev in timed_iter(name, designs()):
@@ -371,17 +384,6 @@ def multi_start_cap(task: Task, n: int) -> int:
         return MAX_DESIGNS  # orientation is traced by a planar arm): the count says nothing there
     tol = task.targets.tol
     return MAX_ISOLATED if 3 * n + n * len(tol.o_kind) - int(tol.fixed_components.sum()) <= 0 else MAX_DESIGNS
-
-
-def forward_only(progress: Progress) -> Progress:
-    """``progress`` that never reports less than it has reported (a check taken from the
-    queue reports the fraction its design was generated at, behind the generator's)."""
-    high = [0.0]
-
-    def report(f: float, msg: str) -> None:
-        high[0] = max(high[0], f)
-        progress(high[0], msg)
-    return report
 
 
 def _finish(out: DofOutcome, spec, deadline: float, att=None) -> DofOutcome:

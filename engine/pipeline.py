@@ -208,7 +208,13 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
 
 
 def _ladder(task: Task, ladder: list[int], deadline: float, search, executor, outcomes: dict) -> None:
-    """The buildable search: n = n0, n0 + 1, ... until a design does the job (fills outcomes)."""
+    """The buildable search: n = n0, n0 + 1, ... until a design does the job (fills outcomes).
+
+    Once the grid pull's first starts ran at a DoF and yielded no design, the next DoFs
+    run the multi-start before the grid pull (on the bench's tasks of 5 and 6 full poses
+    at 4 to 6 joints, the grid pull gave 2 designs in 46 s; on position tasks it gives most
+    designs, at the first DoF).  The choice follows the designs found, not the clock."""
+    grid_first = True
     for i, n in enumerate(ladder):
         if time.monotonic() >= deadline:
             break
@@ -216,9 +222,11 @@ def _ladder(task: Task, ladder: list[int], deadline: float, search, executor, ou
         within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * lo,
                         SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * hi)
         outcomes[n] = DofOutcome(n, [])  # filled as designs are checked (the hard deadline reads it)
-        outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n])
+        outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n], grid_first)
         if outcomes[n].feasible:
             break
+        grid_first = grid_first and not ("grid_pull" in outcomes[n].sources and not any(
+            c.source == "grid pull" for c in outcomes[n].candidates))
 
 
 def ladder_span(i: int, count: int, first: float = LADDER_FIRST) -> tuple[float, float]:

@@ -124,7 +124,7 @@ def test_reach_minimal_design_that_cannot_move():
 def test_progress_within_a_dof_never_goes_back():
     # a design checked off the queue reports the fraction it was generated at, which the
     # generator has passed since (the clean-clone CI caught 0.26 -> 0.2583 on PTP_3)
-    from modsynth.engine.design_search import forward_only
+    from modsynth.engine.check_queue import forward_only
     seen = []
     report = forward_only(lambda f, msg: seen.append((f, msg)))
     for f, msg in ((0.1, "a"), (0.3, "b"), (0.2, "checked"), (0.5, "c")):
