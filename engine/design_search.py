@@ -272,6 +272,12 @@ class DofOutcome:
         return self.accepted is not None
 
     @property
+    def grid_pull_barren(self) -> bool:
+        """Whether the grid pull ran here and none of its designs was checked."""
+        return "grid_pull" in self.sources and not any(c.source == SOURCES["a design pulled to the grid"]
+                                                       for c in self.candidates)
+
+    @property
     def spent(self) -> bool:
         """Whether the design counts are used up (module doc)."""
         return (sum(c.planned for c in self.candidates) >= MAX_DESIGNS
@@ -343,21 +349,17 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
         return lambda: grid_starts(task, n, deadline, hi, checks.executor, first=lo, progress=lambda f: at(
             f, f"dof {n}: {lo + round(f * (hi - lo))}/{GRID_STARTS} grid-pull starts"))
 
-    first = GRID_FIRST if grid_first else 0
-    multi = SHARES[2] if grid_first else (SHARES[1][0], SHARES[2][1])
-    sources = (("twist_tuples", tuples, "a design from the catalog's twist tuples"),
-               ("grid_pull", grid(0, first, SHARES[1]) if first else None, "a design pulled to the grid"),
-               ("multi_start", solve_inner, "a continuous design"),
-               ("grid_pull", grid(first, GRID_STARTS, SHARES[3]), "a design pulled to the grid"))
+    pulled, first = "a design pulled to the grid", GRID_FIRST if grid_first else 0  # starts before the multi-start
+    sources = [("twist_tuples", tuples, "a design from the catalog's twist tuples")]
+    sources += [("grid_pull", grid(0, first, SHARES[1]), pulled)] if first else []
+    sources += [("multi_start", None, "a continuous design"), ("grid_pull", grid(first, GRID_STARTS, SHARES[3]), pulled)]
     att = None
     for name, designs, what in sources:
-        if designs is None:
-            continue
         out.sources.append(name)
-        if designs is solve_inner:
+        if designs is None:  # the multi-start (with the first grid starts' progress share when they wait)
             with stage(name):
-                att = solve_inner(task, n, deadline, share(*multi), on_feasible=on_feasible,
-                                  executor=None if checks.inline else checks.executor)
+                att = solve_inner(task, n, deadline, share(SHARES[2 if first else 1][0], SHARES[2][1]),
+                                  on_feasible=on_feasible, executor=None if checks.inline else checks.executor)
         else:
             for table, theta, ev in timed_iter(name, designs()):
                 progress(frac[0], f"dof {n}: {what}")

@@ -225,8 +225,7 @@ def _ladder(task: Task, ladder: list[int], deadline: float, search, executor, ou
         outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n], grid_first)
         if outcomes[n].feasible:
             break
-        grid_first = grid_first and not ("grid_pull" in outcomes[n].sources and not any(
-            c.source == "grid pull" for c in outcomes[n].candidates))
+        grid_first = grid_first and not outcomes[n].grid_pull_barren
 
 
 def ladder_span(i: int, count: int, first: float = LADDER_FIRST) -> tuple[float, float]:

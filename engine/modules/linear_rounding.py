@@ -21,8 +21,6 @@ For n joints a row has up to 8 options (a, alpha, d), so 8^n combinations; above
 """
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
 from modsynth.engine.modules.catalog import Catalog
@@ -119,28 +117,25 @@ def linear_candidates(task: Task, dh: np.ndarray, theta: np.ndarray, top: int = 
         M = np.eye(R) - Jt @ pinv
         A[j], bvec[j] = M @ G[j], M @ r[j]
         step[j] = -pinv
-    opts = _thinned(dh, task.catalog, task.spec, fixed)
+    opts = [np.array(o) for o in _thinned(dh, task.catalog, task.spec, fixed)]  # per row (k_i, 3)
     x0 = np.concatenate([dh[:, 0], dh[:, 1], dh[:, 2]])
     box = prob.tol.p_kind == BOX
-    combos = list(itertools.product(*[range(len(o)) for o in opts]))
-    best_s = np.full(0, 0.0)
-    best_idx = np.zeros(0, int)
+    combos = np.indices([len(o) for o in opts]).reshape(n, -1).T  # (C, n), in itertools.product order
+
+    def deltas(idx: np.ndarray) -> np.ndarray:
+        """(C, 3n) change of the x-ordered DH entries of the combinations idx (C, n)."""
+        tables = np.stack([opts[i][idx[:, i]] for i in range(n)], axis=1)  # (C, n, 3)
+        return np.concatenate([tables[:, :, 0], tables[:, :, 1], tables[:, :, 2]], axis=1) - x0
+    scores = np.empty(len(combos))
     for s in range(0, len(combos), CHUNK):
-        idx = np.asarray(combos[s:s + CHUNK])
-        tables = np.array([[opts[i][k] for i, k in enumerate(c)] for c in idx])  # (C, n, 3)
-        delta = np.concatenate([tables[:, :, 0], tables[:, :, 1], tables[:, :, 2]], axis=1) - x0
-        rho = bvec[None] + np.einsum("jrm,cm->cjr", A, delta)  # (C, N, R)
+        rho = bvec[None] + np.einsum("jrm,cm->cjr", A, deltas(combos[s:s + CHUNK]))  # (C, N, R)
         pos = np.where(box[None], np.abs(rho[:, :, :3]).max(axis=2), np.linalg.norm(rho[:, :, :3], axis=2))
         ori = np.linalg.norm(rho[:, :, 3:12], axis=2)
-        score = np.maximum(pos, ori).max(axis=1)
-        best_s = np.concatenate([best_s, score])
-        best_idx = np.concatenate([best_idx, np.arange(s, s + len(idx))])
-        keep = np.argsort(best_s, kind="stable")[:top]
-        best_s, best_idx = best_s[keep], best_idx[keep]
+        scores[s:s + CHUNK] = np.maximum(pos, ori).max(axis=1)
+    best = np.argsort(scores, kind="stable")[:top]
     out = []
-    for sc, k in zip(best_s, best_idx):
-        table = np.array([opts[i][c] for i, c in enumerate(combos[k])])
-        delta = np.concatenate([table[:, 0], table[:, 1], table[:, 2]]) - x0
+    for k, delta in zip(best, deltas(combos[best])):
+        table = np.stack([opts[i][combos[k, i]] for i in range(n)])
         th = theta + np.einsum("jir,jr->ji", step, r + np.einsum("jrm,m->jr", G, delta))
-        out.append((table, th, float(sc)))
+        out.append((table, th, float(scores[k])))
     return out
