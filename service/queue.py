@@ -112,9 +112,12 @@ class JobQueue:
         return Beat(held=flag is not None, cancel_requested=bool(flag))
 
     def finish(self, job: Job, result: dict, files: dict[str, str], stage: Optional[str] = None,
-               message: Optional[str] = None) -> bool:
-        """Store the result and artifacts of the attempt holding the lease; False if stale.
+               message: Optional[str] = None) -> Optional[str]:
+        """Store the result and artifacts of the attempt holding the lease.
 
+        Returns the status recorded: the result's, or ``"cancelled"`` when the user asked to
+        cancel while the attempt ran and the attempt finished before its worker saw the
+        request (a cancelled job never shows a result); None if the lease was lost (stale).
         stage, message : the last stage that ran and the outcome's summary (kept as they
         are when None); progress ends at 1.0.
         """
@@ -122,19 +125,26 @@ class JobQueue:
         final = {k: v for k, v in (("stage", stage), ("message", message)) if v is not None}
         with self._writing() as c:
             now = self._now(c)
-            if not self._fenced(c, job, now, "finished", status=status.value, finished_at=now,
+            if not self._fenced(c, job, now, "finished", jobs.c.cancel_requested.is_(False),
+                                status=status.value, finished_at=now,
                                 progress=1.0, eta_s=0.0, lease_expires_at=None, **final,
                                 error=result.get("reason") if status is not JobStatus.succeeded else None):
-                return False
+                if self._fenced(c, job, now, "cancelled", jobs.c.cancel_requested.is_(True),
+                                status=JobStatus.cancelled.value, finished_at=now, lease_expires_at=None,
+                                error="cancelled by request (it finished before its worker saw the "
+                                      "request; the result was discarded)"):
+                    return JobStatus.cancelled.value
+                self._event(c, job.id, job.attempts, "stale_finished_rejected", job.worker_id, None, now)
+                return None
             if job.kind == "planning":  # a plan's result; the design is not changed
                 c.execute(update(plans).where(plans.c.job_id == job.id).values(
                     result=result, paths=files.get("paths.json")))
-                return True
+                return status.value
             c.execute(update(designs).where(designs.c.id == job.design_id).values(result=result))
             for name, content in files.items():
                 c.execute(insert(artifacts).values(design_id=job.design_id, name=name, content=content,
                                                    job_id=job.id, attempt=job.attempts, created_at=now))
-        return True
+        return status.value
 
     def cancelled(self, job: Job, detail: str) -> bool:
         """Record that the worker stopped the job on request; False if stale."""
@@ -161,14 +171,15 @@ class JobQueue:
                             not_before=now + d.delay_s, lease_token=None, lease_expires_at=None,
                             worker_id=None, stage=None, progress=0.0, message=None, eta_s=None, **refund)
 
-    def _fenced(self, c: Connection, job: Job, now: float, kind: str, **values: Any) -> bool:
-        """Update the job only if ``job``'s lease still holds; log the event or the rejection."""
+    def _fenced(self, c: Connection, job: Job, now: float, kind: str, *also: Any, **values: Any) -> bool:
+        """Update the job only if ``job``'s lease still holds (and the conditions ``also``);
+        log the event, or the rejection of a stale write (not of an unmet condition)."""
         n = c.execute(update(jobs).where(
             jobs.c.id == job.id, jobs.c.lease_token == job.lease_token,
-            jobs.c.status == JobStatus.running.value).values(**values)).rowcount
-        detail = values.get("error")
-        self._event(c, job.id, job.attempts, kind if n == 1 else f"stale_{kind}_rejected",
-                    job.worker_id, detail, now)
+            jobs.c.status == JobStatus.running.value, *also).values(**values)).rowcount
+        if n == 1 or not also:
+            self._event(c, job.id, job.attempts, kind if n == 1 else f"stale_{kind}_rejected",
+                        job.worker_id, values.get("error"), now)
         return n == 1
 
     @staticmethod

@@ -43,16 +43,29 @@ def test_stale_worker_late_write_is_rejected(store: Store) -> None:
     new = store.claim("new", 30)  # reaps the expired lease, re-queues and re-claims
     assert new.id == old.id and new.attempts == 2
     assert store.heartbeat(old, "synthesis", 0.5, 30).held is False
-    assert store.finish(old, RESULT, {"robot.urdf": "<old/>"}) is False
+    assert store.finish(old, RESULT, {"robot.urdf": "<old/>"}) is None
     assert store.cancelled(old, "late") is False and store.end_attempt(old, OSError("disk I/O")) is None
     assert store.heartbeat(new, "synthesis", 0.5, 30).held is True
-    assert store.finish(new, RESULT, {"robot.urdf": "<new/>"}) is True
+    assert store.finish(new, RESULT, {"robot.urdf": "<new/>"}) == "succeeded"
     assert store.get_artifact(d.id, "robot.urdf") == "<new/>"
     job = store.get_job(d.job.id)
     assert job.status is JobStatus.succeeded and job.attempts == 2 and job.progress == 1.0
     assert kinds(store, job.id).count("finished") == 1
     assert {"stale_heartbeat_rejected", "stale_finished_rejected", "stale_cancelled_rejected",
             "stale_requeued_rejected"} <= set(kinds(store, job.id))
+
+
+def test_a_cancel_that_comes_before_the_final_write_wins(store: Store) -> None:
+    """The user asked while the attempt ran; it finished before its heartbeat saw the flag:
+    the job ends cancelled, with no result or artifacts (what the cancel promised)."""
+    d, _ = store.create_design(TINY_SPEC, 3)
+    job = store.claim("w", 30)
+    assert store.request_cancel(job.id).cancel_requested
+    assert store.finish(job, RESULT, {"robot.urdf": "<late/>"}) == "cancelled"
+    done = store.get_job(job.id)
+    assert done.status is JobStatus.cancelled and done.finished_at and "result was discarded" in done.error
+    assert store.get_design(d.id).result is None and store.get_artifact(d.id, "robot.urdf") is None
+    assert kinds(store, job.id)[-2:] == ["cancel_requested", "cancelled"]
 
 
 def test_lease_expiry_past_max_attempts_fails_with_the_reason(store: Store) -> None:

@@ -227,11 +227,11 @@ class Worker:
         lease.release()  # no heartbeat may race the final write
         status = out.result["status"]
         stage = lease.stages[-1] if status == "succeeded" else lease.stage  # the last stage that ran
-        if not self.store.finish(job, out.result, out.artifacts, stage=stage,
-                                 message=summary(out.result)):
+        recorded = self.store.finish(job, out.result, out.artifacts, stage=stage, message=summary(out.result))
+        if recorded is None:
             log.warning("job %s: lease lost before the result was stored; result discarded", job.id)
             return "not recorded (lease lost)"
-        return status
+        return recorded
 
     def _stopped(self, job: Job, lease: Lease, why: str) -> str:
         if lease.lost:
