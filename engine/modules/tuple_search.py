@@ -121,16 +121,19 @@ class Fitter:
         S = self.S
         L = self.rng.uniform(0, 0.3, (T, S, 2 * n)) * cm[:, None, :]
         L *= self.rng.random((T, S, 2 * n)) > 0.25
-        # augmented [M | -b] so one matmul gives the residual; unreachable samples get a huge b
+        # augmented [M | -b] so one matmul gives the residual; unreachable samples get a huge b;
+        # coordinate-major rows (T, 3, N P), so the squared norm adds three contiguous planes
         bv = np.where(valid[..., None], fr.bvec[None, :, None, :], 1e3)  # (T, N, P, 3)
-        Maug = np.concatenate([M, -bv[..., None]], axis=4).reshape(T, N * P * 3, 2 * n + 1)
+        Maug = np.concatenate([M, -bv[..., None]], axis=4).transpose(0, 3, 1, 2, 4).reshape(
+            T, 3 * N * P, 2 * n + 1)
         one = np.ones((T, S, 1))
         ar, aj = np.arange(T)[:, None, None], np.arange(N)[None, :, None]
         K = P // 2
         for it in range(ALT_ITERS + 1):
-            pred = (Maug @ np.swapaxes(np.concatenate([L, one], 2), 1, 2)).reshape(T, N, P, 3, S)
+            pred = (Maug @ np.swapaxes(np.concatenate([L, one], 2), 1, 2)).reshape(T, 3, N, P, S)
             pred *= pred
-            res = pred.sum(axis=3)  # (T, N, P, S)
+            res = pred[:, 0] + pred[:, 1]
+            res += pred[:, 2]  # (T, N, P, S)
             choice = np.argmin(res, axis=2)  # (T, N, S)
             # parabolic refinement along the curve (same branch, neighbouring samples)
             br, kk = choice // K, choice % K
