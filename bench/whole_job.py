@@ -53,6 +53,7 @@ from typing import Optional
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
+from bench.machine import score as machine_score  # noqa: E402
 from bench.eta import eta_at, read_progress, table as eta_table  # noqa: E402
 from bench.whole_job_tasks import ROOT, Task, family_task, fixed_tasks, refusal_tasks  # noqa: E402
 from tests.job_reference import recheck_job  # noqa: E402
@@ -302,6 +303,7 @@ def run_all(args: argparse.Namespace, cache: Optional[Path], root: Path, base_ro
     """Run and print every row, then the tables of the module doc."""
     print(f"# start {time.strftime('%Y-%m-%d %H:%M:%S %Z')}  {engine_state()}  cpus {os.cpu_count()}  "
           f"timeout {args.timeout:.0f} s" + (f"  tasks run with the tree of {args.ref}" if args.ref else ""), flush=True)
+    print(f"# {machine_score()}", flush=True)
     print(HEAD, flush=True)
     rows: list[dict] = []
     try:
