@@ -154,10 +154,19 @@ class JobQueue:
                                 finished_at=now, error=detail, lease_expires_at=None)
 
     def end_attempt(self, job: Job, exc: BaseException) -> Optional[Decision]:
-        """Apply the retry policy to an attempt that raised; None if the write was stale."""
+        """Apply the retry policy to an attempt that raised; None if the write was stale.
+
+        A job the user asked to cancel while it ran is not re-queued (nor handed back): it
+        ends cancelled (``Action.cancel``), as :meth:`finish` ends it when the attempt
+        finished first."""
         decision = decide(exc, job)
         with self._writing() as c:
             now = self._now(c)
+            if decision.action is Action.requeue and self._fenced(
+                    c, job, now, "cancelled", jobs.c.cancel_requested.is_(True), status=JobStatus.cancelled.value,
+                    finished_at=now, lease_expires_at=None,
+                    error=f"cancelled by request (its attempt ended first: {decision.reason})"):
+                return Decision(Action.cancel, f"cancelled by request instead of: {decision.reason}")
             return decision if self._apply(c, job, decision, now) else None
 
     # ---- helpers --------------------------------------------------------------------

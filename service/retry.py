@@ -60,6 +60,7 @@ class AttemptRaised(Exception):
 class Action(str, enum.Enum):
     requeue = "requeue"
     fail = "fail"
+    cancel = "cancel"  # the user asked to cancel while it ran: it ends cancelled, not re-queued (never decide()'s)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from collections import Counter
 import pytest
 
 from modsynth.service.jobs import JobStatus
-from modsynth.service.retry import HandedBack
+from modsynth.service.retry import Action, HandedBack
 from modsynth.service.store import Store
 from tests.service_harness import TINY_SPEC, db_url, pg_url  # noqa: F401  (fixtures)
 
@@ -66,6 +66,20 @@ def test_a_cancel_that_comes_before_the_final_write_wins(store: Store) -> None:
     assert done.status is JobStatus.cancelled and done.finished_at and "result was discarded" in done.error
     assert store.get_design(d.id).result is None and store.get_artifact(d.id, "robot.urdf") is None
     assert kinds(store, job.id)[-2:] == ["cancel_requested", "cancelled"]
+
+
+@pytest.mark.parametrize("exc", [HandedBack("SIGTERM past the grace"), OSError("disk I/O")])
+def test_a_job_cancelled_while_it_ran_is_not_requeued(store: Store, exc: BaseException) -> None:
+    """An attempt handed back on shutdown, or ended by a retryable error, after the user asked
+    to cancel: the job ends cancelled, not queued for another run."""
+    store.create_design(TINY_SPEC, 3)
+    job = store.claim("w", 30)
+    store.request_cancel(job.id)
+    d = store.end_attempt(job, exc)
+    assert d.action is Action.cancel and "instead of" in d.reason
+    done = store.get_job(job.id)
+    assert done.status is JobStatus.cancelled and done.finished_at and "cancelled by request" in done.error
+    assert store.claim("w2", 30) is None and kinds(store, job.id)[-1] == "cancelled"
 
 
 def test_lease_expiry_past_max_attempts_fails_with_the_reason(store: Store) -> None:

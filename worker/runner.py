@@ -223,7 +223,8 @@ class Worker:
             decision = self.store.end_attempt(job, e)
             log.info("job %s: %s", job.id, decision.reason if decision else "stale attempt, not recorded")
             return ("not recorded (stale attempt)" if decision is None else
-                    "failed" if decision.action is Action.fail else "re-queued after an error")
+                    "failed" if decision.action is Action.fail else
+                    "cancelled" if decision.action is Action.cancel else "re-queued after an error")
         lease.release()  # no heartbeat may race the final write
         status = out.result["status"]
         stage = lease.stages[-1] if status == "succeeded" else lease.stage  # the last stage that ran
