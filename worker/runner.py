@@ -241,8 +241,8 @@ class Worker:
         if lease.cancel_requested:
             self.store.cancelled(job, f"cancelled by request ({why})")
             return "cancelled"
-        self.store.end_attempt(job, HandedBack(f"worker {self.id} stopped after its grace period"))
-        return "handed back (shutdown)"
+        d = self.store.end_attempt(job, HandedBack(f"worker {self.id} stopped after its grace period"))
+        return "cancelled" if d is not None and d.action is Action.cancel else "handed back (shutdown)"
 
 
 def run_worker(settings: Settings) -> int:
