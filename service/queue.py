@@ -129,10 +129,8 @@ class JobQueue:
                                 status=status.value, finished_at=now,
                                 progress=1.0, eta_s=0.0, lease_expires_at=None, **final,
                                 error=result.get("reason") if status is not JobStatus.succeeded else None):
-                if self._fenced(c, job, now, "cancelled", jobs.c.cancel_requested.is_(True),
-                                status=JobStatus.cancelled.value, finished_at=now, lease_expires_at=None,
-                                error="cancelled by request (it finished before its worker saw the "
-                                      "request; the result was discarded)"):
+                if self._cancel_if_requested(c, job, now, "it finished before its worker saw the request; "
+                                                          "the result was discarded"):
                     return JobStatus.cancelled.value
                 self._event(c, job.id, job.attempts, "stale_finished_rejected", job.worker_id, None, now)
                 return None
@@ -162,10 +160,8 @@ class JobQueue:
         decision = decide(exc, job)
         with self._writing() as c:
             now = self._now(c)
-            if decision.action is Action.requeue and self._fenced(
-                    c, job, now, "cancelled", jobs.c.cancel_requested.is_(True), status=JobStatus.cancelled.value,
-                    finished_at=now, lease_expires_at=None,
-                    error=f"cancelled by request (its attempt ended first: {decision.reason})"):
+            if decision.action is Action.requeue and self._cancel_if_requested(
+                    c, job, now, f"its attempt ended first: {decision.reason}"):
                 return Decision(Action.cancel, f"cancelled by request instead of: {decision.reason}")
             return decision if self._apply(c, job, decision, now) else None
 
@@ -179,6 +175,13 @@ class JobQueue:
         return self._fenced(c, job, now, "requeued", status=JobStatus.queued.value, error=d.reason,
                             not_before=now + d.delay_s, lease_token=None, lease_expires_at=None,
                             worker_id=None, stage=None, progress=0.0, message=None, eta_s=None, **refund)
+
+    def _cancel_if_requested(self, c: Connection, job: Job, now: float, why: str) -> bool:
+        """End ``job``'s attempt as cancelled if the user asked to cancel it (and its lease
+        holds): a cancel wins over the outcome the attempt was about to record."""
+        return self._fenced(c, job, now, "cancelled", jobs.c.cancel_requested.is_(True),
+                            status=JobStatus.cancelled.value, finished_at=now, lease_expires_at=None,
+                            error=f"cancelled by request ({why})")
 
     def _fenced(self, c: Connection, job: Job, now: float, kind: str, *also: Any, **values: Any) -> bool:
         """Update the job only if ``job``'s lease still holds (and the conditions ``also``);
