@@ -299,13 +299,13 @@ class DofOutcome:
 
 def search_dof(task: Task, n: int, deadline: float, progress: Progress,
                executor: Optional[Executor] = None, out: Optional[DofOutcome] = None,
-               grid_first: bool = True) -> DofOutcome:
+               grid_first: bool = True, runs: Optional[list] = None) -> DofOutcome:
     """Search DoF n for a design that does the job (module doc).
 
     out : the outcome to fill (its designs are there as they are checked); grid_first :
     the first ``GRID_FIRST`` grid-pull starts go before the multi-start (False: all after
     it; :func:`engine.pipeline._ladder` sets it where the grid pull yielded nothing at a
-    lower DoF).
+    lower DoF); runs : the binary search's start results at n, reused (:func:`solve_inner`).
 
     executor : where the designs are checked (:mod:`engine.parallel`; None: inline).  The
     designs are generated here, in order, and checked up to one per worker at once while
@@ -358,7 +358,7 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
         out.sources.append(name)
         if designs is None:  # the multi-start (with the first grid starts' progress share when they wait)
             with stage(name):
-                att = solve_inner(task, n, deadline, share(SHARES[2 if first else 1][0], SHARES[2][1]),
+                att = solve_inner(task, n, deadline, share(SHARES[2 if first else 1][0], SHARES[2][1]), runs=runs,
                                   on_feasible=on_feasible, executor=None if checks.inline else checks.executor)
         else:
             for table, theta, ev in timed_iter(name, designs()):

@@ -92,6 +92,7 @@ class _Progress:
     syn: Optional[dict] = None
     ladder: list = field(default_factory=list)
     outcomes: dict = field(default_factory=dict)
+    runs: dict = field(default_factory=dict)  # the binary search's start results by DoF (solve_inner's runs)
 
 
 def _timed_out(spec: TaskSpec, state: _Progress, t0: float) -> DesignOutput:
@@ -162,7 +163,8 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
     with executor_for({"task": task}) as executor:  # the probes' starts, then the designs' checks
         with timings.stage("synthesis"):
             syn = synthesize(task, progress=scaled(search, 0.0, SYNTHESIS_SHARE), deadline=deadline,
-                             executor=None if isinstance(executor, InlineExecutor) else executor).to_dict()
+                             executor=None if isinstance(executor, InlineExecutor) else executor,
+                             runs=state.runs if task.region is None else None).to_dict()
         state.syn = syn
         if syn["status"] != "succeeded":
             syn["checks"] = {"reach": check(False, syn["reason"]), "clearance": not_proven("no design"),
@@ -172,7 +174,7 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
             return DesignOutput(syn)
         ladder = state.ladder = [n for n in spec.dof_candidates if n >= syn["dof"]]
         if task.region is None:
-            _ladder(task, ladder, deadline, search, executor, outcomes)
+            _ladder(task, ladder, deadline, search, executor, outcomes, state.runs)
     if task.region is not None:  # the base stands where the synthesis put it: the workers inherit that task
         task = placed(task, syn["base_pose"])
         with executor_for({"task": task}) as executor:
@@ -207,7 +209,8 @@ def _run_design(spec: TaskSpec, progress: Optional[ProgressFn], should_cancel: O
     return out
 
 
-def _ladder(task: Task, ladder: list[int], deadline: float, search, executor, outcomes: dict) -> None:
+def _ladder(task: Task, ladder: list[int], deadline: float, search, executor, outcomes: dict,
+            runs: Optional[dict[int, list]] = None) -> None:
     """The buildable search: n = n0, n0 + 1, ... until a design does the job (fills outcomes).
 
     Once the grid pull's first starts ran at a DoF and yielded no design, the next DoFs
@@ -222,7 +225,8 @@ def _ladder(task: Task, ladder: list[int], deadline: float, search, executor, ou
         within = scaled(search, SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * lo,
                         SYNTHESIS_SHARE + (1 - SYNTHESIS_SHARE) * hi)
         outcomes[n] = DofOutcome(n, [])  # filled as designs are checked (the hard deadline reads it)
-        outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n], grid_first)
+        outcomes[n] = search_dof(task, n, deadline, within, executor, outcomes[n], grid_first,
+                                 None if runs is None else runs.setdefault(n, []))
         if outcomes[n].feasible:
             break
         grid_first = grid_first and not outcomes[n].grid_pull_barren

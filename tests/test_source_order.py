@@ -27,7 +27,7 @@ def test_search_dof_runs_the_grid_pull_first_or_after_the_multi_start():
 def test_the_ladder_moves_the_grid_pull_after_a_dof_where_it_yielded_nothing(monkeypatch):
     calls = []
 
-    def fake(task, n, deadline, progress, executor, out, grid_first=True):
+    def fake(task, n, deadline, progress, executor, out, grid_first=True, runs=None):
         calls.append((n, grid_first))
         out.sources = ["twist_tuples", "grid_pull", "multi_start"] if grid_first else ["twist_tuples", "multi_start"]
         return out  # no design: the ladder goes on
@@ -40,7 +40,7 @@ def test_the_ladder_moves_the_grid_pull_after_a_dof_where_it_yielded_nothing(mon
     class Pulled:  # a grid-pull design was checked at the first DoF: the order stays
         source, ok, margins_ok = "grid pull", False, True
 
-    def fake_yield(task, n, deadline, progress, executor, out, grid_first=True):
+    def fake_yield(task, n, deadline, progress, executor, out, grid_first=True, runs=None):
         fake(task, n, deadline, progress, executor, out, grid_first)
         out.candidates.append(Pulled())
         return out

@@ -21,6 +21,8 @@ is reported as ``objective`` with O_err the sum of squared geodesics.
 """
 from __future__ import annotations
 
+import copy
+import itertools
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterator, Optional
@@ -107,7 +109,7 @@ def solve_inner(task: Task, n: int, deadline: float,
                 progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
                 free: Optional[np.ndarray] = None,
                 on_feasible: Optional[Callable[[np.ndarray, dict, int], Optional[bool]]] = None,
-                executor=None, with_base: bool = False) -> Attempt:
+                executor=None, with_base: bool = False, runs: Optional[list] = None) -> Attempt:
     """Multi-start solve for an n-joint arm; stops at the first accepted feasible design.
 
     x_start : optional full design vector (3n + nN,) used as the first start; it also
@@ -120,6 +122,11 @@ def solve_inner(task: Task, n: int, deadline: float,
     start order, so the result does not depend on it; None runs them here, one by one.
     with_base : the base pose is a variable in the task's base region (x then ends with
     the base's [x, y, z, yaw]; :func:`engine.synthesis.objective.make_problem`).
+    runs : the results of this multi-start's starts, in start order, from an earlier solve of
+    the same problem (this ``task``, ``with_base``, no ``x_start`` or ``free``): they are taken
+    instead of run again, and each start run here (not cut by the deadline) is appended.  The
+    binary search's probe and the whole-job search's multi-start at a DoF draw the same starts
+    (the same seed), so the second one re-ran the first one's starts (PTP_2: 6 starts, 2.9 s).
     """
     t0 = time.monotonic()
     spec = task.spec
@@ -132,21 +139,28 @@ def solve_inner(task: Task, n: int, deadline: float,
     x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
     solver = Solver(prob, free, x_fixed, deadline)
     solver.tick = _throttled(progress, n, spec.max_starts)
+    if x_start is not None or runs is None:
+        runs = []  # nothing to reuse, and nobody reads what is recorded
+    known = [_copied(r) for r in runs[:spec.max_starts]]
 
     def starts():
         for k in range(spec.max_starts):
-            if time.monotonic() > deadline:
+            if time.monotonic() > deadline and k >= len(known):
                 return
             z0 = np.asarray(x_start, float)[free] if k == 0 and x_start is not None else \
                 rng.uniform(prob.lo[free], prob.hi[free])
+            if k < len(known):  # its result is known: the draw only keeps the sequence
+                continue
             # inline: this solver (its tick reports progress); a worker builds its own
             yield (solver, k, z0, task) if executor is None else ((n, free, x_fixed, deadline, with_base), k, z0, None)
 
-    runs = map(lambda item: _run_start(*item), starts()) if executor is None else \
+    ran_here = map(lambda item: _run_start(*item), starts()) if executor is None else \
         parallel.ordered_map(executor, _run_start, starts())
     best_z, best_merit, feasible_ev, ran = None, np.inf, None, 0
-    for k, (z, m, ev) in enumerate(runs):
+    for k, (z, m, ev) in enumerate(itertools.chain(known, ran_here)):
         ran = k + 1
+        if k >= len(runs) and time.monotonic() <= deadline:
+            runs.append(_copied((z, m, ev)))
         if m < best_merit:
             best_z, best_merit = z, m
         if ev is not None:  # the pose within tolerance: the exact check was made
@@ -160,8 +174,8 @@ def solve_inner(task: Task, n: int, deadline: float,
                      + (" feasible" if feasible_ev else ""))
         if feasible_ev:
             break
-    if isinstance(runs, Iterator) and hasattr(runs, "close"):
-        runs.close()  # cancel the starts run ahead
+    if isinstance(ran_here, Iterator) and hasattr(ran_here, "close"):
+        ran_here.close()  # cancel the starts run ahead
     if best_z is None:
         return Attempt(n, False, None, None, "time limit reached before the first start",
                        time.monotonic() - t0, cut=True)
@@ -175,6 +189,12 @@ def solve_inner(task: Task, n: int, deadline: float,
         best.reason = (f"no feasible design in {best.starts} starts"
                        + (" (cut by the time limit)" if best.cut else "") + f"; best: {best.reason}")
     return best
+
+
+def _copied(run: tuple) -> tuple:
+    """A start's (z, merit, evaluation) that its reader may change freely."""
+    z, m, ev = run
+    return np.array(z), m, copy.deepcopy(ev)
 
 
 def _run_start(solver, k: int, z0: np.ndarray, task: Optional[Task]) -> tuple[np.ndarray, float, Optional[dict]]:
@@ -272,20 +292,22 @@ def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) 
 
 
 def synthesize(task: Task, progress: Optional[Progress] = None,
-               deadline: Optional[float] = None, executor=None) -> SynthesisResult:
+               deadline: Optional[float] = None, executor=None,
+               runs: Optional[dict[int, list]] = None) -> SynthesisResult:
     """Find the arm with the fewest joints among ``task.spec.dof_candidates`` that does the task.
 
     BLAS runs single-threaded here: the matrices are small (tens of columns) and with
     several worker processes on few cores, threaded OpenBLAS spins and makes one SVD
     ~100x slower.  executor : where each probe's starts run (:func:`solve_inner`; the
-    result does not depend on it).
+    result does not depend on it).  runs : filled with each probe's start results, by DoF
+    (:func:`solve_inner`'s ``runs``), for a later multi-start of the same task to reuse.
     """
     with threadpool_limits(limits=1):
-        return _synthesize(task, progress, deadline, executor)
+        return _synthesize(task, progress, deadline, executor, runs)
 
 
 def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[float],
-                executor=None) -> SynthesisResult:
+                executor=None, runs: Optional[dict[int, list]] = None) -> SynthesisResult:
     """deadline : time.monotonic() (default: ``time_limit_s`` from now)."""
     spec = task.spec
     t0 = time.monotonic()
@@ -302,7 +324,8 @@ def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[flo
                 progress(min(1.0, (done + frac) / steps), msg)
 
         sub(0.0, f"trying dof {n}")
-        attempts[n] = solve_inner(task, n, deadline, sub, executor=executor, with_base=task.region is not None)
+        attempts[n] = solve_inner(task, n, deadline, sub, executor=executor, with_base=task.region is not None,
+                                  runs=None if runs is None else runs.setdefault(n, []))
         return attempts[n].feasible
 
     best = binary_search_order(cands, feasible)
