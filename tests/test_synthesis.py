@@ -89,3 +89,38 @@ def test_same_spec_and_seed_same_result():
         for s in r["search"]:
             s.pop("seconds")
     assert a == b
+
+
+def test_slsqp_is_skipped_where_a_short_clearance_cannot_move(monkeypatch):
+    """A link pair whose distance the held DH table alone sets: segment 0 on the base axis z0
+    and the d-segment of joint 2 on z1, parallel to it 0.03 m away (a_1), closer than two
+    capsule radii plus delta whatever the joint values.  Solver.fixable says so, and
+    _run_start does not run SLSQP (phase B) on it; with a_1 free the same pair can move, and
+    it does (phase A left as it came and the pose taken as met, so that phase B is reached)."""
+    from modsynth.engine.synthesis import search, solver as sv
+    from modsynth.engine.synthesis.objective import make_problem, pack
+    from tests.modules_helpers import paper_spec
+
+    task = prepare_task(paper_spec(obstacles=[]))
+    dh = np.array([[0.03, 0.0, 0.3], [0.0, 0.0, 0.3]])  # (a, alpha, d) per joint
+    prob = make_problem(task, 2)
+    theta = np.zeros((prob.N, 2))
+    x = pack(dh, theta)
+    held = np.zeros(prob.nx, bool)
+    held[6:] = True  # the joint values only
+    only_theta = sv.Solver(prob, held, x)
+    z = x[held]
+    assert not only_theta.clear(z) and not only_theta.fixable(z)
+    g, G = only_theta.ev.clearance(x)
+    assert g.min() < 0 and np.abs(G[np.argmin(g)][held]).max() <= sv.FIXED_GRAD
+    with_a1 = held.copy()
+    with_a1[0] = True
+    assert sv.Solver(prob, with_a1, x).fixable(x[with_a1])
+    ran = []
+    monkeypatch.setattr(sv.Solver, "phase_b", lambda self, z0, maxiter=80: ran.append(1) or z0)
+    monkeypatch.setattr(sv.Solver, "pose_ok", lambda self, z: True)  # so that the clearance phases are reached
+    monkeypatch.setattr(sv.Solver, "phase_a", lambda self, z0, hinge, max_nfev=60: z0)  # leave the pair short
+    search._run_start(only_theta, 0, z, task)
+    assert ran == []
+    search._run_start(sv.Solver(prob, with_a1, x), 0, x[with_a1], task)
+    assert ran == [1]

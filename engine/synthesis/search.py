@@ -209,10 +209,11 @@ def _run_start(solver, k: int, z0: np.ndarray, task: Optional[Task]) -> tuple[np
     solver.tick.start = k  # type: ignore[attr-defined]
     z = solver.phase_a(z0, hinge=False)
     # the constrained phases only pay off where the pose itself is reachable: from a
-    # pose-only local minimum above tolerance they cannot do better
+    # pose-only local minimum above tolerance they cannot do better; and SLSQP only where
+    # the short clearances can move (Solver.fixable); the exact check then decides
     if solver.pose_ok(z) and not solver.clear(z):
         z = solver.phase_a(z, hinge=True)
-        if not (solver.pose_ok(z) and solver.clear(z)):
+        if not (solver.pose_ok(z) and solver.clear(z)) and solver.fixable(z):
             z = solver.phase_b(z)
     m = solver.merit(z)
     x = solver.full(z)

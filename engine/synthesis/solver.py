@@ -14,6 +14,7 @@ from modsynth.engine.synthesis.kinematics import is_full_turn
 from modsynth.engine.synthesis.objective import Evaluator, Problem
 
 HINGE_MARGIN = 0.002  # [m] extra clearance aimed at by phase A
+FIXED_GRAD = 1e-9  # [m per unit of a free entry] a clearance gradient below this does not move
 
 
 class PastDeadline(Exception):
@@ -125,3 +126,13 @@ class Solver:
     def clear(self, z: np.ndarray) -> bool:
         g, _ = self.ev.clearance(self.full(z))
         return bool(np.all(g >= 0.0))
+
+    def fixable(self, z: np.ndarray) -> bool:
+        """Whether every clearance short at z moves with some free entry (its gradient over
+        them is not zero).  One that does not, e.g. a link pair whose distance the held DH
+        table alone sets (a segment on the axis of the only joint between them), is short
+        for every value of the free entries: SLSQP on such an infeasible problem ran its 80
+        iterations (2 s at 5 joints and 6 poses) and ended where it began or farther off."""
+        g, G = self.ev.clearance(self.full(z))
+        short = g < 0.0
+        return not np.any(short & (np.abs(G[:, self.free]).max(axis=1, initial=0.0) <= FIXED_GRAD))
