@@ -100,10 +100,10 @@ def solve_lengths(M: np.ndarray, b: np.ndarray, cmask: np.ndarray, lo: np.ndarra
 
     M (B, K, m), b (B, K), cmask (B, m) usable columns (others held 0).  Returns L (B, m)."""
     B, K, m = M.shape
-    MtM = np.einsum("bki,bkj->bij", M, M)
+    MtM = np.swapaxes(M, 1, 2) @ M
     if reg is not None:
         MtM = MtM + reg[:, :, None] * np.eye(m)
-    Mtb = np.einsum("bki,bk->bi", M, b)
+    Mtb = (np.swapaxes(M, 1, 2) @ b[..., None])[..., 0]
     fixed = ~cmask
     val = np.zeros((B, m))
     eye = np.eye(m)
@@ -111,7 +111,7 @@ def solve_lengths(M: np.ndarray, b: np.ndarray, cmask: np.ndarray, lo: np.ndarra
     for _ in range(passes):
         free = ~fixed
         H = MtM * (free[:, :, None] & free[:, None, :]) + eye * (fixed[:, :, None] + ridge)
-        g = np.where(free, Mtb - np.einsum("bij,bj->bi", MtM, val * fixed), val)
+        g = np.where(free, Mtb - (MtM @ (val * fixed)[..., None])[..., 0], val)
         L = np.linalg.solve(H, g[..., None])[..., 0]
         L = np.where(fixed, val, L)
         out = free & ((L < lo - 1e-9) | (L > hi + 1e-9))
@@ -136,7 +136,7 @@ def evaluate(fr: Frame, alpha, afree, theta, L=None, jac: bool = True):
     bb = np.broadcast_to(fr.bvec.reshape(1, 3 * N), (B, 3 * N))
     if L is None:
         L = solve_lengths(Mf, bb, cmask, fr.lo, fr.hi)
-    rp = np.einsum("bkm,bm->bk", Mf, L) - bb  # (B, 3N)
+    rp = (Mf @ L[..., None])[..., 0] - bb  # (B, 3N)
     Rt = R[:, :, -1]
     ro = ((Rt - fr.Rd[None]).reshape(B, N, 9) * fr.W[None]).reshape(B, 9 * N)
     out = {"L": L, "rp": rp, "ro": ro, "cost": np.sum(rp**2, 1) + np.sum(ro**2, 1), "R": R, "A": A}
@@ -169,9 +169,9 @@ def project_out(Mf: np.ndarray, cmask: np.ndarray, L: np.ndarray, fr: Frame, G: 
     act = cmask & (L > fr.lo + 1e-9) & (L < fr.hi - 1e-9)
     Mm = Mf * act[:, None, :]
     m = Mm.shape[2]
-    H = np.einsum("bki,bkj->bij", Mm, Mm)
+    H = np.swapaxes(Mm, 1, 2) @ Mm
     H = H + np.eye(m) * (~act[:, :, None] + 1e-9 * np.einsum("bii->b", H)[:, None, None] / m + 1e-9)
-    X = np.linalg.solve(H, np.einsum("bki,bkj->bij", Mm, G))
+    X = np.linalg.solve(H, np.swapaxes(Mm, 1, 2) @ G)
     return G - Mm @ X
 
 
@@ -185,8 +185,9 @@ def lm(fr: Frame, alpha, afree, theta, iters: int = 25, L=None, mu0: float = 1e-
         Jp = ev["Jp"] if L is not None else project_out(ev["Mf"], ev["cmask"], ev["L"], fr, ev["Jp"])
         J = np.concatenate([Jp, ev["Jo"]], axis=1)
         r = np.concatenate([ev["rp"], ev["ro"]], axis=1)
-        H = np.einsum("bki,bkj->bij", J, J)
-        g = np.einsum("bki,bk->bi", J, r)
+        Jt = np.swapaxes(J, 1, 2)
+        H = Jt @ J
+        g = (Jt @ r[..., None])[..., 0]
         D = np.einsum("bii->bi", H) + 1e-9
         Hd = H + (mu[:, None] * D)[:, :, None] * np.eye(N * n)
         step = -np.linalg.solve(Hd, g[..., None])[..., 0]

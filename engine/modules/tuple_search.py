@@ -44,6 +44,7 @@ S2 = 48  # starts of the fine fit
 GATE2 = 4.0  # fine-fit cost below which a start is polished
 PER_TUPLE = 6  # distinct starts polished per tuple
 MAX_TUPLES = 12288  # tuples visited per DoF (128 batches; a count, not a time)
+RESIDUAL_DTYPE = np.float32  # of the fit's residual planes (Fitter._fit): half the memory traffic of float64
 
 
 def twist_tuples(task, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -122,15 +123,20 @@ class Fitter:
         L = self.rng.uniform(0, 0.3, (T, S, 2 * n)) * cm[:, None, :]
         L *= self.rng.random((T, S, 2 * n)) > 0.25
         # augmented [M | -b] so one matmul gives the residual; unreachable samples get a huge b;
-        # coordinate-major rows (T, 3, N P), so the squared norm adds three contiguous planes
+        # coordinate-major rows (T, 3, N P), so the squared norm adds three contiguous planes.
+        # The residual planes are float32 (RESIDUAL_DTYPE): they only choose a sample per TSL and
+        # rank the starts (normalized residuals of order 1 against b of order 100, 1 cm tolerances
+        # at 1 m, leave 5 digits);
+        # the lengths are solved in float64
         bv = np.where(valid[..., None], fr.bvec[None, :, None, :], 1e3)  # (T, N, P, 3)
         Maug = np.concatenate([M, -bv[..., None]], axis=4).transpose(0, 3, 1, 2, 4).reshape(
-            T, 3 * N * P, 2 * n + 1)
+            T, 3 * N * P, 2 * n + 1).astype(RESIDUAL_DTYPE)
         one = np.ones((T, S, 1))
         ar, aj = np.arange(T)[:, None, None], np.arange(N)[None, :, None]
         K = P // 2
         for it in range(ALT_ITERS + 1):
-            pred = (Maug @ np.swapaxes(np.concatenate([L, one], 2), 1, 2)).reshape(T, 3, N, P, S)
+            pred = (Maug @ np.swapaxes(np.concatenate([L, one], 2).astype(RESIDUAL_DTYPE), 1, 2)).reshape(
+                T, 3, N, P, S)
             pred *= pred
             res = pred[:, 0] + pred[:, 1]
             res += pred[:, 2]  # (T, N, P, S)

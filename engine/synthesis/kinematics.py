@@ -185,3 +185,16 @@ def point_velocities(axis: np.ndarray, point: np.ndarray, is_rot: np.ndarray, p:
     rot = cross(axis[:, None, :, :], rel)
     trans = np.broadcast_to(axis[:, None, :, :], rot.shape)
     return np.where(is_rot[None, None, :, None], rot, trans)
+
+
+def normal_velocities(axis: np.ndarray, point: np.ndarray, is_rot: np.ndarray, p: np.ndarray,
+                      normal: np.ndarray) -> np.ndarray:
+    """``normal_k . v[j, k, m]`` of :func:`point_velocities` without forming v: (N, K, M).
+
+    For a rotation about the line (axis, point), n . (axis x (p - point)) =
+    axis . (p x n) - n . (axis x point) (Pluecker coordinates: two batched products);
+    for a translation, n . axis.  normal : (N, K, 3)."""
+    at = np.swapaxes(axis, 1, 2)  # (N, 3, M)
+    along = normal @ at
+    turn = cross(p, normal) @ at - normal @ np.swapaxes(cross(axis, point), 1, 2)
+    return np.where(is_rot[None, None, :], turn, along)

@@ -31,8 +31,8 @@ import numpy as np
 from modsynth.engine.parallel import check_abort
 from modsynth.engine.task import Task, base_pose_at
 from modsynth.engine.synthesis.collision import Scene, segment_box_distances, segment_mesh_distances, segment_segment
-from modsynth.engine.synthesis.kinematics import (cross, elementary_screws, forward_kinematics, point_velocities,
-                                                  pose_matrix)
+from modsynth.engine.synthesis.kinematics import (cross, elementary_screws, forward_kinematics, normal_velocities,
+                                                  point_velocities, pose_matrix)
 from modsynth.engine.synthesis.link_model import active_pair_mask, candidate_pairs, segments
 from modsynth.engine.tolerance import Tolerances
 
@@ -250,10 +250,9 @@ class Evaluator:
     def _witness_grad(self, pts, seg_idx, tpar, normal, own) -> np.ndarray:
         """d(normal . p)/d(motion) for witness points p on segments: (N, K, 4n)."""
         axis, point, is_rot = self.screws
-        v = point_velocities(axis, point, is_rot, pts)
         m = np.arange(axis.shape[1])
         own_k = own[seg_idx] + self.prob.nb  # the base's motions come first
-        g = np.einsum("nkmc,nkc->nkm", v, normal) * (m[None, :] < own_k[:, None])[None]
+        g = normal_velocities(axis, point, is_rot, pts, normal) * (m[None, :] < own_k[:, None])[None]
         own_axis = axis[:, own_k]  # (N, K, 3)
         g[:, np.arange(len(seg_idx)), own_k] += tpar * np.einsum("nkc,nkc->nk", own_axis, normal)
         return g
