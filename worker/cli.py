@@ -21,6 +21,7 @@ import time
 STARTED = time.monotonic()  # the process's start: time_limit_s counts from here for the command line's design
 
 import argparse  # noqa: E402
+import logging
 import os
 import shutil
 import signal
@@ -181,6 +182,21 @@ def _terminate(signum, frame) -> None:
     raise Terminated()
 
 
+def _exit_now(code: int) -> None:
+    """End a ``modsynth design`` process once its files are written and closed: flush the
+    streams and the logging handlers and skip the interpreter's teardown of its modules
+    (numpy, scipy, FCL, pinocchio, matplotlib and the engine: about 0.45 s on a quiet
+    2-core machine, a tenth of the paper case).  Nothing is left to run at exit: the
+    worker pools are shut down and the staging folder is removed before this."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more can be said
+            pass
+    os._exit(code)
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)  # argparse exits 2 on bad usage
@@ -191,7 +207,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         signal.signal(signal.SIGTERM, _terminate)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
-        return func(args)
+        code = func(args)
+        if argv is None and args.command == "design":
+            _exit_now(code)
+        return code
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INVALID
