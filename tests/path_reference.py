@@ -69,8 +69,13 @@ def recheck_paths(spec: dict, result: dict, files: dict[str, str], tmp: Path) ->
                               np.asarray(M.rotation))
             assert not miss, (k, row, miss)
     every = json.loads(files["paths.json"])["segments"]
-    for a, b in zip(every, every[1:]):  # the motion is one: each segment starts where the one before ends
-        assert a["to"] == b["from"] and np.allclose(a["points"][-1]["q"], b["points"][0]["q"], atol=1e-9), (a, b)
+    for a, b in zip(every, every[1:]):  # the motion is one: each segment starts where the one before ends,
+        # up to the whole turns of the continuous joints the segment before lists as wrapped (docs/planning.md)
+        assert a["to"] == b["from"], (a["from"], a["to"], b["from"])
+        turns = (np.asarray(a["points"][-1]["q"]) - np.asarray(b["points"][0]["q"])) / (2 * math.pi)
+        assert np.allclose(turns, np.round(turns), atol=1e-9), (a["from"], a["to"], turns)
+        wrapped = [name for name, k in zip(a["joint_names"], np.round(turns)) if k != 0]
+        assert wrapped == a.get("wrapped_joints", []), (a["from"], a["to"], wrapped, a.get("wrapped_joints"))
     for s in segs:
         path = spec["paths"][s["path"]]
         pts = s["points"]

@@ -126,8 +126,7 @@ class Fitter:
         # coordinate-major rows (T, 3, N P), so the squared norm adds three contiguous planes.
         # The residual planes are float32 (RESIDUAL_DTYPE): they only choose a sample per TSL and
         # rank the starts (normalized residuals of order 1 against b of order 100, 1 cm tolerances
-        # at 1 m, leave 5 digits);
-        # the lengths are solved in float64
+        # at 1 m, leave 5 digits); the lengths are solved in float64
         bv = np.where(valid[..., None], fr.bvec[None, :, None, :], 1e3)  # (T, N, P, 3)
         Maug = np.concatenate([M, -bv[..., None]], axis=4).transpose(0, 3, 1, 2, 4).reshape(
             T, 3 * N * P, 2 * n + 1).astype(RESIDUAL_DTYPE)
