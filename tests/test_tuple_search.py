@@ -74,3 +74,21 @@ def test_a_witness_task_gets_a_catalog_design_that_meets_every_pose(n: int, N: i
     for tsl, q in zip(raw["task_locations"], theta):
         F = chain(dh, q)[-1]  # the witness spec's base is the origin
         assert not tsl_misses(raw, tsl, F[:3, 3], F[:3, :3])
+
+
+def test_the_float32_residuals_find_an_exact_witness_at_tight_tolerances() -> None:
+    """The fit's residual planes are float32 (tuple_search.RESIDUAL_DTYPE): at 10 um / 1e-5 rad
+    the witness task, built from a catalog arm, still gets a design, checked in float64 by the
+    independent chain against those tolerances."""
+    spec, _, _ = witness_task(3, 3, 2)
+    raw = spec.model_dump(mode="json")
+    raw.update(position_tolerance=1e-5, orientation_tolerance=1e-5)
+    for tsl in raw["task_locations"]:
+        tsl.pop("position_tolerance", None)
+        tsl.pop("orientation_tolerance", None)
+    tight = type(spec).model_validate(raw)
+    dh, theta, ev = next(tuple_designs(prepare_task(tight), 3, time.monotonic() + 120))
+    assert ev["feasible"]
+    for tsl, q in zip(tight.model_dump(mode="json")["task_locations"], theta):
+        F = chain(dh, q)[-1]
+        assert not tsl_misses(raw, tsl, F[:3, 3], F[:3, :3])
