@@ -12,6 +12,7 @@ from modsynth.engine.modules import orientation_curves as cv
 from modsynth.engine.modules import projection as vc
 from modsynth.engine.modules.mapping import map_dh
 from modsynth.engine.modules.tuple_search import twist_tuples, tuple_designs
+from modsynth.engine.spec import TaskSpec
 from modsynth.engine.task import prepare_task
 from tests.job_reference import tsl_misses
 from tests.known_arm import chain
@@ -86,7 +87,7 @@ def test_the_float32_residuals_find_an_exact_witness_at_tight_tolerances() -> No
     for tsl in raw["task_locations"]:
         tsl.pop("position_tolerance", None)
         tsl.pop("orientation_tolerance", None)
-    tight = type(spec).model_validate(raw)
+    tight = TaskSpec.model_validate(raw)
     dh, theta, ev = next(tuple_designs(prepare_task(tight), 3, time.monotonic() + 120))
     assert ev["feasible"]
     for tsl, q in zip(tight.model_dump(mode="json")["task_locations"], theta):
