@@ -35,6 +35,14 @@ PLAN_SHARE = 0.85  # planned states need at most this share of the nominal torqu
 IK_BUDGET_S = 2.0  # [s] per TSL: the IK re-solve of joint values that miss or collide
 RETURN_ATOL = 1e-9  # [rad] how far a return may end from the joint values it returns to
 SEARCH_IK_BUDGET_S = 0.5  # [s] per TSL in the design search (run_stage's stop_on_failure)
+# The design search's re-solve is also a count (the same design at any load): at most this
+# many IK runs per TSL (the row's own seed, then random restarts), of at most
+# SEARCH_IK_ATTEMPTS solver attempts each.  An arm with fewer joints than the TSL has
+# constraints cannot reach the IK's aim (a hundredth of the tolerance), so every run
+# used its whole 0.2 s: the paper case's two rejected designs spent 0.6 s each there,
+# and on the bench's 26 tasks of seeds 0 and 1 that re-solve never found a clear row.
+SEARCH_IK_RUNS = 4
+SEARCH_IK_ATTEMPTS = 4
 
 
 def make_validator(task: Task, dh: np.ndarray, attachments: Sequence[Attachment] = (),
@@ -140,7 +148,8 @@ def resolve_joint_values(task: Task, dh: np.ndarray, joint_values: np.ndarray,
         if problem is None:
             notes.append("kept")
             continue
-        q = _valid_ik(chain, validator, tg.tol.at(k), Q[k], time_budget_s, rng)
+        q = _valid_ik(chain, validator, tg.tol.at(k), Q[k], time_budget_s, rng,
+                      **({"runs": SEARCH_IK_RUNS, "attempts": SEARCH_IK_ATTEMPTS} if stop_on_failure else {}))
         if q is None:
             notes.append(f"kept although {problem}: no collision-free IK solution within {time_budget_s:g} s")
             failed = True
@@ -155,16 +164,22 @@ def _miss(T: np.ndarray, tol: Tolerances) -> Optional[str]:
     return tol.misses(T[None])[0]
 
 
-def _valid_ik(chain, validator, tol: Tolerances, seed_q, budget, rng):
+def _valid_ik(chain, validator, tol: Tolerances, seed_q, budget, rng, runs: Optional[int] = None,
+              attempts: int = 1000):
     """First collision-free IK answer within the TSL's tolerances ``tol`` (N = 1), or None.
 
     The IK aims at a hundredth of the tolerances (the arm should reach the TSL, not its
     tolerance's edge) and its best answer is taken if it is within the tolerances.
+    Runs of :func:`solve_ik` (``seed_q``, then random restarts) until ``budget`` [s] is
+    spent, or ``runs`` of them (None: no count) of at most ``attempts`` solver attempts each.
     """
     deadline = time.perf_counter() + budget
     q0 = seed_q
-    while time.perf_counter() < deadline:
-        res = solve_ik(chain, tol.position[0], seed_q=q0, tolerance=tol, time_budget_s=min(0.2, budget), rng=rng)
+    k = 0
+    while time.perf_counter() < deadline and (runs is None or k < runs):
+        k += 1
+        res = solve_ik(chain, tol.position[0], seed_q=q0, tolerance=tol, time_budget_s=min(0.2, budget), rng=rng,
+                       max_attempts=attempts)
         if tol.satisfied(chain.fk(res.q)[None])[0] and validator.is_valid(res.q):
             return res.q
         q0 = rng.uniform(chain.lower, chain.upper)
