@@ -378,14 +378,11 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
 
 def multi_start_cap(task: Task, n: int) -> int:
     """Multi-start designs checked at DoF n: ``MAX_DESIGNS``, or ``MAX_ISOLATED`` where the
-    continuous designs are isolated points (by count, 3n DH entries and n joint values per TSL
-    less the pose components the TSLs fix, :attr:`Tolerances.fixed_components`, <= 0): such a design has
+    continuous designs are isolated points (:meth:`Task.spare_unknowns` <= 0): such a design has
     no freedom left to absorb the rounding to the catalog, so its as-built arm rarely meets
     the task (on the bench's 6-pose tasks at 4 joints, 1 of 44 did, the 4th of its DoF)."""
-    if task.layout is not None and task.layout.paths:  # a path's samples are not independent poses (a line at a fixed
-        return MAX_DESIGNS  # orientation is traced by a planar arm): the count says nothing there
-    tol = task.targets.tol
-    return MAX_ISOLATED if 3 * n + n * len(tol.o_kind) - int(tol.fixed_components.sum()) <= 0 else MAX_DESIGNS
+    spare = task.spare_unknowns(n)  # None with process paths: the count says nothing there
+    return MAX_ISOLATED if spare is not None and spare <= 0 else MAX_DESIGNS
 
 
 def _finish(out: DofOutcome, spec, deadline: float, att=None) -> DofOutcome:

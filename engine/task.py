@@ -89,6 +89,20 @@ class Task:
         r = self.layout.rows[j]
         return f"TSL {r[1]}" if r[0] == "tsl" else f"path {r[1]} pose {r[2]}"
 
+    def spare_unknowns(self, n: int) -> Optional[int]:
+        """The unknowns of an n-joint design less the pose components its TSLs fix, by count:
+        3n DH entries, n joint values per TSL and the base region's free coordinates, less
+        :attr:`Tolerances.fixed_components`.  At 0 the continuous designs are isolated points;
+        below 0 the TSLs ask for more equations than the arm has unknowns, and only their
+        tolerances leave room.  None for a task with process paths: a path's samples are not
+        independent poses (a line at a fixed orientation is traced by a planar arm), so the
+        count says nothing there."""
+        if self.layout is not None and self.layout.paths:
+            return None
+        tol = self.targets.tol
+        free_base = 0 if self.region is None else int(np.sum(self.region[0] < self.region[1]))
+        return 3 * n + n * len(tol.o_kind) + free_base - int(tol.fixed_components.sum())
+
     def with_starts(self, max_starts: int) -> "Task":
         """The same task with ``spec.max_starts`` replaced (the multi-start count changes
         no prepared array, so the scene and targets are shared)."""

@@ -109,7 +109,8 @@ def solve_inner(task: Task, n: int, deadline: float,
                 progress: Optional[Progress] = None, x_start: Optional[np.ndarray] = None,
                 free: Optional[np.ndarray] = None,
                 on_feasible: Optional[Callable[[np.ndarray, dict, int], Optional[bool]]] = None,
-                executor=None, with_base: bool = False, runs: Optional[list] = None) -> Attempt:
+                executor=None, with_base: bool = False, runs: Optional[list] = None,
+                max_starts: Optional[int] = None) -> Attempt:
     """Multi-start solve for an n-joint arm; stops at the first accepted feasible design.
 
     x_start : optional full design vector (3n + nN,) used as the first start; it also
@@ -127,6 +128,7 @@ def solve_inner(task: Task, n: int, deadline: float,
     instead of run again, and each start run here (not cut by the deadline) is appended.  The
     binary search's probe and the whole-job search's multi-start at a DoF draw the same starts
     (the same seed), so the second one re-ran the first one's starts (PTP_2: 6 starts, 2.9 s).
+    max_starts : the starts (default and at most ``spec.max_starts``; :func:`probe_starts`).
     """
     t0 = time.monotonic()
     spec = task.spec
@@ -138,13 +140,14 @@ def solve_inner(task: Task, n: int, deadline: float,
     rng = np.random.default_rng([spec.seed, n])
     x_fixed = np.where(prob.lo < prob.hi, 0.0, prob.lo) if x_start is None else np.asarray(x_start, float)
     solver = Solver(prob, free, x_fixed, deadline)
-    solver.tick = _throttled(progress, n, spec.max_starts)
+    count = spec.max_starts if max_starts is None else max(1, min(spec.max_starts, max_starts))
+    solver.tick = _throttled(progress, n, count)
     if x_start is not None or runs is None:
         runs = []  # nothing to reuse, and nobody reads what is recorded
-    known = [_copied(r) for r in runs[:spec.max_starts]]
+    known = [_copied(r) for r in runs[:count]]
 
     def starts():
-        for k in range(spec.max_starts):
+        for k in range(count):
             if time.monotonic() > deadline and k >= len(known):
                 return
             z0 = np.asarray(x_start, float)[free] if k == 0 and x_start is not None else \
@@ -170,7 +173,7 @@ def solve_inner(task: Task, n: int, deadline: float,
             elif ev["feasible"] and verdict is None:
                 break
         if progress is not None:
-            progress((k + 1) / spec.max_starts, f"dof {n}: start {k + 1}/{spec.max_starts}"
+            progress((k + 1) / count, f"dof {n}: start {k + 1}/{count}"
                      + (" feasible" if feasible_ev else ""))
         if feasible_ev:
             break
@@ -292,6 +295,24 @@ def binary_search_order(candidates: list[int], feasible: Callable[[int], bool]) 
     return best
 
 
+#: a binary-search probe where the TSLs fix this many pose components more than an n-joint arm
+#: has unknowns (a whole pose's worth: Task.spare_unknowns <= -6) runs at most PROBE_OVERDETERMINED_STARTS
+#: starts.  On the bench's 103 witness tasks of seeds 0-9, 2 of 68 such probes found a feasible design
+#: in 64 starts (at starts 1 and 25; the one at 25 had no buildable design at that DoF, so its job
+#: ends at the same DoF, 2.2 s sooner); the others each spent 0.5-2 s of one core (issue 21).
+PROBE_OVERDETERMINED, PROBE_OVERDETERMINED_STARTS = 6, 16
+
+
+def probe_starts(task: Task, n: int) -> int:
+    """The starts of the binary search's probe at DoF n: ``spec.max_starts``, or at most
+    ``PROBE_OVERDETERMINED_STARTS`` where :meth:`Task.spare_unknowns` <= -``PROBE_OVERDETERMINED``
+    (a count, so the same spec and seed give the same search anywhere)."""
+    spare = task.spare_unknowns(n)
+    if spare is not None and spare <= -PROBE_OVERDETERMINED:
+        return min(task.spec.max_starts, PROBE_OVERDETERMINED_STARTS)
+    return task.spec.max_starts
+
+
 def synthesize(task: Task, progress: Optional[Progress] = None,
                deadline: Optional[float] = None, executor=None,
                runs: Optional[dict[int, list]] = None) -> SynthesisResult:
@@ -325,8 +346,12 @@ def _synthesize(task: Task, progress: Optional[Progress], deadline: Optional[flo
                 progress(min(1.0, (done + frac) / steps), msg)
 
         sub(0.0, f"trying dof {n}")
+        count = probe_starts(task, n)
         attempts[n] = solve_inner(task, n, deadline, sub, executor=executor, with_base=task.region is not None,
-                                  runs=None if runs is None else runs.setdefault(n, []))
+                                  runs=None if runs is None else runs.setdefault(n, []), max_starts=count)
+        if count < spec.max_starts and not attempts[n].feasible:
+            attempts[n].reason += (f" (the probe's starts are capped at {count}: the TSLs fix "
+                                   f"{-task.spare_unknowns(n)} pose components more than a {n}-joint arm has unknowns)")
         return attempts[n].feasible
 
     best = binary_search_order(cands, feasible)
