@@ -19,7 +19,6 @@ from pydantic import ValidationError
 
 from modsynth.engine.spec import TaskSpec, format_validation_error
 from modsynth.worker.cli_input import InputError, read_json
-from modsynth.engine.importers.cobra import FREE_BASE_NOTE, CobraError, convert_task, free_base, with_options
 from modsynth.engine.importers.mesh_files import MeshFileError, file_reader
 
 
@@ -41,6 +40,9 @@ def cobra_reader(task_path: Path, assets: Path | None):
 
 
 def cmd_import_cobra(args: argparse.Namespace) -> int:
+    # imported here, not with the command line: every other command would pay for it
+    from modsynth.engine.importers.cobra import FREE_BASE_NOTE, CobraError, convert_task, free_base, with_options
+
     task_path = Path(args.task)
     task = read_json(args.task, "CoBRA task")
     options = read_json(args.options, "options") if args.options else None

@@ -21,8 +21,9 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from modsynth.worker.cli_input import InputError, read_json
-from modsynth.engine.export.moveit import package_files, package_zip
-from modsynth.engine.export.trajectories import trajectories_csv, trajectories_json
+
+# the MoveIt export (yaml) and the trajectories are imported where used: `modsynth design`
+# imports this module for --moveit, and most runs never export
 
 
 class DesignExports:
@@ -30,9 +31,13 @@ class DesignExports:
 
     def moveit_zip(self, spec: Mapping[str, Any], urdf: str, srdf: str, timestamp: Optional[float],
                    paths_json: Optional[str] = None) -> bytes:
+        from modsynth.engine.export.moveit import package_zip
+
         return package_zip(spec, urdf, srdf, timestamp, paths_json)
 
     def trajectories(self, paths_json: str, fmt: str) -> str:
+        from modsynth.engine.export.trajectories import trajectories_csv, trajectories_json
+
         return trajectories_csv(paths_json) if fmt == "csv" else trajectories_json(paths_json)
 
 
@@ -40,6 +45,8 @@ def write_package(out: Path, spec: Mapping[str, Any], urdf: str, srdf: str, path
     """Write the MoveIt package's files into ``out/<package name>/`` (created), as the zip
     holds them (with ``config/trajectories.json`` of ``paths_json``'s segments when given);
     returns that folder."""
+    from modsynth.engine.export.moveit import package_files
+
     pkg, files = package_files(spec, urdf, srdf, paths_json=paths_json)
     try:
         for path, text in files.items():
@@ -58,6 +65,8 @@ def _text(path: Path) -> str:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    from modsynth.engine.export.trajectories import trajectories_csv, trajectories_json
+
     src = Path(args.outdir)
     paths = _text(src / "paths.json")
     try:

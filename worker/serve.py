@@ -20,13 +20,13 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-from modsynth.service.lifetime import die_with_parent
-from modsynth.service.settings import Settings
+from modsynth.service.lifetime import die_with_parent  # light: the settings are imported where used (not by `design`)
 
 DEFAULT_OPENAPI = "openapi/openapi.json"
 
 
 def cmd_worker(_args: argparse.Namespace) -> int:
+    from modsynth.service.settings import Settings
     from modsynth.worker.runner import run_worker
 
     return run_worker(Settings())
@@ -132,6 +132,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import logging
 
     from modsynth.service.app import create_app
+    from modsynth.service.settings import Settings
     from modsynth.service.store import Store
     from modsynth.worker.exports import DesignExports
     from modsynth.worker.task_imports import TaskImports
@@ -166,6 +167,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def openapi_document() -> dict:
     from modsynth.service.app import create_app
+    from modsynth.service.settings import Settings
 
     return create_app(Settings()).openapi()
 
