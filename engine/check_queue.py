@@ -21,6 +21,11 @@ from modsynth.engine.timings import stage
 Progress = Callable[[float, str], None]
 
 
+class Settled(Exception):
+    """Raised by :meth:`CheckQueue.poll` inside a design source: the checks taken settled
+    the DoF (or spent its counts, or met the deadline), so the source can stop."""
+
+
 def check_item(check: Callable, syn: dict, deadline: float) -> tuple[object, dict]:
     """A work item in a worker process: ``check(task, syn, deadline, progress)``
     (:func:`engine.design_search.check_design`) on the inherited task, with its stage seconds."""
@@ -62,6 +67,15 @@ class CheckQueue:
             fut = self.executor.submit(check_item, self.check, syn, self.deadline)
         self.pending.append((fut, source, start, frac, k))
         return self.settle(block=len(self.pending) >= self.window)
+
+    def poll(self) -> None:
+        """Take the checks that have ended, between a source's steps (its progress reports):
+        raise :class:`Settled` when they settle the DoF.  Without it, a design found early
+        in a long source (the twist tuples: one design at tuple 384 of 12288) waited for the
+        source's next design, or its end, to be taken (5dof_6poses seed 1: 7 s).  The checks
+        are still taken in submission order, so the design accepted does not change."""
+        if self.pending and not self.inline and self.settle(block=False) is not False:
+            raise Settled
 
     def drain(self) -> Optional[bool]:
         verdict: Optional[bool] = False

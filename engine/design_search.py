@@ -32,7 +32,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from modsynth.engine import composition
-from modsynth.engine.check_queue import CheckQueue, forward_only
+from modsynth.engine.check_queue import CheckQueue, Settled, forward_only
 from modsynth.engine.parallel import InlineExecutor
 from modsynth.engine.modules.combinations import evaluate
 from modsynth.engine.modules.grid_pull import grid_starts
@@ -336,8 +336,8 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     # first the catalog twist tuples (full poses, n = 3 or 4), then the first grid designs
     # (pose-only starts pulled to the grid; the generators are lazy), then the continuous
     # multi-start, whose designs the as-built step pulls and rounds, then the other grid starts
-    def share(lo: float, hi: float) -> Progress:  # a source's part of this DoF's progress
-        return lambda f, msg: synth_progress(lo + (hi - lo) * min(max(f, 0.0), 1.0), msg)
+    def share(lo: float, hi: float) -> Progress:  # a source's part of this DoF's progress; then the ended checks
+        return lambda f, msg: (synth_progress(lo + (hi - lo) * min(max(f, 0.0), 1.0), msg), checks.poll())
 
     def tuples():
         at = share(*SHARES[0])
@@ -353,25 +353,28 @@ def search_dof(task: Task, n: int, deadline: float, progress: Progress,
     sources = [("twist_tuples", tuples, "a design from the catalog's twist tuples")]
     sources += [("grid_pull", grid(0, first, SHARES[1]), pulled)] if first else []
     sources += [("multi_start", None, "a continuous design"), ("grid_pull", grid(first, GRID_STARTS, SHARES[3]), pulled)]
-    att = None
+    att, multi_settled = None, False
     for name, designs, what in sources:
         out.sources.append(name)
-        if designs is None:  # the multi-start (with the first grid starts' progress share when they wait)
-            with stage(name):
-                att = solve_inner(task, n, deadline, share(SHARES[2 if first else 1][0], SHARES[2][1]), runs=runs,
-                                  on_feasible=on_feasible, executor=None if checks.inline else checks.executor)
-        else:
-            for table, theta, ev in timed_iter(name, designs()):
-                progress(frac[0], f"dof {n}: {what}")
-                if on_feasible(pack(table, theta), ev, what=what) is not False:
-                    break
+        try:
+            if designs is None:  # the multi-start (with the first grid starts' progress share when they wait)
+                with stage(name):
+                    att = solve_inner(task, n, deadline, share(SHARES[2 if first else 1][0], SHARES[2][1]), runs=runs,
+                                      on_feasible=on_feasible, executor=None if checks.inline else checks.executor)
+            else:
+                for table, theta, ev in timed_iter(name, designs()):
+                    progress(frac[0], f"dof {n}: {what}")
+                    if on_feasible(pack(table, theta), ev, what=what) is not False:
+                        break
+        except Settled:  # a check taken between the source's steps settled the DoF
+            multi_settled = designs is None
         checks.drain()
         if out.settled or out.spent:
             break
-    if att is not None:
+    if att is not None or multi_settled:
         out.starts = checks.last_start + 1 if checks.stopped else att.starts
         out.objective = (out.accepted.result["objective"] if out.feasible else
-                         att.evaluation["objective"] if att.evaluation else None)
+                         att.evaluation["objective"] if att is not None and att.evaluation else None)
     out.seconds = time.monotonic() - t0
     return out if out.feasible else _finish(out, spec, deadline, att)
 
