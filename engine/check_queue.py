@@ -74,7 +74,7 @@ class CheckQueue:
         in a long source (the twist tuples: one design at tuple 384 of 12288) waited for the
         source's next design, or its end, to be taken (5dof_6poses seed 1: 7 s).  The checks
         are still taken in submission order, so the design accepted does not change."""
-        if self.pending and not self.inline and self.settle(block=False) is not False:
+        if self.pending and self.settle(block=False) is not False:  # inline, none is pending: each was taken at its submit
             raise Settled
 
     def drain(self) -> Optional[bool]:
